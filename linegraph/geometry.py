@@ -1,0 +1,311 @@
+"""Planar geometry for line-feature SLAM: angles, SE(2) poses, lines and segments.
+
+Conventions (SPEC section 0):
+
+* A pose is ``(x, y, psi)``; angles wrap to ``(-pi, pi]``. Vehicle frame: x forward,
+  y left, psi counter-clockwise.
+* A line in Hessian normal form ``(rho, theta)`` is the set of points ``p`` with
+  ``p . n = rho``, ``n = (cos theta, sin theta)``. Canonical form has ``rho >= 0``;
+  ``(rho, theta)`` and ``(-rho, theta + pi)`` are the same line.
+* A segment adds ``(l, d)``: its length and the signed position of its midpoint along
+  ``t = (-sin theta, cos theta)`` measured from the foot of the normal ``rho * n``.
+  Endpoints are ``rho*n + (d -/+ l/2) t``.
+
+Only numpy is used here; every higher layer builds on this module.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+
+TWO_PI = 2.0 * np.pi
+
+
+class GeometryError(ValueError):
+    """Raised for degenerate geometry (zero-length segments, non-finite input)."""
+
+
+def wrap_angle(a):
+    """Wrap angle(s) to ``(-pi, pi]``. Works on scalars and arrays."""
+    w = np.pi - np.mod(np.pi - np.asarray(a, dtype=float), TWO_PI)
+    return float(w) if np.ndim(w) == 0 else w
+
+
+def rot2(psi: float) -> np.ndarray:
+    """Rotation matrix ``R(psi)`` taking vehicle-frame vectors into the parent frame."""
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([[c, -s], [s, c]])
+
+
+def compose(a: Sequence[float], b: Sequence[float]) -> np.ndarray:
+    """SE(2) composition ``a (+) b``: pose ``b`` given in frame ``a``, returned in ``a``'s parent."""
+    x, y, psi = a
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([x + c * b[0] - s * b[1], y + s * b[0] + c * b[1], wrap_angle(psi + b[2])])
+
+
+def inverse(a: Sequence[float]) -> np.ndarray:
+    """SE(2) inverse ``(-) a``."""
+    x, y, psi = a
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([-c * x - s * y, s * x - c * y, wrap_angle(-psi)])
+
+
+def between(a: Sequence[float], b: Sequence[float]) -> np.ndarray:
+    """Relative pose ``(-)a (+) b``: ``b`` expressed in the frame of ``a``."""
+    return compose(inverse(a), b)
+
+
+def _check_finite(*values: float) -> None:
+    if not np.all(np.isfinite(np.asarray(values, dtype=float))):
+        raise GeometryError(f"non-finite geometry input: {values}")
+
+
+@dataclass(frozen=True)
+class Line:
+    """An infinite 2D line in Hessian normal form: ``{p : p . (cos theta, sin theta) = rho}``."""
+
+    rho: float
+    theta: float
+
+    def __post_init__(self) -> None:
+        _check_finite(self.rho, self.theta)
+
+    @property
+    def normal(self) -> np.ndarray:
+        """Unit normal ``n = (cos theta, sin theta)``."""
+        return np.array([np.cos(self.theta), np.sin(self.theta)])
+
+    @property
+    def direction(self) -> np.ndarray:
+        """Unit direction ``t = (-sin theta, cos theta)`` (normal rotated +90 deg)."""
+        return np.array([-np.sin(self.theta), np.cos(self.theta)])
+
+    def canonical(self) -> "Line":
+        """The same line with ``rho >= 0`` and ``theta`` in ``(-pi, pi]``."""
+        rho, theta = canonical_line(self.rho, self.theta)
+        return Line(rho, theta)
+
+    def flipped(self) -> "Line":
+        """The same line written the other way: ``(-rho, theta + pi)``."""
+        return Line(-self.rho, wrap_angle(self.theta + np.pi))
+
+    def signed_distance(self, points) -> np.ndarray:
+        """``p . n - rho`` for each point (positive on the side the normal points to)."""
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        return p @ self.normal - self.rho
+
+    def as_array(self) -> np.ndarray:
+        return np.array([self.rho, self.theta])
+
+
+def canonical_line(rho, theta):
+    """Canonical ``(rho >= 0, theta in (-pi, pi])`` form of line(s); vectorised."""
+    rho = np.asarray(rho, dtype=float)
+    theta = np.asarray(theta, dtype=float)
+    neg = rho < 0
+    rho_c = np.where(neg, -rho, rho)
+    theta_c = wrap_angle(np.where(neg, theta + np.pi, theta))
+    if rho_c.ndim == 0:
+        return float(rho_c), float(theta_c)
+    return rho_c, theta_c
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A line segment ``(rho, theta, l, d)`` as SPEC section 0.
+
+    ``l >= 0`` is the length, ``d`` the signed midpoint position along
+    ``t = (-sin theta, cos theta)`` from the foot of the normal.
+    """
+
+    rho: float
+    theta: float
+    length: float
+    d: float
+
+    def __post_init__(self) -> None:
+        _check_finite(self.rho, self.theta, self.length, self.d)
+        if self.length < 0:
+            raise GeometryError(f"segment length must be >= 0, got {self.length}")
+
+    @property
+    def line(self) -> Line:
+        return Line(self.rho, self.theta)
+
+    @classmethod
+    def from_endpoints(cls, p0, p1, min_length: float = 1e-9) -> "Segment":
+        """Segment through ``p0`` and ``p1``, in canonical form (``rho >= 0``).
+
+        The normal is the segment direction rotated by -90 deg, flipped so ``rho >= 0``.
+        Raises :class:`GeometryError` for coincident endpoints (no defined direction).
+        """
+        p0 = np.asarray(p0, dtype=float)
+        p1 = np.asarray(p1, dtype=float)
+        _check_finite(*p0, *p1)
+        v = p1 - p0
+        length = float(np.hypot(v[0], v[1]))
+        if length < min_length:
+            raise GeometryError(f"degenerate segment: endpoints {p0} and {p1} coincide")
+        # direction t = (-sin th, cos th) = v/|v|  =>  n = (t_y, -t_x)
+        theta = float(np.arctan2(-v[0], v[1]))
+        n = np.array([np.cos(theta), np.sin(theta)])
+        rho = float(p0 @ n)
+        if rho < 0:
+            rho, theta = -rho, wrap_angle(theta + np.pi)
+            n = -n
+        t = np.array([-n[1], n[0]])
+        s0, s1 = float(p0 @ t), float(p1 @ t)
+        return cls(rho, wrap_angle(theta), abs(s1 - s0), 0.5 * (s0 + s1))
+
+    def endpoints(self) -> np.ndarray:
+        """``(2, 2)`` array: the endpoints ``rho n + (d -/+ l/2) t``, one per row."""
+        n = np.array([np.cos(self.theta), np.sin(self.theta)])
+        t = np.array([-n[1], n[0]])
+        foot = self.rho * n
+        return np.stack([foot + (self.d - 0.5 * self.length) * t, foot + (self.d + 0.5 * self.length) * t])
+
+    def canonical(self) -> "Segment":
+        """Same segment with ``rho >= 0``; flipping the normal flips ``t`` and so ``d``."""
+        if self.rho >= 0:
+            return Segment(self.rho, wrap_angle(self.theta), self.length, self.d)
+        return Segment(-self.rho, wrap_angle(self.theta + np.pi), self.length, -self.d)
+
+    def interval(self) -> tuple[float, float]:
+        """``(s_min, s_max)``: the extent along this segment's own direction ``t``."""
+        return self.d - 0.5 * self.length, self.d + 0.5 * self.length
+
+    def transformed(self, pose: Sequence[float]) -> "Segment":
+        """This segment (given in a frame at ``pose``) expressed in ``pose``'s parent frame."""
+        p = transform_points(pose, self.endpoints())
+        return Segment.from_endpoints(p[0], p[1])
+
+
+def transform_points(pose: Sequence[float], points) -> np.ndarray:
+    """Points given in the frame at ``pose`` expressed in the parent frame: ``R p + t``."""
+    p = np.atleast_2d(np.asarray(points, dtype=float))
+    return p @ rot2(pose[2]).T + np.asarray(pose[:2], dtype=float)
+
+
+def inverse_transform_points(pose: Sequence[float], points) -> np.ndarray:
+    """Parent-frame points expressed in the frame at ``pose``: ``R^T (p - t)``."""
+    p = np.atleast_2d(np.asarray(points, dtype=float))
+    return (p - np.asarray(pose[:2], dtype=float)) @ rot2(pose[2])
+
+
+def line_to_parent(pose: Sequence[float], z: Sequence[float], canonical: bool = True):
+    """``g(z)``: a line ``z = (rho_z, theta_z)`` seen from ``pose`` expressed in the parent frame.
+
+    ``g(z) = (rho_z + x cos(theta_z + psi) + y sin(theta_z + psi), theta_z + psi)``
+    (SPEC section 2), canonicalised when ``canonical``. Returns ``(line, G_x, G_z)`` with the
+    Jacobians of the *un-canonicalised* map w.r.t. ``(x, y, psi)`` and ``(rho_z, theta_z)``;
+    when canonicalisation flips the line, both Jacobians' first row is negated (the angle row
+    is unaffected by the ``+pi``).
+    """
+    x, y, psi = (float(v) for v in pose)
+    rho_z, theta_z = float(z[0]), float(z[1])
+    a = theta_z + psi
+    ca, sa = np.cos(a), np.sin(a)
+    rho = rho_z + x * ca + y * sa
+    drho_da = -x * sa + y * ca
+    G_x = np.array([[ca, sa, drho_da], [0.0, 0.0, 1.0]])
+    G_z = np.array([[1.0, drho_da], [0.0, 1.0]])
+    theta = a
+    if canonical and rho < 0:
+        rho, theta = -rho, theta + np.pi
+        G_x[0] *= -1.0
+        G_z[0] *= -1.0
+    return np.array([rho, wrap_angle(theta)]), G_x, G_z
+
+
+def line_to_child(pose: Sequence[float], m: Sequence[float], canonical: bool = True):
+    """Inverse of :func:`line_to_parent`: a parent-frame line seen from ``pose``.
+
+    ``(rho_m - x cos theta_m - y sin theta_m, theta_m - psi)``, canonicalised when asked.
+    Returns ``(line, H_pose, H_line)`` with Jacobians w.r.t. ``(x, y, psi)`` (world-frame
+    pose coordinates, not a Lie-algebra perturbation) and ``(rho_m, theta_m)``.
+    """
+    x, y, psi = (float(v) for v in pose)
+    rho_m, theta_m = float(m[0]), float(m[1])
+    c, s = np.cos(theta_m), np.sin(theta_m)
+    rho = rho_m - x * c - y * s
+    theta = theta_m - psi
+    H_pose = np.array([[-c, -s, 0.0], [0.0, 0.0, -1.0]])
+    H_line = np.array([[1.0, x * s - y * c], [0.0, 1.0]])
+    if canonical and rho < 0:
+        rho, theta = -rho, theta + np.pi
+        H_pose[0] *= -1.0
+        H_line[0] *= -1.0
+    return np.array([rho, wrap_angle(theta)]), H_pose, H_line
+
+
+def angle_diff(a, b):
+    """Wrapped difference ``a - b`` in ``(-pi, pi]``."""
+    return wrap_angle(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))
+
+
+def line_distance(a: Sequence[float], b: Sequence[float], h: float = np.deg2rad(25.0)) -> float:
+    """``d_h = sqrt((rho_a - rho_b)^2 + (dtheta / h)^2)`` between two lines.
+
+    Both lines are canonicalised first so either form of the same line gives 0. ``h`` is
+    the angle that counts as one metre: 25 deg for the extraction benchmarks, 10 deg for
+    the mapping benchmarks (SPEC section 0). Vectorised over leading dimensions.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    ra, ta = canonical_line(a[..., 0], a[..., 1])
+    rb, tb = canonical_line(b[..., 0], b[..., 1])
+    d = np.sqrt((np.asarray(ra) - rb) ** 2 + (angle_diff(ta, tb) / h) ** 2)
+    return float(d) if np.ndim(d) == 0 else d
+
+
+def project_interval(line: Sequence[float], points) -> tuple[float, float]:
+    """Extent ``(s_min, s_max)`` of ``points`` projected on ``line``'s direction ``t``."""
+    theta = float(line[1])
+    t = np.array([-np.sin(theta), np.cos(theta)])
+    s = np.atleast_2d(np.asarray(points, dtype=float)) @ t
+    return float(s.min()), float(s.max())
+
+
+def interval_gap(a: tuple[float, float], b: tuple[float, float]) -> float:
+    """Gap between two intervals on a line: negative when they overlap (minus the overlap)."""
+    return max(a[0], b[0]) - min(a[1], b[1])
+
+
+def union_intervals(intervals: Iterable[tuple[float, float]], max_gap: float = 0.0) -> list[tuple[float, float]]:
+    """Union of intervals on one line, merging those closer than ``max_gap``; sorted."""
+    items = sorted((min(a, b), max(a, b)) for a, b in intervals)
+    out: list[list[float]] = []
+    for lo, hi in items:
+        if out and lo - out[-1][1] <= max_gap:
+            out[-1][1] = max(out[-1][1], hi)
+        else:
+            out.append([lo, hi])
+    return [(lo, hi) for lo, hi in out]
+
+
+def segment_from_interval(line: Sequence[float], interval: tuple[float, float]) -> Segment:
+    """The :class:`Segment` of ``line`` spanning ``interval`` along the line's own ``t``."""
+    lo, hi = interval
+    return Segment(float(line[0]), float(line[1]), float(hi - lo), 0.5 * float(lo + hi)).canonical()
+
+
+def segment_overlap(a: Segment, b: Segment) -> float:
+    """Length of the overlap of ``b``'s projection onto ``a``'s line with ``a`` (0 if none).
+
+    For collinear segments this is the shared length; it is used to tell apart separate
+    walls on the same line.
+    """
+    ia = a.interval()
+    ib = project_interval(a.line.as_array(), b.endpoints())
+    return max(0.0, -interval_gap(ia, ib))
+
+
+def segments_to_array(segments: Sequence[Segment]) -> np.ndarray:
+    """``(N, 2, 2)`` array of endpoints."""
+    if len(segments) == 0:
+        return np.zeros((0, 2, 2))
+    return np.stack([s.endpoints() for s in segments])
