@@ -21,10 +21,12 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from linegraph.errors import DataError
+
 TWO_PI = 2.0 * np.pi
 
 
-class GeometryError(ValueError):
+class GeometryError(DataError):
     """Raised for degenerate geometry (zero-length segments, non-finite input)."""
 
 

@@ -24,10 +24,11 @@ from typing import Any
 
 import numpy as np
 
+from linegraph.errors import DataError
 from linegraph.geometry import Segment
 
 
-class MapFormatError(ValueError):
+class MapFormatError(DataError):
     """A map file that does not follow the documented format."""
 
 
