@@ -75,7 +75,8 @@ def configuration(pose: Sequence[float], landmark: Sequence[float], measured: Se
     return {(False, False): 1, (True, False): 2, (False, True): 3, (True, True): 4}[(bool(map_cuts), meas_cuts)]
 
 
-def line_residual(pose: Sequence[float], landmark: Sequence[float], measured: Sequence[float]):
+def line_residual(pose: Sequence[float], landmark: Sequence[float], measured: Sequence[float],
+                  pose_coords: str = "local"):
     """Residual of a measured line against a map line, with analytic Jacobians.
 
     Args:
@@ -83,10 +84,13 @@ def line_residual(pose: Sequence[float], landmark: Sequence[float], measured: Se
         landmark: ``(rho_m, theta_m)`` in W, in either form.
         measured: ``(rho_z, theta_z)`` in the vehicle frame (canonical, ``rho_z >= 0``;
             the other form works too).
+        pose_coords: ``"local"`` for ``H_pose`` w.r.t. ``Pose2`` local coordinates (GTSAM,
+            body-frame right perturbation); ``"world"`` for w.r.t. ``(x, y, psi)`` directly
+            (the filters' state), where the first row is ``s (-cos theta_m, -sin theta_m, 0)``.
 
     Returns:
-        ``(e, H_pose, H_landmark)``: ``e`` shape (2,), ``H_pose`` (2, 3) w.r.t. ``Pose2``
-        local coordinates, ``H_landmark`` (2, 2). See the module docstring.
+        ``(e, H_pose, H_landmark)``: ``e`` shape (2,), ``H_pose`` (2, 3), ``H_landmark``
+        (2, 2). See the module docstring.
     """
     x, y, psi = (float(v) for v in pose)
     rho_m, theta_m = float(landmark[0]), float(landmark[1])
@@ -101,8 +105,13 @@ def line_residual(pose: Sequence[float], landmark: Sequence[float], measured: Se
         sign = -1.0
         dtheta = wrap_angle(dtheta + np.pi)
     e = np.array([sign * rho_p - rho_z, dtheta])
-    ctp, stp = np.cos(theta_p), np.sin(theta_p)
-    H_pose = np.array([[-sign * ctp, -sign * stp, 0.0], [0.0, 0.0, -1.0]])
+    if pose_coords == "local":
+        ca, sa = np.cos(theta_p), np.sin(theta_p)
+    elif pose_coords == "world":
+        ca, sa = c, s
+    else:
+        raise ValueError(f"pose_coords must be 'local' or 'world', not {pose_coords!r}")
+    H_pose = np.array([[-sign * ca, -sign * sa, 0.0], [0.0, 0.0, -1.0]])
     H_landmark = np.array([[sign, sign * (x * s - y * c)], [0.0, 1.0]])
     return e, H_pose, H_landmark
 

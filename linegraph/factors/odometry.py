@@ -1,0 +1,121 @@
+"""Motion model (exact arc) and odometry preintegration between keyframes (SPEC section 1).
+
+Control ``u = (v_x, v_y, omega)``: body-frame surge, sway and yaw rate, held over a step ``T``.
+With ``omega != 0``::
+
+    x'   = x + v_x/omega (sin(psi + omega T) - sin psi) + v_y/omega (cos(psi + omega T) - cos psi)
+    y'   = y + v_x/omega (cos psi - cos(psi + omega T)) + v_y/omega (sin(psi + omega T) - sin psi)
+    psi' = psi + omega T
+
+and as ``omega -> 0`` the straight-line limit. The arc terms are written with
+``A = sin(omega T)/omega`` and ``B = (1 - cos(omega T))/omega``, whose Taylor series are used
+below ``|omega T| < 1e-6`` so there is no 0/0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from linegraph.errors import DataError
+from linegraph.geometry import rot2, wrap_angle
+
+_SMALL = 1e-6
+
+
+def _arc_coefficients(omega: float, T: float):
+    """``A = sin(wT)/w``, ``B = (1 - cos wT)/w`` and their derivatives w.r.t. ``w``."""
+    a = omega * T
+    if abs(a) < _SMALL:
+        A = T * (1.0 - a * a / 6.0)
+        B = T * (a / 2.0 - a ** 3 / 24.0)
+        dA = T * T * (-a / 3.0)
+        dB = T * T * (0.5 - a * a / 8.0)
+    else:
+        sa, ca = np.sin(a), np.cos(a)
+        A = sa / omega
+        B = (1.0 - ca) / omega
+        dA = (T * ca * omega - sa) / omega ** 2
+        dB = (T * sa * omega - (1.0 - ca)) / omega ** 2
+    return A, B, dA, dB
+
+
+def body_increment(u: Sequence[float], T: float):
+    """The motion over one step in the frame of the start pose, with its Jacobian w.r.t. ``u``.
+
+    Returns ``(delta, J_u)``: ``delta = (dx, dy, dpsi)`` (3,), ``J_u`` (3, 3).
+    """
+    vx, vy, omega = (float(v) for v in u)
+    A, B, dA, dB = _arc_coefficients(omega, T)
+    dx = vx * A - vy * B
+    dy = vx * B + vy * A
+    J_u = np.array([[A, -B, vx * dA - vy * dB], [B, A, vx * dB + vy * dA], [0.0, 0.0, T]])
+    return np.array([dx, dy, omega * T]), J_u
+
+
+def motion_model(pose: Sequence[float], u: Sequence[float], T: float):
+    """Exact arc motion ``f(pose, u)`` with Jacobians ``F_x`` (3x3) and ``F_u`` (3x3).
+
+    All in world coordinates ``(x, y, psi)`` (the filters' state).
+    """
+    x, y, psi = (float(v) for v in pose)
+    delta, J_u = body_increment(u, T)
+    R = rot2(psi)
+    dp = R @ delta[:2]
+    new = np.array([x + dp[0], y + dp[1], wrap_angle(psi + delta[2])])
+    F_x = np.eye(3)
+    F_x[0, 2] = -dp[1]
+    F_x[1, 2] = dp[0]
+    F_u = np.zeros((3, 3))
+    F_u[:2] = R @ J_u[:2]
+    F_u[2] = J_u[2]
+    return new, F_x, F_u
+
+
+@dataclass
+class OdometryPreintegrator:
+    """Integrates control samples between two keyframes into one relative pose and covariance.
+
+    The relative pose ``(dx, dy, dpsi)`` is in the frame of the first keyframe. Its covariance
+    is propagated in those ``(x, y, psi)`` coordinates as ``P' = F_x P F_x^T + F_u Q F_u^T``
+    and returned in ``Pose2`` local coordinates (``A P A^T``, ``A = blockdiag(R(dpsi)^T, 1)``),
+    which is what ``gtsam.BetweenFactorPose2`` expects.
+    """
+
+    delta: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    cov: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
+    duration: float = 0.0
+    samples: int = 0
+
+    def add(self, u: Sequence[float], T: float, Q: np.ndarray) -> None:
+        """Add one control ``u`` held for ``T`` seconds with velocity covariance ``Q`` (3x3)."""
+        u = np.asarray(u, dtype=float)
+        Q = np.asarray(Q, dtype=float)
+        if not (np.all(np.isfinite(u)) and np.isfinite(T)) or T < 0:
+            raise DataError(f"bad control sample u={u}, T={T}")
+        if Q.shape != (3, 3) or not np.all(np.isfinite(Q)):
+            raise DataError(f"control covariance must be a finite 3x3 matrix, got {Q!r}")
+        if T == 0:
+            return
+        new, F_x, F_u = motion_model(self.delta, u, T)
+        self.cov = F_x @ self.cov @ F_x.T + F_u @ Q @ F_u.T
+        self.delta = new
+        self.duration += T
+        self.samples += 1
+
+    def local_covariance(self, floor: float = 1e-12) -> np.ndarray:
+        """Covariance in ``Pose2`` local coordinates, symmetrised, with a tiny floor so a
+        zero-noise or zero-length interval still gives an invertible noise model."""
+        A = np.eye(3)
+        A[:2, :2] = rot2(self.delta[2]).T
+        C = A @ self.cov @ A.T
+        C = 0.5 * (C + C.T)
+        return C + floor * np.eye(3)
+
+    def reset(self) -> None:
+        self.delta = np.zeros(3)
+        self.cov = np.zeros((3, 3))
+        self.duration = 0.0
+        self.samples = 0

@@ -1,0 +1,192 @@
+"""The line observation model and its GTSAM factor: residuals, configurations, Jacobians."""
+
+import gtsam
+import numpy as np
+import pytest
+
+from linegraph.factors import (
+    HeadingFactor, LineFactor, configuration, expected_measurement, line_noise_model,
+    line_residual, single_model_residual,
+)
+from linegraph.geometry import line_to_parent, wrap_angle
+
+rng = np.random.default_rng(42)
+
+
+def random_case(rng, cut: bool | None = None):
+    """A pose and a true map line (canonical), optionally forcing whether it separates
+    the origin from the vehicle."""
+    while True:
+        pose = np.array([rng.uniform(-10, 10), rng.uniform(-10, 10), rng.uniform(-np.pi, np.pi)])
+        lm = np.array([rng.uniform(0.2, 15), rng.uniform(-np.pi, np.pi)])
+        z = expected_measurement(pose, lm)
+        rho_p = lm[0] - pose[0] * np.cos(lm[1]) - pose[1] * np.sin(lm[1])
+        if abs(rho_p) < 0.05 or z[0] < 0.05:
+            continue
+        if cut is None or (rho_p < 0) == cut:
+            return pose, lm, z
+
+
+@pytest.mark.parametrize("cut", [False, True])
+@pytest.mark.parametrize("flip_landmark", [False, True])
+def test_residual_zero_at_truth(cut, flip_landmark):
+    for _ in range(200):
+        pose, lm, z = random_case(rng, cut)
+        if flip_landmark:
+            lm = np.array([-lm[0], lm[1] + np.pi])
+        e, _, _ = line_residual(pose, lm, z)
+        assert np.max(np.abs(e)) < 1e-9
+        assert configuration(pose, lm, z) == (4 if cut else 1)
+
+
+def test_residual_zero_for_the_other_form_of_the_measurement():
+    pose, lm, z = random_case(rng)
+    e, _, _ = line_residual(pose, lm, [-z[0], z[1] + np.pi])
+    assert np.max(np.abs(e)) < 1e-9
+
+
+def _local_numeric(pose, lm, z, eps=1e-6):
+    """Central differences on the manifold: Pose2 retract for the pose, + for the landmark."""
+    P = gtsam.Pose2(*pose)
+    Hp = np.zeros((2, 3)); Hl = np.zeros((2, 2))
+    for i in range(3):
+        d = np.zeros(3); d[i] = eps
+        pp, pm = P.retract(d), P.retract(-d)
+        ep = line_residual([pp.x(), pp.y(), pp.theta()], lm, z)[0]
+        em = line_residual([pm.x(), pm.y(), pm.theta()], lm, z)[0]
+        diff = ep - em; diff[1] = wrap_angle(diff[1])
+        Hp[:, i] = diff / (2 * eps)
+    for i in range(2):
+        d = np.zeros(2); d[i] = eps
+        diff = line_residual(pose, lm + d, z)[0] - line_residual(pose, lm - d, z)[0]
+        diff[1] = wrap_angle(diff[1])
+        Hl[:, i] = diff / (2 * eps)
+    return Hp, Hl
+
+
+def test_jacobians_match_numerical_on_manifold():
+    for k in range(300):
+        pose, lm, z = random_case(rng, cut=bool(k % 2))
+        # away from truth too: a perturbed pose and landmark
+        pose = pose + rng.normal(0, [0.3, 0.3, 0.1])
+        lm = lm + rng.normal(0, [0.3, 0.1])
+        _, Hp, Hl = line_residual(pose, lm, z)
+        Hp_n, Hl_n = _local_numeric(pose, lm, z)
+        assert np.max(np.abs(Hp - Hp_n)) < 1e-6
+        assert np.max(np.abs(Hl - Hl_n)) < 1e-6
+
+
+def test_world_coordinate_jacobian():
+    pose, lm, z = random_case(rng)
+    _, Hp, _ = line_residual(pose, lm, z, pose_coords="world")
+    eps = 1e-6
+    for i in range(3):
+        d = np.zeros(3); d[i] = eps
+        diff = line_residual(pose + d, lm, z)[0] - line_residual(pose - d, lm, z)[0]
+        assert np.allclose(diff / (2 * eps), Hp[:, i], atol=1e-6)
+    with pytest.raises(ValueError):
+        line_residual(pose, lm, z, pose_coords="body")
+
+
+@pytest.mark.parametrize("where", ["vehicle", "origin"])
+def test_no_jump_when_line_passes_near_vehicle_or_origin(where):
+    """Cases 2 and 3: the canonical measured and predicted lines sit on different sides.
+    The residual must stay of the order of the error; the single model jumps."""
+    worst_full, worst_single = 0.0, 0.0
+    for _ in range(300):
+        pose = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-np.pi, np.pi)])
+        theta_w = rng.uniform(-np.pi, np.pi)
+        n = np.array([np.cos(theta_w), np.sin(theta_w)])
+        offset = rng.uniform(-0.02, 0.02)
+        # the line passes within 2 cm of the vehicle or of the origin
+        rho_w = (pose[:2] @ n + offset) if where == "vehicle" else offset
+        lm_true = np.array([rho_w, theta_w])
+        z = expected_measurement(pose, lm_true)
+        err = rng.normal(0, [0.03, 0.01])
+        lm_est = lm_true + err
+        e, _, _ = line_residual(pose, lm_est, z)
+        worst_full = max(worst_full, np.max(np.abs(e)))
+        es, _, _ = single_model_residual(pose, lm_est if lm_est[0] >= 0 else [-lm_est[0], lm_est[1] + np.pi], z)
+        worst_single = max(worst_single, np.max(np.abs(es)))
+    # |error| < ~4 sigma of the perturbation times the lever arm, never a flip of pi or 2 rho
+    assert worst_full < 0.5
+    assert worst_single > 1.0
+
+
+def _values(pose, lm):
+    v = gtsam.Values()
+    v.insert(0, gtsam.Pose2(*pose))
+    v.insert(1, np.asarray(lm, float))
+    return v
+
+
+def test_line_factor_error_equals_residual():
+    R = np.diag([0.05 ** 2, np.deg2rad(2) ** 2])
+    for _ in range(50):
+        pose, lm, z = random_case(rng)
+        lm_est = lm + rng.normal(0, [0.2, 0.05])
+        f = LineFactor(0, 1, z, line_noise_model(R))
+        v = _values(pose, lm_est)
+        e, Hp, Hl = line_residual(pose, lm_est, z)
+        unwhitened = f.unwhitenedError(v)
+        assert np.allclose(unwhitened, e, atol=1e-12)
+        assert f.error(v) == pytest.approx(0.5 * e @ np.linalg.solve(R, e), rel=1e-9)
+        lin = f.linearize(v)
+        A, b = lin.jacobian()
+        W = np.linalg.cholesky(np.linalg.inv(R)).T  # whitening: W^T W = R^-1
+        assert np.allclose(A, W @ np.hstack([Hp, Hl]), atol=1e-8) or np.allclose(A, -W @ np.hstack([Hp, Hl]), atol=1e-8)
+
+
+@pytest.mark.parametrize("robust", ["huber", "cauchy"])
+def test_robust_noise_models(robust):
+    pose, lm, z = random_case(rng)
+    R = np.diag([0.05 ** 2, np.deg2rad(2) ** 2])
+    f = LineFactor(0, 1, z, line_noise_model(R, robust=robust))
+    v = _values(pose, lm + np.array([2.0, 0.0]))  # a gross outlier
+    plain = LineFactor(0, 1, z, line_noise_model(R)).error(v)
+    assert 0 < f.error(v) < plain
+    f.linearize(v)  # must not crash
+
+
+def test_bad_inputs_raise_clear_errors():
+    R = np.diag([0.05 ** 2, 1e-3])
+    with pytest.raises(ValueError):
+        LineFactor(0, 1, [np.nan, 0.0], line_noise_model(R))
+    with pytest.raises(ValueError):
+        line_noise_model(np.zeros((2, 2)))
+    with pytest.raises(ValueError):
+        line_noise_model(np.diag([1.0, np.inf]))
+    with pytest.raises(ValueError):
+        line_noise_model(R, robust="tukeyish")
+    with pytest.raises(ValueError):
+        HeadingFactor(0, 0.1, 0.0)
+
+
+def test_heading_factor_wraps():
+    f = HeadingFactor(0, np.pi - 0.01, 0.02)
+    v = gtsam.Values(); v.insert(0, gtsam.Pose2(0, 0, -np.pi + 0.01))
+    assert f.unwhitenedError(v)[0] == pytest.approx(0.02, abs=1e-12)
+
+
+def test_optimisation_pulls_perturbed_landmark_back():
+    true_lm = np.array([4.0, 0.3])
+    poses = [np.array([0.5 * k, 0.2 * k, 0.05 * k]) for k in range(5)]
+    g = gtsam.NonlinearFactorGraph()
+    v = gtsam.Values()
+    R = np.diag([0.01 ** 2, np.deg2rad(0.5) ** 2])
+    for k, p in enumerate(poses):
+        g.add(gtsam.PriorFactorPose2(k, gtsam.Pose2(*p), gtsam.noiseModel.Isotropic.Sigma(3, 1e-4)))
+        v.insert(k, gtsam.Pose2(*p))
+        g.add(LineFactor(k, 100, expected_measurement(p, true_lm), line_noise_model(R)))
+    v.insert(100, true_lm + np.array([0.5, 0.2]))
+    res = gtsam.LevenbergMarquardtOptimizer(g, v).optimize()
+    est = res.atVector(100)
+    assert np.allclose(est, true_lm, atol=1e-6)
+
+
+def test_g_then_residual_zero():
+    """A landmark initialised with g(z) explains the measurement exactly."""
+    for _ in range(100):
+        pose, lm, z = random_case(rng)
+        m, _, _ = line_to_parent(pose, z)
+        assert np.max(np.abs(line_residual(pose, m, z)[0])) < 1e-9
