@@ -1,0 +1,131 @@
+"""Nearest-neighbour data association with the individual compatibility gate (SPEC section 3).
+
+For an observation ``z`` (vehicle frame, covariance ``R``) and a landmark ``m`` (W, covariance
+``P_m``) seen from a pose with covariance ``P_x``, the innovation is the line residual ``v``
+(four-configuration logic included) and::
+
+    S = H_x P_x H_x^T + H_m P_m H_m^T + R,       compatible  iff  v^T S^-1 v < chi2_2(alpha)
+
+The nearest compatible landmark wins. Cross-covariances between pose and landmark are left
+out (marginals only), which is what a factor graph offers cheaply; the filters may pass
+``cross`` to include theirs. Extents matter too: a landmark only qualifies when the
+observation's extent, placed in W, lies within ``max_gap`` of the landmark's extent along
+the line -- two collinear walls with a gap between them stay two landmarks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+from scipy.stats import chi2
+
+from linegraph.factors.line_model import line_residual
+from linegraph.geometry import interval_gap, project_interval, transform_points, union_intervals
+from linegraph.stream import Landmark, LineObservation
+
+
+@dataclass(frozen=True)
+class AssociationConfig:
+    """Gate settings. ``alpha`` is the gate's probability (0.95 or 0.99 in the thesis)."""
+
+    alpha: float = 0.99
+    max_gap: float = 1.0
+    #: cheap pre-gate before any covariance is looked up: |drho| (m) and |dtheta| (rad)
+    coarse_rho: float = 3.0
+    coarse_theta: float = np.deg2rad(30.0)
+
+    @property
+    def threshold(self) -> float:
+        return float(chi2.ppf(self.alpha, df=2))
+
+
+def observation_endpoints_world(pose: Sequence[float], obs: LineObservation) -> np.ndarray:
+    """The observed segment's endpoints placed in W with ``pose``."""
+    return transform_points(pose, obs.endpoints())
+
+
+def extent_gap(landmark: Landmark, world_endpoints: np.ndarray) -> float:
+    """Gap (m) along the landmark's line between its extent and the observed one (< 0: overlap)."""
+    a = project_interval(landmark.line, landmark.endpoints)
+    b = project_interval(landmark.line, world_endpoints)
+    return interval_gap(a, b)
+
+
+def merge_extent(landmark: Landmark, world_endpoints: np.ndarray) -> np.ndarray:
+    """New landmark endpoints: the union of its extent and the observed one, on its line."""
+    line = landmark.line
+    a = project_interval(line, landmark.endpoints)
+    b = project_interval(line, world_endpoints)
+    lo, hi = union_intervals([a, b], max_gap=np.inf)[0]
+    theta = float(line[1])
+    n = np.array([np.cos(theta), np.sin(theta)])
+    t = np.array([-n[1], n[0]])
+    foot = float(line[0]) * n
+    return np.stack([foot + lo * t, foot + hi * t])
+
+
+def mahalanobis(pose, pose_cov, landmark_line, landmark_cov, obs: LineObservation,
+                pose_coords: str = "local", cross: Optional[np.ndarray] = None) -> tuple[float, np.ndarray]:
+    """``(v^T S^-1 v, v)`` for one observation against one landmark.
+
+    ``cross`` is the optional 3x2 pose-landmark cross-covariance (filters).
+    """
+    v, Hx, Hm = line_residual(pose, landmark_line, obs.z, pose_coords=pose_coords)
+    S = Hx @ pose_cov @ Hx.T + Hm @ landmark_cov @ Hm.T + obs.R
+    if cross is not None:
+        C = Hx @ cross @ Hm.T
+        S = S + C + C.T
+    try:
+        d2 = float(v @ np.linalg.solve(S, v))
+    except np.linalg.LinAlgError:
+        return np.inf, v
+    return (d2 if np.isfinite(d2) else np.inf), v
+
+
+def associate(
+    pose: Sequence[float],
+    pose_cov: np.ndarray,
+    landmarks: Sequence[Landmark],
+    observations: Sequence[LineObservation],
+    config: AssociationConfig = AssociationConfig(),
+    landmark_cov: Optional[Callable[[Landmark], np.ndarray]] = None,
+    pose_coords: str = "local",
+) -> list[Optional[int]]:
+    """Index into ``landmarks`` of each observation's nearest compatible landmark, or ``None``.
+
+    ``landmark_cov`` returns a landmark's current 2x2 covariance (default: ``lm.cov``); it is
+    called only for landmarks that pass the coarse pre-gate, so a backend whose marginals
+    are expensive (iSAM2) computes few of them.
+    """
+    get_cov = landmark_cov or (lambda lm: lm.cov)
+    cov_cache: dict[int, np.ndarray] = {}
+    threshold = config.threshold
+    result: list[Optional[int]] = []
+    if not landmarks:
+        return [None] * len(observations)
+    lines = np.array([lm.line for lm in landmarks])
+    for obs in observations:
+        world_pts = observation_endpoints_world(pose, obs)
+        # coarse pre-gate on the predicted line (either form)
+        c, s = np.cos(lines[:, 1]), np.sin(lines[:, 1])
+        rho_p = lines[:, 0] - pose[0] * c - pose[1] * s
+        theta_p = lines[:, 1] - pose[2]
+        dth = np.angle(np.exp(1j * (theta_p - obs.z[1])))
+        flip = np.abs(dth) > np.pi / 2
+        dth = np.where(flip, np.angle(np.exp(1j * (dth + np.pi))), dth)
+        drho = np.where(flip, -rho_p, rho_p) - obs.z[0]
+        candidates = np.flatnonzero((np.abs(drho) < config.coarse_rho) & (np.abs(dth) < config.coarse_theta))
+        best, best_d2 = None, threshold
+        for i in candidates:
+            lm = landmarks[i]
+            if extent_gap(lm, world_pts) > config.max_gap:
+                continue
+            if i not in cov_cache:
+                cov_cache[i] = get_cov(lm)
+            d2, _ = mahalanobis(pose, pose_cov, lm.line, cov_cache[i], obs, pose_coords)
+            if d2 < best_d2:
+                best, best_d2 = int(i), d2
+        result.append(best)
+    return result

@@ -1,0 +1,52 @@
+"""Dead reckoning: integrates odometry (and takes the compass heading when given)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from linegraph.backends.base import Backend, BackendConfig, initial_covariance
+from linegraph.factors.odometry import motion_model
+from linegraph.geometry import wrap_angle
+from linegraph.stream import Control, Estimate, Heading, LineScan, stack_poses
+
+
+class DeadReckoning(Backend):
+    """``x_{k+1} = f(x_k, u_k)`` with ``P`` propagated; lines are ignored.
+
+    With a compass, the heading is fused as a scalar Kalman update on ``psi`` (the position
+    still drifts) -- the same information the other backends get.
+    """
+
+    name = "dr"
+
+    def __init__(self, config: BackendConfig = BackendConfig()):
+        super().__init__(config)
+        self.x = np.array(config.initial_pose, dtype=float)
+        self.P = initial_covariance(config)
+        self._times: list[float] = []
+        self._poses: list[np.ndarray] = []
+        self._t = 0.0
+
+    def predict(self, control: Control) -> None:
+        self.x, Fx, Fu = motion_model(self.x, control.u, control.dt)
+        self.P = Fx @ self.P @ Fx.T + Fu @ control.Q @ Fu.T
+        self._t = control.t
+
+    def heading(self, heading: Heading) -> None:
+        if not self.config.use_heading:
+            return
+        H = np.array([[0.0, 0.0, 1.0]])
+        S = float(H @ self.P @ H.T) + heading.sigma ** 2
+        K = (self.P @ H.T) / S
+        v = wrap_angle(heading.psi - self.x[2])
+        self.x = self.x + (K * v).ravel()
+        self.x[2] = wrap_angle(self.x[2])
+        I_KH = np.eye(3) - K @ H
+        self.P = I_KH @ self.P @ I_KH.T + (K * heading.sigma ** 2) @ K.T
+
+    def update(self, scan: LineScan) -> None:
+        self._times.append(scan.t)
+        self._poses.append(self.x.copy())
+
+    def estimate(self) -> Estimate:
+        return Estimate(np.asarray(self._times), stack_poses(self._poses), self.P.copy(), [])

@@ -1,0 +1,288 @@
+"""Factor-graph SLAM with line landmarks: iSAM2 (incremental) and batch Levenberg-Marquardt.
+
+One keyframe per sonar frame. At each keyframe:
+
+1. predict the new pose: previous estimate composed with the preintegrated odometry, its
+   covariance ``Ad(delta^-1) P_prev Ad(delta^-1)^T + C_odo`` (``Pose2`` local coordinates);
+2. associate each line with the nearest compatible landmark (gate on the marginals);
+3. add the between factor, the compass factor and one :func:`LineFactor` per line; a line
+   that matched nothing starts a landmark initialised with ``g(z)``;
+4. solve: iSAM2 updates once; batch re-solves the whole graph every ``batch_every``
+   keyframes (so association sees a fresh estimate) and once more at :meth:`finish`.
+
+Keys: pose ``k`` is ``X(k)``, landmark ``j`` is ``L(j)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from linegraph.backends.association import associate, merge_extent, observation_endpoints_world
+from linegraph.backends.base import Backend, BackendConfig, initial_covariance
+from linegraph.factors.gtsam_factors import HeadingFactor, LineFactor, line_noise_model, odometry_factor
+from linegraph.factors.odometry import OdometryPreintegrator
+from linegraph.geometry import compose, line_to_parent, rot2
+from linegraph.stream import Control, Estimate, Heading, Landmark, LineScan
+
+
+def _gtsam():
+    import gtsam
+
+    return gtsam
+
+
+def X(k: int) -> int:
+    return _gtsam().symbol("x", k)
+
+
+def L(j: int) -> int:
+    return _gtsam().symbol("l", j)
+
+
+@dataclass(frozen=True)
+class GraphConfig:
+    """Solver settings. ``relinearize_threshold``/``relinearize_skip`` are iSAM2's;
+    ``batch_every`` is how often (keyframes) the batch backend re-solves for association."""
+
+    relinearize_threshold: float = 0.01
+    relinearize_skip: int = 1
+    batch_every: int = 20
+    lm_max_iterations: int = 100
+
+
+def local_to_world_cov(psi: float, C: np.ndarray) -> np.ndarray:
+    """Pose covariance from ``Pose2`` local (body) coordinates to world ``(x, y, psi)``."""
+    A = np.eye(3)
+    A[:2, :2] = rot2(psi)
+    return A @ C @ A.T
+
+
+class _FactorGraphBackend(Backend):
+    """What iSAM2 and batch share: the graph construction and association."""
+
+    def __init__(self, config: BackendConfig = BackendConfig(), graph: GraphConfig = GraphConfig()):
+        super().__init__(config)
+        gtsam = _gtsam()
+        self.graph_config = graph
+        self.pre = OdometryPreintegrator()
+        self.k = 0
+        self.times: list[Optional[float]] = [None]
+        self.landmarks: list[Landmark] = []
+        self._pending_heading: Optional[Heading] = None
+        self._new_factors = gtsam.NonlinearFactorGraph()
+        self._new_values = gtsam.Values()
+        x0 = gtsam.Pose2(*config.initial_pose)
+        self._new_factors.add(gtsam.PriorFactorPose2(X(0), x0, gtsam.noiseModel.Gaussian.Covariance(initial_covariance(config))))
+        self._new_values.insert(X(0), x0)
+        self._last_pose = np.array(config.initial_pose, dtype=float)
+        self._last_cov = initial_covariance(config)
+        self.n_line_factors = 0
+
+    # -- stream ---------------------------------------------------------------------------
+    def predict(self, control: Control) -> None:
+        if self.times[0] is None:
+            self.times[0] = control.t - control.dt
+        self.pre.add(control.u, control.dt, control.Q)
+
+    def heading(self, heading: Heading) -> None:
+        if self.times[0] is None:
+            self.times[0] = heading.t
+        if self.config.use_heading:
+            self._pending_heading = heading
+
+    def update(self, scan: LineScan) -> None:
+        gtsam = _gtsam()
+        if self.times[0] is None:
+            self.times[0] = scan.t
+        if self.pre.duration > 0 or self.pre.samples > 0:
+            pose, cov = self._predict_new_pose()
+            self.k += 1
+            self.times.append(scan.t)
+            self._new_values.insert(X(self.k), gtsam.Pose2(*pose))
+            self._new_factors.add(odometry_factor(X(self.k - 1), X(self.k), self.pre))
+            self.pre.reset()
+        else:
+            pose, cov = self._current_pose_and_cov()
+            self.times[self.k] = scan.t
+        if self._pending_heading is not None:
+            h = self._pending_heading
+            self._new_factors.add(HeadingFactor(X(self.k), h.psi, h.sigma))
+            self._pending_heading = None
+        self._add_lines(scan, pose, cov)
+        self._solve_step()
+
+    # -- pieces ---------------------------------------------------------------------------
+    def _predict_new_pose(self):
+        gtsam = _gtsam()
+        prev, prev_cov = self._current_pose_and_cov()
+        delta = gtsam.Pose2(*self.pre.delta)
+        Ad = delta.inverse().AdjointMap()
+        cov = Ad @ prev_cov @ Ad.T + self.pre.local_covariance()
+        return compose(prev, self.pre.delta), cov
+
+    def _add_lines(self, scan: LineScan, pose: np.ndarray, pose_cov: np.ndarray) -> None:
+        if not scan.lines:
+            return
+        matches = associate(pose, pose_cov, self.landmarks, scan.lines, self.config.association,
+                            landmark_cov=self._landmark_cov)
+        for obs, j in zip(scan.lines, matches):
+            world_pts = observation_endpoints_world(pose, obs)
+            if j is None:
+                line, _, _ = line_to_parent(pose, obs.z)
+                j = len(self.landmarks)
+                self.landmarks.append(Landmark(j, line, np.eye(2), world_pts))
+                self._new_values.insert(L(j), line)
+            else:
+                lm = self.landmarks[j]
+                lm.endpoints = merge_extent(lm, world_pts)
+                lm.n_obs += 1
+            noise = line_noise_model(obs.R, self.config.robust)
+            self._new_factors.add(LineFactor(X(self.k), L(j), obs.z, noise))
+            self.n_line_factors += 1
+
+    # -- what each solver provides ---------------------------------------------------------
+    def _current_pose_and_cov(self) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def _landmark_cov(self, lm: Landmark) -> np.ndarray:
+        raise NotImplementedError
+
+    def _solve_step(self) -> None:
+        raise NotImplementedError
+
+    def _all_values(self):
+        raise NotImplementedError
+
+    def _estimate_from(self, values, pose_cov_local: np.ndarray) -> Estimate:
+        poses = np.array([[p.x(), p.y(), p.theta()] for p in (values.atPose2(X(k)) for k in range(self.k + 1))])
+        lms = []
+        for lm in self.landmarks:
+            if lm.n_obs < self.config.min_observations:
+                continue
+            line = values.atVector(L(lm.id))
+            lms.append(Landmark(lm.id, line, lm.cov, lm.endpoints, lm.n_obs))
+        times = np.array([t if t is not None else 0.0 for t in self.times], dtype=float)
+        return Estimate(times, poses, local_to_world_cov(poses[-1, 2], pose_cov_local), lms)
+
+
+class ISAM2Backend(_FactorGraphBackend):
+    """Incremental smoothing and mapping: one ``ISAM2.update`` per keyframe."""
+
+    name = "isam2"
+
+    def __init__(self, config: BackendConfig = BackendConfig(), graph: GraphConfig = GraphConfig()):
+        super().__init__(config, graph)
+        gtsam = _gtsam()
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(graph.relinearize_threshold)
+        params.relinearizeSkip = graph.relinearize_skip
+        self.isam = gtsam.ISAM2(params)
+        self.step_times: list[float] = []
+        self._solve_step()
+
+    def _solve_step(self) -> None:
+        import time
+
+        t0 = time.perf_counter()
+        self.isam.update(self._new_factors, self._new_values)
+        gtsam = _gtsam()
+        self._new_factors = gtsam.NonlinearFactorGraph()
+        self._new_values = gtsam.Values()
+        pose = self.isam.calculateEstimatePose2(X(self.k))
+        self._last_pose = np.array([pose.x(), pose.y(), pose.theta()])
+        self._last_cov = self.isam.marginalCovariance(X(self.k))
+        # landmark lines move after each update; refresh the ones association reads
+        for lm in self.landmarks:
+            lm.line = self.isam.calculateEstimateVector(L(lm.id))
+        self.step_times.append(time.perf_counter() - t0)
+
+    def _current_pose_and_cov(self):
+        return self._last_pose.copy(), self._last_cov.copy()
+
+    def _landmark_cov(self, lm: Landmark) -> np.ndarray:
+        return self.isam.marginalCovariance(L(lm.id))
+
+    def estimate(self) -> Estimate:
+        est = self._estimate_from(self.isam.calculateEstimate(), self._last_cov)
+        for lm in est.landmarks:
+            lm.cov = self.isam.marginalCovariance(L(lm.id))
+        return est
+
+
+class BatchBackend(_FactorGraphBackend):
+    """Levenberg-Marquardt over the whole graph: re-solved every ``batch_every`` keyframes for
+    association (and covariances from ``gtsam.Marginals`` then), and once more at the end."""
+
+    name = "batch"
+
+    def __init__(self, config: BackendConfig = BackendConfig(), graph: GraphConfig = GraphConfig()):
+        gtsam = _gtsam()
+        self.graph = gtsam.NonlinearFactorGraph()
+        self.values = gtsam.Values()
+        self._marginals = None
+        self._since_solve = 0
+        self._cov_at_solve: dict[int, np.ndarray] = {}
+        super().__init__(config, graph)
+        self._absorb()
+
+    def _absorb(self) -> None:
+        gtsam = _gtsam()
+        self.graph.push_back(self._new_factors)
+        self.values.insert(self._new_values)
+        self._new_factors = gtsam.NonlinearFactorGraph()
+        self._new_values = gtsam.Values()
+
+    def _solve(self) -> None:
+        gtsam = _gtsam()
+        params = gtsam.LevenbergMarquardtParams()
+        params.setMaxIterations(self.graph_config.lm_max_iterations)
+        self.values = gtsam.LevenbergMarquardtOptimizer(self.graph, self.values, params).optimize()
+        self._marginals = gtsam.Marginals(self.graph, self.values)
+        self._cov_at_solve = {}
+        for lm in self.landmarks:
+            lm.line = self.values.atVector(L(lm.id))
+        self._since_solve = 0
+
+    def _solve_step(self) -> None:
+        self._absorb()
+        self._since_solve += 1
+        if self._since_solve >= self.graph_config.batch_every:
+            self._solve()
+        p = self.values.atPose2(X(self.k))
+        self._last_pose = np.array([p.x(), p.y(), p.theta()])
+        if self._marginals is not None and self._since_solve == 0:
+            self._last_cov = self._marginals.marginalCovariance(X(self.k))
+
+    def _current_pose_and_cov(self):
+        # between solves the covariance grows with odometry (see _predict_new_pose)
+        return self._last_pose.copy(), self._last_cov.copy()
+
+    def _predict_new_pose(self):
+        pose, cov = super()._predict_new_pose()
+        self._last_cov = cov
+        return pose, cov
+
+    def _landmark_cov(self, lm: Landmark) -> np.ndarray:
+        if self._marginals is not None:
+            try:
+                return self._marginals.marginalCovariance(L(lm.id))
+            except RuntimeError:
+                pass  # landmark created after the last solve
+        return np.diag([0.5 ** 2, np.deg2rad(10) ** 2])
+
+    def estimate(self) -> Estimate:
+        return self._estimate_from(self.values, self._last_cov)
+
+    def finish(self) -> Estimate:
+        self._absorb()
+        self._solve()
+        p = self.values.atPose2(X(self.k))
+        self._last_pose = np.array([p.x(), p.y(), p.theta()])
+        self._last_cov = self._marginals.marginalCovariance(X(self.k))
+        est = self.estimate()
+        for lm in est.landmarks:
+            lm.cov = self._marginals.marginalCovariance(L(lm.id))
+        return est
