@@ -1,0 +1,38 @@
+"""Readers for real datasets; for now the St. Pere Pescador abandoned-marina log (Ribas et al. 2008).
+
+* :mod:`~linegraph.datasets.marina_nav` -- DVL, MTi, DGPS, PID, SETUP and ping-time logs in
+  their original text formats.
+* :mod:`~linegraph.datasets.marina_sonar` -- the raw MSIS log ``_IS.log``, the key-frame point
+  clouds (``.pcd``) and the recovery of every scan point's ping and time.
+* :mod:`~linegraph.datasets.marina_bundle` -- the compact copy in ``datasets/st_pere_pescador``
+  (:func:`load_bundled`) and the same from the original files (:func:`load_original`).
+* :mod:`~linegraph.datasets.geo` -- DGPS latitude/longitude to local east/north metres.
+
+All loaders return frozen dataclasses of numpy arrays and raise :class:`MarinaFormatError`
+(a :class:`ValueError`) naming file and line for input they cannot read. Nothing is read at
+import time.
+"""
+
+from linegraph.datasets._text import MarinaFormatError, MarinaFormatWarning
+from linegraph.datasets.geo import latlon_to_local, local_to_latlon
+from linegraph.datasets.marina_bundle import (MarinaDataset, default_bundle_dir, find_log, load_bundled,
+                                              load_original, read_scan_bundle, write_scan_bundle)
+from linegraph.datasets.marina_nav import (DgpsLog, DvlLog, MtiLog, PidLog, PingTimes, SonarSetup,
+                                           load_dgps, load_dvl, load_mti, load_pid, load_ping_times,
+                                           load_setup, nmea_to_degrees)
+from linegraph.datasets.marina_sonar import (KeyframeScans, KeyframeTimes, PointCloud, RawSonarLog,
+                                             beam_to_ping, cloud_to_grid, load_keyframe_scans,
+                                             load_keyframe_times, load_pcd, load_raw_sonar, point_ping_rows,
+                                             point_times, rotation_sense, scan_first_pings, scan_ping_rows,
+                                             scan_ping_span)
+
+__all__ = [
+    "MarinaFormatError", "MarinaFormatWarning", "latlon_to_local", "local_to_latlon",
+    "MarinaDataset", "default_bundle_dir", "find_log", "load_bundled", "load_original",
+    "read_scan_bundle", "write_scan_bundle",
+    "DgpsLog", "DvlLog", "MtiLog", "PidLog", "PingTimes", "SonarSetup", "load_dgps", "load_dvl",
+    "load_mti", "load_pid", "load_ping_times", "load_setup", "nmea_to_degrees",
+    "KeyframeScans", "KeyframeTimes", "PointCloud", "RawSonarLog", "beam_to_ping", "cloud_to_grid",
+    "load_keyframe_scans", "load_keyframe_times", "load_pcd", "load_raw_sonar", "point_ping_rows",
+    "point_times", "rotation_sense", "scan_first_pings", "scan_ping_rows", "scan_ping_span",
+]

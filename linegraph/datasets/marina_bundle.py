@@ -1,0 +1,204 @@
+"""The compact copy of the marina dataset shipped in ``datasets/st_pere_pescador/``.
+
+Navigation logs are the original files gzip-compressed (read by the same loaders). The 230
+key-frame scans are one ``keyframe_scans.npz`` holding, per point, its beam index ``k``
+(uint8) and range bin ``b`` (uint16), plus per-scan offsets and the key-frame times.
+
+Exact reconstruction. The pcd values were made (read back from the data, 0 exceptions in
+1,092,294 points) as ``text = "%.4f" % float32(r_b * cos(theta_k))`` with
+``r_b = linspace(0.1, 50, 500)[b - 1]`` and ``theta_k`` the raw log's angle, which is
+``2*pi*k/200`` printed with 6 significant digits. The bundle stores the tables ``r_b``,
+``cos(theta_k)``, ``sin(theta_k)`` (so no platform's ``cos`` is involved when reading), and
+the reader recomputes the value in units of 1e-4 m, then patches any point listed in the
+``fix_*`` arrays (none for this data; they make the format lossless for any input). The
+result is bit-for-bit the float64 value of the decimal text, the sign of ``-0.0000``
+included.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from linegraph.datasets._text import MarinaFormatError
+from linegraph.datasets.marina_nav import (DgpsLog, DvlLog, MtiLog, PidLog, PingTimes, SonarSetup,
+                                           load_dgps, load_dvl, load_mti, load_pid, load_ping_times,
+                                           load_setup)
+from linegraph.datasets.marina_sonar import (BIN_SIZE_M, N_BINS, PINGS_PER_SCAN, KeyframeScans,
+                                             KeyframeTimes, load_keyframe_scans)
+
+BUNDLE_FORMAT = 1
+SCANS_FILE = "keyframe_scans.npz"
+#: Sensor names of the navigation logs ``_040825_1735_<SENSOR>.log``.
+NAV_SENSORS = ("DGPS", "DVL", "MTi", "PID", "SETUP", "IS_timestamps")
+#: Environment variable that overrides the bundled data folder.
+DATA_ENV = "LINEGRAPH_MARINA_DATA"
+
+
+def default_bundle_dir() -> Path:
+    """``datasets/st_pere_pescador`` of the source tree (or ``$LINEGRAPH_MARINA_DATA``)."""
+    env = os.environ.get(DATA_ENV)
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[2] / "datasets" / "st_pere_pescador"
+
+
+def find_log(folder: str | os.PathLike, sensor: str) -> Path:
+    """The ``*_<sensor>.log`` or ``*_<sensor>.log.gz`` in ``folder`` (case-insensitive,
+    since the raw variant spells ``_MTI.log``).
+
+    Raises:
+        FileNotFoundError: none, or more than one, matches.
+    """
+    folder = Path(folder)
+    want = f"_{sensor.lower()}.log"
+    hits = sorted(p for p in folder.iterdir()
+                  if p.name.lower().endswith(want) or p.name.lower().endswith(want + ".gz"))
+    if len(hits) != 1:
+        raise FileNotFoundError(f"{folder}: expected one *_{sensor}.log[.gz], found {[p.name for p in hits]}")
+    return hits[0]
+
+
+# --------------------------------------------------------------------------- scan tables
+
+
+def angle_table(pings_per_scan: int = PINGS_PER_SCAN) -> np.ndarray:
+    """The raw log's beam angles: ``2*pi*k/200`` rounded to 6 significant digits, rad."""
+    return np.array([float("%g" % (2.0 * math.pi * k / pings_per_scan)) for k in range(pings_per_scan)])
+
+
+def range_table(n_bins: int = N_BINS, bin_size: float = BIN_SIZE_M) -> np.ndarray:
+    """The generating script's bin ranges ``linspace(bin_size, n_bins*bin_size, n_bins)``, m."""
+    return np.linspace(bin_size, n_bins * bin_size, n_bins)
+
+
+def _units(r_tab: np.ndarray, trig_tab: np.ndarray, beam: np.ndarray, bins: np.ndarray) -> np.ndarray:
+    """Predicted coordinate in 1e-4 m units as float64 (keeps -0.0)."""
+    v = (r_tab[bins.astype(np.int64) - 1] * trig_tab[beam.astype(np.int64)]).astype(np.float32)
+    return np.rint(v.astype(np.float64) * 1e4)
+
+
+def coords_to_units(values: np.ndarray) -> np.ndarray:
+    """Exact 4-decimal coordinates (m) as float64 counts of 1e-4 m, sign of zero kept.
+
+    Raises:
+        MarinaFormatError: a value that is not a whole number of 1e-4 m.
+    """
+    u = np.rint(values * 1e4)
+    if not np.array_equal(u / 1e4, values):
+        i = int(np.argmax(u / 1e4 != values))
+        raise MarinaFormatError(f"coordinate {values[i]!r} is not a multiple of 1e-4 m; cannot bundle")
+    return np.copysign(u, values)
+
+
+def write_scan_bundle(scans: KeyframeScans, path: str | os.PathLike) -> dict:
+    """Write ``keyframe_scans.npz`` deterministically (fixed zip timestamps and order).
+
+    Returns a summary dict (points, fixes needed) for the converter to print.
+    """
+    r_tab = range_table()
+    th = angle_table()
+    cos_tab = np.array([math.cos(t) for t in th])
+    sin_tab = np.array([math.sin(t) for t in th])
+    arrays = {
+        "format": np.array(BUNDLE_FORMAT, dtype=np.int64),
+        "number": scans.number.astype(np.int64),
+        "offsets": scans.offsets.astype(np.int64),
+        "beam": scans.beam.astype(np.uint8),
+        "bin": scans.bin.astype(np.uint16),
+        "range_table": r_tab,
+        "angle_table": th,
+        "cos_table": cos_tab,
+        "sin_table": sin_tab,
+        "keyframe_begin": scans.times.begin.astype(np.float64),
+        "keyframe_end": scans.times.end.astype(np.float64),
+    }
+    summary = {"scans": len(scans), "points": int(scans.x.shape[0])}
+    for axis, values, trig in (("x", scans.x, cos_tab), ("y", scans.y, sin_tab)):
+        actual = coords_to_units(values)
+        pred = _units(r_tab, trig, scans.beam, scans.bin)
+        wrong = np.flatnonzero((pred != actual) | (np.signbit(pred) != np.signbit(actual)))
+        arrays[f"fix_{axis}_index"] = wrong.astype(np.int64)
+        arrays[f"fix_{axis}_units"] = actual[wrong]
+        summary[f"fixes_{axis}"] = int(wrong.size)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=9) as zf:
+        for name in sorted(arrays):
+            info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.array(arrays[name], order="C"), allow_pickle=False)
+            zf.writestr(info, member.getvalue(), compresslevel=9)
+    Path(path).write_bytes(buf.getvalue())
+    return summary
+
+
+def read_scan_bundle(path: str | os.PathLike) -> KeyframeScans:
+    """Read ``keyframe_scans.npz`` back into :class:`KeyframeScans` (exact pcd values)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            d = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise MarinaFormatError(f"{path}: cannot read scan bundle: {exc}") from exc
+    if int(d.get("format", -1)) != BUNDLE_FORMAT:
+        raise MarinaFormatError(f"{path}: scan bundle format {d.get('format')} is not {BUNDLE_FORMAT}")
+    beam, bins, offsets = d["beam"], d["bin"], d["offsets"]
+    if offsets[0] != 0 or offsets[-1] != beam.shape[0] or np.any(np.diff(offsets) < 0):
+        raise MarinaFormatError(f"{path}: inconsistent scan offsets")
+    coords = []
+    for axis, trig in (("x", d["cos_table"]), ("y", d["sin_table"])):
+        u = _units(d["range_table"], trig, beam, bins)
+        u[d[f"fix_{axis}_index"]] = d[f"fix_{axis}_units"]
+        coords.append(u / 1e4)
+    number = d["number"]
+    times = KeyframeTimes(number, d["keyframe_begin"], d["keyframe_end"])
+    return KeyframeScans(number, offsets, coords[0], coords[1], beam, bins, times)
+
+
+# --------------------------------------------------------------------------- whole dataset
+
+
+@dataclass(frozen=True)
+class MarinaDataset:
+    """Everything of the marina log, as returned by :func:`load_bundled` / :func:`load_original`."""
+
+    dvl: DvlLog
+    mti: MtiLog
+    dgps: DgpsLog
+    pid: PidLog
+    setup: SonarSetup
+    pings: PingTimes
+    scans: KeyframeScans
+
+
+def _load_nav(folder: Path, scans: KeyframeScans, on_disorder: str) -> MarinaDataset:
+    return MarinaDataset(
+        dvl=load_dvl(find_log(folder, "DVL"), on_disorder=on_disorder),
+        mti=load_mti(find_log(folder, "MTi"), on_disorder=on_disorder),
+        dgps=load_dgps(find_log(folder, "DGPS"), on_disorder=on_disorder),
+        pid=load_pid(find_log(folder, "PID"), on_disorder=on_disorder),
+        setup=load_setup(find_log(folder, "SETUP")),
+        pings=load_ping_times(find_log(folder, "IS_timestamps")),
+        scans=scans,
+    )
+
+
+def load_bundled(root: str | os.PathLike | None = None, *, on_disorder: str = "sort") -> MarinaDataset:
+    """Load the bundled copy (default :func:`default_bundle_dir`); about a second."""
+    folder = Path(root) if root is not None else default_bundle_dir()
+    if not (folder / SCANS_FILE).exists():
+        raise FileNotFoundError(f"no bundled marina data at {folder} (set ${DATA_ENV} or pass root)")
+    return _load_nav(folder, read_scan_bundle(folder / SCANS_FILE), on_disorder)
+
+
+def load_original(nav_dir: str | os.PathLike, pcd_dir: str | os.PathLike, *,
+                  on_disorder: str = "sort") -> MarinaDataset:
+    """Load the original files: ``st_pere_pescador/`` and ``st_pere_pescador_keyframe_pcd/``."""
+    return _load_nav(Path(nav_dir), load_keyframe_scans(pcd_dir), on_disorder)

@@ -1,0 +1,428 @@
+"""The marina's sonar: the raw MSIS log, the key-frame point clouds, and ping times.
+
+Conventions (from ``st_pere_pescador_keyframe_pcd/SOURCE.txt``, re-checked on the data):
+
+* The Miniking head steps 1.8 deg (2*pi/200) per ping and its logged angle goes DOWN by
+  one step per ping. ``theta`` is the logged transducer angle, rad, in [0, 2*pi), in the
+  sonar head's own polar frame; where theta = 0 points on the vehicle and the sign of theta
+  against the vehicle's yaw are NOT known (they are found from the data elsewhere).
+* Range bin ``b`` (1..500) is at ``r = 0.1*b`` m.
+* A scan is the 200 pings after one ping with angle exactly 0, up to and including the
+  next angle-0 ping. Scan ``N`` (1-based) is ping rows ``147+200*(N-1) .. 146+200*N`` of
+  the ping table (rows 0-based, in file order).
+* A key-frame point sits on beam ``k`` (``theta = 2*pi*k/200``, k = 0..199) and bin ``b``.
+  It comes from ping ``j = 200 - k`` of its scan (``j = 200`` for ``k = 0``), which is
+  ping row ``146 + 200*(N-1) + j``.
+* Key-frame points have NO motion correction, mounting transform or world frame.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from linegraph.datasets._text import MarinaFormatError, iter_table_chunks, read_text
+from linegraph.datasets.marina_nav import PingTimes
+
+#: Pings per 360-degree head turn, and range bin size (m).
+PINGS_PER_SCAN = 200
+BIN_SIZE_M = 0.1
+N_BINS = 500
+#: Ping row (0-based, in the ping table) of the first ping of scan 1.
+FIRST_SCAN_PING = 147
+#: Default tolerance of :func:`cloud_to_grid`, as a fraction of a beam step or bin.
+GRID_TOLERANCE = 0.01
+
+
+@dataclass(frozen=True)
+class RawSonarLog:
+    """The raw MSIS log ``_IS.log``: one row per ping, in ping order.
+
+    Row layout: ``logTime sensorTime transducerAngle bin_1 .. bin_500``.
+
+    Attributes:
+        time: (n,) logTime, s.
+        sensor_time_ms: (n,) the sonar's clock, ms.
+        angle: (n,) transducer angle as logged, rad (the head's own frame).
+        bins: (n, n_bins) echo intensities as logged, float32; bin ``b`` (1-based) is
+            column ``b - 1`` at range ``b * bin_size``.
+    """
+
+    time: np.ndarray
+    sensor_time_ms: np.ndarray
+    angle: np.ndarray
+    bins: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.time.shape[0])
+
+    def ping_times(self) -> PingTimes:
+        """The ``IS_timestamps`` table this log gives (its first two columns)."""
+        return PingTimes(time=self.time.copy(), sensor_time_ms=self.sensor_time_ms.copy())
+
+
+def load_raw_sonar(path: str | os.PathLike, *, n_bins: int = N_BINS) -> RawSonarLog:
+    """Read a raw ``_IS.log`` (``%`` headers, tabs/spaces, CRLF, ``.gz`` allowed).
+
+    Row order is kept as is: it is the ping order that defines scans. Non-increasing
+    times are refused with :class:`MarinaFormatError` (file and line), since no repair
+    keeps the ping numbering right. Read in chunks, so a 50-100 MB log needs about
+    n*n_bins*4 bytes for the intensities plus a few MB.
+    """
+    times, sensor, angle, bins = [], [], [], []
+    last_time, last_line = -np.inf, 0
+    for values, lines in iter_table_chunks(path, 3 + n_bins):
+        t = values[:, 0]
+        bad = ~np.isfinite(t)
+        if bad.any():
+            raise MarinaFormatError(f"{path}:{int(lines[np.argmax(bad)])}: time is not a finite number")
+        step = np.diff(np.concatenate(([last_time], t)))
+        if (step <= 0).any():
+            i = int(np.argmax(step <= 0))
+            raise MarinaFormatError(f"{path}:{int(lines[i])}: ping time does not increase "
+                                    f"(after line {last_line if i == 0 else int(lines[i - 1])})")
+        last_time, last_line = float(t[-1]), int(lines[-1])
+        times.append(t)
+        sensor.append(values[:, 1])
+        angle.append(values[:, 2])
+        bins.append(values[:, 3:].astype(np.float32))
+    if not times:
+        raise MarinaFormatError(f"{path}: no data rows")
+    return RawSonarLog(np.concatenate(times), np.concatenate(sensor), np.concatenate(angle),
+                       np.concatenate(bins))
+
+
+def scan_first_pings(angle: np.ndarray, *, pings_per_scan: int = PINGS_PER_SCAN) -> np.ndarray:
+    """First ping row of every scan, found from the logged angles as the key frames were.
+
+    A scan starts right after a ping whose angle is exactly 0 and runs to the next angle-0
+    ping included. For the marina log this gives ``147, 347, ...``.
+
+    Raises:
+        MarinaFormatError: two angle-0 pings not ``pings_per_scan`` pings apart (a missed
+            or extra ping would shift every later point's time).
+    """
+    zeros = np.flatnonzero(np.asarray(angle) == 0.0)
+    gaps = np.diff(zeros)
+    if np.any(gaps != pings_per_scan):
+        i = int(np.argmax(gaps != pings_per_scan))
+        raise MarinaFormatError(f"angle-0 pings at rows {zeros[i]} and {zeros[i + 1]} are "
+                                f"{gaps[i]} pings apart, not {pings_per_scan}")
+    return zeros[:-1] + 1
+
+
+def rotation_sense(angle: np.ndarray) -> int:
+    """+1 if the logged head angle increases from ping to ping, -1 if it decreases."""
+    d = np.angle(np.exp(1j * np.diff(np.asarray(angle, dtype=np.float64))))
+    s = np.sign(np.median(d))
+    if s == 0:
+        raise ValueError("the head does not turn")
+    return int(s)
+
+
+# --------------------------------------------------------------------------- point clouds
+
+
+@dataclass(frozen=True)
+class PointCloud:
+    """An ASCII PCD v0.7 point cloud.
+
+    Attributes:
+        values: (n, n_fields) float64, exactly the decimal values of the file.
+        fields: the field names (``("x", "y", "z")`` here), metres for x, y, z.
+        viewpoint: the VIEWPOINT header as 7 floats.
+    """
+
+    values: np.ndarray
+    fields: tuple[str, ...]
+    viewpoint: tuple[float, ...]
+
+    def field(self, name: str) -> np.ndarray:
+        """One field's column, e.g. ``cloud.field("x")``."""
+        try:
+            return self.values[:, self.fields.index(name)]
+        except ValueError:
+            raise KeyError(f"no field {name!r} in {self.fields}") from None
+
+
+_PCD_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
+
+
+def load_pcd(path: str | os.PathLike) -> PointCloud:
+    """Read an ASCII PCD file (``.gz`` allowed). Binary PCD is refused.
+
+    The number of data rows must equal POINTS (a short file is refused rather than guessed
+    at); every row must have one value per field.
+    """
+    text = read_text(path)
+    lines = text.split("\n")
+    header: dict[str, list[str]] = {}
+    body_start = None
+    for i, line in enumerate(lines):
+        parts = line.split()
+        if not parts or parts[0].startswith("#"):
+            continue
+        key = parts[0].upper()
+        if key not in _PCD_KEYS:
+            raise MarinaFormatError(f"{path}:{i + 1}: unexpected PCD header line {line.strip()!r}")
+        header[key] = parts[1:]
+        if key == "DATA":
+            body_start = i + 1
+            break
+    if body_start is None:
+        raise MarinaFormatError(f"{path}: no DATA line in the PCD header")
+    if header["DATA"] != ["ascii"]:
+        raise MarinaFormatError(f"{path}: PCD DATA {' '.join(header['DATA'])} is not supported, only ascii")
+    fields = tuple(header.get("FIELDS", []))
+    if not fields:
+        raise MarinaFormatError(f"{path}: PCD header has no FIELDS")
+    if any(c != "1" for c in header.get("COUNT", ["1"] * len(fields))):
+        raise MarinaFormatError(f"{path}: PCD fields with COUNT > 1 are not supported")
+    try:
+        n_points = int(header["POINTS"][0])
+        viewpoint = tuple(float(v) for v in header.get("VIEWPOINT", "0 0 0 1 0 0 0".split()))
+    except (KeyError, IndexError, ValueError):
+        raise MarinaFormatError(f"{path}: PCD header needs an integer POINTS") from None
+    rows = [(i + 1, ln.split()) for i, ln in enumerate(lines[body_start:], start=body_start) if ln.strip()]
+    if len(rows) != n_points:
+        raise MarinaFormatError(f"{path}: POINTS says {n_points} but the file has {len(rows)} data rows")
+    for number, parts in rows:
+        if len(parts) != len(fields):
+            raise MarinaFormatError(f"{path}:{number}: expected {len(fields)} values, found {len(parts)}")
+    try:
+        values = np.array([tok for _, parts in rows for tok in parts], dtype=np.float64)
+    except ValueError:
+        for number, parts in rows:
+            for tok in parts:
+                try:
+                    float(tok)
+                except ValueError:
+                    raise MarinaFormatError(f"{path}:{number}: not a number: {tok!r}") from None
+        raise  # pragma: no cover
+    return PointCloud(values.reshape(n_points, len(fields)), fields, viewpoint)
+
+
+def cloud_to_grid(x: np.ndarray, y: np.ndarray, *, pings_per_scan: int = PINGS_PER_SCAN,
+                  bin_size: float = BIN_SIZE_M, n_bins: int = N_BINS,
+                  tolerance: float = GRID_TOLERANCE, where: str = "") -> tuple[np.ndarray, np.ndarray]:
+    """Beam index ``k`` and range bin ``b`` of points that sit on the polar sonar grid.
+
+    Args:
+        x, y: point coordinates in the sonar head frame, m.
+        tolerance: largest allowed distance from a grid node, as a fraction of the beam
+            step (measured as an angle) and of the bin size.
+        where: prefix for error messages (e.g. the file name).
+
+    Returns:
+        ``(k, b)``: uint8 beam index 0..pings_per_scan-1 with ``theta = 2*pi*k/pings``, and
+        uint16 bin 1..n_bins with ``r = b*bin_size``.
+
+    Raises:
+        MarinaFormatError: a non-finite point, or one off the grid or out of range (with
+            its index and residuals) -- such a cloud cannot be stored as grid indices.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise MarinaFormatError(f"{where}point {int(np.argmin(np.isfinite(x) & np.isfinite(y)))} is not finite")
+    r = np.hypot(x, y)
+    bf = r / bin_size
+    b = np.rint(bf)
+    step = 2.0 * np.pi / pings_per_scan
+    kf = np.mod(np.arctan2(y, x), 2.0 * np.pi) / step
+    k = np.rint(kf)
+    r_res = np.abs(bf - b)
+    k_res = np.abs(kf - k)
+    bad = (r_res >= tolerance) | (k_res >= tolerance) | (b < 1) | (b > n_bins)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise MarinaFormatError(
+            f"{where}{int(bad.sum())} points off the {pings_per_scan}-beam x {bin_size} m grid; first is "
+            f"point {i} ({x[i]!r}, {y[i]!r}): bin {bf[i]:.4f}, beam {kf[i]:.4f} (tolerance {tolerance})")
+    return (np.mod(k, pings_per_scan).astype(np.uint8 if pings_per_scan <= 256 else np.uint16),
+            b.astype(np.uint16))
+
+
+@dataclass(frozen=True)
+class KeyframeTimes:
+    """``keyFrameTimeStamps.csv``: the time span of each scan.
+
+    Attributes:
+        number: (S,) scan numbers N, 1-based.
+        begin: (S,) logTime of the angle-0 ping just before the scan (not in it), s.
+        end: (S,) logTime of the scan's last ping (angle 0, in the scan), s.
+            Both run 0.63-0.66 ms later than the matching rows of the ping table.
+    """
+
+    number: np.ndarray
+    begin: np.ndarray
+    end: np.ndarray
+
+
+def load_keyframe_times(path: str | os.PathLike) -> KeyframeTimes:
+    """Read ``keyFrameTimeStamps.csv`` (header line, then ``N,begin,end`` rows)."""
+    lines = read_text(path).split("\n")
+    rows = []
+    header_seen = False
+    for i, line in enumerate(lines, start=1):
+        s = line.strip()
+        if not s:
+            continue
+        parts = [p.strip() for p in s.split(",")]
+        if not header_seen:
+            header_seen = True
+            if parts[0].lower() == "keyframe":
+                continue
+        if len(parts) != 3:
+            raise MarinaFormatError(f"{path}:{i}: expected 3 comma-separated fields, found {len(parts)}")
+        try:
+            rows.append((int(parts[0]), float(parts[1]), float(parts[2])))
+        except ValueError:
+            raise MarinaFormatError(f"{path}:{i}: not numbers: {s!r}") from None
+    if not rows:
+        raise MarinaFormatError(f"{path}: no key frames")
+    number = np.array([r[0] for r in rows], dtype=np.int64)
+    begin = np.array([r[1] for r in rows])
+    end = np.array([r[2] for r in rows])
+    if np.any(np.diff(number) <= 0):
+        raise MarinaFormatError(f"{path}: key-frame numbers are not increasing")
+    if not (np.isfinite(begin).all() and np.isfinite(end).all() and np.all(end > begin)):
+        raise MarinaFormatError(f"{path}: key-frame times must be finite with end > begin")
+    return KeyframeTimes(number, begin, end)
+
+
+@dataclass(frozen=True)
+class KeyframeScans:
+    """All key-frame scans as flat arrays, one slice per scan.
+
+    Points of scan ``i`` (0-based, scan number ``number[i]``) are
+    ``offsets[i]:offsets[i + 1]``, in the point order of the original file.
+
+    Attributes:
+        number: (S,) scan numbers N, 1-based.
+        offsets: (S+1,) int64.
+        x, y: (P,) float64 point coordinates in the sonar head frame, m; bit-for-bit the
+            decimal values of the pcd files (z is 0 for every point and not stored).
+        beam: (P,) uint8 beam index k, ``theta = 2*pi*k/200``.
+        bin: (P,) uint16 range bin b, ``r = 0.1*b`` m.
+        times: the scans' time spans.
+    """
+
+    number: np.ndarray
+    offsets: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    beam: np.ndarray
+    bin: np.ndarray
+    times: KeyframeTimes
+
+    def __len__(self) -> int:
+        return int(self.number.shape[0])
+
+    def scan(self, i: int) -> slice:
+        """The point slice of scan index ``i`` (0-based)."""
+        return slice(int(self.offsets[i]), int(self.offsets[i + 1]))
+
+    @property
+    def theta(self) -> np.ndarray:
+        """(P,) beam angle 2*pi*k/200, rad, in the sonar head frame."""
+        return self.beam.astype(np.float64) * (2.0 * np.pi / PINGS_PER_SCAN)
+
+    @property
+    def range(self) -> np.ndarray:
+        """(P,) range b*0.1, m."""
+        return self.bin.astype(np.float64) * BIN_SIZE_M
+
+    def point_scan_numbers(self) -> np.ndarray:
+        """(P,) the scan number N of every point."""
+        return np.repeat(self.number, np.diff(self.offsets))
+
+
+def load_keyframe_scans(folder: str | os.PathLike, *, tolerance: float = GRID_TOLERANCE) -> KeyframeScans:
+    """Read ``keyFrameTimeStamps.csv`` and every ``pclKeyFrame<N>.pcd`` it lists.
+
+    Raises:
+        MarinaFormatError: a missing file, a point off the grid, a non-zero z, or pcd files
+            not listed in the csv.
+    """
+    folder = Path(folder)
+    times = load_keyframe_times(folder / "keyFrameTimeStamps.csv")
+    listed = {int(n) for n in times.number}
+    on_disk = {int(m.group(1)) for p in folder.iterdir()
+               if (m := re.fullmatch(r"pclKeyFrame(\d+)\.pcd(?:\.gz)?", p.name))}
+    if on_disk - listed:
+        raise MarinaFormatError(f"{folder}: pcd files not in keyFrameTimeStamps.csv: {sorted(on_disk - listed)[:5]}")
+    xs, ys, ks, bs, offsets = [], [], [], [], [0]
+    for n in times.number:
+        path = folder / f"pclKeyFrame{n}.pcd"
+        if not path.exists() and path.with_name(path.name + ".gz").exists():
+            path = path.with_name(path.name + ".gz")
+        cloud = load_pcd(path)
+        x, y = cloud.field("x"), cloud.field("y")
+        if "z" in cloud.fields and np.any(cloud.field("z") != 0):
+            raise MarinaFormatError(f"{path}: non-zero z; these scans are planar")
+        k, b = cloud_to_grid(x, y, tolerance=tolerance, where=f"{path}: ")
+        xs.append(x)
+        ys.append(y)
+        ks.append(k)
+        bs.append(b)
+        offsets.append(offsets[-1] + x.shape[0])
+    return KeyframeScans(times.number, np.array(offsets, dtype=np.int64), np.concatenate(xs),
+                         np.concatenate(ys), np.concatenate(ks), np.concatenate(bs), times)
+
+
+# --------------------------------------------------------------------------- ping times
+
+
+def beam_to_ping(beam: np.ndarray, *, pings_per_scan: int = PINGS_PER_SCAN) -> np.ndarray:
+    """Ping number j (1..200) within its scan of a point on beam k: ``j = 200 - k``, 200 for k = 0.
+
+    Because the head angle goes down one step per ping from the angle-0 ping before the
+    scan, ping j has ``theta = -j*2*pi/200 (mod 2*pi)``.
+    """
+    k = np.asarray(beam, dtype=np.int64)
+    if np.any((k < 0) | (k >= pings_per_scan)):
+        raise ValueError(f"beam index out of 0..{pings_per_scan - 1}")
+    return np.where(k == 0, pings_per_scan, pings_per_scan - k)
+
+
+def scan_ping_rows(scan_number, beam, *, first_ping: int = FIRST_SCAN_PING,
+                   pings_per_scan: int = PINGS_PER_SCAN) -> np.ndarray:
+    """Ping-table row (0-based) of points on ``beam`` in scan ``scan_number`` (1-based).
+
+    ``row = first_ping - 1 + pings_per_scan*(N - 1) + j`` with ``j`` from :func:`beam_to_ping`.
+    ``first_ping`` is 147 for the marina (:func:`scan_first_pings` finds it from a raw log).
+    """
+    n = np.asarray(scan_number, dtype=np.int64)
+    if np.any(n < 1):
+        raise ValueError("scan numbers start at 1")
+    return first_ping - 1 + pings_per_scan * (n - 1) + beam_to_ping(beam, pings_per_scan=pings_per_scan)
+
+
+def point_ping_rows(scans: KeyframeScans, *, first_ping: int = FIRST_SCAN_PING) -> np.ndarray:
+    """(P,) ping-table row of every key-frame point."""
+    return scan_ping_rows(scans.point_scan_numbers(), scans.beam, first_ping=first_ping)
+
+
+def point_times(scans: KeyframeScans, pings: PingTimes, *, first_ping: int = FIRST_SCAN_PING) -> np.ndarray:
+    """(P,) logTime (s) of the ping that produced every key-frame point.
+
+    Raises:
+        ValueError: the ping table is too short for the scans (wrong table?).
+    """
+    rows = point_ping_rows(scans, first_ping=first_ping)
+    if rows.size and rows.max() >= len(pings):
+        raise ValueError(f"scan points need ping row {int(rows.max())} but the table has {len(pings)} rows")
+    return pings.time[rows]
+
+
+def scan_ping_span(scan_number, *, first_ping: int = FIRST_SCAN_PING,
+                   pings_per_scan: int = PINGS_PER_SCAN) -> tuple[np.ndarray, np.ndarray]:
+    """First and last ping rows (inclusive) of scan(s) N."""
+    n = np.asarray(scan_number, dtype=np.int64)
+    first = first_ping + pings_per_scan * (n - 1)
+    return first, first + pings_per_scan - 1
