@@ -14,7 +14,10 @@ What it writes (the output is byte-for-byte deterministic):
   :mod:`linegraph.datasets.marina_bundle`); refused if any point is off the
   200-beam x 0.1 m grid or does not read back exactly;
 * ``SOURCE_st_pere_pescador.txt``, ``SOURCE_keyframe_pcd.txt`` -- the provenance files, verbatim;
-* ``SHA256SUMS`` -- checksums of the files above (``sha256sum -c`` format).
+* ``SHA256SUMS`` -- checksums of the files above (``sha256sum -c`` format);
+* ``ORIGINAL_SHA256SUMS`` -- checksums of the original input files, so the bundle can be
+  checked against the originals without having them: decompressing a log, or formatting a
+  scan with :func:`linegraph.datasets.format_pcd`, must give a file with the listed hash.
 
 The hand-written ``README.md`` of the folder is left alone.
 """
@@ -33,8 +36,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
 
-from linegraph.datasets import (find_log, load_dgps, load_dvl, load_keyframe_scans, load_mti,  # noqa: E402
-                                load_pid, load_ping_times, load_setup, read_scan_bundle, write_scan_bundle)
+from linegraph.datasets import (find_log, format_keyframe_times, format_pcd, load_dgps, load_dvl,  # noqa: E402
+                                load_keyframe_scans, load_mti, load_pid, load_ping_times, load_setup,
+                                read_scan_bundle, write_scan_bundle)
 from linegraph.datasets.marina_bundle import NAV_SENSORS, SCANS_FILE  # noqa: E402
 
 LOADERS = {"DGPS": load_dgps, "DVL": load_dvl, "MTi": load_mti, "PID": load_pid,
@@ -70,6 +74,7 @@ def main(argv=None) -> int:
     nav, pcd = args.src / "st_pere_pescador", args.src / "st_pere_pescador_keyframe_pcd"
     args.out.mkdir(parents=True, exist_ok=True)
     written = []
+    originals: dict[str, bytes] = {}  # name -> original bytes, for ORIGINAL_SHA256SUMS
 
     for sensor in NAV_SENSORS:
         src = find_log(nav, sensor)
@@ -80,6 +85,7 @@ def main(argv=None) -> int:
         if gzip.decompress(dst.read_bytes()) != src.read_bytes() or not same(LOADERS[sensor](src), LOADERS[sensor](dst)):
             raise SystemExit(f"{dst}: does not read back as {src}")
         written.append(dst)
+        originals[src.name] = src.read_bytes()
         print(f"{dst.name:40s} {src.stat().st_size:>9d} -> {dst.stat().st_size:>8d} bytes")
 
     scans = load_keyframe_scans(pcd)  # refuses any point off the grid
@@ -90,9 +96,17 @@ def main(argv=None) -> int:
     exact &= all(np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
                  for a, b in ((back.x, scans.x), (back.y, scans.y),
                               (back.times.begin, scans.times.begin), (back.times.end, scans.times.end)))
+    # Stronger than value equality: the bundle must give back the original files' bytes.
+    for i, n in enumerate(back.number):
+        name = f"pclKeyFrame{n}.pcd"
+        originals[name] = (pcd / name).read_bytes()
+        sl = back.scan(i)
+        exact &= format_pcd(back.x[sl], back.y[sl]).encode("ascii") == originals[name]
+    originals["keyFrameTimeStamps.csv"] = (pcd / "keyFrameTimeStamps.csv").read_bytes()
+    exact &= format_keyframe_times(back.times).encode("ascii") == originals["keyFrameTimeStamps.csv"]
     if not exact:
         dst.unlink()
-        raise SystemExit(f"{dst}: does not read back exactly; removed")
+        raise SystemExit(f"{dst}: does not give back the original pcd/csv files exactly; removed")
     written.append(dst)
     print(f"{dst.name:40s} {summary['scans']} scans, {summary['points']} points, "
           f"fixes x/y {summary['fixes_x']}/{summary['fixes_y']} -> {dst.stat().st_size} bytes")
@@ -104,6 +118,8 @@ def main(argv=None) -> int:
 
     sums = "".join(f"{hashlib.sha256(p.read_bytes()).hexdigest()}  {p.name}\n" for p in sorted(written))
     (args.out / "SHA256SUMS").write_text(sums)
+    (args.out / "ORIGINAL_SHA256SUMS").write_text(
+        "".join(f"{hashlib.sha256(data).hexdigest()}  {name}\n" for name, data in sorted(originals.items())))
     total = sum(p.stat().st_size for p in written)
     print(f"total {total} bytes in {args.out}")
     return 0

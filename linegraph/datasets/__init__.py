@@ -21,7 +21,8 @@ from linegraph.datasets.marina_nav import (DgpsLog, DvlLog, MtiLog, PidLog, Ping
                                            load_dgps, load_dvl, load_mti, load_pid, load_ping_times,
                                            load_setup, nmea_to_degrees)
 from linegraph.datasets.marina_sonar import (KeyframeScans, KeyframeTimes, PointCloud, RawSonarLog,
-                                             beam_to_ping, cloud_to_grid, load_keyframe_scans,
+                                             beam_to_ping, cloud_to_grid, format_keyframe_times, format_pcd,
+                                             load_keyframe_scans,
                                              load_keyframe_times, load_pcd, load_raw_sonar, point_ping_rows,
                                              point_times, rotation_sense, scan_first_pings, scan_ping_rows,
                                              scan_ping_span)
@@ -33,6 +34,7 @@ __all__ = [
     "DgpsLog", "DvlLog", "MtiLog", "PidLog", "PingTimes", "SonarSetup", "load_dgps", "load_dvl",
     "load_mti", "load_pid", "load_ping_times", "load_setup", "nmea_to_degrees",
     "KeyframeScans", "KeyframeTimes", "PointCloud", "RawSonarLog", "beam_to_ping", "cloud_to_grid",
+    "format_keyframe_times", "format_pcd",
     "load_keyframe_scans", "load_keyframe_times", "load_pcd", "load_raw_sonar", "point_ping_rows",
     "point_times", "rotation_sense", "scan_first_pings", "scan_ping_rows", "scan_ping_span",
 ]

@@ -247,6 +247,20 @@ def cloud_to_grid(x: np.ndarray, y: np.ndarray, *, pings_per_scan: int = PINGS_P
             b.astype(np.uint16))
 
 
+def format_pcd(x: np.ndarray, y: np.ndarray) -> str:
+    """A planar cloud as PCD text in the exact layout of the key-frame files.
+
+    Ten header lines, then ``"x y 0.0000 "`` rows with 4 decimals and a trailing space, LF
+    endings. Formatting the bundled values with this gives back the original files byte
+    for byte (``-0.0000`` included), which is how the tests check the bundle without the
+    originals.
+    """
+    n = int(np.shape(x)[0])
+    head = (f"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {n}\n"
+            f"HEIGHT 1\nVIEWPOINT 0.0 0.0 0.0 1.0 0.0 0.0 0.0\nPOINTS {n}\nDATA ascii\n")
+    return head + "".join(f"{a:.4f} {b:.4f} 0.0000 \n" for a, b in zip(x.tolist(), y.tolist()))
+
+
 @dataclass(frozen=True)
 class KeyframeTimes:
     """``keyFrameTimeStamps.csv``: the time span of each scan.
@@ -293,6 +307,13 @@ def load_keyframe_times(path: str | os.PathLike) -> KeyframeTimes:
     if not (np.isfinite(begin).all() and np.isfinite(end).all() and np.all(end > begin)):
         raise MarinaFormatError(f"{path}: key-frame times must be finite with end > begin")
     return KeyframeTimes(number, begin, end)
+
+
+def format_keyframe_times(times: KeyframeTimes) -> str:
+    """``keyFrameTimeStamps.csv`` text in the original layout (5 decimals, LF endings)."""
+    rows = ["keyFrame,keyFrameBeginning,keyFrameEnd"]
+    rows += [f"{int(n)},{b:.5f},{e:.5f}" for n, b, e in zip(times.number, times.begin.tolist(), times.end.tolist())]
+    return "\n".join(rows) + "\n"
 
 
 @dataclass(frozen=True)
