@@ -114,6 +114,10 @@ class _FactorGraphBackend(Backend):
         self._add_lines(scan, pose, cov)
         self._solve_step()
 
+    def current_pose(self) -> np.ndarray:
+        """The latest keyframe's pose estimate, without assembling the whole trajectory."""
+        return self._last_pose.copy()
+
     # -- pieces ---------------------------------------------------------------------------
     def _predict_new_pose(self):
         gtsam = _gtsam()
@@ -269,7 +273,7 @@ class BatchBackend(_FactorGraphBackend):
         if self._marginals is not None:
             try:
                 return self._marginals.marginalCovariance(L(lm.id))
-            except RuntimeError:
+            except (RuntimeError, IndexError):
                 pass  # landmark created after the last solve
         return np.diag([0.5 ** 2, np.deg2rad(10) ** 2])
 
