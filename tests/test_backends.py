@@ -1,0 +1,129 @@
+"""Factor-graph backends, dead reckoning and association on simulated streams."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from linegraph.backends import make_backend
+from linegraph.backends.association import AssociationConfig, associate
+from linegraph.backends.base import BackendConfig
+from linegraph.errors import ConfigError, DataError
+from linegraph.evaluation import read_tum
+from linegraph.geometry import Segment
+from linegraph.pipeline import SimulationRunConfig, run_simulation
+from linegraph.runner import run
+from linegraph.sim.scenario import load_scenario, simulate
+from linegraph.stream import Control, Landmark, LineObservation, LineScan
+
+
+@pytest.fixture(scope="module")
+def short_sim():
+    sc = load_scenario("loop")
+    # first lap only, shortened: a small problem
+    sc = replace(sc, repeat=1, legs=sc.legs[:4])
+    return simulate(sc, seed=7)
+
+
+def test_isam2_and_batch_agree_on_small_problem(short_sim):
+    a = run(make_backend("isam2"), short_sim.events).estimate
+    b = run(make_backend("batch"), short_sim.events).estimate
+    assert a.poses.shape == b.poses.shape
+    assert len(a.landmarks) == len(b.landmarks)
+    assert np.max(np.abs(a.poses[:, :2] - b.poses[:, :2])) < 0.02
+    la = np.array([lm.line for lm in a.landmarks])
+    lb = np.array([lm.line for lm in b.landmarks])
+    assert np.max(np.abs(la - lb)) < 0.02
+
+
+def test_graph_beats_dead_reckoning_and_maps_walls():
+    sc = load_scenario("loop")
+    one_lap = simulate(replace(sc, repeat=1), seed=7)
+    est = run(make_backend("isam2"), one_lap.events).estimate
+    dr = run(make_backend("dr"), one_lap.events).estimate
+    gt = one_lap.scan_poses
+    e_graph = np.hypot(*(est.poses[1:, :2] - gt[:, :2]).T)
+    e_dr = np.hypot(*(dr.poses[:, :2] - gt[:, :2]).T)
+    assert e_graph.mean() < 0.75 * e_dr.mean()
+    assert e_graph[-1] < 0.25 * e_dr[-1]  # the loop is closed
+    # every mapped landmark lies on a true wall (d_h with 10 deg = 1 m below 0.2)
+    walls = [Segment.from_endpoints(*w) for w in one_lap.scenario.map.segments]
+    from linegraph.geometry import line_distance
+
+    for lm in est.landmarks:
+        best = min(line_distance(lm.line, [w.rho, w.theta], h=np.deg2rad(10)) for w in walls)
+        assert best < (0.2 if lm.n_obs >= 5 else 0.5)
+        assert lm.cov.shape == (2, 2) and np.all(np.linalg.eigvalsh(lm.cov) > 0)
+
+
+def test_loop_isam2_rmse_third_of_dead_reckoning(tmp_path):
+    """Issue 2's must-show: over seeds 1-5 with 10% velocity noise, from the TUM files."""
+    ratios = []
+    rmse = {"isam2": [], "dr": []}
+    for seed in range(1, 6):
+        for backend in ("isam2", "dr"):
+            out = tmp_path / f"{backend}_{seed}"
+            run_simulation(SimulationRunConfig(scenario="loop", backend=backend, seed=seed, plot=False), out=out)
+            t, p = read_tum(out / "trajectory.tum")
+            tg, pg = read_tum(out / "ground_truth.tum")
+            assert np.array_equal(t, tg)
+            rmse[backend].append(np.sqrt(np.mean(np.sum((p[:, :2] - pg[:, :2]) ** 2, axis=1))))
+    assert np.mean(rmse["isam2"]) <= np.mean(rmse["dr"]) / 3.0
+
+
+def test_association_keeps_collinear_separate_walls_apart():
+    R = np.diag([0.02 ** 2, np.deg2rad(1) ** 2])
+    # two collinear walls on y = 5 with a 3 m gap, as landmarks in W
+    lm_a = Landmark(0, np.array([5.0, np.pi / 2]), np.diag([1e-4, 1e-5]), np.array([[-10.0, 5.0], [-2.0, 5.0]]))
+    lm_b = Landmark(1, np.array([5.0, np.pi / 2]), np.diag([1e-4, 1e-5]), np.array([[1.0, 5.0], [9.0, 5.0]]))
+    pose = np.array([4.0, 0.0, 0.0])
+    cov = np.diag([1e-3, 1e-3, 1e-4])
+    # observed from pose: a piece of the line y=5 at world x in [2, 6] -> vehicle x in [-2, 2]
+    seg = Segment.from_endpoints([-2.0, 5.0], [2.0, 5.0])
+    obs = LineObservation.from_segment(seg, R)
+    assert associate(pose, cov, [lm_a, lm_b], [obs]) == [1]
+    # the same line far from both extents is a new landmark
+    seg_far = Segment.from_endpoints([20.0, 5.0], [25.0, 5.0])
+    assert associate(pose, cov, [lm_a, lm_b], [LineObservation.from_segment(seg_far, R)]) == [None]
+    # a line 1 m off fails the gate
+    seg_off = Segment.from_endpoints([-2.0, 6.0], [2.0, 6.0])
+    assert associate(pose, cov, [lm_a, lm_b], [LineObservation.from_segment(seg_off, R)]) == [None]
+    assert associate(pose, cov, [], [obs]) == [None]
+
+
+def test_gate_probability_changes_threshold():
+    assert AssociationConfig(alpha=0.99).threshold > AssociationConfig(alpha=0.95).threshold
+
+
+def test_out_of_order_timestamps_raise():
+    Q = np.eye(3) * 1e-4
+    events = [Control(1.0, 0.1, np.array([0.1, 0, 0]), Q), Control(0.5, 0.1, np.array([0.1, 0, 0]), Q)]
+    with pytest.raises(DataError, match="earlier"):
+        run(make_backend("dr"), events)
+
+
+def test_bad_events_raise():
+    with pytest.raises(DataError):
+        Control(0.0, 0.1, np.array([np.nan, 0, 0]), np.eye(3))
+    with pytest.raises(DataError):
+        LineObservation(np.array([1.0, 0.0]), np.zeros((2, 2)), Segment(1.0, 0.0, 1.0, 0.0))
+
+
+def test_unknown_backend():
+    with pytest.raises(ConfigError):
+        make_backend("kalman-magic")
+
+
+def test_empty_scans_and_no_motion_are_fine():
+    b = make_backend("isam2")
+    b.update(LineScan(0.0, ()))
+    b.update(LineScan(1.0, ()))
+    est = b.finish()
+    assert est.poses.shape == (1, 3) and np.allclose(est.poses, 0)
+
+
+def test_robust_kernels_run(short_sim):
+    for robust in ("huber", "cauchy"):
+        est = run(make_backend("isam2", BackendConfig(robust=robust)), short_sim.events).estimate
+        err = np.hypot(*(est.poses[1:, :2] - short_sim.scan_poses[:, :2]).T)
+        assert err.mean() < 0.5
