@@ -1,0 +1,336 @@
+"""What the EKF- and UKF-SLAM backends share: state layout, Kalman update, bookkeeping.
+
+State (SPEC section 3)::
+
+    x = [x, y, psi, rho_0, theta_0, rho_1, theta_1, ...]        (all in W)
+    P = (3 + 2n) x (3 + 2n)
+
+Landmark ``i`` lives in slots ``3 + 2i`` (rho) and ``4 + 2i`` (theta). Landmark lines are
+kept canonical (``rho >= 0``) after every change: a flip ``(rho, theta) -> (-rho, theta + pi)``
+is the linear map ``diag(-1, 1)`` on the two slots, so ``P``'s rho row and column change sign.
+
+The line observation used by both filters is the four-configuration residual of
+:mod:`linegraph.factors.line_model`, ``e = h(pose, m) - z`` (``h`` the form of the
+prediction that faces the measured normal, angle part wrapped); the innovation is ``-e``.
+
+Everything here is vectorised over sigma points / landmarks where it matters; one filter step
+at 200 landmarks costs a few ``O(n^2)`` matrix operations.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+
+from linegraph.backends.association import associate, merge_extent, observation_endpoints_world
+from linegraph.backends.base import Backend, BackendConfig, initial_covariance
+from linegraph.errors import ConfigError
+from linegraph.geometry import wrap_angle
+from linegraph.stream import Control, Estimate, Heading, Landmark, LineObservation, LineScan, stack_poses
+
+HALF_PI = 0.5 * np.pi
+OBSERVATION_MODELS = ("full", "single")
+
+
+def check_observation_model(name: str) -> str:
+    if name not in OBSERVATION_MODELS:
+        raise ConfigError(f"observation_model must be one of {OBSERVATION_MODELS}, not {name!r}")
+    return name
+
+
+# -- vectorised models (sigma points) -------------------------------------------------------
+
+def motion_batch(poses: np.ndarray, u: np.ndarray, T: float) -> np.ndarray:
+    """Exact arc motion model of :func:`linegraph.factors.odometry.motion_model` for ``k``
+    poses ``(k, 3)`` and controls ``(k, 3)`` at once (psi wrapped).
+
+    ``dx_body = v_x A - v_y B``, ``dy_body = v_x B + v_y A`` with ``A = sin(wT)/w``,
+    ``B = (1 - cos wT)/w`` (Taylor series below ``|wT| < 1e-6``), rotated by ``psi``.
+    """
+    poses = np.atleast_2d(poses)
+    u = np.broadcast_to(np.atleast_2d(u), poses.shape)
+    vx, vy, w = u[:, 0], u[:, 1], u[:, 2]
+    a = w * T
+    small = np.abs(a) < 1e-6
+    w_safe = np.where(small, 1.0, w)
+    A = np.where(small, T * (1.0 - a * a / 6.0), np.sin(a) / w_safe)
+    B = np.where(small, T * (a / 2.0 - a ** 3 / 24.0), (1.0 - np.cos(a)) / w_safe)
+    dx = vx * A - vy * B
+    dy = vx * B + vy * A
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    out = np.empty_like(poses, dtype=float)
+    out[:, 0] = poses[:, 0] + c * dx - s * dy
+    out[:, 1] = poses[:, 1] + s * dx + c * dy
+    out[:, 2] = wrap_angle(poses[:, 2] + a)
+    return out
+
+
+def residual_batch(poses: np.ndarray, landmarks: np.ndarray, z: Sequence[float], model: str = "full") -> np.ndarray:
+    """Line residuals ``e = h - z`` (k, 2) for ``k`` pose/landmark pairs against one measurement.
+
+    ``model="full"``: as :func:`linegraph.factors.line_model.line_residual` -- the prediction
+    ``(rho_p, theta_p)`` is flipped to ``(-rho_p, theta_p + pi)`` whenever its normal is more
+    than 90 deg from the measured one, *decided per row*, so every sigma point is compared in
+    the form that faces ``z`` and the residuals are continuous. ``model="single"``: never flip
+    (:func:`~linegraph.factors.line_model.single_model_residual`).
+    """
+    poses = np.atleast_2d(poses)
+    landmarks = np.atleast_2d(landmarks)
+    c, s = np.cos(landmarks[:, 1]), np.sin(landmarks[:, 1])
+    rho_p = landmarks[:, 0] - poses[:, 0] * c - poses[:, 1] * s
+    dtheta = wrap_angle(landmarks[:, 1] - poses[:, 2] - z[1])
+    if model == "full":
+        flip = np.abs(dtheta) > HALF_PI
+        rho_p = np.where(flip, -rho_p, rho_p)
+        dtheta = np.where(flip, wrap_angle(dtheta + np.pi), dtheta)
+    return np.stack([rho_p - z[0], dtheta], axis=1)
+
+
+def g_batch(poses: np.ndarray, zs: np.ndarray) -> np.ndarray:
+    """``g(z)`` of SPEC section 2 for ``k`` rows, *not* canonicalised (so it is continuous in
+    its inputs): ``(rho_z + x cos(theta_z + psi) + y sin(theta_z + psi), theta_z + psi)``."""
+    poses = np.atleast_2d(poses)
+    zs = np.atleast_2d(zs)
+    a = zs[:, 1] + poses[:, 2]
+    return np.stack([zs[:, 0] + poses[:, 0] * np.cos(a) + poses[:, 1] * np.sin(a), wrap_angle(a)], axis=1)
+
+
+# -- Kalman pieces ---------------------------------------------------------------------------
+
+def symmetrise(P: np.ndarray) -> np.ndarray:
+    return 0.5 * (P + P.T)
+
+
+def repair_psd(P: np.ndarray, floor: float = 1e-12) -> np.ndarray:
+    """Nearest symmetric matrix with eigenvalues ``>= floor`` (eigen-clipping).
+
+    Only used when a Cholesky factorisation fails -- a guard against round-off in very
+    ill-conditioned cases, not part of the normal step (it costs ``O(N^3)``).
+    """
+    w, V = np.linalg.eigh(symmetrise(P))
+    return symmetrise((V * np.maximum(w, floor)) @ V.T)
+
+
+def kalman_update(x: np.ndarray, P: np.ndarray, cols: np.ndarray, Hc: np.ndarray, nu: np.ndarray,
+                  R: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Linearised Kalman update with a sparse ``H`` (non-zero only in columns ``cols``).
+
+    ``H = [0 .. Hc .. 0]`` (m x N), innovation ``nu = z - h(x)`` (m,), noise ``R`` (m x m)::
+
+        S = H P H^T + R,   K = P H^T S^-1,   x' = x + K nu
+        P' = (I - K H) P (I - K H)^T + K R K^T                       (Joseph form)
+
+    The Joseph product is expanded with ``U = P H^T`` so it costs ``O(N^2 m)``, not
+    ``O(N^3)``: ``P' = P - U K^T - K U^T + K S K^T``; every term is written in a symmetric
+    pair, and the result is symmetrised against round-off. Returns ``(x', P', nu^T S^-1 nu)``.
+    """
+    U = P[:, cols] @ Hc.T                       # N x m
+    S = symmetrise(Hc @ U[cols] + R)
+    try:
+        cf = np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        S = repair_psd(S)
+        cf = np.linalg.cholesky(S)
+    # K = U S^-1 via the Cholesky factor (S symmetric PD)
+    Kt = np.linalg.solve(cf.T, np.linalg.solve(cf, U.T))   # m x N
+    K = Kt.T
+    x = x + K @ nu
+    KS = K @ S
+    P = P - U @ Kt - K @ U.T + KS @ Kt
+    d2 = float(nu @ np.linalg.solve(S, nu))
+    return x, symmetrise(P), d2
+
+
+# -- unscented transform pieces ---------------------------------------------------------------
+
+def ut_weights(n: int, alpha: Optional[float], beta: float = 2.0, kappa: float = 0.0):
+    """Scaled unscented transform weights for an ``n``-dimensional (augmented) state.
+
+    ``lambda = alpha^2 (n + kappa) - n``, ``c = n + lambda``, ``W0m = lambda / c``,
+    ``W0c = W0m + 1 - alpha^2 + beta``, ``Wi = 1 / (2c)`` for the ``2n`` outer points
+    (SPEC section 3). ``alpha=None`` picks ``alpha^2 = 3 / (n + kappa)`` so that ``c = 3``:
+    the sigma points then sit ``sqrt(3)`` standard deviations out whatever the number of
+    landmarks (a fixed alpha would push the pose points ever further out as the map grows,
+    ``alpha sqrt(n)`` sigmas, far into the non-linearity of ``psi``).
+
+    Returns ``(c, W0m, W0c, Wi, alpha2)``; ``W0m + 2 n Wi == 1``.
+    """
+    if n < 1:
+        raise ConfigError(f"unscented transform needs n >= 1, got {n}")
+    alpha2 = 3.0 / (n + kappa) if alpha is None else float(alpha) ** 2
+    if alpha2 <= 0:
+        raise ConfigError(f"alpha must be > 0, got {alpha}")
+    lam = alpha2 * (n + kappa) - n
+    c = n + lam
+    if c <= 0:
+        raise ConfigError(f"n + lambda must be > 0 (n={n}, alpha={alpha}, kappa={kappa})")
+    W0m = lam / c
+    W0c = W0m + 1.0 - alpha2 + beta
+    Wi = 1.0 / (2.0 * c)
+    return c, W0m, W0c, Wi, alpha2
+
+
+def ut_moments(Y0: np.ndarray, Yplus: np.ndarray, Yminus: np.ndarray, angles: Sequence[int],
+               W0m: float, W0c: float, Wi: float):
+    """Mean and covariance of the unscented transform from the images of the sigma points.
+
+    ``Y0`` (d,) is the image of the centre point; ``Yplus``/``Yminus`` (r, d) the images of
+    the ``r`` pairs ``x +/- sqrt(c) L_k`` that do not map onto ``Y0`` (the others contribute
+    ``Y0`` and are folded in exactly through the weights, see :class:`UKFSlam`). Dimensions in
+    ``angles`` are angles: every difference is wrapped and their mean is the *circular* mean
+    ``atan2(sum W sin d, sum W cos d)`` of the wrapped deviations ``d`` from ``Y0`` (rotation
+    invariance of the circular mean lets us centre on ``Y0``, which keeps the sums free of
+    the cancellation a large negative ``W0m`` would cause)::
+
+        d_i  = Y_i - Y0   (wrapped),   m = sum_i W_i d_i   (circular for angles)
+        mean = Y0 + m
+        cov  = sum_{i>0} Wi (d_i - m)(d_i - m)^T + W0c m m^T
+
+    (the last term is the centre point's ``(Y0 - mean)(Y0 - mean)^T`` with ``W0c``; each
+    folded point adds its ``Wi m m^T`` too).
+    Returns ``(mean, cov, Dplus, Dminus)`` with the wrapped deviations ``d`` for the
+    cross-covariance.
+    """
+    Dp = Yplus - Y0
+    Dm = Yminus - Y0
+    for a in angles:
+        Dp[:, a] = wrap_angle(Dp[:, a])
+        Dm[:, a] = wrap_angle(Dm[:, a])
+    # the folded-in points (images == Y0, deviation 0) carry the rest of the weight: the mean
+    # of the deviations only sees the 2r explicit points (and W0m/others times zero)
+    m = Wi * (Dp.sum(axis=0) + Dm.sum(axis=0))
+    n_explicit = 2 * Dp.shape[0]
+    for a in angles:
+        sin_sum = Wi * (np.sin(Dp[:, a]).sum() + np.sin(Dm[:, a]).sum())
+        # weight of every point whose deviation is 0 (cos 0 = 1): all weights but the explicit ones
+        cos_sum = Wi * (np.cos(Dp[:, a]).sum() + np.cos(Dm[:, a]).sum()) + (1.0 - n_explicit * Wi)
+        m[a] = np.arctan2(sin_sum, cos_sum)
+    Ep = Dp - m
+    Em = Dm - m
+    for a in angles:
+        Ep[:, a] = wrap_angle(Ep[:, a])
+        Em[:, a] = wrap_angle(Em[:, a])
+    # centre (weight W0c) and folded points (total weight 1 - W0m - 2r Wi) all deviate by -m
+    folded = 1.0 - W0m - n_explicit * Wi
+    cov = Wi * (Ep.T @ Ep + Em.T @ Em) + (W0c + folded) * np.outer(m, m)
+    mean = Y0 + m
+    for a in angles:
+        mean[a] = wrap_angle(mean[a])
+    return mean, cov, Dp, Dm
+
+
+# -- the shared backend skeleton --------------------------------------------------------------
+
+class LineFilterSlam(Backend):
+    """Bookkeeping common to EKF- and UKF-SLAM; subclasses give the three filter steps.
+
+    A step, as the stream delivers it:
+
+    1. :meth:`predict` -- motion model on the pose block (subclass);
+    2. :meth:`heading` -- compass as a scalar linear update on ``psi`` (shared: a linear
+       model, for which the unscented transform is exact too);
+    3. :meth:`update` (keyframe) -- associate every line (NN + individual compatibility,
+       :func:`~linegraph.backends.association.associate`, gated on the filter's marginals in
+       world pose coordinates); update with each associated line in turn (subclass); grow
+       the extents of the matched landmarks with the observed extents placed with the
+       updated pose; add the unmatched lines as new landmarks (subclass); record the pose.
+    """
+
+    name = "filter"
+
+    def __init__(self, config: BackendConfig = BackendConfig(), observation_model: str = "full"):
+        super().__init__(config)
+        self.observation_model = check_observation_model(observation_model)
+        self.x = np.array(config.initial_pose, dtype=float)
+        self.P = initial_covariance(config)
+        self.landmarks: list[Landmark] = []
+        self._times: list[float] = []
+        self._poses: list[np.ndarray] = []
+        self.n_updates = 0
+        self.n_rejected = 0
+
+    # -- layout ---------------------------------------------------------------------------
+    @property
+    def n_landmarks(self) -> int:
+        return (len(self.x) - 3) // 2
+
+    @staticmethod
+    def slots(i: int) -> np.ndarray:
+        return np.array([3 + 2 * i, 4 + 2 * i])
+
+    def landmark_cov(self, i: int) -> np.ndarray:
+        s = 3 + 2 * i
+        return self.P[s:s + 2, s:s + 2].copy()
+
+    def _normalise(self) -> None:
+        """Wrap every angle and put every landmark back in canonical form (``rho >= 0``)."""
+        self.x[2] = wrap_angle(self.x[2])
+        if self.n_landmarks:
+            self.x[4::2] = wrap_angle(self.x[4::2])
+            neg = np.flatnonzero(self.x[3::2] < 0)
+            if neg.size:
+                rows = 3 + 2 * neg
+                self.x[rows] *= -1.0
+                self.x[rows + 1] = wrap_angle(self.x[rows + 1] + np.pi)
+                # flip = diag(-1, 1) on the landmark: negate its rho row and column
+                self.P[rows, :] *= -1.0
+                self.P[:, rows] *= -1.0
+
+    def _sync_landmarks(self) -> None:
+        for i, lm in enumerate(self.landmarks):
+            lm.line = self.x[3 + 2 * i:5 + 2 * i].copy()
+
+    # -- stream ---------------------------------------------------------------------------
+    def heading(self, heading: Heading) -> None:
+        """``z = psi + noise``: ``H = e_psi``, innovation ``wrap(psi_z - psi)``."""
+        if not self.config.use_heading:
+            return
+        nu = np.array([wrap_angle(heading.psi - self.x[2])])
+        self.x, self.P, _ = kalman_update(self.x, self.P, np.array([2]), np.array([[1.0]]), nu,
+                                          np.array([[heading.sigma ** 2]]))
+        self._normalise()
+
+    def update(self, scan: LineScan) -> None:
+        if scan.lines:
+            self._sync_landmarks()
+            pose = self.x[:3].copy()
+            matches = associate(pose, self.P[:3, :3], self.landmarks, scan.lines, self.config.association,
+                                landmark_cov=lambda lm: self.landmark_cov(lm.id), pose_coords="world")
+            matched = [(obs, j) for obs, j in zip(scan.lines, matches) if j is not None]
+            new = [obs for obs, j in zip(scan.lines, matches) if j is None]
+            for obs, j in matched:
+                self._update_line(obs, j)
+                self._normalise()
+            self._sync_landmarks()
+            pose = self.x[:3]
+            for obs, j in matched:
+                lm = self.landmarks[j]
+                lm.endpoints = merge_extent(lm, observation_endpoints_world(pose, obs))
+                lm.n_obs += 1
+            for obs in new:
+                j = self.n_landmarks
+                self._augment(obs)
+                self._normalise()
+                line = self.x[3 + 2 * j:5 + 2 * j].copy()
+                self.landmarks.append(Landmark(j, line, self.landmark_cov(j),
+                                               observation_endpoints_world(self.x[:3], obs)))
+        self._times.append(float(scan.t))
+        self._poses.append(self.x[:3].copy())
+
+    def estimate(self) -> Estimate:
+        self._sync_landmarks()
+        lms = [Landmark(lm.id, lm.line.copy(), self.landmark_cov(lm.id), lm.endpoints.copy(), lm.n_obs)
+               for lm in self.landmarks if lm.n_obs >= self.config.min_observations]
+        return Estimate(np.asarray(self._times, dtype=float), stack_poses(self._poses),
+                        symmetrise(self.P[:3, :3]), lms)
+
+    # -- what each filter provides ----------------------------------------------------------
+    def predict(self, control: Control) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _update_line(self, obs: LineObservation, j: int) -> None:  # pragma: no cover
+        raise NotImplementedError
+
+    def _augment(self, obs: LineObservation) -> None:  # pragma: no cover
+        raise NotImplementedError
