@@ -82,7 +82,8 @@ def main(argv=None) -> int:
             raise SystemExit(f"{src}: expected the uncompressed original")
         dst = args.out / (src.name + ".gz")
         dst.write_bytes(gzip_bytes(src.read_bytes()))
-        if gzip.decompress(dst.read_bytes()) != src.read_bytes() or not same(LOADERS[sensor](src), LOADERS[sensor](dst)):
+        load = LOADERS[sensor]
+        if gzip.decompress(dst.read_bytes()) != src.read_bytes() or not same(load(src), load(dst)):
             raise SystemExit(f"{dst}: does not read back as {src}")
         written.append(dst)
         originals[src.name] = src.read_bytes()

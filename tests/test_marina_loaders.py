@@ -165,7 +165,8 @@ def test_dgps_latin1_nmea_both_variants(tmp_path):
 
 def test_dgps_refuses_bad_minutes_and_wrong_log(tmp_path):
     with pytest.raises(MarinaFormatError, match="latitude"):
-        load_dgps(write(tmp_path / "a.log", DGPS_HEADER_RAW + ["1093455407.9 4261.0 306.2832 1 -2.1 51.8 23.6 24 0.1 0.1"]))
+        bad_minutes = "1093455407.9 4261.0 306.2832 1 -2.1 51.8 23.6 24 0.1 0.1"  # 61 minutes
+        load_dgps(write(tmp_path / "a.log", DGPS_HEADER_RAW + [bad_minutes]))
     # The MTi log has the same column count; its header gives it away.
     with pytest.raises(MarinaFormatError, match="latitude"):
         load_dgps(write(tmp_path / "mti.log", MTI_HEADER + MTI_VALUES))
