@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from linegraph.datasets import (DgpsLog, DvlLog, KeyframeScans, MtiLog, PingTimes, default_bundle_dir,
-                                format_keyframe_times, format_pcd, load_bundled, load_keyframe_scans,
+from linegraph.datasets import (DgpsLog, DvlLog, KeyframeScans, MtiLog, PingTimes, default_bundle_dir, find_log,
+                                format_keyframe_times, format_pcd, load_bundled, load_dgps, load_dvl,
+                                load_keyframe_scans, load_mti,
                                 load_original, load_pcd, point_ping_rows, point_times, read_scan_bundle,
                                 scan_ping_rows, scan_ping_span)
 from linegraph.datasets.marina_bundle import SCANS_FILE
@@ -188,3 +189,10 @@ def test_cross_check_against_the_originals(data):
         np.testing.assert_array_equal(getattr(data.scans, key), getattr(orig.scans, key))
     np.testing.assert_array_equal(np.signbit(data.scans.x), np.signbit(orig.scans.x))
     np.testing.assert_array_equal(data.scans.times.end, orig.scans.times.end)
+    # The raw-logger header variant (CRLF, single spaces, _MTI.log) holds the same numbers.
+    raw = SHARED / "st_pere_pescador" / "raw_header_variant"
+    for part, loader in (("dvl", load_dvl), ("mti", load_mti), ("dgps", load_dgps)):
+        a, b = getattr(data, part), loader(find_log(raw, part.upper()))
+        for key, value in vars(a).items():
+            if isinstance(value, np.ndarray):
+                np.testing.assert_array_equal(value, getattr(b, key), err_msg=f"raw {part}.{key}")
