@@ -1,0 +1,186 @@
+"""Polar sonar image -> points ``(bearing, range, intensity)`` (SPEC 4.3), three categories.
+
+Pipeline, all on the polar image (beams x bins) directly:
+
+1. 3x3 median filter (``cv2.medianBlur``): removes salt-and-pepper speckle, which a Gaussian
+   alone would only spread into 3x3 blobs above threshold;
+2. 3x3 Gaussian smoothing (``cv2.GaussianBlur``);
+3. threshold at ``threshold`` (fraction of full scale, default 0.01) and ignore ranges below
+   the sensor's minimum range;
+4. per beam, keep only the *first* region above threshold and drop everything behind it
+   (ghosts / multipath returns arrive later than the true first surface).
+
+Point categories (SPEC 4.4): **a** one point per beam, the maximum of the first region;
+**b** every bin of the first region; **c** as b with the smoothed intensity as weight.
+Bearings are head-frame radians, ranges metres (bin centres).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+CATEGORIES = ("a", "b", "c")
+
+
+@dataclass
+class ScanPoints:
+    """Points of one image. ``bearing, range, intensity, beam`` hold every first-region bin
+    (categories b/c, sorted by beam then range); ``peak`` indexes the per-beam maxima
+    (category a) into those arrays."""
+
+    bearing: np.ndarray
+    range: np.ndarray
+    intensity: np.ndarray
+    beam: np.ndarray
+    peak: np.ndarray
+
+    def category(self, cat: str):
+        """``(bearings, ranges, intensities_or_None)`` for ``extract_lines``.
+
+        a: peaks, no weights; b: all region points, no weights; c: all points, weighted.
+        """
+        if cat == "a":
+            return self.bearing[self.peak], self.range[self.peak], None
+        if cat == "b":
+            return self.bearing, self.range, None
+        if cat == "c":
+            return self.bearing, self.range, self.intensity
+        raise ValueError(f"unknown point category {cat!r}; use one of {CATEGORIES}")
+
+    def __len__(self) -> int:
+        return len(self.range)
+
+
+def smooth(intensity: np.ndarray, median: bool = True) -> np.ndarray:
+    """Median 3x3 (optional) then Gaussian 3x3 of a float image (returned as float32)."""
+    import cv2  # local: keep the package import cheap
+
+    img = np.ascontiguousarray(intensity, dtype=np.float32)
+    if median:
+        img = cv2.medianBlur(img, 3)
+    return cv2.GaussianBlur(img, (3, 3), 0)
+
+
+def first_region_mask(smoothed: np.ndarray, threshold: float, min_bin: int = 0, window: int = 64):
+    """Per beam, the first run of bins above ``threshold`` at or after ``min_bin``.
+
+    Returns ``(start, stop, has)``: ``[start, stop)`` bin range per beam and whether the
+    beam has a return at all. Vectorised: ``argmax`` over boolean rows finds the first True;
+    the end is searched in a ``window`` of bins after the start (a gather of beams x window
+    instead of another full-image pass), falling back to the whole row for longer regions.
+    """
+    above = smoothed > threshold
+    if min_bin > 0:
+        above[:, :min_bin] = False
+    n_beams, n_bins = above.shape
+    start = np.argmax(above, axis=1)
+    rows = np.arange(n_beams)
+    has = above[rows, start]
+    cols = start[:, None] + np.arange(window)[None, :]
+    sub = ~above[rows[:, None], np.minimum(cols, n_bins - 1)] | (cols >= n_bins)
+    found = sub.any(axis=1)
+    stop = np.where(found, start + np.argmax(sub, axis=1), n_bins)
+    for i in np.flatnonzero(~found & has):  # rare: a region longer than the window
+        rest = np.flatnonzero(~above[i, start[i]:])
+        stop[i] = start[i] + rest[0] if len(rest) else n_bins
+    return start, stop, has
+
+
+def _region_points(smoothed: np.ndarray, start, stop, has):
+    """Flat (beam, bin) indices of the first regions, their intensities and per-beam peaks."""
+    rows = np.flatnonzero(has)
+    lengths = (stop - start)[rows]
+    offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
+    beam = np.repeat(rows, lengths)
+    k = np.repeat(start[rows] - offsets, lengths) + np.arange(int(lengths.sum()))
+    inten = smoothed[beam, k]
+    if len(rows) == 0:
+        return beam, k, inten, np.zeros(0, dtype=int)
+    gmax = np.maximum.reduceat(inten, offsets)
+    is_max = np.flatnonzero(inten == np.repeat(gmax, lengths))
+    _, first = np.unique(beam[is_max], return_index=True)
+    return beam, k, inten, is_max[first]
+
+
+def extract_points(intensity: np.ndarray, bearings: np.ndarray, ranges: np.ndarray, threshold: float = 0.01,
+                   min_range: float = 0.0, median: bool = True, min_region_bins: int = 2) -> ScanPoints:
+    """Image processing of SPEC 4.3: smoothed, thresholded first-peak points of every beam.
+
+    ``min_region_bins`` drops first regions shorter than that many bins (left-over speckle;
+    a wall return is several bins long since sigma >= 2 cm).
+    """
+    intensity = np.asarray(intensity)
+    bearings = np.asarray(bearings, dtype=float)
+    ranges = np.asarray(ranges, dtype=float)
+    if intensity.shape != (len(bearings), len(ranges)):
+        raise ValueError(f"image shape {intensity.shape} does not match {len(bearings)} beams x {len(ranges)} bins")
+    if not np.isfinite(intensity).all():  # treat corrupt pixels as no return (cheap check first)
+        intensity = np.nan_to_num(intensity, nan=0.0, posinf=0.0, neginf=0.0)
+    sm = smooth(intensity, median=median)
+    min_bin = int(np.searchsorted(ranges, min_range))
+    start, stop, has = first_region_mask(sm, threshold, min_bin)
+    has &= (stop - start) >= min_region_bins
+    beam, k, inten, peak = _region_points(sm, start, stop, has)
+    return ScanPoints(bearings[beam], ranges[k], inten.astype(float), beam, peak.astype(int))
+
+
+def to_cartesian(bearings, ranges) -> np.ndarray:
+    """Head-frame points ``(r cos b, r sin b)``, shape ``(N, 2)``."""
+    b = np.asarray(bearings, dtype=float)
+    r = np.asarray(ranges, dtype=float)
+    return np.column_stack([r * np.cos(b), r * np.sin(b)])
+
+
+@lru_cache(maxsize=8)
+def _cartesian_maps(b0: float, db: float, n_beams: int, r0: float, dr: float, n_bins: int, pixel: float):
+    r_max = r0 + dr * n_bins
+    half_fov = max(abs(b0), abs(b0 + db * (n_beams - 1)))
+    x_min = min(0.0, r_max * np.cos(half_fov)) if half_fov > np.pi / 2 else 0.0
+    y_max = r_max * (np.sin(half_fov) if half_fov < np.pi / 2 else 1.0)
+    width = int(np.ceil((r_max - x_min) / pixel))
+    height = int(np.ceil(2 * y_max / pixel))
+    u = (np.arange(width) + 0.5) * pixel + x_min
+    v = (np.arange(height) + 0.5) * pixel - y_max
+    X, Y = np.meshgrid(u, v)
+    R = np.hypot(X, Y)
+    Bm = np.arctan2(Y, X)
+    map_x = ((R - r0) / dr).astype(np.float32)          # source column = range bin
+    map_y = ((Bm - b0) / db).astype(np.float32)         # source row = beam index
+    outside = (map_y < -0.5) | (map_y > n_beams - 0.5) | (map_x < -0.5) | (map_x > n_bins - 0.5)
+    map_x[outside] = -10.0
+    map_y[outside] = -10.0
+    return map_x, map_y, x_min, -y_max
+
+
+def polar_to_cartesian(image: np.ndarray, bearings, ranges, pixel: float = 0.02, nearest: bool = True):
+    """Resample a polar image onto a Cartesian grid (head frame) with ``cv2.remap``.
+
+    Column ``u`` is ``x = x0 + (u + 0.5) pixel`` (forward), row ``v`` is
+    ``y = y0 + (v + 0.5) pixel`` (left). Bearings must be evenly spaced. Returns
+    ``(cartesian_image, (x0, y0))``. The remap tables are cached per geometry.
+    """
+    import cv2
+
+    bearings = np.asarray(bearings, dtype=float)
+    ranges = np.asarray(ranges, dtype=float)
+    db = float(bearings[1] - bearings[0])
+    dr = float(ranges[1] - ranges[0])
+    mx, my, x0, y0 = _cartesian_maps(float(bearings[0]), db, len(bearings), float(ranges[0]), dr, len(ranges), pixel)
+    interp = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
+    out = cv2.remap(np.ascontiguousarray(image), mx, my, interp, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return out, (x0, y0)
+
+
+def first_region_image(intensity: np.ndarray, ranges, threshold: float = 0.01, min_range: float = 0.0,
+                       median: bool = True) -> np.ndarray:
+    """uint8 polar mask (255 = first-peak region) after the same filtering as :func:`extract_points`."""
+    ranges = np.asarray(ranges, dtype=float)
+    sm = smooth(intensity, median=median)
+    start, stop, has = first_region_mask(sm, threshold, int(np.searchsorted(ranges, min_range)))
+    out = np.zeros(sm.shape, dtype=np.uint8)
+    beam, k, _, _ = _region_points(sm, start, stop, has)
+    out[beam, k] = 255
+    return out
