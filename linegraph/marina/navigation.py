@@ -1,0 +1,185 @@
+"""Marina navigation: DVL velocities, MTi heading and yaw rate -> :class:`Control` / :class:`Heading`.
+
+Frames (all right-handed, z up, angles counter-clockwise):
+
+* **W**: x east, y north (magnetic; the constant compass-to-truth offset is a rigid rotation
+  of the whole solution that the evaluation's alignment removes), origin at the first pose.
+* **vehicle V**: the DVL's horizontal XY instrument axes, ``v_V = (v_X, s_y v_Y)`` with
+  ``s_y = +1`` (Y to the left of X): chosen by map sharpness, where ``s_y = -1`` (a mirrored
+  sway) gives a blurrier map (:mod:`linegraph.marina.calibration`, docs/MARINA.md). The
+  vehicle mostly travels along about +64 deg in V: the DVL is mounted turned on the hull.
+
+Heading. A compass gives ``h`` clockwise from north (rad); in W::
+
+    psi = pi/2 - (h + c)
+
+with ``c`` the constant compass-to-vehicle offset. The DVL compass sits in the DVL, whose
+X axis is V's x, so ``c_dvl = 0``; the MTi is mounted differently and
+``c_mti = circmean(h_dvl - h_mti)`` (about -25.3 deg here; estimated from the two compasses
+alone, no DGPS). Yaw rate ``omega = -(g_z - b)`` with the MTi gyro z (``g_z``, rad/s, z down)
+and its bias ``b = median(g_z - dh_mti/dt)`` (about 0.0116 rad/s), again from the log itself.
+
+Velocities. Bottom track where valid, water track where only that is valid, neither: the
+sample is dropped; the remaining samples are linearly interpolated to the MTi times (10 Hz),
+which carry the Control events.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from linegraph.errors import DataError
+from linegraph.geometry import wrap_angle
+from linegraph.stream import Control, Heading
+
+
+@dataclass(frozen=True)
+class NavConfig:
+    """Navigation parameters (every value and its reason is listed in docs/MARINA.md).
+
+    ``sigma_v``: DVL velocity noise per axis, m/s; ``sigma_omega``: yaw-rate noise, rad/s;
+    ``sigma_heading``: compass noise, rad; ``heading_every``: emit one Heading per this many
+    MTi samples; ``dvl_y_sign``: +1/-1, sign of DVL Y in V's y (left); ``max_velocity_gap``:
+    s, longest stretch without a valid DVL sample that is bridged by interpolation (longer
+    gaps give zero velocity with a large covariance).
+    """
+
+    sigma_v: float = 0.03
+    sigma_omega: float = np.deg2rad(1.0)
+    sigma_heading: float = np.deg2rad(3.0)
+    heading_every: int = 10
+    dvl_y_sign: float = 1.0
+    heading_source: str = "mti"
+    max_velocity_gap: float = 5.0
+
+
+@dataclass(frozen=True)
+class NavSeries:
+    """Navigation resampled on the MTi clock: ``t`` (n,), body ``v`` (n, 2) m/s, ``omega`` (n,)
+    rad/s, ``psi`` (n,) heading in W (rad), ``v_ok`` (n,) False where a DVL gap was too long,
+    and the calibration numbers found (``mti_offset``, ``gyro_bias``, ``n_bottom``, ``n_water``,
+    ``n_dropped``)."""
+
+    t: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    psi: np.ndarray
+    v_ok: np.ndarray
+    mti_offset: float
+    gyro_bias: float
+    n_bottom: int
+    n_water: int
+    n_dropped: int
+
+
+def circular_mean(a: np.ndarray) -> float:
+    """Mean direction (rad) of angles ``a``."""
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    if a.size == 0:
+        raise DataError("circular_mean: no finite angle")
+    return float(np.arctan2(np.sin(a).mean(), np.cos(a).mean()))
+
+
+def dvl_body_velocity(dvl, dvl_y_sign: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Valid DVL velocities in V: bottom track, else water track, else dropped.
+
+    Returns ``(t, v (m, 2), source)`` with ``source`` 1 bottom, 2 water.
+    """
+    bt = np.asarray(dvl.bottom_valid, bool)
+    wt = np.asarray(dvl.water_valid, bool) & ~bt
+    keep = bt | wt
+    v3 = np.where(bt[:, None], dvl.bottom_velocity, dvl.water_velocity)[keep]
+    v = np.column_stack([v3[:, 0], dvl_y_sign * v3[:, 1]])
+    src = np.where(bt, 1, 2)[keep]
+    if not np.all(np.isfinite(v)):
+        raise DataError("DVL: a sample marked valid is not finite")
+    return np.asarray(dvl.time)[keep], v, src
+
+
+def mti_offset(mti, dvl) -> float:
+    """``c_mti = circmean(h_dvl - h_mti)`` at the DVL times (rad): MTi yaw + c = DVL compass."""
+    h_mti = np.interp(dvl.time, mti.time, np.unwrap(mti.yaw))
+    return circular_mean(np.asarray(dvl.heading) - h_mti)
+
+
+def gyro_bias(mti) -> float:
+    """``b = median(g_z - d h/dt)``, rad/s: the gyro z bias against the MTi's own yaw."""
+    dh = np.gradient(np.unwrap(mti.yaw), mti.time)
+    return float(np.median(mti.gyro[:, 2] - dh))
+
+
+def navigation_series(dvl, mti, cfg: NavConfig = NavConfig()) -> NavSeries:
+    """Resample DVL velocities onto the MTi clock and convert headings/rates to W and V."""
+    t = np.asarray(mti.time, float)
+    if t.size < 2 or np.any(np.diff(t) <= 0):
+        raise DataError("MTi times must be strictly increasing with at least two samples")
+    tv, v, src = dvl_body_velocity(dvl, cfg.dvl_y_sign)
+    if tv.size < 2:
+        raise DataError("DVL: fewer than two valid velocity samples")
+    vi = np.column_stack([np.interp(t, tv, v[:, 0]), np.interp(t, tv, v[:, 1])])
+    # a query is bridged only when valid samples lie within max_velocity_gap on both sides
+    j = np.searchsorted(tv, t)
+    prev_t = tv[np.clip(j - 1, 0, tv.size - 1)]
+    next_t = tv[np.clip(j, 0, tv.size - 1)]
+    v_ok = (next_t - prev_t <= cfg.max_velocity_gap) | (np.abs(next_t - t) < 1e-9)
+    v_ok &= (t >= tv[0]) & (t <= tv[-1])
+    vi[~v_ok] = 0.0
+    off = mti_offset(mti, dvl)
+    if cfg.heading_source == "mti":
+        h = np.asarray(mti.yaw) + off
+    elif cfg.heading_source == "dvl":
+        h = np.interp(t, dvl.time, np.unwrap(dvl.heading))
+    else:
+        raise DataError(f"heading_source must be 'mti' or 'dvl', got {cfg.heading_source!r}")
+    b = gyro_bias(mti)
+    omega = -(np.asarray(mti.gyro[:, 2]) - b)
+    n_drop = int(len(dvl.time) - tv.size)
+    return NavSeries(t, vi, omega, wrap_angle(np.pi / 2 - h), v_ok, off, b, int((src == 1).sum()),
+                     int((src == 2).sum()), n_drop)
+
+
+def navigation_events(nav: NavSeries, cfg: NavConfig = NavConfig(), t_start: float = -np.inf,
+                      t_end: float = np.inf) -> list:
+    """Control events (one per MTi interval) and Heading events (every ``heading_every``).
+
+    Control ``k`` holds the velocities of sample ``k`` over ``[t_{k-1}, t_k]``; where the DVL
+    gap is too long the velocity is 0 with a covariance of (1 m/s)^2 so the estimators know.
+    """
+    Q_ok = np.diag([cfg.sigma_v ** 2, cfg.sigma_v ** 2, cfg.sigma_omega ** 2])
+    Q_bad = np.diag([1.0, 1.0, cfg.sigma_omega ** 2])
+    events: list = []
+    sel = np.flatnonzero((nav.t >= t_start) & (nav.t <= t_end))
+    for n, k in enumerate(sel):
+        if n > 0:
+            dt = float(nav.t[k] - nav.t[sel[n - 1]])
+            events.append(Control(float(nav.t[k]), dt, np.array([nav.v[k, 0], nav.v[k, 1], nav.omega[k]]),
+                                  Q_ok if nav.v_ok[k] else Q_bad))
+        if n % cfg.heading_every == 0:
+            events.append(Heading(float(nav.t[k]), float(nav.psi[k]), cfg.sigma_heading))
+    return events
+
+
+def dead_reckon(nav: NavSeries, x0: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """Compass dead reckoning: ``(n, 3)`` poses ``(x, y, psi)`` in W at ``nav.t``.
+
+    ``p_k = p_{k-1} + R(psi_k) v_k (t_k - t_{k-1})`` with ``psi`` straight from the compass:
+    the reference for motion compensation and the mounting search (relative poses over a
+    scan only, where compass heading is as good as it gets).
+    """
+    dt = np.diff(nav.t, prepend=nav.t[0])
+    c, s = np.cos(nav.psi), np.sin(nav.psi)
+    dx = (c * nav.v[:, 0] - s * nav.v[:, 1]) * dt
+    dy = (s * nav.v[:, 0] + c * nav.v[:, 1]) * dt
+    return np.column_stack([x0[0] + np.cumsum(dx), x0[1] + np.cumsum(dy), nav.psi])
+
+
+def interpolate_track(t_query: np.ndarray, t: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Poses at ``t_query`` (linear in x, y; circular in psi); clamps outside ``t``."""
+    tq = np.asarray(t_query, float)
+    x = np.interp(tq, t, poses[:, 0])
+    y = np.interp(tq, t, poses[:, 1])
+    psi = np.arctan2(np.interp(tq, t, np.sin(poses[:, 2])), np.interp(tq, t, np.cos(poses[:, 2])))
+    return np.column_stack([x, y, psi])

@@ -1,0 +1,202 @@
+"""``linegraph marina``: the St. Pere Pescador log through one backend, evaluated against DGPS.
+
+Stream: Control (10 Hz, MTi clock) + Heading (1 Hz) from :mod:`~linegraph.marina.navigation`,
+one LineScan per 360-deg turn from :mod:`~linegraph.marina.scans`. Outputs in ``out``
+(mirroring :mod:`linegraph.pipeline`): ``trajectory.tum`` (keyframe poses, log time s, x east
+/ y north m after the first-300-s rigid fit), ``ground_truth.tum`` (DGPS at the same times),
+``metrics.json``, ``map.json`` (landmarks in the same aligned frame), ``config.json``,
+``trajectory.png`` (trajectories over DGPS with the wall map) and ``error.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+
+from linegraph.backends.association import AssociationConfig
+from linegraph.backends.base import BackendConfig, make_backend
+from linegraph.marina.navigation import NavConfig
+from linegraph.marina.scans import ScanConfig
+
+
+@dataclass(frozen=True)
+class MarinaConfig:
+    """Everything that sets a marina run (reasons for each value: docs/MARINA.md)."""
+
+    nav: NavConfig = field(default_factory=NavConfig)
+    scan: ScanConfig = field(default_factory=ScanConfig)
+    align_window: float = 300.0
+    association: AssociationConfig = field(default_factory=lambda: AssociationConfig(alpha=0.99, max_gap=3.0))
+    initial_sigma: tuple[float, float, float] = (0.01, 0.01, 0.01)
+    min_observations: int = 2
+
+
+@dataclass
+class MarinaStream:
+    events: list
+    t0: float
+    psi0: float
+    nav: Any
+    track_t: np.ndarray
+    track: np.ndarray
+    clouds: dict
+    n_scans: int
+
+
+def build_stream(data, cfg: MarinaConfig = MarinaConfig(), scan_indices=None,
+                 t_end: float = np.inf) -> MarinaStream:
+    """Navigation + scan events, time-ordered, starting at the first usable scan's first ping."""
+    from linegraph.datasets import point_times
+    from linegraph.marina.navigation import dead_reckon, navigation_events, navigation_series
+    from linegraph.marina.scans import scan_events
+
+    nav = navigation_series(data.dvl, data.mti, cfg.nav)
+    track = dead_reckon(nav)
+    tp = point_times(data.scans, data.pings)
+    scans, clouds = scan_events(data.scans, tp, nav.t, track, cfg.scan, scan_indices)
+    scans = [s for s in scans if s.t <= t_end]
+    if not scans:
+        raise ValueError("no scan lies inside the navigation log")
+    t0 = max(float(nav.t[0]), float(data.dgps.time[0]))
+    t1 = min(scans[-1].t, float(data.dgps.time[-1]))
+    scans = [s for s in scans if t0 <= s.t <= t1]
+    nav_ev = navigation_events(nav, cfg.nav, t0, t1)
+    # stable sort: at equal times navigation first, so a keyframe sees its own odometry
+    events = sorted(nav_ev + scans, key=lambda e: e.t)
+    psi0 = float(np.interp(t0, nav.t, np.unwrap(nav.psi)))
+    return MarinaStream(events, t0, psi0, nav, nav.t, track, clouds, len(scans))
+
+
+def _make_backend(name: str, bcfg: BackendConfig):
+    """:func:`make_backend`, except ``dr``: the core DeadReckoning.heading does ``float()`` on a
+    1x1 array, which this numpy refuses; the subclass does the same update on scalars."""
+    if name != "dr":
+        return make_backend(name, bcfg)
+    from linegraph.backends.dead_reckoning import DeadReckoning
+    from linegraph.geometry import wrap_angle
+
+    class _DR(DeadReckoning):
+        def heading(self, heading) -> None:
+            if not self.config.use_heading:
+                return
+            S = float(self.P[2, 2]) + heading.sigma ** 2
+            K = self.P[:, 2] / S
+            self.x = self.x + K * wrap_angle(heading.psi - self.x[2])
+            self.x[2] = wrap_angle(self.x[2])
+            IKH = np.eye(3) - np.outer(K, [0.0, 0.0, 1.0])
+            self.P = IKH @ self.P @ IKH.T + np.outer(K, K) * heading.sigma ** 2
+
+    return _DR(bcfg)
+
+
+def run_marina(backend_name: str, data=None, cfg: MarinaConfig = MarinaConfig(), out: Optional[Path] = None,
+               plot: bool = True, progress: bool = True, scan_indices=None, t_end: float = np.inf) -> dict:
+    """Run one backend on the marina log; return the metrics (and write ``out`` when given)."""
+    from linegraph.datasets import load_bundled
+    from linegraph.marina.evaluate import dgps_track, evaluate
+    from linegraph.runner import run
+
+    data = load_bundled() if data is None else data
+    stream = build_stream(data, cfg, scan_indices, t_end)
+    bcfg = BackendConfig(initial_pose=(0.0, 0.0, stream.psi0), initial_sigma=cfg.initial_sigma,
+                         association=cfg.association, min_observations=cfg.min_observations)
+    res = run(_make_backend(backend_name, bcfg), stream.events, progress=progress, total=len(stream.events),
+              desc=f"marina {backend_name}")
+    est = res.estimate
+    gt_t, gt = dgps_track(data.dgps)
+    aligned, err, stats, (R, t) = evaluate(est.times, est.poses, gt_t, gt, cfg.align_window)
+    duration = float(est.times[-1] - est.times[0])
+    metrics: dict[str, Any] = {"backend": backend_name, "keyframes": int(len(est.times)),
+                               "landmarks": len(est.landmarks), "duration_s": duration,
+                               "runtime_s": res.runtime_s, "realtime_factor": duration / max(res.runtime_s, 1e-9),
+                               "align_window_s": cfg.align_window,
+                               "align_rotation_deg": float(np.rad2deg(np.arctan2(R[1, 0], R[0, 0]))),
+                               "mti_offset_deg": float(np.rad2deg(stream.nav.mti_offset)),
+                               "gyro_bias_rad_s": stream.nav.gyro_bias,
+                               "dvl_bottom_track": stream.nav.n_bottom, "dvl_water_track": stream.nav.n_water,
+                               "dvl_dropped": stream.nav.n_dropped}
+    metrics.update(stats)
+    dr_err = None
+    if backend_name != "dr":
+        dr = run(_make_backend("dr", bcfg), stream.events)
+        dr_al, dr_err, dr_stats, _ = evaluate(dr.estimate.times, dr.estimate.poses, gt_t, gt, cfg.align_window,
+                                              "dr_xy_error")
+        metrics.update(dr_stats)
+        dr_err = (dr.estimate.times, dr_err)
+        metrics["ratio_to_dr_mean"] = stats["xy_error_mean"] / dr_stats["dr_xy_error_mean"]
+    else:
+        dr_al = None
+    if out is not None:
+        _write(Path(out), backend_name, cfg, est, aligned, err, (R, t), gt_t, gt, metrics, dr_al, dr_err, plot)
+    return metrics
+
+
+def _write(out: Path, name, cfg, est, aligned, err, Rt, gt_t, gt, metrics, dr_al, dr_err, plot) -> None:
+    from linegraph.evaluation import interpolate_poses, write_tum
+    from linegraph.pipeline import _jsonable
+
+    out.mkdir(parents=True, exist_ok=True)
+    R, t = Rt
+    write_tum(out / "trajectory.tum", est.times, aligned)
+    write_tum(out / "ground_truth.tum", est.times, interpolate_poses(est.times, gt_t, gt))
+    (out / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2))
+    segs = [(s @ R.T + t) for s in est.landmark_segments()]
+    lms = []
+    for lm, s in zip(est.landmarks, segs):
+        d = lm.to_dict()
+        d["endpoints_aligned"] = np.round(s, 4).tolist()
+        lms.append(d)
+    (out / "map.json").write_text(json.dumps({"frame": "W (first pose); endpoints_aligned: east/north m after the "
+                                              "first-300-s fit", "rotation": R.tolist(), "translation": t.tolist(),
+                                              "landmarks": lms}, indent=1))
+    (out / "config.json").write_text(json.dumps(_jsonable(asdict(cfg)), indent=2, default=str))
+    if plot:
+        from linegraph.plotting import _plt
+
+        plt = _plt()
+        fig, ax = plt.subplots(figsize=(8, 8))
+        for k, s in enumerate(segs):
+            ax.plot(s[:, 0], s[:, 1], color="tab:red", lw=1, label="mapped walls" if k == 0 else None)
+        ax.plot(gt[:, 0], gt[:, 1], "k-", lw=1, label="DGPS")
+        if dr_al is not None:
+            ax.plot(dr_al[:, 0], dr_al[:, 1], color="tab:orange", ls="--", lw=1, label="dead reckoning")
+        ax.plot(aligned[:, 0], aligned[:, 1], color="tab:blue", lw=1.2, label=name)
+        ax.set_aspect("equal")
+        ax.set_xlabel("east [m]")
+        ax.set_ylabel("north [m]")
+        ax.legend(fontsize=8)
+        ax.set_title(f"marina: {name}, mean XY error {metrics['xy_error_mean']:.2f} m")
+        fig.tight_layout()
+        fig.savefig(out / "trajectory.png", dpi=110)
+        plt.close(fig)
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        tt = est.times - est.times[0]
+        ax.plot(tt, err, label=name)
+        if dr_err is not None:
+            ax.plot(dr_err[0] - est.times[0], dr_err[1], label="dr")
+        ax.axvspan(0, cfg.align_window, color="0.9", label="alignment window")
+        ax.set_xlabel("time since start [s]")
+        ax.set_ylabel("XY error [m]")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / "error.png", dpi=110)
+        plt.close(fig)
+
+
+def main(args) -> int:
+    """CLI entry: ``args.backend``, ``args.data`` (None: bundled), ``args.out``, ``args.no_plot``, ``args.quiet``."""
+    from linegraph.datasets import load_bundled
+
+    data = load_bundled(args.data) if args.data else load_bundled()
+    m = run_marina(args.backend, data, out=Path(args.out), plot=not args.no_plot, progress=not args.quiet)
+    if not args.quiet:
+        keys = ["xy_error_mean", "xy_error_std", "xy_error_max", "xy_error_rmse", "dr_xy_error_mean",
+                "ratio_to_dr_mean", "runtime_s", "realtime_factor", "keyframes", "landmarks"]
+        print(" ".join(f"{k}={m[k]:.3g}" for k in keys if k in m), file=sys.stdout)
+    return 0
