@@ -47,8 +47,10 @@ class GraphConfig:
     """Solver settings. ``relinearize_threshold``/``relinearize_skip`` are iSAM2's;
     ``batch_every`` is how often (keyframes) the batch backend re-solves for association."""
 
-    relinearize_threshold: float = 0.01
-    relinearize_skip: int = 1
+    # 0.05 / 5 keeps the p95 step time flat as landmarks collect hundreds of factors, at
+    # no measurable accuracy cost on the loop scenario (see `linegraph bench graph`)
+    relinearize_threshold: float = 0.05
+    relinearize_skip: int = 5
     batch_every: int = 20
     lm_max_iterations: int = 100
 

@@ -85,7 +85,8 @@ def load_map(name_or_path: str | Path) -> LineMap:
     """Load a map by scenario name (shipped with the package) or from a JSON file path."""
     path = Path(name_or_path)
     if not path.suffix:
-        path = _scenario_dir() / f"{name_or_path}.json"
+        # scenario names are spelled with '-' on the command line, files use '_'
+        path = _scenario_dir() / f"{str(name_or_path).replace('-', '_')}.json"
         if not path.exists():
             raise MapFormatError(f"unknown map {name_or_path!r}; available: {', '.join(available_maps())}")
     try:
