@@ -28,14 +28,22 @@ CATEGORIES = ("a", "b", "c")
 @dataclass
 class ScanPoints:
     """Points of one image. ``bearing, range, intensity, beam`` hold every first-region bin
-    (categories b/c, sorted by beam then range); ``peak`` indexes the per-beam maxima
-    (category a) into those arrays."""
+    (categories b/c, sorted by beam then range); ``bin`` is each point's range-bin index;
+    ``peak`` indexes the per-beam maxima (category a) into those arrays."""
 
     bearing: np.ndarray
     range: np.ndarray
     intensity: np.ndarray
     beam: np.ndarray
+    bin: np.ndarray
     peak: np.ndarray
+
+    def support_image(self, shape: tuple[int, int], cat: str = "b") -> np.ndarray:
+        """Boolean polar image of the category's points (a: peaks only; b, c: regions)."""
+        img = np.zeros(shape, dtype=bool)
+        sel = self.peak if cat == "a" else slice(None)
+        img[self.beam[sel], self.bin[sel]] = True
+        return img
 
     def category(self, cat: str):
         """``(bearings, ranges, intensities_or_None)`` for ``extract_lines``.
@@ -54,14 +62,14 @@ class ScanPoints:
         return len(self.range)
 
 
-def smooth(intensity: np.ndarray, median: bool = True) -> np.ndarray:
-    """Median 3x3 (optional) then Gaussian 3x3 of a float image (returned as float32)."""
+def smooth(intensity: np.ndarray, median: bool = True, gaussian: bool = True) -> np.ndarray:
+    """Median 3x3 (optional) then Gaussian 3x3 (optional) of a float image (float32)."""
     import cv2  # local: keep the package import cheap
 
     img = np.ascontiguousarray(intensity, dtype=np.float32)
     if median:
         img = cv2.medianBlur(img, 3)
-    return cv2.GaussianBlur(img, (3, 3), 0)
+    return cv2.GaussianBlur(img, (3, 3), 0) if gaussian else img
 
 
 def first_region_mask(smoothed: np.ndarray, threshold: float, min_bin: int = 0, window: int = 64):
@@ -106,11 +114,13 @@ def _region_points(smoothed: np.ndarray, start, stop, has):
 
 
 def extract_points(intensity: np.ndarray, bearings: np.ndarray, ranges: np.ndarray, threshold: float = 0.01,
-                   min_range: float = 0.0, median: bool = True, min_region_bins: int = 2) -> ScanPoints:
+                   min_range: float = 0.0, median: bool = True, min_region_bins: int = 2,
+                   gaussian: bool = True) -> ScanPoints:
     """Image processing of SPEC 4.3: smoothed, thresholded first-peak points of every beam.
 
     ``min_region_bins`` drops first regions shorter than that many bins (left-over speckle;
-    a wall return is several bins long since sigma >= 2 cm).
+    a wall return is several bins long since sigma >= 2 cm). ``median`` / ``gaussian`` switch
+    the filters off (line-space images of SPEC 4.2 are counts and must not be smoothed).
     """
     intensity = np.asarray(intensity)
     bearings = np.asarray(bearings, dtype=float)
@@ -119,12 +129,12 @@ def extract_points(intensity: np.ndarray, bearings: np.ndarray, ranges: np.ndarr
         raise ValueError(f"image shape {intensity.shape} does not match {len(bearings)} beams x {len(ranges)} bins")
     if not np.isfinite(intensity).all():  # treat corrupt pixels as no return (cheap check first)
         intensity = np.nan_to_num(intensity, nan=0.0, posinf=0.0, neginf=0.0)
-    sm = smooth(intensity, median=median)
+    sm = smooth(intensity, median=median, gaussian=gaussian)
     min_bin = int(np.searchsorted(ranges, min_range))
     start, stop, has = first_region_mask(sm, threshold, min_bin)
     has &= (stop - start) >= min_region_bins
     beam, k, inten, peak = _region_points(sm, start, stop, has)
-    return ScanPoints(bearings[beam], ranges[k], inten.astype(float), beam, peak.astype(int))
+    return ScanPoints(bearings[beam], ranges[k], inten.astype(float), beam, k, peak.astype(int))
 
 
 def to_cartesian(bearings, ranges) -> np.ndarray:

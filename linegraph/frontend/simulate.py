@@ -179,9 +179,19 @@ def simulate_image(segments, pose, sensor: SonarModel = MB2250, rng: np.random.G
     r_hit, seg_idx, beta = cast_rays(segments, pose[:2], pose[2] + b, sensor.min_range, sensor.max_range)
     img = np.zeros((len(b), len(ranges)), dtype=np.float32)
 
-    rows = np.flatnonzero(np.isfinite(r_hit))
+    render_returns(img, ranges, np.flatnonzero(np.isfinite(r_hit)), r_hit, beta, sensor, rng, noise)
+    add_image_noise(img, rng, noise)
+    return PolarImage(img, b, ranges, r_hit, seg_idx, beta)
+
+
+def render_returns(img: np.ndarray, ranges: np.ndarray, rows: np.ndarray, r_hit: np.ndarray, beta: np.ndarray,
+                   sensor: SonarModel, rng: np.random.Generator | None, noise: ImageNoise, gain: float = 1.0) -> None:
+    """Add the beam profiles of the hits ``r_hit[rows]`` (incidence ``beta[rows]``, rad) to
+    ``img`` with the per-beam artefacts: range/amplitude jitter, dropout patches and ghost
+    peaks behind the return (only when ``rng`` is given). ``gain`` scales every amplitude
+    (the 3D simulator splits a beam's energy over its vertical rays)."""
     beta_deg = np.rad2deg(beta[rows])
-    amp = sensor.profile.amplitude(beta_deg)
+    amp = gain * sensor.profile.amplitude(beta_deg)
     sigma = sensor.profile.sigma_m(beta_deg)
     r_draw = r_hit[rows].copy()
     if rng is not None and len(rows):
@@ -192,25 +202,28 @@ def simulate_image(segments, pose, sensor: SonarModel = MB2250, rng: np.random.G
         for lo, hi in _patches(rng, len(rows), noise.dropout_rate, noise.dropout_beams):
             amp[lo:hi] *= rng.uniform(0.0, noise.dropout_gain)
     _render_profiles(img, ranges, rows, r_draw, amp, sigma)
-
     if rng is not None and len(rows):
         for lo, hi in _patches(rng, len(rows), noise.ghost_rate, noise.ghost_beams):
             delay = rng.uniform(*noise.ghost_delay)
-            gain = rng.uniform(*noise.ghost_gain)
+            g = rng.uniform(*noise.ghost_gain)
             sel = slice(lo, hi)
             keep = r_draw[sel] + delay < ranges[-1]
             _render_profiles(img, ranges, rows[sel][keep], r_draw[sel][keep] + delay,
-                             gain * amp[sel][keep], sigma[sel][keep])
-    if rng is not None:
-        if noise.background > 0:
-            img += noise.background * rng.standard_exponential(img.shape, dtype=np.float32)
-        if noise.speckle > 0:
-            n = int(rng.binomial(img.size, noise.speckle))
-            flat = rng.integers(0, img.size, n)
-            salt = rng.random(n) < 0.5
-            img.flat[flat[salt]] = rng.uniform(0.3, 1.0, int(salt.sum())).astype(np.float32)
-            img.flat[flat[~salt]] = 0.0
-    return PolarImage(img, b, ranges, r_hit, seg_idx, beta)
+                             g * amp[sel][keep], sigma[sel][keep])
+
+
+def add_image_noise(img: np.ndarray, rng: np.random.Generator | None, noise: ImageNoise) -> None:
+    """Exponential background and salt-and-pepper speckle, in place (nothing without ``rng``)."""
+    if rng is None:
+        return
+    if noise.background > 0:
+        img += noise.background * rng.standard_exponential(img.shape, dtype=np.float32)
+    if noise.speckle > 0:
+        n = int(rng.binomial(img.size, noise.speckle))
+        flat = rng.integers(0, img.size, n)
+        salt = rng.random(n) < 0.5
+        img.flat[flat[salt]] = rng.uniform(0.3, 1.0, int(salt.sum())).astype(np.float32)
+        img.flat[flat[~salt]] = 0.0
 
 
 @dataclass(frozen=True)
