@@ -40,7 +40,7 @@ class ScanConfig:
     """Mounting and extraction parameters (reasons in docs/MARINA.md)."""
 
     sense: float = -1.0
-    zero_deg: float = 243.0
+    zero_deg: float = 244.0
     max_range: float = 30.0
     rho_cell: float = 0.3
     theta_cell_deg: float = 1.0
@@ -48,11 +48,11 @@ class ScanConfig:
     inlier: float = 1.0
     max_gap: float = 3.0
     min_points: int = 40
-    min_length: float = 4.0
+    min_length: float = 6.0
     max_lines: int = 8
     cov_inflation: float = 10.0
-    sigma_rho_min: float = 0.2
-    sigma_theta_min_deg: float = 1.5
+    sigma_rho_min: float = 1.5
+    sigma_theta_min_deg: float = 8.0
 
 
 def compensate(q: np.ndarray, poses_p: np.ndarray, pose_ref: np.ndarray) -> np.ndarray:
