@@ -1,0 +1,29 @@
+"""Attention: where to point the sonar (SPEC section 5).
+
+* :func:`choose_pan` -- the attentive pan choice (A1 / A2) from a pose and map segments;
+* :func:`salience_maps` -- the weights, ``S_comb``, IoLR and ``S_map`` behind it (plots);
+* :class:`PanTiltUnit` -- the PTU model (mechanical limits, 2-degree steps, rate limit);
+* :func:`make_policy` -- the sensor configurations P1, P2, P3, A1, A2 behind one interface.
+
+Layers: this package uses only :mod:`linegraph.geometry` (and the error types); it never
+imports a backend or the simulator. Importing it does no work.
+"""
+
+from linegraph.attention.grid import Grid, make_grid, spiral_grid, square_grid
+from linegraph.attention.local_map import LocalMap, local_map
+from linegraph.attention.salience import (
+    SalienceMaps,
+    bearing_to_pan,
+    choose_pan,
+    circular_mean,
+    quantise_pan,
+    salience_maps,
+    sweep_target,
+)
+from linegraph.attention.weights import Weights, iolr, segment_weights
+
+__all__ = [
+    "Grid", "LocalMap", "SalienceMaps", "Weights",
+    "bearing_to_pan", "choose_pan", "circular_mean", "iolr", "local_map", "make_grid", "quantise_pan",
+    "salience_maps", "segment_weights", "spiral_grid", "square_grid", "sweep_target",
+]
