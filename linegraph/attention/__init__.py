@@ -11,8 +11,19 @@ imports a backend or the simulator. Importing it does no work.
 
 from linegraph.attention.grid import Grid, make_grid, spiral_grid, square_grid
 from linegraph.attention.local_map import LocalMap, local_map
+from linegraph.attention.policies import (
+    POLICY_NAMES,
+    AlongMotion,
+    Attentive,
+    FixedWorld,
+    Policy,
+    Sweep,
+    make_policy,
+)
+from linegraph.attention.ptu import PanTiltUnit, PTUConfig, PTUState
 from linegraph.attention.salience import (
     SalienceMaps,
+    attend,
     bearing_to_pan,
     choose_pan,
     circular_mean,
@@ -23,7 +34,8 @@ from linegraph.attention.salience import (
 from linegraph.attention.weights import Weights, iolr, segment_weights
 
 __all__ = [
-    "Grid", "LocalMap", "SalienceMaps", "Weights",
-    "bearing_to_pan", "choose_pan", "circular_mean", "iolr", "local_map", "make_grid", "quantise_pan",
+    "POLICY_NAMES", "AlongMotion", "Attentive", "FixedWorld", "Grid", "LocalMap", "PTUConfig", "PTUState",
+    "PanTiltUnit", "Policy", "SalienceMaps", "Sweep", "Weights",
+    "attend", "bearing_to_pan", "choose_pan", "circular_mean", "iolr", "local_map", "make_grid", "make_policy", "quantise_pan",
     "salience_maps", "segment_weights", "spiral_grid", "square_grid", "sweep_target",
 ]

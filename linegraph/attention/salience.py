@@ -119,16 +119,24 @@ def quantise_pan(pan, resolution: float = PAN_RESOLUTION, limits=PAN_LIMITS):
 
 def bearing_to_pan(bearing, prev_pan: float, limits=PAN_LIMITS):
     """Mechanical pan(s) looking along vehicle-frame ``bearing``: of ``bearing + 2 pi m``
-    (m = -1, 0, 1) within the limits, the one nearest ``prev_pan``; vectorised.
+    (m = 0, -1, 1) within the limits, the one nearest ``prev_pan`` (ties keep the bearing
+    itself); vectorised.
 
-    With limits ``[-pi, pi]`` this is the bearing itself except at exactly ``+-pi``, where
-    both limits look the same way and the nearer one wins. A bearing no candidate reaches
+    With limits ``[-pi, pi]`` this is the bearing itself except at ``+-pi``, where both
+    limits look the same way and the nearer one wins. A bearing no candidate reaches
     (limits narrower than a full turn) goes to the limit nearer in angle.
     """
     b = np.asarray(bearing, dtype=float)
-    cand = b[..., None] + np.array([-2 * np.pi, 0.0, 2 * np.pi])
+    prev = float(prev_pan)
+    if abs(limits[0] + np.pi) < 1e-12 and abs(limits[1] - np.pi) < 1e-12:
+        # Fast path for the full-turn PTU (the salience grid calls this on every point):
+        # only a bearing at +-pi has a second solution.
+        back = np.abs(b) >= np.pi - 1e-9
+        best = np.where(back, np.pi if prev >= 0 else -np.pi, np.clip(b, -np.pi, np.pi))
+        return float(best) if best.ndim == 0 else best
+    cand = b[..., None] + np.array([0.0, -2 * np.pi, 2 * np.pi])
     ok = (cand >= limits[0] - 1e-9) & (cand <= limits[1] + 1e-9)
-    cost = np.where(ok, np.abs(cand - prev_pan), np.inf)
+    cost = np.where(ok, np.abs(cand - prev), np.inf)
     best = np.take_along_axis(cand, np.argmin(cost, axis=-1)[..., None], axis=-1)[..., 0]
     none = ~ok.any(axis=-1)
     if np.any(none):

@@ -71,15 +71,20 @@ class _Workspace(threading.local):
     """
 
     def __init__(self) -> None:
-        self.shape: tuple[int, int] | None = None
+        self.points = -1
+        self.capacity = 0
 
-    def get(self, shape: tuple[int, int]):
-        if self.shape != shape:
-            n, g = shape
-            self.f = [np.empty(shape, _DTYPE) for _ in range(3)] + [np.empty((2 * n, g), _DTYPE)]
-            self.m = [np.empty(shape, dtype=bool) for _ in range(2)]
-            self.shape = shape
-        return self.f, self.m
+    def get(self, n_seg: int, n_pts: int):
+        # Keep buffers for the largest segment count seen on this grid size and hand out
+        # their leading rows (contiguous views): a map whose local segment count changes
+        # from call to call must not reallocate every time.
+        if n_pts != self.points or n_seg > self.capacity:
+            cap = max(n_seg, self.capacity if n_pts == self.points else 0)
+            self.f = [np.empty((cap, n_pts), _DTYPE) for _ in range(3)] + [np.empty((2 * cap, n_pts), _DTYPE)]
+            self.m = [np.empty((cap, n_pts), dtype=bool) for _ in range(2)]
+            self.points, self.capacity = n_pts, cap
+        A, B, C, E = (a[: (2 * n_seg if i == 3 else n_seg)] for i, a in enumerate(self.f))
+        return (A, B, C, E), tuple(m[:n_seg] for m in self.m)
 
 
 _WORK = _Workspace()
@@ -112,7 +117,7 @@ def segment_weights(grid: Grid, lmap: LocalMap, fov: float, max_range: float) ->
         z = np.zeros(n_pts)
         return Weights(z, z.copy(), z.copy())
     inv_n = 1.0 / n_seg
-    (A, B, C, E), (M1, M2) = _WORK.get((n_seg, n_pts))
+    (A, B, C, E), (M1, M2) = _WORK.get(n_seg, n_pts)
     pg = grid.packed
 
     # Incidence: A = |d_a|, d_a = wrap(b_g - theta_i).
