@@ -100,11 +100,10 @@ def local_map(pose, segments, max_range: float, min_length: float = 1e-9) -> Loc
     flip = rho < 0
     n[flip] *= -1.0
     rho = np.abs(rho)
-    theta = np.arctan2(n[:, 1], n[:, 0])
+    theta = wrap_angle(np.arctan2(n[:, 1], n[:, 0]))  # arctan2 may give -pi; keep (-pi, pi]
     b0 = np.arctan2(p0[:, 1], p0[:, 0])
     b1 = np.arctan2(p1[:, 1], p1[:, 0])
-    db = wrap_angle(b1 - b0) if idx.size else np.zeros(0)
+    db = wrap_angle(b1 - b0)  # the short way round: a segment not through the vehicle spans < pi
     span = np.abs(db)
-    centre = wrap_angle(b0 + 0.5 * db) if idx.size else np.zeros(0)
-    theta = wrap_angle(theta) if idx.size else np.zeros(0)
+    centre = wrap_angle(b0 + 0.5 * db)
     return LocalMap(v_pts, rho, theta, span, centre, dist, idx)
