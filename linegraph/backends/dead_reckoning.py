@@ -36,7 +36,7 @@ class DeadReckoning(Backend):
         if not self.config.use_heading:
             return
         H = np.array([[0.0, 0.0, 1.0]])
-        S = float(H @ self.P @ H.T) + heading.sigma ** 2
+        S = (H @ self.P @ H.T).item() + heading.sigma ** 2
         K = (self.P @ H.T) / S
         v = wrap_angle(heading.psi - self.x[2])
         self.x = self.x + (K * v).ravel()
