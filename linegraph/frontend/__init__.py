@@ -32,7 +32,7 @@ METHODS = ("split_merge", "incremental", "hough")
 
 # LineParams fields may be passed straight to extract_lines; anything else goes to the method.
 _SHARED = ("min_points", "min_length", "max_gap", "assign_distance", "merge_angle", "merge_distance",
-           "merge_gap", "covariance", "sigma_rho", "sigma_theta")
+           "merge_gap", "covariance", "sigma_rho", "sigma_theta", "max_incidence")
 
 
 def _validate(bearings, ranges, intensities):

@@ -17,8 +17,9 @@ the first-peak intensities, both resampled to 2 cm pixels.
 Uncertainty. Each case is a visible line of an arena frame whose returns are replaced by
 100 lines sampled from ``P_T = diag(sigma_rho^2, sigma_theta^2)``, ``sigma_rho ~ U[2, 10]`` cm,
 ``sigma_theta ~ U[0.3, 1.5]`` deg (SPEC 4.2 line-space image). The line is extracted by split
-and merge (category c); its covariance is estimated by the Hough-accumulator method
-(category a support = peaks, b/c = regions) and by a constant. The Hough scale ``s`` and
+and merge from every crossed pixel weighted by its count; its covariance is estimated by the
+Hough-accumulator method (category a support = the per-beam maximum, b/c = every crossed
+pixel) and by a constant. The Hough scale ``s`` and
 the constant are tuned once on separate calibration cases (another seed), then ``d_F`` and
 ``d_B`` are reported on the evaluation cases.
 """
@@ -251,6 +252,16 @@ def extraction_main(args) -> int:
 
 # ---- uncertainty -----------------------------------------------------------------------------
 
+def line_space_supports(img: np.ndarray) -> dict[str, np.ndarray]:
+    """Support images of a line-space image for the Hough covariance: ``"b/c"`` every pixel
+    some sampled line crosses (a line-space image has no ghosts, and its first "region" would
+    break up between sparse lines), ``"a"`` the per-beam maximum only."""
+    a = np.zeros(img.shape, dtype=bool)
+    rows = np.flatnonzero(img.max(axis=1) > 0)
+    a[rows, np.argmax(img[rows], axis=1)] = True
+    return {"a": a, "b/c": img > 0}
+
+
 def _uncertainty_cases(n_cases: int, seed: int):
     """Yield ``(P_T, raw Hough covs {a, bc}, seconds)`` for ``n_cases`` line-space cases."""
     rng = np.random.default_rng(seed)
@@ -273,17 +284,16 @@ def _uncertainty_cases(n_cases: int, seed: int):
         beams = clean.hit_segment == v.index
         img, _ = line_space_image((v.segment.rho, v.segment.theta), P_T, clean.bearings, clean.ranges, rng,
                                   n=100, beam_mask=beams)
-        pts = extract_points(img, clean.bearings, clean.ranges, threshold=0.5, min_range=sensor.min_range,
-                             median=False, gaussian=False, min_region_bins=1)
-        lines = extract_lines(*pts.category("c"))
+        supports = line_space_supports(img)
+        beam, k = np.nonzero(img)
+        lines = extract_lines(clean.bearings[beam], clean.ranges[k], img[beam, k])
         if not lines:
             continue
         est = min(lines, key=lambda ln: line_distance(ln.as_array(), (v.segment.rho, v.segment.theta), H_EXTRACTION))
         t0 = time.perf_counter()
         raw = {}
-        for cat, support_cat in (("a", "a"), ("b/c", "b")):
-            support = pts.support_image(img.shape, support_cat)
-            raw[cat] = hough_covariance(support, clean.bearings, clean.ranges, est.as_array(),
+        for cat in ("a", "b/c"):
+            raw[cat] = hough_covariance(supports[cat], clean.bearings, clean.ranges, est.as_array(),
                                         beams=np.flatnonzero(beams))
         cases.append((P_T, raw, (time.perf_counter() - t0) / 2))
     return cases

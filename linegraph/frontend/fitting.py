@@ -121,7 +121,9 @@ class LineParams:
     ``min_points`` counts beams (distinct bearings), so it means the same for one point per
     beam (category a) and for whole peak regions (b, c). ``covariance`` is ``"constant"``
     (``sigma_rho`` m, ``sigma_theta`` rad, SPEC 4.5, the default) or ``"fit"``
-    (:func:`fit_covariance`).
+    (:func:`fit_covariance`). ``max_incidence`` (rad): segments seen at a steeper angle
+    between the ray to their midpoint and their normal are rejected -- a sonar gets no return
+    there, so such "lines" are radial streaks of noise.
     """
 
     min_points: int = 10
@@ -134,6 +136,7 @@ class LineParams:
     covariance: str = "constant"
     sigma_rho: float = 0.03
     sigma_theta: float = float(np.deg2rad(1.0))
+    max_incidence: float = float(np.deg2rad(80.0))
 
     def __post_init__(self) -> None:
         if self.covariance not in ("constant", "fit"):
@@ -312,7 +315,8 @@ def finish_lines(atoms: Atoms, labels: np.ndarray, n_groups: int, params: LinePa
         else:
             i += 1
 
-    segs = [sg for sg in segs if sg["nb"] >= params.min_points and sg["s1"] - sg["s0"] >= params.min_length]
+    segs = [sg for sg in segs if sg["nb"] >= params.min_points and sg["s1"] - sg["s0"] >= params.min_length
+            and _incidence(sg) <= params.max_incidence]
     if not segs:
         return []
     fr = lines_from_moments(np.stack([sg["M"] for sg in segs]))
@@ -327,6 +331,12 @@ def finish_lines(atoms: Atoms, labels: np.ndarray, n_groups: int, params: LinePa
             cov = fit_covariance(Fit(r, t, sg["s0"], sg["s1"], sm, s2, ne, vs))
         out.append(ExtractedLine(seg, cov, sg["n"], sg["nb"], float(np.sqrt(s2))))
     return out
+
+
+def _incidence(sg: dict) -> float:
+    """Angle between the ray to the segment's midpoint and the segment's normal (rad)."""
+    mid = _endpoints(sg["rho"], sg["theta"], sg["s0"], sg["s1"]).mean(axis=0)
+    return float(abs(wrap_angle(np.arctan2(mid[1], mid[0]) - sg["theta"])))
 
 
 def _endpoints(rho, theta, s0, s1) -> np.ndarray:

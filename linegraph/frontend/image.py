@@ -115,12 +115,15 @@ def _region_points(smoothed: np.ndarray, start, stop, has):
 
 def extract_points(intensity: np.ndarray, bearings: np.ndarray, ranges: np.ndarray, threshold: float = 0.01,
                    min_range: float = 0.0, median: bool = True, min_region_bins: int = 2,
-                   gaussian: bool = True) -> ScanPoints:
+                   gaussian: bool = True, max_region: float | None = 0.5) -> ScanPoints:
     """Image processing of SPEC 4.3: smoothed, thresholded first-peak points of every beam.
 
     ``min_region_bins`` drops first regions shorter than that many bins (left-over speckle;
     a wall return is several bins long since sigma >= 2 cm). ``median`` / ``gaussian`` switch
     the filters off (line-space images of SPEC 4.2 are counts and must not be smoothed).
+    ``max_region`` (m): a first region longer than this is no surface return (saturation,
+    near-field ringing; a wall's peak region is ~10 cm even at grazing incidence) and its beam
+    is dropped; ``None`` keeps it.
     """
     intensity = np.asarray(intensity)
     bearings = np.asarray(bearings, dtype=float)
@@ -133,6 +136,8 @@ def extract_points(intensity: np.ndarray, bearings: np.ndarray, ranges: np.ndarr
     min_bin = int(np.searchsorted(ranges, min_range))
     start, stop, has = first_region_mask(sm, threshold, min_bin)
     has &= (stop - start) >= min_region_bins
+    if max_region is not None and len(ranges) > 1:
+        has &= (stop - start) * (ranges[1] - ranges[0]) <= max_region
     beam, k, inten, peak = _region_points(sm, start, stop, has)
     return ScanPoints(bearings[beam], ranges[k], inten.astype(float), beam, k, peak.astype(int))
 

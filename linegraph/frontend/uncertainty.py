@@ -71,7 +71,7 @@ def overlap_ratios(support: np.ndarray, bearings, ranges, rho_c: np.ndarray, the
 
 def hough_covariance(support: np.ndarray, bearings, ranges, line, beams: np.ndarray | None = None,
                      rho_res: float = 0.01, theta_res: float = float(np.deg2rad(0.2)),
-                     rho_window: float = 0.4, theta_window: float = float(np.deg2rad(6.0)),
+                     rho_window: float = 0.4, theta_window: float = float(np.deg2rad(8.0)),
                      overlap_fraction: float = 0.52, scale: float = 1.0) -> np.ndarray:
     """Covariance of ``line = (rho, theta)`` by region growing in a local accumulator.
 

@@ -1,0 +1,51 @@
+"""Smoke tests of the frontend benchmarks and the figure (quick mode)."""
+
+import json
+from argparse import Namespace
+
+import numpy as np
+import pytest
+
+from linegraph.frontend import bench
+
+
+def test_extraction_match_counts_found_lines():
+    from linegraph.frontend.simulate import VisibleLine
+    from linegraph.geometry import Segment
+
+    truth = [VisibleLine(0, Segment(4.0, 0.2, 2.0, 0.0), 50)]
+    tally = bench.Tally()
+    bench.match([Segment(4.05, 0.21, 1.0, 0.5), Segment(9.0, 1.0, 1.0, 0.0)], truth, tally)
+    assert (tally.found, tally.visible, tally.segments) == (1, 1, 2)
+    assert tally.d_rho[0] == pytest.approx(0.05)
+    tally2 = bench.Tally()
+    bench.match([Segment(4.0, 0.2, 1.0, 5.0)], truth, tally2)       # right line, wrong place
+    assert tally2.found == 0
+
+
+def test_extraction_benchmark_quick(tmp_path, capsys):
+    assert bench.extraction_main(Namespace(quick=True, seed=0, out=str(tmp_path))) == 0
+    text = capsys.readouterr().out
+    assert "Split & merge c" in text and "cv2.HoughLinesP" in text and "targets" in text
+    res = json.loads((tmp_path / "bench_extraction.json").read_text())
+    sm = res["rows"]["split_merge c"]
+    assert sm["visible"] > 50 and sm["pct_found"] > 80 and sm["rmse_dh_cm"] < 10
+    for name, row in res["rows"].items():
+        assert row["frames"] == res["config"]["frames"], name
+        assert np.isfinite(row["fps"]), name
+
+
+def test_uncertainty_benchmark_quick(tmp_path, capsys):
+    assert bench.uncertainty_main(Namespace(quick=True, seed=0, out=str(tmp_path))) == 0
+    text = capsys.readouterr().out
+    assert "constant" in text and "Hough accumulator, a" in text
+    res = json.loads((tmp_path / "bench_uncertainty.json").read_text())
+    for row in res["rows"].values():
+        assert np.isfinite(row["rmse_dF"]) and np.isfinite(row["rmse_dB"]) and row["rmse_dF"] >= 0
+
+
+def test_frontend_figure(tmp_path):
+    from linegraph.frontend.picture import render_frontend_figure
+
+    path = render_frontend_figure(tmp_path / "f.png", seed=1)
+    assert path.exists() and path.stat().st_size > 20_000
