@@ -314,7 +314,7 @@ def run_uncertainty(quick: bool = False, seed: int = 0) -> dict:
     PT_test = [c[0] for c in test]
     rows = {}
     tuned = {}
-    scales = np.geomspace(0.05, 50.0, 121)
+    scales = np.geomspace(0.002, 50.0, 177)
     for cat in ("a", "b/c"):
         # tune s once: minimise the mean d_F on the calibration cases
         cal_raw = [c[1][cat] for c in calib]
