@@ -65,6 +65,8 @@ from linegraph.geometry import wrap_angle
 
 #: Configurations of the experiments: dead reckoning, the thesis's five, and the new one.
 CONFIGS = ("DR", "P1", "P2", "P3", "A1", "A2", "IG")
+#: Every configuration name :func:`make_config_policy` knows (``FWD``: passive forward-looking).
+ALL_CONFIGS = CONFIGS + ("FWD",)
 
 
 @dataclass(frozen=True)
@@ -174,6 +176,8 @@ def make_config_policy(config: str, asc: ActiveScenario, **overrides) -> Optiona
     """The policy object of a configuration name (``None`` for ``DR``)."""
     if config == "DR":
         return None
+    if config == "FWD":
+        return Forward()
     params = asc.attention_params()
     params.update(overrides)
     if config in ("A1", "A2"):
@@ -188,7 +192,7 @@ def make_config_policy(config: str, asc: ActiveScenario, **overrides) -> Optiona
                                  pan_rate=asc.ptu.pan_rate, resolution=asc.ptu.resolution, **extra)
     if config in ("P1", "P2", "P3"):
         return make_policy(config)
-    raise ConfigError(f"unknown configuration {config!r}; choose from {', '.join(CONFIGS)}")
+    raise ConfigError(f"unknown configuration {config!r}; choose from {', '.join(ALL_CONFIGS)}")
 
 
 def odometry_draws(asc: ActiveScenario, seed: int, n: int) -> np.ndarray:
@@ -356,3 +360,46 @@ def legs_from_waypoints(start, waypoints, v: float, dt: float, turn_rate: float 
         else:
             legs.append({"v": vv, "omega": om, "n": 1})
     return [{"duration": round(l["n"] * dt, 6), "v": round(l["v"], 9), "omega": round(l["omega"], 9)} for l in legs]
+
+
+class Forward(Policy):
+    """``FWD``: the passive forward-looking sonar (pan held at 0; the pier's passive case)."""
+
+    name = "FWD"
+
+    def next_pan(self, t, pose, velocity_dir, segments, ptu_state) -> float:
+        return 0.0
+
+
+def loop_task(scenario: str, config: str, backend: str, seed: int, overrides: Optional[dict] = None) -> dict:
+    """One run as a picklable task for :func:`linegraph.experiments._parallel.run_tasks`.
+
+    ``overrides`` go to the configuration's policy (e.g. ``grid_spacing``, ``alpha_a``);
+    the result is :meth:`LoopResult.summary` plus the per-frame errors.
+    """
+    asc = load_active(scenario)
+    r = run_closed_loop(asc, config, backend, int(seed), **(overrides or {}))
+    out = r.summary()
+    out["errors"] = np.round(r.xy_errors, 6).tolist()
+    return out
+
+
+def aggregate(summaries: list[dict]) -> dict:
+    """Statistics over draws of one configuration.
+
+    ``mean``: mean over draws of each run's mean XY error (equal to the mean over all frames,
+    every run having the same frames); ``std``: standard deviation over draws of the run means
+    (the spread a reader of one run sees); ``max``: the largest error of any frame of any draw;
+    ``frames_with_lines``: the mean fraction of sonar frames with at least one line.
+    """
+    if not summaries:
+        raise ConfigError("no runs to aggregate")
+    means = np.array([s["mean"] for s in summaries])
+    errs = np.concatenate([np.asarray(s["errors"]) for s in summaries])
+    sight = np.array([s["sightings"] for s in summaries], dtype=float)
+    return {"mean": float(means.mean()), "std": float(means.std()), "max": float(errs.max()),
+            "rmse": float(np.sqrt(np.mean(errs ** 2))), "std_frames": float(errs.std()),
+            "mean_of_run_max": float(np.mean([s["max"] for s in summaries])),
+            "frames_with_lines": float(np.mean([s["frames_with_lines"] for s in summaries])),
+            "sightings_per_wall": sight.mean(axis=0).round(2).tolist() if sight.size else [],
+            "runs": len(summaries), "run_means": means.round(6).tolist()}
