@@ -38,7 +38,7 @@ def plot_run(path: str | Path, gt_poses: np.ndarray, est_poses: np.ndarray, land
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(loc="best", fontsize=8)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize=8, frameon=False)
     ax.set_title(title)
     if errors:
         ax = axes[0, 1]

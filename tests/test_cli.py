@@ -51,6 +51,7 @@ def _cli(*args):
     ["simulate", "--seed", "abc", "--out", "x"],
     ["simulate"],
     ["simulate", "--backend", "isam2", "--observation-model", "single", "--out", "x"],
+    ["simulate", "--sensor", "sonar", "--out", "x"],
 ])
 def test_bad_arguments_exit_nonzero_without_traceback(args, tmp_path):
     args = [a if a != "x" else str(tmp_path / "x") for a in args]

@@ -16,7 +16,9 @@ from typing import Sequence
 
 import numpy as np
 
-from linegraph.geometry import Segment, compose, inverse_transform_points, line_to_parent, project_interval, segment_from_interval
+from linegraph.geometry import (
+    Segment, compose, inverse_transform_points, line_to_parent, project_interval, segment_from_interval, transform_points,
+)
 from linegraph.stream import LineObservation
 
 
@@ -97,16 +99,20 @@ def observe_lines(pose: Sequence[float], walls: np.ndarray, cfg: LineSensorConfi
     """
     mount = (cfg.mount[0], cfg.mount[1], cfg.mount[2] + pan)
     sensor_pose = compose(pose, mount)
-    R = cfg.R
     obs, ids = [], []
     for wall, ends in visible_parts(sensor_pose, walls, cfg):
         local = inverse_transform_points(sensor_pose, ends)
         true = Segment.from_endpoints(local[0], local[1])
         noisy = np.array([true.rho, true.theta]) + rng.normal(0.0, [cfg.sigma_rho, cfg.sigma_theta])
-        # to the vehicle frame through g(z) of the mounting; extents follow the points
-        z_v, _, G_z = line_to_parent(mount, noisy)
-        ends_v = np.array([compose(mount, (p[0], p[1], 0.0))[:2] for p in local])
-        seg = segment_from_interval(z_v, project_interval(z_v, ends_v))
-        obs.append(LineObservation(np.array([seg.rho, seg.theta]), G_z @ R @ G_z.T, seg))
+        obs.append(sensor_line_to_vehicle(mount, noisy, cfg.R, local))
         ids.append(wall)
     return obs, ids
+
+
+def sensor_line_to_vehicle(mount: Sequence[float], z_sensor, R_sensor: np.ndarray, ends_sensor: np.ndarray) -> LineObservation:
+    """A sensor-frame line (with the two points bounding its extent) as a vehicle-frame
+    observation: ``z_v = g_mount(z)``, ``R_v = G_z R G_z^T``, extent projected on ``z_v``."""
+    z_v, _, G_z = line_to_parent(mount, z_sensor)
+    ends_v = transform_points(mount, ends_sensor)
+    seg = segment_from_interval(z_v, project_interval(z_v, ends_v))
+    return LineObservation(np.array([seg.rho, seg.theta]), G_z @ np.asarray(R_sensor, float) @ G_z.T, seg)
