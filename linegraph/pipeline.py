@@ -16,6 +16,7 @@ import numpy as np
 
 from linegraph.backends.base import BackendConfig, make_backend
 from linegraph.evaluation import error_stats, write_tum, xy_errors
+from linegraph.jsonio import to_jsonable as _jsonable  # noqa: F401  (kept for callers of the old name)
 from linegraph.runner import RunResult, run
 from linegraph.sim.scenario import Scenario, Simulation, load_scenario, simulate
 
@@ -93,18 +94,6 @@ def run_simulation(cfg: SimulationRunConfig, out: Optional[str | Path] = None) -
     if out is not None:
         write_outputs(Path(out), cfg, sim, result, err, metrics, dr)
     return SimulationRunResult(metrics, result, sim)
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return obj
 
 
 def write_outputs(out: Path, cfg: SimulationRunConfig, sim: Simulation, result: RunResult, err: np.ndarray,

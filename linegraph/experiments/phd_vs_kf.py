@@ -70,6 +70,7 @@ from linegraph.errors import ConfigError
 from linegraph.geometry import Segment, line_distance
 from linegraph.sim.world import LineMap, load_map
 from linegraph.stream import LineObservation
+from linegraph.jsonio import to_jsonable
 
 ARENA = "phd-five-walls"
 PD_MODELS = ("occlusion", "footprint")
@@ -526,18 +527,6 @@ def plot_map(path: str | Path, result: ExperimentResult, m: LineMap) -> None:
 
 # -- entry points -----------------------------------------------------------------------------
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return obj
-
-
 def run_experiment(noise: str = "low", seed: int = 1, out: Optional[str | Path] = None, plot: bool = True,
                    progress: bool = False, **overrides) -> ExperimentResult:
     """Load the arena, run both mappers, write ``metrics.json`` (with the per-step series)
@@ -547,7 +536,7 @@ def run_experiment(noise: str = "low", seed: int = 1, out: Optional[str | Path] 
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "metrics.json").write_text(json.dumps(_jsonable({**res.metrics, "series": res.series}), indent=1))
+        (out / "metrics.json").write_text(json.dumps(to_jsonable({**res.metrics, "series": res.series}), indent=1))
         if plot:
             names = [w["name"] for w in m.extra["walls"]]
             plot_landmark_error(out / "landmark_error.png", res)
