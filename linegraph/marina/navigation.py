@@ -26,7 +26,7 @@ which carry the Control events.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -46,13 +46,22 @@ class NavConfig:
     gaps give zero velocity with a large covariance).
     """
 
-    sigma_v: float = 0.03
+    sigma_v: float = 0.38
     sigma_omega: float = np.deg2rad(1.0)
-    sigma_heading: float = np.deg2rad(3.0)
+    sigma_heading: float = np.deg2rad(2.0)
     heading_every: int = 10
     dvl_y_sign: float = 1.0
     heading_source: str = "mti"
     max_velocity_gap: float = 5.0
+    #: heading of the dead-reckoned track used for motion compensation ("gyro" or "compass")
+    compensation_heading: str = "gyro"
+    #: compass calibration against the gyro (:func:`compass_calibration`): harmonics of the
+    #: deviation curve (0 = none), candidate lags (s), knot spacing of the gyro drift (s)
+    deviation_harmonics: int = 1
+    compass_lags: tuple = tuple(np.round(np.arange(0.0, 2.01, 0.1), 2))
+    drift_knot: float = 300.0
+    #: apply the calibration to the compass heading (False: raw compass, for comparison)
+    calibrate_compass: bool = True
 
 
 @dataclass(frozen=True)
@@ -72,6 +81,9 @@ class NavSeries:
     n_bottom: int
     n_water: int
     n_dropped: int
+    compass_lag: float = 0.0
+    deviation: tuple = ()
+    compass_residual: float = float("nan")
 
 
 def circular_mean(a: np.ndarray) -> float:
@@ -111,6 +123,54 @@ def gyro_bias(mti) -> float:
     return float(np.median(mti.gyro[:, 2] - dh))
 
 
+def _hat_basis(t: np.ndarray, knot: float) -> np.ndarray:
+    """Piecewise-linear (hat) basis on knots every ``knot`` s over ``t`` (n, m)."""
+    knots = np.arange(t[0], t[-1] + knot, knot)
+    return np.maximum(0.0, 1.0 - np.abs(t[:, None] - knots[None, :]) / knot)
+
+
+def _harmonics(psi: np.ndarray, n: int) -> np.ndarray:
+    if n == 0:
+        return np.zeros((psi.size, 0))
+    return np.column_stack([f(k * psi) for k in range(1, n + 1) for f in (np.sin, np.cos)])
+
+
+def compass_calibration(t: np.ndarray, psi_compass: np.ndarray, psi_gyro: np.ndarray, harmonics: int = 1,
+                        lags=(0.0,), knot: float = 300.0) -> tuple[float, np.ndarray, float]:
+    """Compass lag and deviation curve from the gyro alone (no DGPS).
+
+    Model, with ``psi_c`` the compass heading in W (rad, unwrapped) and ``psi_g`` the
+    integrated gyro (:func:`gyro_heading`)::
+
+        psi_c(t + lag) - psi_g(t) = d(t) + sum_k a_k sin(k psi) + b_k cos(k psi) + noise
+
+    ``d(t)`` (piecewise linear, knots every ``knot`` s) absorbs the integrated gyro bias
+    error and the unknown start heading; the harmonics are the compass's heading-dependent
+    deviation (hard/soft iron of the vehicle); ``lag`` (s) is the compass's delay against the
+    gyro. Linear least squares for each candidate lag; the lag with the smallest residual wins.
+    Returns ``(lag, coefficients (a_1, b_1, a_2, b_2, ...), residual RMS rad)``.
+    """
+    pc = np.unwrap(psi_compass)
+    B = _hat_basis(t - t[0], knot)
+    best = None
+    for lag in lags:
+        pl = np.interp(t + lag, t, pc)
+        H = _harmonics(wrap_angle(pl), harmonics)
+        A = np.hstack([B, H])
+        c, *_ = np.linalg.lstsq(A, pl - psi_gyro, rcond=None)
+        rms = float(np.sqrt(np.mean((pl - psi_gyro - A @ c) ** 2)))
+        if best is None or rms < best[2]:
+            best = (float(lag), c[B.shape[1]:], rms)
+    return best
+
+
+def apply_compass_calibration(t: np.ndarray, psi_compass: np.ndarray, lag: float, coef: np.ndarray) -> np.ndarray:
+    """Corrected heading ``psi_c(t + lag) - deviation(psi_c(t + lag))`` in W, wrapped (rad)."""
+    pl = np.interp(t + lag, t, np.unwrap(psi_compass))
+    dev = _harmonics(wrap_angle(pl), len(coef) // 2) @ coef if len(coef) else 0.0
+    return wrap_angle(pl - dev)
+
+
 def navigation_series(dvl, mti, cfg: NavConfig = NavConfig()) -> NavSeries:
     """Resample DVL velocities onto the MTi clock and convert headings/rates to W and V."""
     t = np.asarray(mti.time, float)
@@ -137,8 +197,14 @@ def navigation_series(dvl, mti, cfg: NavConfig = NavConfig()) -> NavSeries:
     b = gyro_bias(mti)
     omega = -(np.asarray(mti.gyro[:, 2]) - b)
     n_drop = int(len(dvl.time) - tv.size)
-    return NavSeries(t, vi, omega, wrap_angle(np.pi / 2 - h), v_ok, off, b, int((src == 1).sum()),
-                     int((src == 2).sum()), n_drop)
+    psi = wrap_angle(np.pi / 2 - h)
+    nav = NavSeries(t, vi, omega, psi, v_ok, off, b, int((src == 1).sum()), int((src == 2).sum()), n_drop)
+    if not cfg.calibrate_compass:
+        return nav
+    lag, coef, rms = compass_calibration(t, psi, gyro_heading(nav), cfg.deviation_harmonics, cfg.compass_lags,
+                                         cfg.drift_knot)
+    return replace(nav, psi=apply_compass_calibration(t, psi, lag, coef), compass_lag=lag,
+                   deviation=tuple(float(x) for x in coef), compass_residual=rms)
 
 
 def navigation_events(nav: NavSeries, cfg: NavConfig = NavConfig(), t_start: float = -np.inf,
@@ -162,18 +228,40 @@ def navigation_events(nav: NavSeries, cfg: NavConfig = NavConfig(), t_start: flo
     return events
 
 
-def dead_reckon(nav: NavSeries, x0: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
-    """Compass dead reckoning: ``(n, 3)`` poses ``(x, y, psi)`` in W at ``nav.t``.
+def gyro_heading(nav: NavSeries) -> np.ndarray:
+    """Heading in W (rad, unwrapped) from the bias-corrected gyro alone, anchored at the first
+    compass sample: ``psi_g(t_k) = psi(t_0) + sum_j (omega_{j-1} + omega_j)/2 (t_j - t_{j-1})``.
 
-    ``p_k = p_{k-1} + R(psi_k) v_k (t_k - t_{k-1})`` with ``psi`` straight from the compass:
-    the reference for motion compensation and the mounting search (relative poses over a
-    scan only, where compass heading is as good as it gets).
+    Why: over one 13.8-s sonar turn the compass under-reports heading changes (a 13.8-s
+    heading change of the MTi yaw is 0.943 of the gyro's, and the yaw lags the gyro by about
+    0.8 s), while the sonar's own line angles agree with the gyro (scan-to-scan line
+    innovations: correlation with the turn +0.40 with the compass, -0.03 with the gyro; see
+    docs/MARINA.md). The gyro drifts over minutes, which does not matter for the relative
+    poses within one turn.
     """
+    inc = 0.5 * (nav.omega[1:] + nav.omega[:-1]) * np.diff(nav.t)
+    return float(nav.psi[0]) + np.concatenate([[0.0], np.cumsum(inc)])
+
+
+def dead_reckon(nav: NavSeries, x0: tuple[float, float] = (0.0, 0.0), heading: str = "compass") -> np.ndarray:
+    """Dead reckoning: ``(n, 3)`` poses ``(x, y, psi)`` in W at ``nav.t``.
+
+    ``p_k = p_{k-1} + R(psi_k) v_k (t_k - t_{k-1})`` with ``psi`` straight from the compass
+    (``heading="compass"``) or from the integrated gyro (``"gyro"``, :func:`gyro_heading`).
+    The reference for motion compensation and the mounting search is ``"gyro"``: only
+    relative poses over one scan enter there, and those the gyro gets right.
+    """
+    if heading == "compass":
+        psi = nav.psi
+    elif heading == "gyro":
+        psi = gyro_heading(nav)
+    else:
+        raise DataError(f"dead_reckon: heading must be 'compass' or 'gyro', got {heading!r}")
     dt = np.diff(nav.t, prepend=nav.t[0])
-    c, s = np.cos(nav.psi), np.sin(nav.psi)
+    c, s = np.cos(psi), np.sin(psi)
     dx = (c * nav.v[:, 0] - s * nav.v[:, 1]) * dt
     dy = (s * nav.v[:, 0] + c * nav.v[:, 1]) * dt
-    return np.column_stack([x0[0] + np.cumsum(dx), x0[1] + np.cumsum(dy), nav.psi])
+    return np.column_stack([x0[0] + np.cumsum(dx), x0[1] + np.cumsum(dy), wrap_angle(psi)])
 
 
 def interpolate_track(t_query: np.ndarray, t: np.ndarray, poses: np.ndarray) -> np.ndarray:

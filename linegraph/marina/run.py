@@ -34,6 +34,10 @@ class MarinaConfig:
     association: AssociationConfig = field(default_factory=lambda: AssociationConfig(alpha=0.99, max_gap=3.0))
     initial_sigma: tuple[float, float, float] = (0.01, 0.01, 0.01)
     min_observations: int = 2
+    #: robust kernel on the line factors (None, "huber", "cauchy"; factor-graph backends only)
+    robust: Optional[str] = "cauchy"
+    #: how often (keyframes) the batch backend re-solves, so association sees fresh poses
+    batch_every: int = 1
 
 
 @dataclass
@@ -56,7 +60,7 @@ def build_stream(data, cfg: MarinaConfig = MarinaConfig(), scan_indices=None,
     from linegraph.marina.scans import scan_events
 
     nav = navigation_series(data.dvl, data.mti, cfg.nav)
-    track = dead_reckon(nav)
+    track = dead_reckon(nav, heading=cfg.nav.compensation_heading)
     tp = point_times(data.scans, data.pings)
     scans, clouds = scan_events(data.scans, tp, nav.t, track, cfg.scan, scan_indices)
     scans = [s for s in scans if s.t <= t_end]
@@ -72,26 +76,17 @@ def build_stream(data, cfg: MarinaConfig = MarinaConfig(), scan_indices=None,
     return MarinaStream(events, t0, psi0, nav, nav.t, track, clouds, len(scans))
 
 
-def _make_backend(name: str, bcfg: BackendConfig):
-    """:func:`make_backend`, except ``dr``: the core DeadReckoning.heading does ``float()`` on a
-    1x1 array, which this numpy refuses; the subclass does the same update on scalars."""
-    if name != "dr":
-        return make_backend(name, bcfg)
-    from linegraph.backends.dead_reckoning import DeadReckoning
-    from linegraph.geometry import wrap_angle
+def _graph_config(cfg: MarinaConfig):
+    from linegraph.backends.graph import GraphConfig
 
-    class _DR(DeadReckoning):
-        def heading(self, heading) -> None:
-            if not self.config.use_heading:
-                return
-            S = float(self.P[2, 2]) + heading.sigma ** 2
-            K = self.P[:, 2] / S
-            self.x = self.x + K * wrap_angle(heading.psi - self.x[2])
-            self.x[2] = wrap_angle(self.x[2])
-            IKH = np.eye(3) - np.outer(K, [0.0, 0.0, 1.0])
-            self.P = IKH @ self.P @ IKH.T + np.outer(K, K) * heading.sigma ** 2
+    return GraphConfig(batch_every=cfg.batch_every)
 
-    return _DR(bcfg)
+
+def _make_backend(name: str, bcfg: BackendConfig, graph=None):
+    """:func:`make_backend`; the factor-graph backends also take a :class:`GraphConfig`."""
+    if graph is not None and name in ("isam2", "batch"):
+        return make_backend(name, bcfg, graph=graph)
+    return make_backend(name, bcfg)
 
 
 def run_marina(backend_name: str, data=None, cfg: MarinaConfig = MarinaConfig(), out: Optional[Path] = None,
@@ -104,8 +99,9 @@ def run_marina(backend_name: str, data=None, cfg: MarinaConfig = MarinaConfig(),
     data = load_bundled() if data is None else data
     stream = build_stream(data, cfg, scan_indices, t_end)
     bcfg = BackendConfig(initial_pose=(0.0, 0.0, stream.psi0), initial_sigma=cfg.initial_sigma,
-                         association=cfg.association, min_observations=cfg.min_observations)
-    res = run(_make_backend(backend_name, bcfg), stream.events, progress=progress, total=len(stream.events),
+                         association=cfg.association, min_observations=cfg.min_observations,
+                         robust=cfg.robust)
+    res = run(_make_backend(backend_name, bcfg, _graph_config(cfg)), stream.events, progress=progress, total=len(stream.events),
               desc=f"marina {backend_name}")
     est = res.estimate
     gt_t, gt = dgps_track(data.dgps)

@@ -41,7 +41,7 @@ class ScanConfig:
 
     sense: float = -1.0
     zero_deg: float = 244.0
-    max_range: float = 30.0
+    max_range: float = 50.0
     rho_cell: float = 0.3
     theta_cell_deg: float = 1.0
     min_votes: int = 40
@@ -51,8 +51,11 @@ class ScanConfig:
     min_length: float = 6.0
     max_lines: int = 8
     cov_inflation: float = 10.0
-    sigma_rho_min: float = 1.5
-    sigma_theta_min_deg: float = 8.0
+    sigma_rho_min: float = 0.45
+    sigma_theta_min_deg: float = 2.0
+    #: line sets per 360-deg turn: 1 (a whole 13.8-s turn) or 2 (half turns, ~6.9 s each, as
+    #: the thesis's ~6 s line sets); the sectors do not overlap, so no echo is used twice
+    sectors_per_turn: int = 1
 
 
 def compensate(q: np.ndarray, poses_p: np.ndarray, pose_ref: np.ndarray) -> np.ndarray:
@@ -164,14 +167,20 @@ def scan_events(scans, point_t: np.ndarray, track_t: np.ndarray, track: np.ndarr
     theta, rng = scans.theta, scans.range
     for i in idx:
         sl = scans.scan(i)
-        tp = point_t[sl]
-        if tp.size == 0 or tp.min() < track_t[0] or tp.max() > track_t[-1]:
+        tp_all = point_t[sl]
+        if tp_all.size == 0 or tp_all.min() < track_t[0] or tp_all.max() > track_t[-1]:
             continue
-        t_ref = float(tp.max())
-        q = head_to_vehicle(theta[sl], rng[sl], cfg)
-        poses = interpolate_track(tp, track_t, track)
-        ref = interpolate_track(np.array([t_ref]), track_t, track)[0]
-        qc = compensate(q, poses, ref)
-        clouds[i] = qc
-        events.append(LineScan(t_ref, tuple(extract_lines(qc, cfg))))
+        ping_t = np.unique(tp_all)  # one time per ping, in order; sectors split the pings evenly
+        for k, part in enumerate(np.array_split(ping_t, cfg.sectors_per_turn)):
+            sel = (tp_all >= part[0]) & (tp_all <= part[-1])
+            tp = tp_all[sel]
+            if tp.size == 0:
+                continue
+            t_ref = float(tp.max())
+            q = head_to_vehicle(theta[sl][sel], rng[sl][sel], cfg)
+            poses = interpolate_track(tp, track_t, track)
+            ref = interpolate_track(np.array([t_ref]), track_t, track)[0]
+            qc = compensate(q, poses, ref)
+            clouds[(i, k) if cfg.sectors_per_turn > 1 else i] = qc
+            events.append(LineScan(t_ref, tuple(extract_lines(qc, cfg))))
     return events, clouds
