@@ -11,7 +11,7 @@ One run of an *active* scenario with one sensor configuration and one backend::
     each sonar time t_j (period T):
               the sonar samples the pan the PTU has *reached*   (observe_lines(pan=ptu.pan))
               backend.update(lines)
-              policy reads backend.estimate(), predicted to t_{j+1} with the last odometry,
+              policy reads backend.estimate(), predicted to t_{j+1} with the planned controls,
               and commands the PTU, which moves during the next interval
 
 **Sonar model.** The line sensor of :mod:`linegraph.sim.line_sensor` (visible wall parts within
@@ -43,6 +43,7 @@ The scenario file is a :mod:`linegraph.sim.scenario` file plus an ``"active"`` b
       "attention": {"max_range": 4.0, "grid_spacing": 0.5, ...},   # salience_maps keywords
       "initial_sigma": [m, m, rad],
       "odometry_period": s,                                        # backend odometry rate
+      "association": {"max_gap": m, "alpha": p},                   # data-association gate
       "waypoints": [...]                                           # documentation only
     }
 
@@ -92,6 +93,8 @@ class ActiveScenario:
     attention: dict = field(default_factory=dict)
     initial_sigma: tuple[float, float, float] = (1e-3, 1e-3, 1e-3)
     odometry_period: Optional[float] = None
+    #: keywords of :class:`~linegraph.backends.association.AssociationConfig` (e.g. ``max_gap``)
+    association: dict = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -130,7 +133,7 @@ def load_active(name_or_path: str | Path) -> ActiveScenario:
     init = a.get("initial_sigma", [1e-3, 1e-3, 1e-3])
     op = a.get("odometry_period")
     return ActiveScenario(sc, odo, ptu, dict(a.get("attention", {})), tuple(float(v) for v in init),
-                          None if op is None else float(op))
+                          None if op is None else float(op), dict(a.get("association", {})))
 
 
 @dataclass
@@ -210,8 +213,10 @@ def run_closed_loop(asc: ActiveScenario, config: str, backend: str = "ukf", seed
 
     ``config`` ``"DR"`` runs the dead-reckoning backend with the sonar unused. ``policy``
     overrides the configuration's default policy object (for sweeps of its parameters);
-    ``lookahead`` predicts the estimate to the next sonar time with the last odometry sample
-    before the policy reads it (the pan is sampled there, not now).
+    ``lookahead`` predicts the estimate to the next sonar time with the vehicle's *planned*
+    controls (the noise-free set-points of the trajectory, which the autopilot knows) before
+    the policy reads it: the pan is sampled there, not now, and in-place turns of 30 deg per
+    interval would otherwise point the head off by that much.
 
     ``odometry_period`` (default: the scenario's ``active.odometry_period``, else ``dt``):
     the backend gets one control per period, the mean of the ``n`` measured samples in it
@@ -231,7 +236,10 @@ def run_closed_loop(asc: ActiveScenario, config: str, backend: str = "ukf", seed
     if policy is not None:
         policy.reset()
     bname = "dr" if config == "DR" else backend
-    cfg = BackendConfig(initial_pose=tuple(sc.start), initial_sigma=asc.initial_sigma)
+    from linegraph.backends.association import AssociationConfig
+
+    cfg = BackendConfig(initial_pose=tuple(sc.start), initial_sigma=asc.initial_sigma,
+                        association=AssociationConfig(**asc.association))
     be = make_backend(bname, cfg, **(backend_kwargs or {}))
     U = true_controls(sc)
     noise = odometry_draws(asc, seed, len(U))
@@ -248,15 +256,20 @@ def run_closed_loop(asc: ActiveScenario, config: str, backend: str = "ukf", seed
     continuous = isinstance(policy, Sweep)  # P3 runs on its own clock, not the sonar's
     pose = np.array(sc.start, dtype=float)
 
-    def decide(t: float, u_last: np.ndarray) -> float:
+    def decide(t: float, k_now: int) -> float:
         est = be.estimate()
         p, P = est.pose.copy() if len(est.poses) else pose_start.copy(), est.pose_cov
+        # The vehicle's planned controls (the autopilot's set-points, noise-free) over the next
+        # sonar interval: the sonar samples at the end of it, so that is the pose to plan for.
+        plan = U[k_now:k_now + steps_per_scan]
+        u_next = plan[-1] if len(plan) else U[-1]
         if lookahead:
-            p, Fx, Fu = motion_model(p, u_last, T)
-            P = Fx @ P @ Fx.T + Fu @ (Q / steps_per_scan) @ Fu.T
+            for u in plan:
+                p, Fx, Fu = motion_model(p, u, dt)
+                P = Fx @ P @ Fx.T + Fu @ Q @ Fu.T  # Q per dt sample (the backend gets Q/n per n samples)
         course = None
-        if np.hypot(u_last[0], u_last[1]) > 1e-6:
-            course = float(wrap_angle(p[2] + np.arctan2(u_last[1], u_last[0])))
+        if np.hypot(u_next[0], u_next[1]) > 1e-6:
+            course = float(wrap_angle(p[2] + np.arctan2(u_next[1], u_next[0])))
         if getattr(policy, "needs_estimate", False):
             return policy.next_pan_from_estimate(t, p, course, P, est.landmarks, ptu.state)
         return policy.next_pan(t, p, course, est.landmark_segments(), ptu.state)
@@ -264,7 +277,7 @@ def run_closed_loop(asc: ActiveScenario, config: str, backend: str = "ukf", seed
     pose_start = pose.copy()
     times, est_p, true_p, reached, commanded, nl, ids_all = [], [], [], [], [], [], []
     if policy is not None:
-        ptu.command(decide(0.0, U[0] + noise[0]) if not continuous else policy.pan_at(0.0))
+        ptu.command(decide(0.0, 0) if not continuous else policy.pan_at(0.0))
     j = 0
     for k in range(1, len(U) + 1):
         t = k * dt
@@ -289,7 +302,7 @@ def run_closed_loop(asc: ActiveScenario, config: str, backend: str = "ukf", seed
         est_pose = np.asarray(cur(), dtype=float) if callable(cur) else be.estimate().pose.copy()
         cmd = pan
         if policy is not None and not continuous:
-            cmd = decide(t, u_meas)
+            cmd = decide(t, k)
             ptu.command(cmd)
         times.append(t)
         est_p.append(est_pose)

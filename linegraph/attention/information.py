@@ -11,7 +11,9 @@ vehicle-frame line is ``h_n(x) = (rho_n - x cos theta_n - y sin theta_n, theta_n
     J(c) = sum_{n visible at c} H_n^T S_n^-1 H_n                (3x3 pose information)
     gain(c) = 0.5 log det(I + P J(c)) = 0.5 (log det P - log det (P^-1 + J(c))^-1)
 
-i.e. the expected reduction of the pose entropy (nats) after one sonar frame at pan ``c``,
+i.e. the expected reduction of the pose entropy (nats) after one sonar frame at pan ``c``
+(``criterion="full"``), or of the position marginal's entropy (``"xy"``, the default: the
+experiments score XY error),
 with ``P`` the backend's pose marginal (predicted to the next sonar time). A landmark counts
 as *visible* at ``c`` when at least ``min_length`` of its extent lies within ``max_range``
 and within ``fov/2`` of the sonar axis ``psi + c`` (occlusion is ignored: cheap, and the
@@ -103,14 +105,27 @@ def landmark_information(pose, lines: np.ndarray, covs: np.ndarray, R: np.ndarra
     return np.swapaxes(H, 1, 2) @ np.linalg.solve(S, H)
 
 
-def information_gain(pose_cov: np.ndarray, info: np.ndarray, visible: np.ndarray) -> np.ndarray:
-    """``(C,)`` gains ``0.5 log det(I + P J(c))`` with ``J(c) = sum_n visible[c, n] info[n]``."""
+def information_gain(pose_cov: np.ndarray, info: np.ndarray, visible: np.ndarray, criterion: str = "xy") -> np.ndarray:
+    """``(C,)`` expected entropy reductions with ``J(c) = sum_n visible[c, n] info[n]``.
+
+    ``criterion="full"``: ``0.5 log det(I + P J)`` over the whole pose; ``"xy"`` (default):
+    ``0.5 (log det P_xy - log det P'_xy)`` over the position marginal of the posterior
+    ``P' = (P^-1 + J)^-1 = (I + P J)^-1 P`` -- the XY error is what the experiments score, and
+    heading information only counts through its correlation with position.
+    """
     P = np.asarray(pose_cov, dtype=float)
     J = np.einsum("cn,nij->cij", visible.astype(float), info)
     M = np.eye(3)[None] + P[None] @ J
-    sign, logdet = np.linalg.slogdet(M)
-    # I + P J has the spectrum of I + P^1/2 J P^1/2 >= 1; a non-positive sign is round-off only.
-    return 0.5 * np.where(sign > 0, logdet, 0.0)
+    if criterion == "full":
+        sign, logdet = np.linalg.slogdet(M)
+        # I + P J has the spectrum of I + P^1/2 J P^1/2 >= 1; a non-positive sign is round-off only.
+        return 0.5 * np.where(sign > 0, logdet, 0.0)
+    if criterion != "xy":
+        raise ConfigError(f"criterion must be 'xy' or 'full', got {criterion!r}")
+    post = np.linalg.solve(M, np.broadcast_to(P, M.shape))
+    s0, l0 = np.linalg.slogdet(P[:2, :2])
+    s1, l1 = np.linalg.slogdet(0.5 * (post[:, :2, :2] + np.swapaxes(post[:, :2, :2], 1, 2)))
+    return 0.5 * np.where((s1 > 0) & (s0 > 0), l0 - l1, 0.0)
 
 
 class InformationPolicy(Policy):
@@ -126,7 +141,8 @@ class InformationPolicy(Policy):
 
     def __init__(self, fov: float = np.deg2rad(90.0), max_range: float = 4.0, R: Optional[np.ndarray] = None,
                  min_length: float = 0.3, period: float = 1.0, pan_rate: float = np.deg2rad(30.0),
-                 gamma: float = 0.5, min_gain: float = 1e-3, resolution: float = PAN_RESOLUTION, **attentive):
+                 gamma: float = 0.5, min_gain: float = 1e-3, criterion: str = "xy", resolution: float = PAN_RESOLUTION,
+                 **attentive):
         super().__init__(resolution)
         if not (0 < gamma <= 1):
             raise ConfigError(f"gamma must lie in (0, 1], got {gamma}")
@@ -135,6 +151,9 @@ class InformationPolicy(Policy):
         self.fov, self.max_range, self.min_length = float(fov), float(max_range), float(min_length)
         self.R = np.diag([0.02 ** 2, np.deg2rad(1.0) ** 2]) if R is None else np.asarray(R, dtype=float)
         self.period, self.pan_rate, self.gamma, self.min_gain = float(period), float(pan_rate), float(gamma), float(min_gain)
+        if criterion not in ("xy", "full"):
+            raise ConfigError(f"criterion must be 'xy' or 'full', got {criterion!r}")
+        self.criterion = criterion
         self.pans = pan_candidates(resolution)
         self.fallback = Attentive("A2", resolution=resolution, fov=fov, max_range=max_range, **attentive)
         self.last_gains: Optional[np.ndarray] = None
@@ -149,7 +168,7 @@ class InformationPolicy(Policy):
     def utilities(self, pose, pose_cov, lines, covs, endpoints, prev_pan: float) -> np.ndarray:
         """``(C,)`` discounted gains over :attr:`pans` (see the module docstring)."""
         vis = visible_lengths(pose, endpoints, self.pans, self.fov, self.max_range) >= self.min_length
-        gain = information_gain(pose_cov, landmark_information(pose, lines, covs, self.R), vis)
+        gain = information_gain(pose_cov, landmark_information(pose, lines, covs, self.R), vis, self.criterion)
         steps = np.ceil(np.abs(self.pans - prev_pan) / (self.pan_rate * self.period) - 1e-9)
         return gain * self.gamma ** np.maximum(steps - 1.0, 0.0)
 
