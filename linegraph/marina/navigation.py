@@ -41,7 +41,9 @@ class NavConfig:
 
     ``sigma_v``: DVL velocity noise per axis, m/s; ``sigma_omega``: yaw-rate noise, rad/s;
     ``sigma_heading``: compass noise, rad; ``heading_every``: emit one Heading per this many
-    MTi samples; ``dvl_y_sign``: +1/-1, sign of DVL Y in V's y (left); ``max_velocity_gap``:
+    MTi samples, or 0: one Heading at every keyframe (scan) time only -- the default, since
+    the compass error is correlated over seconds (autocorrelation 0.94 at 1 s, 0.25 at 13.8 s
+    after the calibration), so 1-Hz samples fused as independent would overweight it; ``dvl_y_sign``: +1/-1, sign of DVL Y in V's y (left); ``max_velocity_gap``:
     s, longest stretch without a valid DVL sample that is bridged by interpolation (longer
     gaps give zero velocity with a large covariance).
     """
@@ -49,7 +51,7 @@ class NavConfig:
     sigma_v: float = 0.38
     sigma_omega: float = np.deg2rad(1.0)
     sigma_heading: float = np.deg2rad(2.0)
-    heading_every: int = 10
+    heading_every: int = 0
     dvl_y_sign: float = 1.0
     heading_source: str = "mti"
     max_velocity_gap: float = 5.0
@@ -208,8 +210,11 @@ def navigation_series(dvl, mti, cfg: NavConfig = NavConfig()) -> NavSeries:
 
 
 def navigation_events(nav: NavSeries, cfg: NavConfig = NavConfig(), t_start: float = -np.inf,
-                      t_end: float = np.inf) -> list:
-    """Control events (one per MTi interval) and Heading events (every ``heading_every``).
+                      t_end: float = np.inf, heading_times=None) -> list:
+    """Control events (one per MTi interval) and Heading events (every ``heading_every``
+    samples, or with ``heading_every = 0`` at ``heading_times``: the compass interpolated
+    circularly to each keyframe time, so every backend gets the same one heading per keyframe
+    at the keyframe's own time).
 
     Control ``k`` holds the velocities of sample ``k`` over ``[t_{k-1}, t_k]``; where the DVL
     gap is too long the velocity is 0 with a covariance of (1 m/s)^2 so the estimators know.
@@ -223,8 +228,14 @@ def navigation_events(nav: NavSeries, cfg: NavConfig = NavConfig(), t_start: flo
             dt = float(nav.t[k] - nav.t[sel[n - 1]])
             events.append(Control(float(nav.t[k]), dt, np.array([nav.v[k, 0], nav.v[k, 1], nav.omega[k]]),
                                   Q_ok if nav.v_ok[k] else Q_bad))
-        if n % cfg.heading_every == 0:
+        if cfg.heading_every > 0 and n % cfg.heading_every == 0:
             events.append(Heading(float(nav.t[k]), float(nav.psi[k]), cfg.sigma_heading))
+    if cfg.heading_every == 0 and heading_times is not None:
+        ht = np.asarray(heading_times, float)
+        ht = ht[(ht >= max(t_start, nav.t[0])) & (ht <= min(t_end, nav.t[-1]))]
+        psi = np.arctan2(np.interp(ht, nav.t, np.sin(nav.psi)), np.interp(ht, nav.t, np.cos(nav.psi)))
+        events.extend(Heading(float(a), float(b), cfg.sigma_heading) for a, b in zip(ht, psi))
+        events.sort(key=lambda e: e.t)  # stable: at equal times the Control stays first
     return events
 
 

@@ -37,7 +37,7 @@ class MarinaConfig:
     #: robust kernel on the line factors (None, "huber", "cauchy"; factor-graph backends only)
     robust: Optional[str] = "cauchy"
     #: how often (keyframes) the batch backend re-solves, so association sees fresh poses
-    batch_every: int = 1
+    batch_every: int = 2
 
 
 @dataclass
@@ -69,7 +69,7 @@ def build_stream(data, cfg: MarinaConfig = MarinaConfig(), scan_indices=None,
     t0 = max(float(nav.t[0]), float(data.dgps.time[0]))
     t1 = min(scans[-1].t, float(data.dgps.time[-1]))
     scans = [s for s in scans if t0 <= s.t <= t1]
-    nav_ev = navigation_events(nav, cfg.nav, t0, t1)
+    nav_ev = navigation_events(nav, cfg.nav, t0, t1, heading_times=[s.t for s in scans])
     # stable sort: at equal times navigation first, so a keyframe sees its own odometry
     events = sorted(nav_ev + scans, key=lambda e: e.t)
     psi0 = float(np.interp(t0, nav.t, np.unwrap(nav.psi)))

@@ -1,0 +1,84 @@
+"""Evidence figure for the sonar mounting: map entropy against the head's zero direction.
+
+For both rotation senses ``s = +1, -1`` and zero directions ``a0`` over the full circle, every
+scan point within ``max_range`` is placed with compass dead reckoning at its ping time
+(:func:`linegraph.marina.calibration.place_points`) and the entropy ``H`` (nats) of the 2D
+histogram of all points is computed (:func:`~linegraph.marina.calibration.map_entropy`).
+Lower is sharper. Coarse panel: 2-deg steps, 0.5-m cells, every 4th point; fine panel:
+0.5-deg steps about the best coarse angle, 0.25-m cells, all points. No DGPS is used.
+
+``python -m linegraph.marina.figures OUT.png`` writes the figure from the bundled data.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def mounting_entropy(data, nav_cfg=None, max_range: float = 50.0):
+    """Coarse and fine entropy sweeps; returns ``(coarse SweepResult, fine SweepResult)``."""
+    from linegraph.datasets import point_times
+    from linegraph.marina.calibration import mounting_sweep
+    from linegraph.marina.navigation import NavConfig, dead_reckon, interpolate_track, navigation_series
+
+    nav = navigation_series(data.dvl, data.mti, nav_cfg or NavConfig())
+    track = dead_reckon(nav)  # calibrated compass: the whole map needs absolute heading
+    tp = point_times(data.scans, data.pings)
+    ok = (tp >= nav.t[0]) & (tp <= nav.t[-1]) & (data.scans.range <= max_range)
+    poses = interpolate_track(tp[ok], nav.t, track)
+    a, r = data.scans.theta[ok], data.scans.range[ok]
+    sub = slice(None, None, 4)  # the coarse sweep only needs the shape of the curve
+    coarse = mounting_sweep(poses[sub], a[sub], r[sub], np.deg2rad(np.arange(0.0, 360.0, 2.0)), cell=0.5)
+    s_best, a_best, _ = coarse.best()
+    fine_angles = a_best + np.deg2rad(np.arange(-8.0, 8.01, 0.5))
+    fine = mounting_sweep(poses, a, r, fine_angles, senses=(s_best,), cell=0.25)
+    return coarse, fine
+
+
+def mounting_figure(data, out: Path) -> dict:
+    """Write the two-panel entropy figure to ``out``; return the numbers shown."""
+    from linegraph.plotting import _plt
+
+    coarse, fine = mounting_entropy(data)
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
+    for i, s in enumerate(coarse.senses):
+        ax[0].plot(np.rad2deg(coarse.angles), coarse.H[i], label=f"sense s = {int(s):+d}")
+    ax[0].set_xlabel("zero direction a0 [deg]")
+    ax[0].set_ylabel("map entropy [nats]")
+    ax[0].set_title("coarse: 2-deg steps, 0.5-m cells, 1/4 of the points")
+    ax[0].legend()
+    ax[0].grid(alpha=0.3)
+    s_best, a_best, h_best = fine.best()
+    ax[1].plot(np.rad2deg(fine.angles), fine.H[0], "o-", ms=3)
+    ax[1].axvline(np.rad2deg(a_best), color="k", ls=":", label=f"best {np.rad2deg(a_best):.1f} deg")
+    ax[1].set_xlabel("zero direction a0 [deg]")
+    ax[1].set_title(f"fine: s = {s_best:+d}, 0.5-deg steps, 0.25-m cells, all points")
+    ax[1].legend()
+    ax[1].grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    best = {int(s): (float(np.rad2deg(coarse.angles[np.argmin(coarse.H[i])])), float(coarse.H[i].min()))
+            for i, s in enumerate(coarse.senses)}
+    return {"coarse_best_per_sense": best, "fine_best_deg": float(np.rad2deg(a_best)) % 360.0,
+            "fine_best_entropy": h_best,
+            "fine": dict(zip(np.round(np.rad2deg(fine.angles) % 360.0, 1).tolist(), np.round(fine.H[0], 4).tolist()))}
+
+
+def main(argv=None) -> int:
+    from linegraph.datasets import load_bundled
+
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 1:
+        print("usage: python -m linegraph.marina.figures OUT.png", file=sys.stderr)
+        return 2
+    print(mounting_figure(load_bundled(), Path(argv[0])))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
