@@ -170,9 +170,12 @@ def scan_events(scans, point_t: np.ndarray, track_t: np.ndarray, track: np.ndarr
         tp_all = point_t[sl]
         if tp_all.size == 0 or tp_all.min() < track_t[0] or tp_all.max() > track_t[-1]:
             continue
-        ping_t = np.unique(tp_all)  # one time per ping, in order; sectors split the pings evenly
-        for k, part in enumerate(np.array_split(ping_t, cfg.sectors_per_turn)):
-            sel = (tp_all >= part[0]) & (tp_all <= part[-1])
+        # ping number j = 1..200 within the turn from the beam index (j = 200 - k, k = 0 -> 200;
+        # SOURCE.txt), so the sectors split the turn's pings evenly, not its echoes
+        j = np.where(scans.beam[sl] == 0, 200, 200 - scans.beam[sl].astype(np.int64))
+        sector = (j - 1) * cfg.sectors_per_turn // 200
+        for k in range(cfg.sectors_per_turn):
+            sel = sector == k
             tp = tp_all[sel]
             if tp.size == 0:
                 continue
