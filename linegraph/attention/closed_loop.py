@@ -355,10 +355,15 @@ def legs_from_waypoints(start, waypoints, v: float, dt: float, turn_rate: float 
                 fly(0.0, d / (n * dt), n)
         else:
             om_max = v / turn_radius
-            for _ in range(100000):
+            n_max = int(np.ceil(2 * np.pi / (om_max * dt)))
+            for i in range(n_max + 1):
                 d = float(wrap_angle(np.arctan2(*(target - pose[:2])[::-1]) - pose[2]))
                 if abs(d) <= 0.5 * om_max * dt:
                     break
+                if i == n_max:
+                    # a target inside the turning circle is never faced: the arc would circle forever
+                    raise ConfigError(f"waypoint {wp} is unreachable from {np.round(pose, 2).tolist()} "
+                                      f"with turn radius {turn_radius} m")
                 fly(v, np.sign(d) * om_max, 1)
         # straight: aim exactly (residual heading error below half a turn step), then go
         dist = float(np.hypot(*(target - pose[:2])))

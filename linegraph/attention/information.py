@@ -86,6 +86,15 @@ def visible_lengths(pose, endpoints: np.ndarray, pans: np.ndarray, fov: float, m
     return vis.sum(axis=2) * (lengths / k)[None, :]
 
 
+def segment_distance(pose, endpoints: np.ndarray) -> np.ndarray:
+    """``(N,)`` distance from the pose's position to each ``(2, 2)`` segment in ``endpoints``."""
+    E = np.asarray(endpoints, dtype=float).reshape(-1, 2, 2)
+    p = np.asarray(pose, dtype=float)[:2]
+    a, d = E[:, 0], E[:, 1] - E[:, 0]
+    s = np.clip(np.einsum("ni,ni->n", p - a, d) / np.maximum(np.einsum("ni,ni->n", d, d), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(a + s[:, None] * d - p, axis=1)
+
+
 def landmark_information(pose, lines: np.ndarray, covs: np.ndarray, R: np.ndarray) -> np.ndarray:
     """``(N, 3, 3)`` pose information ``H^T (R + L P_m L^T)^-1 H`` of one observation of each line.
 
@@ -141,8 +150,8 @@ class InformationPolicy(Policy):
 
     def __init__(self, fov: float = np.deg2rad(90.0), max_range: float = 4.0, R: Optional[np.ndarray] = None,
                  min_length: float = 0.3, period: float = 1.0, pan_rate: float = np.deg2rad(30.0),
-                 gamma: float = 0.5, min_gain: float = 1e-3, criterion: str = "xy", resolution: float = PAN_RESOLUTION,
-                 **attentive):
+                 gamma: float = 0.5, min_gain: float = 1e-3, criterion: str = "xy", sample_step: float = 0.1,
+                 resolution: float = PAN_RESOLUTION, **attentive):
         super().__init__(resolution)
         if not (0 < gamma <= 1):
             raise ConfigError(f"gamma must lie in (0, 1], got {gamma}")
@@ -154,6 +163,7 @@ class InformationPolicy(Policy):
         if criterion not in ("xy", "full"):
             raise ConfigError(f"criterion must be 'xy' or 'full', got {criterion!r}")
         self.criterion = criterion
+        self.sample_step = float(sample_step)
         self.pans = pan_candidates(resolution)
         self.fallback = Attentive("A2", resolution=resolution, fov=fov, max_range=max_range, **attentive)
         self.last_gains: Optional[np.ndarray] = None
@@ -167,7 +177,13 @@ class InformationPolicy(Policy):
 
     def utilities(self, pose, pose_cov, lines, covs, endpoints, prev_pan: float) -> np.ndarray:
         """``(C,)`` discounted gains over :attr:`pans` (see the module docstring)."""
-        vis = visible_lengths(pose, endpoints, self.pans, self.fov, self.max_range) >= self.min_length
+        # Only landmarks with some part within range can be seen at any pan (a cheap pre-filter:
+        # the distance from the pose to each segment).
+        near = segment_distance(pose, endpoints) <= self.max_range
+        vis = np.zeros((len(self.pans), len(lines)), dtype=bool)
+        if near.any():
+            vis[:, near] = visible_lengths(pose, endpoints[near], self.pans, self.fov, self.max_range,
+                                           self.sample_step) >= self.min_length
         gain = information_gain(pose_cov, landmark_information(pose, lines, covs, self.R), vis, self.criterion)
         steps = np.ceil(np.abs(self.pans - prev_pan) / (self.pan_rate * self.period) - 1e-9)
         return gain * self.gamma ** np.maximum(steps - 1.0, 0.0)
