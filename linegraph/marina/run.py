@@ -1,7 +1,8 @@
 """``linegraph marina``: the St. Pere Pescador log through one backend, evaluated against DGPS.
 
-Stream: Control (10 Hz, MTi clock) + Heading (1 Hz) from :mod:`~linegraph.marina.navigation`,
-one LineScan per 360-deg turn from :mod:`~linegraph.marina.scans`. Outputs in ``out``
+Stream: Control (10 Hz, MTi clock) + one calibrated compass Heading at every keyframe time
+from :mod:`~linegraph.marina.navigation`, one LineScan per 360-deg turn (its last ping) from
+:mod:`~linegraph.marina.scans`. Outputs in ``out``
 (mirroring :mod:`linegraph.pipeline`): ``trajectory.tum`` (keyframe poses, log time s, x east
 / y north m after the first-300-s rigid fit), ``ground_truth.tum`` (DGPS at the same times),
 ``metrics.json``, ``map.json`` (landmarks in the same aligned frame), ``config.json``,
@@ -114,6 +115,9 @@ def run_marina(backend_name: str, data=None, cfg: MarinaConfig = MarinaConfig(),
                                "align_rotation_deg": float(np.rad2deg(np.arctan2(R[1, 0], R[0, 0]))),
                                "mti_offset_deg": float(np.rad2deg(stream.nav.mti_offset)),
                                "gyro_bias_rad_s": stream.nav.gyro_bias,
+                               "compass_lag_s": stream.nav.compass_lag,
+                               "compass_deviation_deg": [float(np.rad2deg(c)) for c in stream.nav.deviation],
+                               "compass_residual_deg": float(np.rad2deg(stream.nav.compass_residual)),
                                "dvl_bottom_track": stream.nav.n_bottom, "dvl_water_track": stream.nav.n_water,
                                "dvl_dropped": stream.nav.n_dropped}
     metrics.update(stats)
