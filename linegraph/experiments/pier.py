@@ -1,0 +1,242 @@
+"""Pier experiment (SPEC section 6, "Attention, simulated", type D; the thesis's Fort William table).
+
+``linegraph experiment pier --runs N --out DIR`` flies the pier scenario (``attention_D``:
+pillars joined by cross beams, ~300 m of intertwined loops) ``N`` times with a *passive*
+forward-looking head (``FWD``, pan 0) and an *attentive* one (``A2`` by default, ``--attentive``
+chooses ``A1``, ``A2`` or ``IG``) under each backend (``--backends ekf,ukf,isam2``), plus dead
+reckoning, in the PTU-aware closed loop of :mod:`linegraph.attention.closed_loop`. Draw ``s``
+has the same noise under every configuration and backend. It writes
+
+* ``DIR/results.json``: ``{"passive": {"DR": stats, "ekf": stats, ...}, "attentive": {...},
+  "meta": {...}}`` with ``stats`` as in :func:`~linegraph.attention.closed_loop.aggregate`
+  (``mean``, ``std``, ``max`` XY error in m, ``frames_with_lines``);
+* ``DIR/table.md``: the table beside the thesis's Fort William numbers.
+
+Options:
+
+* ``--sweep-grid 0.1,0.6,1.2,2.4,3.6``: the attentive configuration at each grid spacing
+  (``grid_spacing`` of the salience map, r_max = the scenario's attention range);
+* ``--sweep-alpha 0.1``: every ``(alpha_a, alpha_o, alpha_d)`` on the simplex in that step;
+* ``--flow PNG``: the attention flow diagram -- at each point of a grid over the map, the best
+  look direction of the salience map (A1, true map, heading +X) drawn as an arrow.
+
+Sweeps use ``--sweep-backend`` (default ``ukf``) and ``--sweep-runs`` draws (default 2) on
+``--sweep-scenario`` (default: the main scenario).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from linegraph.errors import ConfigError
+
+#: The thesis's Fort William pier table (REFERENCE_RESULTS.md): sensor -> backend -> (mean, std, max).
+THESIS_PIER = {
+    "passive": {"DR": (9.82, 8.19, 26.14), "ekf": (6.49, 4.11, 14.89), "ukf": (3.90, 2.67, 8.86)},
+    "attentive": {"DR": (9.82, 8.19, 26.14), "ekf": (5.37, 3.30, 12.49), "ukf": (1.06, 0.77, 2.18)},
+}
+
+
+def run_pier(scenario: str = "attention_D", runs: int = 5, backends: Sequence[str] = ("ekf", "ukf", "isam2"),
+             attentive: str = "A2", passive: str = "FWD", seed0: int = 0, jobs: int = 1,
+             scheduler: Optional[str] = None, client: Any = None) -> dict:
+    """Passive vs attentive under each backend (and DR): ``{"passive": {...}, "attentive": {...}, "meta": {...}}``."""
+    from linegraph.attention.closed_loop import aggregate, loop_task
+    from linegraph.experiments._parallel import run_tasks
+
+    if int(runs) < 1:
+        raise ConfigError(f"--runs must be >= 1, got {runs}")
+    seeds = list(range(int(seed0), int(seed0) + int(runs)))
+    t0 = time.perf_counter()
+    tasks = [(scenario, "DR", "dr", s, None) for s in seeds]
+    tasks += [(scenario, cfg, be, s, None) for cfg in (passive, attentive) for be in backends for s in seeds]
+    out = run_tasks(loop_task, tasks, jobs=jobs, scheduler=scheduler, client=client)
+    by: dict[tuple, list] = {}
+    for (_, cfg, be, _, _), r in zip(tasks, out):
+        by.setdefault((cfg, be), []).append(r)
+    dr = aggregate(by[("DR", "dr")])
+    res: dict[str, Any] = {"passive": {"DR": dr}, "attentive": {"DR": dr}}
+    for key, cfg in (("passive", passive), ("attentive", attentive)):
+        for be in backends:
+            res[key][be] = aggregate(by[(cfg, be)])
+    res["meta"] = {"experiment": "pier", "scenario": scenario, "runs": int(runs), "seeds": seeds,
+                   "backends": list(backends), "passive": passive, "attentive": attentive,
+                   "sonar_model": "line sensor (linegraph.sim.line_sensor) sampled at the PTU's reached pan",
+                   "wall_time_s": round(time.perf_counter() - t0, 2)}
+    return res
+
+
+def format_pier_table(res: dict) -> str:
+    """Markdown: one row per sensor, mean / std / max per backend, and the thesis's row below ours."""
+    bes = ["DR"] + list(res["meta"]["backends"])
+    head = "| sensor | " + " | ".join(f"{b} mean | {b} std | {b} max" for b in bes) + " | frames with lines |"
+    lines = [head, "|" + "---|" * (2 + 3 * len(bes))]
+    for key in ("passive", "attentive"):
+        cells = []
+        for b in bes:
+            r = res[key][b]
+            cells.append(f"{r['mean']:.2f} | {r['std']:.2f} | {r['max']:.2f}")
+        fwl = np.mean([res[key][b]["frames_with_lines"] for b in bes if b != "DR"])
+        name = f"{key} ({res['meta'][key]})"
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {fwl:.2f} |")
+        th = THESIS_PIER[key]
+        tcells = [" | ".join("%.2f" % v for v in th[b]) if b in th else " |  | " for b in bes]
+        lines.append(f"| thesis {key} | " + " | ".join(tcells) + " |  |")
+    m = res["meta"]
+    return (f"Pier ({m['scenario']}), {m['runs']} draws, XY error (m). The thesis's row has DR, EKF and UKF only.\n\n"
+            + "\n".join(lines) + "\n")
+
+
+def simplex(step: float = 0.1) -> list[tuple[float, float, float]]:
+    """Every ``(alpha_a, alpha_o, alpha_d)`` with entries in ``[0, 1]`` on a ``step`` lattice summing to 1."""
+    n = int(round(1.0 / step))
+    if n < 1 or abs(n * step - 1.0) > 1e-9:
+        raise ConfigError(f"the simplex step must divide 1, got {step}")
+    return [(round(i / n, 6), round(j / n, 6), round((n - i - j) / n, 6)) for i in range(n + 1) for j in range(n + 1 - i)]
+
+
+def sweep(scenario: str, config: str, backend: str, runs: int, param_sets: Sequence[dict], jobs: int = 1,
+          scheduler: Optional[str] = None, client: Any = None) -> list[dict]:
+    """Mean / std / max XY error of ``config`` for each parameter set (same draws for all)."""
+    from linegraph.attention.closed_loop import aggregate, loop_task
+    from linegraph.experiments._parallel import run_tasks
+
+    seeds = list(range(int(runs)))
+    tasks = [(scenario, config, backend, s, dict(p)) for p in param_sets for s in seeds]
+    out = run_tasks(loop_task, tasks, jobs=jobs, scheduler=scheduler, client=client)
+    rows = []
+    for i, p in enumerate(param_sets):
+        a = aggregate(out[i * len(seeds):(i + 1) * len(seeds)])
+        rows.append({"params": dict(p), **{k: a[k] for k in ("mean", "std", "max", "frames_with_lines")}})
+    return rows
+
+
+def flow_field(segments: np.ndarray, bounds: tuple[float, float, float, float], step: float = 1.0,
+               policy: str = "A1", **params) -> dict[str, np.ndarray]:
+    """Best look direction (map frame, rad) at each point of a grid over ``bounds``.
+
+    At each point the vehicle is placed with heading 0 (+X) and the salience map of the true
+    map ``segments`` is evaluated (:func:`~linegraph.attention.salience.salience_maps`); the
+    winner's bearing is the look direction, its ``S_map`` value the strength (NaN when nothing
+    lies within range).
+    """
+    from linegraph.attention.salience import salience_maps
+
+    xmin, ymin, xmax, ymax = bounds
+    xs = np.arange(xmin + 0.5 * step, xmax, step)
+    ys = np.arange(ymin + 0.5 * step, ymax, step)
+    X, Y = np.meshgrid(xs, ys)
+    ang = np.full(X.shape, np.nan)
+    val = np.full(X.shape, np.nan)
+    for idx in np.ndindex(X.shape):
+        m = salience_maps((X[idx], Y[idx], 0.0), segments, 0.0, policy, **params)
+        if m.winner is not None:
+            ang[idx] = m.winner_bearing
+            val[idx] = m.s_map[m.winner]
+    return {"x": X, "y": Y, "direction": ang, "strength": val}
+
+
+def plot_flow(scenario: str, path: Path, step: float = 1.0, policy: str = "A1", ax=None, **params):
+    """Draw the flow diagram of ``scenario`` (walls, arrows of the best look direction); save to ``path``."""
+    import matplotlib
+
+    if ax is None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from linegraph.attention.closed_loop import load_active
+
+    asc = load_active(scenario)
+    segs = asc.base.map.segments
+    p = asc.attention_params()
+    p.update(params)
+    x0, y0, x1, y1 = asc.base.map.bounds()
+    f = flow_field(segs, (x0, y0, x1, y1), step, policy, **p)
+    own = ax is None
+    if own:
+        fig, ax = plt.subplots(figsize=(9, 9 * max(0.4, (y1 - y0) / max(x1 - x0, 1e-9))))
+    for s in segs:
+        ax.plot(s[:, 0], s[:, 1], "k-", lw=1.5)
+    ok = np.isfinite(f["direction"])
+    q = ax.quiver(f["x"][ok], f["y"][ok], np.cos(f["direction"][ok]), np.sin(f["direction"][ok]), f["strength"][ok],
+                  cmap="viridis", scale=1.0 / (0.7 * step), scale_units="xy", angles="xy", width=0.003)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"Attention flow ({policy}): best look direction, {scenario}, r_max {p['max_range']:.0f} m")
+    if own:
+        fig.colorbar(q, ax=ax, label="winning S_map", shrink=0.7)
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+    return f
+
+
+def _floats(s: str) -> list[float]:
+    try:
+        return [float(v) for v in s.split(",") if v.strip()]
+    except ValueError as exc:
+        raise ConfigError(f"expected comma-separated numbers, got {s!r}") from exc
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="linegraph experiment pier", description=__doc__.split("\n\n")[0])
+    p.add_argument("--scenario", default="attention_D", help="active scenario (default: the pier D)")
+    p.add_argument("--runs", type=int, default=5, help="noise draws per configuration")
+    p.add_argument("--backends", default="ekf,ukf,isam2", help="comma-separated backends")
+    p.add_argument("--attentive", default="A2", choices=("A1", "A2", "IG"), help="the attentive configuration")
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--jobs", type=int, default=1, help="local worker processes (-1: all cores)")
+    p.add_argument("--scheduler", default=None, help="address of a running Dask scheduler")
+    p.add_argument("--skip-table", action="store_true", help="only the sweeps / flow diagram")
+    p.add_argument("--sweep-grid", default=None, help="grid spacings (m) to sweep, e.g. 0.1,0.6,1.2,2.4,3.6")
+    p.add_argument("--sweep-alpha", type=float, default=None, help="simplex step for the alpha sweep, e.g. 0.1")
+    p.add_argument("--sweep-scenario", default=None, help="scenario of the sweeps (default --scenario)")
+    p.add_argument("--sweep-backend", default="ukf")
+    p.add_argument("--sweep-runs", type=int, default=2)
+    p.add_argument("--flow", type=Path, default=None, help="write the attention flow diagram to this PNG")
+    return p
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    a = _parser().parse_args(argv)
+    a.out.mkdir(parents=True, exist_ok=True)
+    res: dict[str, Any] = {}
+    if not a.skip_table:
+        backends = [b.strip() for b in a.backends.split(",") if b.strip()]
+        res = run_pier(a.scenario, a.runs, backends, a.attentive, jobs=a.jobs, scheduler=a.scheduler)
+        table = format_pier_table(res)
+        (a.out / "table.md").write_text(table)
+        print(table, end="")
+    sc = a.sweep_scenario or a.scenario
+    if a.sweep_grid:
+        rows = sweep(sc, a.attentive, a.sweep_backend, a.sweep_runs, [{"grid_spacing": g} for g in _floats(a.sweep_grid)],
+                     a.jobs, a.scheduler)
+        res["sweep_grid"] = {"scenario": sc, "backend": a.sweep_backend, "runs": a.sweep_runs, "rows": rows}
+        print("grid spacing sweep:")
+        for r in rows:
+            print(f"  g_s {r['params']['grid_spacing']:.2f} m: mean {r['mean']:.3f} std {r['std']:.3f} max {r['max']:.3f}")
+    if a.sweep_alpha:
+        sets = [{"alpha_a": x, "alpha_o": y, "alpha_d": z} for x, y, z in simplex(a.sweep_alpha)]
+        rows = sweep(sc, a.attentive, a.sweep_backend, a.sweep_runs, sets, a.jobs, a.scheduler)
+        res["sweep_alpha"] = {"scenario": sc, "backend": a.sweep_backend, "runs": a.sweep_runs, "rows": rows}
+        best = sorted(rows, key=lambda r: r["mean"])[:5]
+        print("alpha sweep, best five (alpha_a, alpha_o, alpha_d):")
+        for r in best:
+            p = r["params"]
+            print(f"  ({p['alpha_a']:.1f}, {p['alpha_o']:.1f}, {p['alpha_d']:.1f}): mean {r['mean']:.3f}")
+    if a.flow:
+        plot_flow(a.scenario, a.flow)
+        print(f"wrote {a.flow}")
+    if res:
+        existing = a.out / "results.json"
+        (existing).write_text(json.dumps(res, indent=1))
+        print(f"wrote {existing}")
+    return 0
