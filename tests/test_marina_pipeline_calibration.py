@@ -92,3 +92,20 @@ def test_scan_reference_times_are_the_last_ping_and_sectors_split_the_turn():
         assert e.t == tp[sl][half].max() and e.t <= data.pings.time[f + 99]
     np.testing.assert_array_equal([e.t for e in ev2[1::2]], data.pings.time[last])
     assert sum(len(c) for k, c in clouds2.items() if k[0] == 20) == len(clouds[20])
+
+
+def test_confirm_lines_keeps_walls_seen_in_the_previous_set():
+    from linegraph.geometry import Segment
+    from linegraph.marina.scans import confirm_lines
+    from linegraph.stream import LineObservation, LineScan
+
+    R = np.diag([0.45 ** 2, np.deg2rad(2.0) ** 2])
+    wall = lambda x: LineObservation.from_segment(Segment.from_endpoints([x, -5.0], [x, 5.0]), R)  # noqa: E731
+    clutter = LineObservation.from_segment(Segment.from_endpoints([-3.0, 8.0], [3.0, 14.0]), R)
+    t = np.array([0.0, 10.0])
+    track = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0]])  # 2 m towards the wall at x = 10
+    ev = [LineScan(0.0, (wall(10.0),)), LineScan(10.0, (wall(8.0), clutter))]
+    out = confirm_lines(ev, t, track, 9.21)
+    assert len(out[0].lines) == 1 and len(out[1].lines) == 1
+    assert out[1].lines[0].z[0] == pytest.approx(8.0)
+    assert confirm_lines(ev, t, track, 0.0) is ev

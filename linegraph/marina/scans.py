@@ -56,6 +56,10 @@ class ScanConfig:
     #: line sets per 360-deg turn: 1 (a whole 13.8-s turn) or 2 (half turns, ~6.9 s each, as
     #: the thesis's ~6 s line sets); the sectors do not overlap, so no echo is used twice
     sectors_per_turn: int = 1
+    #: keep a line only if the previous line set has a compatible line (NIS gate below): a
+    #: causal "seen twice" clutter filter in the frontend (the backends cannot hold a landmark
+    #: back until confirmed); 0 disables
+    confirm_gate: float = 0.0
 
 
 def compensate(q: np.ndarray, poses_p: np.ndarray, pose_ref: np.ndarray) -> np.ndarray:
@@ -186,4 +190,40 @@ def scan_events(scans, point_t: np.ndarray, track_t: np.ndarray, track: np.ndarr
             qc = compensate(q, poses, ref)
             clouds[(i, k) if cfg.sectors_per_turn > 1 else i] = qc
             events.append(LineScan(t_ref, tuple(extract_lines(qc, cfg))))
+    events = confirm_lines(events, track_t, track, cfg.confirm_gate)
     return events, clouds
+
+
+def confirm_lines(events: list, track_t: np.ndarray, track: np.ndarray, gate: float) -> list:
+    """Keep only lines that a compatible line of the previous line set confirms.
+
+    Line ``z_b`` of set ``b`` is confirmed when some ``z_a`` of the previous set ``a``, moved
+    into b's frame through the dead-reckoned relative pose ``T_a^-1 T_b``, gives
+    ``v^T (H R_a H^T + R_b)^-1 v < gate`` (``v`` the four-configuration line residual) and
+    their extents overlap to within 1 m. The first set is kept whole. Causal: only the past.
+    """
+    from linegraph.factors.line_model import line_residual
+    from linegraph.geometry import between, interval_gap, project_interval, transform_points
+    from linegraph.marina.navigation import interpolate_track
+
+    if gate <= 0 or len(events) < 2:
+        return events
+    out = [events[0]]
+    poses = interpolate_track(np.array([e.t for e in events]), track_t, track)
+    for n in range(1, len(events)):
+        a, b = events[n - 1], events[n]
+        rel = between(poses[n - 1], poses[n])
+        keep = []
+        for lb in b.lines:
+            for la in a.lines:
+                v, _, Hm = line_residual(rel, la.z, lb.z)
+                S = Hm @ la.R @ Hm.T + lb.R
+                if float(v @ np.linalg.solve(S, v)) >= gate:
+                    continue
+                ea = project_interval(la.z, la.endpoints())
+                eb = project_interval(la.z, transform_points(rel, lb.endpoints()))
+                if interval_gap(ea, eb) <= 1.0:
+                    keep.append(lb)
+                    break
+        out.append(LineScan(b.t, tuple(keep)))
+    return out
