@@ -240,3 +240,52 @@ def main(argv: Optional[list[str]] = None) -> int:
         (existing).write_text(json.dumps(res, indent=1))
         print(f"wrote {existing}")
     return 0
+
+
+def plot_salience_figure(scenario: str, pose=(1.0, 1.0, 0.3), prev_pan: float = np.deg2rad(-150.0),
+                         path: Optional[Path] = None, **params):
+    """The thesis's salience figure: incidence, overlap, distance weights, ``S_comb``, IoLR and the
+    final ``S_map`` (A2) over the grid around ``pose`` in the true map of ``scenario``.
+
+    Panels are in the vehicle frame (x forward, y left); the winner is marked. Returns the figure
+    (saved to ``path`` when given).
+    """
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from linegraph.attention.closed_loop import load_active
+    from linegraph.attention.salience import salience_maps
+    from linegraph.geometry import inverse_transform_points
+
+    asc = load_active(scenario)
+    p = asc.attention_params()
+    p.update(params)
+    m = salience_maps(pose, asc.base.map.segments, prev_pan, "A2", **p)
+    g = m.grid
+    panels = [("incidence G_a", m.incidence), ("overlap G_o", m.overlap), ("distance G_d", m.distance),
+              ("S_comb", m.s_comb), ("IoLR (prev pan %.0f deg)" % np.rad2deg(prev_pan), m.s_iolr), ("S_map (A2)", m.s_map)]
+    fig, axes = plt.subplots(2, 3, figsize=(13, 8.5))
+    walls = [inverse_transform_points(pose, s) for s in asc.base.map.segments]
+    for ax, (title, v) in zip(axes.ravel(), panels):
+        sc = ax.scatter(g.x, g.y, c=v, s=max(4.0, 60.0 * g.spacing), cmap="viridis", marker="s")
+        for w in walls:
+            ax.plot(w[:, 0], w[:, 1], "r-", lw=2)
+        if m.winner is not None:
+            ax.plot(g.x[m.winner], g.y[m.winner], "w*", ms=14, mec="k")
+        ax.plot(0, 0, "k^", ms=9)
+        ax.set_xlim(-g.max_range, g.max_range)
+        ax.set_ylim(-g.max_range, g.max_range)
+        ax.set_aspect("equal")
+        ax.set_title(title)
+        fig.colorbar(sc, ax=ax, shrink=0.75)
+    fig.suptitle(f"Salience around pose {tuple(round(float(v), 2) for v in pose)} in {scenario} (vehicle frame; star = winner)")
+    fig.tight_layout()
+    if path is not None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=100, bbox_inches="tight")
+        plt.close(fig)
+    return fig
