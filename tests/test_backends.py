@@ -129,3 +129,36 @@ def test_robust_kernels_run(short_sim):
         est = run(make_backend("isam2", BackendConfig(robust=robust)), short_sim.events).estimate
         err = np.hypot(*(est.poses[1:, :2] - short_sim.scan_poses[:, :2]).T)
         assert err.mean() < 0.5
+
+
+def test_confirmation_keeps_one_off_lines_out_of_the_graph():
+    """confirm_observations=2: a line seen once (clutter) never becomes a landmark; a wall
+    seen in two keyframes does, with both sightings as factors."""
+    R = np.diag([0.02 ** 2, np.deg2rad(1) ** 2])
+    Q = np.eye(3) * 1e-6
+    wall = LineObservation.from_segment(Segment.from_endpoints([5.0, -2.0], [5.0, 2.0]), R)
+    clutter = LineObservation.from_segment(Segment.from_endpoints([2.0, 3.0], [3.0, 4.0]), R)
+    b = make_backend("isam2", BackendConfig(confirm_observations=2))
+    b.update(LineScan(0.0, (wall, clutter)))
+    assert b.landmarks == [] and b.n_line_factors == 0
+    b.predict(Control(1.0, 1.0, np.array([0.0, 0.0, 0.0]), Q))
+    b.update(LineScan(1.0, (wall,)))
+    assert len(b.landmarks) == 1 and b.landmarks[0].n_obs == 2 and b.n_line_factors == 2
+    for k in range(2, 9):  # the clutter's tentative landmark expires unseen
+        b.predict(Control(float(k), 1.0, np.array([0.0, 0.0, 0.0]), Q))
+        b.update(LineScan(float(k), ()))
+    assert b._tentative == []
+    assert np.allclose(b.finish().landmarks[0].line, [5.0, 0.0], atol=1e-6)
+
+
+def test_heading_is_carried_to_the_keyframe_time():
+    """A compass sample taken mid-interval is moved to the keyframe by the integrated yaw."""
+    b = make_backend("isam2", BackendConfig(initial_sigma=(1e-3, 1e-3, 1.0)))
+    Q = np.diag([1e-8, 1e-8, 1e-8])
+    b.predict(Control(1.0, 1.0, np.array([0.0, 0.0, 0.1]), Q))
+    from linegraph.stream import Heading
+
+    b.heading(Heading(1.0, 0.3, 1e-3))           # psi = 0.3 at t = 1 s
+    b.predict(Control(2.0, 1.0, np.array([0.0, 0.0, 0.1]), Q))  # then 0.1 rad more
+    b.update(LineScan(2.0, ()))
+    assert b.finish().poses[-1, 2] == pytest.approx(0.4, abs=1e-3)

@@ -39,6 +39,12 @@ class BackendConfig:
     use_heading: bool = True
     #: minimum number of observations before a landmark is reported in the map
     min_observations: int = 1
+    #: factor graphs: a line starts a landmark only once this many observations (in
+    #: different keyframes or the same one) associate with it; until then it is tentative
+    #: and constrains nothing, so one-off clutter never enters the graph. 1 = at once.
+    confirm_observations: int = 1
+    #: keyframes a tentative landmark survives without a new observation
+    tentative_lifetime: int = 5
 
 
 class Backend(ABC):

@@ -62,6 +62,16 @@ def local_to_world_cov(psi: float, C: np.ndarray) -> np.ndarray:
     return A @ C @ A.T
 
 
+@dataclass
+class _Tentative:
+    """A line seen too few times to be a landmark yet: its first estimate and the
+    observations (keyframe index, observation) waiting to become factors."""
+
+    landmark: Landmark
+    pending: list
+    last_k: int
+
+
 class _FactorGraphBackend(Backend):
     """What iSAM2 and batch share: the graph construction and association."""
 
@@ -73,7 +83,8 @@ class _FactorGraphBackend(Backend):
         self.k = 0
         self.times: list[Optional[float]] = [None]
         self.landmarks: list[Landmark] = []
-        self._pending_heading: Optional[Heading] = None
+        self._pending_heading: Optional[tuple[Heading, float, float]] = None
+        self._tentative: list[_Tentative] = []
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
         x0 = gtsam.Pose2(*config.initial_pose)
@@ -93,12 +104,14 @@ class _FactorGraphBackend(Backend):
         if self.times[0] is None:
             self.times[0] = heading.t
         if self.config.use_heading:
-            self._pending_heading = heading
+            # remember where the preintegrated yaw stood, to carry the heading to the keyframe
+            self._pending_heading = (heading, float(self.pre.delta[2]), float(self.pre.cov[2, 2]))
 
     def update(self, scan: LineScan) -> None:
         gtsam = _gtsam()
         if self.times[0] is None:
             self.times[0] = scan.t
+        heading = self._heading_at_keyframe()
         if self.pre.duration > 0 or self.pre.samples > 0:
             pose, cov = self._predict_new_pose()
             self.k += 1
@@ -109,10 +122,12 @@ class _FactorGraphBackend(Backend):
         else:
             pose, cov = self._current_pose_and_cov()
             self.times[self.k] = scan.t
-        if self._pending_heading is not None:
-            h = self._pending_heading
-            self._new_factors.add(HeadingFactor(X(self.k), h.psi, h.sigma))
+        if heading is not None:
+            self._new_factors.add(HeadingFactor(X(self.k), *heading))
             self._pending_heading = None
+        if self._tentative:
+            life = self.config.tentative_lifetime
+            self._tentative = [t for t in self._tentative if self.k - t.last_k <= life]
         self._add_lines(scan, pose, cov)
         self._solve_step()
 
@@ -121,6 +136,17 @@ class _FactorGraphBackend(Backend):
         return self._last_pose.copy()
 
     # -- pieces ---------------------------------------------------------------------------
+    def _heading_at_keyframe(self) -> Optional[tuple[float, float]]:
+        """The latest compass heading carried to the keyframe time by the integrated yaw:
+        ``psi_k = psi_h + (dpsi_k - dpsi_h)``, variance ``sigma_h^2 + var(dpsi_k) - var(dpsi_h)``
+        (yaw increments are independent, so their variances subtract)."""
+        if self._pending_heading is None:
+            return None
+        h, dpsi_h, var_h = self._pending_heading
+        psi = h.psi + float(self.pre.delta[2]) - dpsi_h
+        var = h.sigma ** 2 + max(0.0, float(self.pre.cov[2, 2]) - var_h)
+        return psi, float(np.sqrt(var))
+
     def _predict_new_pose(self):
         gtsam = _gtsam()
         prev, prev_cov = self._current_pose_and_cov()
@@ -134,20 +160,60 @@ class _FactorGraphBackend(Backend):
             return
         matches = associate(pose, pose_cov, self.landmarks, scan.lines, self.config.association,
                             landmark_cov=self._landmark_cov)
+        unmatched = []
         for obs, j in zip(scan.lines, matches):
-            world_pts = observation_endpoints_world(pose, obs)
             if j is None:
-                line, _, _ = line_to_parent(pose, obs.z)
-                j = len(self.landmarks)
-                self.landmarks.append(Landmark(j, line, np.eye(2), world_pts))
-                self._new_values.insert(L(j), line)
-            else:
-                lm = self.landmarks[j]
-                lm.endpoints = merge_extent(lm, world_pts)
-                lm.n_obs += 1
-            noise = line_noise_model(obs.R, self.config.robust)
-            self._new_factors.add(LineFactor(X(self.k), L(j), obs.z, noise))
-            self.n_line_factors += 1
+                unmatched.append(obs)
+                continue
+            lm = self.landmarks[j]
+            lm.endpoints = merge_extent(lm, observation_endpoints_world(pose, obs))
+            lm.n_obs += 1
+            self._add_line_factor(self.k, j, obs)
+        if self.config.confirm_observations <= 1:
+            for obs in unmatched:
+                self._start_landmark(pose, [(self.k, obs)], observation_endpoints_world(pose, obs))
+        else:
+            self._handle_tentative(pose, pose_cov, unmatched)
+
+    def _add_line_factor(self, k: int, j: int, obs) -> None:
+        noise = line_noise_model(obs.R, self.config.robust)
+        self._new_factors.add(LineFactor(X(k), L(j), obs.z, noise))
+        self.n_line_factors += 1
+
+    def _start_landmark(self, pose, observations, endpoints, line=None) -> None:
+        """A confirmed landmark: value ``g(z)`` of its first observation, and its factors."""
+        if line is None:
+            line, _, _ = line_to_parent(pose, observations[0][1].z)
+        j = len(self.landmarks)
+        self.landmarks.append(Landmark(j, np.asarray(line, float), np.eye(2), endpoints, len(observations)))
+        self._new_values.insert(L(j), np.asarray(line, float))
+        for k, obs in observations:
+            self._add_line_factor(k, j, obs)
+
+    def _handle_tentative(self, pose, pose_cov, observations) -> None:
+        """Delayed initialisation: unmatched lines gather in tentative landmarks (gated on
+        ``G_x P G_x^T + G_z R G_z^T`` of their first sighting) until confirmed or expired."""
+        if not observations:
+            return
+        cands = [t.landmark for t in self._tentative]
+        matches = associate(pose, pose_cov, cands, observations, self.config.association)
+        promoted = set()
+        for obs, ti in zip(observations, matches):
+            world_pts = observation_endpoints_world(pose, obs)
+            if ti is None or ti in promoted:
+                line, G_x, G_z = line_to_parent(pose, obs.z)
+                P = local_to_world_cov(pose[2], pose_cov)
+                cov = G_x @ P @ G_x.T + G_z @ obs.R @ G_z.T
+                self._tentative.append(_Tentative(Landmark(-1, line, cov, world_pts), [(self.k, obs)], self.k))
+                continue
+            t = self._tentative[ti]
+            t.pending.append((self.k, obs))
+            t.last_k = self.k
+            t.landmark.endpoints = merge_extent(t.landmark, world_pts)
+            if len(t.pending) >= self.config.confirm_observations:
+                self._start_landmark(pose, t.pending, t.landmark.endpoints, line=t.landmark.line)
+                promoted.add(ti)
+        self._tentative = [t for i, t in enumerate(self._tentative) if i not in promoted]
 
     # -- what each solver provides ---------------------------------------------------------
     def _current_pose_and_cov(self) -> tuple[np.ndarray, np.ndarray]:

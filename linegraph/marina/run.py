@@ -39,6 +39,8 @@ class MarinaConfig:
     robust: Optional[str] = "cauchy"
     #: how often (keyframes) the batch backend re-solves, so association sees fresh poses
     batch_every: int = 2
+    #: factor graphs: sightings before a line becomes a landmark (delayed initialisation)
+    confirm_observations: int = 1
 
 
 @dataclass
@@ -101,7 +103,7 @@ def run_marina(backend_name: str, data=None, cfg: MarinaConfig = MarinaConfig(),
     stream = build_stream(data, cfg, scan_indices, t_end)
     bcfg = BackendConfig(initial_pose=(0.0, 0.0, stream.psi0), initial_sigma=cfg.initial_sigma,
                          association=cfg.association, min_observations=cfg.min_observations,
-                         robust=cfg.robust)
+                         robust=cfg.robust, confirm_observations=cfg.confirm_observations)
     res = run(_make_backend(backend_name, bcfg, _graph_config(cfg)), stream.events, progress=progress, total=len(stream.events),
               desc=f"marina {backend_name}")
     est = res.estimate
