@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Set up linegraph from nothing: system libraries, a virtual environment in .venv,
-# and the package with its test extras. Safe to run again; it skips what is done.
+# and the package. `setup.sh test` adds the test extras (notebook runner, the libraries the
+# benchmarks compare against, dask). Safe to run again; it skips what is done.
 set -euo pipefail
+extras="${1:-}"
 cd "$(dirname "$0")/.."
 
 # open3d links against libusb at import time.
@@ -17,10 +19,12 @@ if [ ! -x .venv/bin/python ]; then
     "$PY" -m venv .venv
 fi
 # A stamp keyed on the dependency list avoids a slow pip resolve on every call.
-stamp=".venv/.linegraph-installed-$(cat setup.cfg pyproject.toml | sha1sum | cut -c1-12)"
+target="."
+if [ -n "$extras" ]; then target=".[$extras]"; fi
+key="$( (cat setup.cfg pyproject.toml; echo "$extras") | sha1sum | cut -c1-12)"
+stamp=".venv/.linegraph-installed-$key"
 if [ ! -f "$stamp" ]; then
     .venv/bin/python -m pip install -q --upgrade pip >/dev/null
-    .venv/bin/python -m pip install -q -e '.[test]'
-    rm -f .venv/.linegraph-installed-*
+    .venv/bin/python -m pip install -q -e "$target"
     touch "$stamp"
 fi
