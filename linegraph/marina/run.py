@@ -41,6 +41,10 @@ class MarinaConfig:
     batch_every: int = 2
     #: factor graphs: sightings before a line becomes a landmark (delayed initialisation)
     confirm_observations: int = 1
+    #: iSAM2 relinearisation: with 218 keyframes the graph is small, so relinearise every
+    #: step (threshold 0.01, skip 1) and iSAM2 converges to the batch solution
+    relinearize_threshold: float = 0.01
+    relinearize_skip: int = 1
 
 
 @dataclass
@@ -82,7 +86,8 @@ def build_stream(data, cfg: MarinaConfig = MarinaConfig(), scan_indices=None,
 def _graph_config(cfg: MarinaConfig):
     from linegraph.backends.graph import GraphConfig
 
-    return GraphConfig(batch_every=cfg.batch_every)
+    return GraphConfig(batch_every=cfg.batch_every, relinearize_threshold=cfg.relinearize_threshold,
+                       relinearize_skip=cfg.relinearize_skip)
 
 
 def _make_backend(name: str, bcfg: BackendConfig, graph=None):
