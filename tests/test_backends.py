@@ -162,3 +162,17 @@ def test_heading_is_carried_to_the_keyframe_time():
     b.predict(Control(2.0, 1.0, np.array([0.0, 0.0, 0.1]), Q))  # then 0.1 rad more
     b.update(LineScan(2.0, ()))
     assert b.finish().poses[-1, 2] == pytest.approx(0.4, abs=1e-3)
+
+
+def test_odometry_scale_is_estimated_from_the_lines():
+    """Odometry that under-reads speed by 5% (a DVL scale error): the graph recovers s ~ 1/0.95."""
+    sc = load_scenario("loop")
+    sim = simulate(replace(sc, repeat=1), seed=3)
+    events = [Control(ev.t, ev.dt, ev.u * np.array([0.95, 0.95, 1.0]), ev.Q) if isinstance(ev, Control) else ev
+              for ev in sim.events]
+    b = make_backend("isam2", BackendConfig(odometry_scale_sigma=0.1))
+    est = run(b, events).estimate
+    assert b.scale == pytest.approx(1 / 0.95, abs=0.01)
+    plain = run(make_backend("isam2"), events).estimate
+    err = lambda e: np.hypot(*(e.poses[1:, :2] - sim.scan_poses[:, :2]).T).mean()
+    assert err(est) < err(plain)

@@ -94,3 +94,35 @@ def test_odometry_factor_zero_at_truth():
     v.insert(0, gtsam.Pose2(*a)); v.insert(1, gtsam.Pose2(*compose(a, pre.delta)))
     assert f.error(v) < 1e-18
     assert body_increment([0.5, 0.1, 0.3], 1.0)[0] == pytest.approx(pre.delta)
+
+
+def test_scaled_odometry_factor_zero_at_truth_and_jacobians():
+    from linegraph.factors.gtsam_factors import ScaledOdometryFactor
+
+    pre = OdometryPreintegrator()
+    pre.add([0.5, 0.1, 0.3], 2.0, np.diag([1e-3, 1e-3, 1e-4]))
+    f = ScaledOdometryFactor(0, 1, 2, pre)
+    a = gtsam.Pose2(1.0, 2.0, 0.5)
+    scale = 1.03
+    delta = pre.delta.copy(); delta[:2] *= scale
+    b = gtsam.Pose2(*compose([1.0, 2.0, 0.5], delta))
+    v = gtsam.Values(); v.insert(0, a); v.insert(1, b); v.insert(2, np.array([scale]))
+    assert np.max(np.abs(f.unwhitenedError(v))) < 1e-12
+    # Jacobians against central differences on the manifold, away from truth
+    a2, b2, s2 = gtsam.Pose2(1.1, 1.9, 0.45), gtsam.Pose2(*compose([1.0, 2.0, 0.5], delta)).retract(np.array([0.05, -0.03, 0.02])), 0.97
+    v = gtsam.Values(); v.insert(0, a2); v.insert(1, b2); v.insert(2, np.array([s2]))
+    A, _ = f.linearize(v).jacobian()
+    W = np.linalg.cholesky(np.linalg.inv(pre.local_covariance())).T
+    eps = 1e-6
+
+    def err(pa, pb, sc):
+        vv = gtsam.Values(); vv.insert(0, pa); vv.insert(1, pb); vv.insert(2, np.array([sc]))
+        return f.unwhitenedError(vv)
+
+    num = np.zeros((3, 7))
+    for i in range(3):
+        d = np.zeros(3); d[i] = eps
+        num[:, i] = (err(a2.retract(d), b2, s2) - err(a2.retract(-d), b2, s2)) / (2 * eps)
+        num[:, 3 + i] = (err(a2, b2.retract(d), s2) - err(a2, b2.retract(-d), s2)) / (2 * eps)
+    num[:, 6] = (err(a2, b2, s2 + eps) - err(a2, b2, s2 - eps)) / (2 * eps)
+    assert np.allclose(A, W @ num, atol=1e-6) or np.allclose(A, -W @ num, atol=1e-6)

@@ -45,6 +45,9 @@ class BackendConfig:
     confirm_observations: int = 1
     #: keyframes a tentative landmark survives without a new observation
     tentative_lifetime: int = 5
+    #: factor graphs: estimate an odometry (DVL) scale factor ``s ~ N(1, sigma^2)`` jointly
+    #: with the map when set; ``None`` trusts the odometry's scale
+    odometry_scale_sigma: Optional[float] = None
 
 
 class Backend(ABC):

@@ -22,7 +22,9 @@ import numpy as np
 
 from linegraph.backends.association import associate, merge_extent, observation_endpoints_world
 from linegraph.backends.base import Backend, BackendConfig, initial_covariance
-from linegraph.factors.gtsam_factors import HeadingFactor, LineFactor, line_noise_model, odometry_factor
+from linegraph.factors.gtsam_factors import (
+    HeadingFactor, LineFactor, ScaledOdometryFactor, line_noise_model, odometry_factor,
+)
 from linegraph.factors.odometry import OdometryPreintegrator
 from linegraph.geometry import compose, line_to_parent, rot2
 from linegraph.stream import Control, Estimate, Heading, Landmark, LineScan
@@ -40,6 +42,11 @@ def X(k: int) -> int:
 
 def L(j: int) -> int:
     return _gtsam().symbol("l", j)
+
+
+def S() -> int:
+    """Key of the odometry scale factor (a 1-vector)."""
+    return _gtsam().symbol("s", 0)
 
 
 @dataclass(frozen=True)
@@ -93,6 +100,11 @@ class _FactorGraphBackend(Backend):
         self._last_pose = np.array(config.initial_pose, dtype=float)
         self._last_cov = initial_covariance(config)
         self.n_line_factors = 0
+        self.scale = 1.0
+        if config.odometry_scale_sigma is not None:
+            self._new_values.insert(S(), np.array([1.0]))
+            self._new_factors.add(gtsam.PriorFactorVector(S(), np.array([1.0]),
+                                                          gtsam.noiseModel.Isotropic.Sigma(1, config.odometry_scale_sigma)))
 
     # -- stream ---------------------------------------------------------------------------
     def predict(self, control: Control) -> None:
@@ -117,7 +129,10 @@ class _FactorGraphBackend(Backend):
             self.k += 1
             self.times.append(scan.t)
             self._new_values.insert(X(self.k), gtsam.Pose2(*pose))
-            self._new_factors.add(odometry_factor(X(self.k - 1), X(self.k), self.pre))
+            if self.config.odometry_scale_sigma is None:
+                self._new_factors.add(odometry_factor(X(self.k - 1), X(self.k), self.pre))
+            else:
+                self._new_factors.add(ScaledOdometryFactor(X(self.k - 1), X(self.k), S(), self.pre))
             self.pre.reset()
         else:
             pose, cov = self._current_pose_and_cov()
@@ -150,10 +165,12 @@ class _FactorGraphBackend(Backend):
     def _predict_new_pose(self):
         gtsam = _gtsam()
         prev, prev_cov = self._current_pose_and_cov()
-        delta = gtsam.Pose2(*self.pre.delta)
+        d = self.pre.delta.copy()
+        d[:2] *= self.scale
+        delta = gtsam.Pose2(*d)
         Ad = delta.inverse().AdjointMap()
         cov = Ad @ prev_cov @ Ad.T + self.pre.local_covariance()
-        return compose(prev, self.pre.delta), cov
+        return compose(prev, d), cov
 
     def _add_lines(self, scan: LineScan, pose: np.ndarray, pose_cov: np.ndarray) -> None:
         if not scan.lines:
@@ -265,6 +282,8 @@ class ISAM2Backend(_FactorGraphBackend):
         self._new_values = gtsam.Values()
         pose = self.isam.calculateEstimatePose2(X(self.k))
         self._last_pose = np.array([pose.x(), pose.y(), pose.theta()])
+        if self.config.odometry_scale_sigma is not None:
+            self.scale = float(self.isam.calculateEstimateVector(S())[0])
         self._last_cov = self.isam.marginalCovariance(X(self.k))
         # landmark lines move after each update; refresh the ones association reads
         for lm in self.landmarks:
@@ -316,6 +335,8 @@ class BatchBackend(_FactorGraphBackend):
         self._cov_at_solve = {}
         for lm in self.landmarks:
             lm.line = self.values.atVector(L(lm.id))
+        if self.config.odometry_scale_sigma is not None:
+            self.scale = float(self.values.atVector(S())[0])
         self._since_solve = 0
 
     def _solve_step(self) -> None:

@@ -115,3 +115,39 @@ def odometry_factor(key_a: int, key_b: int, pre: OdometryPreintegrator):
     dx, dy, dpsi = pre.delta
     noise = gtsam.noiseModel.Gaussian.Covariance(pre.local_covariance())
     return gtsam.BetweenFactorPose2(key_a, key_b, gtsam.Pose2(dx, dy, dpsi), noise)
+
+
+def ScaledOdometryFactor(key_a: int, key_b: int, key_scale: int, pre: OdometryPreintegrator):
+    """Between factor whose measured translation is scaled by an unknown odometry scale ``s``
+    (a DVL scale-factor error), estimated jointly from the line landmarks.
+
+    ``e = Log(M(s)^-1 (X_a^-1 X_b))`` with ``M(s) = Pose2(s dx, s dy, dpsi)``; the scale is a
+    1-vector. Jacobians by the chain rule through GTSAM's own ``between`` / ``Logmap``
+    derivatives, and ``dM/ds = (R(dpsi)^T (dx, dy), 0)`` in ``M``'s local coordinates.
+    """
+    gtsam = _gtsam()
+    dx, dy, dpsi = (float(v) for v in pre.delta)
+    noise = gtsam.noiseModel.Gaussian.Covariance(pre.local_covariance())
+    c, s_ = np.cos(dpsi), np.sin(dpsi)
+    dM_ds = np.array([[c * dx + s_ * dy], [-s_ * dx + c * dy], [0.0]])
+
+    def error(this, values, H):
+        ka, kb, ks = this.keys()
+        xa, xb = values.atPose2(ka), values.atPose2(kb)
+        scale = float(values.atVector(ks)[0])
+        Ha = np.zeros((3, 3), order="F")
+        Hb = np.zeros((3, 3), order="F")
+        Z = xa.between(xb, Ha, Hb)
+        M = gtsam.Pose2(scale * dx, scale * dy, dpsi)
+        HM = np.zeros((3, 3), order="F")
+        HZ = np.zeros((3, 3), order="F")
+        E = M.between(Z, HM, HZ)
+        HL = np.zeros((3, 3), order="F")
+        e = gtsam.Pose2.Logmap(E, HL)
+        if H is not None:
+            H[0] = _checked(HL @ HZ @ Ha, 3, 3, "ScaledOdometryFactor pose a")
+            H[1] = _checked(HL @ HZ @ Hb, 3, 3, "ScaledOdometryFactor pose b")
+            H[2] = _checked(HL @ HM @ dM_ds, 3, 1, "ScaledOdometryFactor scale")
+        return np.asarray(e, dtype=float)
+
+    return gtsam.CustomFactor(noise, [key_a, key_b, key_scale], error)
