@@ -404,3 +404,16 @@ def assign_by_runs(atoms: Atoms, runs: list[tuple[int, int]], rho: np.ndarray, t
     ok = np.minimum(d0, d1) < max_distance
     labels[idx[ok]] = best[ok]
     return labels
+
+
+def lines_from_runs(points: Points, xr: np.ndarray, yr: np.ndarray, runs: list[tuple[int, int]],
+                    params: LineParams) -> list[ExtractedLine]:
+    """Steps 4-8 shared by the run-based extractors: a line per run of per-beam
+    representatives, every beam assigned to its nearest run line, then the weighted TLS
+    refinement, merge and covariance of :func:`finish_lines`."""
+    if not runs:
+        return []
+    rho, theta = run_lines(xr, yr, runs)
+    atoms = beam_atoms(points)
+    labels = assign_by_runs(atoms, runs, rho, theta, params.assign_distance)
+    return finish_lines(atoms, labels, len(runs), params)

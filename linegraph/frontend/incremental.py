@@ -16,8 +16,7 @@ import math
 
 import numpy as np
 
-from linegraph.frontend.fitting import (ExtractedLine, LineParams, Points, assign_by_runs, beam_atoms,
-                                        finish_lines, representatives, run_lines)
+from linegraph.frontend.fitting import ExtractedLine, LineParams, Points, lines_from_runs, representatives
 
 
 def _track(xs: list[float], ys: list[float], max_gap: float, line_threshold: float, max_outliers: int,
@@ -70,9 +69,4 @@ def incremental(points: Points, *, line_threshold: float = 0.04, max_outliers: i
         return []
     xr, yr = representatives(points)
     runs = _track(xr.tolist(), yr.tolist(), params.max_gap, line_threshold, max_outliers, params.min_points)
-    if not runs:
-        return []
-    rho, theta = run_lines(xr, yr, runs)
-    atoms = beam_atoms(points)
-    labels = assign_by_runs(atoms, runs, rho, theta, params.assign_distance)
-    return finish_lines(atoms, labels, len(runs), params)
+    return lines_from_runs(points, xr, yr, runs, params)

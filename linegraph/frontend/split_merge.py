@@ -15,8 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from linegraph.frontend.fitting import (ExtractedLine, LineParams, Points, assign_by_runs, beam_atoms,
-                                        finish_lines, representatives, run_lines)
+from linegraph.frontend.fitting import ExtractedLine, LineParams, Points, lines_from_runs, representatives
 
 
 def gap_runs(xr: np.ndarray, yr: np.ndarray, max_gap: float, smooth_window: int = 3) -> list[tuple[int, int]]:
@@ -84,9 +83,4 @@ def split_merge(points: Points, *, split_threshold: float = 0.05, smooth_window:
     xr, yr = representatives(points)
     runs = gap_runs(xr, yr, params.max_gap, smooth_window)
     runs = endpoint_fit(xr, yr, runs, split_threshold, params.min_points)
-    if not runs:
-        return []
-    rho, theta = run_lines(xr, yr, runs)
-    atoms = beam_atoms(points)
-    labels = assign_by_runs(atoms, runs, rho, theta, params.assign_distance)
-    return finish_lines(atoms, labels, len(runs), params)
+    return lines_from_runs(points, xr, yr, runs, params)
