@@ -83,8 +83,8 @@ def _add_marina(sub) -> None:
     p.add_argument("--backend", default="isam2", choices=BACKENDS)
     p.add_argument("--data", default=None, help="folder with the marina data (default: the bundled copy)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--no-plot", action="store_true")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--no-plot", action="store_true", help="skip the PNGs")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def build_parser() -> argparse.ArgumentParser:

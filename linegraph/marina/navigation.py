@@ -64,6 +64,9 @@ class NavConfig:
     drift_knot: float = 300.0
     #: apply the calibration to the compass heading (False: raw compass, for comparison)
     calibrate_compass: bool = True
+    #: refuse a log where the DVL gives no valid velocity for more than this fraction of the
+    #: MTi time span (a truncated or corrupt DVL file; the real log has 0.04 %)
+    max_invalid_fraction: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -189,6 +192,13 @@ def navigation_series(dvl, mti, cfg: NavConfig = NavConfig()) -> NavSeries:
     v_ok = (next_t - prev_t <= cfg.max_velocity_gap) | (np.abs(next_t - t) < 1e-9)
     v_ok &= (t >= tv[0]) & (t <= tv[-1])
     vi[~v_ok] = 0.0
+    bad = float(np.mean(~v_ok))
+    if bad > cfg.max_invalid_fraction:
+        raise DataError(
+            f"DVL: no valid velocity for {100 * bad:.1f}% of the {t[-1] - t[0]:.0f} s navigation span "
+            f"(valid DVL samples end {t[-1] - tv[-1]:.0f} s before the MTi's): "
+            "the DVL log looks truncated or corrupt; refusing to dead-reckon through it "
+            f"(NavConfig.max_invalid_fraction = {cfg.max_invalid_fraction})")
     off = mti_offset(mti, dvl)
     if cfg.heading_source == "mti":
         h = np.asarray(mti.yaw) + off

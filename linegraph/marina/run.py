@@ -202,8 +202,8 @@ def main(args) -> int:
 
     data = load_bundled(args.data) if args.data else load_bundled()
     m = run_marina(args.backend, data, out=Path(args.out), plot=not args.no_plot, progress=not args.quiet)
-    if not args.quiet:
-        keys = ["xy_error_mean", "xy_error_std", "xy_error_max", "xy_error_rmse", "dr_xy_error_mean",
-                "ratio_to_dr_mean", "runtime_s", "realtime_factor", "keyframes", "landmarks"]
-        print(" ".join(f"{k}={m[k]:.3g}" for k in keys if k in m), file=sys.stdout)
+    keys = ["xy_error_mean", "xy_error_std", "xy_error_max", "xy_error_rmse", "dr_xy_error_mean",
+            "ratio_to_dr_mean", "runtime_s", "realtime_factor", "keyframes", "landmarks"]
+    print(" ".join(f"{k}={m[k]:.3g}" for k in keys if k in m), file=sys.stdout)
+    print(f"results written to {args.out}")
     return 0

@@ -1,0 +1,41 @@
+"""Bad marina input is refused with a clear message instead of producing garbage."""
+
+import gzip
+import shutil
+
+import numpy as np
+import pytest
+
+from linegraph.cli import main
+from linegraph.errors import DataError
+from linegraph.marina.navigation import NavConfig, navigation_series
+from tests.test_marina_pipeline import _tiny_logs
+
+
+def test_navigation_refuses_a_truncated_dvl():
+    dvl, mti = _tiny_logs()
+    keep = dvl.time < 8.0  # the DVL file ends 12 s before the MTi's
+    for name in ("time", "bottom_velocity", "bottom_valid", "water_velocity", "water_valid", "heading"):
+        setattr(dvl, name, getattr(dvl, name)[keep])
+    with pytest.raises(DataError, match="truncated or corrupt"):
+        navigation_series(dvl, mti, NavConfig())
+    # the same log passes when the user accepts the gap explicitly
+    nav = navigation_series(dvl, mti, NavConfig(max_invalid_fraction=1.0))
+    assert not nav.v_ok[-1]
+
+
+def test_cli_refuses_a_truncated_bundle(tmp_path, capsys):
+    from linegraph.datasets import default_bundle_dir
+
+    src = default_bundle_dir()
+    bad = tmp_path / "bundle"
+    shutil.copytree(src, bad)
+    f = bad / "_040825_1735_DVL.log.gz"
+    data = gzip.open(f).read()
+    with gzip.open(f, "wb") as g:
+        g.write(data[: len(data) // 2])
+    with pytest.warns(Warning, match="truncated"):
+        rc = main(["marina", "--backend", "dr", "--data", str(bad), "--out", str(tmp_path / "out"), "--quiet"])
+    assert rc == 2
+    assert "truncated or corrupt" in capsys.readouterr().err
+    assert not (tmp_path / "out" / "trajectory.tum").exists()
