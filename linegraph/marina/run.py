@@ -75,7 +75,15 @@ def build_stream(data, cfg: MarinaConfig = MarinaConfig(), scan_indices=None,
         raise ValueError("no scan lies inside the navigation log")
     t0 = max(float(nav.t[0]), float(data.dgps.time[0]))
     t1 = min(scans[-1].t, float(data.dgps.time[-1]))
+    n_all = len(scans)
     scans = [s for s in scans if t0 <= s.t <= t1]
+    if len(scans) < 0.9 * n_all:
+        # the run is evaluated against DGPS, so it covers only the DGPS span; say so loudly
+        import warnings
+
+        warnings.warn(f"only {len(scans)} of {n_all} scans lie inside the DGPS log "
+                      f"({data.dgps.time[0]:.0f}-{data.dgps.time[-1]:.0f} s); the others are not estimated "
+                      "(truncated DGPS file?)", stacklevel=2)
     nav_ev = navigation_events(nav, cfg.nav, t0, t1, heading_times=[s.t for s in scans])
     # stable sort: at equal times navigation first, so a keyframe sees its own odometry
     events = sorted(nav_ev + scans, key=lambda e: e.t)
