@@ -41,7 +41,7 @@ def test_tank_main_writes_results_keyed_by_config(tmp_path, monkeypatch, capsys)
 
 
 def test_same_seed_same_table(tmp_path):
-    from linegraph.attention.closed_loop import aggregate
+    from linegraph.experiments.closed_loop import aggregate
     from linegraph.experiments.tank import run_grid
 
     scen = tiny_tank(tmp_path)

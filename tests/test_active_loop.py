@@ -1,4 +1,4 @@
-"""Closed loop (linegraph.attention.closed_loop): reproducibility, the PTU-reached pan is what
+"""Closed loop (linegraph.experiments.closed_loop): reproducibility, the PTU-reached pan is what
 the sonar samples, same noise for every configuration, and attention paying off on a corner."""
 
 import json
@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from linegraph.attention.closed_loop import (OdometryNoise, legs_from_waypoints, load_active, odometry_draws,
+from linegraph.experiments.closed_loop import (OdometryNoise, legs_from_waypoints, load_active, odometry_draws,
                                              run_closed_loop)
 from linegraph.errors import ConfigError
 

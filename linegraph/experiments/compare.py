@@ -70,7 +70,7 @@ class ComparisonTable:
 
 def parse_backend(spec: str) -> tuple[str, str]:
     """``"ekf-single"`` -> ``("ekf", "single")``; ``"isam2"`` -> ``("isam2", "full")``."""
-    from linegraph.cli import BACKENDS
+    from linegraph.backends.base import BACKEND_NAMES as BACKENDS
 
     name, _, model = spec.partition("-")
     model = model or "full"

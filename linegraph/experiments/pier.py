@@ -4,11 +4,11 @@
 pillars joined by cross beams, ~300 m of intertwined loops) ``N`` times with a *passive*
 forward-looking head (``FWD``, pan 0) and an *attentive* one (``A2`` by default, ``--attentive``
 chooses ``A1``, ``A2`` or ``IG``) under each backend (``--backends ekf,ukf,isam2``), plus dead
-reckoning, in the PTU-aware closed loop of :mod:`linegraph.attention.closed_loop`. Draw ``s``
+reckoning, in the PTU-aware closed loop of :mod:`linegraph.experiments.closed_loop`. Draw ``s``
 has the same noise under every configuration and backend. It writes
 
 * ``DIR/results.json``: ``{"passive": {"DR": stats, "ekf": stats, ...}, "attentive": {...},
-  "meta": {...}}`` with ``stats`` as in :func:`~linegraph.attention.closed_loop.aggregate`
+  "meta": {...}}`` with ``stats`` as in :func:`~linegraph.experiments.closed_loop.aggregate`
   (``mean``, ``std``, ``max`` XY error in m, ``frames_with_lines``);
 * ``DIR/table.md``: the table beside the thesis's Fort William numbers.
 
@@ -47,7 +47,7 @@ def run_pier(scenario: str = "attention_D", runs: int = 5, backends: Sequence[st
              attentive: str = "A2", passive: str = "FWD", seed0: int = 0, jobs: int = 1,
              scheduler: Optional[str] = None, client: Any = None) -> dict:
     """Passive vs attentive under each backend (and DR): ``{"passive": {...}, "attentive": {...}, "meta": {...}}``."""
-    from linegraph.attention.closed_loop import aggregate, loop_task
+    from linegraph.experiments.closed_loop import aggregate, loop_task
     from linegraph.experiments._parallel import run_tasks
 
     if int(runs) < 1:
@@ -104,7 +104,7 @@ def simplex(step: float = 0.1) -> list[tuple[float, float, float]]:
 def sweep(scenario: str, config: str, backend: str, runs: int, param_sets: Sequence[dict], jobs: int = 1,
           scheduler: Optional[str] = None, client: Any = None) -> list[dict]:
     """Mean / std / max XY error of ``config`` for each parameter set (same draws for all)."""
-    from linegraph.attention.closed_loop import aggregate, loop_task
+    from linegraph.experiments.closed_loop import aggregate, loop_task
     from linegraph.experiments._parallel import run_tasks
 
     seeds = list(range(int(runs)))
@@ -150,7 +150,7 @@ def plot_flow(scenario: str, path: Path, step: float = 1.0, policy: str = "A1", 
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from linegraph.attention.closed_loop import load_active
+    from linegraph.experiments.closed_loop import load_active
 
     asc = load_active(scenario)
     segs = asc.base.map.segments
@@ -256,7 +256,7 @@ def plot_salience_figure(scenario: str, pose=(1.0, 1.0, 0.3), prev_pan: float = 
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from linegraph.attention.closed_loop import load_active
+    from linegraph.experiments.closed_loop import load_active
     from linegraph.attention.salience import salience_maps
     from linegraph.geometry import inverse_transform_points
 

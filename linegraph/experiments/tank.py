@@ -5,11 +5,11 @@
 (draws = seeds ``seed0 .. seed0 + N - 1``) with every configuration -- ``DR`` (dead
 reckoning), ``P1`` ``P2`` ``P3`` (passive), ``A1`` ``A2`` (attentive) and ``IG`` (the
 information-driven policy, beyond the thesis) -- in the PTU-aware closed loop of
-:mod:`linegraph.attention.closed_loop`. Draw ``s`` has the same odometry noise and the same
+:mod:`linegraph.experiments.closed_loop`. Draw ``s`` has the same odometry noise and the same
 per-frame line-noise streams under every configuration. It writes
 
 * ``DIR/results.json``: one key per configuration with ``mean``, ``std``, ``max`` XY error (m)
-  and ``frames_with_lines`` (see :func:`~linegraph.attention.closed_loop.aggregate`), plus
+  and ``frames_with_lines`` (see :func:`~linegraph.experiments.closed_loop.aggregate`), plus
   ``meta`` (scenario, backend, seeds, settings);
 * ``DIR/table.md``: the table beside the thesis's (``REFERENCE_RESULTS.md``).
 
@@ -52,7 +52,7 @@ def run_grid(scenario: str, configs: Sequence[str], backend: str, seeds: Sequenc
     ``DR`` always uses dead reckoning). Tasks are independent, so any scheduling gives the
     same numbers.
     """
-    from linegraph.attention.closed_loop import loop_task
+    from linegraph.experiments.closed_loop import loop_task
     from linegraph.experiments._parallel import run_tasks
 
     tasks = [(scenario, c, (backends or {}).get(c, backend), int(s), overrides) for c in configs for s in seeds]
@@ -67,7 +67,7 @@ def run_tank(tank_type: str = "I", runs: int = 20, backend: str = "ukf", configs
              seed0: int = 0, jobs: int = 1, scheduler: Optional[str] = None, client: Any = None,
              overrides: Optional[dict] = None) -> dict:
     """The tank table as a dict: ``{config: aggregate, ..., "meta": {...}}``."""
-    from linegraph.attention.closed_loop import ALL_CONFIGS, aggregate
+    from linegraph.experiments.closed_loop import ALL_CONFIGS, aggregate
 
     if tank_type not in TYPES:
         raise ConfigError(f"tank type must be one of {', '.join(TYPES)}, got {tank_type!r}")
