@@ -69,6 +69,47 @@ def mounting_figure(data, out: Path) -> dict:
             "fine": dict(zip(np.round(np.rad2deg(fine.angles) % 360.0, 1).tolist(), np.round(fine.H[0], 4).tolist()))}
 
 
+def compare_runs_figure(run_dirs: dict, out: Path) -> dict:
+    """Trajectories (aligned) over DGPS and XY error over time for several finished runs.
+
+    ``run_dirs`` maps a backend name to the folder a ``linegraph marina`` run wrote; the
+    figure is built from their ``trajectory.tum`` / ``ground_truth.tum`` only. Returns the
+    mean XY error per backend, recomputed from those files.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from linegraph.evaluation import read_tum
+
+    fig, (ax_map, ax_err) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1, 1.6]})
+    means, gt_drawn = {}, False
+    for name, folder in run_dirs.items():
+        t, p = read_tum(Path(folder) / "trajectory.tum")
+        tg, g = read_tum(Path(folder) / "ground_truth.tum")
+        if not gt_drawn:
+            ax_map.plot(g[:, 0], g[:, 1], "k-", lw=1.5, label="DGPS")
+            gt_drawn = True
+        err = np.hypot(p[:, 0] - g[:, 0], p[:, 1] - g[:, 1])
+        means[name] = float(err.mean())
+        ax_map.plot(p[:, 0], p[:, 1], lw=1, label=name)
+        ax_err.plot(t - t[0], err, lw=1, label=f"{name} (mean {err.mean():.2f} m)")
+    ax_map.set_aspect("equal")
+    ax_map.set_xlabel("east [m]")
+    ax_map.set_ylabel("north [m]")
+    ax_map.legend(fontsize=8)
+    ax_err.axvspan(0, 300, color="0.9", label="alignment window")
+    ax_err.set_xlabel("time since start [s]")
+    ax_err.set_ylabel("XY error [m]")
+    ax_err.grid(alpha=0.3)
+    ax_err.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return means
+
+
 def main(argv=None) -> int:
     from linegraph.datasets import load_bundled
 
