@@ -19,11 +19,12 @@ at 200 landmarks costs a few ``O(n^2)`` matrix operations.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Optional, Sequence
 
 import numpy as np
 
-from linegraph.backends.association import associate, merge_extent, observation_endpoints_world
+from linegraph.backends.association import associate, mahalanobis, merge_extent, observation_endpoints_world
 from linegraph.backends.base import Backend, BackendConfig, initial_covariance
 from linegraph.errors import ConfigError
 from linegraph.geometry import wrap_angle
@@ -110,6 +111,24 @@ def repair_psd(P: np.ndarray, floor: float = 1e-12) -> np.ndarray:
     """
     w, V = np.linalg.eigh(symmetrise(P))
     return symmetrise((V * np.maximum(w, floor)) @ V.T)
+
+
+ROBUST_K = {"huber": 1.345, "cauchy": 2.385}
+
+
+def robust_weight(d2: float, kernel: str) -> float:
+    """M-estimator weight at squared Mahalanobis distance ``d2``: Huber ``min(1, k / d)``,
+    Cauchy ``1 / (1 + d^2 / k^2)``, with the 95 %-efficiency constants of
+    :func:`linegraph.factors.gtsam_factors.line_noise_model`."""
+    if kernel not in ROBUST_K:
+        raise ConfigError(f"unknown robust kernel {kernel!r} (use 'huber' or 'cauchy')")
+    if not np.isfinite(d2):
+        return 1e-6
+    k = ROBUST_K[kernel]
+    if kernel == "huber":
+        d = float(np.sqrt(max(d2, 0.0)))
+        return 1.0 if d <= k else k / d
+    return 1.0 / (1.0 + d2 / k ** 2)
 
 
 def kalman_update(x: np.ndarray, P: np.ndarray, cols: np.ndarray, Hc: np.ndarray, nu: np.ndarray,
@@ -277,6 +296,17 @@ class LineFilterSlam(Backend):
                 self.P[rows, :] *= -1.0
                 self.P[:, rows] *= -1.0
 
+    def _robust_observation(self, obs: LineObservation, j: int) -> LineObservation:
+        """The observation with ``R / w``: one iteration of a robust (M-estimator) Kalman
+        update, ``w`` the kernel's weight at the current Mahalanobis distance (the same
+        Huber / Cauchy kernels as the factor graphs' line factors)."""
+        s = self.slots(j)
+        pose = self.x[:3]
+        d2, _ = mahalanobis(pose, self.P[:3, :3], self.x[s], self.P[np.ix_(s, s)], obs, pose_coords="world",
+                            cross=self.P[:3, s])
+        w = robust_weight(d2, self.config.robust)
+        return obs if w >= 1.0 else replace(obs, R=obs.R / w)
+
     def _sync_landmarks(self) -> None:
         for i, lm in enumerate(self.landmarks):
             lm.line = self.x[3 + 2 * i:5 + 2 * i].copy()
@@ -300,6 +330,8 @@ class LineFilterSlam(Backend):
             matched = [(obs, j) for obs, j in zip(scan.lines, matches) if j is not None]
             new = [obs for obs, j in zip(scan.lines, matches) if j is None]
             for obs, j in matched:
+                if self.config.robust is not None:
+                    obs = self._robust_observation(obs, j)
                 self._update_line(obs, j)
                 self._normalise()
             self._sync_landmarks()

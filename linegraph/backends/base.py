@@ -33,7 +33,8 @@ class BackendConfig:
     initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
     initial_sigma: tuple[float, float, float] = (1e-2, 1e-2, 1e-2)
     association: AssociationConfig = field(default_factory=AssociationConfig)
-    #: "huber", "cauchy" or None: robust kernel on line factors (factor graphs only)
+    #: "huber", "cauchy" or None: robust kernel on line observations (factor graphs: on the
+    #: line factors; EKF/UKF: one reweighting of R per update)
     robust: Optional[str] = None
     #: use compass headings when the stream has them
     use_heading: bool = True

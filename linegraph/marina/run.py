@@ -35,7 +35,7 @@ class MarinaConfig:
     association: AssociationConfig = field(default_factory=lambda: AssociationConfig(alpha=0.99, max_gap=3.0))
     initial_sigma: tuple[float, float, float] = (0.01, 0.01, 0.01)
     min_observations: int = 2
-    #: robust kernel on the line factors (None, "huber", "cauchy"; factor-graph backends only)
+    #: robust kernel on the line observations (None, "huber", "cauchy"; every line backend)
     robust: Optional[str] = "cauchy"
     #: how often (keyframes) the batch backend re-solves, so association sees fresh poses
     batch_every: int = 2
