@@ -42,17 +42,14 @@ def run(backend: Backend, events: Iterable[Event], progress: bool = False, total
     online_t, online_p, upd = [], [], []
     t0 = time.perf_counter()
     for ev in events:
-        if isinstance(ev, Control):
-            backend.predict(ev)
-        elif isinstance(ev, Heading):
-            backend.heading(ev)
-        elif isinstance(ev, LineScan):
+        if isinstance(ev, LineScan):
             t1 = time.perf_counter()
             backend.update(ev)
             upd.append(time.perf_counter() - t1)
-            est_pose = _latest_pose(backend)
             online_t.append(ev.t)
-            online_p.append(est_pose)
+            online_p.append(_latest_pose(backend))
+        else:
+            feed(backend, ev)
         if bar is not None:
             bar.update(1)
     final = backend.finish()
@@ -60,6 +57,20 @@ def run(backend: Backend, events: Iterable[Event], progress: bool = False, total
     if bar is not None:
         bar.close()
     return RunResult(final, np.asarray(online_t), np.asarray(online_p).reshape(-1, 3), runtime, np.asarray(upd))
+
+
+def feed(backend: Backend, ev: Event) -> None:
+    """Hand one event to the backend method that takes it."""
+    if isinstance(ev, Control):
+        backend.predict(ev)
+    elif isinstance(ev, Heading):
+        backend.heading(ev)
+    elif isinstance(ev, LineScan):
+        backend.update(ev)
+    else:
+        from linegraph.errors import DataError
+
+        raise DataError(f"not a stream event: {type(ev).__name__}")
 
 
 def _latest_pose(backend: Backend) -> np.ndarray:

@@ -65,22 +65,21 @@ def time_slam_step(n_scans: int, seed: int) -> dict:
     """Median time (ms) of the iSAM2 backend's ``update`` over the first ``n_scans`` keyframes."""
     from linegraph.backends import make_backend
     from linegraph.sim.scenario import load_scenario, simulate
-    from linegraph.stream import Control, Heading, LineScan
+    from linegraph.runner import feed
+    from linegraph.stream import LineScan
 
     sim = simulate(load_scenario("loop"), seed=seed)
     backend = make_backend("isam2")
     times = []
     for ev in sim.events:
-        if isinstance(ev, Control):
-            backend.predict(ev)
-        elif isinstance(ev, Heading):
-            backend.heading(ev)
-        elif isinstance(ev, LineScan):
+        if isinstance(ev, LineScan):
             t0 = time.perf_counter()
             backend.update(ev)
             times.append(time.perf_counter() - t0)
             if len(times) >= n_scans:
                 break
+        else:
+            feed(backend, ev)
     t = np.array(times) * 1e3
     return {"backend": "isam2", "scenario": "loop", "keyframes": len(times),
             "median_ms": float(np.median(t)), "p95_ms": float(np.percentile(t, 95)),

@@ -159,6 +159,16 @@ def _patches(rng, n_hit: int, rate: float, width: tuple[int, int]):
     return out
 
 
+def resolve_noise(rng: np.random.Generator | None, noise: ImageNoise | None) -> ImageNoise:
+    """The noise model to use: the default artefacts with an ``rng``, none without; a noisy
+    model without an ``rng`` is an error (its draws would not be reproducible)."""
+    if noise is None:
+        noise = ImageNoise() if rng is not None else NO_NOISE
+    if rng is None and noise != NO_NOISE:
+        raise ValueError("a noisy image needs rng (a numpy.random.Generator)")
+    return noise
+
+
 def simulate_image(segments, pose, sensor: SonarModel = MB2250, rng: np.random.Generator | None = None,
                    noise: ImageNoise | None = None, bearings: np.ndarray | None = None) -> PolarImage:
     """Ray-cast a polar image of the map ``segments`` from the sonar ``pose`` (x, y, psi in W).
@@ -167,10 +177,7 @@ def simulate_image(segments, pose, sensor: SonarModel = MB2250, rng: np.random.G
     is an error together with a noisy ``noise`` model. ``bearings`` overrides the sensor's
     beam bearings (head frame, rad).
     """
-    if noise is None:
-        noise = ImageNoise() if rng is not None else NO_NOISE
-    if rng is None and noise != NO_NOISE:
-        raise ValueError("a noisy image needs rng (a numpy.random.Generator)")
+    noise = resolve_noise(rng, noise)
     pose = np.asarray(pose, dtype=float)
     if pose.shape != (3,) or not np.all(np.isfinite(pose)):
         raise ValueError(f"pose must be finite (x, y, psi), got {pose}")

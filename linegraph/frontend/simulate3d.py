@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from linegraph.frontend.sensors import MB2250, SonarModel
-from linegraph.frontend.simulate import (ImageNoise, NO_NOISE, PolarImage, _as_segments, add_image_noise,
+from linegraph.frontend.simulate import (ImageNoise, PolarImage, resolve_noise, _as_segments, add_image_noise,
                                          render_returns)
 
 
@@ -123,10 +123,7 @@ def simulate_image_3d(mesh: Mesh, pose, pan: float = 0.0, tilt: float = 0.0, sen
     one). Pass a ``scene`` from :func:`make_scene` to reuse it across frames. Randomness as in
     :func:`~linegraph.frontend.simulate.simulate_image` (``rng=None``: clean image).
     """
-    if noise is None:
-        noise = ImageNoise() if rng is not None else NO_NOISE
-    if rng is None and noise != NO_NOISE:
-        raise ValueError("a noisy image needs rng (a numpy.random.Generator)")
+    noise = resolve_noise(rng, noise)
     pose = np.asarray(pose, dtype=float)
     if pose.shape != (4,) or not np.all(np.isfinite(pose)):
         raise ValueError(f"pose must be finite (x, y, z, psi), got {pose}")
