@@ -176,3 +176,26 @@ def test_odometry_scale_is_estimated_from_the_lines():
     plain = run(make_backend("isam2"), events).estimate
     err = lambda e: np.hypot(*(e.poses[1:, :2] - sim.scan_poses[:, :2]).T).mean()
     assert err(est) < err(plain)
+
+
+def _degenerate_run(name, Q, R):
+    b = make_backend(name)
+    wall = LineObservation.from_segment(Segment.from_endpoints([5.0, -3.0], [5.0, 3.0]), np.diag([1e-3, 1e-4]))
+    other = LineObservation.from_segment(Segment.from_endpoints([4.0, -1.0], [4.0, 1.0]), R)
+    for k in range(1, 30):
+        b.predict(Control(0.1 * k, 0.1, np.array([0.3, 0.0, 0.05]), Q))
+        if k % 5 == 0:
+            b.update(LineScan(0.1 * k, (other, wall)))
+    return b.finish()
+
+
+@pytest.mark.parametrize("name", ["isam2", "batch"])
+def test_zero_odometry_noise_is_solvable(name):
+    est = _degenerate_run(name, np.zeros((3, 3)), np.diag([1e-3, 1e-4]))
+    assert np.all(np.isfinite(est.poses))
+
+
+@pytest.mark.parametrize("name", ["isam2", "batch"])
+def test_near_singular_line_covariance_is_a_clear_error(name):
+    with pytest.raises(DataError, match="singular"):
+        _degenerate_run(name, np.zeros((3, 3)), np.diag([1e-30, 1e-30]))

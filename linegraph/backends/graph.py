@@ -15,6 +15,7 @@ Keys: pose ``k`` is ``X(k)``, landmark ``j`` is ``L(j)``.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Optional
 
@@ -25,6 +26,7 @@ from linegraph.backends.base import Backend, BackendConfig, initial_covariance
 from linegraph.factors.gtsam_factors import (
     HeadingFactor, LineFactor, ScaledOdometryFactor, line_noise_model, odometry_factor,
 )
+from linegraph.errors import DataError
 from linegraph.factors.odometry import OdometryPreintegrator
 from linegraph.geometry import compose, line_to_parent, rot2
 from linegraph.stream import Control, Estimate, Heading, Landmark, LineScan
@@ -67,6 +69,17 @@ def local_to_world_cov(psi: float, C: np.ndarray) -> np.ndarray:
     A = np.eye(3)
     A[:2, :2] = rot2(psi)
     return A @ C @ A.T
+
+
+@contextmanager
+def _singular_as_data_error(backend: str, where: str):
+    """GTSAM reports a numerically singular system as a bare ``RuntimeError``
+    ("Indeterminant linear system"); give the user the likely cause instead."""
+    try:
+        yield
+    except RuntimeError as exc:
+        raise DataError(f"{backend}: the factor graph became singular at {where}; look for zero or "
+                        f"near-singular covariances in the input ({str(exc).strip()[:200]})") from exc
 
 
 @dataclass
@@ -143,8 +156,9 @@ class _FactorGraphBackend(Backend):
         if self._tentative:
             life = self.config.tentative_lifetime
             self._tentative = [t for t in self._tentative if self.k - t.last_k <= life]
-        self._add_lines(scan, pose, cov)
-        self._solve_step()
+        with _singular_as_data_error(self.name, f"keyframe {self.k} (t={scan.t})"):
+            self._add_lines(scan, pose, cov)  # reads marginals, so it can meet the singularity too
+            self._solve_step()
 
     def current_pose(self) -> np.ndarray:
         """The latest keyframe's pose estimate, without assembling the whole trajectory."""
@@ -297,9 +311,10 @@ class ISAM2Backend(_FactorGraphBackend):
         return self.isam.marginalCovariance(L(lm.id))
 
     def estimate(self) -> Estimate:
-        est = self._estimate_from(self.isam.calculateEstimate(), self._last_cov)
-        for lm in est.landmarks:
-            lm.cov = self.isam.marginalCovariance(L(lm.id))
+        with _singular_as_data_error(self.name, "the estimate"):
+            est = self._estimate_from(self.isam.calculateEstimate(), self._last_cov)
+            for lm in est.landmarks:
+                lm.cov = self.isam.marginalCovariance(L(lm.id))
         return est
 
 
@@ -371,7 +386,8 @@ class BatchBackend(_FactorGraphBackend):
 
     def finish(self) -> Estimate:
         self._absorb()
-        self._solve()
+        with _singular_as_data_error(self.name, "the final solve"):
+            self._solve()
         p = self.values.atPose2(X(self.k))
         self._last_pose = np.array([p.x(), p.y(), p.theta()])
         self._last_cov = self._marginals.marginalCovariance(X(self.k))

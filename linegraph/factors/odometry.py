@@ -105,7 +105,7 @@ class OdometryPreintegrator:
         self.duration += T
         self.samples += 1
 
-    def local_covariance(self, floor: float = 1e-12) -> np.ndarray:
+    def local_covariance(self, floor: float = 1e-9) -> np.ndarray:
         """Covariance in ``Pose2`` local coordinates, symmetrised, with a tiny floor so a
         zero-noise or zero-length interval still gives an invertible noise model."""
         A = np.eye(3)
