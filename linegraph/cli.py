@@ -125,7 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return _run(args)
-    except (CliError, LinegraphError, ValueError, FileNotFoundError) as exc:
+    except (CliError, LinegraphError, ValueError, OSError) as exc:
         print(f"linegraph: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -52,6 +52,7 @@ def _cli(*args):
     ["simulate"],
     ["simulate", "--backend", "isam2", "--observation-model", "single", "--out", "x"],
     ["simulate", "--sensor", "sonar", "--out", "x"],
+    ["simulate", "--backend", "dr", "--quiet", "--out", "/proc/not-writable/x"],
 ])
 def test_bad_arguments_exit_nonzero_without_traceback(args, tmp_path):
     args = [a if a != "x" else str(tmp_path / "x") for a in args]
