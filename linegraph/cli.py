@@ -81,7 +81,9 @@ def _add_experiment(sub) -> None:
 def _add_marina(sub) -> None:
     p = sub.add_parser("marina", help="SLAM on the St. Pere Pescador marina log")
     p.add_argument("--backend", default="isam2", choices=BACKENDS)
-    p.add_argument("--data", default=None, help="folder with the marina data (default: the bundled copy)")
+    p.add_argument("--data", default=None,
+                   help="another bundle folder, or a folder with the original st_pere_pescador/ and "
+                        "st_pere_pescador_keyframe_pcd/ (default: the bundled copy)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--no-plot", action="store_true", help="skip the PNGs")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -39,3 +39,18 @@ def test_cli_refuses_a_truncated_bundle(tmp_path, capsys):
     assert rc == 2
     assert "truncated or corrupt" in capsys.readouterr().err
     assert not (tmp_path / "out" / "trajectory.tum").exists()
+
+
+def test_original_distribution_gives_the_same_run_as_the_bundle():
+    """``--data`` on the original files (when ../shared is beside the repository) reproduces
+    the bundled run exactly: the bundle is lossless end to end."""
+    from pathlib import Path
+
+    from linegraph.marina.run import load_data, run_marina
+
+    originals = Path(__file__).resolve().parents[2] / "shared" / "datasets"
+    if not (originals / "st_pere_pescador").is_dir():
+        pytest.skip("original files not at ../shared/datasets")
+    a = run_marina("dr", load_data(originals), progress=False, plot=False)
+    b = run_marina("dr", load_data(None), progress=False, plot=False)
+    assert a["xy_error_mean"] == b["xy_error_mean"] and a["keyframes"] == b["keyframes"]

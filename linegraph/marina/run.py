@@ -204,11 +204,23 @@ def _write(out: Path, name, cfg, est, aligned, err, Rt, gt_t, gt, metrics, dr_al
         plt.close(fig)
 
 
+def load_data(path=None):
+    """The bundled copy (default), another bundle folder, or the original distribution: a
+    folder holding ``st_pere_pescador/`` and ``st_pere_pescador_keyframe_pcd/`` as shipped."""
+    from linegraph.datasets import load_bundled, load_original
+
+    if path is None:
+        return load_bundled()
+    root = Path(path)
+    nav, pcd = root / "st_pere_pescador", root / "st_pere_pescador_keyframe_pcd"
+    if nav.is_dir() and pcd.is_dir():
+        return load_original(nav, pcd)
+    return load_bundled(root)
+
+
 def main(args) -> int:
     """CLI entry: ``args.backend``, ``args.data`` (None: bundled), ``args.out``, ``args.no_plot``, ``args.quiet``."""
-    from linegraph.datasets import load_bundled
-
-    data = load_bundled(args.data) if args.data else load_bundled()
+    data = load_data(args.data)
     m = run_marina(args.backend, data, out=Path(args.out), plot=not args.no_plot, progress=not args.quiet)
     keys = ["xy_error_mean", "xy_error_std", "xy_error_max", "xy_error_rmse", "dr_xy_error_mean",
             "ratio_to_dr_mean", "runtime_s", "realtime_factor", "keyframes", "landmarks"]
