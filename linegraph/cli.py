@@ -27,6 +27,7 @@ BENCHMARKS: dict[str, str] = {
 }
 
 EXPERIMENTS: dict[str, str] = {
+    "compare": "linegraph.experiments.compare:main",
     "phd-vs-kf": "linegraph.experiments.phd_vs_kf:main",
     "tank": "linegraph.experiments.tank:main",
     "pier": "linegraph.experiments.pier:main",

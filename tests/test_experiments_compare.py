@@ -45,3 +45,17 @@ def test_single_model_and_bad_names():
             parse_backend(bad)
     with pytest.raises(ConfigError):
         compare_backends("filter-slam", [], [1])
+
+
+def test_compare_cli(tmp_path, capsys):
+    import json
+
+    from linegraph.cli import main
+
+    assert main(["experiment", "compare", "--scenario", "loop", "--backends", "dr,isam2", "--seeds", "1",
+                 "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "isam2" in out and "/ DR" in out
+    summary = json.loads((tmp_path / "table.json").read_text())["summary"]
+    assert summary[1]["mean"] < summary[0]["mean"]  # iSAM2 beats dead reckoning on loop
+    assert main(["experiment", "compare", "--seeds", "1-x"]) == 2

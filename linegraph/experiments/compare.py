@@ -283,3 +283,39 @@ def plot_sigma_bounds(table: ComparisonTable, seed: int, backends: Optional[Sequ
         ax.set_xlabel("time [s]")
     fig.tight_layout()
     return fig
+
+
+def _seed_list(text: str) -> list[int]:
+    """``"1-5"`` or ``"1,2,7"`` -> list of seeds."""
+    out: list[int] = []
+    for part in text.split(","):
+        lo, _, hi = part.partition("-")
+        try:
+            out.extend(range(int(lo), int(hi) + 1) if hi else [int(lo)])
+        except ValueError as exc:
+            raise ConfigError(f"bad seed list {text!r} (use e.g. 1-5 or 1,2,7)") from exc
+    return out
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``linegraph experiment compare``: every backend on the same simulated streams."""
+    import argparse
+    import json
+    from pathlib import Path
+
+    p = argparse.ArgumentParser(prog="linegraph experiment compare",
+                                description="Run several backends on the same simulated streams (one per seed) "
+                                            "and print pooled and per-seed XY error.")
+    p.add_argument("--scenario", default="loop", help="scenario name [loop]")
+    p.add_argument("--backends", default="dr,ekf,ukf,isam2,batch",
+                   help="comma-separated; ekf-single / ukf-single for the unflipped model [dr,ekf,ukf,isam2,batch]")
+    p.add_argument("--seeds", default="1-5", help="e.g. 1-5 or 1,2,7 [1-5]")
+    p.add_argument("--out", default=None, help="optional folder for table.json")
+    args = p.parse_args(argv)
+    table = compare_backends(args.scenario, [b.strip() for b in args.backends.split(",") if b.strip()],
+                             _seed_list(args.seeds), keep_runs=False)
+    print(format_table(table))
+    if args.out:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        (Path(args.out) / "table.json").write_text(json.dumps({"summary": table.summary, "rows": table.rows}, indent=1))
+    return 0
