@@ -1,4 +1,5 @@
-"""Figures: trajectories over the map, error over time. matplotlib with the Agg backend."""
+"""Figures: trajectories over the map, error over time, and the one place that picks the
+matplotlib backend for the whole package (:func:`pyplot`)."""
 
 from __future__ import annotations
 
@@ -8,13 +9,24 @@ from typing import Optional, Sequence
 import numpy as np
 
 
-def _plt():
+def pyplot():
+    """``matplotlib.pyplot``, on the Agg backend unless one was chosen already.
+
+    A notebook kernel (ipykernel sets ``MPLBACKEND``) keeps its inline backend; scripts,
+    tests and CI, with no display, render to files with Agg.
+    """
+    import os
+
     import matplotlib
 
-    matplotlib.use("Agg")
+    if not os.environ.get("MPLBACKEND"):
+        matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt
+
+
+_plt = pyplot  # the name the package's modules have used
 
 
 def plot_run(path: str | Path, gt_poses: np.ndarray, est_poses: np.ndarray, landmark_segments: np.ndarray,

@@ -206,10 +206,9 @@ def format_table(table: ComparisonTable, per_seed: bool = True) -> str:
 # -- figures for the notebook -----------------------------------------------------------------
 
 def _plt():
-    # no backend is forced: inline in a notebook, Agg where there is no display
-    import matplotlib.pyplot as plt
+    from linegraph.plotting import pyplot
 
-    return plt
+    return pyplot()
 
 
 def plot_trajectories(table: ComparisonTable, seed: int, backends: Optional[Sequence[str]] = None):

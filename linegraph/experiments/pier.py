@@ -144,11 +144,9 @@ def flow_field(segments: np.ndarray, bounds: tuple[float, float, float, float], 
 
 def plot_flow(scenario: str, path: Path, step: float = 1.0, policy: str = "A1", ax=None, **params):
     """Draw the flow diagram of ``scenario`` (walls, arrows of the best look direction); save to ``path``."""
-    import matplotlib
+    from linegraph.plotting import pyplot
 
-    if ax is None:
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from linegraph.experiments.closed_loop import load_active
 
@@ -250,11 +248,9 @@ def plot_salience_figure(scenario: str, pose=(1.0, 1.0, 0.3), prev_pan: float = 
     Panels are in the vehicle frame (x forward, y left); the winner is marked. Returns the figure
     (saved to ``path`` when given).
     """
-    import matplotlib
+    from linegraph.plotting import pyplot
 
-    if path is not None:
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from linegraph.experiments.closed_loop import load_active
     from linegraph.attention.salience import salience_maps

@@ -22,10 +22,9 @@ def _polar_curve(seg, n: int = 60):
 def render_frontend_figure(path: str | Path, seed: int = 0, arena: str = "extraction_arena_3",
                            pose_index: int = 580) -> Path:
     """Simulate one frame (seed ``seed``), extract lines, write the two-panel PNG to ``path``."""
-    import matplotlib
+    from linegraph.plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from linegraph.frontend import extract_lines
     from linegraph.frontend.bench import load_arena

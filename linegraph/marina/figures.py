@@ -76,10 +76,9 @@ def compare_runs_figure(run_dirs: dict, out: Path) -> dict:
     figure is built from their ``trajectory.tum`` / ``ground_truth.tum`` only. Returns the
     mean XY error per backend, recomputed from those files.
     """
-    import matplotlib
+    from linegraph.plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from linegraph.evaluation import read_tum
 
