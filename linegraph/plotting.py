@@ -26,15 +26,13 @@ def pyplot():
     return plt
 
 
-_plt = pyplot  # the name the package's modules have used
-
 
 def plot_run(path: str | Path, gt_poses: np.ndarray, est_poses: np.ndarray, landmark_segments: np.ndarray,
              true_walls: Optional[np.ndarray] = None, dr_poses: Optional[np.ndarray] = None,
              err_times: Optional[np.ndarray] = None, errors: Optional[dict[str, np.ndarray]] = None,
              title: str = "") -> None:
     """Two panels: trajectories and mapped walls (left), XY error over time (right)."""
-    plt = _plt()
+    plt = pyplot()
     ncols = 2 if errors else 1
     fig, axes = plt.subplots(1, ncols, figsize=(7 * ncols, 6), squeeze=False)
     ax = axes[0, 0]

@@ -205,15 +205,11 @@ def format_table(table: ComparisonTable, per_seed: bool = True) -> str:
 
 # -- figures for the notebook -----------------------------------------------------------------
 
-def _plt():
-    from linegraph.plotting import pyplot
-
-    return pyplot()
-
-
 def plot_trajectories(table: ComparisonTable, seed: int, backends: Optional[Sequence[str]] = None):
     """Truth, each backend's final trajectory and the true walls for one seed."""
-    plt = _plt()
+    from linegraph.plotting import pyplot
+
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 6))
     if table.walls is not None:
         for k, s in enumerate(table.walls):
@@ -234,7 +230,9 @@ def plot_trajectories(table: ComparisonTable, seed: int, backends: Optional[Sequ
 
 def plot_errors(table: ComparisonTable, seed: int, backends: Optional[Sequence[str]] = None, log: bool = True):
     """XY error of the final estimate over time, one line per backend, for one seed."""
-    plt = _plt()
+    from linegraph.plotting import pyplot
+
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4))
     for b in backends or [s["backend"] for s in table.summary]:
         r = table.runs[(b, seed)]
@@ -264,7 +262,9 @@ def sigma_bounds(run: BackendRun) -> tuple[np.ndarray, np.ndarray]:
 
 def plot_sigma_bounds(table: ComparisonTable, seed: int, backends: Optional[Sequence[str]] = None):
     """Online x, y and heading errors against ``+/- 2 sigma`` per backend (rows), one seed."""
-    plt = _plt()
+    from linegraph.plotting import pyplot
+
+    plt = pyplot()
     names = list(backends or [s["backend"] for s in table.summary])
     fig, axes = plt.subplots(len(names), 3, figsize=(12, 2.2 * len(names)), squeeze=False, sharex=True)
     for i, b in enumerate(names):

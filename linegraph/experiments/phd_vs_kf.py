@@ -444,9 +444,9 @@ def run_phd_vs_kf(cfg: ExperimentConfig, m: LineMap, progress: bool = False) -> 
 
 def plot_landmark_error(path: str | Path, result: ExperimentResult) -> None:
     """Landmark RMSE per step (top) and walls found per step (bottom), both mappers."""
-    from linegraph.plotting import _plt
+    from linegraph.plotting import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     s, mtr = result.series, result.metrics
     k = np.arange(1, len(s["kf_landmark_rmse"]) + 1)
     fig, (a, b) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
@@ -474,9 +474,9 @@ def plot_landmark_error(path: str | Path, result: ExperimentResult) -> None:
 def plot_visibility(path: str | Path, result: ExperimentResult, wall_names: Sequence[str]) -> None:
     """Which walls the sensor sees at each step (raster), with the PHD's expected count and
     the number of walls visible."""
-    from linegraph.plotting import _plt
+    from linegraph.plotting import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     s = result.series
     n = len(s["visible_walls"])
     vis = np.zeros((len(wall_names), n))
@@ -501,9 +501,9 @@ def plot_visibility(path: str | Path, result: ExperimentResult, wall_names: Sequ
 
 def plot_map(path: str | Path, result: ExperimentResult, m: LineMap) -> None:
     """Arena, trajectory and the final lines of both mappers (clipped to the arena's box)."""
-    from linegraph.plotting import _plt
+    from linegraph.plotting import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     x0, y0, x1, y1 = m.bounds()
     fig, axes = plt.subplots(1, 2, figsize=(12, 5))
     for ax, name in zip(axes, ("kf", "phd")):

@@ -40,10 +40,10 @@ def mounting_entropy(data, nav_cfg=None, max_range: float = 50.0):
 
 def mounting_figure(data, out: Path) -> dict:
     """Write the two-panel entropy figure to ``out``; return the numbers shown."""
-    from linegraph.plotting import _plt
+    from linegraph.plotting import pyplot
 
     coarse, fine = mounting_entropy(data)
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
     for i, s in enumerate(coarse.senses):
         ax[0].plot(np.rad2deg(coarse.angles), coarse.H[i], label=f"sense s = {int(s):+d}")

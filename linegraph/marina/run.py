@@ -171,9 +171,9 @@ def _write(out: Path, name, cfg, est, aligned, err, Rt, gt_t, gt, metrics, dr_al
                                               "landmarks": lms}, indent=1))
     (out / "config.json").write_text(json.dumps(_jsonable(asdict(cfg)), indent=2, default=str))
     if plot:
-        from linegraph.plotting import _plt
+        from linegraph.plotting import pyplot
 
-        plt = _plt()
+        plt = pyplot()
         fig, ax = plt.subplots(figsize=(8, 8))
         for k, s in enumerate(segs):
             ax.plot(s[:, 0], s[:, 1], color="tab:red", lw=1, label="mapped walls" if k == 0 else None)
