@@ -16,7 +16,7 @@ import numpy as np
 
 from linegraph.backends.base import BackendConfig, make_backend
 from linegraph.evaluation import error_stats, write_tum, xy_errors
-from linegraph.jsonio import to_jsonable as _jsonable  # noqa: F401  (kept for callers of the old name)
+from linegraph.jsonio import write_json
 from linegraph.runner import RunResult, run
 from linegraph.sim.scenario import Scenario, Simulation, load_scenario, simulate
 
@@ -104,9 +104,9 @@ def write_outputs(out: Path, cfg: SimulationRunConfig, sim: Simulation, result: 
     est = result.estimate
     write_tum(out / "trajectory.tum", est.times, est.poses)
     write_tum(out / "ground_truth.tum", est.times, interpolate_poses(est.times, sim.gt_times, sim.gt_poses))
-    (out / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2))
+    write_json(out / "metrics.json", metrics)
     (out / "map.json").write_text(json.dumps({"frame": "W", "landmarks": [lm.to_dict() for lm in est.landmarks]}, indent=1))
-    (out / "config.json").write_text(json.dumps(_jsonable(asdict(cfg)), indent=2, default=str))
+    write_json(out / "config.json", asdict(cfg))
     if cfg.plot:
         from linegraph.plotting import plot_run
 

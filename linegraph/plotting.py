@@ -4,7 +4,7 @@ matplotlib backend for the whole package (:func:`pyplot`)."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Optional
 
 import numpy as np
 

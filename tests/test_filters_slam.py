@@ -1,7 +1,6 @@
 """EKF- and UKF-SLAM: vectorised models, the unscented transform, runs against truth."""
 
 import time
-from dataclasses import replace
 
 import numpy as np
 import pytest

@@ -7,7 +7,7 @@ import pytest
 
 from linegraph.frontend.image import extract_points, polar_to_cartesian
 from linegraph.frontend.sensors import MB2250, MSIS_MINIKING, P900_900KHZ, P900_2250KHZ, get_sensor
-from linegraph.frontend.simulate import (NO_NOISE, ImageNoise, cast_rays, line_space_image, simulate_image,
+from linegraph.frontend.simulate import (ImageNoise, cast_rays, line_space_image, simulate_image,
                                          visible_lines)
 from linegraph.geometry import line_to_child
 

@@ -31,8 +31,7 @@ def test_kf_mapper_converges_to_the_true_line():
         pose = np.array([0.05 * k, 0.0, 0.02 * k])
         z_true, _, _ = line_to_child(pose, [wall.rho, wall.theta])
         z = z_true + rng.normal(0, np.sqrt(np.diag(R)))
-        ends = np.array([[3.0, -2.0], [3.0, 2.0]])  # extent is irrelevant here
-        seg = Segment.from_endpoints(*ends)
+        # the extent is irrelevant here
         obs = LineObservation(z, R, Segment(abs(z[0]), z[1], 4.0, 0.0).canonical())
         mapper.step(pose, [obs])
         errors.append(line_distance(mapper.landmarks[0].line, [wall.rho, wall.theta], h=np.deg2rad(10)))

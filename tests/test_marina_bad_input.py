@@ -3,7 +3,6 @@
 import gzip
 import shutil
 
-import numpy as np
 import pytest
 
 from linegraph.cli import main

@@ -93,7 +93,7 @@ def format_table(results: dict, tank_type: Optional[str] = None) -> str:
     tank_type = tank_type or meta.get("type")
     thesis = THESIS_TANK.get(tank_type, {}) if meta.get("experiment", "tank") == "tank" else {}
     be = meta.get("backend", "?")
-    lines = [f"| config | mean | std | max | frames with lines | thesis UKF mean | thesis UKF std | thesis UKF max |",
+    lines = ["| config | mean | std | max | frames with lines | thesis UKF mean | thesis UKF std | thesis UKF max |",
              "|---|---|---|---|---|---|---|---|"]
     for c, r in results.items():
         if c == "meta":

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 
 from linegraph.frontend.fitting import ExtractedLine, LineParams, Points, lines_from_runs, representatives
 

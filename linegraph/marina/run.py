@@ -153,13 +153,13 @@ def run_marina(backend_name: str, data=None, cfg: MarinaConfig = MarinaConfig(),
 
 def _write(out: Path, name, cfg, est, aligned, err, Rt, gt_t, gt, metrics, dr_al, dr_err, plot) -> None:
     from linegraph.evaluation import interpolate_poses, write_tum
-    from linegraph.pipeline import _jsonable
+    from linegraph.jsonio import write_json
 
     out.mkdir(parents=True, exist_ok=True)
     R, t = Rt
     write_tum(out / "trajectory.tum", est.times, aligned)
     write_tum(out / "ground_truth.tum", est.times, interpolate_poses(est.times, gt_t, gt))
-    (out / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2))
+    write_json(out / "metrics.json", metrics)
     segs = [(s @ R.T + t) for s in est.landmark_segments()]
     lms = []
     for lm, s in zip(est.landmarks, segs):
@@ -169,7 +169,7 @@ def _write(out: Path, name, cfg, est, aligned, err, Rt, gt_t, gt, metrics, dr_al
     (out / "map.json").write_text(json.dumps({"frame": "W (first pose); endpoints_aligned: east/north m after the "
                                               "first-300-s fit", "rotation": R.tolist(), "translation": t.tolist(),
                                               "landmarks": lms}, indent=1))
-    (out / "config.json").write_text(json.dumps(_jsonable(asdict(cfg)), indent=2, default=str))
+    write_json(out / "config.json", asdict(cfg))
     if plot:
         from linegraph.plotting import pyplot
 

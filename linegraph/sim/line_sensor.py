@@ -11,7 +11,7 @@ projected on the noisy line. Sensor-frame lines are moved to the vehicle frame w
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
