@@ -45,6 +45,8 @@ class MarinaConfig:
     #: step (threshold 0.01, skip 1) and iSAM2 converges to the batch solution
     relinearize_threshold: float = 0.01
     relinearize_skip: int = 1
+    #: factor graphs: joint DVL scale ``s ~ N(1, sigma^2)`` (ScaledOdometryFactor); None: off
+    odometry_scale_sigma: Optional[float] = None
 
 
 @dataclass
@@ -57,6 +59,8 @@ class MarinaStream:
     track: np.ndarray
     clouds: dict
     n_scans: int
+    #: time of every scan of the stream (the same key as ``clouds``; its keyframe's time)
+    cloud_times: dict = field(default_factory=dict)
 
 
 def build_stream(data, cfg: MarinaConfig = MarinaConfig(), scan_indices=None,
@@ -70,6 +74,9 @@ def build_stream(data, cfg: MarinaConfig = MarinaConfig(), scan_indices=None,
     track = dead_reckon(nav, heading=cfg.nav.compensation_heading)
     tp = point_times(data.scans, data.pings)
     scans, clouds = scan_events(data.scans, tp, nav.t, track, cfg.scan, scan_indices)
+    if len(clouds) != len(scans):  # scan_events makes one cloud per event, in order
+        raise RuntimeError(f"{len(clouds)} clouds for {len(scans)} scans")
+    times = {key: s.t for key, s in zip(clouds, scans)}
     scans = [s for s in scans if s.t <= t_end]
     if not scans:
         raise ValueError("no scan lies inside the navigation log")
@@ -88,7 +95,8 @@ def build_stream(data, cfg: MarinaConfig = MarinaConfig(), scan_indices=None,
     # stable sort: at equal times navigation first, so a keyframe sees its own odometry
     events = sorted(nav_ev + scans, key=lambda e: e.t)
     psi0 = float(np.interp(t0, nav.t, np.unwrap(nav.psi)))
-    return MarinaStream(events, t0, psi0, nav, nav.t, track, clouds, len(scans))
+    cloud_times = {key: t for key, t in times.items() if t0 <= t <= t1 and t <= t_end}
+    return MarinaStream(events, t0, psi0, nav, nav.t, track, clouds, len(scans), cloud_times)
 
 
 def _graph_config(cfg: MarinaConfig):
@@ -105,20 +113,35 @@ def _make_backend(name: str, bcfg: BackendConfig, graph=None):
     return make_backend(name, bcfg)
 
 
+def backend_config(cfg: MarinaConfig, psi0: float) -> BackendConfig:
+    """The :class:`BackendConfig` of a marina run starting at heading ``psi0``."""
+    return BackendConfig(initial_pose=(0.0, 0.0, psi0), initial_sigma=cfg.initial_sigma,
+                         association=cfg.association, min_observations=cfg.min_observations,
+                         robust=cfg.robust, confirm_observations=cfg.confirm_observations,
+                         odometry_scale_sigma=cfg.odometry_scale_sigma)
+
+
 def run_marina(backend_name: str, data=None, cfg: MarinaConfig = MarinaConfig(), out: Optional[Path] = None,
-               plot: bool = True, progress: bool = True, scan_indices=None, t_end: float = np.inf) -> dict:
-    """Run one backend on the marina log; return the metrics (and write ``out`` when given)."""
+               plot: bool = True, progress: bool = True, scan_indices=None, t_end: float = np.inf,
+               on_backend=None) -> dict:
+    """Run one backend on the marina log; return the metrics (and write ``out`` when given).
+
+    ``metrics["map_entropy"]`` is the DGPS-free map consistency of the estimate
+    (:func:`linegraph.marina.consistency.trajectory_map_entropy`, 0.5-m cells). ``on_backend``
+    (optional) is called with the backend object before the run, e.g. to instrument it.
+    """
+    from linegraph.marina.consistency import trajectory_map_entropy
     from linegraph.datasets import load_bundled
     from linegraph.marina.evaluate import dgps_track, evaluate
     from linegraph.runner import run
 
     data = load_bundled() if data is None else data
     stream = build_stream(data, cfg, scan_indices, t_end)
-    bcfg = BackendConfig(initial_pose=(0.0, 0.0, stream.psi0), initial_sigma=cfg.initial_sigma,
-                         association=cfg.association, min_observations=cfg.min_observations,
-                         robust=cfg.robust, confirm_observations=cfg.confirm_observations)
-    res = run(_make_backend(backend_name, bcfg, _graph_config(cfg)), stream.events, progress=progress, total=len(stream.events),
-              desc=f"marina {backend_name}")
+    bcfg = backend_config(cfg, stream.psi0)
+    backend = _make_backend(backend_name, bcfg, _graph_config(cfg))
+    if on_backend is not None:
+        on_backend(backend)
+    res = run(backend, stream.events, progress=progress, total=len(stream.events), desc=f"marina {backend_name}")
     est = res.estimate
     gt_t, gt = dgps_track(data.dgps)
     aligned, err, stats, (R, t) = evaluate(est.times, est.poses, gt_t, gt, cfg.align_window)
@@ -134,7 +157,10 @@ def run_marina(backend_name: str, data=None, cfg: MarinaConfig = MarinaConfig(),
                                "compass_deviation_deg": [float(np.rad2deg(c)) for c in stream.nav.deviation],
                                "compass_residual_deg": float(np.rad2deg(stream.nav.compass_residual)),
                                "dvl_bottom_track": stream.nav.n_bottom, "dvl_water_track": stream.nav.n_water,
-                               "dvl_dropped": stream.nav.n_dropped}
+                               "dvl_dropped": stream.nav.n_dropped,
+                               "map_entropy": trajectory_map_entropy(stream, est, cell=0.5)}
+    if cfg.odometry_scale_sigma is not None and hasattr(backend, "scale"):
+        metrics["odometry_scale"] = float(backend.scale)
     metrics.update(stats)
     dr_err = None
     if backend_name != "dr":
@@ -223,7 +249,7 @@ def main(args) -> int:
     data = load_data(args.data)
     m = run_marina(args.backend, data, out=Path(args.out), plot=not args.no_plot, progress=not args.quiet)
     keys = ["xy_error_mean", "xy_error_std", "xy_error_max", "xy_error_rmse", "dr_xy_error_mean",
-            "ratio_to_dr_mean", "runtime_s", "realtime_factor", "keyframes", "landmarks"]
+            "ratio_to_dr_mean", "runtime_s", "realtime_factor", "keyframes", "landmarks", "map_entropy"]
     print(" ".join(f"{k}={m[k]:.3g}" for k in keys if k in m), file=sys.stdout)
     print(f"results written to {args.out}")
     return 0

@@ -1,0 +1,95 @@
+"""DGPS-free map consistency: entropy of the sonar map placed with an estimated trajectory.
+
+For every keyframe ``k`` with a sonar scan, the scan's motion-compensated points
+``q_i`` (``MarinaStream.clouds``: points in the vehicle frame V at the scan's reference time,
+which is the keyframe's time; compensated with dead reckoning over the one 13.8-s turn) are
+placed with the estimated keyframe pose ``(x_k, y_k, psi_k)``::
+
+    p_i = (x_k, y_k) + R(psi_k) q_i
+
+and all points of all keyframes form one map. The score is the Shannon entropy (nats) of its
+normalised 2D histogram on a ``cell`` (m) grid (:func:`linegraph.marina.calibration.map_entropy`)::
+
+    H = -sum_c p_c ln p_c,    p_c = n_c / N
+
+Lower is sharper: with a consistent trajectory, the walls seen from different keyframes fall
+on top of each other. This is the same measure the sonar mounting calibration uses with dead
+reckoning; here it compares trajectories. The point set is fixed by the stream (it does not
+depend on which lines the frontend extracts or on the backend), so candidates that share a
+stream's clouds are compared on the same points. A rigid motion of the whole trajectory only
+changes H through the grid's phase (small), so no alignment, and no DGPS, enters.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from linegraph.errors import ConfigError, DataError
+from linegraph.marina.calibration import map_entropy
+
+#: keyframe and scan times are the same float (the scan's last ping); allow rounding only
+TIME_TOLERANCE_S = 1e-6
+
+
+def keyframe_cloud_pairs(stream, estimate) -> list[tuple[int, np.ndarray]]:
+    """``(keyframe index, points (P, 2) in V)`` for every scan of ``stream``.
+
+    ``stream.clouds`` maps a scan key to its compensated points, ``stream.cloud_times`` the
+    same key to the scan's time. Every scan must have a keyframe at its time in
+    ``estimate.times``; otherwise the estimate is not of this stream and a :class:`DataError` says so.
+    """
+    clouds = getattr(stream, "clouds", None)
+    ctimes = getattr(stream, "cloud_times", None)
+    if not clouds or not ctimes:
+        raise DataError("stream has no scan clouds with times (needs .clouds and .cloud_times)")
+    times = np.asarray(estimate.times, dtype=float)
+    poses = np.asarray(estimate.poses, dtype=float)
+    if times.ndim != 1 or poses.shape != (times.size, 3):
+        raise DataError(f"estimate: times {times.shape} and poses {poses.shape} do not match (K,) and (K, 3)")
+    if not np.all(np.isfinite(poses)):
+        raise DataError("estimate: non-finite keyframe poses")
+    pairs = []
+    for key, t in ctimes.items():
+        if key not in clouds:
+            raise DataError(f"scan {key!r} has a time but no cloud")
+        near = int(np.argmin(np.abs(times - t))) if times.size else -1
+        if near < 0 or abs(times[near] - t) > TIME_TOLERANCE_S:
+            raise DataError(f"estimate has no keyframe at scan {key!r} (t = {t:.3f} s): "
+                             "is it an estimate of this stream?")
+        q = np.asarray(clouds[key], dtype=float)
+        if q.ndim != 2 or q.shape[1] != 2:
+            raise DataError(f"cloud of scan {key!r} has shape {q.shape}, expected (P, 2)")
+        pairs.append((near, q))
+    return pairs
+
+
+def place_clouds(stream, estimate, max_range: Optional[float] = None) -> np.ndarray:
+    """All scan points in W, ``(N, 2)``: ``p = (x_k, y_k) + R(psi_k) q`` (module docstring).
+
+    ``max_range`` (m) drops points farther than that from the vehicle (None: keep all)."""
+    poses = np.asarray(estimate.poses, dtype=float)
+    out = []
+    for k, q in keyframe_cloud_pairs(stream, estimate):
+        if max_range is not None:
+            q = q[np.hypot(q[:, 0], q[:, 1]) <= max_range]
+        x, y, psi = poses[k]
+        c, s = np.cos(psi), np.sin(psi)
+        out.append(np.column_stack([x + c * q[:, 0] - s * q[:, 1], y + s * q[:, 0] + c * q[:, 1]]))
+    pts = np.vstack(out) if out else np.zeros((0, 2))
+    if len(pts) == 0:
+        raise DataError("no scan points to place")
+    return pts
+
+
+def trajectory_map_entropy(stream, estimate, cell: float = 0.5, max_range: Optional[float] = None) -> float:
+    """Entropy (nats) of the map of all scan points placed with ``estimate``'s keyframe poses.
+
+    ``H = -sum_c p_c ln p_c`` over the ``cell``-m grid (module docstring); lower = more
+    consistent. ``estimate`` needs ``times`` (K,) and ``poses`` (K, 3); ``stream`` needs
+    ``clouds`` and ``cloud_times`` (a :class:`~linegraph.marina.run.MarinaStream`)."""
+    if not (np.isfinite(cell) and cell > 0):
+        raise ConfigError(f"cell must be a positive size in metres, got {cell!r}")
+    pts = place_clouds(stream, estimate, max_range)
+    return map_entropy(pts[:, 0], pts[:, 1], cell=cell)

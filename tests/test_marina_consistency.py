@@ -1,0 +1,107 @@
+"""Map-entropy consistency of a trajectory (linegraph.marina.consistency), on synthetic scans."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from linegraph.errors import ConfigError, DataError
+from linegraph.marina.consistency import place_clouds, trajectory_map_entropy
+
+
+def _world_walls(rng):
+    """Points on three walls of a 60 x 40 m basin, echo band ~0.2 m thick; the basin is turned
+    by 25 deg, so the walls do not run along the grid (as on real data)."""
+    walls = []
+    for a, b in (([0, 0], [60, 0]), ([60, 0], [60, 40]), ([0, 40], [60, 40])):
+        s = rng.uniform(0, 1, 3000)[:, None]
+        p = np.asarray(a, float) + s * (np.asarray(b, float) - np.asarray(a, float))
+        walls.append(p + 0.1 * rng.standard_normal(p.shape))
+    c, s = np.cos(np.deg2rad(25.0)), np.sin(np.deg2rad(25.0))
+    return np.vstack(walls) @ np.array([[c, s], [-s, c]])
+
+
+def _stream(rng, n=30):
+    """Keyframes along a line through the basin; each scan sees the walls within 40 m."""
+    world = _world_walls(rng)
+    times = 100.0 + 13.8 * np.arange(1, n + 1)
+    poses = np.column_stack([5 + 1.5 * np.arange(n), 20 + 3 * np.sin(0.2 * np.arange(n)), 0.1 * np.arange(n)])
+    c, s = np.cos(np.deg2rad(25.0)), np.sin(np.deg2rad(25.0))
+    poses[:, :2] = poses[:, :2] @ np.array([[c, s], [-s, c]])
+    clouds, ctimes = {}, {}
+    for i, (t, (x, y, psi)) in enumerate(zip(times, poses)):
+        d = world - [x, y]
+        d = d[np.hypot(d[:, 0], d[:, 1]) < 40.0]
+        c, s = np.cos(psi), np.sin(psi)
+        clouds[i + 7] = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])  # in V
+        ctimes[i + 7] = float(t)
+    # keyframe 0 is the start (no scan), like a backend's estimate
+    est = SimpleNamespace(times=np.concatenate([[100.0], times]), poses=np.vstack([[5, 20, 0], poses]))
+    return SimpleNamespace(clouds=clouds, cloud_times=ctimes), est
+
+
+def test_true_trajectory_is_sharper_than_a_perturbed_one():
+    rng = np.random.default_rng(0)
+    stream, est = _stream(rng)
+    pts = place_clouds(stream, est)
+    assert pts.shape[1] == 2 and len(pts) == sum(len(c) for c in stream.clouds.values())
+    for cell in (0.5, 0.25):
+        h_true = trajectory_map_entropy(stream, est, cell=cell)
+        for sigma_xy, sigma_psi in ((0.5, 0.0), (0.0, np.deg2rad(2.0)), (1.0, np.deg2rad(3.0))):
+            bad = est.poses.copy()
+            bad[:, :2] += sigma_xy * rng.standard_normal((len(bad), 2))
+            bad[:, 2] += sigma_psi * rng.standard_normal(len(bad))
+            h_bad = trajectory_map_entropy(stream, SimpleNamespace(times=est.times, poses=bad), cell=cell)
+            assert h_bad > h_true + 0.05, (cell, sigma_xy, sigma_psi, h_true, h_bad)
+
+
+def test_rigid_motion_of_the_whole_trajectory_changes_little():
+    rng = np.random.default_rng(1)
+    stream, est = _stream(rng)
+    h = trajectory_map_entropy(stream, est)
+    moved = est.poses.copy()
+    moved[:, :2] += [0.17, -0.31]
+    assert trajectory_map_entropy(stream, SimpleNamespace(times=est.times, poses=moved)) == pytest.approx(h, abs=0.02)
+
+
+def test_max_range_drops_far_points():
+    rng = np.random.default_rng(2)
+    stream, est = _stream(rng)
+    assert len(place_clouds(stream, est, max_range=20.0)) < len(place_clouds(stream, est))
+
+
+def test_bad_input_raises_clear_errors():
+    rng = np.random.default_rng(3)
+    stream, est = _stream(rng, n=5)
+    with pytest.raises(ConfigError, match="cell"):
+        trajectory_map_entropy(stream, est, cell=0.0)
+    with pytest.raises(DataError, match="no keyframe at scan"):
+        trajectory_map_entropy(stream, SimpleNamespace(times=est.times[:-1], poses=est.poses[:-1]))
+    with pytest.raises(DataError, match="do not match"):
+        trajectory_map_entropy(stream, SimpleNamespace(times=est.times, poses=est.poses[:, :2]))
+    nan = est.poses.copy()
+    nan[2, 0] = np.nan
+    with pytest.raises(DataError, match="non-finite"):
+        trajectory_map_entropy(stream, SimpleNamespace(times=est.times, poses=nan))
+    with pytest.raises(DataError, match="cloud_times"):
+        trajectory_map_entropy(SimpleNamespace(clouds=stream.clouds), est)
+    bad = SimpleNamespace(clouds={**stream.clouds, 7: np.zeros((4, 3))}, cloud_times=stream.cloud_times)
+    with pytest.raises(DataError, match="expected"):
+        trajectory_map_entropy(bad, est)
+
+
+def test_marina_metrics_carry_the_map_entropy_and_the_scale(tmp_path):
+    import json
+    from dataclasses import replace
+
+    from linegraph.marina.run import MarinaConfig, run_marina
+
+    cfg = replace(MarinaConfig(), odometry_scale_sigma=0.02)
+    m = run_marina("isam2", cfg=cfg, out=tmp_path, plot=False, progress=False, scan_indices=range(12, 30))
+    assert np.isfinite(m["map_entropy"]) and m["map_entropy"] > 0
+    assert abs(m["odometry_scale"] - 1.0) < 0.2
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert saved["map_entropy"] == pytest.approx(m["map_entropy"])
+    assert json.loads((tmp_path / "config.json").read_text())["odometry_scale_sigma"] == 0.02
+    d = run_marina("dr", plot=False, progress=False, scan_indices=range(12, 30))
+    assert np.isfinite(d["map_entropy"]) and "odometry_scale" not in d
