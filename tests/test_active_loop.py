@@ -107,3 +107,47 @@ def test_quick_corner_run_a2_beats_p1(tmp_path):
 def test_odometry_noise_q():
     o = OdometryNoise(reported_sigma=(0.1, 0.2, 0.3))
     assert np.allclose(np.diag(o.Q), [0.01, 0.04, 0.09])
+
+
+def test_multibeam_sonar_in_the_loop(tmp_path, monkeypatch):
+    """``sonar: multibeam``: every frame is a simulated MB2250 image at the reached pan, turned
+    into lines by the frontend; the lines come from the walls in view and correct the drift."""
+    import linegraph.frontend.simulate as fs
+
+    d = json.loads(corner_scenario(tmp_path).read_text())
+    d["active"]["sonar"] = "multibeam"
+    p = tmp_path / "corner_mb.json"
+    p.write_text(json.dumps(d))
+    asc = load_active(p)
+    assert asc.sonar == "multibeam"
+    from linegraph.experiments.closed_loop import multibeam_model
+
+    m = multibeam_model(asc)
+    assert m.fov_h_deg == pytest.approx(77.0) and m.max_range == 4.0
+    poses = []
+    orig = fs.simulate_image
+
+    def spy(walls, pose, sensor, rng, **kw):
+        poses.append(np.asarray(pose, float))
+        return orig(walls, pose, sensor, rng, **kw)
+
+    monkeypatch.setattr(fs, "simulate_image", spy)
+    r = run_closed_loop(asc, "A2", "ukf", seed=2)
+    assert len(poses) == len(r.times)
+    # the image is taken from the true pose turned by the pan the PTU reached
+    head = np.array([pp[2] for pp in poses])
+    assert np.allclose(np.angle(np.exp(1j * (head - r.true_poses[:, 2] - r.pans_reached))), 0.0, atol=1e-9)
+    assert r.frames_with_lines > 0.9
+    ids = np.concatenate([np.asarray(w, int) for w in r.wall_ids])
+    assert set(ids.tolist()) <= {0, 1} and len(ids) > len(r.times)  # lines of the two walls, often both
+    dr = run_closed_loop(asc, "DR", "ukf", seed=2)
+    assert r.xy_errors.mean() < 0.5 * dr.xy_errors.mean()
+
+
+def test_unknown_sonar_is_refused(tmp_path):
+    d = json.loads(corner_scenario(tmp_path, n_legs=3).read_text())
+    d["active"]["sonar"] = "laser"
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps(d))
+    with pytest.raises(ConfigError, match="sonar"):
+        load_active(p)

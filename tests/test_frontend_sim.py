@@ -251,3 +251,35 @@ def test_3d_pillars_and_vertical_beam_width():
     mid = len(im.bearings) // 2
     assert im.hit_range[mid] == pytest.approx(4.5, abs=0.01) and im.hit_segment[mid] == -2
     assert im.intensity[mid].max() > 0.1
+
+
+def test_beam_width_rays_spread_a_grazing_return_over_its_footprint():
+    """With ``beam_rays`` > 1 a beam has its 1-deg width: at grazing incidence its return covers
+    the footprint's range interval (~ r w tan(beta)), at normal incidence it stays thin."""
+    from linegraph.frontend.simulate import simulate_image
+
+    wall = np.array([[[3.0, -20.0], [3.0, 20.0]]])
+    bearing = np.array([0.0])
+
+    def width(psi, rays):
+        img = simulate_image(wall, (0.0, 0.0, psi), MB2250, None, bearings=bearing, beam_rays=rays)
+        row = img.intensity[0]
+        return np.count_nonzero(row > 0.2 * row.max()) * MB2250.range_resolution
+
+    normal_1, normal_9 = width(0.0, 1), width(0.0, 9)
+    grazing_1, grazing_9 = width(np.deg2rad(55.0), 1), width(np.deg2rad(55.0), 9)
+    assert normal_9 == pytest.approx(normal_1, abs=0.011)  # nothing to spread at normal incidence
+    r, w = 3.0 / np.cos(np.deg2rad(55.0)), np.deg2rad(MB2250.beam_width_h_deg)
+    assert grazing_9 - grazing_1 > 0.5 * r * w * np.tan(np.deg2rad(55.0))
+    # one ray reproduces the default image exactly; bad counts are refused
+    rng_a, rng_b = np.random.default_rng(1), np.random.default_rng(1)
+    a = simulate_image(wall, (0.0, 0.0, 0.3), MB2250, rng_a)
+    b = simulate_image(wall, (0.0, 0.0, 0.3), MB2250, rng_b, beam_rays=1)
+    assert np.array_equal(a.intensity, b.intensity)
+    for bad in (0, 2.5, -1):
+        with pytest.raises(ValueError, match="beam_rays"):
+            simulate_image(wall, (0.0, 0.0, 0.0), MB2250, None, beam_rays=bad)
+    # the noisy multi-ray image is reproducible and keeps the central ray's ground truth
+    c = simulate_image(wall, (0.0, 0.0, 0.3), MB2250, np.random.default_rng(4), beam_rays=5)
+    d = simulate_image(wall, (0.0, 0.0, 0.3), MB2250, np.random.default_rng(4), beam_rays=5)
+    assert np.array_equal(c.intensity, d.intensity) and np.array_equal(c.hit_range, a.hit_range, equal_nan=True)

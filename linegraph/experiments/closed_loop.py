@@ -68,6 +68,8 @@ from linegraph.geometry import wrap_angle
 CONFIGS = ("DR", "P1", "P2", "P3", "A1", "A2", "IG")
 #: Every configuration name :func:`make_config_policy` knows (``FWD``: passive forward-looking).
 ALL_CONFIGS = CONFIGS + ("FWD",)
+#: Sonar models of the loop: the line-space sensor, or the full image chain (frontend issue).
+SONARS = ("lines", "multibeam")
 
 
 @dataclass(frozen=True)
@@ -95,6 +97,12 @@ class ActiveScenario:
     odometry_period: Optional[float] = None
     #: keywords of :class:`~linegraph.backends.association.AssociationConfig` (e.g. ``max_gap``)
     association: dict = field(default_factory=dict)
+    #: the sonar in the loop: ``"lines"`` (line sensor) or ``"multibeam"`` (image chain)
+    sonar: str = "lines"
+
+    def __post_init__(self) -> None:
+        if self.sonar not in SONARS:
+            raise ConfigError(f"sonar must be one of {', '.join(SONARS)}, got {self.sonar!r}")
 
     @property
     def name(self) -> str:
@@ -133,7 +141,8 @@ def load_active(name_or_path: str | Path) -> ActiveScenario:
     init = a.get("initial_sigma", [1e-3, 1e-3, 1e-3])
     op = a.get("odometry_period")
     return ActiveScenario(sc, odo, ptu, dict(a.get("attention", {})), tuple(float(v) for v in init),
-                          None if op is None else float(op), dict(a.get("association", {})))
+                          None if op is None else float(op), dict(a.get("association", {})),
+                          str(a.get("sonar", "lines")))
 
 
 @dataclass
@@ -172,7 +181,7 @@ class LoopResult:
     def sightings(self) -> np.ndarray:
         """How many frames saw each wall (landmark sightings, SPEC section 6)."""
         ids = np.concatenate([np.unique(np.asarray(w, dtype=int)) for w in self.wall_ids] + [np.zeros(0, int)])
-        return np.bincount(ids, minlength=self.n_walls)
+        return np.bincount(ids[ids >= 0], minlength=self.n_walls)  # -1: a line of no wall (clutter)
 
 
 def make_config_policy(config: str, asc: ActiveScenario, **overrides) -> Optional[Policy]:
@@ -206,6 +215,63 @@ def odometry_draws(asc: ActiveScenario, seed: int, n: int) -> np.ndarray:
     return bias[None, :] + white
 
 
+def multibeam_model(asc: ActiveScenario):
+    """The imaging sonar of a ``"multibeam"`` loop: the MB2250 (beam profile, 0.18-deg beams,
+    1-cm bins) cut to the scenario's field of view and range (the tank's 77 deg and 4 m)."""
+    from dataclasses import replace
+
+    from linegraph.frontend.sensors import MB2250
+
+    s = asc.base.sensor
+    fov_deg = float(np.rad2deg(s.fov))
+    return replace(MB2250, name=f"MB2250 {fov_deg:.0f} deg {s.max_range:g} m", fov_h_deg=fov_deg,
+                   max_range=float(s.max_range), n_beams=int(round(fov_deg / MB2250.beam_spacing_deg)) + 1)
+
+
+def sonar_sampler(asc: ActiveScenario):
+    """``f(pose, pan, rng) -> (observations, wall ids)``: one sonar frame at vehicle ``pose`` (W)
+    with the head at ``pan``.
+
+    ``"lines"``: :func:`~linegraph.sim.line_sensor.observe_lines` (visible wall parts as lines
+    with noise ``R``). ``"multibeam"``: a simulated MB2250 image (incidence-dependent returns:
+    walls steeper than ~64 deg give nothing; background noise, speckle, dropouts, ghosts) through
+    the frontend (first-peak points, split and merge on category c, constant covariance), so
+    where the head looks decides how many lines come back and how good they are. The wall id
+    of an extracted line is the wall most of the beams near its midpoint hit (``-1``: none).
+    """
+    from linegraph.geometry import compose
+    from linegraph.sim.line_sensor import observe_lines
+
+    sc = asc.base
+    walls = sc.map.segments
+    if asc.sonar == "lines":
+        return lambda pose, pan, rng: observe_lines(pose, walls, sc.sensor, rng, pan=pan)
+    from linegraph.frontend.simulate import simulate_image
+    from linegraph.sim.multibeam import image_to_observations
+
+    model = multibeam_model(asc)
+
+    def sample(pose, pan, rng):
+        mount = (sc.sensor.mount[0], sc.sensor.mount[1], sc.sensor.mount[2] + pan)
+        image = simulate_image(walls, compose(pose, mount), model, rng)
+        obs = image_to_observations(image, mount, min_length=sc.sensor.min_length)
+        return obs, [_wall_of(o, mount, image) for o in obs]
+
+    return sample
+
+
+def _wall_of(obs, mount, image) -> int:
+    """The map wall behind an extracted line (evaluation only): the most common hit segment of
+    the beams whose bearing lies within the line's extent."""
+    from linegraph.geometry import inverse_transform_points
+
+    ends = inverse_transform_points(mount, obs.segment.endpoints())
+    b = np.sort(np.arctan2(ends[:, 1], ends[:, 0]))
+    sel = (image.bearings >= b[0]) & (image.bearings <= b[1]) & (image.hit_segment >= 0)
+    hits = image.hit_segment[sel]
+    return int(np.bincount(hits).argmax()) if hits.size else -1
+
+
 def run_closed_loop(asc: ActiveScenario, config: str, backend: str = "ukf", seed: int = 0,
                     policy: Optional[Policy] = None, lookahead: bool = True, backend_kwargs: Optional[dict] = None,
                     odometry_period: Optional[float] = None, **policy_overrides) -> LoopResult:
@@ -226,7 +292,6 @@ def run_closed_loop(asc: ActiveScenario, config: str, backend: str = "ukf", seed
     """
     from linegraph.backends import BackendConfig, make_backend
     from linegraph.factors.odometry import motion_model
-    from linegraph.sim.line_sensor import observe_lines
     from linegraph.sim.scenario import true_controls
     from linegraph.stream import Control, LineScan
 
@@ -252,6 +317,7 @@ def run_closed_loop(asc: ActiveScenario, config: str, backend: str = "ukf", seed
     if steps_per_scan % per_odo:
         raise ConfigError(f"odometry period {op} s must divide the sonar period {T} s")
     u_acc = np.zeros(3)
+    sample_sonar = sonar_sampler(asc)
     ptu = PanTiltUnit(asc.ptu, pan=0.0)
     continuous = isinstance(policy, Sweep)  # P3 runs on its own clock, not the sonar's
     pose = np.array(sc.start, dtype=float)
@@ -296,7 +362,7 @@ def run_closed_loop(asc: ActiveScenario, config: str, backend: str = "ukf", seed
             obs, ids, pan = [], [], 0.0
         else:
             pan = ptu.pan  # the reached pan is what the sonar samples
-            obs, ids = observe_lines(pose, walls, sc.sensor, np.random.default_rng([int(seed), 1, j]), pan=pan)
+            obs, ids = sample_sonar(pose, pan, np.random.default_rng([int(seed), 1, j]))
         be.update(LineScan(t, tuple(obs)))
         cur = getattr(be, "current_pose", None)
         est_pose = np.asarray(cur(), dtype=float) if callable(cur) else be.estimate().pose.copy()
@@ -389,13 +455,19 @@ class Forward(Policy):
         return 0.0
 
 
-def loop_task(scenario: str, config: str, backend: str, seed: int, overrides: Optional[dict] = None) -> dict:
+def loop_task(scenario: str, config: str, backend: str, seed: int, overrides: Optional[dict] = None,
+              sonar: Optional[str] = None) -> dict:
     """One run as a picklable task for :func:`linegraph.experiments._parallel.run_tasks`.
 
     ``overrides`` go to the configuration's policy (e.g. ``grid_spacing``, ``alpha_a``);
+    ``sonar`` replaces the scenario's sonar model (``"lines"`` or ``"multibeam"``);
     the result is :meth:`LoopResult.summary` plus the per-frame errors.
     """
+    from dataclasses import replace
+
     asc = load_active(scenario)
+    if sonar is not None:
+        asc = replace(asc, sonar=sonar)
     r = run_closed_loop(asc, config, backend, int(seed), **(overrides or {}))
     out = r.summary()
     out["errors"] = np.round(r.xy_errors, 6).tolist()

@@ -14,6 +14,8 @@ per-frame line-noise streams under every configuration. It writes
 * ``DIR/table.md``: the table beside the thesis's (``REFERENCE_RESULTS.md``).
 
 Runs go across local cores with ``--jobs`` (joblib) or to a Dask cluster with ``--scheduler``.
+``--sonar multibeam`` replaces the line sensor by the full image chain (a simulated MB2250 frame
+through the frontend), see :func:`~linegraph.experiments.closed_loop.sonar_sampler`.
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ from typing import Any, Optional, Sequence
 from linegraph.errors import ConfigError
 
 TYPES = ("I", "II", "III")
+SONAR_MODELS = {"lines": "line sensor (linegraph.sim.line_sensor) sampled at the PTU's reached pan",
+                "multibeam": "simulated MB2250 image (77 deg, 4 m) -> first-peak points -> split and merge lines, "
+                             "sampled at the PTU's reached pan"}
 TANK_CONFIGS = ("DR", "P1", "P2", "P3", "A1", "A2", "IG")
 
 #: The thesis's UKF tank tables (REFERENCE_RESULTS.md): config -> (DR mean, UKF mean, DR std, UKF std, DR max, UKF max).
@@ -45,29 +50,29 @@ THESIS_TANK = {
 
 def run_grid(scenario: str, configs: Sequence[str], backend: str, seeds: Sequence[int], jobs: int = 1,
              scheduler: Optional[str] = None, client: Any = None, overrides: Optional[dict] = None,
-             backends: Optional[dict] = None) -> dict[str, list[dict]]:
+             backends: Optional[dict] = None, sonar: Optional[str] = None) -> dict[str, list[dict]]:
     """Run every (configuration, seed) once; returns ``{config: [run summary, ...]}`` in seed order.
 
     ``backends`` maps a configuration to its own backend (default ``backend`` for all;
     ``DR`` always uses dead reckoning). Tasks are independent, so any scheduling gives the
-    same numbers.
+    same numbers. ``sonar`` overrides the scenario's sonar model (``"lines"``, ``"multibeam"``).
     """
     from linegraph.experiments.closed_loop import loop_task
     from linegraph.experiments._parallel import run_tasks
 
-    tasks = [(scenario, c, (backends or {}).get(c, backend), int(s), overrides) for c in configs for s in seeds]
+    tasks = [(scenario, c, (backends or {}).get(c, backend), int(s), overrides, sonar) for c in configs for s in seeds]
     out = run_tasks(loop_task, tasks, jobs=jobs, scheduler=scheduler, client=client)
     res: dict[str, list[dict]] = {c: [] for c in configs}
-    for (_, c, _, _, _), r in zip(tasks, out):
+    for (_, c, *_), r in zip(tasks, out):
         res[c].append(r)
     return res
 
 
 def run_tank(tank_type: str = "I", runs: int = 20, backend: str = "ukf", configs: Sequence[str] = TANK_CONFIGS,
              seed0: int = 0, jobs: int = 1, scheduler: Optional[str] = None, client: Any = None,
-             overrides: Optional[dict] = None) -> dict:
+             overrides: Optional[dict] = None, sonar: Optional[str] = None) -> dict:
     """The tank table as a dict: ``{config: aggregate, ..., "meta": {...}}``."""
-    from linegraph.experiments.closed_loop import ALL_CONFIGS, aggregate
+    from linegraph.experiments.closed_loop import ALL_CONFIGS, aggregate, load_active
 
     if tank_type not in TYPES:
         raise ConfigError(f"tank type must be one of {', '.join(TYPES)}, got {tank_type!r}")
@@ -78,11 +83,11 @@ def run_tank(tank_type: str = "I", runs: int = 20, backend: str = "ukf", configs
         raise ConfigError(f"unknown configuration(s) {bad}; choose from {', '.join(ALL_CONFIGS)}")
     seeds = list(range(int(seed0), int(seed0) + int(runs)))
     t0 = time.perf_counter()
-    raw = run_grid(f"tank_{tank_type}", configs, backend, seeds, jobs, scheduler, client, overrides)
+    raw = run_grid(f"tank_{tank_type}", configs, backend, seeds, jobs, scheduler, client, overrides, sonar=sonar)
     out: dict[str, Any] = {c: aggregate(raw[c]) for c in configs}
     out["meta"] = {"experiment": "tank", "type": tank_type, "scenario": f"tank_{tank_type}", "backend": backend,
                    "runs": int(runs), "seeds": seeds, "configs": list(configs), "overrides": overrides or {},
-                   "sonar_model": "line sensor (linegraph.sim.line_sensor) sampled at the PTU's reached pan",
+                   "sonar_model": SONAR_MODELS[sonar or load_active(f"tank_{tank_type}").sonar],
                    "wall_time_s": round(time.perf_counter() - t0, 2)}
     return out
 
@@ -124,13 +129,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (tcp://host:port)")
     p.add_argument("--configs", default=",".join(TANK_CONFIGS), help="comma-separated configurations")
     p.add_argument("--seed0", type=int, default=0, help="first draw")
+    p.add_argument("--sonar", choices=("lines", "multibeam"), default=None,
+                   help="sonar in the loop: line sensor, or simulated MB2250 image -> frontend lines "
+                        "(default: the scenario's, lines)")
     return p
 
 
 def main(argv: Optional[list[str]] = None) -> int:
     args = _parser().parse_args(argv)
     configs = [c.strip() for c in args.configs.split(",") if c.strip()]
-    res = run_tank(args.tank_type, args.runs, args.backend, configs, args.seed0, args.jobs, args.scheduler)
+    res = run_tank(args.tank_type, args.runs, args.backend, configs, args.seed0, args.jobs, args.scheduler,
+                   sonar=args.sonar)
     table = format_table(res)
     write_results(res, args.out, table)
     print(table, end="")

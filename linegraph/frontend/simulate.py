@@ -16,7 +16,7 @@ All randomness goes through the ``numpy.random.Generator`` passed in.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -170,23 +170,47 @@ def resolve_noise(rng: np.random.Generator | None, noise: ImageNoise | None) -> 
 
 
 def simulate_image(segments, pose, sensor: SonarModel = MB2250, rng: np.random.Generator | None = None,
-                   noise: ImageNoise | None = None, bearings: np.ndarray | None = None) -> PolarImage:
+                   noise: ImageNoise | None = None, bearings: np.ndarray | None = None,
+                   beam_rays: int = 1) -> PolarImage:
     """Ray-cast a polar image of the map ``segments`` from the sonar ``pose`` (x, y, psi in W).
 
     ``rng`` drives every random effect; ``rng=None`` gives the clean (noise-free) image and
     is an error together with a noisy ``noise`` model. ``bearings`` overrides the sensor's
     beam bearings (head frame, rad).
+
+    ``beam_rays`` > 1 gives each beam its horizontal width: ``n`` rays at offsets
+    ``w (i + 1/2)/n - w/2`` (``w = beam_width_h``, a uniform aperture), each with ``1/n`` of
+    the beam's amplitude. A wall at incidence ``beta`` then fills the range interval
+    ``~ r w tan(beta)`` of its footprint (9 cm at 3 m and 60 deg for a 1-deg beam), so a
+    first-peak detector is pulled towards the footprint's near edge: grazing walls give
+    biased, thick returns, as real ones do. With 1 ray (default) each beam is a line, the
+    thesis's simulator. ``hit_segment``/``hit_range``/``incidence`` stay those of the beam's
+    central direction.
     """
     noise = resolve_noise(rng, noise)
     pose = np.asarray(pose, dtype=float)
     if pose.shape != (3,) or not np.all(np.isfinite(pose)):
         raise ValueError(f"pose must be finite (x, y, psi), got {pose}")
+    if int(beam_rays) != beam_rays or beam_rays < 1:
+        raise ValueError(f"beam_rays must be an integer >= 1, got {beam_rays}")
     b = sensor.bearings() if bearings is None else np.asarray(bearings, dtype=float)
     ranges = sensor.ranges()
     r_hit, seg_idx, beta = cast_rays(segments, pose[:2], pose[2] + b, sensor.min_range, sensor.max_range)
     img = np.zeros((len(b), len(ranges)), dtype=np.float32)
 
-    render_returns(img, ranges, np.flatnonzero(np.isfinite(r_hit)), r_hit, beta, sensor, rng, noise)
+    if beam_rays == 1:
+        render_returns(img, ranges, np.flatnonzero(np.isfinite(r_hit)), r_hit, beta, sensor, rng, noise)
+    else:
+        n = int(beam_rays)
+        w = np.deg2rad(sensor.beam_width_h_deg)
+        # jitter per sub-ray (speckle within the footprint); dropouts and ghosts per whole beam
+        per_ray = replace(noise, dropout_rate=0.0, ghost_rate=0.0)
+        for off in w * (np.arange(n) + 0.5) / n - w / 2:
+            # each sub-ray is rendered on its own (its beam rows are unique within one call)
+            r_i, _, beta_i = cast_rays(segments, pose[:2], pose[2] + b + off, sensor.min_range, sensor.max_range)
+            render_returns(img, ranges, np.flatnonzero(np.isfinite(r_i)), r_i, beta_i, sensor, rng, per_ray,
+                           gain=1.0 / n)
+        _beam_artefacts(img, ranges, np.flatnonzero(np.isfinite(r_hit)), r_hit, beta, sensor, rng, noise)
     add_image_noise(img, rng, noise)
     return PolarImage(img, b, ranges, r_hit, seg_idx, beta)
 
@@ -217,6 +241,26 @@ def render_returns(img: np.ndarray, ranges: np.ndarray, rows: np.ndarray, r_hit:
             keep = r_draw[sel] + delay < ranges[-1]
             _render_profiles(img, ranges, rows[sel][keep], r_draw[sel][keep] + delay,
                              g * amp[sel][keep], sigma[sel][keep])
+
+
+def _beam_artefacts(img: np.ndarray, ranges: np.ndarray, rows: np.ndarray, r_hit: np.ndarray, beta: np.ndarray,
+                    sensor: SonarModel, rng: np.random.Generator | None, noise: ImageNoise) -> None:
+    """Dropout patches (whole beams attenuated) and ghost peaks behind the central return, for
+    images whose beams were rendered from several sub-rays (:func:`simulate_image`)."""
+    if rng is None or not len(rows):
+        return
+    for lo, hi in _patches(rng, len(rows), noise.dropout_rate, noise.dropout_beams):
+        img[rows[lo:hi]] *= np.float32(rng.uniform(0.0, noise.dropout_gain))
+    beta_deg = np.rad2deg(beta[rows])
+    amp = sensor.profile.amplitude(beta_deg)
+    sigma = sensor.profile.sigma_m(beta_deg)
+    for lo, hi in _patches(rng, len(rows), noise.ghost_rate, noise.ghost_beams):
+        delay = rng.uniform(*noise.ghost_delay)
+        g = rng.uniform(*noise.ghost_gain)
+        sel = slice(lo, hi)
+        keep = r_hit[rows][sel] + delay < ranges[-1]
+        _render_profiles(img, ranges, rows[sel][keep], r_hit[rows][sel][keep] + delay, g * amp[sel][keep],
+                         sigma[sel][keep])
 
 
 def add_image_noise(img: np.ndarray, rng: np.random.Generator | None, noise: ImageNoise) -> None:
