@@ -93,6 +93,10 @@ def test_dr_and_passive_configs(tmp_path):
     assert dr.backend == "dr" and dr.frames_with_lines == 0.0 and np.all(dr.pans_reached == 0)
     p2 = run_closed_loop(asc, "FWD", "ukf", seed=1)
     assert np.all(p2.pans_reached == 0) and p2.frames_with_lines > 0
+    # the 360-deg reference sees both walls in every frame, more than any pointing policy
+    omni = run_closed_loop(asc, "OMNI", "ukf", seed=1)
+    assert np.all(omni.pans_reached == 0) and omni.frames_with_lines == 1.0
+    assert np.all([len(set(w)) == 2 for w in omni.wall_ids]) and omni.n_lines.sum() > p2.n_lines.sum()
     with pytest.raises(ConfigError):
         run_closed_loop(asc, "XX", "ukf", seed=1)
 

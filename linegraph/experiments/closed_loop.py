@@ -66,8 +66,10 @@ from linegraph.geometry import wrap_angle
 
 #: Configurations of the experiments: dead reckoning, the thesis's five, and the new one.
 CONFIGS = ("DR", "P1", "P2", "P3", "A1", "A2", "IG")
-#: Every configuration name :func:`make_config_policy` knows (``FWD``: passive forward-looking).
-ALL_CONFIGS = CONFIGS + ("FWD",)
+#: Every configuration name :func:`make_config_policy` knows (``FWD``: passive forward-looking;
+#: ``OMNI``: a reference, not a policy -- the same sonar with a 360-deg field of view, so it sees
+#: every wall in range each frame: the floor no pointing policy can go below).
+ALL_CONFIGS = CONFIGS + ("FWD", "OMNI")
 #: Sonar models of the loop: the line-space sensor, or the full image chain (frontend issue).
 SONARS = ("lines", "multibeam")
 
@@ -188,7 +190,7 @@ def make_config_policy(config: str, asc: ActiveScenario, **overrides) -> Optiona
     """The policy object of a configuration name (``None`` for ``DR``)."""
     if config == "DR":
         return None
-    if config == "FWD":
+    if config in ("FWD", "OMNI"):
         return Forward()
     params = asc.attention_params()
     params.update(overrides)
@@ -295,6 +297,10 @@ def run_closed_loop(asc: ActiveScenario, config: str, backend: str = "ukf", seed
     from linegraph.sim.scenario import true_controls
     from linegraph.stream import Control, LineScan
 
+    if config == "OMNI":
+        from dataclasses import replace
+
+        asc = replace(asc, base=replace(asc.base, sensor=replace(asc.base.sensor, fov=2 * np.pi)))
     sc = asc.base
     if policy is None:
         policy = make_config_policy(config, asc, **policy_overrides)
