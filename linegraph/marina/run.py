@@ -127,7 +127,8 @@ def run_marina(backend_name: str, data=None, cfg: MarinaConfig = MarinaConfig(),
     """Run one backend on the marina log; return the metrics (and write ``out`` when given).
 
     ``metrics["map_entropy"]`` is the DGPS-free map consistency of the estimate
-    (:func:`linegraph.marina.consistency.trajectory_map_entropy`, 0.5-m cells). ``on_backend``
+    (:func:`linegraph.marina.consistency.trajectory_map_entropy`, nats, 0.5-m cells;
+    ``map_entropy_025m`` on 0.25-m cells). ``on_backend``
     (optional) is called with the backend object before the run, e.g. to instrument it.
     """
     from linegraph.marina.consistency import trajectory_map_entropy
@@ -158,7 +159,8 @@ def run_marina(backend_name: str, data=None, cfg: MarinaConfig = MarinaConfig(),
                                "compass_residual_deg": float(np.rad2deg(stream.nav.compass_residual)),
                                "dvl_bottom_track": stream.nav.n_bottom, "dvl_water_track": stream.nav.n_water,
                                "dvl_dropped": stream.nav.n_dropped,
-                               "map_entropy": trajectory_map_entropy(stream, est, cell=0.5)}
+                               "map_entropy": trajectory_map_entropy(stream, est, cell=0.5),
+                               "map_entropy_025m": trajectory_map_entropy(stream, est, cell=0.25)}
     if cfg.odometry_scale_sigma is not None and hasattr(backend, "scale"):
         metrics["odometry_scale"] = float(backend.scale)
     metrics.update(stats)

@@ -1,0 +1,256 @@
+"""DGPS-free model selection on the marina log: ``python -m linegraph.marina.select --out DIR``.
+
+Candidates (iSAM2, everything else at the :class:`MarinaConfig` defaults): the frontend's
+``ScanConfig.min_length`` and the joint DVL scale prior ``MarinaConfig.odometry_scale_sigma``
+(None = no scale estimated), varied one at a time from the defaults, then the 2 x 2 cross of
+the two best values of each. Each candidate is scored by the **map entropy** of its final
+trajectory (:func:`linegraph.marina.consistency.trajectory_map_entropy`, 0.5-m cells; the
+0.25-m figure is reported beside it): the winner is the minimum. The selection is made from
+the DGPS-free fields only; the DGPS errors are attached to the table afterwards, for the
+reader.
+
+Also reported per candidate, as a sanity check that the winner did not "sharpen" the map by
+an artefact: landmarks (reported / created), line factors, and the NIS ``e^T R^-1 e`` of every
+line factor at the final solution (median, mean, share beyond chi2(2) 99 % = 9.21), and the
+estimated scale. For the winner, the entropy's grid-phase noise (the whole trajectory shifted
+by fractions of a cell) gives the size of a difference that means nothing. Two further checks,
+not used to select: the entropy averaged over four grid phases, and the entropy of the first
+and of the second half of the log's keyframes on their own (does the ranking hold in both?).
+
+Outputs: ``DIR/selection.json``, ``DIR/selection.md``, ``DIR/runs/<name>/`` (each run's files).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+
+from linegraph.marina.run import MarinaConfig, build_stream, load_data, run_marina
+
+MIN_LENGTHS = (3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
+SCALE_SIGMAS: tuple[Optional[float], ...] = (None, 0.005, 0.01, 0.02, 0.05)
+#: chi2(2) 99 % quantile (the association gate)
+CHI2_2_99 = 9.21
+
+#: DGPS-free fields a candidate is scored on; the DGPS ones are kept apart (``dgps``)
+SCORE = "map_entropy"
+
+
+def candidate_config(base: MarinaConfig, min_length: float, sigma: Optional[float]) -> MarinaConfig:
+    return replace(base, scan=replace(base.scan, min_length=float(min_length)), odometry_scale_sigma=sigma)
+
+
+def _name(min_length: float, sigma: Optional[float]) -> str:
+    return f"L{min_length:g}_s{'none' if sigma is None else f'{sigma:g}'}"
+
+
+class _LineFactorRecorder:
+    """Wraps a factor-graph backend's ``_add_line_factor`` to keep ``(k, j, obs)`` of every factor."""
+
+    def __init__(self):
+        self.backend = None
+        self.factors: list = []
+
+    def __call__(self, backend) -> None:
+        self.backend = backend
+        inner = getattr(backend, "_add_line_factor", None)
+        if inner is None:
+            return
+
+        def add(k, j, obs):
+            self.factors.append((k, j, obs))
+            inner(k, j, obs)
+
+        backend._add_line_factor = add
+
+    def nis(self) -> np.ndarray:
+        """``e^T R^-1 e`` of every line factor at the backend's final poses and landmarks."""
+        from linegraph.factors.line_model import line_residual
+
+        poses = self.backend.estimate().poses
+        lines = {lm.id: lm.line for lm in self.backend.landmarks}
+        out = []
+        for k, j, obs in self.factors:
+            e, _, _ = line_residual(poses[k], lines[j], obs.z)
+            out.append(float(e @ np.linalg.solve(obs.R, e)))
+        return np.asarray(out)
+
+
+def run_candidate(data, base: MarinaConfig, min_length: float, sigma: Optional[float], out: Path,
+                  estimates: Optional[dict] = None) -> dict[str, Any]:
+    """One iSAM2 run; the DGPS-free figures at the top level, the DGPS ones under ``dgps``.
+    ``estimates`` (optional) receives the final estimate under the candidate's name."""
+    cfg = candidate_config(base, min_length, sigma)
+    rec = _LineFactorRecorder()
+    t0 = time.perf_counter()
+    m = run_marina("isam2", data, cfg, out=out / "runs" / _name(min_length, sigma), plot=False, progress=False,
+                   on_backend=rec)
+    nis = rec.nis()
+    if estimates is not None:
+        estimates[_name(min_length, sigma)] = rec.backend.estimate()
+    return {
+        "name": _name(min_length, sigma), "min_length": float(min_length), "odometry_scale_sigma": sigma,
+        "map_entropy": m["map_entropy"], "map_entropy_025m": m["map_entropy_025m"],
+        "landmarks": m["landmarks"], "landmarks_created": len(rec.backend.landmarks),
+        "line_factors": int(nis.size),
+        "nis_median": float(np.median(nis)) if nis.size else float("nan"),
+        "nis_mean": float(np.mean(nis)) if nis.size else float("nan"),
+        "nis_beyond_99": float(np.mean(nis > CHI2_2_99)) if nis.size else float("nan"),
+        "odometry_scale": m.get("odometry_scale"),
+        "wall_s": time.perf_counter() - t0,
+        "dgps": {"xy_error_mean": m["xy_error_mean"], "xy_error_max": m["xy_error_max"],
+                 "dr_xy_error_mean": m["dr_xy_error_mean"],
+                 "ratio_to_dr_mean": m["xy_error_mean"] / m["dr_xy_error_mean"]},
+    }
+
+
+def select(rows: list[dict]) -> dict:
+    """The minimum-entropy candidate. Reads only DGPS-free fields (the ``dgps`` part is removed first)."""
+    blind = [{k: v for k, v in r.items() if k not in ("dgps", "checks")} for r in rows]
+    return min(blind, key=lambda r: r[SCORE])
+
+
+def grid_phase_noise(stream, estimate, shifts=(0.1, 0.2, 0.3, 0.4)) -> dict:
+    """Entropy of one run's trajectory moved as a whole by sub-cell shifts (no change to its
+    consistency): the spread is the noise of the histogram's grid phase."""
+    from types import SimpleNamespace
+
+    from linegraph.marina.consistency import trajectory_map_entropy
+
+    t, poses = estimate.times, np.asarray(estimate.poses, dtype=float)
+    res = {}
+    for cell in (0.5, 0.25):
+        h = []
+        for f in (0.0,) + tuple(shifts):
+            p = poses.copy()
+            p[:, 0] += f * cell
+            p[:, 1] += 0.7 * f * cell
+            h.append(trajectory_map_entropy(stream, SimpleNamespace(times=t, poses=p), cell=cell))
+        res[f"{cell:g}"] = {"values": h, "spread": float(np.ptp(h))}
+    return res
+
+
+def secondary_scores(stream, estimate, phases=(0.0, 0.25, 0.5, 0.75)) -> dict:
+    """Checks on the score, not the score: the 0.5-m entropy averaged over grid phases (the
+    trajectory shifted diagonally by fractions of a cell), and the entropy of the maps of the
+    first and of the second half of the keyframes (by time), each on its own."""
+    from types import SimpleNamespace
+
+    from linegraph.marina.consistency import trajectory_map_entropy
+
+    hp = []
+    for f in phases:
+        p = np.array(estimate.poses, dtype=float)
+        p[:, :2] += 0.5 * f
+        hp.append(trajectory_map_entropy(stream, SimpleNamespace(times=estimate.times, poses=p), cell=0.5))
+    ts = np.array(sorted(stream.cloud_times.values()))
+    mid = 0.5 * (ts[0] + ts[-1])
+    halves = []
+    for keep in (lambda t: t <= mid, lambda t: t > mid):
+        sub = SimpleNamespace(clouds=stream.clouds, cloud_times={k: t for k, t in stream.cloud_times.items() if keep(t)})
+        halves.append(trajectory_map_entropy(sub, estimate, cell=0.5))
+    return {"map_entropy_phase_mean": float(np.mean(hp)), "map_entropy_first_half": halves[0],
+            "map_entropy_second_half": halves[1]}
+
+
+def _rank(values) -> np.ndarray:
+    return np.argsort(np.argsort(values))
+
+
+def _table(rows: list[dict], chosen: str) -> str:
+    head = ("| candidate | min_length [m] | scale sigma | H 0.5 m [nats] | H 0.25 m [nats] | landmarks (created) "
+            "| line factors | NIS median / mean / >9.21 | scale | check: H phase-mean / 1st half / 2nd half "
+            "| DGPS mean [m] | DGPS max [m] | mean / DR |")
+    lines = [head, "|" + "---|" * 13]
+    for r in sorted(rows, key=lambda r: r["map_entropy"]):
+        d = r["dgps"]
+        mark = " **selected**" if r["name"] == chosen else ""
+        sig = "none" if r["odometry_scale_sigma"] is None else f"{r['odometry_scale_sigma']:g}"
+        sc = "-" if r["odometry_scale"] is None else f"{r['odometry_scale']:.4f}"
+        c = r.get("checks")
+        chk = "-" if c is None else (f"{c['map_entropy_phase_mean']:.4f} / {c['map_entropy_first_half']:.4f} / "
+                                     f"{c['map_entropy_second_half']:.4f}")
+        lines.append(f"| {r['name']}{mark} | {r['min_length']:g} | {sig} | {r['map_entropy']:.4f} | "
+                     f"{r['map_entropy_025m']:.4f} | {r['landmarks']} ({r['landmarks_created']}) | {r['line_factors']} | "
+                     f"{r['nis_median']:.2f} / {r['nis_mean']:.2f} / {100 * r['nis_beyond_99']:.1f} % | {sc} | "
+                     f"{chk} | "
+                     f"{d['xy_error_mean']:.2f} | {d['xy_error_max']:.2f} | {d['ratio_to_dr_mean']:.3f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m linegraph.marina.select", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", required=True, help="output folder (selection.md, selection.json, runs/)")
+    ap.add_argument("--data", default=None, help="marina data folder (default: the bundled copy)")
+    ap.add_argument("--no-cross", action="store_true", help="only the one-at-a-time sweeps")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = load_data(args.data)
+    base = MarinaConfig()
+    L0, s0 = base.scan.min_length, base.odometry_scale_sigma
+    done: dict[tuple, dict] = {}
+    estimates: dict = {}
+
+    def run(L, s):
+        key = (float(L), s)
+        if key not in done:
+            r = run_candidate(data, base, L, s, out, estimates)
+            done[key] = r
+            print(f"{r['name']:>14}: H(0.5 m) {r['map_entropy']:.4f}  H(0.25 m) {r['map_entropy_025m']:.4f}  "
+                  f"landmarks {r['landmarks']}  ({r['wall_s']:.0f} s)", file=sys.stderr, flush=True)
+        return done[key]
+
+    sweep_L = [run(L, s0) for L in MIN_LENGTHS]
+    sweep_s = [run(L0, s) for s in SCALE_SIGMAS]
+    if not args.no_cross:
+        best_L = [r["min_length"] for r in sorted(sweep_L, key=lambda r: r[SCORE])[:2]]
+        best_s = [r["odometry_scale_sigma"] for r in sorted(sweep_s, key=lambda r: r[SCORE])[:2]]
+        for L in best_L:
+            for s in best_s:
+                run(L, s)
+    rows = list(done.values())
+    chosen = select(rows)
+    # checks (not used by the selection); the clouds do not depend on min_length or the scale
+    # prior (compensation uses dead reckoning), so one stream serves every candidate
+    stream = build_stream(data, base)
+    for r in rows:
+        r["checks"] = secondary_scores(stream, estimates[r["name"]])
+    # only now look at the chosen candidate's DGPS figures
+    chosen_row = next(r for r in rows if r["name"] == chosen["name"])
+    noise = grid_phase_noise(stream, estimates[chosen["name"]])
+    h5, h25 = np.array([r["map_entropy"] for r in rows]), np.array([r["map_entropy_025m"] for r in rows])
+    agree = {"same_minimum": bool(np.argmin(h5) == np.argmin(h25)),
+             "spearman": float(np.corrcoef(_rank(h5), _rank(h25))[0, 1]) if len(rows) > 2 else float("nan")}
+    tol = 3 * noise["0.5"]["spread"]
+    tied = [r["name"] for r in sorted(rows, key=lambda r: r[SCORE]) if r[SCORE] - chosen[SCORE] <= tol]
+    from linegraph.jsonio import write_json
+
+    write_json(out / "selection.json", {"criterion": "min map_entropy (0.5-m cells) of the iSAM2 trajectory",
+                                        "defaults": {"min_length": L0, "odometry_scale_sigma": s0},
+                                        "selected": chosen_row, "grid_phase_noise": noise,
+                                        "cells_agree": agree, "within_3x_grid_noise_of_selected": tied,
+                                        "candidates": rows})
+    md = [f"# Marina model selection by map entropy (`python -m linegraph.marina.select --out {args.out}`)", "",
+          f"Defaults at the time of the run: min_length {L0:g} m, odometry_scale_sigma {s0}. "
+          "Selected = minimum map entropy on 0.5-m cells (chosen before the DGPS columns are read).", "",
+          _table(rows, chosen["name"]), "",
+          f"Selected: **min_length {chosen['min_length']:g} m, odometry_scale_sigma "
+          f"{chosen['odometry_scale_sigma']}**.",
+          f"0.5-m and 0.25-m cells: same minimum {agree['same_minimum']}, rank correlation {agree['spearman']:.3f}.",
+          f"Grid-phase noise of the selected run (whole trajectory shifted by 0.1-0.4 cell): "
+          f"{noise['0.5']['spread']:.4f} nats (0.5 m), {noise['0.25']['spread']:.4f} nats (0.25 m); "
+          f"candidates within 3x that ({tol:.4f} nats) of the selected one: {', '.join(tied)}.", ""]
+    (out / "selection.md").write_text("\n".join(md))
+    print("\n".join(md))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
