@@ -10,7 +10,7 @@ from linegraph.marina.select import _LineFactorRecorder, _table, candidate_confi
 
 
 def _row(name, h, mean):
-    return {"name": name, "min_length": 6.0, "odometry_scale_sigma": None, "map_entropy": h,
+    return {"name": name, "min_length": 6.0, "odometry_scale_sigma": None, "map_entropy": h, "path_length_m": 600.0,
             "map_entropy_025m": h + 1.3, "landmarks": 80, "landmarks_created": 120, "line_factors": 900,
             "nis_median": 1.5, "nis_mean": 3.0, "nis_beyond_99": 0.1, "odometry_scale": None,
             "dgps": {"xy_error_mean": mean, "xy_error_max": 2 * mean, "dr_xy_error_mean": 2.7,

@@ -92,8 +92,9 @@ def run_candidate(data, base: MarinaConfig, min_length: float, sigma: Optional[f
     m = run_marina("isam2", data, cfg, out=out / "runs" / _name(min_length, sigma), plot=False, progress=False,
                    on_backend=rec)
     nis = rec.nis()
+    est = rec.backend.estimate()
     if estimates is not None:
-        estimates[_name(min_length, sigma)] = rec.backend.estimate()
+        estimates[_name(min_length, sigma)] = est
     return {
         "name": _name(min_length, sigma), "min_length": float(min_length), "odometry_scale_sigma": sigma,
         "map_entropy": m["map_entropy"], "map_entropy_025m": m["map_entropy_025m"],
@@ -103,6 +104,8 @@ def run_candidate(data, base: MarinaConfig, min_length: float, sigma: Optional[f
         "nis_mean": float(np.mean(nis)) if nis.size else float("nan"),
         "nis_beyond_99": float(np.mean(nis > CHI2_2_99)) if nis.size else float("nan"),
         "odometry_scale": m.get("odometry_scale"),
+        # keyframe-to-keyframe path length: a trajectory shrunk to sharpen the map would show here
+        "path_length_m": float(np.hypot(*np.diff(np.asarray(est.poses)[:, :2], axis=0).T).sum()),
         "wall_s": time.perf_counter() - t0,
         "dgps": {"xy_error_mean": m["xy_error_mean"], "xy_error_max": m["xy_error_max"],
                  "dr_xy_error_mean": m["dr_xy_error_mean"],
@@ -165,9 +168,9 @@ def _rank(values) -> np.ndarray:
 
 def _table(rows: list[dict], chosen: str) -> str:
     head = ("| candidate | min_length [m] | scale sigma | H 0.5 m [nats] | H 0.25 m [nats] | landmarks (created) "
-            "| line factors | NIS median / mean / >9.21 | scale | check: H phase-mean / 1st half / 2nd half "
+            "| line factors | NIS median / mean / >9.21 | scale | path [m] | check: H phase-mean / 1st half / 2nd half "
             "| DGPS mean [m] | DGPS max [m] | mean / DR |")
-    lines = [head, "|" + "---|" * 13]
+    lines = [head, "|" + "---|" * 14]
     for r in sorted(rows, key=lambda r: r["map_entropy"]):
         d = r["dgps"]
         mark = " **selected**" if r["name"] == chosen else ""
@@ -179,6 +182,7 @@ def _table(rows: list[dict], chosen: str) -> str:
         lines.append(f"| {r['name']}{mark} | {r['min_length']:g} | {sig} | {r['map_entropy']:.4f} | "
                      f"{r['map_entropy_025m']:.4f} | {r['landmarks']} ({r['landmarks_created']}) | {r['line_factors']} | "
                      f"{r['nis_median']:.2f} / {r['nis_mean']:.2f} / {100 * r['nis_beyond_99']:.1f} % | {sc} | "
+                     f"{r['path_length_m']:.1f} | "
                      f"{chk} | "
                      f"{d['xy_error_mean']:.2f} | {d['xy_error_max']:.2f} | {d['ratio_to_dr_mean']:.3f} |")
     return "\n".join(lines)
@@ -228,6 +232,9 @@ def main(argv=None) -> int:
     h5, h25 = np.array([r["map_entropy"] for r in rows]), np.array([r["map_entropy_025m"] for r in rows])
     agree = {"same_minimum": bool(np.argmin(h5) == np.argmin(h25)),
              "spearman": float(np.corrcoef(_rank(h5), _rank(h25))[0, 1]) if len(rows) > 2 else float("nan")}
+    # after the choice, for the reader: how well does the criterion order the candidates' DGPS error?
+    dg = np.array([r["dgps"]["xy_error_mean"] for r in rows])
+    agree["spearman_entropy_vs_dgps_mean"] = float(np.corrcoef(_rank(h5), _rank(dg))[0, 1]) if len(rows) > 2 else float("nan")
     tol = 3 * noise["0.5"]["spread"]
     tied = [r["name"] for r in sorted(rows, key=lambda r: r[SCORE]) if r[SCORE] - chosen[SCORE] <= tol]
     from linegraph.jsonio import write_json
@@ -244,6 +251,8 @@ def main(argv=None) -> int:
           f"Selected: **min_length {chosen['min_length']:g} m, odometry_scale_sigma "
           f"{chosen['odometry_scale_sigma']}**.",
           f"0.5-m and 0.25-m cells: same minimum {agree['same_minimum']}, rank correlation {agree['spearman']:.3f}.",
+          f"After the choice: rank correlation of H (0.5 m) with the DGPS mean error over the candidates "
+          f"{agree['spearman_entropy_vs_dgps_mean']:.3f}.",
           f"Grid-phase noise of the selected run (whole trajectory shifted by 0.1-0.4 cell): "
           f"{noise['0.5']['spread']:.4f} nats (0.5 m), {noise['0.25']['spread']:.4f} nats (0.25 m); "
           f"candidates within 3x that ({tol:.4f} nats) of the selected one: {', '.join(tied)}.", ""]
