@@ -45,7 +45,8 @@ class MarinaConfig:
     #: step (threshold 0.01, skip 1) and iSAM2 converges to the batch solution
     relinearize_threshold: float = 0.01
     relinearize_skip: int = 1
-    #: factor graphs: joint DVL scale ``s ~ N(1, sigma^2)`` (ScaledOdometryFactor); None: off
+    #: factor graphs: joint DVL scale ``s ~ N(1, sigma^2)`` (ScaledOdometryFactor); None: off.
+    #: Chosen by map entropy (``python -m linegraph.marina.select``; docs/MARINA.md)
     odometry_scale_sigma: Optional[float] = None
 
 

@@ -48,6 +48,7 @@ class ScanConfig:
     inlier: float = 1.0
     max_gap: float = 3.0
     min_points: int = 40
+    #: chosen by map entropy (``python -m linegraph.marina.select``; docs/MARINA.md)
     min_length: float = 6.0
     max_lines: int = 8
     cov_inflation: float = 10.0
