@@ -97,3 +97,18 @@ def test_pier_table_small(tmp_path):
     assert set(res["passive"]) == {"DR", "ekf"} and set(res["attentive"]) == {"DR", "ekf"}
     t = format_pier_table(res)
     assert "thesis attentive" in t and "passive (FWD)" in t
+
+
+def test_aggregate_statistics_by_hand():
+    from linegraph.experiments.closed_loop import aggregate
+
+    runs = [{"mean": 1.5, "max": 2.0, "frames_with_lines": 1.0, "sightings": [2, 0], "errors": list(np.linspace(1, 2, 20))},
+            {"mean": 0.5, "max": 1.0, "frames_with_lines": 0.5, "sightings": [0, 2], "errors": [0.5] * 20}]
+    a = aggregate(runs)
+    assert a["mean"] == pytest.approx(1.0) and a["std"] == pytest.approx(0.5) and a["max"] == 2.0
+    assert a["frames_with_lines"] == 0.75 and a["sightings_per_wall"] == [1.0, 1.0] and a["runs"] == 2
+    tenths = a["error_by_tenth"]
+    assert len(tenths) == 10 and tenths[0] == pytest.approx((np.mean(np.linspace(1, 2, 20)[:2]) + 0.5) / 2, abs=1e-5)
+    assert np.all(np.diff(tenths) > 0)  # the first run's error grows, the second's is flat
+    with pytest.raises(ConfigError):
+        aggregate([])

@@ -486,7 +486,9 @@ def aggregate(summaries: list[dict]) -> dict:
     ``mean``: mean over draws of each run's mean XY error (equal to the mean over all frames,
     every run having the same frames); ``std``: standard deviation over draws of the run means
     (the spread a reader of one run sees); ``max``: the largest error of any frame of any draw;
-    ``frames_with_lines``: the mean fraction of sonar frames with at least one line.
+    ``frames_with_lines``: the mean fraction of sonar frames with at least one line;
+    ``error_by_tenth``: the mean XY error over draws in each tenth of the run (frames split
+    into ten consecutive blocks) -- whether the error grows, or is set early and stays.
     """
     if not summaries:
         raise ConfigError("no runs to aggregate")
@@ -498,4 +500,7 @@ def aggregate(summaries: list[dict]) -> dict:
             "mean_of_run_max": float(np.mean([s["max"] for s in summaries])),
             "frames_with_lines": float(np.mean([s["frames_with_lines"] for s in summaries])),
             "sightings_per_wall": sight.mean(axis=0).round(2).tolist() if sight.size else [],
+            "error_by_tenth": np.mean([[float(np.mean(b)) if len(b) else float("nan")
+                                        for b in np.array_split(np.asarray(s["errors"]), 10)] for s in summaries],
+                                      axis=0).round(5).tolist(),
             "runs": len(summaries), "run_means": means.round(6).tolist()}
