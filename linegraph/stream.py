@@ -9,7 +9,7 @@ frame at the scan time; everything in an :class:`Estimate` is in the map frame W
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Iterable, Iterator, Sequence, Union
+from typing import Iterable, Iterator, Optional, Sequence, Union
 
 import numpy as np
 
@@ -135,13 +135,16 @@ class Estimate:
     """What every backend exposes: the pose history at keyframes and the landmark map.
 
     ``times`` (K,), ``poses`` (K, 3) as ``(x, y, psi)`` in W; ``pose_cov`` the 3x3
-    covariance of the latest pose in ``(x, y, psi)`` world coordinates.
+    covariance of the latest pose in ``(x, y, psi)`` world coordinates. ``joint_cov``, when
+    the backend keeps one (EKF, UKF): the ``(3 + 2N)``-square covariance of the latest pose and
+    ``landmarks`` in their order, ``(x, y, psi, rho_1, theta_1, ..., rho_N, theta_N)``.
     """
 
     times: np.ndarray
     poses: np.ndarray
     pose_cov: np.ndarray
     landmarks: list[Landmark] = field(default_factory=list)
+    joint_cov: Optional[np.ndarray] = None
 
     @property
     def pose(self) -> np.ndarray:

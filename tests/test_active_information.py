@@ -5,7 +5,7 @@ import pytest
 
 from linegraph.attention.information import (InformationPolicy, information_gain, landmark_information,
                                              pan_candidates, segment_distance, visible_lengths)
-from linegraph.errors import ConfigError
+from linegraph.errors import ConfigError, DataError
 from linegraph.stream import Landmark
 
 
@@ -58,3 +58,41 @@ def test_policy_looks_where_it_reduces_the_larger_uncertainty():
     assert abs(pol.next_pan_from_estimate(0.0, (0, 0, 0), None, np.eye(3), [], 0.0)) == pytest.approx(np.pi)
     with pytest.raises(Exception):
         pol.next_pan_from_estimate(0.0, (0, 0, 0), None, np.eye(2), lms, 0.0)
+
+
+def test_joint_form_equals_marginal_without_correlation_and_discounts_correlated_walls():
+    """The joint update of the pose block: the marginal form when landmarks are independent of
+    the pose; less gain from a wall mapped from the current (uncertain) pose itself."""
+    from linegraph.attention.information import joint_posterior
+    from linegraph.geometry import line_to_parent
+
+    pose = np.array([0.5, -0.2, 0.1])
+    lines = np.array([[2.0, 0.3], [3.0, 1.9], [1.5, -2.0]])
+    P = np.diag([0.04, 0.03, 0.01])
+    R = np.diag([0.02 ** 2, np.deg2rad(1.0) ** 2])
+    covs = np.array([np.diag([0.01, 0.001])] * 3)
+    Sig = np.zeros((9, 9))
+    Sig[:3, :3] = P
+    for i in range(3):
+        Sig[3 + 2 * i:5 + 2 * i, 3 + 2 * i:5 + 2 * i] = covs[i]
+    vis = np.array([[1, 0, 0], [1, 1, 0], [1, 1, 1], [0, 0, 0]], bool)
+    post = joint_posterior(pose, Sig, lines, R, vis)
+    J = np.einsum("cn,nij->cij", vis.astype(float), landmark_information(pose, lines, covs, R))
+    assert np.allclose(post, np.linalg.inv(np.linalg.inv(P)[None] + J), atol=1e-12)
+    assert np.allclose(post[3], P)  # nothing seen, nothing learnt
+    # a wall initialised from this very pose: m = g(x, z), so Sigma_xm = P G_x^T (world coordinates)
+    z = np.array([1.2, 0.4])
+    m, G_x, G_z = line_to_parent(pose, z)
+    Sc = np.zeros((5, 5))
+    Sc[:3, :3] = P
+    Sc[:3, 3:] = P @ G_x.T
+    Sc[3:, :3] = G_x @ P
+    Sc[3:, 3:] = G_x @ P @ G_x.T + G_z @ R @ G_z.T
+    Su = Sc.copy()
+    Su[:3, 3:] = Su[3:, :3] = 0.0
+    one = np.array([[True]])
+    corr = joint_posterior(pose, Sc, m[None], R, one)[0]
+    unc = joint_posterior(pose, Su, m[None], R, one)[0]
+    assert np.linalg.det(corr[:2, :2]) > np.linalg.det(unc[:2, :2])  # the correlated wall tells less
+    with pytest.raises(DataError):
+        joint_posterior(pose, Sig[:5, :5], lines, R, vis)

@@ -14,7 +14,18 @@ vehicle-frame line is ``h_n(x) = (rho_n - x cos theta_n - y sin theta_n, theta_n
 i.e. the expected reduction of the pose entropy (nats) after one sonar frame at pan ``c``
 (``criterion="full"``), or of the position marginal's entropy (``"xy"``, the default: the
 experiments score XY error),
-with ``P`` the backend's pose marginal (predicted to the next sonar time). A landmark counts
+with ``P`` the backend's pose marginal (predicted to the next sonar time).
+
+**Joint form.** In SLAM the landmarks are correlated with the pose (and with each other): a
+wall mapped from the present, drifted pose says little about where the vehicle is. When the
+backend gives the joint covariance ``Sigma`` of ``(pose, m_1..m_N)`` (EKF, UKF), the gain is
+the exact linear-Gaussian update of the pose block for the stacked observation of the
+visible landmarks, ``A_n = [H_n, 0.., L_n, ..0]`` (rows of the visible ``n`` only)::
+
+    S = A Sigma A^T + blockdiag(R),   G = Sigma[pose, :] A^T,   P' = P - G S^-1 G^T
+
+and ``gain(c)`` compares ``P'`` with ``P`` as above. Without it (factor graphs) the
+marginal form treats each landmark as independent of the pose. A landmark counts
 as *visible* at ``c`` when at least ``min_length`` of its extent lies within ``max_range``
 and within ``fov/2`` of the sonar axis ``psi + c`` (occlusion is ignored: cheap, and the
 walls of a tank or a pier rarely hide each other at 4 m).
@@ -114,6 +125,38 @@ def landmark_information(pose, lines: np.ndarray, covs: np.ndarray, R: np.ndarra
     return np.swapaxes(H, 1, 2) @ np.linalg.solve(S, H)
 
 
+def joint_posterior(pose, joint_cov: np.ndarray, lines: np.ndarray, R: np.ndarray, visible: np.ndarray) -> np.ndarray:
+    """``(C, 3, 3)`` pose covariance after one frame seeing ``visible[c]`` (see the module's
+    joint form). ``joint_cov`` is ``(3 + 2N)``-square over ``(pose, lines in order)`` (W)."""
+    x, y = float(pose[0]), float(pose[1])
+    lines = np.asarray(lines, dtype=float).reshape(-1, 2)
+    n = len(lines)
+    Sig = np.asarray(joint_cov, dtype=float)
+    if Sig.shape != (3 + 2 * n, 3 + 2 * n) or not np.all(np.isfinite(Sig)):
+        raise DataError(f"joint_cov must be a finite {(3 + 2 * n,) * 2} matrix for {n} landmarks, got {Sig.shape}")
+    c, s = np.cos(lines[:, 1]), np.sin(lines[:, 1])
+    A = np.zeros((n, 2, 3 + 2 * n))
+    A[:, 0, 0], A[:, 0, 1], A[:, 1, 2] = -c, -s, -1.0
+    k = np.arange(n)
+    A[k, 0, 3 + 2 * k], A[k, 0, 4 + 2 * k], A[k, 1, 4 + 2 * k] = 1.0, x * s - y * c, 1.0
+    A = A.reshape(2 * n, -1)
+    S = A @ Sig @ A.T + np.kron(np.eye(n), np.asarray(R, dtype=float))  # (2N, 2N)
+    G = Sig[:3] @ A.T  # (3, 2N)
+    # Rows of landmarks not seen at pan c are switched off: their block of S becomes I and
+    # their columns of G zero, so they contribute nothing to P'.
+    m = np.repeat(np.asarray(visible, dtype=float), 2, axis=1)  # (C, 2N)
+    S_c = m[:, :, None] * S[None] * m[:, None, :] + np.eye(2 * n)[None] * (1.0 - m)[:, :, None]
+    G_c = G[None] * m[:, None, :]
+    return Sig[None, :3, :3] - G_c @ np.linalg.solve(S_c, np.swapaxes(G_c, 1, 2))
+
+
+def _xy_gain(P: np.ndarray, post: np.ndarray) -> np.ndarray:
+    """``0.5 (log det P_xy - log det P'_xy)`` per candidate (0 where a determinant is not > 0)."""
+    s0, l0 = np.linalg.slogdet(P[:2, :2])
+    s1, l1 = np.linalg.slogdet(0.5 * (post[:, :2, :2] + np.swapaxes(post[:, :2, :2], 1, 2)))
+    return 0.5 * np.where((s1 > 0) & (s0 > 0), l0 - l1, 0.0)
+
+
 def information_gain(pose_cov: np.ndarray, info: np.ndarray, visible: np.ndarray, criterion: str = "xy") -> np.ndarray:
     """``(C,)`` expected entropy reductions with ``J(c) = sum_n visible[c, n] info[n]``.
 
@@ -132,9 +175,7 @@ def information_gain(pose_cov: np.ndarray, info: np.ndarray, visible: np.ndarray
     if criterion != "xy":
         raise ConfigError(f"criterion must be 'xy' or 'full', got {criterion!r}")
     post = np.linalg.solve(M, np.broadcast_to(P, M.shape))
-    s0, l0 = np.linalg.slogdet(P[:2, :2])
-    s1, l1 = np.linalg.slogdet(0.5 * (post[:, :2, :2] + np.swapaxes(post[:, :2, :2], 1, 2)))
-    return 0.5 * np.where((s1 > 0) & (s0 > 0), l0 - l1, 0.0)
+    return _xy_gain(P, post)
 
 
 class InformationPolicy(Policy):
@@ -175,8 +216,10 @@ class InformationPolicy(Policy):
     def next_pan(self, t, pose, velocity_dir, segments, ptu_state) -> float:
         return self.fallback.next_pan(t, pose, velocity_dir, segments, ptu_state)
 
-    def utilities(self, pose, pose_cov, lines, covs, endpoints, prev_pan: float) -> np.ndarray:
-        """``(C,)`` discounted gains over :attr:`pans` (see the module docstring)."""
+    def utilities(self, pose, pose_cov, lines, covs, endpoints, prev_pan: float,
+                  joint_cov: Optional[np.ndarray] = None) -> np.ndarray:
+        """``(C,)`` discounted gains over :attr:`pans` (see the module docstring); the joint
+        form when ``joint_cov`` (pose and ``lines``, in order) is given."""
         # Only landmarks with some part within range can be seen at any pan (a cheap pre-filter:
         # the distance from the pose to each segment).
         near = segment_distance(pose, endpoints) <= self.max_range
@@ -184,13 +227,24 @@ class InformationPolicy(Policy):
         if near.any():
             vis[:, near] = visible_lengths(pose, endpoints[near], self.pans, self.fov, self.max_range,
                                            self.sample_step) >= self.min_length
-        gain = information_gain(pose_cov, landmark_information(pose, lines, covs, self.R), vis, self.criterion)
+        if joint_cov is not None:
+            post = joint_posterior(pose, joint_cov, lines, self.R, vis)
+            if self.criterion == "xy":
+                gain = _xy_gain(np.asarray(joint_cov)[:3, :3], post)
+            else:
+                s0, l0 = np.linalg.slogdet(np.asarray(joint_cov)[:3, :3])
+                s1, l1 = np.linalg.slogdet(0.5 * (post + np.swapaxes(post, 1, 2)))
+                gain = 0.5 * np.where((s1 > 0) & (s0 > 0), l0 - l1, 0.0)
+        else:
+            gain = information_gain(pose_cov, landmark_information(pose, lines, covs, self.R), vis, self.criterion)
         steps = np.ceil(np.abs(self.pans - prev_pan) / (self.pan_rate * self.period) - 1e-9)
         return gain * self.gamma ** np.maximum(steps - 1.0, 0.0)
 
-    def next_pan_from_estimate(self, t: float, pose, velocity_dir, pose_cov, landmarks: Sequence, ptu_state) -> float:
+    def next_pan_from_estimate(self, t: float, pose, velocity_dir, pose_cov, landmarks: Sequence, ptu_state,
+                               joint_cov: Optional[np.ndarray] = None) -> float:
         """Pan command from the pose, its covariance ``pose_cov`` (3x3, W) and the landmarks
-        (objects with ``line``, ``cov``, ``segment().endpoints()``, as in :class:`~linegraph.stream.Landmark`)."""
+        (objects with ``line``, ``cov``, ``segment().endpoints()``, as in :class:`~linegraph.stream.Landmark`);
+        ``joint_cov`` (pose and ``landmarks`` in order, :attr:`Estimate.joint_cov`) selects the joint form."""
         prev = reached_pan(ptu_state)
         P = np.asarray(pose_cov, dtype=float)
         if P.shape != (3, 3) or not np.all(np.isfinite(P)):
@@ -202,7 +256,7 @@ class InformationPolicy(Policy):
             return fb
         lines = np.array([lm.line for lm in landmarks])
         covs = np.array([lm.cov for lm in landmarks])
-        u = self.utilities(pose, P, lines, covs, segs, prev)
+        u = self.utilities(pose, P, lines, covs, segs, prev, joint_cov)
         self.last_gains = u
         if float(u.max()) < self.min_gain:
             return fb

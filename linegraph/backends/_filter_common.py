@@ -354,8 +354,9 @@ class LineFilterSlam(Backend):
         self._sync_landmarks()
         lms = [Landmark(lm.id, lm.line.copy(), self.landmark_cov(lm.id), lm.endpoints.copy(), lm.n_obs)
                for lm in self.landmarks if lm.n_obs >= self.config.min_observations]
+        idx = np.concatenate([np.arange(3)] + [self.slots(lm.id) for lm in lms])
         return Estimate(np.asarray(self._times, dtype=float), stack_poses(self._poses),
-                        symmetrise(self.P[:3, :3]), lms)
+                        symmetrise(self.P[:3, :3]), lms, symmetrise(self.P[np.ix_(idx, idx)]))
 
     # -- what each filter provides ----------------------------------------------------------
     def predict(self, control: Control) -> None:  # pragma: no cover - abstract

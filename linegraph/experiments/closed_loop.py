@@ -331,6 +331,7 @@ def run_closed_loop(asc: ActiveScenario, config: str, backend: str = "ukf", seed
     def decide(t: float, k_now: int) -> float:
         est = be.estimate()
         p, P = est.pose.copy() if len(est.poses) else pose_start.copy(), est.pose_cov
+        F_all = np.eye(3)
         # The vehicle's planned controls (the autopilot's set-points, noise-free) over the next
         # sonar interval: the sonar samples at the end of it, so that is the pose to plan for.
         plan = U[k_now:k_now + steps_per_scan]
@@ -339,11 +340,20 @@ def run_closed_loop(asc: ActiveScenario, config: str, backend: str = "ukf", seed
             for u in plan:
                 p, Fx, Fu = motion_model(p, u, dt)
                 P = Fx @ P @ Fx.T + Fu @ Q @ Fu.T  # Q per dt sample (the backend gets Q/n per n samples)
+                F_all = Fx @ F_all
         course = None
         if np.hypot(u_next[0], u_next[1]) > 1e-6:
             course = float(wrap_angle(p[2] + np.arctan2(u_next[1], u_next[0])))
         if getattr(policy, "needs_estimate", False):
-            return policy.next_pan_from_estimate(t, p, course, P, est.landmarks, ptu.state)
+            joint = None
+            if est.joint_cov is not None and len(est.poses):
+                # the same prediction on the joint covariance: the pose block is P, the
+                # pose-landmark cross terms are carried by the motion Jacobians
+                joint = est.joint_cov.copy()
+                joint[:3, :3] = P
+                joint[:3, 3:] = F_all @ joint[:3, 3:]
+                joint[3:, :3] = joint[:3, 3:].T
+            return policy.next_pan_from_estimate(t, p, course, P, est.landmarks, ptu.state, joint_cov=joint)
         return policy.next_pan(t, p, course, est.landmark_segments(), ptu.state)
 
     pose_start = pose.copy()
