@@ -105,3 +105,51 @@ def test_marina_metrics_carry_the_map_entropy_and_the_scale(tmp_path):
     assert json.loads((tmp_path / "config.json").read_text())["odometry_scale_sigma"] == 0.02
     d = run_marina("dr", plot=False, progress=False, scan_indices=range(12, 30))
     assert np.isfinite(d["map_entropy"]) and "odometry_scale" not in d
+
+
+def test_thick_echo_band_gives_one_line_not_a_twin():
+    """A wall whose echo band is 3 m thick (the MSIS's wide beams) is one line when each line
+    removes the band around it (``consume``); with only the fitting band removed, the rest of
+    the echo comes back as a parallel twin behind it."""
+    from linegraph.marina.scans import ScanConfig, extract_lines
+
+    rng = np.random.default_rng(0)
+    along = rng.uniform(-15.0, 15.0, 6000)
+    depth = 10.0 + rng.uniform(0.0, 3.0, 6000) ** 2 / 3.0  # dense at the face, thinning behind it
+    pts = np.column_stack([depth, along])
+    cfg = ScanConfig(consume=None, min_length=6.0)
+    twins = extract_lines(pts, cfg)
+    one = extract_lines(pts, ScanConfig(consume=4.0, min_length=6.0))
+    assert len(twins) >= 2 and all(abs(np.cos(ln.z[1])) > 0.99 for ln in twins)
+    assert len(one) == 1 and abs(one[0].z[1]) < np.deg2rad(2.0) and 10.0 < one[0].z[0] < 11.0
+
+
+def test_scan_to_scan_nis_follows_chi2_for_consistent_covariances():
+    """Three walls seen from a vehicle that moves between line sets; lines drawn with their
+    stated covariance give a NIS distributed as chi2(2) truncated at the gate (mean 1.90)."""
+    from linegraph.geometry import Segment, line_to_child
+    from linegraph.marina.consistency import scan_to_scan_nis
+    from linegraph.stream import LineObservation, LineScan
+
+    rng = np.random.default_rng(3)
+    R = np.diag([0.2 ** 2, np.deg2rad(2.0) ** 2])
+    walls = [np.array([30.0, 0.0]), np.array([25.0, 2.1]), np.array([28.0, -2.0])]
+    t = np.arange(200) * 14.0
+    track = np.column_stack([0.3 * np.sin(t / 200), 0.2 * t / 100, 0.05 * np.sin(t / 300)])
+    events = []
+    for tk, pose in zip(t, track):
+        lines = []
+        for m in walls:
+            z, _, _ = line_to_child(pose, m)
+            zn = z + rng.multivariate_normal(np.zeros(2), R)
+            foot = zn[0] * np.array([np.cos(zn[1]), np.sin(zn[1])])
+            tang = np.array([-np.sin(zn[1]), np.cos(zn[1])])
+            seg = Segment.from_endpoints(foot - 5 * tang, foot + 5 * tang)
+            lines.append(LineObservation(np.array([seg.rho, seg.theta]), R, seg))
+        events.append(LineScan(float(tk), tuple(lines)))
+    stream = SimpleNamespace(events=events, track_t=t, track=track)
+    nis = scan_to_scan_nis(stream)
+    assert nis.size > 0.95 * 199 * 3
+    assert 1.7 < nis.mean() < 2.1 and 1.2 < np.median(nis) < 1.6  # truncated chi2(2): 1.90, 1.37
+    with pytest.raises(DataError):
+        scan_to_scan_nis(SimpleNamespace(events=events[:1], track_t=t, track=track))

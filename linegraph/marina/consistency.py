@@ -93,3 +93,49 @@ def trajectory_map_entropy(stream, estimate, cell: float = 0.5, max_range: Optio
         raise ConfigError(f"cell must be a positive size in metres, got {cell!r}")
     pts = place_clouds(stream, estimate, max_range)
     return map_entropy(pts[:, 0], pts[:, 1], cell=cell)
+
+
+def scan_to_scan_nis(stream, gate: float = 9.21, max_gap: float = 3.0) -> np.ndarray:
+    """NIS ``v^T S^-1 v`` of each line against the nearest compatible line of the previous
+    line set, with dead reckoning between the two (DGPS-free check of the line covariances).
+
+    For consecutive line sets ``a`` (time ``t_a``) and ``b`` with the dead-reckoned relative
+    pose ``T = T(t_a)^-1 T(t_b)`` (``stream.track``; its error over one turn is centimetres),
+    every line ``z_a`` is predicted into ``b``'s frame, ``h = line_to_child(T, z_a)`` with
+    Jacobian ``H`` w.r.t. ``z_a``; a line ``z_b`` is compared with each prediction on the same
+    side (normals within 90 deg) whose extent overlaps or lies within ``max_gap`` (m)::
+
+        v = z_b - h,   S = H R_a H^T + R_b,   NIS = v^T S^-1 v
+
+    The smallest NIS per ``z_b`` is kept if below ``gate`` (chi2(2) 99 %: 9.21). For consistent
+    covariances these follow chi2(2) truncated at the gate: mean 1.90, median 1.37.
+    """
+    from linegraph.geometry import (between, interval_gap, line_to_child, project_interval, transform_points,
+                                    wrap_angle)
+    from linegraph.marina.navigation import interpolate_track
+    from linegraph.stream import LineScan
+
+    scans = [e for e in stream.events if isinstance(e, LineScan)]
+    if len(scans) < 2:
+        raise DataError("scan-to-scan NIS needs at least two line sets")
+    poses = interpolate_track(np.array([s.t for s in scans]), stream.track_t, stream.track)
+    out = []
+    for (sa, pa), (sb, pb) in zip(zip(scans, poses), zip(scans[1:], poses[1:])):
+        T = between(pa, pb)
+        preds = []
+        for la in sa.lines:
+            h, _, H = line_to_child(T, la.z)
+            ends_b = transform_points(between(pb, pa), la.endpoints())  # a's extent in b's frame
+            preds.append((h, H @ la.R @ H.T, ends_b))
+        for lb in sb.lines:
+            best = np.inf
+            for h, RH, ends_b in preds:
+                if np.cos(h[1] - lb.z[1]) <= 0:
+                    continue  # the other side of the vehicle
+                if interval_gap(project_interval(lb.z, lb.endpoints()), project_interval(lb.z, ends_b)) > max_gap:
+                    continue
+                v = np.array([lb.z[0] - h[0], wrap_angle(lb.z[1] - h[1])])
+                best = min(best, float(v @ np.linalg.solve(RH + lb.R, v)))
+            if best < gate:
+                out.append(best)
+    return np.asarray(out)

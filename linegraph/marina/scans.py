@@ -46,14 +46,21 @@ class ScanConfig:
     theta_cell_deg: float = 1.0
     min_votes: int = 40
     inlier: float = 1.0
+    #: half-width (m) of the band of points each line removes (None: ``inlier``). A wall's
+    #: MSIS echo is thicker than the fitting band (40-deg vertical beam, 3-deg horizontal beam
+    #: at oblique incidence); what is left behind that band comes back as a parallel twin line
+    #: about 1.2 m behind the first (docs/MARINA.md, "Echo twins")
+    consume: float | None = 4.0
     max_gap: float = 3.0
     min_points: int = 40
     #: chosen by map entropy (``python -m linegraph.marina.select``; docs/MARINA.md)
     min_length: float = 6.0
     max_lines: int = 8
     cov_inflation: float = 10.0
-    sigma_rho_min: float = 0.45
-    sigma_theta_min_deg: float = 2.0
+    #: scan-to-scan NIS (linegraph.marina.consistency.scan_to_scan_nis): mean 1.90 inside the
+    #: 99 % gate, as chi2(2) truncated there (docs/MARINA.md item 4)
+    sigma_rho_min: float = 0.40
+    sigma_theta_min_deg: float = 1.8
     #: line sets per 360-deg turn: 1 (a whole 13.8-s turn) or 2 (half turns, ~6.9 s each, as
     #: the thesis's ~6 s line sets); the sectors do not overlap, so no echo is used twice
     sectors_per_turn: int = 1
@@ -132,10 +139,13 @@ def extract_lines(points: np.ndarray, cfg: ScanConfig = ScanConfig()) -> list[Li
             continue
         rho_f, th_f, _ = tls_line(pts[inl])
         nf = np.array([np.cos(th_f), np.sin(th_f)])
-        inl = alive & (np.abs(pts @ nf - rho_f) < cfg.inlier)
-        # the whole support is consumed (also pieces too short to keep), so a cell never repeats
-        acc -= np.bincount(flat[inl].ravel(), minlength=acc.size)
-        alive &= ~inl
+        dist = np.abs(pts @ nf - rho_f)
+        inl = alive & (dist < cfg.inlier)
+        # the whole support is consumed (also pieces too short to keep), so a cell never repeats;
+        # with the rest of the wall's echo band, so it does not come back as a twin
+        gone = alive & (dist < (cfg.inlier if cfg.consume is None else max(cfg.consume, cfg.inlier)))
+        acc -= np.bincount(flat[gone].ravel(), minlength=acc.size)
+        alive &= ~gone
         idx = np.flatnonzero(inl)
         tf = np.array([-np.sin(th_f), np.cos(th_f)])
         s = pts[idx] @ tf
