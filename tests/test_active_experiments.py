@@ -112,3 +112,20 @@ def test_aggregate_statistics_by_hand():
     assert np.all(np.diff(tenths) > 0)  # the first run's error grows, the second's is flat
     with pytest.raises(ConfigError):
         aggregate([])
+
+
+def test_paired_comparison_by_hand():
+    from linegraph.experiments.tank import format_table, paired_comparison
+
+    res = {"P1": {"mean": 0.30, "std": 0, "max": 1, "frames_with_lines": 1, "run_means": [0.3, 0.3, 0.3, 0.3]},
+           "P3": {"mean": 0.20, "std": 0, "max": 1, "frames_with_lines": 1, "run_means": [0.1, 0.2, 0.3, 0.2]},
+           "A1": {"mean": 0.19, "std": 0, "max": 1, "frames_with_lines": 1, "run_means": [0.12, 0.15, 0.28, 0.21]},
+           "meta": {"type": "I", "backend": "ukf", "runs": 4}}
+    p = paired_comparison(res, "A1", "P3")
+    d = np.array([0.02, -0.05, -0.02, 0.01])
+    assert p["diff"] == pytest.approx(d.mean()) and p["se"] == pytest.approx(d.std(ddof=1) / 2)
+    assert p["wins"] == 0.5 and p["runs"] == 4
+    assert "A1 - P3 (best passive)" in format_table(res)
+    res["A1"]["run_means"] = [0.1]
+    with pytest.raises(ConfigError):
+        paired_comparison(res, "A1", "P3")

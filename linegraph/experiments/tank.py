@@ -26,6 +26,8 @@ import time
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
+import numpy as np
+
 from linegraph.errors import ConfigError
 
 TYPES = ("I", "II", "III")
@@ -110,7 +112,38 @@ def format_table(results: dict, tank_type: Optional[str] = None) -> str:
         lines.append(f"| {c} | {r['mean']:.3f} | {r['std']:.3f} | {r['max']:.3f} | {r['frames_with_lines']:.2f} | "
                      f"{ts[0]} | {ts[1]} | {ts[2]} |")
     head = f"Tank type {tank_type}, backend {be}, {meta.get('runs', '?')} draws (XY error, m)\n\n" if tank_type else ""
-    return head + "\n".join(lines) + "\n"
+    paired = paired_lines(results)
+    return head + "\n".join(lines) + "\n" + ("\n" + "\n".join(paired) + "\n" if paired else "")
+
+
+def paired_comparison(results: dict, config: str, reference: str) -> dict:
+    """``config`` against ``reference`` draw by draw (every configuration flies the same draws).
+
+    ``diff``: mean over draws of ``mean_config - mean_reference`` (m; < 0: ``config`` better),
+    ``se``: its standard error, ``wins``: the fraction of draws where ``config`` is lower.
+    """
+    a = np.asarray(results[config]["run_means"], dtype=float)
+    b = np.asarray(results[reference]["run_means"], dtype=float)
+    if a.shape != b.shape or a.size == 0:
+        raise ConfigError(f"{config} and {reference} must have the same draws")
+    d = a - b
+    se = float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else float("nan")
+    return {"diff": float(d.mean()), "se": se, "wins": float(np.mean(d < 0)), "runs": int(d.size)}
+
+
+def paired_lines(results: dict) -> list[str]:
+    """One line per attentive configuration against the best passive one (lowest mean)."""
+    passive = [c for c in ("P1", "P2", "P3") if c in results]
+    if not passive:
+        return []
+    ref = min(passive, key=lambda c: results[c]["mean"])
+    out = []
+    for c in ("A1", "A2", "IG", "OMNI"):
+        if c in results and len(results[c].get("run_means", [])) == len(results[ref].get("run_means", [])) > 1:
+            p = paired_comparison(results, c, ref)
+            out.append(f"{c} - {ref} (best passive), paired over {p['runs']} draws: {1000 * p['diff']:+.1f} mm "
+                       f"+- {2000 * p['se']:.1f} (2 SE), lower in {100 * p['wins']:.0f} % of draws")
+    return out
 
 
 def write_results(results: dict, out: Path, table: str) -> None:
