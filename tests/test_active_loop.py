@@ -155,3 +155,23 @@ def test_unknown_sonar_is_refused(tmp_path):
     p.write_text(json.dumps(d))
     with pytest.raises(ConfigError, match="sonar"):
         load_active(p)
+
+
+def test_wall_of_a_line_behind_a_360_degree_head():
+    """The wall behind an extracted line is read from the beams inside the line's extent, also
+    when that extent straddles the head's +-pi bearing (a line straight behind)."""
+    from types import SimpleNamespace
+
+    from linegraph.experiments.closed_loop import _wall_of
+    from linegraph.geometry import Segment
+    from linegraph.stream import LineObservation
+
+    bearings = np.linspace(-np.pi, np.pi, 361)
+    hit = np.where(np.abs(bearings) > 2.8, 1, 0)  # wall 1 straight behind, wall 0 everywhere else
+    image = SimpleNamespace(bearings=bearings, hit_segment=hit)
+    behind = Segment.from_endpoints([-3.0, 0.8], [-3.0, -0.8])  # bearings about +-165 deg
+    obs = LineObservation(np.array([behind.rho, behind.theta]), np.eye(2) * 1e-4, behind)
+    assert _wall_of(obs, (0.0, 0.0, 0.0), image) == 1
+    ahead = Segment.from_endpoints([3.0, -0.8], [3.0, 0.8])
+    assert _wall_of(LineObservation(np.array([ahead.rho, ahead.theta]), np.eye(2) * 1e-4, ahead),
+                    (0.0, 0.0, 0.0), image) == 0

@@ -239,7 +239,7 @@ def sonar_sampler(asc: ActiveScenario):
     walls steeper than ~64 deg give nothing; background noise, speckle, dropouts, ghosts) through
     the frontend (first-peak points, split and merge on category c, constant covariance), so
     where the head looks decides how many lines come back and how good they are. The wall id
-    of an extracted line is the wall most of the beams near its midpoint hit (``-1``: none).
+    of an extracted line is the wall most of the beams within its extent hit (``-1``: none).
     """
     from linegraph.geometry import compose
     from linegraph.sim.line_sensor import observe_lines
@@ -268,8 +268,11 @@ def _wall_of(obs, mount, image) -> int:
     from linegraph.geometry import inverse_transform_points
 
     ends = inverse_transform_points(mount, obs.segment.endpoints())
-    b = np.sort(np.arctan2(ends[:, 1], ends[:, 0]))
-    sel = (image.bearings >= b[0]) & (image.bearings <= b[1]) & (image.hit_segment >= 0)
+    # bearings relative to the extent's middle direction, so an extent across the head's
+    # +-pi (a 360-deg sonar looking back) is not read as its complement
+    mid = np.arctan2(*ends.sum(axis=0)[::-1])
+    half = np.max(np.abs(wrap_angle(np.arctan2(ends[:, 1], ends[:, 0]) - mid)))
+    sel = (np.abs(wrap_angle(image.bearings - mid)) <= half) & (image.hit_segment >= 0)
     hits = image.hit_segment[sel]
     return int(np.bincount(hits).argmax()) if hits.size else -1
 
