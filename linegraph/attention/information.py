@@ -150,10 +150,11 @@ def joint_posterior(pose, joint_cov: np.ndarray, lines: np.ndarray, R: np.ndarra
     return Sig[None, :3, :3] - G_c @ np.linalg.solve(S_c, np.swapaxes(G_c, 1, 2))
 
 
-def _xy_gain(P: np.ndarray, post: np.ndarray) -> np.ndarray:
-    """``0.5 (log det P_xy - log det P'_xy)`` per candidate (0 where a determinant is not > 0)."""
-    s0, l0 = np.linalg.slogdet(P[:2, :2])
-    s1, l1 = np.linalg.slogdet(0.5 * (post[:, :2, :2] + np.swapaxes(post[:, :2, :2], 1, 2)))
+def _entropy_gain(P: np.ndarray, post: np.ndarray, k: int = 2) -> np.ndarray:
+    """``0.5 (log det P_k - log det P'_k)`` per candidate over the leading ``k`` coordinates
+    (2: position, 3: whole pose); 0 where a determinant is not > 0."""
+    s0, l0 = np.linalg.slogdet(P[:k, :k])
+    s1, l1 = np.linalg.slogdet(0.5 * (post[:, :k, :k] + np.swapaxes(post[:, :k, :k], 1, 2)))
     return 0.5 * np.where((s1 > 0) & (s0 > 0), l0 - l1, 0.0)
 
 
@@ -175,7 +176,7 @@ def information_gain(pose_cov: np.ndarray, info: np.ndarray, visible: np.ndarray
     if criterion != "xy":
         raise ConfigError(f"criterion must be 'xy' or 'full', got {criterion!r}")
     post = np.linalg.solve(M, np.broadcast_to(P, M.shape))
-    return _xy_gain(P, post)
+    return _entropy_gain(P, post)
 
 
 class InformationPolicy(Policy):
@@ -229,12 +230,7 @@ class InformationPolicy(Policy):
                                            self.sample_step) >= self.min_length
         if joint_cov is not None:
             post = joint_posterior(pose, joint_cov, lines, self.R, vis)
-            if self.criterion == "xy":
-                gain = _xy_gain(np.asarray(joint_cov)[:3, :3], post)
-            else:
-                s0, l0 = np.linalg.slogdet(np.asarray(joint_cov)[:3, :3])
-                s1, l1 = np.linalg.slogdet(0.5 * (post + np.swapaxes(post, 1, 2)))
-                gain = 0.5 * np.where((s1 > 0) & (s0 > 0), l0 - l1, 0.0)
+            gain = _entropy_gain(np.asarray(joint_cov)[:3, :3], post, 2 if self.criterion == "xy" else 3)
         else:
             gain = information_gain(pose_cov, landmark_information(pose, lines, covs, self.R), vis, self.criterion)
         steps = np.ceil(np.abs(self.pans - prev_pan) / (self.pan_rate * self.period) - 1e-9)
