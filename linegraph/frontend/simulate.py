@@ -181,10 +181,10 @@ def simulate_image(segments, pose, sensor: SonarModel = MB2250, rng: np.random.G
     ``beam_rays`` > 1 gives each beam its horizontal width: ``n`` rays at offsets
     ``w (i + 1/2)/n - w/2`` (``w = beam_width_h``, a uniform aperture), each with ``1/n`` of
     the beam's amplitude. A wall at incidence ``beta`` then fills the range interval
-    ``~ r w tan(beta)`` of its footprint (9 cm at 3 m and 60 deg for a 1-deg beam), so a
-    first-peak detector is pulled towards the footprint's near edge: grazing walls give
-    biased, thick returns, as real ones do. With 1 ray (default) each beam is a line, the
-    thesis's simulator. ``hit_segment``/``hit_range``/``incidence`` stay those of the beam's
+    ``~ r w tan(beta)`` of its footprint (9 cm at 3 m and 60 deg for a 1-deg beam): grazing
+    walls give thick returns, as real ones do (lines fitted to the intensity-weighted regions,
+    category c, stay accurate to millimetres either way). With 1 ray (default) each beam is a
+    line, the thesis's simulator. ``hit_segment``/``hit_range``/``incidence`` stay those of the beam's
     central direction.
     """
     noise = resolve_noise(rng, noise)
@@ -234,13 +234,17 @@ def render_returns(img: np.ndarray, ranges: np.ndarray, rows: np.ndarray, r_hit:
             amp[lo:hi] *= rng.uniform(0.0, noise.dropout_gain)
     _render_profiles(img, ranges, rows, r_draw, amp, sigma)
     if rng is not None and len(rows):
-        for lo, hi in _patches(rng, len(rows), noise.ghost_rate, noise.ghost_beams):
-            delay = rng.uniform(*noise.ghost_delay)
-            g = rng.uniform(*noise.ghost_gain)
-            sel = slice(lo, hi)
-            keep = r_draw[sel] + delay < ranges[-1]
-            _render_profiles(img, ranges, rows[sel][keep], r_draw[sel][keep] + delay,
-                             g * amp[sel][keep], sigma[sel][keep])
+        _render_ghosts(img, ranges, rows, r_draw, amp, sigma, rng, noise)
+
+
+def _render_ghosts(img, ranges, rows, r_hit, amp, sigma, rng: np.random.Generator, noise: ImageNoise) -> None:
+    """Ghost peaks (multipath) behind the returns ``r_hit`` of random patches of the beams ``rows``."""
+    for lo, hi in _patches(rng, len(rows), noise.ghost_rate, noise.ghost_beams):
+        delay = rng.uniform(*noise.ghost_delay)
+        g = rng.uniform(*noise.ghost_gain)
+        sel = slice(lo, hi)
+        keep = r_hit[sel] + delay < ranges[-1]
+        _render_profiles(img, ranges, rows[sel][keep], r_hit[sel][keep] + delay, g * amp[sel][keep], sigma[sel][keep])
 
 
 def _beam_artefacts(img: np.ndarray, ranges: np.ndarray, rows: np.ndarray, r_hit: np.ndarray, beta: np.ndarray,
@@ -252,15 +256,8 @@ def _beam_artefacts(img: np.ndarray, ranges: np.ndarray, rows: np.ndarray, r_hit
     for lo, hi in _patches(rng, len(rows), noise.dropout_rate, noise.dropout_beams):
         img[rows[lo:hi]] *= np.float32(rng.uniform(0.0, noise.dropout_gain))
     beta_deg = np.rad2deg(beta[rows])
-    amp = sensor.profile.amplitude(beta_deg)
-    sigma = sensor.profile.sigma_m(beta_deg)
-    for lo, hi in _patches(rng, len(rows), noise.ghost_rate, noise.ghost_beams):
-        delay = rng.uniform(*noise.ghost_delay)
-        g = rng.uniform(*noise.ghost_gain)
-        sel = slice(lo, hi)
-        keep = r_hit[rows][sel] + delay < ranges[-1]
-        _render_profiles(img, ranges, rows[sel][keep], r_hit[rows][sel][keep] + delay, g * amp[sel][keep],
-                         sigma[sel][keep])
+    _render_ghosts(img, ranges, rows, r_hit[rows], sensor.profile.amplitude(beta_deg), sensor.profile.sigma_m(beta_deg),
+                   rng, noise)
 
 
 def add_image_noise(img: np.ndarray, rng: np.random.Generator | None, noise: ImageNoise) -> None:
