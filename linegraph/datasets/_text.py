@@ -88,7 +88,9 @@ def header_lines(text: str) -> tuple[str, ...]:
     return tuple(out)
 
 
-def _to_float(rows: Sequence[tuple[int, list[str]]], path: str) -> np.ndarray:
+def rows_to_float(rows: Sequence[tuple[int, list[str]]], path: str) -> np.ndarray:
+    """``(len(rows), n)`` floats of ``(line number, tokens)`` rows of equal length ``n``; a
+    token that is not a number is a :class:`MarinaFormatError` naming its line."""
     flat = [tok for _, fields in rows for tok in fields]
     try:
         return np.array(flat, dtype=np.float64).reshape(len(rows), -1)
@@ -143,7 +145,7 @@ def read_table(path: str | os.PathLike, ncols: int, *, header_word: str | None =
     for number, fields in rows:
         if len(fields) != ncols:
             raise MarinaFormatError(f"{name}:{number}: expected {ncols} fields, found {len(fields)}")
-    chunks = [_to_float(rows[i:i + _CHUNK_ROWS], name) for i in range(0, len(rows), _CHUNK_ROWS)]
+    chunks = [rows_to_float(rows[i:i + _CHUNK_ROWS], name) for i in range(0, len(rows), _CHUNK_ROWS)]
     lines = np.fromiter((n for n, _ in rows), dtype=np.int64, count=len(rows))
     return Table(np.concatenate(chunks), lines, header, name)
 
@@ -164,7 +166,7 @@ def iter_table_chunks(path: str | os.PathLike, ncols: int) -> Iterator[tuple[np.
         pending.append((number, fields))
         if len(pending) > _CHUNK_ROWS:
             head, pending = pending[:_CHUNK_ROWS], pending[_CHUNK_ROWS:]
-            yield _to_float(head, name), np.array([n for n, _ in head], dtype=np.int64)
+            yield rows_to_float(head, name), np.array([n for n, _ in head], dtype=np.int64)
     if pending and (len(pending[-1][1]) != ncols or not _parses(pending[-1][1])):
         number, fields = pending[-1]
         if len(fields) > ncols:
@@ -172,7 +174,7 @@ def iter_table_chunks(path: str | os.PathLike, ncols: int) -> Iterator[tuple[np.
         warnings.warn(f"{name}:{number}: last row is truncated; dropped", MarinaFormatWarning, stacklevel=3)
         pending.pop()
     if pending:
-        yield _to_float(pending, name), np.array([n for n, _ in pending], dtype=np.int64)
+        yield rows_to_float(pending, name), np.array([n for n, _ in pending], dtype=np.int64)
 
 
 def _parses(fields: list[str]) -> bool:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linegraph.datasets._text import MarinaFormatError, iter_table_chunks, read_text
+from linegraph.datasets._text import MarinaFormatError, iter_table_chunks, read_text, rows_to_float
 from linegraph.datasets.marina_nav import PingTimes
 
 #: Pings per 360-degree head turn, and range bin size (m).
@@ -193,16 +193,7 @@ def load_pcd(path: str | os.PathLike) -> PointCloud:
     for number, parts in rows:
         if len(parts) != len(fields):
             raise MarinaFormatError(f"{path}:{number}: expected {len(fields)} values, found {len(parts)}")
-    try:
-        values = np.array([tok for _, parts in rows for tok in parts], dtype=np.float64)
-    except ValueError:
-        for number, parts in rows:
-            for tok in parts:
-                try:
-                    float(tok)
-                except ValueError:
-                    raise MarinaFormatError(f"{path}:{number}: not a number: {tok!r}") from None
-        raise  # pragma: no cover
+    values = rows_to_float(rows, str(path)) if rows else np.zeros((0, len(fields)))
     return PointCloud(values.reshape(n_points, len(fields)), fields, viewpoint)
 
 
