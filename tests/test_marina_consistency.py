@@ -122,6 +122,14 @@ def test_thick_echo_band_gives_one_line_not_a_twin():
     one = extract_lines(pts, ScanConfig(consume=4.0, min_length=6.0))
     assert len(twins) >= 2 and all(abs(np.cos(ln.z[1])) > 0.99 for ln in twins)
     assert len(one) == 1 and abs(one[0].z[1]) < np.deg2rad(2.0) and 10.0 < one[0].z[0] < 11.0
+    # the twin count reads the same from a stream of line sets
+    from linegraph.marina.consistency import echo_twins
+    from linegraph.stream import LineScan
+
+    share, drho = echo_twins(SimpleNamespace(events=[LineScan(1.0, tuple(twins)), LineScan(2.0, tuple(one))]))
+    assert share == pytest.approx(len(twins) / (len(twins) + 1)) and np.all((drho > 0) & (drho < 4.5))
+    with pytest.raises(DataError):
+        echo_twins(SimpleNamespace(events=[LineScan(1.0, ())]))
 
 
 def test_scan_to_scan_nis_follows_chi2_for_consistent_covariances():

@@ -139,3 +139,65 @@ def scan_to_scan_nis(stream, gate: float = 9.21, max_gap: float = 3.0) -> np.nda
             if best < gate:
                 out.append(best)
     return np.asarray(out)
+
+
+def echo_twins(stream, max_drho: float = 4.5, max_dtheta: float = np.deg2rad(3.0)) -> tuple[float, np.ndarray]:
+    """Share of lines with a *twin* in their own line set, and the ``|drho|`` of every twin pair.
+
+    A twin is another line of the same set on the same side (normals within ``max_dtheta``),
+    within ``max_drho`` (m) in ``rho`` and overlapping it along the line: one wall's thick echo
+    read as two parallel walls (docs/MARINA.md, "Echo twins").
+    """
+    from linegraph.geometry import interval_gap, project_interval
+    from linegraph.stream import LineScan
+
+    n_lines, with_twin, drho = 0, 0, []
+    for ev in stream.events:
+        if not isinstance(ev, LineScan):
+            continue
+        lines = ev.lines
+        n_lines += len(lines)
+        twin = set()
+        for i, a in enumerate(lines):
+            for j in range(i + 1, len(lines)):
+                b = lines[j]
+                d = abs(a.z[0] - b.z[0])
+                if (abs(np.angle(np.exp(1j * (a.z[1] - b.z[1])))) < max_dtheta and d < max_drho
+                        and interval_gap(project_interval(a.z, a.endpoints()), project_interval(a.z, b.endpoints())) < 0):
+                    twin |= {i, j}
+                    drho.append(d)
+        with_twin += len(twin)
+    if n_lines == 0:
+        raise DataError("no lines in the stream")
+    return with_twin / n_lines, np.asarray(drho)
+
+
+def main(argv=None) -> int:
+    """``python -m linegraph.marina.consistency [--consume M]``: twin rate and scan-to-scan NIS
+    of the bundled log's line sets (defaults, or another ``ScanConfig.consume``)."""
+    import argparse
+    from dataclasses import replace
+
+    from linegraph.marina.run import MarinaConfig, build_stream, load_data
+
+    p = argparse.ArgumentParser(prog="python -m linegraph.marina.consistency", description=main.__doc__)
+    p.add_argument("--consume", type=float, default=None, help="band removed by each line (m); default: ScanConfig")
+    p.add_argument("--floor-scale", type=float, default=1.0, help="scale both line-covariance floors")
+    p.add_argument("--data", default=None, help="a bundle or the original files (default: bundled)")
+    a = p.parse_args(argv)
+    cfg = MarinaConfig()
+    scan = cfg.scan if a.consume is None else replace(cfg.scan, consume=a.consume)
+    scan = replace(scan, sigma_rho_min=scan.sigma_rho_min * a.floor_scale,
+                   sigma_theta_min_deg=scan.sigma_theta_min_deg * a.floor_scale)
+    stream = build_stream(load_data(a.data), replace(cfg, scan=scan))
+    share, drho = echo_twins(stream)
+    nis = scan_to_scan_nis(stream)
+    n = sum(len(e.lines) for e in stream.events if hasattr(e, "lines"))
+    print(f"consume {scan.consume} m, floors {scan.sigma_rho_min:.3f} m / {scan.sigma_theta_min_deg:.2f} deg: "
+          f"{n} lines, {100 * share:.1f} % with a twin ({drho.size} pairs); scan-to-scan NIS over {nis.size}: "
+          f"mean {nis.mean():.2f}, median {np.median(nis):.2f} (chi2(2) truncated at 9.21: 1.90, 1.37)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -57,8 +57,8 @@ class ScanConfig:
     min_length: float = 6.0
     max_lines: int = 8
     cov_inflation: float = 10.0
-    #: scan-to-scan NIS (linegraph.marina.consistency.scan_to_scan_nis): mean 1.90 inside the
-    #: 99 % gate, as chi2(2) truncated there (docs/MARINA.md item 4)
+    #: scan-to-scan NIS (``python -m linegraph.marina.consistency``): mean 1.92 inside the 99 %
+    #: gate, chi2(2) truncated there has 1.90 (docs/MARINA.md item 4)
     sigma_rho_min: float = 0.40
     sigma_theta_min_deg: float = 1.8
     #: line sets per 360-deg turn: 1 (a whole 13.8-s turn) or 2 (half turns, ~6.9 s each, as
