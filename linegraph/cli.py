@@ -1,18 +1,21 @@
 """Command-line interface: a thin adapter from arguments to library calls.
 
-Every command parses its arguments, builds a config, calls one library function and maps
-:class:`linegraph.errors.LinegraphError` (and ``ValueError`` from bad input) to a one-line
-message and exit code 2, never a traceback.
+Every command parses its arguments into its typed config (:mod:`linegraph.commandline`:
+defaults <- ``--config FILE`` <- named flags <- ``--set KEY=VALUE``), calls one library
+function and maps :class:`linegraph.errors.LinegraphError` (and ``ValueError`` / ``OSError``
+from bad input) to a one-line message and exit code 2, never a traceback.
 
-Benchmarks are registered by name in :data:`BENCHMARKS` as ``"module:function"``; the
-function takes the parsed ``argparse.Namespace`` and returns an exit code. Modules are
-imported only when their command runs, so ``linegraph --help`` stays fast.
+Benchmarks and experiments are registered by name as ``"module:function"``; an experiment's
+function takes the remaining arguments, a benchmark's the parsed ``--quick`` / ``--seed`` /
+``--out``. Modules are imported only when their command runs, so
+``linegraph --help`` stays fast.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import sys
 from typing import Callable, Sequence
 
@@ -31,9 +34,16 @@ EXPERIMENTS: dict[str, str] = {
     "phd-vs-kf": "linegraph.experiments.phd_vs_kf:main",
     "tank": "linegraph.experiments.tank:main",
     "pier": "linegraph.experiments.pier:main",
+    "select": "linegraph.studies.marina_select:main",
 }
 
-BACKENDS = ("dr", "isam2", "batch", "ekf", "ukf")
+COMMANDS: dict[str, str] = {
+    "simulate": "simulate the scenario, run SLAM on it and write results (linegraph simulate --help)",
+    "marina": "SLAM on the St. Pere Pescador marina log (linegraph marina --help)",
+    "scenarios": "list the simulated scenarios shipped with the package",
+    "bench": f"benchmarks, each against a baseline measured in the same run: {', '.join(BENCHMARKS)}",
+    "experiment": f"experiments of the thesis and studies: {', '.join(EXPERIMENTS)}",
+}
 
 
 class CliError(Exception):
@@ -42,84 +52,124 @@ class CliError(Exception):
 
 def _resolve(target: str) -> Callable:
     module_name, func_name = target.split(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as exc:
-        if exc.name and exc.name.startswith("linegraph"):
-            raise CliError(f"this command is not available in linegraph {__version__} yet ({module_name})") from exc
-        raise
-    return getattr(module, func_name)
+    return getattr(importlib.import_module(module_name), func_name)
 
 
-def _add_simulate(sub) -> None:
-    p = sub.add_parser("simulate", help="run SLAM on a simulated scenario and write results")
-    p.add_argument("--scenario", default="loop", help="scenario name (see linegraph.sim.scenarios) [loop]")
-    p.add_argument("--backend", default="isam2", choices=BACKENDS, help="estimator [isam2]")
-    p.add_argument("--sensor", default="lines", choices=("lines", "multibeam"),
-                   help="'lines': a line sensor; 'multibeam': simulated sonar images through the frontend [lines]")
-    p.add_argument("--observation-model", default="full", choices=("full", "single"),
-                   help="filters only: 'single' disables the sign-flip logic (to show why it fails)")
-    p.add_argument("--seed", type=int, default=1, help="random seed [1]")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--no-plot", action="store_true", help="skip the PNG")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+def _top_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="linegraph", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Factor-graph SLAM with sonar line landmarks (iSAM2, batch, EKF, UKF, dead reckoning).",
+        epilog="commands:\n" + "\n".join(f"  {k:<11} {v}" for k, v in COMMANDS.items())
+        + "\n\nEvery command takes --config FILE (TOML or JSON) and --set KEY=VALUE; "
+          "'linegraph COMMAND --help' lists every default.")
+    p.add_argument("--version", action="version", version=f"linegraph {__version__}")
+    p.add_argument("command", nargs="?", choices=sorted(COMMANDS), metavar="COMMAND")
+    p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    return p
 
 
-def _add_bench(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks, each against a baseline measured in the same run")
-    p.add_argument("name", choices=sorted(BENCHMARKS), help="which benchmark")
-    p.add_argument("--quick", action="store_true", help="reduced sizes (smoke run)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default=None, help="optional folder for a JSON of the figures")
-
-
-def _add_experiment(sub) -> None:
-    p = sub.add_parser("experiment", help="reproduce an experiment of the thesis")
-    p.add_argument("name", choices=sorted(EXPERIMENTS))
-    p.add_argument("rest", nargs=argparse.REMAINDER, help="experiment options (see 'linegraph experiment NAME --help')")
-
-
-def _add_marina(sub) -> None:
-    p = sub.add_parser("marina", help="SLAM on the St. Pere Pescador marina log")
-    p.add_argument("--backend", default="isam2", choices=BACKENDS)
-    p.add_argument("--data", default=None,
-                   help="another bundle folder, or a folder with the original st_pere_pescador/ and "
-                        "st_pere_pescador_keyframe_pcd/ (default: the bundled copy)")
+def _job_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--no-plot", action="store_true", help="skip the PNGs")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="linegraph",
-        description="Factor-graph SLAM with sonar line landmarks (iSAM2, batch, EKF, UKF, dead reckoning).",
-    )
-    parser.add_argument("--version", action="version", version=f"linegraph {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    _add_simulate(sub)
-    _add_bench(sub)
-    _add_experiment(sub)
-    _add_marina(sub)
-    return parser
+def simulate_main(argv: Sequence[str]) -> int:
+    """``linegraph simulate``: one backend on a simulated scenario."""
+    from linegraph.backends import BACKEND_NAMES
+    from linegraph.commandline import add_flag, command_config, command_parser
+    from linegraph.jobs.simulate import SENSORS, SimulateConfig, run_simulation
+
+    p = command_parser("linegraph simulate", "Run SLAM on a simulated scenario and write the results.", SimulateConfig)
+    add_flag(p, "--scenario", SimulateConfig, "scenario", "scenario name ('linegraph scenarios') or JSON path")
+    add_flag(p, "--backend", SimulateConfig, "backend_name", "estimator", choices=BACKEND_NAMES)
+    add_flag(p, "--sensor", SimulateConfig, "sensor", "line sensor, or images through the frontend", choices=SENSORS)
+    add_flag(p, "--observation-model", SimulateConfig, "backend.filter.observation_model",
+             "filters only: 'single' disables the sign-flip logic (to show why it fails)", choices=("full", "single"))
+    add_flag(p, "--seed", SimulateConfig, "seed", "random seed", type=int)
+    _job_flags(p)
+    args = p.parse_args(argv)
+    cfg = command_config(SimulateConfig, args)
+    m = run_simulation(cfg, out=args.out, plot=not args.no_plot, progress=not args.quiet).metrics
+    keys = ("xy_error_mean", "xy_error_max", "xy_error_rmse", "landmarks", "runtime_s")
+    print(json.dumps({k: m[k] for k in keys}))
+    print(f"results written to {args.out}")
+    return 0
 
 
-def _run(args: argparse.Namespace) -> int:
-    if args.command == "simulate":
-        from linegraph.commands import simulate_command
+def marina_main(argv: Sequence[str]) -> int:
+    """``linegraph marina``: one backend on the marina log, against DGPS."""
+    from linegraph.backends import BACKEND_NAMES
+    from linegraph.commandline import add_flag, command_config, command_parser
+    from linegraph.jobs.marina import MarinaJobConfig, run_marina
 
-        return simulate_command(args)
-    if args.command == "bench":
-        return int(_resolve(BENCHMARKS[args.name])(args) or 0)
-    if args.command == "experiment":
-        return int(_resolve(EXPERIMENTS[args.name])(args.rest) or 0)
-    if args.command == "marina":
-        return int(_resolve("linegraph.marina.run:main")(args) or 0)
-    raise CliError(f"unknown command {args.command!r}")
+    p = command_parser("linegraph marina", "SLAM on the St. Pere Pescador marina log, evaluated against DGPS.",
+                       MarinaJobConfig)
+    add_flag(p, "--backend", MarinaJobConfig, "backend_name", "estimator", choices=BACKEND_NAMES)
+    add_flag(p, "--data", MarinaJobConfig, "data",
+             "another bundle folder, or a folder with the original st_pere_pescador/ and "
+             "st_pere_pescador_keyframe_pcd/ (none: the bundled copy)")
+    _job_flags(p)
+    args = p.parse_args(argv)
+    cfg = command_config(MarinaJobConfig, args)
+    m = run_marina(cfg, out=args.out, plot=not args.no_plot, progress=not args.quiet).metrics
+    keys = ["xy_error_mean", "xy_error_std", "xy_error_max", "xy_error_rmse", "dr_xy_error_mean",
+            "ratio_to_dr_mean", "runtime_s", "realtime_factor", "keyframes", "landmarks", "map_entropy"]
+    print(" ".join(f"{k}={m[k]:.3g}" for k in keys if k in m))
+    print(f"results written to {args.out}")
+    return 0
+
+
+def scenarios_main(argv: Sequence[str]) -> int:
+    """``linegraph scenarios``: every shipped scenario with its description."""
+    from linegraph.commandline import command_parser
+    from linegraph.sim.world import available_maps, load_map
+
+    command_parser("linegraph scenarios", "List the simulated scenarios shipped with the package.").parse_args(argv)
+    for name in available_maps():
+        m = load_map(name)
+        kind = "trajectory" if "trajectory" in m.extra else "map only"
+        print(f"{name:<22} {len(m):>4} walls  {kind:<10}  {m.description.splitlines()[0] if m.description else ''}")
+    return 0
+
+
+def _registered(table: dict[str, str], what: str, argv: Sequence[str]) -> int:
+    if not argv or argv[0] in ("-h", "--help"):
+        print(f"usage: linegraph {what} NAME [options]\n\n{what}s: {', '.join(table)}\n"
+              f"'linegraph {what} NAME --help' lists each one's options and defaults.")
+        return 0 if argv else 2
+    if argv[0] not in table:
+        raise CliError(f"unknown {what} {argv[0]!r}; choose from {', '.join(table)}")
+    return int(_resolve(table[argv[0]])(list(argv[1:])) or 0)
+
+
+def bench_main(argv: Sequence[str]) -> int:
+    """``linegraph bench NAME``: one benchmark, printing its figures beside a same-run baseline."""
+    from linegraph.commandline import command_parser
+
+    p = command_parser("linegraph bench", "Benchmarks, each against a baseline measured in the same run.")
+    p.add_argument("name", choices=sorted(BENCHMARKS), help="which benchmark")
+    p.add_argument("--quick", action="store_true", help="reduced sizes (smoke run)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the benchmark's random problems [0]")
+    p.add_argument("--out", default=None, help="optional folder for a JSON of the figures")
+    args = p.parse_args(argv)
+    return int(_resolve(BENCHMARKS[args.name])(args) or 0)
+
+
+def _run(command: str, rest: Sequence[str]) -> int:
+    if command == "simulate":
+        return simulate_main(rest)
+    if command == "marina":
+        return marina_main(rest)
+    if command == "scenarios":
+        return scenarios_main(rest)
+    if command == "bench":
+        return bench_main(rest)
+    return _registered(EXPERIMENTS, "experiment", rest)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    parser = _top_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
@@ -127,7 +177,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from linegraph.errors import LinegraphError
 
     try:
-        return _run(args)
+        return _run(args.command, args.rest)
     except (CliError, LinegraphError, ValueError, OSError) as exc:
         print(f"linegraph: error: {exc}", file=sys.stderr)
         return 2

@@ -1,10 +1,10 @@
-"""Figures: trajectories over the map, error over time, and the one place that picks the
-matplotlib backend for the whole package (:func:`pyplot`)."""
+"""Figures of a run (trajectories over the map, XY error over time) and the one place that
+picks the matplotlib backend for the whole package (:func:`pyplot`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -26,38 +26,46 @@ def pyplot():
     return plt
 
 
-
-def plot_run(path: str | Path, gt_poses: np.ndarray, est_poses: np.ndarray, landmark_segments: np.ndarray,
-             true_walls: Optional[np.ndarray] = None, dr_poses: Optional[np.ndarray] = None,
-             err_times: Optional[np.ndarray] = None, errors: Optional[dict[str, np.ndarray]] = None,
-             title: str = "") -> None:
-    """Two panels: trajectories and mapped walls (left), XY error over time (right)."""
+def trajectory_figure(path: str | Path, est_poses: np.ndarray, label: str, landmark_segments: np.ndarray,
+                      truth_poses: Optional[np.ndarray] = None, truth_label: str = "ground truth",
+                      dr_poses: Optional[np.ndarray] = None, walls: Optional[np.ndarray] = None,
+                      axis_labels: Sequence[str] = ("x [m]", "y [m]"), title: str = "") -> None:
+    """The estimate, the truth and dead reckoning over the mapped walls (and the true ones), equal axes."""
     plt = pyplot()
-    ncols = 2 if errors else 1
-    fig, axes = plt.subplots(1, ncols, figsize=(7 * ncols, 6), squeeze=False)
-    ax = axes[0, 0]
-    if true_walls is not None:
-        for k, s in enumerate(true_walls):
-            ax.plot(s[:, 0], s[:, 1], color="0.75", lw=4, solid_capstyle="butt", label="true walls" if k == 0 else None)
+    fig, ax = plt.subplots(figsize=(8, 8))
+    for k, s in enumerate(walls if walls is not None else ()):
+        ax.plot(s[:, 0], s[:, 1], color="0.75", lw=4, solid_capstyle="butt", label="true walls" if k == 0 else None)
     for k, s in enumerate(landmark_segments):
-        ax.plot(s[:, 0], s[:, 1], color="tab:red", lw=1.5, label="mapped lines" if k == 0 else None)
-    ax.plot(gt_poses[:, 0], gt_poses[:, 1], "k-", lw=1, label="ground truth")
+        ax.plot(s[:, 0], s[:, 1], color="tab:red", lw=1.2, label="mapped walls" if k == 0 else None)
+    if truth_poses is not None:
+        ax.plot(truth_poses[:, 0], truth_poses[:, 1], "k-", lw=1, label=truth_label)
     if dr_poses is not None:
-        ax.plot(dr_poses[:, 0], dr_poses[:, 1], color="tab:orange", lw=1, ls="--", label="dead reckoning")
-    ax.plot(est_poses[:, 0], est_poses[:, 1], color="tab:blue", lw=1.2, label="estimate")
+        ax.plot(dr_poses[:, 0], dr_poses[:, 1], color="tab:orange", ls="--", lw=1, label="dead reckoning")
+    ax.plot(est_poses[:, 0], est_poses[:, 1], color="tab:blue", lw=1.2, label=label)
     ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize=8, frameon=False)
+    ax.set_xlabel(axis_labels[0])
+    ax.set_ylabel(axis_labels[1])
+    ax.legend(fontsize=8)
     ax.set_title(title)
-    if errors:
-        ax = axes[0, 1]
-        for name, e in errors.items():
-            ax.plot(err_times[: len(e)], e, label=name)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("XY error [m]")
-        ax.grid(alpha=0.3)
-        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def error_figure(path: str | Path, errors: dict[str, tuple[np.ndarray, np.ndarray]], t0: float,
+                 align_window: Optional[float] = None, title: str = "") -> None:
+    """XY error over time, one line per ``name: (times, errors)``; the alignment window shaded."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for name, (t, e) in errors.items():
+        ax.plot(np.asarray(t) - t0, e, label=name)
+    if align_window is not None:
+        ax.axvspan(0, align_window, color="0.9", label="alignment window")
+    ax.set_xlabel("time since start [s]")
+    ax.set_ylabel("XY error [m]")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

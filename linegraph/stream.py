@@ -14,7 +14,7 @@ from typing import Iterable, Iterator, Optional, Sequence, Union
 import numpy as np
 
 from linegraph.errors import DataError
-from linegraph.geometry import Segment
+from linegraph.geometry import Segment, project_interval, segment_from_interval
 
 
 def _finite(name: str, *arrays) -> None:
@@ -118,8 +118,6 @@ class Landmark:
 
     def segment(self) -> Segment:
         """The landmark's extent as a canonical :class:`Segment` on its current line."""
-        from linegraph.geometry import project_interval, segment_from_interval
-
         return segment_from_interval(self.line, project_interval(self.line, self.endpoints))
 
     def to_dict(self) -> dict:
@@ -145,6 +143,7 @@ class Estimate:
     pose_cov: np.ndarray
     landmarks: list[Landmark] = field(default_factory=list)
     joint_cov: Optional[np.ndarray] = None
+    odometry_scale: Optional[float] = None
 
     @property
     def pose(self) -> np.ndarray:

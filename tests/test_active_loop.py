@@ -6,8 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from linegraph.experiments.closed_loop import (OdometryNoise, legs_from_waypoints, load_active, odometry_draws,
-                                             run_closed_loop)
+from linegraph.experiments.active_scenario import OdometryNoise, load_active, odometry_draws
+from linegraph.experiments.closed_loop import run_closed_loop
+from linegraph.sim.waypoints import legs_from_waypoints
 from linegraph.errors import ConfigError
 
 
@@ -61,16 +62,16 @@ def test_same_seed_same_run_and_draws_do_not_depend_on_policy(tmp_path):
 
 
 def test_sensor_samples_the_pan_the_ptu_reached(tmp_path, monkeypatch):
-    import linegraph.sim.line_sensor as ls
+    import linegraph.experiments.active_world as world
 
     seen = []
-    orig = ls.observe_lines
+    orig = world.observe_lines
 
     def spy(pose, walls, cfg, rng, pan=0.0):
         seen.append(pan)
         return orig(pose, walls, cfg, rng, pan=pan)
 
-    monkeypatch.setattr(ls, "observe_lines", spy)
+    monkeypatch.setattr(world, "observe_lines", spy)
     d = json.loads(corner_scenario(tmp_path, n_legs=3).read_text())
     d["active"]["ptu"] = {"pan_rate_deg": 5.0}  # slow: the head lags the commands
     p = tmp_path / "slow.json"
@@ -116,7 +117,7 @@ def test_odometry_noise_q():
 def test_multibeam_sonar_in_the_loop(tmp_path, monkeypatch):
     """``sonar: multibeam``: every frame is a simulated MB2250 image at the reached pan, turned
     into lines by the frontend; the lines come from the walls in view and correct the drift."""
-    import linegraph.frontend.simulate as fs
+    import linegraph.experiments.active_world as fs
 
     d = json.loads(corner_scenario(tmp_path).read_text())
     d["active"]["sonar"] = "multibeam"
@@ -124,7 +125,7 @@ def test_multibeam_sonar_in_the_loop(tmp_path, monkeypatch):
     p.write_text(json.dumps(d))
     asc = load_active(p)
     assert asc.sonar == "multibeam"
-    from linegraph.experiments.closed_loop import multibeam_model
+    from linegraph.experiments.active_world import multibeam_model
 
     m = multibeam_model(asc)
     assert m.fov_h_deg == pytest.approx(77.0) and m.max_range == 4.0
@@ -162,7 +163,7 @@ def test_wall_of_a_line_behind_a_360_degree_head():
     when that extent straddles the head's +-pi bearing (a line straight behind)."""
     from types import SimpleNamespace
 
-    from linegraph.experiments.closed_loop import _wall_of
+    from linegraph.experiments.active_world import _wall_of
     from linegraph.geometry import Segment
     from linegraph.stream import LineObservation
 

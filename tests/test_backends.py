@@ -7,12 +7,12 @@ import pytest
 
 from linegraph.backends import make_backend
 from linegraph.backends.association import AssociationConfig, associate
-from linegraph.backends.base import BackendConfig
+from linegraph.backends import BackendConfig, GraphConfig
 from linegraph.errors import ConfigError, DataError
-from linegraph.evaluation import read_tum
+from linegraph.pipeline import read_tum
 from linegraph.geometry import Segment
-from linegraph.pipeline import SimulationRunConfig, run_simulation
-from linegraph.runner import run
+from linegraph.jobs.simulate import SimulateConfig, run_simulation
+from linegraph.pipeline import run
 from linegraph.sim.scenario import load_scenario, simulate
 from linegraph.stream import Control, Landmark, LineObservation, LineScan
 
@@ -64,7 +64,7 @@ def test_loop_isam2_rmse_third_of_dead_reckoning(tmp_path):
     for seed in range(1, 6):
         for backend in ("isam2", "dr"):
             out = tmp_path / f"{backend}_{seed}"
-            run_simulation(SimulationRunConfig(scenario="loop", backend=backend, seed=seed, plot=False), out=out)
+            run_simulation(SimulateConfig(scenario="loop", backend_name=backend, seed=seed), out=out, plot=False)
             t, p = read_tum(out / "trajectory.tum")
             tg, pg = read_tum(out / "ground_truth.tum")
             assert np.array_equal(t, tg)
@@ -137,7 +137,7 @@ def test_confirmation_keeps_one_off_lines_out_of_the_graph():
     Q = np.eye(3) * 1e-6
     wall = LineObservation.from_segment(Segment.from_endpoints([5.0, -2.0], [5.0, 2.0]), R)
     clutter = LineObservation.from_segment(Segment.from_endpoints([2.0, 3.0], [3.0, 4.0]), R)
-    b = make_backend("isam2", BackendConfig(confirm_observations=2))
+    b = make_backend("isam2", BackendConfig(graph=GraphConfig(confirm_observations=2)))
     b.update(LineScan(0.0, (wall, clutter)))
     assert b.landmarks == [] and b.n_line_factors == 0
     b.predict(Control(1.0, 1.0, np.array([0.0, 0.0, 0.0]), Q))
@@ -169,9 +169,9 @@ def test_odometry_scale_is_estimated_from_the_lines():
     sim = simulate(replace(sc, repeat=1), seed=3)
     events = [Control(ev.t, ev.dt, ev.u * np.array([0.95, 0.95, 1.0]), ev.Q) if isinstance(ev, Control) else ev
               for ev in sim.events]
-    b = make_backend("isam2", BackendConfig(odometry_scale_sigma=0.1))
+    b = make_backend("isam2", BackendConfig(graph=GraphConfig(odometry_scale_sigma=0.1)))
     est = run(b, events).estimate
-    assert b.scale == pytest.approx(1 / 0.95, abs=0.01)
+    assert est.odometry_scale == pytest.approx(1 / 0.95, abs=0.01)
     plain = run(make_backend("isam2"), events).estimate
     err = lambda e: np.hypot(*(e.poses[1:, :2] - sim.scan_poses[:, :2]).T).mean()
     assert err(est) < err(plain)

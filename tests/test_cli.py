@@ -60,3 +60,62 @@ def test_bad_arguments_exit_nonzero_without_traceback(args, tmp_path):
     assert r.returncode != 0
     assert "Traceback" not in r.stderr
     assert "error" in r.stderr.lower()
+
+
+def test_config_file_and_set_reproduce_a_run_exactly(tmp_path):
+    """A run's config.json passed back with --config repeats it byte for byte; --set changes one
+    value and config.json records it."""
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    common = ["--quiet", "--no-plot"]
+    assert main(["simulate", "--seed", "2", "--set", "backend.association.max_gap=2.5", "--out", str(a)] + common) == 0
+    saved = json.loads((a / "config.json").read_text())
+    assert saved["seed"] == 2 and saved["backend"]["association"]["max_gap"] == 2.5
+    assert main(["simulate", "--config", str(a / "config.json"), "--out", str(b)] + common) == 0
+    assert (a / "trajectory.tum").read_bytes() == (b / "trajectory.tum").read_bytes()
+    assert json.loads((b / "config.json").read_text()) == saved
+    # a named flag overrides the file, --set overrides both
+    assert main(["simulate", "--config", str(a / "config.json"), "--seed", "5", "--set", "seed=6",
+                 "--out", str(c)] + common) == 0
+    assert json.loads((c / "config.json").read_text())["seed"] == 6
+
+
+def test_toml_config_file(tmp_path):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('backend_name = "dr"\nseed = 3\n[backend]\nrobust = "huber"\n')
+    assert main(["simulate", "--config", str(cfg), "--out", str(tmp_path / "o"), "--quiet", "--no-plot"]) == 0
+    saved = json.loads((tmp_path / "o" / "config.json").read_text())
+    assert saved["backend_name"] == "dr" and saved["seed"] == 3 and saved["backend"]["robust"] == "huber"
+
+
+def test_marina_config_json_reads_back_to_the_same_config(tmp_path):
+    from linegraph.config import from_dict
+    from linegraph.jobs.marina import MarinaJobConfig, run_marina
+
+    cfg = from_dict(MarinaJobConfig, {"marina": {"scan": {"consume": 3.5}}, "backend": {"robust": "huber"}})
+    run_marina(cfg, out=tmp_path, plot=False, progress=False, scan_indices=range(12, 20))
+    assert from_dict(MarinaJobConfig, json.loads((tmp_path / "config.json").read_text())) == cfg
+
+
+@pytest.mark.parametrize("args, words", [
+    (["simulate", "--set", "backend.robus=huber"], ["backend.robust"]),
+    (["simulate", "--set", "seed=one"], ["seed", "int"]),
+    (["simulate", "--set", "seed"], ["KEY=VALUE"]),
+    (["marina", "--set", "backend.graph=1"], ["backend.graph"]),
+    (["simulate", "--config", "/no/such/file.toml"], ["file.toml"]),
+])
+def test_config_errors_name_the_key(args, words, tmp_path, capsys):
+    assert main(args + ["--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and all(w in err for w in words), err
+
+
+def test_help_lists_every_default_and_scenarios_are_listed(capsys):
+    with pytest.raises(SystemExit):
+        main(["marina", "--help"])
+    text = capsys.readouterr().out
+    for key in ("marina.scan.consume", "backend.graph.relinearize_skip", "backend.association.max_gap",
+                "marina.align_window"):
+        assert key in text
+    assert main(["scenarios"]) == 0
+    listed = capsys.readouterr().out
+    assert "loop" in listed and "tank_I" in listed and "attention_D" in listed

@@ -21,8 +21,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import linegraph
-from linegraph.backends.base import BackendConfig
-from linegraph.backends.graph import GraphConfig
+from linegraph.backends import BackendConfig, GraphConfig
 from linegraph.config import (
     add_config_arguments, apply_overrides, describe, dump_json, dump_toml, format_defaults,
     format_value, from_dict, load_config_file, merge, parse_set, resolve, to_dict,
@@ -126,7 +125,8 @@ def _from_listing(cls):
 # ----------------------------------------------------------------------------- every config in the repo
 
 EXPECTED = {"AssociationConfig", "BackendConfig", "GraphConfig", "KFMapperConfig", "PHDConfig", "PTUConfig",
-            "LineSensorConfig", "NavConfig", "ScanConfig", "MarinaConfig", "SimulationRunConfig", "ExperimentConfig"}
+            "LineSensorConfig", "NavConfig", "ScanConfig", "MarinaConfig", "MarinaJobConfig", "SimulateConfig",
+            "FilterConfig", "ExperimentConfig"}
 
 
 def _repo_configs() -> list[type]:
@@ -158,20 +158,20 @@ def test_every_repo_config_round_trips_its_defaults():
 
 
 def test_repo_configs_keep_their_nested_defaults_and_reasons():
-    from linegraph.marina.run import MarinaConfig
+    from linegraph.jobs.marina import MarinaJobConfig
 
-    rows = {key: (kind, default, reason) for key, kind, default, reason in describe(MarinaConfig)}
-    # MarinaConfig's association is AssociationConfig(alpha=0.99, max_gap=3.0), not the class default 1.0
-    assert rows["association.max_gap"][1] == "3.0"
-    assert rows["scan.consume"][0] == "float | none"
-    assert rows["scan.consume"][2].startswith("half-width (m) of the band of points each line removes")
-    assert "parallel twin line" in rows["scan.consume"][2]  # the four #: lines joined
-    assert rows["robust"] == ("str | none", '"cauchy"', 'robust kernel on the line observations (None, "huber", '
-                              '"cauchy"; every line backend)')
-    back = from_dict(MarinaConfig, {"association": {"alpha": 0.95}})
-    assert back.association.alpha == 0.95 and back.association.max_gap == 3.0
+    rows = {key: (kind, default, reason) for key, kind, default, reason in describe(MarinaJobConfig)}
+    # the marina's association is AssociationConfig(alpha=0.99, max_gap=3.0), not the class default 1.0
+    assert rows["backend.association.max_gap"][1] == "3.0"
+    assert rows["marina.scan.consume"][0] == "float | none"
+    assert rows["marina.scan.consume"][2].startswith("half-width (m) of the band of points each line removes")
+    assert "parallel twin line" in rows["marina.scan.consume"][2]  # the four #: lines joined
+    assert rows["backend.robust"][:2] == ("str | none", '"cauchy"')
+    assert rows["backend.robust"][2].startswith('"huber", "cauchy" or None: robust kernel on line observations')
+    back = from_dict(MarinaJobConfig, {"backend": {"association": {"alpha": 0.95}}})
+    assert back.backend.association.alpha == 0.95 and back.backend.association.max_gap == 3.0
     b = describe(BackendConfig, prefix="backend")
-    assert b[0][:3] == ("backend.initial_pose", "tuple[float, float, float]", "[0.0, 0.0, 0.0]")
+    assert b[0][:3] == ("backend.initial_sigma", "tuple[float, float, float]", "[0.01, 0.01, 0.01]")
 
 
 def test_the_issue_examples_of_set():

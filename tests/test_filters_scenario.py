@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from linegraph.backends import make_backend
-from linegraph.evaluation import xy_errors
-from linegraph.factors.line_model import configuration
-from linegraph.runner import run
+from linegraph.backends import BackendConfig, FilterConfig, make_backend
+from linegraph.pipeline.evaluate import xy_errors
+from linegraph.factors import configuration
+from linegraph.pipeline import run
 from linegraph.sim.scenario import load_scenario, simulate
 from linegraph.stream import LineScan
 
@@ -44,7 +44,7 @@ def test_scenario_passes_through_sign_flip_configurations(sim):
 def test_filters_under_half_of_dead_reckoning_and_single_model_worse(sim):
     err = {}
     for label, name, kw in [("dr", "dr", {}), ("ekf", "ekf", {}), ("ukf", "ukf", {}),
-                            ("ekf_single", "ekf", {"observation_model": "single"})]:
+                            ("ekf_single", "ekf", {"config": BackendConfig(filter=FilterConfig(observation_model="single"))})]:
         est = run(make_backend(name, **kw), sim.events).estimate
         err[label] = xy_errors(est.times, est.poses, sim.gt_times, sim.gt_poses).mean()
     assert err["ekf"] < 0.5 * err["dr"] and err["ukf"] < 0.5 * err["dr"]

@@ -8,15 +8,17 @@ import pytest
 from linegraph.backends import make_backend
 from linegraph.backends._filter_common import (g_batch, kalman_update, motion_batch, residual_batch, ut_moments,
                                                ut_weights)
-from linegraph.backends.base import BackendConfig
+from linegraph.backends import BackendConfig, FilterConfig
+
+SINGLE = BackendConfig(filter=FilterConfig(observation_model="single"))
 from linegraph.backends.ekf import EKFSlam
 from linegraph.backends.ukf import UKFSlam, leading_sqrt_columns
 from linegraph.errors import ConfigError
-from linegraph.evaluation import xy_errors
-from linegraph.factors.line_model import configuration, line_residual, single_model_residual
+from linegraph.pipeline.evaluate import xy_errors
+from linegraph.factors import configuration, line_residual, single_model_residual
 from linegraph.factors.odometry import motion_model
 from linegraph.geometry import Segment, line_to_parent, wrap_angle
-from linegraph.runner import run
+from linegraph.pipeline import run
 from linegraph.sim.scenario import Leg, Scenario, simulate
 from linegraph.sim.world import LineMap
 from linegraph.stream import Control, Heading, LineObservation, LineScan
@@ -234,8 +236,8 @@ def small_runs():
         sim = simulate(sc, seed)
         res = {}
         for label, name, kw in [("dr", "dr", {}), ("ekf", "ekf", {}), ("ukf", "ukf", {}),
-                                ("ekf_single", "ekf", {"observation_model": "single"}),
-                                ("ukf_single", "ukf", {"observation_model": "single"})]:
+                                ("ekf_single", "ekf", {"config": SINGLE}),
+                                ("ukf_single", "ukf", {"config": SINGLE})]:
             est = run(make_backend(name, **kw), sim.events).estimate
             res[label] = (est, xy_errors(est.times, est.poses, sim.gt_times, sim.gt_poses))
         out[seed] = (sim, res)
@@ -309,11 +311,14 @@ def test_filters_and_batch_agree_on_nearly_linear_problem():
 
 def test_make_backend_and_bad_options():
     assert isinstance(make_backend("ekf"), EKFSlam)
-    assert isinstance(make_backend("ukf", observation_model="single"), UKFSlam)
+    assert isinstance(make_backend("ukf", SINGLE), UKFSlam)
+    assert make_backend("ukf", SINGLE).observation_model == "single"
     with pytest.raises(ConfigError):
-        make_backend("ekf", observation_model="double")
+        FilterConfig(observation_model="double")
     with pytest.raises(ConfigError):
-        UKFSlam(alpha=-1.0)
+        FilterConfig(ukf_alpha=-1.0)
+    with pytest.raises(ConfigError):
+        make_backend("ekf", FilterConfig())  # a section is not a BackendConfig
 
 
 @pytest.mark.parametrize("cls", [EKFSlam, UKFSlam])

@@ -45,11 +45,13 @@ def test_original_distribution_gives_the_same_run_as_the_bundle():
     the bundled run exactly: the bundle is lossless end to end."""
     from pathlib import Path
 
-    from linegraph.marina.run import load_data, run_marina
+    from linegraph.jobs.marina import MarinaJobConfig, run_marina
+    from linegraph.marina.source import load_data
 
     originals = Path(__file__).resolve().parents[2] / "shared" / "datasets"
     if not (originals / "st_pere_pescador").is_dir():
         pytest.skip("original files not at ../shared/datasets")
-    a = run_marina("dr", load_data(originals), progress=False, plot=False)
-    b = run_marina("dr", load_data(None), progress=False, plot=False)
+    dr = MarinaJobConfig(backend_name="dr")
+    a = run_marina(dr, load_data(originals), progress=False, plot=False).metrics
+    b = run_marina(dr, load_data(None), progress=False, plot=False).metrics
     assert a["xy_error_mean"] == b["xy_error_mean"] and a["keyframes"] == b["keyframes"]

@@ -94,16 +94,18 @@ def test_marina_metrics_carry_the_map_entropy_and_the_scale(tmp_path):
     import json
     from dataclasses import replace
 
-    from linegraph.marina.run import MarinaConfig, run_marina
+    from linegraph.backends import GraphConfig
+    from linegraph.jobs.marina import MarinaJobConfig, run_marina
 
-    cfg = replace(MarinaConfig(), odometry_scale_sigma=0.02)
-    m = run_marina("isam2", cfg=cfg, out=tmp_path, plot=False, progress=False, scan_indices=range(12, 30))
+    base = MarinaJobConfig()
+    cfg = replace(base, backend=replace(base.backend, graph=GraphConfig(odometry_scale_sigma=0.02)))
+    m = run_marina(cfg, out=tmp_path, plot=False, progress=False, scan_indices=range(12, 30)).metrics
     assert np.isfinite(m["map_entropy"]) and m["map_entropy"] > 0
     assert abs(m["odometry_scale"] - 1.0) < 0.2
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["map_entropy"] == pytest.approx(m["map_entropy"])
-    assert json.loads((tmp_path / "config.json").read_text())["odometry_scale_sigma"] == 0.02
-    d = run_marina("dr", plot=False, progress=False, scan_indices=range(12, 30))
+    assert json.loads((tmp_path / "config.json").read_text())["backend"]["graph"]["odometry_scale_sigma"] == 0.02
+    d = run_marina(replace(base, backend_name="dr"), plot=False, progress=False, scan_indices=range(12, 30)).metrics
     assert np.isfinite(d["map_entropy"]) and "odometry_scale" not in d
 
 

@@ -5,7 +5,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from linegraph.marina.evaluate import align_first_window
+from linegraph.pipeline.evaluate import align_first_window
 from linegraph.marina.navigation import NavConfig, dead_reckon, navigation_events, navigation_series
 from linegraph.marina.scans import ScanConfig, compensate, extract_lines, head_to_vehicle
 from linegraph.stream import Control, Heading
@@ -83,9 +83,9 @@ def test_alignment_uses_the_first_300_s_only():
 
 
 def test_smoke_run_on_a_slice_of_the_bundled_data(tmp_path):
-    from linegraph.marina.run import run_marina
+    from linegraph.jobs.marina import run_marina
 
-    m = run_marina("isam2", out=tmp_path, plot=False, progress=False, scan_indices=range(12, 40))
+    m = run_marina(out=tmp_path, plot=False, progress=False, scan_indices=range(12, 40)).metrics
     for f in ("trajectory.tum", "ground_truth.tum", "metrics.json", "map.json"):
         assert (tmp_path / f).exists()
     assert m["keyframes"] >= 20 and np.isfinite(m["xy_error_mean"])

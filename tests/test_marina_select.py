@@ -1,12 +1,12 @@
-"""Model selection by map entropy (linegraph.marina.select): the choice never reads DGPS."""
+"""Model selection by map entropy (linegraph.studies.marina_select): the choice never reads DGPS."""
 
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from linegraph.marina.run import MarinaConfig
-from linegraph.marina.select import _LineFactorRecorder, _table, candidate_config, select
+from linegraph.jobs.marina import MarinaJobConfig
+from linegraph.studies.marina_select import LineFactorRecorder, _table, candidate_config, select
 
 
 def _row(name, h, mean):
@@ -26,10 +26,11 @@ def test_selection_is_the_minimum_entropy_whatever_the_dgps_error():
 
 
 def test_candidate_config_changes_only_the_two_parameters():
-    base = MarinaConfig()
+    base = MarinaJobConfig()
     c = candidate_config(base, 4.0, 0.01)
-    assert c.scan.min_length == 4.0 and c.odometry_scale_sigma == 0.01
-    assert c.scan.max_range == base.scan.max_range and c.nav == base.nav and c.robust == base.robust
+    assert c.marina.scan.min_length == 4.0 and c.backend.graph.odometry_scale_sigma == 0.01
+    assert c.marina.scan.max_range == base.marina.scan.max_range and c.marina.nav == base.marina.nav
+    assert c.backend.robust == base.backend.robust and c.backend.association == base.backend.association
 
 
 def test_recorder_gives_the_nis_of_every_line_factor():
@@ -39,18 +40,9 @@ def test_recorder_gives_the_nis_of_every_line_factor():
     R = np.diag([0.5 ** 2, np.deg2rad(2.0) ** 2])
     obs = LineObservation.from_segment(Segment.from_endpoints([10.0, -3.0], [10.0, 3.0]), R)
 
-    class Fake:
-        def __init__(self):
-            self.landmarks = [Landmark(0, np.array([11.0, 0.0]), np.eye(2), np.zeros((2, 2)), 1)]
-
-        def _add_line_factor(self, k, j, o):
-            pass
-
-        def estimate(self):
-            return SimpleNamespace(poses=np.zeros((1, 3)))
-
-    rec = _LineFactorRecorder()
-    fake = Fake()
-    rec(fake)
-    fake._add_line_factor(0, 0, obs)
-    assert rec.nis() == pytest.approx([1.0 / 0.25])  # 1 m off in rho at sigma 0.5 m
+    est = SimpleNamespace(poses=np.zeros((1, 3)),
+                          landmarks=[Landmark(0, np.array([11.0, 0.0]), np.eye(2), np.zeros((2, 2)), 1)])
+    rec = LineFactorRecorder()
+    rec.on_line(0, 0, obs, True)
+    assert rec.created == 1
+    assert rec.nis(est) == pytest.approx([1.0 / 0.25])  # 1 m off in rho at sigma 0.5 m

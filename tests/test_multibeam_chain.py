@@ -7,7 +7,7 @@ import numpy as np
 from linegraph.backends import make_backend
 from linegraph.factors import line_residual
 from linegraph.geometry import Segment
-from linegraph.runner import run
+from linegraph.pipeline import run
 from linegraph.sim.multibeam import simulate_multibeam
 from linegraph.sim.scenario import load_scenario
 from linegraph.stream import LineScan

@@ -16,6 +16,7 @@ from linegraph.attention.policies import (
     AlongMotion,
     Attentive,
     FixedWorld,
+    Forward,
     Policy,
     Sweep,
     make_policy,
@@ -34,7 +35,7 @@ from linegraph.attention.salience import (
 from linegraph.attention.weights import Weights, iolr, segment_weights
 
 __all__ = [
-    "POLICY_NAMES", "AlongMotion", "Attentive", "FixedWorld", "Grid", "LocalMap", "PTUConfig", "PTUState",
+    "POLICY_NAMES", "AlongMotion", "Attentive", "FixedWorld", "Forward", "Grid", "LocalMap", "PTUConfig", "PTUState",
     "PanTiltUnit", "Policy", "SalienceMaps", "Sweep", "Weights",
     "attend", "bearing_to_pan", "choose_pan", "circular_mean", "iolr", "local_map", "make_grid", "make_policy", "quantise_pan",
     "salience_maps", "segment_weights", "spiral_grid", "square_grid", "sweep_target",

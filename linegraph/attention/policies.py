@@ -45,7 +45,7 @@ from linegraph.attention.local_map import check_pose
 from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import wrap_angle
 
-POLICY_NAMES = ("P1", "P2", "P3", "A1", "A2")
+POLICY_NAMES = ("FWD", "P1", "P2", "P3", "A1", "A2")
 
 
 def reached_pan(ptu_state) -> float:
@@ -77,6 +77,9 @@ class Policy(ABC):
     """Where to point the sonar next; see the module docstring for the arguments."""
 
     name: str = ""
+    #: True for a policy that reads the whole estimate (poses, covariances, landmarks) through
+    #: ``next_pan_from_estimate`` instead of the mapped segments
+    needs_estimate: bool = False
 
     def __init__(self, resolution: float = PAN_RESOLUTION):
         self.resolution = float(resolution)
@@ -116,6 +119,15 @@ class AlongMotion(Policy):
         p = check_pose(pose)
         course = course_angle(velocity_dir)
         return self._look(0.0 if course is None else course - p[2], ptu_state)
+
+
+class Forward(Policy):
+    """``FWD``: the passive forward-looking sonar (pan held at 0; the pier's passive case)."""
+
+    name = "FWD"
+
+    def next_pan(self, t, pose, velocity_dir, segments, ptu_state) -> float:
+        return 0.0
 
 
 class Sweep(Policy):
@@ -200,7 +212,9 @@ class Attentive(Policy):
 
 
 def make_policy(name: str, **params) -> Policy:
-    """Policy by name: ``P1``, ``P2``, ``P3``, ``A1``, ``A2``; ``params`` go to its constructor."""
+    """Policy by name: ``FWD``, ``P1``, ``P2``, ``P3``, ``A1``, ``A2``; ``params`` go to its constructor."""
+    if name == "FWD":
+        return Forward(**params)
     if name == "P1":
         return FixedWorld(**params)
     if name == "P2":

@@ -1,5 +1,12 @@
-"""Estimators behind one interface: :func:`make_backend` by name (``dr``, ``isam2``, ``batch``, ``ekf``, ``ukf``)."""
+"""Estimators behind one interface (:class:`Backend`), made by name with :func:`make_backend`.
 
-from linegraph.backends.base import BACKEND_NAMES, Backend, BackendConfig, make_backend
+``dr`` (dead reckoning), ``isam2`` and ``batch`` (factor graphs), ``ekf`` and ``ukf`` (filters);
+settings in :class:`BackendConfig` (shared fields plus a ``graph`` and a ``filter`` section).
+"""
 
-__all__ = ["BACKEND_NAMES", "Backend", "BackendConfig", "make_backend"]
+from linegraph.backends.base import Backend, BackendObserver, PoseBelief
+from linegraph.backends.config import AssociationConfig, BackendConfig, FilterConfig, GraphConfig
+from linegraph.backends.registry import BACKEND_NAMES, make_backend
+
+__all__ = ["AssociationConfig", "BACKEND_NAMES", "Backend", "BackendConfig", "BackendObserver", "FilterConfig",
+           "GraphConfig", "PoseBelief", "make_backend"]

@@ -25,19 +25,13 @@ from typing import Optional, Sequence
 import numpy as np
 
 from linegraph.backends.association import associate, mahalanobis, merge_extent, observation_endpoints_world
-from linegraph.backends.base import Backend, BackendConfig, initial_covariance
+from linegraph.backends.base import Backend, PoseBelief, initial_covariance
+from linegraph.backends.config import BackendConfig
 from linegraph.errors import ConfigError
 from linegraph.geometry import wrap_angle
 from linegraph.stream import Control, Estimate, Heading, Landmark, LineObservation, LineScan, stack_poses
 
 HALF_PI = 0.5 * np.pi
-OBSERVATION_MODELS = ("full", "single")
-
-
-def check_observation_model(name: str) -> str:
-    if name not in OBSERVATION_MODELS:
-        raise ConfigError(f"observation_model must be one of {OBSERVATION_MODELS}, not {name!r}")
-    return name
 
 
 # -- vectorised models (sigma points) -------------------------------------------------------
@@ -258,10 +252,10 @@ class LineFilterSlam(Backend):
 
     name = "filter"
 
-    def __init__(self, config: BackendConfig = BackendConfig(), observation_model: str = "full"):
-        super().__init__(config)
-        self.observation_model = check_observation_model(observation_model)
-        self.x = np.array(config.initial_pose, dtype=float)
+    def __init__(self, config: BackendConfig = BackendConfig(), initial_pose=(0.0, 0.0, 0.0)):
+        super().__init__(config, initial_pose)
+        self.observation_model = config.filter.observation_model
+        self.x = self.initial_pose.copy()
         self.P = initial_covariance(config)
         self.landmarks: list[Landmark] = []
         self._times: list[float] = []
@@ -334,6 +328,7 @@ class LineFilterSlam(Backend):
                     obs = self._robust_observation(obs, j)
                 self._update_line(obs, j)
                 self._normalise()
+                self._notify_line(len(self._times), j, obs, False)
             self._sync_landmarks()
             pose = self.x[:3]
             for obs, j in matched:
@@ -347,8 +342,12 @@ class LineFilterSlam(Backend):
                 line = self.x[3 + 2 * j:5 + 2 * j].copy()
                 self.landmarks.append(Landmark(j, line, self.landmark_cov(j),
                                                observation_endpoints_world(self.x[:3], obs)))
+                self._notify_line(len(self._times), j, obs, True)
         self._times.append(float(scan.t))
         self._poses.append(self.x[:3].copy())
+
+    def pose_belief(self) -> PoseBelief:
+        return PoseBelief(self.x[:3].copy(), symmetrise(self.P[:3, :3]))
 
     def estimate(self) -> Estimate:
         self._sync_landmarks()

@@ -15,30 +15,14 @@ the line -- two collinear walls with a gap between them stay two landmarks.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Callable, Optional, Sequence
 
 import numpy as np
-from scipy.stats import chi2
 
+from linegraph.backends.config import AssociationConfig
 from linegraph.factors.line_model import line_residual
 from linegraph.geometry import interval_gap, project_interval, transform_points, union_intervals
 from linegraph.stream import Landmark, LineObservation
-
-
-@dataclass(frozen=True)
-class AssociationConfig:
-    """Gate settings. ``alpha`` is the gate's probability (0.95 or 0.99 in the thesis)."""
-
-    alpha: float = 0.99
-    max_gap: float = 1.0
-    #: cheap pre-gate before any covariance is looked up: |drho| (m) and |dtheta| (rad)
-    coarse_rho: float = 3.0
-    coarse_theta: float = np.deg2rad(30.0)
-
-    @property
-    def threshold(self) -> float:
-        return float(chi2.ppf(self.alpha, df=2))
 
 
 def observation_endpoints_world(pose: Sequence[float], obs: LineObservation) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""The one small interface every backend implements (dead reckoning, iSAM2, batch, EKF, UKF).
+"""The one interface every backend implements (dead reckoning, iSAM2, batch, EKF, UKF).
 
 A backend consumes the stream of :mod:`linegraph.stream` in time order:
 
@@ -6,58 +6,66 @@ A backend consumes the stream of :mod:`linegraph.stream` in time order:
 2. :meth:`Backend.heading` for each compass sample,
 3. :meth:`Backend.update` for each sonar frame: a keyframe, with its lines (maybe none),
 
-and exposes :meth:`Backend.estimate` after any call (poses at keyframes, landmarks).
+and after any call exposes :meth:`Backend.pose_belief` (the latest keyframe pose and its
+covariance, cheap) and :meth:`Backend.estimate` (poses at every keyframe and the map).
 :meth:`Backend.finish` ends the run (batch solves there) and returns the final estimate.
+Callers that want to see inside a run register a :class:`BackendObserver`; nothing outside a
+backend touches its private state.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
-from typing import ClassVar, Optional, Sequence
+from dataclasses import dataclass
+from typing import ClassVar, Sequence
 
 import numpy as np
 
-from linegraph.backends.association import AssociationConfig
-from linegraph.stream import Control, Estimate, Heading, LineScan
+from linegraph.backends.config import BackendConfig
+from linegraph.errors import DataError
+from linegraph.stream import Control, Estimate, Heading, LineObservation, LineScan
 
 
 @dataclass(frozen=True)
-class BackendConfig:
-    """Settings shared by all backends; each field has a default that works in simulation.
+class PoseBelief:
+    """The latest keyframe pose ``(x, y, psi)`` in W and its 3x3 covariance in world
+    ``(x, y, psi)`` coordinates (whatever coordinates the backend keeps internally)."""
 
-    ``initial_pose`` is the first pose in W (the map frame is the first pose, so zeros) with
-    ``initial_sigma`` its per-axis standard deviation ``(x, y, psi)``.
+    pose: np.ndarray
+    cov: np.ndarray
+
+
+class BackendObserver:
+    """Receives what a backend decides during a run; every method is a no-op by default.
+
+    ``on_line(k, landmark_id, observation, new)`` is called whenever an observation made at
+    keyframe ``k`` starts constraining landmark ``landmark_id`` (``new``: it created it).
     """
 
-    initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    initial_sigma: tuple[float, float, float] = (1e-2, 1e-2, 1e-2)
-    association: AssociationConfig = field(default_factory=AssociationConfig)
-    #: "huber", "cauchy" or None: robust kernel on line observations (factor graphs: on the
-    #: line factors; EKF/UKF: one reweighting of R per update)
-    robust: Optional[str] = None
-    #: use compass headings when the stream has them
-    use_heading: bool = True
-    #: minimum number of observations before a landmark is reported in the map
-    min_observations: int = 1
-    #: factor graphs: a line starts a landmark only once this many observations (in
-    #: different keyframes or the same one) associate with it; until then it is tentative
-    #: and constrains nothing, so one-off clutter never enters the graph. 1 = at once.
-    confirm_observations: int = 1
-    #: keyframes a tentative landmark survives without a new observation
-    tentative_lifetime: int = 5
-    #: factor graphs: estimate an odometry (DVL) scale factor ``s ~ N(1, sigma^2)`` jointly
-    #: with the map when set; ``None`` trusts the odometry's scale
-    odometry_scale_sigma: Optional[float] = None
+    def on_line(self, k: int, landmark_id: int, observation: LineObservation, new: bool) -> None:
+        """An observation became a constraint on a landmark."""
 
 
 class Backend(ABC):
-    """Base class: subclasses implement the four stream methods."""
+    """Base class: subclasses implement the stream methods, :meth:`pose_belief` and :meth:`estimate`."""
 
     name: ClassVar[str] = "base"
 
-    def __init__(self, config: BackendConfig = BackendConfig()):
+    def __init__(self, config: BackendConfig = BackendConfig(), initial_pose: Sequence[float] = (0.0, 0.0, 0.0)):
+        pose = np.asarray(initial_pose, dtype=float)
+        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+            raise DataError(f"initial_pose must be three finite values (x, y, psi), got {list(np.ravel(pose))}")
         self.config = config
+        self.initial_pose = pose
+        self._observers: list[BackendObserver] = []
+
+    def add_observer(self, observer: BackendObserver) -> None:
+        """Register ``observer`` for the rest of the run."""
+        self._observers.append(observer)
+
+    def _notify_line(self, k: int, landmark_id: int, observation: LineObservation, new: bool) -> None:
+        for obs in self._observers:
+            obs.on_line(k, landmark_id, observation, new)
 
     @abstractmethod
     def predict(self, control: Control) -> None:
@@ -71,8 +79,12 @@ class Backend(ABC):
         """Create a keyframe at ``scan.t`` and use its lines."""
 
     @abstractmethod
+    def pose_belief(self) -> PoseBelief:
+        """The latest keyframe pose and its covariance (cheap: no optimisation, no map)."""
+
+    @abstractmethod
     def estimate(self) -> Estimate:
-        """The current estimate (cheap: no optimisation is run by this call)."""
+        """The current estimate (no optimisation is run by this call)."""
 
     def finish(self) -> Estimate:
         """End of the stream; returns the final estimate."""
@@ -80,32 +92,5 @@ class Backend(ABC):
 
 
 def initial_covariance(config: BackendConfig) -> np.ndarray:
+    """``diag(initial_sigma^2)``: the prior covariance of the first pose."""
     return np.diag(np.square(np.asarray(config.initial_sigma, dtype=float)))
-
-
-def make_backend(name: str, config: BackendConfig = BackendConfig(), **kwargs) -> Backend:
-    """Backend by name: ``dr``, ``isam2``, ``batch``, ``ekf``, ``ukf``."""
-    from importlib import import_module
-
-    registry = {
-        "dr": ("linegraph.backends.dead_reckoning", "DeadReckoning"),
-        "isam2": ("linegraph.backends.graph", "ISAM2Backend"),
-        "batch": ("linegraph.backends.graph", "BatchBackend"),
-        "ekf": ("linegraph.backends.ekf", "EKFSlam"),
-        "ukf": ("linegraph.backends.ukf", "UKFSlam"),
-    }
-    if name not in registry:
-        from linegraph.errors import ConfigError
-
-        raise ConfigError(f"unknown backend {name!r}; choose from {', '.join(registry)}")
-    module, cls = registry[name]
-    try:
-        backend_cls = getattr(import_module(module), cls)
-    except ModuleNotFoundError as exc:
-        from linegraph.errors import ConfigError
-
-        raise ConfigError(f"backend {name!r} is not available in this version") from exc
-    return backend_cls(config, **kwargs)
-
-
-BACKEND_NAMES: Sequence[str] = ("dr", "isam2", "batch", "ekf", "ukf")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from linegraph.backends.base import Backend, BackendConfig, initial_covariance
+from linegraph.backends.base import Backend, PoseBelief, initial_covariance
+from linegraph.backends.config import BackendConfig
 from linegraph.factors.odometry import motion_model
 from linegraph.geometry import wrap_angle
 from linegraph.stream import Control, Estimate, Heading, LineScan, stack_poses
@@ -19,9 +20,9 @@ class DeadReckoning(Backend):
 
     name = "dr"
 
-    def __init__(self, config: BackendConfig = BackendConfig()):
-        super().__init__(config)
-        self.x = np.array(config.initial_pose, dtype=float)
+    def __init__(self, config: BackendConfig = BackendConfig(), initial_pose=(0.0, 0.0, 0.0)):
+        super().__init__(config, initial_pose)
+        self.x = self.initial_pose.copy()
         self.P = initial_covariance(config)
         self._times: list[float] = []
         self._poses: list[np.ndarray] = []
@@ -47,6 +48,9 @@ class DeadReckoning(Backend):
     def update(self, scan: LineScan) -> None:
         self._times.append(scan.t)
         self._poses.append(self.x.copy())
+
+    def pose_belief(self) -> PoseBelief:
+        return PoseBelief(self.x.copy(), self.P.copy())
 
     def estimate(self) -> Estimate:
         return Estimate(np.asarray(self._times), stack_poses(self._poses), self.P.copy(), [])

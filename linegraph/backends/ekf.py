@@ -25,7 +25,6 @@ from __future__ import annotations
 import numpy as np
 
 from linegraph.backends._filter_common import LineFilterSlam, kalman_update, symmetrise
-from linegraph.backends.base import BackendConfig
 from linegraph.factors.line_model import line_residual, single_model_residual
 from linegraph.factors.odometry import motion_model
 from linegraph.geometry import line_to_parent
@@ -35,15 +34,10 @@ from linegraph.stream import Control, LineObservation
 class EKFSlam(LineFilterSlam):
     """Extended Kalman filter SLAM over pose and line landmarks.
 
-    Args:
-        config: shared backend settings (initial pose and sigma, association gate, ...).
-        observation_model: ``"full"`` (four configurations) or ``"single"`` (naive).
+    ``config.filter.observation_model``: ``"full"`` (four configurations) or ``"single"`` (naive).
     """
 
     name = "ekf"
-
-    def __init__(self, config: BackendConfig = BackendConfig(), observation_model: str = "full"):
-        super().__init__(config, observation_model)
 
     def predict(self, control: Control) -> None:
         if control.dt == 0:

@@ -22,7 +22,8 @@ from typing import Optional
 import numpy as np
 
 from linegraph.backends.association import associate, merge_extent, observation_endpoints_world
-from linegraph.backends.base import Backend, BackendConfig, initial_covariance
+from linegraph.backends.base import Backend, PoseBelief, initial_covariance
+from linegraph.backends.config import BackendConfig
 from linegraph.factors.gtsam_factors import (
     HeadingFactor, LineFactor, ScaledOdometryFactor, line_noise_model, odometry_factor,
 )
@@ -49,19 +50,6 @@ def L(j: int) -> int:
 def S() -> int:
     """Key of the odometry scale factor (a 1-vector)."""
     return _gtsam().symbol("s", 0)
-
-
-@dataclass(frozen=True)
-class GraphConfig:
-    """Solver settings. ``relinearize_threshold``/``relinearize_skip`` are iSAM2's;
-    ``batch_every`` is how often (keyframes) the batch backend re-solves for association."""
-
-    # 0.05 / 5 keeps the p95 step time flat as landmarks collect hundreds of factors, at
-    # no measurable accuracy cost on the loop scenario (see `linegraph bench graph`)
-    relinearize_threshold: float = 0.05
-    relinearize_skip: int = 5
-    batch_every: int = 20
-    lm_max_iterations: int = 100
 
 
 def local_to_world_cov(psi: float, C: np.ndarray) -> np.ndarray:
@@ -95,10 +83,10 @@ class _Tentative:
 class _FactorGraphBackend(Backend):
     """What iSAM2 and batch share: the graph construction and association."""
 
-    def __init__(self, config: BackendConfig = BackendConfig(), graph: GraphConfig = GraphConfig()):
-        super().__init__(config)
+    def __init__(self, config: BackendConfig = BackendConfig(), initial_pose=(0.0, 0.0, 0.0)):
+        super().__init__(config, initial_pose)
         gtsam = _gtsam()
-        self.graph_config = graph
+        self.graph_config = config.graph
         self.pre = OdometryPreintegrator()
         self.k = 0
         self.times: list[Optional[float]] = [None]
@@ -107,17 +95,17 @@ class _FactorGraphBackend(Backend):
         self._tentative: list[_Tentative] = []
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
-        x0 = gtsam.Pose2(*config.initial_pose)
+        x0 = gtsam.Pose2(*self.initial_pose)
         self._new_factors.add(gtsam.PriorFactorPose2(X(0), x0, gtsam.noiseModel.Gaussian.Covariance(initial_covariance(config))))
         self._new_values.insert(X(0), x0)
-        self._last_pose = np.array(config.initial_pose, dtype=float)
+        self._last_pose = self.initial_pose.copy()
         self._last_cov = initial_covariance(config)
         self.n_line_factors = 0
         self.scale = 1.0
-        if config.odometry_scale_sigma is not None:
+        if config.graph.odometry_scale_sigma is not None:
             self._new_values.insert(S(), np.array([1.0]))
-            self._new_factors.add(gtsam.PriorFactorVector(S(), np.array([1.0]),
-                                                          gtsam.noiseModel.Isotropic.Sigma(1, config.odometry_scale_sigma)))
+            self._new_factors.add(gtsam.PriorFactorVector(
+                S(), np.array([1.0]), gtsam.noiseModel.Isotropic.Sigma(1, config.graph.odometry_scale_sigma)))
 
     # -- stream ---------------------------------------------------------------------------
     def predict(self, control: Control) -> None:
@@ -142,7 +130,7 @@ class _FactorGraphBackend(Backend):
             self.k += 1
             self.times.append(scan.t)
             self._new_values.insert(X(self.k), gtsam.Pose2(*pose))
-            if self.config.odometry_scale_sigma is None:
+            if self.graph_config.odometry_scale_sigma is None:
                 self._new_factors.add(odometry_factor(X(self.k - 1), X(self.k), self.pre))
             else:
                 self._new_factors.add(ScaledOdometryFactor(X(self.k - 1), X(self.k), S(), self.pre))
@@ -154,15 +142,16 @@ class _FactorGraphBackend(Backend):
             self._new_factors.add(HeadingFactor(X(self.k), *heading))
             self._pending_heading = None
         if self._tentative:
-            life = self.config.tentative_lifetime
+            life = self.graph_config.tentative_lifetime
             self._tentative = [t for t in self._tentative if self.k - t.last_k <= life]
         with _singular_as_data_error(self.name, f"keyframe {self.k} (t={scan.t})"):
             self._add_lines(scan, pose, cov)  # reads marginals, so it can meet the singularity too
             self._solve_step()
 
-    def current_pose(self) -> np.ndarray:
-        """The latest keyframe's pose estimate, without assembling the whole trajectory."""
-        return self._last_pose.copy()
+    def pose_belief(self) -> PoseBelief:
+        """The latest keyframe's pose, its marginal rotated from ``Pose2`` local to world coordinates."""
+        pose, cov = self._current_pose_and_cov()
+        return PoseBelief(pose, local_to_world_cov(float(pose[2]), cov))
 
     # -- pieces ---------------------------------------------------------------------------
     def _heading_at_keyframe(self) -> Optional[tuple[float, float]]:
@@ -199,17 +188,18 @@ class _FactorGraphBackend(Backend):
             lm = self.landmarks[j]
             lm.endpoints = merge_extent(lm, observation_endpoints_world(pose, obs))
             lm.n_obs += 1
-            self._add_line_factor(self.k, j, obs)
-        if self.config.confirm_observations <= 1:
+            self._add_line_factor(self.k, j, obs, new=False)
+        if self.graph_config.confirm_observations <= 1:
             for obs in unmatched:
                 self._start_landmark(pose, [(self.k, obs)], observation_endpoints_world(pose, obs))
         else:
             self._handle_tentative(pose, pose_cov, unmatched)
 
-    def _add_line_factor(self, k: int, j: int, obs) -> None:
+    def _add_line_factor(self, k: int, j: int, obs, new: bool) -> None:
         noise = line_noise_model(obs.R, self.config.robust)
         self._new_factors.add(LineFactor(X(k), L(j), obs.z, noise))
         self.n_line_factors += 1
+        self._notify_line(k, j, obs, new)
 
     def _start_landmark(self, pose, observations, endpoints, line=None) -> None:
         """A confirmed landmark: value ``g(z)`` of its first observation, and its factors."""
@@ -218,8 +208,8 @@ class _FactorGraphBackend(Backend):
         j = len(self.landmarks)
         self.landmarks.append(Landmark(j, np.asarray(line, float), np.eye(2), endpoints, len(observations)))
         self._new_values.insert(L(j), np.asarray(line, float))
-        for k, obs in observations:
-            self._add_line_factor(k, j, obs)
+        for i, (k, obs) in enumerate(observations):
+            self._add_line_factor(k, j, obs, new=i == 0)
 
     def _handle_tentative(self, pose, pose_cov, observations) -> None:
         """Delayed initialisation: unmatched lines gather in tentative landmarks (gated on
@@ -241,7 +231,7 @@ class _FactorGraphBackend(Backend):
             t.pending.append((self.k, obs))
             t.last_k = self.k
             t.landmark.endpoints = merge_extent(t.landmark, world_pts)
-            if len(t.pending) >= self.config.confirm_observations:
+            if len(t.pending) >= self.graph_config.confirm_observations:
                 self._start_landmark(pose, t.pending, t.landmark.endpoints, line=t.landmark.line)
                 promoted.add(ti)
         self._tentative = [t for i, t in enumerate(self._tentative) if i not in promoted]
@@ -268,7 +258,8 @@ class _FactorGraphBackend(Backend):
             line = values.atVector(L(lm.id))
             lms.append(Landmark(lm.id, line, lm.cov, lm.endpoints, lm.n_obs))
         times = np.array([t if t is not None else 0.0 for t in self.times], dtype=float)
-        return Estimate(times, poses, local_to_world_cov(poses[-1, 2], pose_cov_local), lms)
+        scale = None if self.graph_config.odometry_scale_sigma is None else float(self.scale)
+        return Estimate(times, poses, local_to_world_cov(poses[-1, 2], pose_cov_local), lms, odometry_scale=scale)
 
 
 class ISAM2Backend(_FactorGraphBackend):
@@ -276,8 +267,9 @@ class ISAM2Backend(_FactorGraphBackend):
 
     name = "isam2"
 
-    def __init__(self, config: BackendConfig = BackendConfig(), graph: GraphConfig = GraphConfig()):
-        super().__init__(config, graph)
+    def __init__(self, config: BackendConfig = BackendConfig(), initial_pose=(0.0, 0.0, 0.0)):
+        super().__init__(config, initial_pose)
+        graph = self.graph_config
         gtsam = _gtsam()
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(graph.relinearize_threshold)
@@ -296,7 +288,7 @@ class ISAM2Backend(_FactorGraphBackend):
         self._new_values = gtsam.Values()
         pose = self.isam.calculateEstimatePose2(X(self.k))
         self._last_pose = np.array([pose.x(), pose.y(), pose.theta()])
-        if self.config.odometry_scale_sigma is not None:
+        if self.graph_config.odometry_scale_sigma is not None:
             self.scale = float(self.isam.calculateEstimateVector(S())[0])
         self._last_cov = self.isam.marginalCovariance(X(self.k))
         # landmark lines move after each update; refresh the ones association reads
@@ -324,14 +316,14 @@ class BatchBackend(_FactorGraphBackend):
 
     name = "batch"
 
-    def __init__(self, config: BackendConfig = BackendConfig(), graph: GraphConfig = GraphConfig()):
+    def __init__(self, config: BackendConfig = BackendConfig(), initial_pose=(0.0, 0.0, 0.0)):
         gtsam = _gtsam()
         self.graph = gtsam.NonlinearFactorGraph()
         self.values = gtsam.Values()
         self._marginals = None
         self._since_solve = 0
         self._cov_at_solve: dict[int, np.ndarray] = {}
-        super().__init__(config, graph)
+        super().__init__(config, initial_pose)
         self._absorb()
 
     def _absorb(self) -> None:
@@ -350,7 +342,7 @@ class BatchBackend(_FactorGraphBackend):
         self._cov_at_solve = {}
         for lm in self.landmarks:
             lm.line = self.values.atVector(L(lm.id))
-        if self.config.odometry_scale_sigma is not None:
+        if self.graph_config.odometry_scale_sigma is not None:
             self.scale = float(self.values.atVector(S())[0])
         self._since_solve = 0
 

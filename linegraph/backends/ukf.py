@@ -34,14 +34,12 @@ without its ``O(N^3)``. The cross-covariance with the rest of the state is
 
 from __future__ import annotations
 
-from typing import Optional
 
 import numpy as np
 
 from linegraph.backends._filter_common import (LineFilterSlam, g_batch, motion_batch, repair_psd,
                                                residual_batch, symmetrise, ut_moments, ut_weights)
-from linegraph.backends.base import BackendConfig
-from linegraph.errors import ConfigError
+from linegraph.backends.config import BackendConfig
 from linegraph.stream import Control, LineObservation
 
 
@@ -64,22 +62,17 @@ def leading_sqrt_columns(P: np.ndarray, idx: np.ndarray) -> np.ndarray:
 class UKFSlam(LineFilterSlam):
     """Unscented Kalman filter SLAM over pose and line landmarks.
 
-    Args:
-        config: shared backend settings.
-        observation_model: ``"full"`` (four configurations) or ``"single"`` (naive).
-        alpha: sigma-point spread; ``None`` (default) picks ``alpha^2 = 3/(N + kappa)`` so
-            that ``N + lambda = 3`` at every size of the map (see ``ut_weights``).
-        beta, kappa: as SPEC section 3 (``2`` and ``0``).
+    ``config.filter``: ``observation_model`` (``"full"`` or ``"single"``) and the sigma-point
+    parameters ``ukf_alpha`` (``None``: ``alpha^2 = 3/(N + kappa)`` so that ``N + lambda = 3`` at
+    every size of the map, see ``ut_weights``), ``ukf_beta``, ``ukf_kappa`` (``2`` and ``0``).
     """
 
     name = "ukf"
 
-    def __init__(self, config: BackendConfig = BackendConfig(), observation_model: str = "full",
-                 alpha: Optional[float] = None, beta: float = 2.0, kappa: float = 0.0):
-        super().__init__(config, observation_model)
-        if alpha is not None and not alpha > 0:
-            raise ConfigError(f"alpha must be > 0, got {alpha}")
-        self.alpha, self.beta, self.kappa = alpha, float(beta), float(kappa)
+    def __init__(self, config: BackendConfig = BackendConfig(), initial_pose=(0.0, 0.0, 0.0)):
+        super().__init__(config, initial_pose)
+        f = config.filter
+        self.alpha, self.beta, self.kappa = f.ukf_alpha, float(f.ukf_beta), float(f.ukf_kappa)
 
     def _weights(self, n: int):
         return ut_weights(n, self.alpha, self.beta, self.kappa)

@@ -65,7 +65,7 @@ def time_slam_step(n_scans: int, seed: int) -> dict:
     """Median time (ms) of the iSAM2 backend's ``update`` over the first ``n_scans`` keyframes."""
     from linegraph.backends import make_backend
     from linegraph.sim.scenario import load_scenario, simulate
-    from linegraph.runner import feed
+    from linegraph.pipeline import feed
     from linegraph.stream import LineScan
 
     sim = simulate(load_scenario("loop"), seed=seed)

@@ -76,7 +76,7 @@ def slam_problem(n: int, m: int, rng: np.random.Generator) -> dict:
 
 
 def _our_step_fn(kind: str, prob: dict):
-    from linegraph.backends.base import make_backend
+    from linegraph.backends import make_backend
     from linegraph.geometry import Segment
     from linegraph.stream import Control, LineObservation
 

@@ -31,7 +31,7 @@ def run_graph_benchmark(checkpoints=(1000, 5000), window: int = 100, seed: int =
     """Measure iSAM2 step times and batch re-solves at each checkpoint (number of poses)."""
     import gtsam
 
-    from linegraph.backends.base import make_backend
+    from linegraph.backends import make_backend
     from linegraph.backends.graph import X
     from linegraph.factors.odometry import motion_model
     from linegraph.sim.scenario import load_scenario, simulate

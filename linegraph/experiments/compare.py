@@ -1,6 +1,6 @@
 """Run several backends over several seeds on one scenario and tabulate the XY error.
 
-For each seed the scenario is simulated once (:func:`linegraph.pipeline.simulate_stream`) and
+For each seed the scenario is simulated once (:func:`linegraph.jobs.simulate.simulate_stream`) and
 the same event stream feeds every backend, so differences between backends are never
 differences in noise draws. Per run the XY error ``e_k = ||p_k - p_gt(t_k)||`` of the final
 estimate at every keyframe ``k`` is summarised (mean, STD, max, RMSE, final); per backend the
@@ -21,12 +21,17 @@ matplotlib figures for the notebook (``notebooks/compare_backends.ipynb``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from linegraph.backends import BACKEND_NAMES, BackendConfig, make_backend
 from linegraph.errors import ConfigError
+from linegraph.jobs.simulate import simulate_stream
+from linegraph.pipeline import run
+from linegraph.pipeline.evaluate import interpolate_poses, xy_errors
+from linegraph.sim.scenario import load_scenario
 
 
 @dataclass
@@ -70,76 +75,35 @@ class ComparisonTable:
 
 def parse_backend(spec: str) -> tuple[str, str]:
     """``"ekf-single"`` -> ``("ekf", "single")``; ``"isam2"`` -> ``("isam2", "full")``."""
-    from linegraph.backends.base import BACKEND_NAMES as BACKENDS
-
     name, _, model = spec.partition("-")
     model = model or "full"
-    if name not in BACKENDS:
-        raise ConfigError(f"unknown backend {spec!r}; choose from {BACKENDS} (ekf/ukf may take '-single')")
+    if name not in BACKEND_NAMES:
+        raise ConfigError(f"unknown backend {spec!r}; choose from {', '.join(BACKEND_NAMES)} "
+                          "(ekf/ukf may take '-single')")
     if model not in ("full", "single") or (model == "single" and name not in ("ekf", "ukf")):
         raise ConfigError(f"{spec!r}: only ekf and ukf take an observation model ('ekf-single', 'ukf-single')")
     return name, model
 
 
-class _CovarianceRecorder:
-    """Wraps a backend for :func:`linegraph.runner.run` and records, after each keyframe, the
-    online pose covariance in world coordinates (filters and dead reckoning: ``P[:3, :3]``;
-    factor graphs: the latest marginal, rotated from body to world coordinates)."""
-
-    def __init__(self, backend):
-        self._b = backend
-        self.covs: list[np.ndarray] = []
-
-    def __getattr__(self, name):              # everything else: the backend's own
-        return getattr(self._b, name)
-
-    def predict(self, control):
-        self._b.predict(control)
-
-    def heading(self, heading):
-        self._b.heading(heading)
-
-    def update(self, scan):
-        self._b.update(scan)
-        self.covs.append(self._pose_cov())
-
-    def finish(self):
-        return self._b.finish()
-
-    def estimate(self):
-        return self._b.estimate()
-
-    def _pose_cov(self) -> np.ndarray:
-        b = self._b
-        if hasattr(b, "P"):
-            return np.array(b.P[:3, :3], dtype=float)
-        if hasattr(b, "_current_pose_and_cov"):
-            from linegraph.backends.graph import local_to_world_cov
-
-            pose, cov = b._current_pose_and_cov()
-            return local_to_world_cov(float(pose[2]), np.asarray(cov, dtype=float))
-        return np.full((3, 3), np.nan)
-
-
-def run_backend_on(sim, spec: str, seed: int, backend_config=None) -> BackendRun:
-    """Run one backend (``spec`` as :func:`parse_backend`) on a simulated stream."""
-    from linegraph.backends.base import BackendConfig, make_backend
-    from linegraph.evaluation import interpolate_poses, xy_errors
-    from linegraph.runner import run
-
+def backend_config_for(spec: str, base: Optional[BackendConfig] = None) -> tuple[str, BackendConfig]:
+    """``(name, config)`` of a backend spec: ``ekf-single`` sets ``filter.observation_model``."""
     name, model = parse_backend(spec)
-    kwargs = {"observation_model": model} if name in ("ekf", "ukf") else {}
-    backend = make_backend(name, backend_config or BackendConfig(), **kwargs)
-    rec = _CovarianceRecorder(backend)
-    result = run(rec, sim.events)
+    base = base or BackendConfig()
+    return name, replace(base, filter=replace(base.filter, observation_model=model))
+
+
+def run_backend_on(sim, spec: str, seed: int, backend_config: Optional[BackendConfig] = None) -> BackendRun:
+    """Run one backend (``spec`` as :func:`parse_backend`) on a simulated stream."""
+    name, cfg = backend_config_for(spec, backend_config)
+    result = run(make_backend(name, cfg, tuple(sim.scenario.start)), sim.events)
     est = result.estimate
     err = xy_errors(est.times, est.poses, sim.gt_times, sim.gt_poses)
     gt = interpolate_poses(est.times, sim.gt_times, sim.gt_poses)
-    covs = np.array(rec.covs).reshape(-1, 3, 3)
     on_t = np.asarray(result.online_times)
     on_gt = interpolate_poses(on_t, sim.gt_times, sim.gt_poses)
     return BackendRun(spec, seed, np.asarray(est.times), np.asarray(est.poses), gt, np.asarray(err), on_t,
-                      np.asarray(result.online_poses), on_gt, covs, est.landmark_segments(), result.runtime_s)
+                      np.asarray(result.online_poses), on_gt, result.online_covs, est.landmark_segments(),
+                      result.runtime_s)
 
 
 def compare_backends(scenario: str, backends: Sequence[str], seeds: Sequence[int], observation_model: str = "full",
@@ -150,9 +114,6 @@ def compare_backends(scenario: str, backends: Sequence[str], seeds: Sequence[int
     (as ``linegraph simulate --observation-model single``); others are unaffected.
     Returns a :class:`ComparisonTable`; ``keep_runs=False`` drops the per-keyframe series.
     """
-    from linegraph.pipeline import simulate_stream
-    from linegraph.sim.scenario import load_scenario
-
     if not backends or not seeds:
         raise ConfigError("compare_backends needs at least one backend and one seed")
     if observation_model not in ("full", "single"):

@@ -28,6 +28,7 @@ import numpy as np
 
 from linegraph.errors import ConfigError
 from linegraph.factors.odometry import motion_model
+from linegraph.recording import Recording, Truth
 from linegraph.sim.line_sensor import LineSensorConfig, observe_lines
 from linegraph.sim.world import LineMap, load_map
 from linegraph.stream import Control, Event, Heading, LineScan
@@ -115,6 +116,12 @@ class Simulation:
     scan_poses: np.ndarray
     scan_walls: list[list[int]]
     scenario: Scenario
+
+    def recording(self, info: Optional[dict] = None) -> Recording:
+        """The run as the pipeline takes it: events, start pose, truth and the true walls."""
+        return Recording(self.scenario.map.name, self.events, tuple(float(v) for v in self.scenario.start),
+                         Truth(self.gt_times, self.gt_poses), walls=self.scenario.map.segments,
+                         info=dict(info or {}))
 
 
 def true_controls(sc: Scenario) -> np.ndarray:

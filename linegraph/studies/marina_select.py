@@ -1,7 +1,8 @@
-"""DGPS-free model selection on the marina log: ``python -m linegraph.marina.select --out DIR``.
+"""DGPS-free model selection on the marina log: ``python -m linegraph.studies.marina_select --out DIR``.
 
-Candidates (iSAM2, everything else at the :class:`MarinaConfig` defaults): the frontend's
-``ScanConfig.min_length`` and the joint DVL scale prior ``MarinaConfig.odometry_scale_sigma``
+Candidates (iSAM2, everything else at the :class:`~linegraph.jobs.marina.MarinaJobConfig`
+defaults): the frontend's ``marina.scan.min_length`` and the joint DVL scale prior
+``backend.graph.odometry_scale_sigma``
 (None = no scale estimated), varied one at a time from the defaults, then the 2 x 2 cross of
 the two best values of each. Each candidate is scored by the **map entropy** of its final
 trajectory (:func:`linegraph.marina.consistency.trajectory_map_entropy`, 0.5-m cells; the
@@ -26,12 +27,18 @@ import argparse
 import sys
 import time
 from dataclasses import replace
+from types import SimpleNamespace
 from pathlib import Path
 from typing import Any, Optional
 
 import numpy as np
 
-from linegraph.marina.run import MarinaConfig, build_stream, load_data, run_marina
+from linegraph.backends import BackendObserver
+from linegraph.jobs.marina import MarinaJobConfig, run_marina
+from linegraph.jsonio import write_json
+from linegraph.factors import line_residual
+from linegraph.marina.consistency import trajectory_map_entropy
+from linegraph.marina.source import build_stream, load_data
 
 MIN_LENGTHS = (3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
 SCALE_SIGMAS: tuple[Optional[float], ...] = (None, 0.005, 0.01, 0.02, 0.05)
@@ -42,63 +49,60 @@ CHI2_2_99 = 9.21
 SCORE = "map_entropy"
 
 
-def candidate_config(base: MarinaConfig, min_length: float, sigma: Optional[float]) -> MarinaConfig:
-    return replace(base, scan=replace(base.scan, min_length=float(min_length)), odometry_scale_sigma=sigma)
+def candidate_config(base: MarinaJobConfig, min_length: float, sigma: Optional[float]) -> MarinaJobConfig:
+    """``base`` with the scan's ``min_length`` and the DVL scale prior ``sigma`` (None: off)."""
+    marina = replace(base.marina, scan=replace(base.marina.scan, min_length=float(min_length)))
+    backend = replace(base.backend, graph=replace(base.backend.graph, odometry_scale_sigma=sigma))
+    return replace(base, marina=marina, backend=backend)
 
 
 def _name(min_length: float, sigma: Optional[float]) -> str:
     return f"L{min_length:g}_s{'none' if sigma is None else f'{sigma:g}'}"
 
 
-class _LineFactorRecorder:
-    """Wraps a factor-graph backend's ``_add_line_factor`` to keep ``(k, j, obs)`` of every factor."""
+class LineFactorRecorder(BackendObserver):
+    """Keeps ``(k, landmark, observation)`` of every line constraint and counts created landmarks."""
 
     def __init__(self):
-        self.backend = None
         self.factors: list = []
+        self.created = 0
 
-    def __call__(self, backend) -> None:
-        self.backend = backend
-        inner = getattr(backend, "_add_line_factor", None)
-        if inner is None:
-            return
+    def on_line(self, k, landmark_id, observation, new) -> None:
+        self.factors.append((k, landmark_id, observation))
+        self.created += int(new)
 
-        def add(k, j, obs):
-            self.factors.append((k, j, obs))
-            inner(k, j, obs)
-
-        backend._add_line_factor = add
-
-    def nis(self) -> np.ndarray:
-        """``e^T R^-1 e`` of every line factor at the backend's final poses and landmarks."""
-        from linegraph.factors.line_model import line_residual
-
-        poses = self.backend.estimate().poses
-        lines = {lm.id: lm.line for lm in self.backend.landmarks}
+    def nis(self, estimate) -> np.ndarray:
+        """``e^T R^-1 e`` of every recorded constraint at the final poses and landmarks
+        (``estimate`` must report every landmark: ``min_observations = 1``)."""
+        lines = {lm.id: lm.line for lm in estimate.landmarks}
         out = []
         for k, j, obs in self.factors:
-            e, _, _ = line_residual(poses[k], lines[j], obs.z)
+            e, _, _ = line_residual(estimate.poses[k], lines[j], obs.z)
             out.append(float(e @ np.linalg.solve(obs.R, e)))
         return np.asarray(out)
 
 
-def run_candidate(data, base: MarinaConfig, min_length: float, sigma: Optional[float], out: Path,
+def run_candidate(data, base: MarinaJobConfig, min_length: float, sigma: Optional[float], out: Path,
                   estimates: Optional[dict] = None) -> dict[str, Any]:
     """One iSAM2 run; the DGPS-free figures at the top level, the DGPS ones under ``dgps``.
     ``estimates`` (optional) receives the final estimate under the candidate's name."""
-    cfg = candidate_config(base, min_length, sigma)
-    rec = _LineFactorRecorder()
+    cfg = replace(candidate_config(base, min_length, sigma), backend_name="isam2")
+    # report every landmark, so every factor's landmark is in the estimate; min_observations only
+    # filters the reported map, so the run itself is the same, and the count below applies it
+    cfg = replace(cfg, backend=replace(cfg.backend, min_observations=1))
+    rec = LineFactorRecorder()
     t0 = time.perf_counter()
-    m = run_marina("isam2", data, cfg, out=out / "runs" / _name(min_length, sigma), plot=False, progress=False,
-                   on_backend=rec)
-    nis = rec.nis()
-    est = rec.backend.estimate()
+    job = run_marina(cfg, data, out=out / "runs" / _name(min_length, sigma), plot=False, progress=False,
+                     observers=[rec])
+    m, est = job.metrics, job.run.estimate
+    nis = rec.nis(est)
     if estimates is not None:
         estimates[_name(min_length, sigma)] = est
     return {
         "name": _name(min_length, sigma), "min_length": float(min_length), "odometry_scale_sigma": sigma,
         "map_entropy": m["map_entropy"], "map_entropy_025m": m["map_entropy_025m"],
-        "landmarks": m["landmarks"], "landmarks_created": len(rec.backend.landmarks),
+        "landmarks": sum(lm.n_obs >= base.backend.min_observations for lm in est.landmarks),
+        "landmarks_created": rec.created,
         "line_factors": int(nis.size),
         "nis_median": float(np.median(nis)) if nis.size else float("nan"),
         "nis_mean": float(np.mean(nis)) if nis.size else float("nan"),
@@ -122,10 +126,6 @@ def select(rows: list[dict]) -> dict:
 def grid_phase_noise(stream, estimate, shifts=(0.1, 0.2, 0.3, 0.4)) -> dict:
     """Entropy of one run's trajectory moved as a whole by sub-cell shifts (no change to its
     consistency): the spread is the noise of the histogram's grid phase."""
-    from types import SimpleNamespace
-
-    from linegraph.marina.consistency import trajectory_map_entropy
-
     t, poses = estimate.times, np.asarray(estimate.poses, dtype=float)
     res = {}
     for cell in (0.5, 0.25):
@@ -143,10 +143,6 @@ def secondary_scores(stream, estimate, phases=(0.0, 0.25, 0.5, 0.75)) -> dict:
     """Checks on the score, not the score: the 0.5-m entropy averaged over grid phases (the
     trajectory shifted diagonally by fractions of a cell), and the entropy of the maps of the
     first and of the second half of the keyframes (by time), each on its own."""
-    from types import SimpleNamespace
-
-    from linegraph.marina.consistency import trajectory_map_entropy
-
     hp = []
     for f in phases:
         p = np.array(estimate.poses, dtype=float)
@@ -189,7 +185,7 @@ def _table(rows: list[dict], chosen: str) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m linegraph.marina.select", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m linegraph.studies.marina_select", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True, help="output folder (selection.md, selection.json, runs/)")
     ap.add_argument("--data", default=None, help="marina data folder (default: the bundled copy)")
     ap.add_argument("--no-cross", action="store_true", help="only the one-at-a-time sweeps")
@@ -197,8 +193,8 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     data = load_data(args.data)
-    base = MarinaConfig()
-    L0, s0 = base.scan.min_length, base.odometry_scale_sigma
+    base = MarinaJobConfig()
+    L0, s0 = base.marina.scan.min_length, base.backend.graph.odometry_scale_sigma
     done: dict[tuple, dict] = {}
     estimates: dict = {}
 
@@ -223,7 +219,7 @@ def main(argv=None) -> int:
     chosen = select(rows)
     # checks (not used by the selection); the clouds do not depend on min_length or the scale
     # prior (compensation uses dead reckoning), so one stream serves every candidate
-    stream = build_stream(data, base)
+    stream = build_stream(data, base.marina)
     for r in rows:
         r["checks"] = secondary_scores(stream, estimates[r["name"]])
     # only now look at the chosen candidate's DGPS figures
@@ -237,14 +233,12 @@ def main(argv=None) -> int:
     agree["spearman_entropy_vs_dgps_mean"] = float(np.corrcoef(_rank(h5), _rank(dg))[0, 1]) if len(rows) > 2 else float("nan")
     tol = 3 * noise["0.5"]["spread"]
     tied = [r["name"] for r in sorted(rows, key=lambda r: r[SCORE]) if r[SCORE] - chosen[SCORE] <= tol]
-    from linegraph.jsonio import write_json
-
     write_json(out / "selection.json", {"criterion": "min map_entropy (0.5-m cells) of the iSAM2 trajectory",
                                         "defaults": {"min_length": L0, "odometry_scale_sigma": s0},
                                         "selected": chosen_row, "grid_phase_noise": noise,
                                         "cells_agree": agree, "within_3x_grid_noise_of_selected": tied,
                                         "candidates": rows})
-    md = [f"# Marina model selection by map entropy (`python -m linegraph.marina.select --out {args.out}`)", "",
+    md = [f"# Marina model selection by map entropy (`python -m linegraph.studies.marina_select --out {args.out}`)", "",
           f"Defaults at the time of the run: min_length {L0:g} m, odometry_scale_sigma {s0}. "
           "Selected = minimum map entropy on 0.5-m cells (chosen before the DGPS columns are read).", "",
           _table(rows, chosen["name"]), "",

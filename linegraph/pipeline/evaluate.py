@@ -1,44 +1,24 @@
-"""Trajectory evaluation: XY error against ground truth, TUM files, metrics.
+"""The one evaluator: XY error of a trajectory against its truth, after an optional rigid fit.
 
-TUM format: one pose per line, ``t x y z qx qy qz qw`` (z = 0, rotation about z by psi),
-readable by ``evo``. Errors are origin-aligned: no fit hides drift unless a caller aligns
-explicitly (:func:`align_rigid_2d`, used for the marina's first-300-s alignment).
+Truth is interpolated at each estimate time (linear in ``x, y``, circular in ``psi``;
+extrapolation is refused). With :class:`~linegraph.recording.Evaluation` ``align_window = W``
+the rotation ``R`` and translation ``t`` minimising ``sum |R p_i + t - g_i|^2`` over the
+estimates with ``t_i - t_0 <= W`` (Kabsch, 2D) are applied to the whole trajectory, so drift
+after the window shows in full; with ``None`` the estimate and the truth share their frame
+(the simulator's) and no fit hides anything. Statistics (mean, STD, max, RMSE, final) are over
+all estimates.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
 
 from linegraph.errors import DataError
-from linegraph.geometry import rot2, wrap_angle
-
-
-def write_tum(path: str | Path, times: np.ndarray, poses: np.ndarray) -> None:
-    """Write ``(t, x, y, psi)`` rows as a TUM trajectory."""
-    times = np.asarray(times, dtype=float)
-    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-    if len(times) != len(poses):
-        raise DataError(f"write_tum: {len(times)} times but {len(poses)} poses")
-    half = 0.5 * poses[:, 2]
-    rows = np.column_stack([times, poses[:, 0], poses[:, 1], np.zeros(len(times)), np.zeros(len(times)),
-                            np.zeros(len(times)), np.sin(half), np.cos(half)])
-    np.savetxt(path, rows, fmt="%.6f", header="t x y z qx qy qz qw")
-
-
-def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """Read a TUM file written by :func:`write_tum` (or evo) into ``(times, (x, y, psi))``."""
-    try:
-        data = np.loadtxt(path, comments="#", ndmin=2)
-    except (OSError, ValueError) as exc:
-        raise DataError(f"cannot read TUM file {path}: {exc}") from exc
-    if data.shape[1] != 8:
-        raise DataError(f"{path}: TUM rows need 8 columns, found {data.shape[1]}")
-    qz, qw = data[:, 6], data[:, 7]
-    psi = wrap_angle(2.0 * np.arctan2(qz, qw))
-    return data[:, 0], np.column_stack([data[:, 1], data[:, 2], psi])
+from linegraph.geometry import wrap_angle
+from linegraph.recording import Evaluation, Truth
 
 
 def interpolate_poses(t_query: np.ndarray, times: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -100,5 +80,40 @@ def apply_rigid_2d(R: np.ndarray, t: np.ndarray, poses: np.ndarray) -> np.ndarra
     return out
 
 
-__all__ = ["write_tum", "read_tum", "interpolate_poses", "xy_errors", "error_stats", "align_rigid_2d",
-           "apply_rigid_2d", "rot2"]
+def align_first_window(times: np.ndarray, poses: np.ndarray, gt_t: np.ndarray, gt: np.ndarray,
+                       window: float = 300.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rigid fit of ``poses`` onto truth over ``t - times[0] <= window``; returns
+    ``(aligned poses, R, t)``. Estimates outside the truth's time span are refused."""
+    g = interpolate_poses(times, gt_t, gt)
+    mask = times - times[0] <= window
+    if mask.sum() < 2:
+        raise DataError(f"fewer than two estimates in the first {window} s")
+    R, t = align_rigid_2d(poses, g, mask)
+    return apply_rigid_2d(R, t, poses), R, t
+
+
+@dataclass
+class Score:
+    """A trajectory scored against its truth: the poses in the truth's frame (``aligned``),
+    the truth at the same times, the XY error of each, its statistics and the fit ``R, t``."""
+
+    aligned: np.ndarray
+    truth_at: np.ndarray
+    errors: np.ndarray
+    stats: dict[str, float]
+    R: np.ndarray
+    t: np.ndarray
+
+
+def score(times: np.ndarray, poses: np.ndarray, truth: Truth, evaluation: Evaluation = Evaluation(),
+          prefix: str = "xy_error") -> Score:
+    """Score ``poses`` at ``times`` against ``truth`` as ``evaluation`` says (module docstring)."""
+    times = np.asarray(times, dtype=float)
+    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    if evaluation.align_window is None:
+        aligned, R, t = poses, np.eye(2), np.zeros(2)
+    else:
+        aligned, R, t = align_first_window(times, poses, truth.times, truth.poses, evaluation.align_window)
+    g = interpolate_poses(times, truth.times, truth.poses)
+    err = np.hypot(aligned[:, 0] - g[:, 0], aligned[:, 1] - g[:, 1])
+    return Score(aligned, g, err, error_stats(err, prefix), R, t)

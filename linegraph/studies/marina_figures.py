@@ -7,7 +7,7 @@ histogram of all points is computed (:func:`~linegraph.marina.calibration.map_en
 Lower is sharper. Coarse panel: 2-deg steps, 0.5-m cells, every 4th point; fine panel:
 0.5-deg steps about the best coarse angle, 0.25-m cells, all points. No DGPS is used.
 
-``python -m linegraph.marina.figures OUT.png`` writes the figure from the bundled data.
+``python -m linegraph.studies.marina_figures OUT.png`` writes the figure from the bundled data.
 """
 
 from __future__ import annotations
@@ -17,13 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
+from linegraph.datasets import load_bundled, point_times
+from linegraph.marina.calibration import mounting_sweep
+from linegraph.marina.navigation import NavConfig, dead_reckon, interpolate_track, navigation_series
+from linegraph.pipeline import read_tum
+from linegraph.plotting import pyplot
+
 
 def mounting_entropy(data, nav_cfg=None, max_range: float = 50.0):
     """Coarse and fine entropy sweeps; returns ``(coarse SweepResult, fine SweepResult)``."""
-    from linegraph.datasets import point_times
-    from linegraph.marina.calibration import mounting_sweep
-    from linegraph.marina.navigation import NavConfig, dead_reckon, interpolate_track, navigation_series
-
     nav = navigation_series(data.dvl, data.mti, nav_cfg or NavConfig())
     track = dead_reckon(nav)  # calibrated compass: the whole map needs absolute heading
     tp = point_times(data.scans, data.pings)
@@ -40,8 +42,6 @@ def mounting_entropy(data, nav_cfg=None, max_range: float = 50.0):
 
 def mounting_figure(data, out: Path) -> dict:
     """Write the two-panel entropy figure to ``out``; return the numbers shown."""
-    from linegraph.plotting import pyplot
-
     coarse, fine = mounting_entropy(data)
     plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
@@ -76,11 +76,7 @@ def compare_runs_figure(run_dirs: dict, out: Path) -> dict:
     figure is built from their ``trajectory.tum`` / ``ground_truth.tum`` only. Returns the
     mean XY error per backend, recomputed from those files.
     """
-    from linegraph.plotting import pyplot
-
     plt = pyplot()
-
-    from linegraph.evaluation import read_tum
 
     fig, (ax_map, ax_err) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1, 1.6]})
     means, gt_drawn = {}, False
@@ -110,11 +106,9 @@ def compare_runs_figure(run_dirs: dict, out: Path) -> dict:
 
 
 def main(argv=None) -> int:
-    from linegraph.datasets import load_bundled
-
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1:
-        print("usage: python -m linegraph.marina.figures OUT.png", file=sys.stderr)
+        print("usage: python -m linegraph.studies.marina_figures OUT.png", file=sys.stderr)
         return 2
     print(mounting_figure(load_bundled(), Path(argv[0])))
     return 0

@@ -1,0 +1,133 @@
+"""Typed settings of every backend, with their defaults in this one place.
+
+:class:`BackendConfig` holds what all backends share (prior, association gate, robust kernel,
+compass use, map reporting) and one section per family: :class:`GraphConfig` for the factor
+graphs (``isam2``, ``batch``) and :class:`FilterConfig` for the filters (``ekf``, ``ukf``). A
+backend reads the shared fields and its own family's section only, so one config serves every
+backend and a command line can set any of them (``--set backend.graph.relinearize_skip=1``).
+Defaults work in simulation; the marina run keeps its own values in
+:class:`linegraph.marina.config.MarinaJobConfig`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from linegraph.errors import ConfigError
+
+ROBUST_KERNELS = ("huber", "cauchy")
+OBSERVATION_MODELS = ("full", "single")
+
+
+@dataclass(frozen=True)
+class AssociationConfig:
+    """Gate settings of nearest-neighbour association (docs/METHOD.md §3)."""
+
+    #: gate probability of the individual-compatibility test (0.95 or 0.99 in the thesis)
+    alpha: float = 0.99
+    #: metres along the line between a landmark's extent and an observed one that still count
+    #: as the same wall; a larger gap means two collinear walls
+    max_gap: float = 1.0
+    #: cheap pre-gate before any covariance is looked up: |drho| in m
+    coarse_rho: float = 3.0
+    #: cheap pre-gate: |dtheta| in rad (30 deg)
+    coarse_theta: float = float(np.deg2rad(30.0))
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.alpha < 1.0:
+            raise ConfigError(f"association.alpha must be in (0, 1), got {self.alpha}")
+        if self.max_gap < 0 or self.coarse_rho <= 0 or self.coarse_theta <= 0:
+            raise ConfigError("association.max_gap must be >= 0 and the coarse gates > 0")
+
+    @property
+    def threshold(self) -> float:
+        """``chi2_2(alpha)``, the gate on ``v^T S^-1 v``."""
+        # scipy.stats is imported here, not at module level: it costs seconds of CLI start-up
+        from scipy.stats import chi2
+
+        return float(chi2.ppf(self.alpha, df=2))
+
+
+@dataclass(frozen=True)
+class GraphConfig:
+    """Factor-graph settings (``isam2``, ``batch``)."""
+
+    #: iSAM2 relinearisation threshold; 0.05 keeps the p95 step time flat as landmarks collect
+    #: hundreds of factors, at no measurable accuracy cost on the loop scenario (bench graph)
+    relinearize_threshold: float = 0.05
+    #: iSAM2 relinearises every this many updates (same reason as the threshold)
+    relinearize_skip: int = 5
+    #: keyframes between two batch re-solves, so association sees a fresh estimate
+    batch_every: int = 20
+    #: Levenberg-Marquardt iteration cap of each batch solve
+    lm_max_iterations: int = 100
+    #: a line starts a landmark only once this many observations associate with it; until then
+    #: it is tentative and constrains nothing, so one-off clutter never enters the graph (1: at once)
+    confirm_observations: int = 1
+    #: keyframes a tentative landmark survives without a new observation
+    tentative_lifetime: int = 5
+    #: estimate an odometry (DVL) scale factor ``s ~ N(1, sigma^2)`` jointly with the map when
+    #: set; None trusts the odometry's scale
+    odometry_scale_sigma: Optional[float] = None
+
+    def __post_init__(self) -> None:
+        if self.relinearize_threshold <= 0 or self.relinearize_skip < 1:
+            raise ConfigError("graph.relinearize_threshold must be > 0 and relinearize_skip >= 1")
+        if self.batch_every < 1 or self.lm_max_iterations < 1:
+            raise ConfigError("graph.batch_every and graph.lm_max_iterations must be >= 1")
+        if self.confirm_observations < 1 or self.tentative_lifetime < 0:
+            raise ConfigError("graph.confirm_observations must be >= 1 and tentative_lifetime >= 0")
+        if self.odometry_scale_sigma is not None and not self.odometry_scale_sigma > 0:
+            raise ConfigError(f"graph.odometry_scale_sigma must be > 0 or None, got {self.odometry_scale_sigma}")
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """EKF / UKF settings."""
+
+    #: "full" (the four configurations) or "single" (the naive model, kept to show it diverges)
+    observation_model: str = "full"
+    #: UKF sigma-point spread; None picks alpha^2 = 3 / (N + kappa), so the points sit sqrt(3)
+    #: standard deviations out at every map size (docs/METHOD.md §3)
+    ukf_alpha: Optional[float] = None
+    #: UKF beta (2 is optimal for Gaussian priors)
+    ukf_beta: float = 2.0
+    #: UKF kappa
+    ukf_kappa: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.observation_model not in OBSERVATION_MODELS:
+            raise ConfigError(f"filter.observation_model must be one of {OBSERVATION_MODELS}, "
+                              f"not {self.observation_model!r}")
+        if self.ukf_alpha is not None and not self.ukf_alpha > 0:
+            raise ConfigError(f"filter.ukf_alpha must be > 0 or None, got {self.ukf_alpha}")
+
+
+@dataclass(frozen=True)
+class BackendConfig:
+    """Settings shared by all backends, and one section per family."""
+
+    #: per-axis standard deviation (x m, y m, psi rad) of the prior on the first pose
+    initial_sigma: tuple[float, float, float] = (1e-2, 1e-2, 1e-2)
+    association: AssociationConfig = field(default_factory=AssociationConfig)
+    #: "huber", "cauchy" or None: robust kernel on line observations (factor graphs: on the
+    #: line factors; EKF/UKF: one reweighting of R per update)
+    robust: Optional[str] = None
+    #: use compass headings when the stream has them
+    use_heading: bool = True
+    #: observations a landmark needs before it is reported in the map
+    min_observations: int = 1
+    graph: GraphConfig = field(default_factory=GraphConfig)
+    filter: FilterConfig = field(default_factory=FilterConfig)
+
+    def __post_init__(self) -> None:
+        sig = np.asarray(self.initial_sigma, dtype=float)
+        if sig.shape != (3,) or not np.all(np.isfinite(sig)) or np.any(sig <= 0):
+            raise ConfigError(f"initial_sigma must be three finite values > 0, got {list(self.initial_sigma)}")
+        if self.robust is not None and self.robust not in ROBUST_KERNELS:
+            raise ConfigError(f"unknown robust kernel {self.robust!r} (use one of {ROBUST_KERNELS} or None)")
+        if self.min_observations < 1:
+            raise ConfigError(f"min_observations must be >= 1, got {self.min_observations}")

@@ -1,0 +1,27 @@
+"""Backends by name: :func:`make_backend` (``dr``, ``isam2``, ``batch``, ``ekf``, ``ukf``)."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+from linegraph.backends.base import Backend
+from linegraph.backends.config import BackendConfig
+from linegraph.backends.dead_reckoning import DeadReckoning
+from linegraph.backends.ekf import EKFSlam
+from linegraph.backends.graph import BatchBackend, ISAM2Backend
+from linegraph.backends.ukf import UKFSlam
+from linegraph.errors import ConfigError
+
+BACKENDS: dict[str, type[Backend]] = {"dr": DeadReckoning, "isam2": ISAM2Backend, "batch": BatchBackend,
+                                      "ekf": EKFSlam, "ukf": UKFSlam}
+BACKEND_NAMES: Sequence[str] = tuple(BACKENDS)
+
+
+def make_backend(name: str, config: BackendConfig = BackendConfig(),
+                 initial_pose: Sequence[float] = (0.0, 0.0, 0.0)) -> Backend:
+    """Backend ``name`` with ``config``, its first keyframe at ``initial_pose`` ``(x, y, psi)`` in W."""
+    if name not in BACKENDS:
+        raise ConfigError(f"unknown backend {name!r}; choose from {', '.join(BACKENDS)}")
+    if not isinstance(config, BackendConfig):
+        raise ConfigError(f"make_backend takes a BackendConfig, not {type(config).__name__}")
+    return BACKENDS[name](config, initial_pose)

@@ -1,0 +1,52 @@
+"""``linegraph marina``: the St. Pere Pescador log through one backend, evaluated against DGPS.
+
+Outputs as every run folder (:mod:`linegraph.pipeline.outputs`): ``trajectory.tum`` (keyframe
+poses, log time s, x east / y north m after the first-300-s rigid fit), ``ground_truth.tum``
+(DGPS at the same times), ``metrics.json`` (with the DGPS-free map entropy), ``map.json``,
+``config.json`` (pass it back with ``--config`` to repeat the run exactly), ``trajectory.png``
+and ``error.png``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+
+from linegraph.backends import BACKEND_NAMES, BackendConfig, BackendObserver
+from linegraph.config import to_dict
+from linegraph.errors import ConfigError
+from linegraph.marina.config import MarinaConfig, marina_backend_config
+from linegraph.marina.source import build_stream, load_data, marina_recording
+from linegraph.pipeline import JobResult, run_job
+
+
+@dataclass(frozen=True)
+class MarinaJobConfig:
+    """What ``linegraph marina`` runs; defaults reproduce the README's main job."""
+
+    #: which estimator runs (dr, isam2, batch, ekf, ukf)
+    backend_name: str = "isam2"
+    #: a bundle folder or the original distribution; None: the bundled copy
+    data: Optional[str] = None
+    marina: MarinaConfig = field(default_factory=MarinaConfig)
+    backend: BackendConfig = field(default_factory=marina_backend_config)
+
+    def __post_init__(self) -> None:
+        if self.backend_name not in BACKEND_NAMES:
+            raise ConfigError(f"unknown backend {self.backend_name!r}; choose from {', '.join(BACKEND_NAMES)}")
+
+
+def run_marina(cfg: MarinaJobConfig = MarinaJobConfig(), data=None, out: Optional[str | Path] = None,
+               plot: bool = True, progress: bool = True, scan_indices=None, t_end: float = np.inf,
+               observers: Sequence[BackendObserver] = ()) -> JobResult:
+    """Run ``cfg`` on the marina log (``data``: already loaded, else ``cfg.data``); write ``out`` when given.
+
+    ``scan_indices`` / ``t_end`` restrict the run to some scans (tests, notebooks).
+    """
+    data = load_data(cfg.data) if data is None else data
+    stream = build_stream(data, cfg.marina, scan_indices, t_end)
+    rec = marina_recording(data, cfg.marina, stream)
+    return run_job(rec, cfg.backend_name, cfg.backend, out, to_dict(cfg), plot, progress, observers)

@@ -1,0 +1,38 @@
+"""Settings of a marina run: how the log becomes events and how the run is scored, and the
+backend settings the marina uses (reasons for every value: docs/MARINA.md)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from linegraph.backends.config import AssociationConfig, BackendConfig, GraphConfig
+from linegraph.marina.navigation import NavConfig
+from linegraph.marina.scans import ScanConfig
+
+
+@dataclass(frozen=True)
+class MarinaConfig:
+    """The log's side of a run: navigation, scans, and the evaluation against DGPS."""
+
+    nav: NavConfig = field(default_factory=NavConfig)
+    scan: ScanConfig = field(default_factory=ScanConfig)
+    #: seconds at the start of the estimate used for the rigid fit onto DGPS (the error after
+    #: it is not hidden by any fit)
+    align_window: float = 300.0
+
+
+def marina_backend_config() -> BackendConfig:
+    """The backend settings of the marina run (docs/MARINA.md, "Parameters")."""
+    return BackendConfig(
+        initial_sigma=(0.01, 0.01, 0.01),
+        # gaps of up to 3 m along a wall are one wall: the MSIS sees the quays in pieces
+        association=AssociationConfig(alpha=0.99, max_gap=3.0),
+        # a wall's echo band gives heavy-tailed line errors; every line backend uses the same kernel
+        robust="cauchy",
+        min_observations=2,
+        # 218 keyframes make a small graph: relinearise every step and iSAM2 converges to the
+        # batch solution; batch re-solves every 2 keyframes so association sees fresh poses.
+        # No DVL scale estimate: chosen by map entropy (python -m linegraph.studies.marina_select)
+        graph=GraphConfig(batch_every=2, relinearize_threshold=0.01, relinearize_skip=1,
+                          confirm_observations=1, odometry_scale_sigma=None),
+    )

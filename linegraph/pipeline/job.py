@@ -1,0 +1,88 @@
+"""One job for every command that runs a backend over a recording and writes its folder.
+
+``run_job`` makes the backend, runs the loop, runs dead reckoning on the same events as the
+baseline to beat, scores both against the truth (when there is one) with the recording's
+evaluation, collects the metrics and writes the outputs (:mod:`linegraph.pipeline.outputs`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from linegraph.backends import BackendConfig, BackendObserver, make_backend
+from linegraph.pipeline.evaluate import Score, score
+from linegraph.pipeline.loop import RunResult, run
+from linegraph.pipeline.outputs import RunOutputs, write_outputs
+from linegraph.recording import Recording
+
+
+@dataclass
+class JobResult:
+    """The metrics, the run, its score and the dead-reckoning baseline (None for ``dr`` itself)."""
+
+    metrics: dict[str, Any]
+    run: RunResult
+    score: Optional[Score]
+    baseline: Optional[RunResult] = None
+    baseline_score: Optional[Score] = None
+
+
+def run_metrics(name: str, result: RunResult) -> dict[str, Any]:
+    """Size and speed of a run: keyframes, landmarks, duration (keyframe span), real-time factor,
+    the estimated odometry scale when there is one, and the per-keyframe update time."""
+    est = result.estimate
+    duration = float(est.times[-1] - est.times[0]) if len(est.times) else 0.0
+    m: dict[str, Any] = {"backend": name, "keyframes": int(len(est.times)), "landmarks": len(est.landmarks),
+                         "duration_s": duration, "runtime_s": result.runtime_s,
+                         "realtime_factor": duration / max(result.runtime_s, 1e-9)}
+    if est.odometry_scale is not None:
+        m["odometry_scale"] = float(est.odometry_scale)
+    if len(result.update_times):
+        m["update_ms_median"] = float(np.median(result.update_times) * 1e3)
+        m["update_ms_p95"] = float(np.percentile(result.update_times, 95) * 1e3)
+    return m
+
+
+def run_job(recording: Recording, backend_name: str, backend_config: BackendConfig = BackendConfig(),
+            out: Optional[str | Path] = None, config: Optional[dict] = None, plot: bool = True,
+            progress: bool = False, observers: Sequence[BackendObserver] = ()) -> JobResult:
+    """Run ``backend_name`` over ``recording``; write ``out`` (with ``config`` as config.json) when given."""
+    backend = make_backend(backend_name, backend_config, recording.initial_pose)
+    for obs in observers:
+        backend.add_observer(obs)
+    result = run(backend, recording.events, progress=progress, total=len(recording.events),
+                 desc=f"{recording.name} {backend_name}")
+    metrics = run_metrics(backend_name, result)
+    metrics.update(recording.info)
+    job = JobResult(metrics, result, None)
+    if recording.truth is not None:
+        _score_against_truth(job, recording, backend_name, backend_config)
+    if recording.extra_metrics is not None:
+        metrics.update(recording.extra_metrics(result.estimate))
+    if out is not None:
+        write_outputs(out, RunOutputs(recording, backend_name, result, metrics, config or {}, job.score,
+                                      job.baseline, job.baseline_score), plot=plot)
+    return job
+
+
+def _score_against_truth(job: JobResult, recording: Recording, backend_name: str, cfg: BackendConfig) -> None:
+    """Score the run and its dead-reckoning baseline; add the errors to ``job.metrics``."""
+    est, truth, ev = job.run.estimate, recording.truth, recording.evaluation
+    job.score = score(est.times, est.poses, truth, ev)
+    job.metrics.update(job.score.stats)
+    job.metrics["align_window_s"] = ev.align_window
+    job.metrics["align_rotation_deg"] = float(np.rad2deg(np.arctan2(job.score.R[1, 0], job.score.R[0, 0])))
+    online = score(job.run.online_times, job.run.online_poses, truth, ev, prefix="online_xy_error")
+    job.metrics.update(online.stats)
+    if backend_name == "dr":
+        return
+    # dead reckoning on the same events costs almost nothing and is the baseline to beat
+    job.baseline = run(make_backend("dr", cfg, recording.initial_pose), recording.events)
+    b = job.baseline.estimate
+    job.baseline_score = score(b.times, b.poses, truth, ev, prefix="dr_xy_error")
+    job.metrics.update(job.baseline_score.stats)
+    job.metrics["ratio_to_dr_mean"] = job.score.stats["xy_error_mean"] / job.baseline_score.stats["dr_xy_error_mean"]

@@ -1,0 +1,69 @@
+"""What every event source hands the pipeline: the events, where the vehicle started, and
+(when known) the truth to evaluate against.
+
+A simulation (:func:`linegraph.sim.scenario.simulation_recording`), the marina log
+(:func:`linegraph.marina.source.marina_recording`) and a ROS bag all produce a
+:class:`Recording`; one loop (:func:`linegraph.pipeline.run`) and one job
+(:func:`linegraph.pipeline.run_job`) serve them all.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Optional, Sequence
+
+import numpy as np
+
+from linegraph.errors import DataError
+from linegraph.stream import Estimate, Event
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth ``(times (T,), poses (T, 3))`` in the truth's own frame.
+
+    ``heading_known`` is False when the truth measures position only (DGPS): its ``psi``
+    column is then 0 and must not be written or compared as an orientation.
+    """
+
+    times: np.ndarray
+    poses: np.ndarray
+    heading_known: bool = True
+    #: what the truth is, for figure legends ("ground truth", "DGPS")
+    label: str = "ground truth"
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.times, dtype=float)
+        p = np.asarray(self.poses, dtype=float)
+        if t.ndim != 1 or p.shape != (len(t), 3) or len(t) < 2:
+            raise DataError(f"truth needs T >= 2 times and (T, 3) poses, got {t.shape} and {p.shape}")
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """How a run is scored against its truth: the XY error after a rigid 2D fit over the
+    first ``align_window`` s of the estimate (None: no fit, both start in the same frame)."""
+
+    align_window: Optional[float] = None
+
+
+@dataclass
+class Recording:
+    """A time-ordered event stream with what is needed to start, evaluate and draw a run.
+
+    ``events`` must be re-iterable (a list), since the job runs the dead-reckoning baseline on
+    the same events. ``info`` goes into the run's metrics as it is; ``extra_metrics`` (optional)
+    computes source-specific figures from the final estimate (the marina's map entropy).
+    """
+
+    name: str
+    events: Sequence[Event]
+    initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    truth: Optional[Truth] = None
+    evaluation: Evaluation = field(default_factory=Evaluation)
+    #: true walls ``(N, 2, 2)`` in the truth's frame (simulations), for figures
+    walls: Optional[np.ndarray] = None
+    info: dict[str, Any] = field(default_factory=dict)
+    extra_metrics: Optional[Callable[[Estimate], dict]] = None
+    #: how positions are named in figures: ("x [m]", "y [m]") or ("east [m]", "north [m]")
+    axis_labels: tuple[str, str] = ("x [m]", "y [m]")
