@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
-"""Build the compact marina bundle ``datasets/st_pere_pescador/`` from the original files.
+"""Build the compact marina bundle ``linegraph/data/st_pere_pescador/`` from the original files.
 
-    python scripts/convert_marina.py [--src ../shared/datasets] [--out datasets/st_pere_pescador]
+    python scripts/convert_marina.py [--src ../shared/datasets] [--out linegraph/data/st_pere_pescador]
+
+The default ``--out`` is the package's own folder (:func:`linegraph.data.marina_dir`), which
+``datasets/st_pere_pescador`` links to, so the wheel ships what this writes.
 
 ``--src`` holds ``st_pere_pescador/`` (navigation logs, ``SOURCE.txt``) and
 ``st_pere_pescador_keyframe_pcd/`` (230 pcd files, ``keyFrameTimeStamps.csv``, ``SOURCE.txt``).
@@ -36,6 +39,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
 
+from linegraph.data import marina_dir  # noqa: E402
 from linegraph.datasets import (find_log, format_keyframe_times, format_pcd, load_dgps, load_dvl,  # noqa: E402
                                 load_keyframe_scans, load_mti, load_pid, load_ping_times, load_setup,
                                 read_scan_bundle, write_scan_bundle)
@@ -69,7 +73,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--src", type=Path, default=REPO.parent / "shared" / "datasets",
                     help="folder holding st_pere_pescador/ and st_pere_pescador_keyframe_pcd/")
-    ap.add_argument("--out", type=Path, default=REPO / "datasets" / "st_pere_pescador")
+    ap.add_argument("--out", type=Path, default=marina_dir())
     args = ap.parse_args(argv)
     nav, pcd = args.src / "st_pere_pescador", args.src / "st_pere_pescador_keyframe_pcd"
     args.out.mkdir(parents=True, exist_ok=True)

@@ -10,9 +10,9 @@ from linegraph.errors import ConfigError
 
 def tiny_tank(tmp_path):
     """The tank type I scenario cut to the hold and the first diagonal (fast)."""
-    from importlib import resources
+    from linegraph.data import scenario_dir
 
-    d = json.loads((resources.files("linegraph") / "scenarios" / "tank_I.json").read_text())
+    d = json.loads((scenario_dir() / "tank_I.json").read_text())
     d["trajectory"]["legs"] = d["trajectory"]["legs"][:3]
     p = tmp_path / "tiny_tank.json"
     p.write_text(json.dumps(d))

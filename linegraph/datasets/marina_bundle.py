@@ -1,4 +1,5 @@
-"""The compact copy of the marina dataset shipped in ``datasets/st_pere_pescador/``.
+"""The compact copy of the marina dataset shipped in ``linegraph/data/st_pere_pescador/``
+(``datasets/st_pere_pescador/`` of the source tree links to it).
 
 Navigation logs are the original files gzip-compressed (read by the same loaders). The 230
 key-frame scans are one ``keyframe_scans.npz`` holding, per point, its beam index ``k``
@@ -26,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from linegraph.data import marina_dir
 from linegraph.datasets._text import MarinaFormatError
 from linegraph.datasets.marina_nav import (DgpsLog, DvlLog, MtiLog, PidLog, PingTimes, SonarSetup,
                                            load_dgps, load_dvl, load_mti, load_pid, load_ping_times,
@@ -42,11 +44,11 @@ DATA_ENV = "LINEGRAPH_MARINA_DATA"
 
 
 def default_bundle_dir() -> Path:
-    """``datasets/st_pere_pescador`` of the source tree (or ``$LINEGRAPH_MARINA_DATA``)."""
+    """The bundle shipped in the package, :func:`linegraph.data.marina_dir` (or ``$LINEGRAPH_MARINA_DATA``)."""
     env = os.environ.get(DATA_ENV)
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2] / "datasets" / "st_pere_pescador"
+    return marina_dir()
 
 
 def find_log(folder: str | os.PathLike, sensor: str) -> Path:

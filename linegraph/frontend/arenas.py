@@ -113,5 +113,6 @@ def write_arenas(folder: str | Path) -> list[Path]:
 if __name__ == "__main__":  # pragma: no cover
     import sys
 
-    for p in write_arenas(sys.argv[1] if len(sys.argv) > 1 else Path(__file__).resolve().parent.parent / "scenarios"):
+    from linegraph.data import scenario_dir
+    for p in write_arenas(sys.argv[1] if len(sys.argv) > 1 else scenario_dir()):
         print(p)

@@ -1,6 +1,6 @@
 """Line-world maps: a set of wall segments kept as a JSON data file.
 
-Map file format (one format for every scenario, ``linegraph/scenarios/*.json``)::
+Map file format (one format for every scenario, ``linegraph/data/scenarios/*.json``)::
 
     {
       "name": "loop",
@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from linegraph.data import scenario_dir
 from linegraph.errors import DataError
 from linegraph.geometry import Segment
 
@@ -72,13 +72,9 @@ class LineMap:
         return d
 
 
-def _scenario_dir() -> Path:
-    return Path(str(resources.files("linegraph") / "scenarios"))
-
-
 def available_maps() -> list[str]:
     """Names of the maps shipped with the package."""
-    return sorted(p.stem for p in _scenario_dir().glob("*.json"))
+    return sorted(p.stem for p in scenario_dir().glob("*.json"))
 
 
 def load_map(name_or_path: str | Path) -> LineMap:
@@ -86,7 +82,7 @@ def load_map(name_or_path: str | Path) -> LineMap:
     path = Path(name_or_path)
     if not path.suffix:
         # scenario names are spelled with '-' on the command line, files use '_'
-        path = _scenario_dir() / f"{str(name_or_path).replace('-', '_')}.json"
+        path = scenario_dir() / f"{str(name_or_path).replace('-', '_')}.json"
         if not path.exists():
             raise MapFormatError(f"unknown map {name_or_path!r}; available: {', '.join(available_maps())}")
     try:
