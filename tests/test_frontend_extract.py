@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from linegraph.frontend import METHODS, extract_lines
+from linegraph.frontend import MULTIBEAM_METHODS, extract_lines
 from linegraph.frontend.image import extract_points
 from linegraph.frontend.sensors import MB2250
 from linegraph.frontend.simulate import simulate_image, visible_lines
@@ -47,20 +47,20 @@ def _check_corner(lines, tol_rho=0.02, tol_theta=np.deg2rad(1.0)):
         assert abs(angle_diff(best.theta, theta)) < tol_theta
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", MULTIBEAM_METHODS)
 def test_corner_one_point_per_beam(method):
     b, r, _ = line_scan(CORNER, np.random.default_rng(0))
     _check_corner(extract_lines(b, r, method=method))
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", MULTIBEAM_METHODS)
 @pytest.mark.parametrize("weighted", [False, True])
 def test_corner_peak_regions(method, weighted):
     b, r, w = line_scan(CORNER, np.random.default_rng(1), per_beam=7)
     _check_corner(extract_lines(b, r, w if weighted else None, method=method))
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", MULTIBEAM_METHODS)
 def test_results_are_canonical_finite_with_covariance(method):
     b, r, w = line_scan(CORNER, np.random.default_rng(2), per_beam=5)
     for ln in extract_lines(b, r, w, method=method):
@@ -86,7 +86,7 @@ def test_fit_covariance_option_scales_with_noise():
     assert np.all(np.linalg.eigvalsh(quiet[0].cov) > 0)
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", MULTIBEAM_METHODS)
 def test_simulated_room_all_visible_walls_found(method):
     walls = np.array([[[0, 0], [8, 0]], [[8, 0], [8, 8]], [[8, 8], [0, 8]], [[0, 8], [0, 0]],
                       [[5, 3], [5.6, 3]], [[5.6, 3], [5.6, 3.6]], [[5.6, 3.6], [5, 3.6]], [[5, 3.6], [5, 3]]], float)
@@ -104,7 +104,7 @@ def test_simulated_room_all_visible_walls_found(method):
 
 # ---- degenerate input ---------------------------------------------------------------------
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", MULTIBEAM_METHODS)
 def test_empty_and_tiny_input(method):
     assert extract_lines([], [], method=method) == []
     assert extract_lines([0.1], [2.0], method=method) == []
@@ -112,7 +112,7 @@ def test_empty_and_tiny_input(method):
     assert extract_lines(np.linspace(-0.1, 0.1, 5), np.full(5, 3.0), method=method) == []  # < min_points beams
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", MULTIBEAM_METHODS)
 def test_collinear_points_only_give_one_exact_line(method):
     b = np.linspace(-0.5, 0.5, 60)
     r = 3.0 / np.cos(b - 0.2)
@@ -122,13 +122,13 @@ def test_collinear_points_only_give_one_exact_line(method):
     assert np.isfinite(ln.segment.length) and ln.segment.length > 3.0
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", MULTIBEAM_METHODS)
 def test_single_beam_gives_nothing(method):
     # many points along one ray are collinear but come from one beam: not a wall
     assert extract_lines(np.zeros(50), np.linspace(1, 5, 50), method=method) == []
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", MULTIBEAM_METHODS)
 def test_all_noise_images_give_no_lines(method):
     rng = np.random.default_rng(6)
     shape = (MB2250.n_beams, 300)  # 3 m of range keeps the saturated case quick for Hough

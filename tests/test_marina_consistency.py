@@ -111,15 +111,15 @@ def test_thick_echo_band_gives_one_line_not_a_twin():
     """A wall whose echo band is 3 m thick (the MSIS's wide beams) is one line when each line
     removes the band around it (``consume``); with only the fitting band removed, the rest of
     the echo comes back as a parallel twin behind it."""
-    from linegraph.marina.scans import ScanConfig, extract_lines
+    from linegraph.frontend.msis_hough import MsisHoughParams
+    from linegraph.marina.scans import scan_lines
 
     rng = np.random.default_rng(0)
     along = rng.uniform(-15.0, 15.0, 6000)
     depth = 10.0 + rng.uniform(0.0, 3.0, 6000) ** 2 / 3.0  # dense at the face, thinning behind it
     pts = np.column_stack([depth, along])
-    cfg = ScanConfig(consume=None, min_length=6.0)
-    twins = extract_lines(pts, cfg)
-    one = extract_lines(pts, ScanConfig(consume=4.0, min_length=6.0))
+    twins = scan_lines(pts, MsisHoughParams(consume=None, min_length=6.0))
+    one = scan_lines(pts, MsisHoughParams(consume=4.0, min_length=6.0))
     assert len(twins) >= 2 and all(abs(np.cos(ln.z[1])) > 0.99 for ln in twins)
     assert len(one) == 1 and abs(one[0].z[1]) < np.deg2rad(2.0) and 10.0 < one[0].z[0] < 11.0
     # the twin count reads the same from a stream of line sets

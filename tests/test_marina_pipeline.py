@@ -7,7 +7,8 @@ import pytest
 
 from linegraph.marina.evaluate import align_first_window
 from linegraph.marina.navigation import NavConfig, dead_reckon, navigation_events, navigation_series
-from linegraph.marina.scans import ScanConfig, compensate, extract_lines, head_to_vehicle
+from linegraph.frontend.msis_hough import MsisHoughParams
+from linegraph.marina.scans import ScanConfig, compensate, head_to_vehicle, scan_lines
 from linegraph.stream import Control, Heading
 
 
@@ -61,7 +62,7 @@ def test_motion_compensation_recovers_a_wall():
     assert np.allclose(np.median(pts[:, 0]), 20.0, atol=0.05)
     raw = np.vstack([head_to_vehicle(ang, r, cfg)])
     assert np.ptp(raw[:, 0]) > 5.0  # without compensation the wall is smeared over metres
-    lines = extract_lines(pts, ScanConfig(max_range=60.0))
+    lines = scan_lines(pts, MsisHoughParams(max_range=60.0))
     assert lines, "no line found"
     z = lines[0].z
     assert z[0] == pytest.approx(20.0, abs=0.1) and abs(z[1]) < np.deg2rad(1.0)

@@ -71,6 +71,7 @@ def test_scan_reference_times_are_the_last_ping_and_sectors_split_the_turn():
 
     from linegraph.datasets import load_bundled, point_times, scan_ping_span
     from linegraph.marina.navigation import navigation_series
+    from linegraph.frontend.msis_hough import MsisHoughParams
     from linegraph.marina.scans import ScanConfig, scan_events
 
     data = load_bundled()
@@ -78,7 +79,7 @@ def test_scan_reference_times_are_the_last_ping_and_sectors_split_the_turn():
     track = dead_reckon(nav, heading="gyro")
     tp = point_times(data.scans, data.pings)
     idx = range(20, 24)
-    cfg = ScanConfig(max_lines=1)
+    cfg = ScanConfig(lines=MsisHoughParams(max_lines=1))
     ev, clouds = scan_events(data.scans, tp, nav.t, track, cfg, idx)
     first, last = scan_ping_span(data.scans.number[list(idx)])
     np.testing.assert_array_equal([e.t for e in ev], data.pings.time[last])

@@ -28,8 +28,8 @@ def test_selection_is_the_minimum_entropy_whatever_the_dgps_error():
 def test_candidate_config_changes_only_the_two_parameters():
     base = MarinaConfig()
     c = candidate_config(base, 4.0, 0.01)
-    assert c.scan.min_length == 4.0 and c.odometry_scale_sigma == 0.01
-    assert c.scan.max_range == base.scan.max_range and c.nav == base.nav and c.robust == base.robust
+    assert c.scan.lines.min_length == 4.0 and c.odometry_scale_sigma == 0.01
+    assert c.scan.lines.max_range == base.scan.lines.max_range and c.scan.sense == base.scan.sense and c.nav == base.nav and c.robust == base.robust
 
 
 def test_recorder_gives_the_nis_of_every_line_factor():

@@ -1,9 +1,9 @@
 """Sonar frontend: sensor models, image simulation, image processing, line extraction and
-line uncertainty (SPEC section 4).
+line uncertainty (docs/METHOD.md §4).
 
 Public entry point::
 
-    extract_lines(bearings, ranges, intensities=None, method="split_merge", **params)
+    extract_lines(bearings, ranges, intensities=None, method="split_merge", *, xy=None, **params)
         -> list[ExtractedLine]
 
 Modules (imported lazily; nothing heavy happens when this package is imported):
@@ -12,11 +12,13 @@ Modules (imported lazily; nothing heavy happens when this package is imported):
 * :mod:`.simulate` -- 2D ray-cast polar images with artefacts, line-space simulation
 * :mod:`.simulate3d` -- the same over a 3D triangle mesh with Open3D (pan and tilt)
 * :mod:`.image` -- polar image -> points, categories a / b / c
-* :mod:`.split_merge`, :mod:`.incremental`, :mod:`.hough` -- the three extractors
+* :mod:`.split_merge`, :mod:`.incremental`, :mod:`.hough` -- the three multibeam extractors
+* :mod:`.msis_hough` -- Hough on the points of a 360-deg MSIS turn (:class:`MsisHoughParams`)
 * :mod:`.fitting` -- :class:`ExtractedLine`, weighted TLS, merge, covariance
 * :mod:`.uncertainty` -- constant and Hough-accumulator covariance, ``d_F`` / ``d_B``
-* :mod:`.bench` -- ``linegraph bench extraction`` / ``uncertainty``
-* :mod:`.picture` -- the frontend figure
+
+Benchmarks, their arenas and the frontend figure live above this layer
+(:mod:`linegraph.bench`, :mod:`linegraph.studies`); nothing here imports them.
 """
 
 from __future__ import annotations
@@ -28,14 +30,17 @@ import numpy as np
 if TYPE_CHECKING:  # pragma: no cover
     from linegraph.frontend.fitting import ExtractedLine
 
-METHODS = ("split_merge", "incremental", "hough")
+#: the extractors for fan-shaped multibeam scans (one ray per beam, first returns)
+MULTIBEAM_METHODS = ("split_merge", "incremental", "hough")
+#: every method: the multibeam ones and the point Hough for 360-deg MSIS turns
+METHODS = MULTIBEAM_METHODS + ("msis_hough",)
 
 # LineParams fields may be passed straight to extract_lines; anything else goes to the method.
 _SHARED = ("min_points", "min_length", "max_gap", "assign_distance", "merge_angle", "merge_distance",
            "merge_gap", "covariance", "sigma_rho", "sigma_theta", "max_incidence")
 
 
-def _validate(bearings, ranges, intensities):
+def _validate(bearings, ranges, intensities, xy=None):
     b = np.asarray(bearings, dtype=float).ravel()
     r = np.asarray(ranges, dtype=float).ravel()
     if b.shape != r.shape:
@@ -51,43 +56,46 @@ def _validate(bearings, ranges, intensities):
                          "drop them before extracting lines")
     if np.any(r < 0):
         raise ValueError("ranges must be >= 0")
+    if xy is not None:
+        xy = _validate_xy(xy, b, r)
     if w is not None:
         if np.any(w < 0):
             raise ValueError("intensities (weights) must be >= 0")
         keep = w > 0  # zero-weight points carry no information for a weighted fit
         b, r, w = b[keep], r[keep], w[keep]
-    return b, r, w
+        xy = None if xy is None else xy[keep]
+    return b, r, w, xy
 
 
-def extract_lines(bearings, ranges, intensities=None, method: str = "split_merge", **params) -> list["ExtractedLine"]:
-    """Line segments from sonar returns given as flat polar arrays (head frame).
+def _validate_xy(xy, b: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """``xy`` as an ``(N, 2)`` float array, checked to be the points ``r (cos b, sin b)``.
 
-    ``bearings`` (rad, CCW from the boresight) and ``ranges`` (m) have one entry per point,
-    any number of points per beam (points of one beam share the exact same bearing value).
-    ``intensities``, when given, weight the fits (category c) and pick each beam's peak;
-    without them every point counts the same (categories a and b).
+    The tolerance (1e-9 relative to the largest range, plus 1e-9 m) admits the rounding of
+    either conversion and nothing a different point set could produce."""
+    xy = np.asarray(xy, dtype=float)
+    if xy.shape != (r.size, 2):
+        raise ValueError(f"xy must have shape ({r.size}, 2) like the ranges, got {xy.shape}")
+    if not np.all(np.isfinite(xy)):
+        raise ValueError("xy has non-finite coordinates")
+    if r.size:
+        err = np.abs(xy - r[:, None] * np.column_stack([np.cos(b), np.sin(b)])).max()
+        if err > 1e-9 * (1.0 + float(r.max())):
+            raise ValueError(f"xy is not the points given by bearings/ranges (off by up to {err:.3g} m)")
+    return xy
 
-    ``method``: ``"split_merge"`` (default, fastest and most accurate), ``"incremental"`` or
-    ``"hough"``. ``params``: any :class:`~linegraph.frontend.fitting.LineParams` field
-    (``min_points=10`` beams, ``min_length=0.10`` m, ``max_gap=0.10`` m, ``covariance=
-    "constant"``, ``sigma_rho``, ``sigma_theta``, ...) or a method's own keyword
-    (``split_threshold`` for split and merge; ``line_threshold``, ``max_outliers`` for
-    incremental; ``rho_res``, ``theta_res``, ``beta_max``, ``min_votes`` ... for Hough).
-    Defaults are tuned for MB2250-like scans (1 cm bins, 0.18 deg beams, <= 10 m).
 
-    Returns a list of :class:`~linegraph.frontend.fitting.ExtractedLine` (canonical
-    ``Segment`` with ``rho >= 0`` in the head frame, 2x2 covariance over ``(rho, theta)``),
-    ordered by bearing. Empty or too small input gives ``[]``. Non-finite input raises
-    ``ValueError`` (this function does not silently drop data); so do negative ranges or
-    weights and unknown parameters.
-    """
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; use one of {METHODS}")
+def _run(method: str, b, r, w, xy, params: dict):
+    """Build the points and call the method (its parameters already split off)."""
     from linegraph.frontend.fitting import LineParams, make_points
 
-    shared = {k: params.pop(k) for k in list(params) if k in _SHARED}
-    line_params = LineParams(**shared)
-    b, r, w = _validate(bearings, ranges, intensities)
+    if method == "msis_hough":
+        from linegraph.frontend.msis_hough import MsisHoughParams, msis_hough
+
+        if w is not None:
+            raise ValueError("msis_hough counts every echo the same; pass intensities=None")
+        cfg = MsisHoughParams(**params)
+        return [] if len(r) < 2 else msis_hough(make_points(b, r, None, xy), cfg)
+    line_params = LineParams(**{k: params.pop(k) for k in list(params) if k in _SHARED})
     if len(r) < 2:
         return []
     if method == "split_merge":
@@ -96,12 +104,50 @@ def extract_lines(bearings, ranges, intensities=None, method: str = "split_merge
         from linegraph.frontend.incremental import incremental as fn
     else:
         from linegraph.frontend.hough import hough as fn
+    return fn(make_points(b, r, w, xy), params=line_params, **params)
+
+
+def extract_lines(bearings, ranges, intensities=None, method: str = "split_merge", *, xy=None,
+                  **params) -> list["ExtractedLine"]:
+    """Line segments from sonar returns given as flat polar arrays (head frame).
+
+    ``bearings`` (rad, CCW from the boresight) and ``ranges`` (m) have one entry per point,
+    any number of points per beam (points of one beam share the exact same bearing value).
+    ``intensities``, when given, weight the fits (category c) and pick each beam's peak;
+    without them every point counts the same (categories a and b).
+
+    ``xy`` (optional, ``(N, 2)``): the same points in Cartesian coordinates, when the caller
+    has them exactly (motion-compensated points, for instance); they are used instead of
+    ``r (cos b, sin b)``, whose round trip would re-round every coordinate. They must agree
+    with ``bearings``/``ranges`` (to 1e-9 relative), else ``ValueError``.
+
+    ``method``: ``"split_merge"`` (default, fastest and most accurate), ``"incremental"`` or
+    ``"hough"`` for multibeam fans; ``"msis_hough"`` for the points of a 360-deg MSIS turn.
+    ``params``: for the multibeam methods any :class:`~linegraph.frontend.fitting.LineParams`
+    field (``min_points=10`` beams, ``min_length=0.10`` m, ``max_gap=0.10`` m, ``covariance=
+    "constant"``, ``sigma_rho``, ``sigma_theta``, ...) or a method's own keyword
+    (``split_threshold`` for split and merge; ``line_threshold``, ``max_outliers`` for
+    incremental; ``rho_res``, ``theta_res``, ``beta_max``, ``min_votes`` ... for Hough);
+    defaults tuned for MB2250-like scans (1 cm bins, 0.18 deg beams, <= 10 m). For
+    ``"msis_hough"`` the fields of :class:`~linegraph.frontend.msis_hough.MsisHoughParams`
+    (its own ``min_points``, ``min_length``, ``max_gap``, covariance floors...; defaults of the
+    marina log's 50-m Miniking), no intensities.
+
+    Returns a list of :class:`~linegraph.frontend.fitting.ExtractedLine` (canonical
+    ``Segment`` with ``rho >= 0`` in the head frame, 2x2 covariance over ``(rho, theta)``),
+    ordered by bearing (``"msis_hough"``: in the order found, strongest first). Empty or too
+    small input gives ``[]``. Non-finite input raises ``ValueError`` (this function does not
+    silently drop data); so do negative ranges or weights and unknown parameters.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; use one of {METHODS}")
+    b, r, w, xy = _validate(bearings, ranges, intensities, xy)
     try:
-        return fn(make_points(b, r, w), params=line_params, **params)
+        return _run(method, b, r, w, xy, dict(params))
     except TypeError as exc:  # an unknown keyword: say which method rejected it
         if "unexpected keyword" in str(exc):
             raise ValueError(f"{method}: {exc}") from None
         raise
 
 
-__all__ = ["extract_lines", "METHODS"]
+__all__ = ["extract_lines", "METHODS", "MULTIBEAM_METHODS"]

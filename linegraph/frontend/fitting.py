@@ -3,7 +3,7 @@ assignment, collinear merging and the line covariance.
 
 Everything is in the sonar head frame (x forward, y left, metres; angles radians).
 
-Weighted total least squares (SPEC 4.4 step 5), closed form: with weights ``w_i``,
+Weighted total least squares (docs/METHOD.md §4.4 step 5), closed form: with weights ``w_i``,
 centroid ``(xbar, ybar)`` and scatter ``Sxx = sum w (x - xbar)^2``, ``Syy``, ``Sxy``::
 
     theta = 0.5 atan2(-2 Sxy, Syy - Sxx),   rho = xbar cos theta + ybar sin theta
@@ -120,7 +120,7 @@ class LineParams:
 
     ``min_points`` counts beams (distinct bearings), so it means the same for one point per
     beam (category a) and for whole peak regions (b, c). ``covariance`` is ``"constant"``
-    (``sigma_rho`` m, ``sigma_theta`` rad, SPEC 4.5, the default) or ``"fit"``
+    (``sigma_rho`` m, ``sigma_theta`` rad, docs/METHOD.md §4.5, the default) or ``"fit"``
     (:func:`fit_covariance`). ``max_incidence`` (rad): segments seen at a steeper angle
     between the ray to their midpoint and their normal are rejected -- a sonar gets no return
     there, so such "lines" are radial streaks of noise.
@@ -166,16 +166,25 @@ class Points:
         return len(self.starts)
 
 
-def make_points(bearings: np.ndarray, ranges: np.ndarray, weights: np.ndarray | None) -> Points:
-    """Sort by bearing (stable: a beam's points keep their order) and group by beam."""
+def make_points(bearings: np.ndarray, ranges: np.ndarray, weights: np.ndarray | None,
+                xy: np.ndarray | None = None) -> Points:
+    """Sort by bearing (stable: a beam's points keep their order) and group by beam.
+
+    ``xy`` ``(N, 2)``: the points' exact Cartesian coordinates when the caller has them
+    (checked by ``extract_lines``); otherwise ``x = r cos b``, ``y = r sin b``."""
     if len(bearings) > 1 and np.any(bearings[1:] < bearings[:-1]):
         order = np.argsort(bearings, kind="stable")
         bearings, ranges = bearings[order], ranges[order]
         weights = None if weights is None else weights[order]
+        xy = None if xy is None else xy[order]
     new = np.concatenate([[True], bearings[1:] != bearings[:-1]]) if len(bearings) else np.zeros(0, bool)
     starts = np.flatnonzero(new)
     beam = np.cumsum(new) - 1
-    return Points(bearings, ranges, weights, ranges * np.cos(bearings), ranges * np.sin(bearings), beam, starts)
+    if xy is None:
+        x, y = ranges * np.cos(bearings), ranges * np.sin(bearings)
+    else:
+        x, y = np.array(xy[:, 0]), np.array(xy[:, 1])
+    return Points(bearings, ranges, weights, x, y, beam, starts)
 
 
 def representatives(p: Points) -> tuple[np.ndarray, np.ndarray]:

@@ -174,26 +174,26 @@ def echo_twins(stream, max_drho: float = 4.5, max_dtheta: float = np.deg2rad(3.0
 
 def main(argv=None) -> int:
     """``python -m linegraph.marina.consistency [--consume M]``: twin rate and scan-to-scan NIS
-    of the bundled log's line sets (defaults, or another ``ScanConfig.consume``)."""
+    of the bundled log's line sets (defaults, or another ``MsisHoughParams.consume``)."""
     import argparse
     from dataclasses import replace
 
     from linegraph.marina.run import MarinaConfig, build_stream, load_data
 
     p = argparse.ArgumentParser(prog="python -m linegraph.marina.consistency", description=main.__doc__)
-    p.add_argument("--consume", type=float, default=None, help="band removed by each line (m); default: ScanConfig")
+    p.add_argument("--consume", type=float, default=None, help="band removed by each line (m); default: MsisHoughParams")
     p.add_argument("--floor-scale", type=float, default=1.0, help="scale both line-covariance floors")
     p.add_argument("--data", default=None, help="a bundle or the original files (default: bundled)")
     a = p.parse_args(argv)
     cfg = MarinaConfig()
-    scan = cfg.scan if a.consume is None else replace(cfg.scan, consume=a.consume)
-    scan = replace(scan, sigma_rho_min=scan.sigma_rho_min * a.floor_scale,
-                   sigma_theta_min_deg=scan.sigma_theta_min_deg * a.floor_scale)
-    stream = build_stream(load_data(a.data), replace(cfg, scan=scan))
+    lines = cfg.scan.lines if a.consume is None else replace(cfg.scan.lines, consume=a.consume)
+    lines = replace(lines, sigma_rho_min=lines.sigma_rho_min * a.floor_scale,
+                    sigma_theta_min_deg=lines.sigma_theta_min_deg * a.floor_scale)
+    stream = build_stream(load_data(a.data), replace(cfg, scan=replace(cfg.scan, lines=lines)))
     share, drho = echo_twins(stream)
     nis = scan_to_scan_nis(stream)
     n = sum(len(e.lines) for e in stream.events if hasattr(e, "lines"))
-    print(f"consume {scan.consume} m, floors {scan.sigma_rho_min:.3f} m / {scan.sigma_theta_min_deg:.2f} deg: "
+    print(f"consume {lines.consume} m, floors {lines.sigma_rho_min:.3f} m / {lines.sigma_theta_min_deg:.2f} deg: "
           f"{n} lines, {100 * share:.1f} % with a twin ({drho.size} pairs); scan-to-scan NIS over {nis.size}: "
           f"mean {nis.mean():.2f}, median {np.median(nis):.2f} (chi2(2) truncated at 9.21: 1.90, 1.37)")
     return 0

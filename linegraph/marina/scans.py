@@ -11,56 +11,32 @@ causally) is::
 Only the relative pose over one 13.8 s turn enters, where compass dead reckoning drifts by
 centimetres.
 
-Line extraction (one line set per 360-deg turn): a Hough transform on the compensated
-Cartesian points (``rho`` signed, ``theta`` in [0, pi)); repeatedly take the strongest cell,
-gather the points within ``inlier`` of its line, refine by total least squares, split the
-support at gaps along the line, keep segments with enough points and length, remove their
-points and their votes. Covariance of a TLS line from ``N`` points with residual variance
-``s^2`` (inflated by ``cov_inflation`` since neighbouring cells of one echo are not
-independent), centroid ``c``, tangent ``t`` and along-line spread ``S = sum (p_i - c).t)^2``::
-
-    var(theta) = k s^2 / S,   var_perp = k s^2 / N,   drho/dtheta = c . t
-    R = [[var_perp + (c.t)^2 var(theta), (c.t) var(theta)], [(c.t) var(theta), var(theta)]]
-
-plus floors ``sigma_rho_min``, ``sigma_theta_min`` (the walls are rough, the echoes wide).
+Line extraction (one line set per 360-deg turn, or per sector of it) goes through the
+frontend: :func:`linegraph.frontend.extract_lines` with ``method="msis_hough"`` (Hough on
+the compensated points, echo-band removal, gap splitting, floored TLS covariance;
+:mod:`linegraph.frontend.msis_hough`, parameters :class:`~linegraph.frontend.msis_hough.MsisHoughParams`
+in ``ScanConfig.lines``). The compensated points go in with their exact Cartesian
+coordinates (``xy``) beside the bearings/ranges the contract takes: a polar round trip
+would re-round them and change the line sets.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from linegraph.geometry import Segment
+from linegraph.frontend import extract_lines
+from linegraph.frontend.msis_hough import MsisHoughParams
 from linegraph.stream import LineObservation, LineScan
 
 
 @dataclass(frozen=True)
 class ScanConfig:
-    """Mounting and extraction parameters (reasons in docs/MARINA.md)."""
+    """Mounting, line-set timing and extraction parameters (reasons in docs/MARINA.md)."""
 
     sense: float = -1.0
     zero_deg: float = 244.0
-    max_range: float = 50.0
-    rho_cell: float = 0.3
-    theta_cell_deg: float = 1.0
-    min_votes: int = 40
-    inlier: float = 1.0
-    #: half-width (m) of the band of points each line removes (None: ``inlier``). A wall's
-    #: MSIS echo is thicker than the fitting band (40-deg vertical beam, 3-deg horizontal beam
-    #: at oblique incidence); what is left behind that band comes back as a parallel twin line
-    #: about 1.2 m behind the first (docs/MARINA.md, "Echo twins")
-    consume: float | None = 4.0
-    max_gap: float = 3.0
-    min_points: int = 40
-    #: chosen by map entropy (``python -m linegraph.marina.select``; docs/MARINA.md)
-    min_length: float = 6.0
-    max_lines: int = 8
-    cov_inflation: float = 10.0
-    #: scan-to-scan NIS (``python -m linegraph.marina.consistency``): mean 1.92 inside the 99 %
-    #: gate, chi2(2) truncated there has 1.90 (docs/MARINA.md item 4)
-    sigma_rho_min: float = 0.40
-    sigma_theta_min_deg: float = 1.8
     #: line sets per 360-deg turn: 1 (a whole 13.8-s turn) or 2 (half turns, ~6.9 s each, as
     #: the thesis's ~6 s line sets); the sectors do not overlap, so no echo is used twice
     sectors_per_turn: int = 1
@@ -68,6 +44,8 @@ class ScanConfig:
     #: causal "seen twice" clutter filter in the frontend (the backends cannot hold a landmark
     #: back until confirmed); 0 disables
     confirm_gate: float = 0.0
+    #: the wall-line extractor (frontend ``msis_hough``); defaults and their reasons are there
+    lines: MsisHoughParams = field(default_factory=MsisHoughParams)
 
 
 def compensate(q: np.ndarray, poses_p: np.ndarray, pose_ref: np.ndarray) -> np.ndarray:
@@ -86,86 +64,13 @@ def head_to_vehicle(head_angle: np.ndarray, r: np.ndarray, cfg: ScanConfig) -> n
     return np.column_stack([r * np.cos(b), r * np.sin(b)])
 
 
-def tls_line(p: np.ndarray) -> tuple[float, float, np.ndarray]:
-    """Total least squares line ``(rho, theta)`` (rho may be negative) and the centroid."""
-    c = p.mean(0)
-    d = p - c
-    sxx, syy, sxy = (d[:, 0] ** 2).sum(), (d[:, 1] ** 2).sum(), (d[:, 0] * d[:, 1]).sum()
-    theta = 0.5 * np.arctan2(-2 * sxy, syy - sxx)
-    return float(c[0] * np.cos(theta) + c[1] * np.sin(theta)), float(theta), c
-
-
-def line_covariance(p: np.ndarray, rho: float, theta: float, c: np.ndarray, cfg: ScanConfig) -> np.ndarray:
-    """TLS covariance over ``(rho, theta)`` (module docstring), with floors."""
-    n = np.array([np.cos(theta), np.sin(theta)])
-    t = np.array([-np.sin(theta), np.cos(theta)])
-    res = p @ n - rho
-    s2 = cfg.cov_inflation * max(float(np.mean(res ** 2)), 1e-4)
-    along = (p - c) @ t
-    vth = max(s2 / max(float((along ** 2).sum()), 1e-9), np.deg2rad(cfg.sigma_theta_min_deg) ** 2)
-    vperp = max(s2 / len(p), cfg.sigma_rho_min ** 2)
-    ct = float(c @ t)
-    return np.array([[vperp + ct * ct * vth, ct * vth], [ct * vth, vth]])
-
-
-def extract_lines(points: np.ndarray, cfg: ScanConfig = ScanConfig()) -> list[LineObservation]:
-    """Wall lines from one compensated scan (P, 2) in V (see module docstring)."""
-    r = np.hypot(points[:, 0], points[:, 1])
-    pts = points[r <= cfg.max_range]
-    if len(pts) < cfg.min_points:
-        return []
-    thetas = np.deg2rad(np.arange(0.0, 180.0, cfg.theta_cell_deg))
-    ct, st = np.cos(thetas), np.sin(thetas)
-    n_rho = int(np.ceil(2 * cfg.max_range / cfg.rho_cell)) + 1
-    # vote index of every (point, theta): rows are points
-    ridx = np.floor((pts[:, :1] * ct + pts[:, 1:] * st + cfg.max_range) / cfg.rho_cell).astype(np.int64)
-    cols = np.arange(len(thetas)) * n_rho
-    flat = ridx + cols
-    acc = np.bincount(flat.ravel(), minlength=len(thetas) * n_rho).astype(np.int64)
-    alive = np.ones(len(pts), bool)
-    out: list[LineObservation] = []
-    for _ in range(cfg.max_lines * 3):
-        if len(out) >= cfg.max_lines:
-            break
-        best = int(np.argmax(acc))
-        if acc[best] < cfg.min_votes:
-            break
-        ti, ri = divmod(best, n_rho)
-        th, rho = thetas[ti], (ri + 0.5) * cfg.rho_cell - cfg.max_range
-        d = pts @ np.array([np.cos(th), np.sin(th)]) - rho
-        inl = alive & (np.abs(d) < cfg.inlier)
-        if inl.sum() < cfg.min_points:
-            acc[best] = 0  # nothing left to support this cell
-            continue
-        rho_f, th_f, _ = tls_line(pts[inl])
-        nf = np.array([np.cos(th_f), np.sin(th_f)])
-        dist = np.abs(pts @ nf - rho_f)
-        inl = alive & (dist < cfg.inlier)
-        # the whole support is consumed (also pieces too short to keep), so a cell never repeats;
-        # with the rest of the wall's echo band, so it does not come back as a twin
-        gone = alive & (dist < (cfg.inlier if cfg.consume is None else max(cfg.consume, cfg.inlier)))
-        acc -= np.bincount(flat[gone].ravel(), minlength=acc.size)
-        alive &= ~gone
-        idx = np.flatnonzero(inl)
-        tf = np.array([-np.sin(th_f), np.cos(th_f)])
-        s = pts[idx] @ tf
-        order = np.argsort(s)
-        idx, s = idx[order], s[order]
-        for run in np.split(np.arange(len(idx)), np.flatnonzero(np.diff(s) > cfg.max_gap) + 1):
-            if len(run) < cfg.min_points or s[run[-1]] - s[run[0]] < cfg.min_length:
-                continue
-            p = pts[idx[run]]
-            rho_s, th_s, c = tls_line(p)
-            ts = np.array([-np.sin(th_s), np.cos(th_s)])
-            along = (p - c) @ ts
-            ns = np.array([np.cos(th_s), np.sin(th_s)])
-            foot = c - ((c @ ns) - rho_s) * ns
-            seg = Segment.from_endpoints(foot + along.min() * ts, foot + along.max() * ts)
-            R = line_covariance(p, rho_s, th_s, c, cfg)
-            if np.cos(seg.theta - th_s) < 0:  # canonical (-rho, theta + pi): cross term flips sign
-                R = R * np.array([[1.0, -1.0], [-1.0, 1.0]])
-            out.append(LineObservation.from_segment(seg, R))
-    return out
+def scan_lines(points: np.ndarray, params: MsisHoughParams = MsisHoughParams()) -> tuple[LineObservation, ...]:
+    """Wall lines of one compensated scan ``points`` (P, 2) in V, as observations for a
+    :class:`LineScan` (the frontend's ``msis_hough``; module docstring)."""
+    bearings = np.arctan2(points[:, 1], points[:, 0])
+    ranges = np.hypot(points[:, 0], points[:, 1])
+    lines = extract_lines(bearings, ranges, method="msis_hough", xy=points, **asdict(params))
+    return tuple(LineObservation.from_segment(ln.segment, ln.cov) for ln in lines)
 
 
 def scan_events(scans, point_t: np.ndarray, track_t: np.ndarray, track: np.ndarray,
@@ -200,7 +105,7 @@ def scan_events(scans, point_t: np.ndarray, track_t: np.ndarray, track: np.ndarr
             ref = interpolate_track(np.array([t_ref]), track_t, track)[0]
             qc = compensate(q, poses, ref)
             clouds[(i, k) if cfg.sectors_per_turn > 1 else i] = qc
-            events.append(LineScan(t_ref, tuple(extract_lines(qc, cfg))))
+            events.append(LineScan(t_ref, scan_lines(qc, cfg.lines)))
     events = confirm_lines(events, track_t, track, cfg.confirm_gate)
     return events, clouds
 

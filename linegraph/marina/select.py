@@ -1,7 +1,7 @@
 """DGPS-free model selection on the marina log: ``python -m linegraph.marina.select --out DIR``.
 
-Candidates (iSAM2, everything else at the :class:`MarinaConfig` defaults): the frontend's
-``ScanConfig.min_length`` and the joint DVL scale prior ``MarinaConfig.odometry_scale_sigma``
+Candidates (iSAM2, everything else at the :class:`MarinaConfig` defaults): the extractor's
+``ScanConfig.lines.min_length`` and the joint DVL scale prior ``MarinaConfig.odometry_scale_sigma``
 (None = no scale estimated), varied one at a time from the defaults, then the 2 x 2 cross of
 the two best values of each. Each candidate is scored by the **map entropy** of its final
 trajectory (:func:`linegraph.marina.consistency.trajectory_map_entropy`, 0.5-m cells; the
@@ -43,7 +43,8 @@ SCORE = "map_entropy"
 
 
 def candidate_config(base: MarinaConfig, min_length: float, sigma: Optional[float]) -> MarinaConfig:
-    return replace(base, scan=replace(base.scan, min_length=float(min_length)), odometry_scale_sigma=sigma)
+    lines = replace(base.scan.lines, min_length=float(min_length))
+    return replace(base, scan=replace(base.scan, lines=lines), odometry_scale_sigma=sigma)
 
 
 def _name(min_length: float, sigma: Optional[float]) -> str:
@@ -198,7 +199,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     data = load_data(args.data)
     base = MarinaConfig()
-    L0, s0 = base.scan.min_length, base.odometry_scale_sigma
+    L0, s0 = base.scan.lines.min_length, base.odometry_scale_sigma
     done: dict[tuple, dict] = {}
     estimates: dict = {}
 

@@ -1,0 +1,194 @@
+"""Hough extraction on the points of a full 360-deg MSIS turn (docs/METHOD.md §4.4, §7).
+
+A mechanically scanned sonar's turn is a cloud of echoes all around the vehicle, some metres
+thick where a wall is (docs/MARINA.md, "Echo twins"), not a fan of beams with one first
+return each; so this extractor votes with the Cartesian points themselves. Input: the points
+of :func:`linegraph.frontend.extract_lines` (``method="msis_hough"``), normally with their
+exact Cartesian coordinates passed as ``xy`` (motion-compensated points have no exact polar
+form: converting them to bearings/ranges and back re-rounds every coordinate).
+
+Accumulator: ``theta`` in ``[0, pi)`` (cells of ``theta_cell_deg``), signed
+``rho = x cos theta + y sin theta`` in ``[-max_range, max_range]`` (cells of ``rho_cell``);
+one vote per point and cell. Then, repeatedly: take the strongest cell (stop below
+``min_votes``); gather the live points within ``inlier`` of its line, refine by total least
+squares (:func:`signed_tls_line`) and gather again around the refined line; remove the points
+within ``max(consume, inlier)`` and their votes (the whole echo band, so the rest of a thick
+wall echo does not come back as a parallel twin line); split the support at gaps along the
+line (:func:`linegraph.frontend.hough.split_at_gaps`); keep runs with ``min_points`` points
+spanning ``min_length``, each refitted by TLS, with the covariance of
+:func:`floored_tls_covariance`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from linegraph.errors import ConfigError
+from linegraph.frontend.fitting import ExtractedLine, Points
+from linegraph.frontend.hough import split_at_gaps
+from linegraph.geometry import Segment
+
+
+@dataclass(frozen=True)
+class MsisHoughParams:
+    """Parameters of :func:`msis_hough`; defaults are the marina log's (Tritech Miniking,
+    50 m, 1.8-deg steps; reasons and how each was chosen: docs/MARINA.md, parameter table)."""
+
+    #: the sonar's range; far lines are as consistent as near ones (docs/MARINA.md item 4)
+    max_range: float = 50.0
+    #: ~3 range bins
+    rho_cell: float = 0.3
+    #: below the 1.8-deg step of the head
+    theta_cell_deg: float = 1.0
+    #: a real wall over 6 m gives hundreds of cells; clutter blobs fewer
+    min_votes: int = 40
+    #: the fitting band: the dense part of a wall's echo (the whole band is up to ~4 m thick)
+    inlier: float = 1.0
+    #: half-width (m) of the band of points each line removes (None: ``inlier``). A wall's
+    #: MSIS echo is thicker than the fitting band (40-deg vertical beam, 3-deg horizontal beam
+    #: at oblique incidence); what is left behind that band comes back as a parallel twin line
+    #: about 1.2 m behind the first (docs/MARINA.md, "Echo twins")
+    consume: float | None = 4.0
+    #: split collinear walls with gaps (marina berths)
+    max_gap: float = 3.0
+    #: points (not beams) a kept segment needs, like ``min_votes``
+    min_points: int = 40
+    #: chosen by map entropy (``python -m linegraph.marina.select``; docs/MARINA.md)
+    min_length: float = 6.0
+    #: the marina shows a handful of walls per turn
+    max_lines: int = 8
+    #: neighbouring echo cells are correlated, so ``N`` points carry less than ``N``
+    #: independent residuals; the floors dominate anyway
+    cov_inflation: float = 10.0
+    #: scan-to-scan NIS (``python -m linegraph.marina.consistency``): mean 1.92 inside the 99 %
+    #: gate, chi2(2) truncated there has 1.90 (docs/MARINA.md item 4)
+    sigma_rho_min: float = 0.40
+    sigma_theta_min_deg: float = 1.8
+
+    def __post_init__(self) -> None:
+        positive = dict(max_range=self.max_range, rho_cell=self.rho_cell, theta_cell_deg=self.theta_cell_deg,
+                        inlier=self.inlier, max_gap=self.max_gap, cov_inflation=self.cov_inflation)
+        bad = [k for k, v in positive.items() if not v > 0]
+        if self.consume is not None and not self.consume >= 0:
+            bad.append("consume")
+        bad += [k for k in ("min_length", "sigma_rho_min", "sigma_theta_min_deg", "max_lines", "min_votes")
+                if not getattr(self, k) >= 0]
+        if bad:
+            raise ConfigError(f"MsisHoughParams: {', '.join(bad)} out of range (see the field comments)")
+        if self.min_points < 2:
+            raise ConfigError(f"MsisHoughParams: min_points must be >= 2 (a line needs two points), got {self.min_points}")
+
+
+def signed_tls_line(p: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """Unweighted total least squares line through ``p`` (P, 2) and its centroid ``c``.
+
+    With the centred scatter ``Sxx, Syy, Sxy``: ``theta = 0.5 atan2(-2 Sxy, Syy - Sxx)``,
+    ``rho = c . (cos theta, sin theta)``; ``theta`` stays in ``(-pi/2, pi/2]`` and ``rho`` may
+    be negative (not canonical: the caller canonicalises the finished segment).
+    """
+    c = p.mean(0)
+    d = p - c
+    sxx, syy, sxy = (d[:, 0] ** 2).sum(), (d[:, 1] ** 2).sum(), (d[:, 0] * d[:, 1]).sum()
+    theta = 0.5 * np.arctan2(-2 * sxy, syy - sxx)
+    return float(c[0] * np.cos(theta) + c[1] * np.sin(theta)), float(theta), c
+
+
+def floored_tls_covariance(p: np.ndarray, rho: float, theta: float, c: np.ndarray,
+                           params: MsisHoughParams) -> np.ndarray:
+    """Covariance over ``(rho, theta)`` of the TLS line of ``N`` points ``p``, inflated and floored.
+
+    Residual variance ``s^2 = k max(mean(r_i^2), 1e-4)`` (``k = cov_inflation``), tangent ``t``,
+    along-line spread ``S = sum ((p_i - c) . t)^2``::
+
+        var(theta) = max(s^2 / S, sigma_theta_min^2),   var_perp = max(s^2 / N, sigma_rho_min^2)
+        R = [[var_perp + (c.t)^2 var(theta), (c.t) var(theta)], [(c.t) var(theta), var(theta)]]
+
+    (``drho/dtheta = c . t``). Not :func:`linegraph.frontend.fitting.fit_covariance`: that one
+    has no inflation, floors the residual instead of each variance and corrects by
+    ``N / (N - 2)``; the marina's floors were set by NIS on this form.
+    """
+    n = np.array([np.cos(theta), np.sin(theta)])
+    t = np.array([-np.sin(theta), np.cos(theta)])
+    res = p @ n - rho
+    s2 = params.cov_inflation * max(float(np.mean(res ** 2)), 1e-4)
+    along = (p - c) @ t
+    vth = max(s2 / max(float((along ** 2).sum()), 1e-9), np.deg2rad(params.sigma_theta_min_deg) ** 2)
+    vperp = max(s2 / len(p), params.sigma_rho_min ** 2)
+    ct = float(c @ t)
+    return np.array([[vperp + ct * ct * vth, ct * vth], [ct * vth, vth]])
+
+
+def _votes(pts: np.ndarray, params: MsisHoughParams):
+    """``(flat, acc, thetas, n_rho)``: each point's cell index per theta (rows are points) and
+    the vote count of every cell ``theta_index * n_rho + rho_index``."""
+    thetas = np.deg2rad(np.arange(0.0, 180.0, params.theta_cell_deg))
+    ct, st = np.cos(thetas), np.sin(thetas)
+    n_rho = int(np.ceil(2 * params.max_range / params.rho_cell)) + 1
+    ridx = np.floor((pts[:, :1] * ct + pts[:, 1:] * st + params.max_range) / params.rho_cell).astype(np.int64)
+    flat = ridx + np.arange(len(thetas)) * n_rho
+    acc = np.bincount(flat.ravel(), minlength=len(thetas) * n_rho).astype(np.int64)
+    return flat, acc, thetas, n_rho
+
+
+def _segment_line(p: np.ndarray, beams: np.ndarray, params: MsisHoughParams) -> ExtractedLine:
+    """TLS refit of one kept run ``p`` (along-line order) into a canonical segment spanning its
+    points' projections, with the covariance in the canonical ``(rho, theta)``."""
+    rho_s, th_s, c = signed_tls_line(p)
+    ts = np.array([-np.sin(th_s), np.cos(th_s)])
+    along = (p - c) @ ts
+    ns = np.array([np.cos(th_s), np.sin(th_s)])
+    foot = c - ((c @ ns) - rho_s) * ns
+    seg = Segment.from_endpoints(foot + along.min() * ts, foot + along.max() * ts)
+    R = floored_tls_covariance(p, rho_s, th_s, c, params)
+    if np.cos(seg.theta - th_s) < 0:  # canonical (-rho, theta + pi): cross term flips sign
+        R = R * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    residual = float(np.sqrt(np.mean((p @ ns - rho_s) ** 2)))
+    return ExtractedLine(seg, R, len(p), int(np.unique(beams).size), residual)
+
+
+def msis_hough(points: Points, params: MsisHoughParams = MsisHoughParams()) -> list[ExtractedLine]:
+    """Wall lines of one MSIS turn (module docstring), in the order found (strongest first).
+
+    ``points``: built and validated by ``extract_lines``; unweighted (every echo counts the
+    same). Points beyond ``max_range`` are dropped first.
+    """
+    keep = points.range <= params.max_range
+    pts = np.column_stack([points.x, points.y])[keep]
+    beam = points.beam[keep]
+    if len(pts) < params.min_points:
+        return []
+    flat, acc, thetas, n_rho = _votes(pts, params)
+    band = params.inlier if params.consume is None else max(params.consume, params.inlier)
+    alive = np.ones(len(pts), bool)
+    out: list[ExtractedLine] = []
+    for _ in range(params.max_lines * 3):
+        if len(out) >= params.max_lines:
+            break
+        best = int(np.argmax(acc))
+        if acc[best] < params.min_votes:
+            break
+        ti, ri = divmod(best, n_rho)
+        th, rho = thetas[ti], (ri + 0.5) * params.rho_cell - params.max_range
+        d = pts @ np.array([np.cos(th), np.sin(th)]) - rho
+        inl = alive & (np.abs(d) < params.inlier)
+        if inl.sum() < params.min_points:
+            acc[best] = 0  # nothing left to support this cell
+            continue
+        rho_f, th_f, _ = signed_tls_line(pts[inl])
+        dist = np.abs(pts @ np.array([np.cos(th_f), np.sin(th_f)]) - rho_f)
+        inl = alive & (dist < params.inlier)
+        # the whole support is consumed (also pieces too short to keep), so a cell never
+        # repeats; with the rest of the wall's echo band, so it does not come back as a twin
+        gone = alive & (dist < band)
+        acc -= np.bincount(flat[gone].ravel(), minlength=acc.size)
+        alive &= ~gone
+        idx = np.flatnonzero(inl)
+        s = np.empty(len(pts))  # position along the refined line, by point index
+        s[idx] = pts[idx] @ np.array([-np.sin(th_f), np.cos(th_f)])
+        for run in split_at_gaps(s[idx], idx, params.max_gap):
+            if len(run) < params.min_points or s[run[-1]] - s[run[0]] < params.min_length:
+                continue
+            out.append(_segment_line(pts[run], beam[run], params))
+    return out
