@@ -20,8 +20,8 @@ from linegraph import __version__
 
 BENCHMARKS: dict[str, str] = {
     "graph": "linegraph.bench.graph:main",
-    "extraction": "linegraph.frontend.bench:extraction_main",
-    "uncertainty": "linegraph.frontend.bench:uncertainty_main",
+    "extraction": "linegraph.bench.extraction:main",
+    "uncertainty": "linegraph.bench.uncertainty:main",
     "filters": "linegraph.bench.filters:main",
     "attention": "linegraph.bench.attention:main",
 }

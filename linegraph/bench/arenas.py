@@ -1,10 +1,10 @@
-"""The three 10 m x 10 m line-extraction arenas (SPEC 6) and their sonar paths.
+"""The three 10 m x 10 m line-extraction arenas (docs/METHOD.md §6) and their sonar paths.
 
-The arenas are *data*: ``linegraph/scenarios/extraction_arena_{1,2,3}.json`` (the map format
-of :mod:`linegraph.sim.world`, plus a ``sonar_poses`` list of ``[x, y, psi]`` in the map
-frame, one per frame). This module is how they were made (``python -m
-linegraph.frontend.arenas`` rewrites them); the benchmark only reads the files, which stay
-fixed once results are published.
+The arenas are *data*: the scenarios ``extraction_arena_{1,2,3}`` (the map format of
+:mod:`linegraph.sim.world`, plus a ``sonar_poses`` list of ``[x, y, psi]`` in the map frame,
+one per frame), read by :func:`load_arena` through :func:`linegraph.sim.world.load_map`. This
+module is also how they were made (``python -m linegraph.bench.arenas [FOLDER]`` rewrites
+them); the benchmarks only read the files, which stay fixed once results are published.
 
 1. *Room with columns*: square walls, four square columns (0.6-0.8 m), one partial wall.
 2. *Irregular hall*: chamfered corners (oblique walls), an L-shaped inner wall, rotated
@@ -22,7 +22,20 @@ from pathlib import Path
 
 import numpy as np
 
+from linegraph.errors import DataError
+from linegraph.sim.world import load_map
+
 N_POSES = 1000
+ARENAS = ("extraction_arena_1", "extraction_arena_2", "extraction_arena_3")
+
+
+def load_arena(name: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(segments (N,2,2), poses (M,3))`` of an arena scenario (or a map file path)."""
+    m = load_map(name)
+    poses = np.asarray(m.extra.get("sonar_poses", []), dtype=float).reshape(-1, 3)
+    if len(poses) == 0:
+        raise DataError(f"{name}: no 'sonar_poses' in the map file")
+    return m.segments, poses
 
 
 def _box(cx, cy, w, h, angle=0.0) -> list[list[float]]:
@@ -101,7 +114,8 @@ def make_arena(k: int) -> dict:
 
 
 def write_arenas(folder: str | Path) -> list[Path]:
-    """Write the three arena files into ``folder``."""
+    """Write the three arena files into ``folder`` (created if missing)."""
+    Path(folder).mkdir(parents=True, exist_ok=True)
     out = []
     for k in (1, 2, 3):
         p = Path(folder) / f"extraction_arena_{k}.json"

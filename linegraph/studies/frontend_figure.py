@@ -1,6 +1,6 @@
 """The frontend figure: a simulated MB2250 polar image with the extracted lines over it.
 
-``python -m linegraph.frontend.picture docs/frontend.png [--seed N]`` writes it. Left: the
+``python -m linegraph.studies.frontend_figure docs/frontend.png [--seed N]`` writes it. Left: the
 polar image (bearing x range, as the sonar delivers it) with the category-c first-peak
 points and the split-and-merge segments drawn back into polar coordinates. Right: the same
 scan in the head frame (x forward, y left) with the true walls for comparison.
@@ -12,6 +12,13 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+
+from linegraph.bench.arenas import load_arena
+from linegraph.frontend import extract_lines
+from linegraph.frontend.image import extract_points
+from linegraph.frontend.sensors import MB2250
+from linegraph.frontend.simulate import simulate_image, visible_lines
+from linegraph.geometry import inverse_transform_points
 
 
 def _polar_curve(seg, n: int = 60):
@@ -25,14 +32,6 @@ def render_frontend_figure(path: str | Path, seed: int = 0, arena: str = "extrac
     from linegraph.plotting import pyplot
 
     plt = pyplot()
-
-    from linegraph.frontend import extract_lines
-    from linegraph.frontend.bench import load_arena
-    from linegraph.frontend.image import extract_points
-    from linegraph.frontend.sensors import MB2250
-    from linegraph.frontend.simulate import simulate_image, visible_lines
-    from linegraph.geometry import inverse_transform_points
-
     segments, poses = load_arena(arena)
     pose = poses[pose_index % len(poses)]
     rng = np.random.default_rng(seed)

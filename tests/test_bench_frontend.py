@@ -1,4 +1,4 @@
-"""Smoke tests of the frontend benchmarks and the figure (quick mode)."""
+"""The extraction and uncertainty benchmarks (quick mode), their arenas, and the frontend figure."""
 
 import json
 from argparse import Namespace
@@ -6,7 +6,8 @@ from argparse import Namespace
 import numpy as np
 import pytest
 
-from linegraph.frontend import bench
+from linegraph.bench import extraction, uncertainty
+from linegraph.bench.arenas import ARENAS, load_arena, make_arena
 
 
 def test_extraction_match_counts_found_lines():
@@ -14,17 +15,28 @@ def test_extraction_match_counts_found_lines():
     from linegraph.geometry import Segment
 
     truth = [VisibleLine(0, Segment(4.0, 0.2, 2.0, 0.0), 50)]
-    tally = bench.Tally()
-    bench.match([Segment(4.05, 0.21, 1.0, 0.5), Segment(9.0, 1.0, 1.0, 0.0)], truth, tally)
+    tally = extraction.Tally()
+    extraction.match([Segment(4.05, 0.21, 1.0, 0.5), Segment(9.0, 1.0, 1.0, 0.0)], truth, tally)
     assert (tally.found, tally.visible, tally.segments) == (1, 1, 2)
     assert tally.d_rho[0] == pytest.approx(0.05)
-    tally2 = bench.Tally()
-    bench.match([Segment(4.0, 0.2, 1.0, 5.0)], truth, tally2)       # right line, wrong place
+    tally2 = extraction.Tally()
+    extraction.match([Segment(4.0, 0.2, 1.0, 5.0)], truth, tally2)       # right line, wrong place
     assert tally2.found == 0
 
 
+def test_arena_files_are_what_the_generator_makes():
+    # the benchmarks read the shipped scenario files through sim.world.load_map; they must be
+    # the generator's output (rounded as written), so regenerating changes nothing
+    for k, name in enumerate(ARENAS, start=1):
+        segments, poses = load_arena(name)
+        made = make_arena(k)
+        np.testing.assert_array_equal(segments.reshape(-1, 4), made["segments"])
+        np.testing.assert_array_equal(poses, made["sonar_poses"])
+        assert len(poses) == 1000
+
+
 def test_extraction_benchmark_quick(tmp_path, capsys):
-    assert bench.extraction_main(Namespace(quick=True, seed=0, out=str(tmp_path))) == 0
+    assert extraction.main(Namespace(quick=True, seed=0, out=str(tmp_path))) == 0
     text = capsys.readouterr().out
     assert "Split & merge c" in text and "cv2.HoughLinesP" in text and "targets" in text
     res = json.loads((tmp_path / "bench_extraction.json").read_text())
@@ -36,7 +48,7 @@ def test_extraction_benchmark_quick(tmp_path, capsys):
 
 
 def test_uncertainty_benchmark_quick(tmp_path, capsys):
-    assert bench.uncertainty_main(Namespace(quick=True, seed=0, out=str(tmp_path))) == 0
+    assert uncertainty.main(Namespace(quick=True, seed=0, out=str(tmp_path))) == 0
     text = capsys.readouterr().out
     assert "constant" in text and "Hough accumulator, a" in text
     res = json.loads((tmp_path / "bench_uncertainty.json").read_text())
@@ -45,7 +57,7 @@ def test_uncertainty_benchmark_quick(tmp_path, capsys):
 
 
 def test_frontend_figure(tmp_path):
-    from linegraph.frontend.picture import render_frontend_figure
+    from linegraph.studies.frontend_figure import render_frontend_figure
 
     path = render_frontend_figure(tmp_path / "f.png", seed=1)
     assert path.exists() and path.stat().st_size > 20_000
