@@ -91,7 +91,7 @@ def test_marina_config_json_reads_back_to_the_same_config(tmp_path):
     from linegraph.config import from_dict
     from linegraph.jobs.marina import MarinaJobConfig, run_marina
 
-    cfg = from_dict(MarinaJobConfig, {"marina": {"scan": {"consume": 3.5}}, "backend": {"robust": "huber"}})
+    cfg = from_dict(MarinaJobConfig, {"marina": {"scan": {"lines": {"consume": 3.5}}}, "backend": {"robust": "huber"}})
     run_marina(cfg, out=tmp_path, plot=False, progress=False, scan_indices=range(12, 20))
     assert from_dict(MarinaJobConfig, json.loads((tmp_path / "config.json").read_text())) == cfg
 
@@ -113,7 +113,7 @@ def test_help_lists_every_default_and_scenarios_are_listed(capsys):
     with pytest.raises(SystemExit):
         main(["marina", "--help"])
     text = capsys.readouterr().out
-    for key in ("marina.scan.consume", "backend.graph.relinearize_skip", "backend.association.max_gap",
+    for key in ("marina.scan.lines.consume", "backend.graph.relinearize_skip", "backend.association.max_gap",
                 "marina.align_window"):
         assert key in text
     assert main(["scenarios"]) == 0

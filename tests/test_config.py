@@ -27,7 +27,7 @@ from linegraph.config import (
     format_value, from_dict, load_config_file, merge, parse_set, resolve, to_dict,
 )
 from linegraph.errors import ConfigError
-from linegraph.marina.scans import ScanConfig
+from linegraph.frontend.msis_hough import MsisHoughParams
 
 
 # ----------------------------------------------------------------------------- a test config tree
@@ -77,7 +77,7 @@ class Command:
 
     backend: BackendConfig = field(default_factory=BackendConfig)
     graph: GraphConfig = field(default_factory=GraphConfig)
-    scan: ScanConfig = field(default_factory=ScanConfig)
+    scan: MsisHoughParams = field(default_factory=MsisHoughParams)
 
 
 @dataclass(frozen=True)
@@ -125,7 +125,7 @@ def _from_listing(cls):
 # ----------------------------------------------------------------------------- every config in the repo
 
 EXPECTED = {"AssociationConfig", "BackendConfig", "GraphConfig", "KFMapperConfig", "PHDConfig", "PTUConfig",
-            "LineSensorConfig", "NavConfig", "ScanConfig", "MarinaConfig", "MarinaJobConfig", "SimulateConfig",
+            "LineSensorConfig", "NavConfig", "ScanConfig", "MsisHoughParams", "MarinaConfig", "MarinaJobConfig", "SimulateConfig",
             "FilterConfig", "ExperimentConfig"}
 
 
@@ -163,9 +163,9 @@ def test_repo_configs_keep_their_nested_defaults_and_reasons():
     rows = {key: (kind, default, reason) for key, kind, default, reason in describe(MarinaJobConfig)}
     # the marina's association is AssociationConfig(alpha=0.99, max_gap=3.0), not the class default 1.0
     assert rows["backend.association.max_gap"][1] == "3.0"
-    assert rows["marina.scan.consume"][0] == "float | none"
-    assert rows["marina.scan.consume"][2].startswith("half-width (m) of the band of points each line removes")
-    assert "parallel twin line" in rows["marina.scan.consume"][2]  # the four #: lines joined
+    assert rows["marina.scan.lines.consume"][0] == "float | none"
+    assert rows["marina.scan.lines.consume"][2].startswith("half-width (m) of the band of points each line removes")
+    assert "parallel twin line" in rows["marina.scan.lines.consume"][2]  # the four #: lines joined
     assert rows["backend.robust"][:2] == ("str | none", '"cauchy"')
     assert rows["backend.robust"][2].startswith('"huber", "cauchy" or None: robust kernel on line observations')
     back = from_dict(MarinaJobConfig, {"backend": {"association": {"alpha": 0.95}}})

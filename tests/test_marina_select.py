@@ -28,8 +28,9 @@ def test_selection_is_the_minimum_entropy_whatever_the_dgps_error():
 def test_candidate_config_changes_only_the_two_parameters():
     base = MarinaJobConfig()
     c = candidate_config(base, 4.0, 0.01)
-    assert c.marina.scan.min_length == 4.0 and c.backend.graph.odometry_scale_sigma == 0.01
-    assert c.marina.scan.max_range == base.marina.scan.max_range and c.marina.nav == base.marina.nav
+    assert c.marina.scan.lines.min_length == 4.0 and c.backend.graph.odometry_scale_sigma == 0.01
+    assert c.marina.scan.lines.max_range == base.marina.scan.lines.max_range and c.marina.nav == base.marina.nav
+    assert c.marina.scan.sense == base.marina.scan.sense
     assert c.backend.robust == base.backend.robust and c.backend.association == base.backend.association
 
 

@@ -1,7 +1,7 @@
 """DGPS-free model selection on the marina log: ``python -m linegraph.studies.marina_select --out DIR``.
 
 Candidates (iSAM2, everything else at the :class:`~linegraph.jobs.marina.MarinaJobConfig`
-defaults): the frontend's ``marina.scan.min_length`` and the joint DVL scale prior
+defaults): the extractor's ``marina.scan.lines.min_length`` and the joint DVL scale prior
 ``backend.graph.odometry_scale_sigma``
 (None = no scale estimated), varied one at a time from the defaults, then the 2 x 2 cross of
 the two best values of each. Each candidate is scored by the **map entropy** of its final
@@ -51,7 +51,8 @@ SCORE = "map_entropy"
 
 def candidate_config(base: MarinaJobConfig, min_length: float, sigma: Optional[float]) -> MarinaJobConfig:
     """``base`` with the scan's ``min_length`` and the DVL scale prior ``sigma`` (None: off)."""
-    marina = replace(base.marina, scan=replace(base.marina.scan, min_length=float(min_length)))
+    lines = replace(base.marina.scan.lines, min_length=float(min_length))
+    marina = replace(base.marina, scan=replace(base.marina.scan, lines=lines))
     backend = replace(base.backend, graph=replace(base.backend.graph, odometry_scale_sigma=sigma))
     return replace(base, marina=marina, backend=backend)
 
@@ -194,7 +195,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     data = load_data(args.data)
     base = MarinaJobConfig()
-    L0, s0 = base.marina.scan.min_length, base.backend.graph.odometry_scale_sigma
+    L0, s0 = base.marina.scan.lines.min_length, base.backend.graph.odometry_scale_sigma
     done: dict[tuple, dict] = {}
     estimates: dict = {}
 
