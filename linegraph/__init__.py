@@ -1,13 +1,22 @@
 """linegraph: factor-graph SLAM with sonar line landmarks for structured underwater places.
 
-Layers, lowest first (a layer never imports a higher one):
+Layers, lowest first; a module imports only its own layer and lower ones, not even inside
+functions (``tests/test_layers.py`` holds the order):
 
-* :mod:`linegraph.geometry` -- lines, segments, SE(2) helpers (numpy only)
-* :mod:`linegraph.factors` -- the line observation model and GTSAM factors
-* :mod:`linegraph.frontend` -- sonar simulation, image processing, line extraction
-* :mod:`linegraph.backends` -- dead reckoning, iSAM2, batch (and the filters)
-* :mod:`linegraph.attention` -- salience and pan-tilt control
-* :mod:`linegraph.sim`, :mod:`linegraph.evaluation`, :mod:`linegraph.cli`
+* :mod:`linegraph.geometry`, :mod:`linegraph.line_model` -- SE(2), lines and segments; the
+  one line observation model (numpy only)
+* :mod:`linegraph.stream`, :mod:`linegraph.recording` -- the events every backend consumes, the
+  estimate it exposes, and what a source hands the pipeline
+* :mod:`linegraph.factors` (GTSAM factors), :mod:`linegraph.frontend` (sonar simulation, image
+  processing, line extraction), :mod:`linegraph.datasets` (log loaders)
+* :mod:`linegraph.sim` (simulated scenarios), :mod:`linegraph.backends` (dead reckoning,
+  iSAM2, batch, EKF, UKF), :mod:`linegraph.mapping` (GM-PHD, KF), :mod:`linegraph.attention`
+  (salience, PTU, policies), :mod:`linegraph.marina` (the marina log as a recording)
+* :mod:`linegraph.pipeline` -- one loop, one evaluator, one writer, one job
+* :mod:`linegraph.jobs`, :mod:`linegraph.experiments`, :mod:`linegraph.bench`,
+  :mod:`linegraph.studies`, :mod:`linegraph.cli` -- commands, experiments, benchmarks, figures
+
+The method (conventions, models, equations, parameters) is in ``docs/METHOD.md``.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

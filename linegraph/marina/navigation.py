@@ -37,23 +37,25 @@ from linegraph.stream import Control, Heading
 
 @dataclass(frozen=True)
 class NavConfig:
-    """Navigation parameters (every value and its reason is listed in docs/MARINA.md).
+    """Navigation parameters (every value and its reason is listed in docs/MARINA.md)."""
 
-    ``sigma_v``: DVL velocity noise per axis, m/s; ``sigma_omega``: yaw-rate noise, rad/s;
-    ``sigma_heading``: compass noise, rad; ``heading_every``: emit one Heading per this many
-    MTi samples, or 0: one Heading at every keyframe (scan) time only -- the default, since
-    the compass error is correlated over seconds (autocorrelation 0.94 at 1 s, 0.25 at 13.8 s
-    after the calibration), so 1-Hz samples fused as independent would overweight it; ``dvl_y_sign``: +1/-1, sign of DVL Y in V's y (left); ``max_velocity_gap``:
-    s, longest stretch without a valid DVL sample that is bridged by interpolation (longer
-    gaps give zero velocity with a large covariance).
-    """
-
+    #: DVL velocity noise per axis, m/s
     sigma_v: float = 0.38
-    sigma_omega: float = np.deg2rad(1.0)
-    sigma_heading: float = np.deg2rad(2.0)
+    #: yaw-rate noise, rad/s
+    sigma_omega: float = float(np.deg2rad(1.0))
+    #: compass noise, rad
+    sigma_heading: float = float(np.deg2rad(2.0))
+    #: emit one Heading per this many MTi samples, or 0: one Heading at every keyframe (scan)
+    #: time only -- the default, since the compass error is correlated over seconds
+    #: (autocorrelation 0.94 at 1 s, 0.25 at 13.8 s after the calibration), so 1-Hz samples
+    #: fused as independent would overweight it
     heading_every: int = 0
+    #: +1/-1, sign of DVL Y in the vehicle's y (left)
     dvl_y_sign: float = 1.0
+    #: where the absolute heading comes from: "mti" (the MTi compass) or "dvl" (its own compass)
     heading_source: str = "mti"
+    #: s, longest stretch without a valid DVL sample that is bridged by interpolation (longer
+    #: gaps give zero velocity with a large covariance)
     max_velocity_gap: float = 5.0
     #: heading of the dead-reckoned track used for motion compensation ("gyro" or "compass")
     compensation_heading: str = "gyro"
