@@ -32,6 +32,10 @@ class GeometryError(DataError):
 
 def wrap_angle(a):
     """Wrap angle(s) to ``(-pi, pi]``. Works on scalars and arrays."""
+    if isinstance(a, float):
+        # the scalar hot path (the line model inside GTSAM callbacks): the same float64
+        # operations without the round trip through a 0-d array
+        return float(np.pi - np.mod(np.pi - a, TWO_PI))
     w = np.pi - np.mod(np.pi - np.asarray(a, dtype=float), TWO_PI)
     return float(w) if np.ndim(w) == 0 else w
 

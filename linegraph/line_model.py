@@ -1,0 +1,268 @@
+"""The line observation model (docs/METHOD.md §2): the one copy of its equations.
+
+A map line ``m = (rho_m, theta_m)`` (frame W) seen from pose ``(x, y, psi)`` is predicted in
+the vehicle frame as (:func:`predict`, :func:`to_vehicle`)::
+
+    rho_p   = rho_m - x cos(theta_m) - y sin(theta_m)
+    theta_p = theta_m - psi
+
+and a vehicle-frame line ``z = (rho_z, theta_z)`` is placed in W by its inverse ``g(z)``
+(:func:`to_world`)::
+
+    g(z) = (rho_z + x cos(theta_z + psi) + y sin(theta_z + psi),  theta_z + psi)
+
+**Four configurations.** The sonar reports lines in canonical form (``rho_z >= 0``). A line
+*cuts* the segment from the map origin to the vehicle when its signed offsets of vehicle and
+origin differ in sign (:func:`cuts_origin_vehicle`; the origin's offset of a vehicle-frame
+line is the ``rho`` of ``g(z)``); that test, applied to the measured and the predicted line,
+gives the four configurations of the thesis (:func:`configuration`). Which of the two forms
+of the prediction to compare with is exactly the one whose normal agrees with the measured
+normal to within 90 degrees, so the residual compares against that form: it equals the
+four-case rule wherever the cases are well defined, and it stays continuous where they are
+not (a line through the vehicle or the origin), which the case split is not.
+
+**Residual** ``e = h(pose, m) - z`` (:func:`residual`, :func:`linearise`) with ``h`` the
+chosen form of the prediction::
+
+    dtheta = wrap(theta_p - theta_z),   s = -1 if |dtheta| > pi/2 else +1
+    e = (s rho_p - rho_z,  wrap(theta_p + (s < 0) pi - theta_z))
+
+``model="single"`` is the naive model that never flips (``s = +1`` always): kept only to
+show why a line filter without the configuration logic diverges.
+
+**Jacobians** (first rows multiplied by ``s``). W.r.t. the landmark ``(rho_m, theta_m)``::
+
+    d rho_p   / d(rho_m, theta_m) = (1, x sin theta_m - y cos theta_m)
+    d theta_p / d(rho_m, theta_m) = (0, 1)
+
+w.r.t. the pose, in one of two conventions (``pose_coords``):
+
+* ``"local"`` -- GTSAM ``Pose2`` local coordinates, a body-frame right perturbation
+  ``pose * Exp([vx, vy, w])`` (the factor graphs)::
+
+      d rho_p / d(vx, vy, w) = (-cos theta_p, -sin theta_p, 0),   d theta_p / d(...) = (0, 0, -1)
+
+* ``"world"`` -- the filters' state ``(x, y, psi)`` directly::
+
+      d rho_p / d(x, y, psi) = (-cos theta_m, -sin theta_m, 0),   d theta_p / d(...) = (0, 0, -1)
+
+``g(z)``'s Jacobians w.r.t. ``(x, y, psi)`` and ``(rho_z, theta_z)``, with
+``a = theta_z + psi`` and ``r_a = -x sin a + y cos a``::
+
+    G_x = [[cos a, sin a, r_a], [0, 0, 1]],   G_z = [[1, r_a], [0, 1]]
+
+Canonicalising a result (``rho < 0`` -> ``(-rho, theta + pi)``) negates the first row of its
+Jacobians (the angle row is unaffected by the ``+pi``).
+
+**Shapes.** Everything broadcasts: poses ``(..., 3)``, lines ``(..., 2)``; results have the
+broadcast leading shape, e.g. ``e (..., 2)``, ``H_pose (..., 2, 3)``, ``H_landmark (..., 2, 2)``.
+With single inputs (``(3,)`` and ``(2,)``) they are ``(2,)``, ``(2, 3)`` and ``(2, 2)``. The
+single case is the hot path (a GTSAM factor calls :func:`linearise` from Python at every
+linearisation), so the equations run on Python floats there and the results are packed
+without broadcasting machinery (:func:`_pack`); it costs about what the scalar-only code it
+replaced did (~5-7 us a call).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from linegraph.errors import ConfigError, DataError
+from linegraph.geometry import canonical_line, wrap_angle
+
+HALF_PI = 0.5 * np.pi
+MODELS = ("full", "single")
+POSE_COORDS = ("local", "world")
+
+
+# -- plumbing: unpack the inputs, select, pack the results ----------------------------------
+
+def _columns(a, n: int, what: str) -> tuple:
+    """The ``n`` components of ``a`` (..., n): Python floats for one row (cheap arithmetic),
+    arrays of the leading shape otherwise."""
+    a = np.asarray(a, dtype=float)
+    if a.shape[-1:] != (n,):
+        raise DataError(f"{what} must have {n} components in its last axis, got shape {a.shape}")
+    if a.ndim == 1:
+        return tuple(a.tolist())
+    return tuple(a[..., k] for k in range(n))
+
+
+def _turned_where(flip, angle):
+    """``wrap(angle + pi)`` where ``flip``, ``angle`` unchanged elsewhere (a scalar is only
+    re-wrapped when it flips: a 0-d ``np.where`` and a needless wrap cost ~2 us)."""
+    if isinstance(flip, np.ndarray):
+        return np.where(flip, wrap_angle(angle + np.pi), angle)
+    return wrap_angle(angle + np.pi) if flip else angle
+
+
+def _pack(shape: tuple, rows: list) -> np.ndarray:
+    """Array ``shape + (len(rows), len(rows[0]))`` (or ``shape + (len(rows),)`` for a flat
+    list) from entries that broadcast to ``shape``."""
+    if shape == ():
+        return np.array(rows, dtype=float)
+    flat = not isinstance(rows[0], list)
+    out = np.empty(shape + ((len(rows),) if flat else (len(rows), len(rows[0]))))
+    for i, row in enumerate(rows):
+        if flat:
+            out[..., i] = row
+            continue
+        for j, v in enumerate(row):
+            out[..., i, j] = v
+    return out
+
+
+def _shape(a, b) -> tuple:
+    """Broadcast shape of two results (``.shape`` first: ``np.shape`` costs ~1 us)."""
+    sa, sb = getattr(a, "shape", ()), getattr(b, "shape", ())
+    return sa if sa == sb else np.broadcast_shapes(sa, sb)
+
+
+def _check(name: str, value: str, allowed: tuple) -> None:
+    if value not in allowed:
+        raise ConfigError(f"{name} must be one of {allowed}, not {value!r}")
+
+
+# -- the equations ----------------------------------------------------------------------------
+
+def _prediction(pose, landmark):
+    """``(x, y, cos theta_m, sin theta_m, rho_p, theta_p)``, ``theta_p`` not wrapped."""
+    x, y, psi = _columns(pose, 3, "pose")
+    rho_m, theta_m = _columns(landmark, 2, "landmark")
+    c, s = np.cos(theta_m), np.sin(theta_m)
+    return x, y, c, s, rho_m - x * c - y * s, theta_m - psi
+
+
+def _jacobians(shape, x, y, c, s, theta_p, sign, pose_coords: str):
+    """``H_pose`` (``pose_coords``) and ``H_landmark`` of ``(sign rho_p, theta_p)``."""
+    _check("pose_coords", pose_coords, POSE_COORDS)
+    if pose_coords == "local":
+        ca, sa = np.cos(theta_p), np.sin(theta_p)
+    else:
+        ca, sa = c, s
+    H_pose = _pack(shape, [[-sign * ca, -sign * sa, 0.0], [0.0, 0.0, -1.0]])
+    H_landmark = _pack(shape, [[sign, sign * (x * s - y * c)], [0.0, 1.0]])
+    return H_pose, H_landmark
+
+
+def _residual(pose, landmark, measured, model: str):
+    """``(e_rho, e_theta, sign, (x, y, c, s, theta_p))`` of the module docstring."""
+    _check("model", model, MODELS)
+    x, y, c, s, rho_p, theta_p = _prediction(pose, landmark)
+    rho_z, theta_z = _columns(measured, 2, "measured")
+    dtheta = wrap_angle(theta_p - theta_z)
+    sign = 1.0
+    if model == "full":
+        # the other form of the prediction faces the measured normal
+        flip = abs(dtheta) > HALF_PI
+        sign = 1.0 - 2.0 * flip
+        dtheta = _turned_where(flip, dtheta)
+    return sign * rho_p - rho_z, dtheta, sign, (x, y, c, s, theta_p)
+
+
+def residual(pose, landmark, measured, model: str = "full") -> np.ndarray:
+    """``e = h(pose, m) - z`` (..., 2) of a measured line against a map line (module docstring).
+
+    ``landmark`` in W in either form; ``measured`` in the vehicle frame (canonical, though
+    the other form works too); ``model`` ``"full"`` (four configurations) or ``"single"``.
+    """
+    e_rho, e_theta, _, _ = _residual(pose, landmark, measured, model)
+    return _pack(_shape(e_rho, e_theta), [e_rho, e_theta])
+
+
+def linearise(pose, landmark, measured, pose_coords: str = "local", model: str = "full"):
+    """``(e, H_pose, H_landmark)``: :func:`residual` and its analytic Jacobians.
+
+    ``pose_coords``: ``"local"`` (GTSAM ``Pose2`` body-frame right perturbation) or
+    ``"world"`` (d/d(x, y, psi)). Shapes (2,), (2, 3), (2, 2) for one case, with the
+    broadcast leading shape otherwise.
+    """
+    e_rho, e_theta, sign, (x, y, c, s, theta_p) = _residual(pose, landmark, measured, model)
+    shape = _shape(e_rho, e_theta)
+    H_pose, H_landmark = _jacobians(shape, x, y, c, s, theta_p, sign, pose_coords)
+    return _pack(shape, [e_rho, e_theta]), H_pose, H_landmark
+
+
+def to_vehicle(pose, m, canonical: bool = True, pose_coords: str = "world"):
+    """A W line ``m`` seen from ``pose``: ``(z, H_pose, H_line)``.
+
+    ``z = (rho_p, wrap(theta_p))``, in canonical form when ``canonical``; Jacobians w.r.t.
+    the pose (``pose_coords``, default the world ``(x, y, psi)``) and ``(rho_m, theta_m)``.
+    """
+    x, y, c, s, rho_p, theta_p = _prediction(pose, m)
+    rho, theta, sign = rho_p, theta_p, 1.0
+    if canonical:
+        flip = rho_p < 0
+        sign = 1.0 - 2.0 * flip
+        rho, theta = sign * rho_p, theta_p + np.pi * flip     # + 0.0 is exact
+    theta = wrap_angle(theta)
+    shape = _shape(rho, theta)
+    H_pose, H_line = _jacobians(shape, x, y, c, s, theta_p, sign, pose_coords)
+    return _pack(shape, [rho, theta]), H_pose, H_line
+
+
+def predict(pose, m) -> np.ndarray:
+    """The map line ``m`` seen from ``pose``, not canonicalised: ``(rho_p, wrap(theta_p))``."""
+    return to_vehicle(pose, m, canonical=False)[0]
+
+
+def expected(pose, m) -> np.ndarray:
+    """Canonical vehicle-frame line a perfect sensor at ``pose`` would report for ``m``."""
+    return to_vehicle(pose, m, canonical=True)[0]
+
+
+def to_world(pose, z, canonical: bool = True):
+    """``g(z)``: a vehicle-frame line ``z`` seen from ``pose``, in W: ``(m, G_x, G_z)``.
+
+    In canonical form when ``canonical`` (leave it off where ``g`` must be continuous in its
+    inputs, e.g. sigma points); ``G_x`` w.r.t. the world ``(x, y, psi)``, ``G_z`` w.r.t.
+    ``(rho_z, theta_z)`` (module docstring).
+    """
+    x, y, psi = _columns(pose, 3, "pose")
+    rho_z, theta_z = _columns(z, 2, "line")
+    a = theta_z + psi
+    ca, sa = np.cos(a), np.sin(a)
+    rho = rho_z + x * ca + y * sa
+    drho_da = -x * sa + y * ca
+    theta, sign = a, 1.0
+    if canonical:
+        flip = rho < 0
+        sign = 1.0 - 2.0 * flip
+        rho, theta = sign * rho, a + np.pi * flip              # + 0.0 is exact
+    theta = wrap_angle(theta)
+    shape = _shape(rho, theta)
+    G_x = _pack(shape, [[sign * ca, sign * sa, sign * drho_da], [0.0, 0.0, 1.0]])
+    G_z = _pack(shape, [[sign, sign * drho_da], [0.0, 1.0]])
+    return _pack(shape, [rho, theta]), G_x, G_z
+
+
+def _scalar(a):
+    """A 0-d result as a Python scalar (the single-case return type), arrays unchanged."""
+    return a.item() if np.ndim(a) == 0 else a
+
+
+def cuts_origin_vehicle(pose, line_vehicle):
+    """Whether a vehicle-frame line separates the vehicle from the map origin (bool, or a
+    bool array).
+
+    Vehicle side: ``rho``; origin side: the ``rho`` of ``g(z)``,
+    ``rho + x cos(theta + psi) + y sin(theta + psi)`` (the source prints ``theta - psi``;
+    with ``theta`` in the vehicle frame it must be ``+``).
+    """
+    origin_side = to_world(pose, line_vehicle, canonical=False)[0][..., 0]
+    rho = np.asarray(line_vehicle, dtype=float)[..., 0]
+    return _scalar(np.sign(rho) * np.sign(origin_side) < 0)
+
+
+def configuration(pose, landmark, measured):
+    """The thesis's configuration (1-4) of a measurement against a map line (int, or an int
+    array).
+
+    1: neither cuts the origin-vehicle segment; 2: only the map line does; 3: only the
+    measured line does; 4: both. ``landmark`` is taken in canonical form (``rho_m >= 0``).
+    """
+    landmark = np.asarray(landmark, dtype=float)
+    rho_m, theta_m = canonical_line(landmark[..., 0], landmark[..., 1])
+    map_cuts = predict(pose, np.stack([rho_m, theta_m], axis=-1))[..., 0] < 0
+    meas_cuts = cuts_origin_vehicle(pose, measured)
+    return _scalar(1 + np.asarray(map_cuts, dtype=int) + 2 * np.asarray(meas_cuts, dtype=int))
