@@ -202,52 +202,6 @@ def inverse_transform_points(pose: Sequence[float], points) -> np.ndarray:
     return (p - np.asarray(pose[:2], dtype=float)) @ rot2(pose[2])
 
 
-def line_to_parent(pose: Sequence[float], z: Sequence[float], canonical: bool = True):
-    """``g(z)``: a line ``z = (rho_z, theta_z)`` seen from ``pose`` expressed in the parent frame.
-
-    ``g(z) = (rho_z + x cos(theta_z + psi) + y sin(theta_z + psi), theta_z + psi)``
-    (SPEC section 2), canonicalised when ``canonical``. Returns ``(line, G_x, G_z)`` with the
-    Jacobians of the *un-canonicalised* map w.r.t. ``(x, y, psi)`` and ``(rho_z, theta_z)``;
-    when canonicalisation flips the line, both Jacobians' first row is negated (the angle row
-    is unaffected by the ``+pi``).
-    """
-    x, y, psi = (float(v) for v in pose)
-    rho_z, theta_z = float(z[0]), float(z[1])
-    a = theta_z + psi
-    ca, sa = np.cos(a), np.sin(a)
-    rho = rho_z + x * ca + y * sa
-    drho_da = -x * sa + y * ca
-    G_x = np.array([[ca, sa, drho_da], [0.0, 0.0, 1.0]])
-    G_z = np.array([[1.0, drho_da], [0.0, 1.0]])
-    theta = a
-    if canonical and rho < 0:
-        rho, theta = -rho, theta + np.pi
-        G_x[0] *= -1.0
-        G_z[0] *= -1.0
-    return np.array([rho, wrap_angle(theta)]), G_x, G_z
-
-
-def line_to_child(pose: Sequence[float], m: Sequence[float], canonical: bool = True):
-    """Inverse of :func:`line_to_parent`: a parent-frame line seen from ``pose``.
-
-    ``(rho_m - x cos theta_m - y sin theta_m, theta_m - psi)``, canonicalised when asked.
-    Returns ``(line, H_pose, H_line)`` with Jacobians w.r.t. ``(x, y, psi)`` (world-frame
-    pose coordinates, not a Lie-algebra perturbation) and ``(rho_m, theta_m)``.
-    """
-    x, y, psi = (float(v) for v in pose)
-    rho_m, theta_m = float(m[0]), float(m[1])
-    c, s = np.cos(theta_m), np.sin(theta_m)
-    rho = rho_m - x * c - y * s
-    theta = theta_m - psi
-    H_pose = np.array([[-c, -s, 0.0], [0.0, 0.0, -1.0]])
-    H_line = np.array([[1.0, x * s - y * c], [0.0, 1.0]])
-    if canonical and rho < 0:
-        rho, theta = -rho, theta + np.pi
-        H_pose[0] *= -1.0
-        H_line[0] *= -1.0
-    return np.array([rho, wrap_angle(theta)]), H_pose, H_line
-
-
 def angle_diff(a, b):
     """Wrapped difference ``a - b`` in ``(-pi, pi]``."""
     return wrap_angle(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))

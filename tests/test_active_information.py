@@ -64,7 +64,7 @@ def test_joint_form_equals_marginal_without_correlation_and_discounts_correlated
     """The joint update of the pose block: the marginal form when landmarks are independent of
     the pose; less gain from a wall mapped from the current (uncertain) pose itself."""
     from linegraph.attention.information import joint_posterior
-    from linegraph.geometry import line_to_parent
+    from linegraph.line_model import to_world
 
     pose = np.array([0.5, -0.2, 0.1])
     lines = np.array([[2.0, 0.3], [3.0, 1.9], [1.5, -2.0]])
@@ -82,7 +82,7 @@ def test_joint_form_equals_marginal_without_correlation_and_discounts_correlated
     assert np.allclose(post[3], P)  # nothing seen, nothing learnt
     # a wall initialised from this very pose: m = g(x, z), so Sigma_xm = P G_x^T (world coordinates)
     z = np.array([1.2, 0.4])
-    m, G_x, G_z = line_to_parent(pose, z)
+    m, G_x, G_z = to_world(pose, z)
     Sc = np.zeros((5, 5))
     Sc[:3, :3] = P
     Sc[:3, 3:] = P @ G_x.T

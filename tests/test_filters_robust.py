@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from linegraph.backends import BackendConfig, make_backend
-from linegraph.backends._filter_common import robust_weight
 from linegraph.errors import ConfigError
 from linegraph.geometry import Segment
+from linegraph.robust import robust_weight
 from linegraph.stream import LineObservation, LineScan
 
 

@@ -5,7 +5,7 @@ import pytest
 
 from linegraph.backends import make_backend
 from linegraph.evaluation import xy_errors
-from linegraph.factors.line_model import configuration
+from linegraph.line_model import configuration
 from linegraph.runner import run
 from linegraph.sim.scenario import load_scenario, simulate
 from linegraph.stream import LineScan

@@ -6,16 +6,15 @@ import numpy as np
 import pytest
 
 from linegraph.backends import make_backend
-from linegraph.backends._filter_common import (g_batch, kalman_update, motion_batch, residual_batch, ut_moments,
-                                               ut_weights)
+from linegraph.backends._filter_common import kalman_update, motion_batch, ut_moments, ut_weights
 from linegraph.backends.base import BackendConfig
 from linegraph.backends.ekf import EKFSlam
 from linegraph.backends.ukf import UKFSlam, leading_sqrt_columns
 from linegraph.errors import ConfigError
 from linegraph.evaluation import xy_errors
-from linegraph.factors.line_model import configuration, line_residual, single_model_residual
 from linegraph.factors.odometry import motion_model
-from linegraph.geometry import Segment, line_to_parent, wrap_angle
+from linegraph.geometry import Segment, wrap_angle
+from linegraph.line_model import configuration, residual
 from linegraph.runner import run
 from linegraph.sim.scenario import Leg, Scenario, simulate
 from linegraph.sim.world import LineMap
@@ -35,26 +34,6 @@ def test_motion_batch_matches_motion_model():
     for p, uu, o in zip(poses, u, out):
         ref = motion_model(p, uu, 0.7)[0]
         assert np.allclose(o[:2], ref[:2], atol=1e-12) and wrap_angle(o[2] - ref[2]) == pytest.approx(0, abs=1e-12)
-
-
-@pytest.mark.parametrize("model", ["full", "single"])
-def test_residual_batch_matches_line_residual(model):
-    for _ in range(200):
-        pose = rng.uniform(-4, 4, 3)
-        m = np.array([rng.uniform(0, 6), rng.uniform(-np.pi, np.pi)])
-        z = np.array([rng.uniform(0, 6), rng.uniform(-np.pi, np.pi)])
-        ref = line_residual(pose, m, z, pose_coords="world")[0] if model == "full" else single_model_residual(pose, m, z)[0]
-        got = residual_batch(pose[None], m[None], z, model)[0]
-        assert got[0] == pytest.approx(ref[0], abs=1e-12)
-        assert wrap_angle(got[1] - ref[1]) == pytest.approx(0, abs=1e-12)
-
-
-def test_g_batch_matches_line_to_parent_uncanonicalised():
-    for _ in range(50):
-        pose, z = rng.uniform(-4, 4, 3), np.array([rng.uniform(0, 5), rng.uniform(-np.pi, np.pi)])
-        ref = line_to_parent(pose, z, canonical=False)[0]
-        got = g_batch(pose[None], z[None])[0]
-        assert got[0] == pytest.approx(ref[0]) and wrap_angle(got[1] - ref[1]) == pytest.approx(0, abs=1e-12)
 
 
 # -- unscented transform -----------------------------------------------------------------------
@@ -143,7 +122,7 @@ def test_ukf_update_equals_full_sigma_point_transform():
     L_rest[np.ix_(rest, np.arange(len(rest)))] = np.linalg.cholesky(Sc[np.ix_(rest, rest)])
     L = np.hstack([L_r, L_rest])
     assert np.allclose(L @ L.T, P0)
-    f = lambda X: residual_batch(X[:, :3], X[:, 3 + 2 * j:5 + 2 * j], z)
+    f = lambda X: residual(X[:, :3], X[:, 3 + 2 * j:5 + 2 * j], z)
     e_mean, Pzz, Pxz = _brute_force_ut(x0, P0, f, [2, 4, 6, 8], [1], len(x0), L)
     Pzz = Pzz + R
     K = Pxz @ np.linalg.inv(Pzz)

@@ -9,7 +9,7 @@ from linegraph.frontend.image import extract_points, polar_to_cartesian
 from linegraph.frontend.sensors import MB2250, MSIS_MINIKING, P900_900KHZ, P900_2250KHZ, get_sensor
 from linegraph.frontend.simulate import (ImageNoise, cast_rays, line_space_image, simulate_image,
                                          visible_lines)
-from linegraph.geometry import line_to_child
+from linegraph.line_model import to_vehicle
 
 ROOM = np.array([[[0, 0], [10, 0]], [[10, 0], [10, 10]], [[10, 10], [0, 10]], [[0, 10], [0, 0]]], float)
 
@@ -53,7 +53,7 @@ def test_ray_cast_from_a_pose_matches_the_line_in_the_sonar_frame():
         a, b = ROOM[k]
         th = np.arctan2(-(b - a)[0], (b - a)[1])
         rho = a @ np.array([np.cos(th), np.sin(th)])
-        z, _, _ = line_to_child(pose, (rho, th))
+        z, _, _ = to_vehicle(pose, (rho, th))
         # hit point r (cos b, sin b) lies on the sonar-frame line
         resid = im.hit_range[sel] * np.cos(im.bearings[sel] - z[1]) - z[0]
         np.testing.assert_allclose(resid, 0.0, atol=1e-9)

@@ -3,7 +3,7 @@ import pytest
 
 from linegraph.geometry import (
     GeometryError, Line, Segment, between, canonical_line, compose, inverse, line_distance,
-    line_to_child, line_to_parent, segment_overlap, union_intervals, wrap_angle,
+    segment_overlap, union_intervals, wrap_angle,
 )
 
 rng = np.random.default_rng(0)
@@ -59,50 +59,6 @@ def test_se2_compose_inverse_between():
         assert wrap_angle(between(a, ab)[2] - b[2]) == pytest.approx(0, abs=1e-12)
         ident = compose(a, inverse(a))
         assert np.allclose(ident[:2], 0, atol=1e-12) and abs(ident[2]) < 1e-12
-
-
-def test_line_to_parent_and_child_are_inverse_and_consistent_with_points():
-    for _ in range(100):
-        pose = rng.uniform(-5, 5, 3)
-        z = np.array([rng.uniform(0.1, 8), rng.uniform(-np.pi, np.pi)])
-        m, _, _ = line_to_parent(pose, z)
-        assert m[0] >= 0
-        back, _, _ = line_to_child(pose, m)
-        assert line_distance(back, z) < 1e-9
-        # a point on z in the vehicle frame, moved to W, lies on m
-        t = np.array([-np.sin(z[1]), np.cos(z[1])])
-        p_v = z[0] * np.array([np.cos(z[1]), np.sin(z[1])]) + 1.7 * t
-        c, s = np.cos(pose[2]), np.sin(pose[2])
-        p_w = np.array([c * p_v[0] - s * p_v[1], s * p_v[0] + c * p_v[1]]) + pose[:2]
-        assert Line(*m).signed_distance(p_w)[0] == pytest.approx(0, abs=1e-9)
-
-
-def _num_jac(f, x, eps=1e-6):
-    x = np.asarray(x, float)
-    cols = []
-    for i in range(len(x)):
-        d = np.zeros_like(x); d[i] = eps
-        diff = f(x + d) - f(x - d)
-        diff[1] = wrap_angle(diff[1])
-        cols.append(diff / (2 * eps))
-    return np.stack(cols, axis=1)
-
-
-def test_line_to_parent_jacobians():
-    for _ in range(50):
-        pose = rng.uniform(-5, 5, 3)
-        z = np.array([rng.uniform(0.1, 8), rng.uniform(-np.pi, np.pi)])
-        _, Gx, Gz = line_to_parent(pose, z)
-        m0 = line_to_parent(pose, z)[0]
-        # compare in the same (non-flipping) branch: evaluate near z, keep sign of m0
-        def fx(p):
-            m = line_to_parent(p, z)[0]
-            return m
-        def fz(zz):
-            return line_to_parent(pose, zz)[0]
-        if m0[0] > 1e-3:
-            assert np.allclose(_num_jac(fx, pose), Gx, atol=1e-6)
-            assert np.allclose(_num_jac(fz, z), Gz, atol=1e-6)
 
 
 def test_line_distance_form_invariant():

@@ -1,14 +1,13 @@
-"""The line observation model and its GTSAM factor: residuals, configurations, Jacobians."""
+"""The line observation model (linegraph.line_model) and its GTSAM factor: residuals,
+configurations, g(z) and its inverse, Jacobians."""
 
 import gtsam
 import numpy as np
 import pytest
 
-from linegraph.factors import (
-    HeadingFactor, LineFactor, configuration, expected_measurement, line_noise_model,
-    line_residual, single_model_residual,
-)
-from linegraph.geometry import line_to_parent, wrap_angle
+from linegraph.factors import HeadingFactor, LineFactor, line_noise_model
+from linegraph.geometry import Line, line_distance, wrap_angle
+from linegraph.line_model import configuration, expected, linearise, to_vehicle, to_world
 
 rng = np.random.default_rng(42)
 
@@ -19,7 +18,7 @@ def random_case(rng, cut: bool | None = None):
     while True:
         pose = np.array([rng.uniform(-10, 10), rng.uniform(-10, 10), rng.uniform(-np.pi, np.pi)])
         lm = np.array([rng.uniform(0.2, 15), rng.uniform(-np.pi, np.pi)])
-        z = expected_measurement(pose, lm)
+        z = expected(pose, lm)
         rho_p = lm[0] - pose[0] * np.cos(lm[1]) - pose[1] * np.sin(lm[1])
         if abs(rho_p) < 0.05 or z[0] < 0.05:
             continue
@@ -34,14 +33,14 @@ def test_residual_zero_at_truth(cut, flip_landmark):
         pose, lm, z = random_case(rng, cut)
         if flip_landmark:
             lm = np.array([-lm[0], lm[1] + np.pi])
-        e, _, _ = line_residual(pose, lm, z)
+        e, _, _ = linearise(pose, lm, z)
         assert np.max(np.abs(e)) < 1e-9
         assert configuration(pose, lm, z) == (4 if cut else 1)
 
 
 def test_residual_zero_for_the_other_form_of_the_measurement():
     pose, lm, z = random_case(rng)
-    e, _, _ = line_residual(pose, lm, [-z[0], z[1] + np.pi])
+    e, _, _ = linearise(pose, lm, [-z[0], z[1] + np.pi])
     assert np.max(np.abs(e)) < 1e-9
 
 
@@ -52,13 +51,13 @@ def _local_numeric(pose, lm, z, eps=1e-6):
     for i in range(3):
         d = np.zeros(3); d[i] = eps
         pp, pm = P.retract(d), P.retract(-d)
-        ep = line_residual([pp.x(), pp.y(), pp.theta()], lm, z)[0]
-        em = line_residual([pm.x(), pm.y(), pm.theta()], lm, z)[0]
+        ep = linearise([pp.x(), pp.y(), pp.theta()], lm, z)[0]
+        em = linearise([pm.x(), pm.y(), pm.theta()], lm, z)[0]
         diff = ep - em; diff[1] = wrap_angle(diff[1])
         Hp[:, i] = diff / (2 * eps)
     for i in range(2):
         d = np.zeros(2); d[i] = eps
-        diff = line_residual(pose, lm + d, z)[0] - line_residual(pose, lm - d, z)[0]
+        diff = linearise(pose, lm + d, z)[0] - linearise(pose, lm - d, z)[0]
         diff[1] = wrap_angle(diff[1])
         Hl[:, i] = diff / (2 * eps)
     return Hp, Hl
@@ -70,7 +69,7 @@ def test_jacobians_match_numerical_on_manifold():
         # away from truth too: a perturbed pose and landmark
         pose = pose + rng.normal(0, [0.3, 0.3, 0.1])
         lm = lm + rng.normal(0, [0.3, 0.1])
-        _, Hp, Hl = line_residual(pose, lm, z)
+        _, Hp, Hl = linearise(pose, lm, z)
         Hp_n, Hl_n = _local_numeric(pose, lm, z)
         assert np.max(np.abs(Hp - Hp_n)) < 1e-6
         assert np.max(np.abs(Hl - Hl_n)) < 1e-6
@@ -78,14 +77,14 @@ def test_jacobians_match_numerical_on_manifold():
 
 def test_world_coordinate_jacobian():
     pose, lm, z = random_case(rng)
-    _, Hp, _ = line_residual(pose, lm, z, pose_coords="world")
+    _, Hp, _ = linearise(pose, lm, z, pose_coords="world")
     eps = 1e-6
     for i in range(3):
         d = np.zeros(3); d[i] = eps
-        diff = line_residual(pose + d, lm, z)[0] - line_residual(pose - d, lm, z)[0]
+        diff = linearise(pose + d, lm, z)[0] - linearise(pose - d, lm, z)[0]
         assert np.allclose(diff / (2 * eps), Hp[:, i], atol=1e-6)
     with pytest.raises(ValueError):
-        line_residual(pose, lm, z, pose_coords="body")
+        linearise(pose, lm, z, pose_coords="body")
 
 
 @pytest.mark.parametrize("where", ["vehicle", "origin"])
@@ -101,12 +100,12 @@ def test_no_jump_when_line_passes_near_vehicle_or_origin(where):
         # the line passes within 2 cm of the vehicle or of the origin
         rho_w = (pose[:2] @ n + offset) if where == "vehicle" else offset
         lm_true = np.array([rho_w, theta_w])
-        z = expected_measurement(pose, lm_true)
+        z = expected(pose, lm_true)
         err = rng.normal(0, [0.03, 0.01])
         lm_est = lm_true + err
-        e, _, _ = line_residual(pose, lm_est, z)
+        e, _, _ = linearise(pose, lm_est, z)
         worst_full = max(worst_full, np.max(np.abs(e)))
-        es, _, _ = single_model_residual(pose, lm_est if lm_est[0] >= 0 else [-lm_est[0], lm_est[1] + np.pi], z)
+        es, _, _ = linearise(pose, lm_est if lm_est[0] >= 0 else [-lm_est[0], lm_est[1] + np.pi], z, model="single")
         worst_single = max(worst_single, np.max(np.abs(es)))
     # |error| < ~4 sigma of the perturbation times the lever arm, never a flip of pi or 2 rho
     assert worst_full < 0.5
@@ -127,7 +126,7 @@ def test_line_factor_error_equals_residual():
         lm_est = lm + rng.normal(0, [0.2, 0.05])
         f = LineFactor(0, 1, z, line_noise_model(R))
         v = _values(pose, lm_est)
-        e, Hp, Hl = line_residual(pose, lm_est, z)
+        e, Hp, Hl = linearise(pose, lm_est, z)
         unwhitened = f.unwhitenedError(v)
         assert np.allclose(unwhitened, e, atol=1e-12)
         assert f.error(v) == pytest.approx(0.5 * e @ np.linalg.solve(R, e), rel=1e-9)
@@ -177,7 +176,7 @@ def test_optimisation_pulls_perturbed_landmark_back():
     for k, p in enumerate(poses):
         g.add(gtsam.PriorFactorPose2(k, gtsam.Pose2(*p), gtsam.noiseModel.Isotropic.Sigma(3, 1e-4)))
         v.insert(k, gtsam.Pose2(*p))
-        g.add(LineFactor(k, 100, expected_measurement(p, true_lm), line_noise_model(R)))
+        g.add(LineFactor(k, 100, expected(p, true_lm), line_noise_model(R)))
     v.insert(100, true_lm + np.array([0.5, 0.2]))
     res = gtsam.LevenbergMarquardtOptimizer(g, v).optimize()
     est = res.atVector(100)
@@ -188,5 +187,49 @@ def test_g_then_residual_zero():
     """A landmark initialised with g(z) explains the measurement exactly."""
     for _ in range(100):
         pose, lm, z = random_case(rng)
-        m, _, _ = line_to_parent(pose, z)
-        assert np.max(np.abs(line_residual(pose, m, z)[0])) < 1e-9
+        m, _, _ = to_world(pose, z)
+        assert np.max(np.abs(linearise(pose, m, z)[0])) < 1e-9
+
+
+def test_to_world_and_to_vehicle_are_inverse_and_consistent_with_points():
+    for _ in range(100):
+        pose = rng.uniform(-5, 5, 3)
+        z = np.array([rng.uniform(0.1, 8), rng.uniform(-np.pi, np.pi)])
+        m, _, _ = to_world(pose, z)
+        assert m[0] >= 0
+        back, _, _ = to_vehicle(pose, m)
+        assert line_distance(back, z) < 1e-9
+        # a point on z in the vehicle frame, moved to W, lies on m
+        t = np.array([-np.sin(z[1]), np.cos(z[1])])
+        p_v = z[0] * np.array([np.cos(z[1]), np.sin(z[1])]) + 1.7 * t
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        p_w = np.array([c * p_v[0] - s * p_v[1], s * p_v[0] + c * p_v[1]]) + pose[:2]
+        assert Line(*m).signed_distance(p_w)[0] == pytest.approx(0, abs=1e-9)
+
+
+def _num_jac(f, x, eps=1e-6):
+    x = np.asarray(x, float)
+    cols = []
+    for i in range(len(x)):
+        d = np.zeros_like(x); d[i] = eps
+        diff = f(x + d) - f(x - d)
+        diff[1] = wrap_angle(diff[1])
+        cols.append(diff / (2 * eps))
+    return np.stack(cols, axis=1)
+
+
+def test_to_world_jacobians():
+    for _ in range(50):
+        pose = rng.uniform(-5, 5, 3)
+        z = np.array([rng.uniform(0.1, 8), rng.uniform(-np.pi, np.pi)])
+        _, Gx, Gz = to_world(pose, z)
+        m0 = to_world(pose, z)[0]
+        # compare in the same (non-flipping) branch: evaluate near z, keep sign of m0
+        def fx(p):
+            m = to_world(p, z)[0]
+            return m
+        def fz(zz):
+            return to_world(pose, zz)[0]
+        if m0[0] > 1e-3:
+            assert np.allclose(_num_jac(fx, pose), Gx, atol=1e-6)
+            assert np.allclose(_num_jac(fz, z), Gz, atol=1e-6)

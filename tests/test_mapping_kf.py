@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from linegraph.errors import DataError
-from linegraph.geometry import Segment, line_distance, line_to_child
+from linegraph.geometry import Segment, line_distance
+from linegraph.line_model import to_vehicle
 from linegraph.mapping.kf import KFMapper, kf_line_update
 from linegraph.stream import LineObservation
 
@@ -29,7 +30,7 @@ def test_kf_mapper_converges_to_the_true_line():
     errors = []
     for k in range(200):
         pose = np.array([0.05 * k, 0.0, 0.02 * k])
-        z_true, _, _ = line_to_child(pose, [wall.rho, wall.theta])
+        z_true, _, _ = to_vehicle(pose, [wall.rho, wall.theta])
         z = z_true + rng.normal(0, np.sqrt(np.diag(R)))
         # the extent is irrelevant here
         obs = LineObservation(z, R, Segment(abs(z[0]), z[1], 4.0, 0.0).canonical())

@@ -135,7 +135,8 @@ def test_thick_echo_band_gives_one_line_not_a_twin():
 def test_scan_to_scan_nis_follows_chi2_for_consistent_covariances():
     """Three walls seen from a vehicle that moves between line sets; lines drawn with their
     stated covariance give a NIS distributed as chi2(2) truncated at the gate (mean 1.90)."""
-    from linegraph.geometry import Segment, line_to_child
+    from linegraph.geometry import Segment
+    from linegraph.line_model import to_vehicle
     from linegraph.marina.consistency import scan_to_scan_nis
     from linegraph.stream import LineObservation, LineScan
 
@@ -148,7 +149,7 @@ def test_scan_to_scan_nis_follows_chi2_for_consistent_covariances():
     for tk, pose in zip(t, track):
         lines = []
         for m in walls:
-            z, _, _ = line_to_child(pose, m)
+            z, _, _ = to_vehicle(pose, m)
             zn = z + rng.multivariate_normal(np.zeros(2), R)
             foot = zn[0] * np.array([np.cos(zn[1]), np.sin(zn[1])])
             tang = np.array([-np.sin(zn[1]), np.cos(zn[1])])

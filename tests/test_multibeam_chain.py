@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 
 from linegraph.backends import make_backend
-from linegraph.factors import line_residual
+from linegraph.line_model import residual
 from linegraph.geometry import Segment
 from linegraph.runner import run
 from linegraph.sim.multibeam import simulate_multibeam
@@ -23,7 +23,7 @@ def test_multibeam_chain_lines_are_true_walls_and_isam2_beats_dr():
     worst = 0.0
     for scan, pose in zip(scans, sim.scan_poses):
         for obs in scan.lines:
-            best = min(np.max(np.abs(line_residual(pose, (w.rho, w.theta), obs.z)[0] / [0.10, np.deg2rad(2)]))
+            best = min(np.max(np.abs(residual(pose, (w.rho, w.theta), obs.z) / [0.10, np.deg2rad(2)]))
                        for w in walls)
             worst = max(worst, best)
     assert worst < 1.0

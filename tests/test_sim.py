@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from linegraph.factors import line_residual
+from linegraph.line_model import residual
 from linegraph.sim.line_sensor import LineSensorConfig, observe_lines, visible_parts
 from linegraph.sim.scenario import load_scenario, simulate
 from linegraph.sim.world import LineMap, MapFormatError, available_maps, load_map, map_from_dict
@@ -41,7 +41,7 @@ def test_noise_free_observations_are_exact_and_in_vehicle_frame():
 
     for o, w in zip(obs, ids):
         true = Segment.from_endpoints(*walls[w])
-        e, _, _ = line_residual(pose, (true.rho, true.theta), o.z)
+        e = residual(pose, (true.rho, true.theta), o.z)
         assert np.max(np.abs(e)) < 1e-6
         assert o.z[0] >= 0
 

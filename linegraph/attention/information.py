@@ -4,8 +4,9 @@ The salience map scores *where the walls are*; this policy scores *what looking 
 to the pose estimate*. For a candidate pan ``c`` and each landmark ``n`` with line
 ``m_n = (rho_n, theta_n)`` in W, covariance ``P_n``, and extent (endpoints), the predicted
 vehicle-frame line is ``h_n(x) = (rho_n - x cos theta_n - y sin theta_n, theta_n - psi)``
-(SPEC section 2) with Jacobians ``H_n = dh/dx`` (2x3, world pose coordinates) and
-``L_n = dh/dm``. Treating the landmark's uncertainty as extra measurement noise,
+(docs/METHOD.md §2, :func:`linegraph.line_model.to_vehicle`) with Jacobians ``H_n = dh/dx``
+(2x3, world pose coordinates) and ``L_n = dh/dm``. Treating the landmark's uncertainty as
+extra measurement noise,
 
     S_n  = R + L_n P_n L_n^T                                    (2x2)
     J(c) = sum_{n visible at c} H_n^T S_n^-1 H_n                (3x3 pose information)
@@ -55,6 +56,7 @@ from linegraph.attention.policies import Attentive, Policy, reached_pan
 from linegraph.attention.salience import PAN_LIMITS, PAN_RESOLUTION, quantise_pan
 from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import wrap_angle
+from linegraph.line_model import to_vehicle
 
 #: Name of the policy in experiment tables.
 INFO_NAME = "IG"
@@ -110,17 +112,12 @@ def landmark_information(pose, lines: np.ndarray, covs: np.ndarray, R: np.ndarra
     """``(N, 3, 3)`` pose information ``H^T (R + L P_m L^T)^-1 H`` of one observation of each line.
 
     ``H = [[-cos theta, -sin theta, 0], [0, 0, -1]]`` and ``L = [[1, x sin theta - y cos
-    theta], [0, 1]]`` (the canonical flip negates a row of both and cancels in the product).
+    theta], [0, 1]]``, the Jacobians of :func:`~linegraph.line_model.to_vehicle` (the
+    canonical flip negates a row of both and cancels in the product, so it is left out).
     """
-    x, y = float(pose[0]), float(pose[1])
     lines = np.asarray(lines, dtype=float).reshape(-1, 2)
     covs = np.asarray(covs, dtype=float).reshape(-1, 2, 2)
-    n = len(lines)
-    c, s = np.cos(lines[:, 1]), np.sin(lines[:, 1])
-    H = np.zeros((n, 2, 3))
-    H[:, 0, 0], H[:, 0, 1], H[:, 1, 2] = -c, -s, -1.0
-    L = np.zeros((n, 2, 2))
-    L[:, 0, 0], L[:, 0, 1], L[:, 1, 1] = 1.0, x * s - y * c, 1.0
+    _, H, L = to_vehicle(pose, lines, canonical=False)
     S = np.asarray(R, dtype=float)[None] + L @ covs @ np.swapaxes(L, 1, 2)
     return np.swapaxes(H, 1, 2) @ np.linalg.solve(S, H)
 
@@ -128,17 +125,16 @@ def landmark_information(pose, lines: np.ndarray, covs: np.ndarray, R: np.ndarra
 def joint_posterior(pose, joint_cov: np.ndarray, lines: np.ndarray, R: np.ndarray, visible: np.ndarray) -> np.ndarray:
     """``(C, 3, 3)`` pose covariance after one frame seeing ``visible[c]`` (see the module's
     joint form). ``joint_cov`` is ``(3 + 2N)``-square over ``(pose, lines in order)`` (W)."""
-    x, y = float(pose[0]), float(pose[1])
     lines = np.asarray(lines, dtype=float).reshape(-1, 2)
     n = len(lines)
     Sig = np.asarray(joint_cov, dtype=float)
     if Sig.shape != (3 + 2 * n, 3 + 2 * n) or not np.all(np.isfinite(Sig)):
         raise DataError(f"joint_cov must be a finite {(3 + 2 * n,) * 2} matrix for {n} landmarks, got {Sig.shape}")
-    c, s = np.cos(lines[:, 1]), np.sin(lines[:, 1])
+    _, H, L = to_vehicle(pose, lines, canonical=False)
     A = np.zeros((n, 2, 3 + 2 * n))
-    A[:, 0, 0], A[:, 0, 1], A[:, 1, 2] = -c, -s, -1.0
+    A[:, :, :3] = H
     k = np.arange(n)
-    A[k, 0, 3 + 2 * k], A[k, 0, 4 + 2 * k], A[k, 1, 4 + 2 * k] = 1.0, x * s - y * c, 1.0
+    A[k, :, 3 + 2 * k], A[k, :, 4 + 2 * k] = L[:, :, 0], L[:, :, 1]
     A = A.reshape(2 * n, -1)
     S = A @ Sig @ A.T + np.kron(np.eye(n), np.asarray(R, dtype=float))  # (2N, 2N)
     G = Sig[:3] @ A.T  # (3, 2N)

@@ -10,7 +10,7 @@ kept canonical (``rho >= 0``) after every change: a flip ``(rho, theta) -> (-rho
 is the linear map ``diag(-1, 1)`` on the two slots, so ``P``'s rho row and column change sign.
 
 The line observation used by both filters is the four-configuration residual of
-:mod:`linegraph.factors.line_model`, ``e = h(pose, m) - z`` (``h`` the form of the
+:mod:`linegraph.line_model`, ``e = h(pose, m) - z`` (``h`` the form of the
 prediction that faces the measured normal, angle part wrapped); the innovation is ``-e``.
 
 Everything here is vectorised over sigma points / landmarks where it matters; one filter step
@@ -28,10 +28,11 @@ from linegraph.backends.association import associate, mahalanobis, merge_extent,
 from linegraph.backends.base import Backend, BackendConfig, initial_covariance
 from linegraph.errors import ConfigError
 from linegraph.geometry import wrap_angle
+from linegraph.line_model import MODELS
+from linegraph.robust import robust_weight
 from linegraph.stream import Control, Estimate, Heading, Landmark, LineObservation, LineScan, stack_poses
 
-HALF_PI = 0.5 * np.pi
-OBSERVATION_MODELS = ("full", "single")
+OBSERVATION_MODELS = MODELS
 
 
 def check_observation_model(name: str) -> str:
@@ -40,7 +41,7 @@ def check_observation_model(name: str) -> str:
     return name
 
 
-# -- vectorised models (sigma points) -------------------------------------------------------
+# -- vectorised motion model (sigma points) --------------------------------------------------
 
 def motion_batch(poses: np.ndarray, u: np.ndarray, T: float) -> np.ndarray:
     """Exact arc motion model of :func:`linegraph.factors.odometry.motion_model` for ``k``
@@ -67,36 +68,6 @@ def motion_batch(poses: np.ndarray, u: np.ndarray, T: float) -> np.ndarray:
     return out
 
 
-def residual_batch(poses: np.ndarray, landmarks: np.ndarray, z: Sequence[float], model: str = "full") -> np.ndarray:
-    """Line residuals ``e = h - z`` (k, 2) for ``k`` pose/landmark pairs against one measurement.
-
-    ``model="full"``: as :func:`linegraph.factors.line_model.line_residual` -- the prediction
-    ``(rho_p, theta_p)`` is flipped to ``(-rho_p, theta_p + pi)`` whenever its normal is more
-    than 90 deg from the measured one, *decided per row*, so every sigma point is compared in
-    the form that faces ``z`` and the residuals are continuous. ``model="single"``: never flip
-    (:func:`~linegraph.factors.line_model.single_model_residual`).
-    """
-    poses = np.atleast_2d(poses)
-    landmarks = np.atleast_2d(landmarks)
-    c, s = np.cos(landmarks[:, 1]), np.sin(landmarks[:, 1])
-    rho_p = landmarks[:, 0] - poses[:, 0] * c - poses[:, 1] * s
-    dtheta = wrap_angle(landmarks[:, 1] - poses[:, 2] - z[1])
-    if model == "full":
-        flip = np.abs(dtheta) > HALF_PI
-        rho_p = np.where(flip, -rho_p, rho_p)
-        dtheta = np.where(flip, wrap_angle(dtheta + np.pi), dtheta)
-    return np.stack([rho_p - z[0], dtheta], axis=1)
-
-
-def g_batch(poses: np.ndarray, zs: np.ndarray) -> np.ndarray:
-    """``g(z)`` of SPEC section 2 for ``k`` rows, *not* canonicalised (so it is continuous in
-    its inputs): ``(rho_z + x cos(theta_z + psi) + y sin(theta_z + psi), theta_z + psi)``."""
-    poses = np.atleast_2d(poses)
-    zs = np.atleast_2d(zs)
-    a = zs[:, 1] + poses[:, 2]
-    return np.stack([zs[:, 0] + poses[:, 0] * np.cos(a) + poses[:, 1] * np.sin(a), wrap_angle(a)], axis=1)
-
-
 # -- Kalman pieces ---------------------------------------------------------------------------
 
 def symmetrise(P: np.ndarray) -> np.ndarray:
@@ -111,24 +82,6 @@ def repair_psd(P: np.ndarray, floor: float = 1e-12) -> np.ndarray:
     """
     w, V = np.linalg.eigh(symmetrise(P))
     return symmetrise((V * np.maximum(w, floor)) @ V.T)
-
-
-ROBUST_K = {"huber": 1.345, "cauchy": 2.385}
-
-
-def robust_weight(d2: float, kernel: str) -> float:
-    """M-estimator weight at squared Mahalanobis distance ``d2``: Huber ``min(1, k / d)``,
-    Cauchy ``1 / (1 + d^2 / k^2)``, with the 95 %-efficiency constants of
-    :func:`linegraph.factors.gtsam_factors.line_noise_model`."""
-    if kernel not in ROBUST_K:
-        raise ConfigError(f"unknown robust kernel {kernel!r} (use 'huber' or 'cauchy')")
-    if not np.isfinite(d2):
-        return 1e-6
-    k = ROBUST_K[kernel]
-    if kernel == "huber":
-        d = float(np.sqrt(max(d2, 0.0)))
-        return 1.0 if d <= k else k / d
-    return 1.0 / (1.0 + d2 / k ** 2)
 
 
 def kalman_update(x: np.ndarray, P: np.ndarray, cols: np.ndarray, Hc: np.ndarray, nu: np.ndarray,

@@ -21,8 +21,8 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 from scipy.stats import chi2
 
-from linegraph.factors.line_model import line_residual
 from linegraph.geometry import interval_gap, project_interval, transform_points, union_intervals
+from linegraph.line_model import linearise, residual
 from linegraph.stream import Landmark, LineObservation
 
 
@@ -72,7 +72,7 @@ def mahalanobis(pose, pose_cov, landmark_line, landmark_cov, obs: LineObservatio
 
     ``cross`` is the optional 3x2 pose-landmark cross-covariance (filters).
     """
-    v, Hx, Hm = line_residual(pose, landmark_line, obs.z, pose_coords=pose_coords)
+    v, Hx, Hm = linearise(pose, landmark_line, obs.z, pose_coords=pose_coords)
     S = Hx @ pose_cov @ Hx.T + Hm @ landmark_cov @ Hm.T + obs.R
     if cross is not None:
         C = Hx @ cross @ Hm.T
@@ -108,15 +108,9 @@ def associate(
     lines = np.array([lm.line for lm in landmarks])
     for obs in observations:
         world_pts = observation_endpoints_world(pose, obs)
-        # coarse pre-gate on the predicted line (either form)
-        c, s = np.cos(lines[:, 1]), np.sin(lines[:, 1])
-        rho_p = lines[:, 0] - pose[0] * c - pose[1] * s
-        theta_p = lines[:, 1] - pose[2]
-        dth = np.angle(np.exp(1j * (theta_p - obs.z[1])))
-        flip = np.abs(dth) > np.pi / 2
-        dth = np.where(flip, np.angle(np.exp(1j * (dth + np.pi))), dth)
-        drho = np.where(flip, -rho_p, rho_p) - obs.z[0]
-        candidates = np.flatnonzero((np.abs(drho) < config.coarse_rho) & (np.abs(dth) < config.coarse_theta))
+        # coarse pre-gate on the residual against every landmark at once (the form facing z)
+        e = residual(pose, lines, obs.z)
+        candidates = np.flatnonzero((np.abs(e[:, 0]) < config.coarse_rho) & (np.abs(e[:, 1]) < config.coarse_theta))
         best, best_d2 = None, threshold
         for i in candidates:
             lm = landmarks[i]

@@ -10,12 +10,12 @@ State ``[x, y, psi, rho_0, theta_0, ...]`` in W, ``P_0`` from ``config.initial_s
   (landmarks are static, so only the pose rows and columns change: ``O(n)``).
 * **Update** with each associated line in turn, linearised at the current estimate::
 
-      e, H_x, H_m = line_residual(pose, m_j, z)        (four configurations, wrapped angle)
+      e, H_x, H_m = linearise(pose, m_j, z, "world")   (four configurations, wrapped angle)
       nu = -e,  S = H P H^T + R,  K = P H^T S^-1,  x += K nu,  P Joseph form
 
   ``observation_model="single"`` uses the naive never-flipped model instead (its
   innovation is wrong by ``pi`` in configurations 2-4: kept to show the divergence).
-* **Augment** with ``m = g(pose, z)`` (canonical)::
+* **Augment** with ``m = g(pose, z)`` (canonical, :func:`~linegraph.line_model.to_world`)::
 
       P_mm = G_x P_pp G_x^T + G_z R G_z^T,   P_m* = G_x P_p*
 """
@@ -26,9 +26,8 @@ import numpy as np
 
 from linegraph.backends._filter_common import LineFilterSlam, kalman_update, symmetrise
 from linegraph.backends.base import BackendConfig
-from linegraph.factors.line_model import line_residual, single_model_residual
 from linegraph.factors.odometry import motion_model
-from linegraph.geometry import line_to_parent
+from linegraph.line_model import linearise, to_world
 from linegraph.stream import Control, LineObservation
 
 
@@ -60,20 +59,14 @@ class EKFSlam(LineFilterSlam):
     def _update_line(self, obs: LineObservation, j: int) -> None:
         s = self.slots(j)
         pose, m = self.x[:3], self.x[s]
-        if self.observation_model == "full":
-            e, Hx, Hm = line_residual(pose, m, obs.z, pose_coords="world")
-        else:
-            e, Hx, Hm = single_model_residual(pose, m, obs.z)
-            # single_model_residual gives H_pose for local coordinates; the filter's state
-            # is world (x, y, psi): d rho_p / d(x, y) = (-cos theta_m, -sin theta_m)
-            Hx = np.array([[-np.cos(m[1]), -np.sin(m[1]), 0.0], [0.0, 0.0, -1.0]])
+        e, Hx, Hm = linearise(pose, m, obs.z, pose_coords="world", model=self.observation_model)
         cols = np.concatenate([[0, 1, 2], s])
         Hc = np.hstack([Hx, Hm])
         self.x, self.P, _ = kalman_update(self.x, self.P, cols, Hc, -e, obs.R)
         self.n_updates += 1
 
     def _augment(self, obs: LineObservation) -> None:
-        m, Gx, Gz = line_to_parent(self.x[:3], obs.z)
+        m, Gx, Gz = to_world(self.x[:3], obs.z)
         P = self.P
         N = len(self.x)
         cross = Gx @ P[:3, :]                                  # 2 x N

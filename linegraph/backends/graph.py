@@ -28,7 +28,8 @@ from linegraph.factors.gtsam_factors import (
 )
 from linegraph.errors import DataError
 from linegraph.factors.odometry import OdometryPreintegrator
-from linegraph.geometry import compose, line_to_parent, rot2
+from linegraph.geometry import compose, rot2
+from linegraph.line_model import to_world
 from linegraph.stream import Control, Estimate, Heading, Landmark, LineScan
 
 
@@ -214,7 +215,7 @@ class _FactorGraphBackend(Backend):
     def _start_landmark(self, pose, observations, endpoints, line=None) -> None:
         """A confirmed landmark: value ``g(z)`` of its first observation, and its factors."""
         if line is None:
-            line, _, _ = line_to_parent(pose, observations[0][1].z)
+            line, _, _ = to_world(pose, observations[0][1].z)
         j = len(self.landmarks)
         self.landmarks.append(Landmark(j, np.asarray(line, float), np.eye(2), endpoints, len(observations)))
         self._new_values.insert(L(j), np.asarray(line, float))
@@ -232,7 +233,7 @@ class _FactorGraphBackend(Backend):
         for obs, ti in zip(observations, matches):
             world_pts = observation_endpoints_world(pose, obs)
             if ti is None or ti in promoted:
-                line, G_x, G_z = line_to_parent(pose, obs.z)
+                line, G_x, G_z = to_world(pose, obs.z)
                 P = local_to_world_cov(pose[2], pose_cov)
                 cov = G_x @ P @ G_x.T + G_z @ obs.R @ G_z.T
                 self._tentative.append(_Tentative(Landmark(-1, line, cov, world_pts), [(self.k, obs)], self.k))

@@ -38,10 +38,11 @@ from typing import Optional
 
 import numpy as np
 
-from linegraph.backends._filter_common import (LineFilterSlam, g_batch, motion_batch, repair_psd,
-                                               residual_batch, symmetrise, ut_moments, ut_weights)
+from linegraph.backends._filter_common import (LineFilterSlam, motion_batch, repair_psd, symmetrise, ut_moments,
+                                               ut_weights)
 from linegraph.backends.base import BackendConfig
 from linegraph.errors import ConfigError
+from linegraph.line_model import residual, to_world
 from linegraph.stream import Control, LineObservation
 
 
@@ -124,9 +125,9 @@ class UKFSlam(LineFilterSlam):
         Xm = xr - sc * L[idx].T
         model = self.observation_model
         z = np.asarray(obs.z, dtype=float)
-        E0 = residual_batch(xr[None, :3], xr[None, 3:], z, model)[0]
-        Ep = residual_batch(Xp[:, :3], Xp[:, 3:], z, model)
-        Em = residual_batch(Xm[:, :3], Xm[:, 3:], z, model)
+        E0 = residual(xr[:3], xr[3:], z, model)
+        Ep = residual(Xp[:, :3], Xp[:, 3:], z, model)
+        Em = residual(Xm[:, :3], Xm[:, 3:], z, model)
         e_mean, Pzz, Dp, Dm = ut_moments(E0, Ep, Em, [1], W0m, W0c, Wi)
         Pzz = symmetrise(Pzz + obs.R)
         Pxz = Wi * sc * L @ (Dp - Dm)                             # N x 2
@@ -149,9 +150,10 @@ class UKFSlam(LineFilterSlam):
         poses_m = np.vstack([pose - sc * L[:3].T, np.tile(pose, (2, 1))])
         z_p = np.vstack([np.tile(z, (3, 1)), z + sc * LR.T])
         z_m = np.vstack([np.tile(z, (3, 1)), z - sc * LR.T])
-        M0 = g_batch(pose[None], z[None])[0]
-        Mp = g_batch(poses_p, z_p)
-        Mm = g_batch(poses_m, z_m)
+        # g not canonicalised: continuous in the sigma points (canonicalised by _normalise)
+        M0 = to_world(pose, z, canonical=False)[0]
+        Mp = to_world(poses_p, z_p, canonical=False)[0]
+        Mm = to_world(poses_m, z_m, canonical=False)[0]
         m, Pmm, Dp, Dm = ut_moments(M0, Mp, Mm, [1], W0m, W0c, Wi)
         cross = Wi * sc * L @ (Dp[:3] - Dm[:3])                   # N x 2 (z columns: no x part)
         newP = np.empty((N + 2, N + 2))

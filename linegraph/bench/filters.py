@@ -38,6 +38,7 @@ from typing import Callable
 import numpy as np
 
 from linegraph.geometry import wrap_angle
+from linegraph.line_model import residual
 
 
 def _median_time(fn: Callable[[], object], repeats: int, setup: Callable[[], object] | None = None) -> float:
@@ -57,7 +58,6 @@ def _median_time(fn: Callable[[], object], repeats: int, setup: Callable[[], obj
 def slam_problem(n: int, m: int, rng: np.random.Generator) -> dict:
     """A state with ``n`` landmark lines around the pose, an SPD covariance with correlations,
     a control and ``m`` measured lines of the first ``m`` landmarks."""
-    from linegraph.backends._filter_common import residual_batch
 
     N = 3 + 2 * n
     pose = np.array([1.0, -0.5, 0.3])
@@ -68,7 +68,7 @@ def slam_problem(n: int, m: int, rng: np.random.Generator) -> dict:
     R = np.diag([0.05 ** 2, np.deg2rad(1.0) ** 2])
     zs = []
     for j in range(m):
-        h = residual_batch(pose[None], lines[j][None], np.zeros(2), "full")[0]   # predicted line (rho, theta)
+        h = residual(pose, lines[j], np.zeros(2))       # predicted line (rho, theta) in the form facing theta = 0
         zs.append(np.array([abs(h[0]), wrap_angle(h[1] + (np.pi if h[0] < 0 else 0.0))]) +
                   rng.normal(0.0, [0.05, np.deg2rad(1.0)]))
     return {"x": x, "P": P, "R": R, "zs": zs, "u": np.array([0.5, 0.0, np.deg2rad(2.0)]), "dt": 1.0,
@@ -100,7 +100,7 @@ def _our_step_fn(kind: str, prob: dict):
 def _filterpy_step_fn(prob: dict):
     from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-    from linegraph.backends._filter_common import motion_batch, residual_batch
+    from linegraph.backends._filter_common import motion_batch
     from linegraph.factors.odometry import motion_model
 
     x0, P0, zs = prob["x"], prob["P"], prob["zs"]
@@ -117,7 +117,7 @@ def _filterpy_step_fn(prob: dict):
         # the m predicted lines in the form facing each measurement: z + e(x)
         out = np.empty(2 * m)
         for j in range(m):
-            out[2 * j:2 * j + 2] = zs[j] + residual_batch(x[None, :3], x[None, 3 + 2 * j:5 + 2 * j], zs[j], "full")[0]
+            out[2 * j:2 * j + 2] = zs[j] + residual(x[:3], x[3 + 2 * j:5 + 2 * j], zs[j])
         return out
 
     def circular_mean(idx):

@@ -17,9 +17,10 @@ from typing import Sequence
 import numpy as np
 
 from linegraph.errors import DataError
-from linegraph.factors.line_model import line_residual
 from linegraph.factors.odometry import OdometryPreintegrator
 from linegraph.geometry import wrap_angle
+from linegraph.line_model import linearise
+from linegraph.robust import ROBUST_K, check_kernel
 
 
 def _gtsam():
@@ -46,8 +47,8 @@ def pose_to_array(pose) -> np.ndarray:
 def line_noise_model(R: np.ndarray, robust: str | None = None, robust_k: float | None = None):
     """Gaussian noise model from a 2x2 line covariance, optionally wrapped in a robust kernel.
 
-    ``robust`` is ``None``, ``"huber"`` (default ``k = 1.345``) or ``"cauchy"`` (``k = 2.385``),
-    the usual 95%-efficiency constants on whitened residuals.
+    ``robust`` is ``None``, ``"huber"`` or ``"cauchy"``; ``robust_k`` defaults to the kernel's
+    95%-efficiency constant on whitened residuals (:data:`linegraph.robust.ROBUST_K`).
     """
     gtsam = _gtsam()
     R = np.asarray(R, dtype=float)
@@ -59,21 +60,18 @@ def line_noise_model(R: np.ndarray, robust: str | None = None, robust_k: float |
     base = gtsam.noiseModel.Gaussian.Covariance(R)
     if robust is None:
         return base
+    check_kernel(robust, DataError)
     est = gtsam.noiseModel.mEstimator
-    if robust == "huber":
-        kernel = est.Huber.Create(1.345 if robust_k is None else robust_k)
-    elif robust == "cauchy":
-        kernel = est.Cauchy.Create(2.385 if robust_k is None else robust_k)
-    else:
-        raise DataError(f"unknown robust kernel {robust!r} (use 'huber' or 'cauchy')")
+    k = ROBUST_K[robust] if robust_k is None else robust_k
+    kernel = (est.Huber if robust == "huber" else est.Cauchy).Create(k)
     return gtsam.noiseModel.Robust.Create(kernel, base)
 
 
 def LineFactor(pose_key: int, landmark_key: int, measured: Sequence[float], noise_model):
     """A factor between a ``Pose2`` and a line landmark ``(rho, theta)`` in W.
 
-    Error ``e = h(pose, landmark) - measured`` with the sign configuration chosen as in
-    :func:`linegraph.factors.line_model.line_residual`; analytic Jacobians.
+    Error ``e = h(pose, landmark) - measured`` and its analytic Jacobians in ``Pose2`` local
+    coordinates: :func:`linegraph.line_model.linearise` (four configurations).
     """
     gtsam = _gtsam()
     z = np.array(measured, dtype=float)
@@ -83,7 +81,7 @@ def LineFactor(pose_key: int, landmark_key: int, measured: Sequence[float], nois
     def error(this, values, H):
         pose = values.atPose2(this.keys()[0])
         lm = values.atVector(this.keys()[1])
-        e, Hp, Hl = line_residual((pose.x(), pose.y(), pose.theta()), lm, z)
+        e, Hp, Hl = linearise((pose.x(), pose.y(), pose.theta()), lm, z)
         if H is not None:
             H[0] = _checked(Hp, 2, 3, "LineFactor pose")
             H[1] = _checked(Hl, 2, 2, "LineFactor landmark")

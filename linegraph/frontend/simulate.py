@@ -21,7 +21,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from linegraph.frontend.sensors import MB2250, SonarModel
-from linegraph.geometry import Segment, line_to_child
+from linegraph.geometry import Segment
+from linegraph.line_model import to_vehicle
 
 
 @dataclass
@@ -305,7 +306,7 @@ def visible_lines(image: PolarImage, segments, pose, sensor: SonarModel = MB2250
             continue
         p0, p1 = seg[k]
         m = Segment.from_endpoints(p0, p1)
-        z, _, _ = line_to_child(pose, (m.rho, m.theta))
+        z, _, _ = to_vehicle(pose, (m.rho, m.theta))
         r, b = image.hit_range[sel], image.bearings[sel]
         pts = np.column_stack([r * np.cos(b), r * np.sin(b)])
         t = np.array([-np.sin(z[1]), np.cos(z[1])])

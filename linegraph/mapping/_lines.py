@@ -1,9 +1,10 @@
 """Line arithmetic in W shared by the mappers: observations to W, flip-aware differences.
 
-Comparing two lines in the same frame is the observation model of SPEC section 2 seen from
-the origin (pose zero): the predicted line is compared in the form whose normal faces the
-measured one, so ``(rho, theta)`` and ``(-rho, theta + pi)`` of one line give a zero
-difference and lines through (or near) the origin stay continuous::
+Comparing two lines in the same frame is the observation model of docs/METHOD.md §2
+(:mod:`linegraph.line_model`) seen from the origin (pose zero): the predicted line is
+compared in the form whose normal faces the measured one, so ``(rho, theta)`` and
+``(-rho, theta + pi)`` of one line give a zero difference and lines through (or near) the
+origin stay continuous::
 
     dtheta = wrap(theta_m - theta_z);  s = -1 if |dtheta| > pi/2 else +1
     e = (s rho_m - rho_z, wrap(theta_m + (s < 0) pi - theta_z)),   de/dm = diag(s, 1)
@@ -15,20 +16,19 @@ from typing import Sequence
 
 import numpy as np
 
-from linegraph.geometry import line_to_parent, wrap_angle
+from linegraph.geometry import wrap_angle
+from linegraph.line_model import linearise, to_world
 from linegraph.stream import LineObservation
 
-HALF_PI = 0.5 * np.pi
+#: the pose the mappers' W-frame comparisons are made from
+ORIGIN = np.zeros(3)
 
 
 def line_difference(means: np.ndarray, z: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
     """Flip-aware differences ``e = h(m) - z`` (J, 2) of ``J`` lines from one line ``z``,
     with the sign ``s`` (J,) of the form used (the Jacobian is ``diag(s, 1)``)."""
-    means = np.atleast_2d(np.asarray(means, dtype=float))
-    dth = wrap_angle(means[:, 1] - z[1])
-    s = np.where(np.abs(dth) > HALF_PI, -1.0, 1.0)
-    dth = np.where(s < 0, wrap_angle(dth + np.pi), dth)
-    return np.stack([s * means[:, 0] - z[0], dth], axis=1), s
+    e, _, H_m = linearise(ORIGIN, np.atleast_2d(np.asarray(means, dtype=float)), z)
+    return e, H_m[:, 0, 0]
 
 
 def flip_cov(covs: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -51,7 +51,7 @@ def canonicalise(means: np.ndarray, covs: np.ndarray) -> tuple[np.ndarray, np.nd
 
 def observation_to_world(pose: Sequence[float], obs: LineObservation) -> tuple[np.ndarray, np.ndarray]:
     """A vehicle-frame observation in W on a *known* pose: ``z_W = g(z)``, ``R_W = G_z R G_z^T``."""
-    zw, _, Gz = line_to_parent(pose, obs.z)
+    zw, _, Gz = to_world(pose, obs.z)
     return zw, Gz @ np.asarray(obs.R, dtype=float) @ Gz.T
 
 

@@ -101,7 +101,7 @@ def scan_to_scan_nis(stream, gate: float = 9.21, max_gap: float = 3.0) -> np.nda
 
     For consecutive line sets ``a`` (time ``t_a``) and ``b`` with the dead-reckoned relative
     pose ``T = T(t_a)^-1 T(t_b)`` (``stream.track``; its error over one turn is centimetres),
-    every line ``z_a`` is predicted into ``b``'s frame, ``h = line_to_child(T, z_a)`` with
+    every line ``z_a`` is predicted into ``b``'s frame, ``h = to_vehicle(T, z_a)`` with
     Jacobian ``H`` w.r.t. ``z_a``; a line ``z_b`` is compared with each prediction on the same
     side (normals within 90 deg) whose extent overlaps or lies within ``max_gap`` (m)::
 
@@ -110,8 +110,8 @@ def scan_to_scan_nis(stream, gate: float = 9.21, max_gap: float = 3.0) -> np.nda
     The smallest NIS per ``z_b`` is kept if below ``gate`` (chi2(2) 99 %: 9.21). For consistent
     covariances these follow chi2(2) truncated at the gate: mean 1.90, median 1.37.
     """
-    from linegraph.geometry import (between, interval_gap, line_to_child, project_interval, transform_points,
-                                    wrap_angle)
+    from linegraph.geometry import between, interval_gap, project_interval, transform_points, wrap_angle
+    from linegraph.line_model import to_vehicle
     from linegraph.marina.navigation import interpolate_track
     from linegraph.stream import LineScan
 
@@ -124,7 +124,7 @@ def scan_to_scan_nis(stream, gate: float = 9.21, max_gap: float = 3.0) -> np.nda
         T = between(pa, pb)
         preds = []
         for la in sa.lines:
-            h, _, H = line_to_child(T, la.z)
+            h, _, H = to_vehicle(T, la.z)
             ends_b = transform_points(between(pb, pa), la.endpoints())  # a's extent in b's frame
             preds.append((h, H @ la.R @ H.T, ends_b))
         for lb in sb.lines:
@@ -148,7 +148,7 @@ def echo_twins(stream, max_drho: float = 4.5, max_dtheta: float = np.deg2rad(3.0
     within ``max_drho`` (m) in ``rho`` and overlapping it along the line: one wall's thick echo
     read as two parallel walls (docs/MARINA.md, "Echo twins").
     """
-    from linegraph.geometry import interval_gap, project_interval
+    from linegraph.geometry import interval_gap, project_interval, wrap_angle
     from linegraph.stream import LineScan
 
     n_lines, with_twin, drho = 0, 0, []
@@ -162,7 +162,7 @@ def echo_twins(stream, max_drho: float = 4.5, max_dtheta: float = np.deg2rad(3.0
             for j in range(i + 1, len(lines)):
                 b = lines[j]
                 d = abs(a.z[0] - b.z[0])
-                if (abs(np.angle(np.exp(1j * (a.z[1] - b.z[1])))) < max_dtheta and d < max_drho
+                if (abs(wrap_angle(a.z[1] - b.z[1])) < max_dtheta and d < max_drho
                         and interval_gap(project_interval(a.z, a.endpoints()), project_interval(a.z, b.endpoints())) < 0):
                     twin |= {i, j}
                     drho.append(d)

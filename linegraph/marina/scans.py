@@ -213,8 +213,8 @@ def confirm_lines(events: list, track_t: np.ndarray, track: np.ndarray, gate: fl
     ``v^T (H R_a H^T + R_b)^-1 v < gate`` (``v`` the four-configuration line residual) and
     their extents overlap to within 1 m. The first set is kept whole. Causal: only the past.
     """
-    from linegraph.factors.line_model import line_residual
     from linegraph.geometry import between, interval_gap, project_interval, transform_points
+    from linegraph.line_model import linearise
     from linegraph.marina.navigation import interpolate_track
 
     if gate <= 0 or len(events) < 2:
@@ -227,7 +227,7 @@ def confirm_lines(events: list, track_t: np.ndarray, track: np.ndarray, gate: fl
         keep = []
         for lb in b.lines:
             for la in a.lines:
-                v, _, Hm = line_residual(rel, la.z, lb.z)
+                v, _, Hm = linearise(rel, la.z, lb.z)
                 S = Hm @ la.R @ Hm.T + lb.R
                 if float(v @ np.linalg.solve(S, v)) >= gate:
                     continue

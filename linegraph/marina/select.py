@@ -71,13 +71,13 @@ class _LineFactorRecorder:
 
     def nis(self) -> np.ndarray:
         """``e^T R^-1 e`` of every line factor at the backend's final poses and landmarks."""
-        from linegraph.factors.line_model import line_residual
+        from linegraph.line_model import residual
 
         poses = self.backend.estimate().poses
         lines = {lm.id: lm.line for lm in self.backend.landmarks}
         out = []
         for k, j, obs in self.factors:
-            e, _, _ = line_residual(poses[k], lines[j], obs.z)
+            e = residual(poses[k], lines[j], obs.z)
             out.append(float(e @ np.linalg.solve(obs.R, e)))
         return np.asarray(out)
 
