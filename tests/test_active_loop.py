@@ -9,6 +9,7 @@ import pytest
 from linegraph.experiments.closed_loop import (OdometryNoise, legs_from_waypoints, load_active, odometry_draws,
                                              run_closed_loop)
 from linegraph.errors import ConfigError
+from linegraph.geometry import wrap_angle
 
 
 def corner_scenario(tmp_path, n_legs=None, bias=0.01, name="corner"):
@@ -140,7 +141,7 @@ def test_multibeam_sonar_in_the_loop(tmp_path, monkeypatch):
     assert len(poses) == len(r.times)
     # the image is taken from the true pose turned by the pan the PTU reached
     head = np.array([pp[2] for pp in poses])
-    assert np.allclose(np.angle(np.exp(1j * (head - r.true_poses[:, 2] - r.pans_reached))), 0.0, atol=1e-9)
+    assert np.allclose(wrap_angle(head - r.true_poses[:, 2] - r.pans_reached), 0.0, atol=1e-9)
     assert r.frames_with_lines > 0.9
     ids = np.concatenate([np.asarray(w, int) for w in r.wall_ids])
     assert set(ids.tolist()) <= {0, 1} and len(ids) > len(r.times)  # lines of the two walls, often both

@@ -27,6 +27,7 @@ import numpy as np
 
 from linegraph.datasets._text import MarinaFormatError, iter_table_chunks, read_text, rows_to_float
 from linegraph.datasets.marina_nav import PingTimes
+from linegraph.geometry import wrap_angle
 
 #: Pings per 360-degree head turn, and range bin size (m).
 PINGS_PER_SCAN = 200
@@ -117,7 +118,7 @@ def scan_first_pings(angle: np.ndarray, *, pings_per_scan: int = PINGS_PER_SCAN)
 
 def rotation_sense(angle: np.ndarray) -> int:
     """+1 if the logged head angle increases from ping to ping, -1 if it decreases."""
-    d = np.angle(np.exp(1j * np.diff(np.asarray(angle, dtype=np.float64))))
+    d = wrap_angle(np.diff(np.asarray(angle, dtype=np.float64)))
     s = np.sign(np.median(d))
     if s == 0:
         raise ValueError("the head does not turn")

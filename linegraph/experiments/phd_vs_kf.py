@@ -67,7 +67,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from linegraph.errors import ConfigError
-from linegraph.geometry import Segment, line_distance
+from linegraph.geometry import Segment, line_distance, wrap_angle
 from linegraph.sim.world import LineMap, load_map
 from linegraph.stream import LineObservation
 from linegraph.jsonio import to_jsonable
@@ -179,14 +179,14 @@ def excursion_poses(cfg: ExperimentConfig, segs: np.ndarray, rng: np.random.Gene
                     break
             else:                                   # boxed in (cannot happen in this arena): stay
                 h, q = psi, p
-            p, psi = q, float(np.angle(np.exp(1j * h)))
+            p, psi = q, wrap_angle(h)
             out_pos.append(p.copy())
             out_psi.append(psi)
         poses += [(x, y, a) for (x, y), a in zip(out_pos, out_psi)]
         # back: the same positions in reverse, facing the way home
         for k in range(cfg.steps_out, 0, -1):
             x, y = out_pos[k - 1]
-            poses.append((x, y, float(np.angle(np.exp(1j * (out_psi[k] + np.pi))))))
+            poses.append((x, y, wrap_angle(out_psi[k] + np.pi)))
     return np.array(poses, dtype=float)
 
 
@@ -260,7 +260,7 @@ def occlusion_detection(pose: Sequence[float], means: np.ndarray, occluders: np.
     along = u[None, :] * half[:, None]                            # J x K
     pts = (c + rho_c[:, None] * n)[:, None, :] + along[..., None] * t[:, None, :]   # J x K x 2
     rel = pts - c
-    bearing = np.angle(np.exp(1j * (np.arctan2(rel[..., 1], rel[..., 0]) - psi)))
+    bearing = wrap_angle(np.arctan2(rel[..., 1], rel[..., 0]) - psi)
     vis = np.abs(bearing) <= 0.5 * fov
     occluders = np.asarray(occluders, dtype=float).reshape(-1, 2)
     if len(occluders):

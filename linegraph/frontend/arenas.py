@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from linegraph.geometry import wrap_angle
+
 N_POSES = 1000
 
 
@@ -43,7 +45,7 @@ def _path(rng: np.random.Generator, n: int = N_POSES) -> np.ndarray:
     x = 5.0 + 3.0 * np.cos(t) + 0.7 * np.cos(2 * t + ph[0])
     y = 5.0 + 3.0 * np.sin(t) + 0.7 * np.sin(3 * t + ph[1])
     heading = np.arctan2(np.gradient(y), np.gradient(x)) + 0.6 * np.sin(5 * t + ph[0])
-    return np.column_stack([x, y, np.angle(np.exp(1j * heading))])
+    return np.column_stack([x, y, wrap_angle(heading)])
 
 
 def _clear(segs, path, clearance: float) -> bool:

@@ -28,6 +28,7 @@ import numpy as np
 
 from linegraph.errors import ConfigError
 from linegraph.factors.odometry import motion_model
+from linegraph.geometry import wrap_angle
 from linegraph.sim.line_sensor import LineSensorConfig, observe_lines
 from linegraph.sim.world import LineMap, load_map
 from linegraph.stream import Control, Event, Heading, LineScan
@@ -154,7 +155,7 @@ def simulate(sc: Scenario, seed: int = 0, pan=None) -> Simulation:
         gt_p.append(pose.copy())
         events.append(Control(t, sc.dt, u + noise[k - 1], Q))
         if sc.compass_sigma is not None and k % steps_per_compass == 0:
-            events.append(Heading(t, float(np.angle(np.exp(1j * (pose[2] + rng_compass.normal(0, sc.compass_sigma))))), sc.compass_sigma))
+            events.append(Heading(t, wrap_angle(pose[2] + rng_compass.normal(0, sc.compass_sigma)), sc.compass_sigma))
         if k % steps_per_scan == 0:
             obs, ids = observe_lines(pose, walls, sc.sensor, rng_sensor, pan=0.0 if pan is None else pan(t))
             events.append(LineScan(t, tuple(obs)))
