@@ -39,6 +39,7 @@ import numpy as np
 
 from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import wrap_angle
+from linegraph.line_model import to_vehicle
 from linegraph.mapping._lines import canonicalise, flip_cov, inv2, line_difference, observation_to_world
 from linegraph.stream import LineObservation
 
@@ -140,16 +141,16 @@ def detection_probability(means: np.ndarray, pose: Sequence[float], cfg: PHDConf
     """``p_D`` (J,) for lines in W seen from ``pose``: ``cfg.p_detection`` when the line
     crosses the sensor's sector (radius ``max_range``, ``fov`` about heading ``psi + pan``).
 
-    The line seen from the sensor is ``rho_v = rho - x cos theta - y sin theta``,
-    ``theta_v = theta - psi - pan``; its chord inside the range disc is sampled and any
+    The line seen from the sensor (:func:`linegraph.line_model.to_vehicle` from
+    ``(x, y, psi + pan)``) is ``rho_v = rho - x cos theta - y sin theta``,
+    ``theta_v = wrap(theta - psi - pan)``; its chord inside the range disc is sampled and any
     sample within half the field of view counts.
     """
     means = np.atleast_2d(means)
     if len(means) == 0:
         return np.zeros(0)
     x, y, psi = (float(v) for v in pose)
-    rho = means[:, 0] - x * np.cos(means[:, 1]) - y * np.sin(means[:, 1])
-    th = means[:, 1] - psi - pan
+    rho, th = to_vehicle((x, y, psi + pan), means, canonical=False)[0].T
     half = np.sqrt(np.maximum(cfg.max_range ** 2 - rho ** 2, 0.0))
     s = np.linspace(-1.0, 1.0, samples)[None, :] * half[:, None]          # J x K along the line
     px = rho[:, None] * np.cos(th)[:, None] - s * np.sin(th)[:, None]
