@@ -17,6 +17,16 @@ def test_wrap_angle_range():
     assert wrap_angle(-np.pi) == pytest.approx(np.pi)
 
 
+def test_wrap_angle_float_path_is_bitwise_the_array_path():
+    a = np.r_[rng.uniform(-20, 20, 5000), np.pi, -np.pi, 0.0, -0.0, 3 * np.pi, 1e-300, np.nextafter(np.pi, 4)]
+    w = wrap_angle(a)
+    for v, ref in zip(a, w):
+        for scalar in (float(v), np.float64(v)):
+            got = wrap_angle(scalar)
+            assert type(got) is float and got == ref
+    assert type(wrap_angle(np.array(0.5))) is float and wrap_angle(np.array([0.5])).shape == (1,)
+
+
 def test_segment_roundtrip_endpoints():
     for _ in range(200):
         p0, p1 = rng.uniform(-10, 10, (2, 2))
