@@ -88,6 +88,14 @@ def _columns(a, n: int, what: str) -> tuple:
     return tuple(a[..., k] for k in range(n))
 
 
+def _flip(cond):
+    """``(sign, angle shift)`` of a change of form: ``(-1, pi)`` where ``cond``, ``(+1, 0)``
+    elsewhere (kept out of numpy for one case: ``np.bool_`` arithmetic costs ~0.7 us)."""
+    if isinstance(cond, np.ndarray):
+        return 1.0 - 2.0 * cond, np.pi * cond
+    return (-1.0, np.pi) if cond else (1.0, 0.0)
+
+
 def _turned_where(flip, angle):
     """``wrap(angle + pi)`` where ``flip``, ``angle`` unchanged elsewhere (a scalar is only
     re-wrapped when it flips: a 0-d ``np.where`` and a needless wrap cost ~2 us)."""
@@ -155,7 +163,7 @@ def _residual(pose, landmark, measured, model: str):
     if model == "full":
         # the other form of the prediction faces the measured normal
         flip = abs(dtheta) > HALF_PI
-        sign = 1.0 - 2.0 * flip
+        sign, _ = _flip(flip)
         dtheta = _turned_where(flip, dtheta)
     return sign * rho_p - rho_z, dtheta, sign, (x, y, c, s, theta_p)
 
@@ -192,9 +200,8 @@ def to_vehicle(pose, m, canonical: bool = True, pose_coords: str = "world"):
     x, y, c, s, rho_p, theta_p = _prediction(pose, m)
     rho, theta, sign = rho_p, theta_p, 1.0
     if canonical:
-        flip = rho_p < 0
-        sign = 1.0 - 2.0 * flip
-        rho, theta = sign * rho_p, theta_p + np.pi * flip     # + 0.0 is exact
+        sign, shift = _flip(rho_p < 0)
+        rho, theta = sign * rho_p, theta_p + shift            # + 0.0 is exact
     theta = wrap_angle(theta)
     shape = _shape(rho, theta)
     H_pose, H_line = _jacobians(shape, x, y, c, s, theta_p, sign, pose_coords)
@@ -226,9 +233,8 @@ def to_world(pose, z, canonical: bool = True):
     drho_da = -x * sa + y * ca
     theta, sign = a, 1.0
     if canonical:
-        flip = rho < 0
-        sign = 1.0 - 2.0 * flip
-        rho, theta = sign * rho, a + np.pi * flip              # + 0.0 is exact
+        sign, shift = _flip(rho < 0)
+        rho, theta = sign * rho, a + shift                    # + 0.0 is exact
     theta = wrap_angle(theta)
     shape = _shape(rho, theta)
     G_x = _pack(shape, [[sign * ca, sign * sa, sign * drho_da], [0.0, 0.0, 1.0]])
