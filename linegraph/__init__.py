@@ -3,8 +3,8 @@
 Layers, lowest first; a module imports only its own layer and lower ones, not even inside
 functions (``tests/test_layers.py`` holds the order):
 
-* :mod:`linegraph.geometry`, :mod:`linegraph.line_model` -- SE(2), lines and segments; the
-  one line observation model (numpy only)
+* :mod:`linegraph.geometry`, :mod:`linegraph.line_model`, :mod:`linegraph.robust` -- SE(2), lines and
+  segments; the one line observation model and the robust kernels (numpy only)
 * :mod:`linegraph.stream`, :mod:`linegraph.recording` -- the events every backend consumes, the
   estimate it exposes, and what a source hands the pipeline
 * :mod:`linegraph.factors` (GTSAM factors), :mod:`linegraph.frontend` (sonar simulation, image

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from linegraph.backends import BackendConfig, FilterConfig, make_backend
-from linegraph.pipeline.evaluate import xy_errors
-from linegraph.factors import configuration
+from linegraph.line_model import configuration
 from linegraph.pipeline import run
+from linegraph.pipeline.evaluate import xy_errors
 from linegraph.sim.scenario import load_scenario, simulate
 from linegraph.stream import LineScan
 

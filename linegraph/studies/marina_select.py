@@ -36,7 +36,7 @@ import numpy as np
 from linegraph.backends import BackendObserver
 from linegraph.jobs.marina import MarinaJobConfig, run_marina
 from linegraph.jsonio import write_json
-from linegraph.factors import line_residual
+from linegraph.line_model import residual
 from linegraph.marina.consistency import trajectory_map_entropy
 from linegraph.marina.source import build_stream, load_data
 
@@ -78,7 +78,7 @@ class LineFactorRecorder(BackendObserver):
         lines = {lm.id: lm.line for lm in estimate.landmarks}
         out = []
         for k, j, obs in self.factors:
-            e, _, _ = line_residual(estimate.poses[k], lines[j], obs.z)
+            e = residual(estimate.poses[k], lines[j], obs.z)
             out.append(float(e @ np.linalg.solve(obs.R, e)))
         return np.asarray(out)
 
