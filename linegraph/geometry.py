@@ -184,12 +184,6 @@ class Segment:
         """``(s_min, s_max)``: the extent along this segment's own direction ``t``."""
         return self.d - 0.5 * self.length, self.d + 0.5 * self.length
 
-    def transformed(self, pose: Sequence[float]) -> "Segment":
-        """This segment (given in a frame at ``pose``) expressed in ``pose``'s parent frame."""
-        p = transform_points(pose, self.endpoints())
-        return Segment.from_endpoints(p[0], p[1])
-
-
 def transform_points(pose: Sequence[float], points) -> np.ndarray:
     """Points given in the frame at ``pose`` expressed in the parent frame: ``R p + t``."""
     p = np.atleast_2d(np.asarray(points, dtype=float))

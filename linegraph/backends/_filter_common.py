@@ -212,8 +212,6 @@ class LineFilterSlam(Backend):
         self.landmarks: list[Landmark] = []
         self._times: list[float] = []
         self._poses: list[np.ndarray] = []
-        self.n_updates = 0
-        self.n_rejected = 0
 
     # -- layout ---------------------------------------------------------------------------
     @property

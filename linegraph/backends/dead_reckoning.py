@@ -26,12 +26,10 @@ class DeadReckoning(Backend):
         self.P = initial_covariance(config)
         self._times: list[float] = []
         self._poses: list[np.ndarray] = []
-        self._t = 0.0
 
     def predict(self, control: Control) -> None:
         self.x, Fx, Fu = motion_model(self.x, control.u, control.dt)
         self.P = Fx @ self.P @ Fx.T + Fu @ control.Q @ Fu.T
-        self._t = control.t
 
     def heading(self, heading: Heading) -> None:
         if not self.config.use_heading:

@@ -57,7 +57,6 @@ class EKFSlam(LineFilterSlam):
         cols = np.concatenate([[0, 1, 2], s])
         Hc = np.hstack([Hx, Hm])
         self.x, self.P, _ = kalman_update(self.x, self.P, cols, Hc, -e, obs.R)
-        self.n_updates += 1
 
     def _augment(self, obs: LineObservation) -> None:
         m, Gx, Gz = to_world(self.x[:3], obs.z)

@@ -247,9 +247,6 @@ class _FactorGraphBackend(Backend):
     def _solve_step(self) -> None:
         raise NotImplementedError
 
-    def _all_values(self):
-        raise NotImplementedError
-
     def _estimate_from(self, values, pose_cov_local: np.ndarray) -> Estimate:
         poses = np.array([[p.x(), p.y(), p.theta()] for p in (values.atPose2(X(k)) for k in range(self.k + 1))])
         lms = []
@@ -276,13 +273,9 @@ class ISAM2Backend(_FactorGraphBackend):
         params.setRelinearizeThreshold(graph.relinearize_threshold)
         params.relinearizeSkip = graph.relinearize_skip
         self.isam = gtsam.ISAM2(params)
-        self.step_times: list[float] = []
         self._solve_step()
 
     def _solve_step(self) -> None:
-        import time
-
-        t0 = time.perf_counter()
         self.isam.update(self._new_factors, self._new_values)
         gtsam = _gtsam()
         self._new_factors = gtsam.NonlinearFactorGraph()
@@ -295,7 +288,6 @@ class ISAM2Backend(_FactorGraphBackend):
         # landmark lines move after each update; refresh the ones association reads
         for lm in self.landmarks:
             lm.line = self.isam.calculateEstimateVector(L(lm.id))
-        self.step_times.append(time.perf_counter() - t0)
 
     def _current_pose_and_cov(self):
         return self._last_pose.copy(), self._last_cov.copy()
@@ -323,7 +315,6 @@ class BatchBackend(_FactorGraphBackend):
         self.values = gtsam.Values()
         self._marginals = None
         self._since_solve = 0
-        self._cov_at_solve: dict[int, np.ndarray] = {}
         super().__init__(config, initial_pose)
         self._absorb()
 
@@ -340,7 +331,6 @@ class BatchBackend(_FactorGraphBackend):
         params.setMaxIterations(self.graph_config.lm_max_iterations)
         self.values = gtsam.LevenbergMarquardtOptimizer(self.graph, self.values, params).optimize()
         self._marginals = gtsam.Marginals(self.graph, self.values)
-        self._cov_at_solve = {}
         for lm in self.landmarks:
             lm.line = self.values.atVector(L(lm.id))
         if self.graph_config.odometry_scale_sigma is not None:

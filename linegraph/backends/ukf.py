@@ -128,7 +128,6 @@ class UKFSlam(LineFilterSlam):
         nu = -e_mean                                               # z - z_hat, angle wrapped
         self.x = self.x + K @ nu
         self.P = symmetrise(self.P - K @ Pzz @ K.T)
-        self.n_updates += 1
 
     # -- augment ---------------------------------------------------------------------------
     def _augment(self, obs: LineObservation) -> None:

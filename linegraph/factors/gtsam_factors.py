@@ -39,11 +39,6 @@ def _checked(J: np.ndarray, rows: int, cols: int, what: str) -> np.ndarray:
     return J
 
 
-def pose_to_array(pose) -> np.ndarray:
-    """``gtsam.Pose2`` to ``(x, y, psi)``."""
-    return np.array([pose.x(), pose.y(), pose.theta()])
-
-
 def line_noise_model(R: np.ndarray, robust: str | None = None, robust_k: float | None = None):
     """Gaussian noise model from a 2x2 line covariance, optionally wrapped in a robust kernel.
 

@@ -38,13 +38,6 @@ class ScanPoints:
     bin: np.ndarray
     peak: np.ndarray
 
-    def support_image(self, shape: tuple[int, int], cat: str = "b") -> np.ndarray:
-        """Boolean polar image of the category's points (a: peaks only; b, c: regions)."""
-        img = np.zeros(shape, dtype=bool)
-        sel = self.peak if cat == "a" else slice(None)
-        img[self.beam[sel], self.bin[sel]] = True
-        return img
-
     def category(self, cat: str):
         """``(bearings, ranges, intensities_or_None)`` for ``extract_lines``.
 
@@ -142,13 +135,6 @@ def extract_points(intensity: np.ndarray, bearings: np.ndarray, ranges: np.ndarr
     return ScanPoints(bearings[beam], ranges[k], inten.astype(float), beam, k, peak.astype(int))
 
 
-def to_cartesian(bearings, ranges) -> np.ndarray:
-    """Head-frame points ``(r cos b, r sin b)``, shape ``(N, 2)``."""
-    b = np.asarray(bearings, dtype=float)
-    r = np.asarray(ranges, dtype=float)
-    return np.column_stack([r * np.cos(b), r * np.sin(b)])
-
-
 @lru_cache(maxsize=8)
 def _cartesian_maps(b0: float, db: float, n_beams: int, r0: float, dr: float, n_bins: int, pixel: float):
     r_max = r0 + dr * n_bins
@@ -187,15 +173,3 @@ def polar_to_cartesian(image: np.ndarray, bearings, ranges, pixel: float = 0.02,
     interp = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
     out = cv2.remap(np.ascontiguousarray(image), mx, my, interp, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     return out, (x0, y0)
-
-
-def first_region_image(intensity: np.ndarray, ranges, threshold: float = 0.01, min_range: float = 0.0,
-                       median: bool = True) -> np.ndarray:
-    """uint8 polar mask (255 = first-peak region) after the same filtering as :func:`extract_points`."""
-    ranges = np.asarray(ranges, dtype=float)
-    sm = smooth(intensity, median=median)
-    start, stop, has = first_region_mask(sm, threshold, int(np.searchsorted(ranges, min_range)))
-    out = np.zeros(sm.shape, dtype=np.uint8)
-    beam, k, _, _ = _region_points(sm, start, stop, has)
-    out[beam, k] = 255
-    return out

@@ -37,13 +37,6 @@ class BeamProfile:
         # sigma is published in centimetres; a floor keeps the Gaussian finite at any beta.
         return np.maximum(self.m_s * np.asarray(beta_deg, dtype=float) + self.b_s, 0.1) / 100.0
 
-    def max_visible_incidence_deg(self, threshold: float) -> float:
-        """Largest incidence (deg) whose peak amplitude still exceeds ``threshold``."""
-        if self.m_A >= 0:
-            return 90.0
-        return float(np.clip((threshold - self.b_A) / self.m_A, 0.0, 90.0))
-
-
 MB2250_PROFILE = BeamProfile(-0.01, 0.65, 0.02, 2.17)
 P900_PROFILE = BeamProfile(-0.013, 0.5, 0.07, 1.81)
 
