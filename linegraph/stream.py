@@ -13,19 +13,112 @@ from typing import Iterable, Iterator, Optional, Sequence, Union
 
 import numpy as np
 
+from linegraph import limits
 from linegraph.errors import DataError
 from linegraph.geometry import Segment, project_interval, segment_from_interval
 
 
-def _finite(name: str, *arrays) -> None:
-    for a in arrays:
-        if not np.all(np.isfinite(np.asarray(a, dtype=float))):
-            raise DataError(f"{name}: non-finite value in {a!r}")
+# -- checks shared by the constructors: each refusal is one line naming the field ---------------
+
+def _number(v) -> str:
+    """A value for a message: ``1.5``, ``nan``, ``1e+07`` (never a numpy repr)."""
+    try:
+        return f"{float(v):.6g}"
+    except (TypeError, ValueError):
+        return type(v).__name__
+
+
+def _scalar(owner: str, name: str, v, lo: float, hi: float, limit: str) -> float:
+    """``v`` as a float in ``[lo, hi]`` (``limit``: where the bound and its reason are stated)."""
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise DataError(f"{owner}: {name} must be a number, got {type(v).__name__}") from None
+    if not lo <= f <= hi:  # also refuses NaN
+        raise DataError(f"{owner}: {name} = {_number(f)} is outside [{lo:g}, {hi:g}] ({limit})")
+    return f
+
+
+def _array(owner: str, name: str, a, shape: tuple) -> np.ndarray:
+    """``a`` as a finite float array of ``shape``; refusals summarise it, never print it."""
+    try:
+        a = np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError(f"{owner}: {name} must be a numeric array of shape {shape}") from None
+    if a.shape != shape:
+        raise DataError(f"{owner}: {name} must have shape {shape}, got {a.shape}")
+    bad = a.size - int(np.count_nonzero(np.isfinite(a)))
+    if bad:
+        raise DataError(f"{owner}: {name} has {bad} non-finite value(s) of {a.size}")
+    return a
+
+
+def _bounded(owner: str, name: str, a: np.ndarray, bounds, limits: str) -> None:
+    """Every ``|a[i]| <= bounds[i]`` (``a`` finite already)."""
+    over = np.flatnonzero(np.abs(a) > bounds)
+    if over.size:
+        i = int(over[0])
+        raise DataError(f"{owner}: {name}[{i}] = {_number(a[i])} exceeds +-{float(np.broadcast_to(bounds, a.shape)[i]):g}"
+                        f" ({limits})")
+
+
+def _covariance(owner: str, name: str, C: np.ndarray, sigma_max) -> np.ndarray:
+    """``C`` (finite, square) symmetric positive semi-definite with every standard deviation
+    ``sqrt(C_ii) <= sigma_max[i]``; returns its eigenvalues (ascending)."""
+    scale = float(np.abs(C).max())
+    if np.abs(C - C.T).max() > 1e-9 * scale:
+        raise DataError(f"{owner}: {name} is not symmetric")
+    lam = np.linalg.eigvalsh(C)
+    if lam[0] < -1e-12 * max(scale, 1e-300):
+        raise DataError(f"{owner}: {name} is not positive semi-definite (smallest eigenvalue {_number(lam[0])})")
+    sigma = np.sqrt(np.maximum(np.diag(C), 0.0))
+    over = np.flatnonzero(sigma > sigma_max)
+    if over.size:
+        i = int(over[0])
+        raise DataError(f"{owner}: {name} standard deviation {i} is {_number(sigma[i])}, above the ceiling "
+                        f"{float(np.broadcast_to(sigma_max, sigma.shape)[i]):g} (linegraph.limits)")
+    return lam
+
+
+def check_line_covariance(R, owner: str = "line covariance") -> np.ndarray:
+    """A measured line's 2x2 covariance over ``(rho, theta)`` as a float array, checked.
+
+    Finite, symmetric, positive definite, condition number at most
+    :data:`~linegraph.limits.MAX_CONDITION`, standard deviations between
+    :data:`~linegraph.limits.SIGMA_MIN` and :data:`~linegraph.limits.SIGMA_RHO_MAX` (rho) /
+    :data:`~linegraph.limits.SIGMA_ANGLE_MAX` (theta). Raises :class:`DataError` naming
+    ``owner``. The one copy of these checks: events and factors both call it.
+    """
+    R = _array(owner, "R", R, (2, 2))
+    lam = _covariance(owner, "R", R, np.array([limits.SIGMA_RHO_MAX, limits.SIGMA_ANGLE_MAX]))
+    if not lam[0] > 0:
+        raise DataError(f"{owner}: R is not positive definite (eigenvalues {_number(lam[0])}, {_number(lam[1])})")
+    for i, what in enumerate(("rho (m)", "theta (rad)")):
+        if not R[i, i] >= limits.SIGMA_MIN ** 2:
+            raise DataError(f"{owner}: R standard deviation of {what} is {_number(np.sqrt(R[i, i]))}, below the floor "
+                            f"{limits.SIGMA_MIN:g} (an over-confident covariance; linegraph.limits.SIGMA_MIN)")
+    if lam[1] > limits.MAX_CONDITION * lam[0]:
+        raise DataError(f"{owner}: R has condition number {_number(lam[1] / lam[0])}, above "
+                        f"{limits.MAX_CONDITION:g} (numerically singular; linegraph.limits.MAX_CONDITION)")
+    return R
+
+
+def _time(owner: str, t) -> float:
+    return _scalar(owner, "t", t, -limits.MAX_ABS_TIME, limits.MAX_ABS_TIME, "seconds; linegraph.limits.MAX_ABS_TIME")
+
+
+_U_BOUNDS = np.array([limits.MAX_SPEED, limits.MAX_SPEED, limits.MAX_YAW_RATE])
+_Q_SIGMA_MAX = np.array([limits.SIGMA_SPEED_MAX, limits.SIGMA_SPEED_MAX, limits.SIGMA_YAW_RATE_MAX])
 
 
 @dataclass(frozen=True)
 class Control:
-    """Body-frame velocities ``u = (v_x, v_y, omega)`` held over ``[t - dt, t]``; ``Q`` their 3x3 covariance."""
+    """Body-frame velocities ``u = (v_x, v_y, omega)`` held over ``[t - dt, t]``; ``Q`` their 3x3 covariance.
+
+    Refused (:class:`DataError`): non-finite values, ``dt`` outside ``[0, MAX_CONTROL_DT]``,
+    speeds or a yaw rate beyond :mod:`linegraph.limits`, a ``Q`` that is not a symmetric
+    positive semi-definite 3x3 with standard deviations below the ceilings there.
+    """
 
     t: float
     dt: float
@@ -33,41 +126,57 @@ class Control:
     Q: np.ndarray
 
     def __post_init__(self) -> None:
-        _finite("Control", self.t, self.dt, self.u, self.Q)
-        if self.dt < 0:
-            raise DataError(f"Control at t={self.t}: negative dt {self.dt}")
+        t = _time("Control", self.t)
+        owner = f"Control at t={t:.6f}"
+        _scalar(owner, "dt", self.dt, 0.0, limits.MAX_CONTROL_DT, "s; linegraph.limits.MAX_CONTROL_DT")
+        u = _array(owner, "u", self.u, (3,))
+        _bounded(owner, "u", u, _U_BOUNDS, "m/s, m/s, rad/s; linegraph.limits.MAX_SPEED, MAX_YAW_RATE")
+        _covariance(owner, "Q", _array(owner, "Q", self.Q, (3, 3)), _Q_SIGMA_MAX)
 
 
 @dataclass(frozen=True)
 class Heading:
-    """Absolute heading ``psi`` (rad, in W) from a compass, with standard deviation ``sigma``."""
+    """Absolute heading ``psi`` (rad, in W) from a compass, with standard deviation ``sigma``.
+
+    Refused: non-finite values, ``|psi| > MAX_ANGLE``, ``sigma`` outside
+    ``[SIGMA_MIN, SIGMA_ANGLE_MAX]`` (:mod:`linegraph.limits`).
+    """
 
     t: float
     psi: float
     sigma: float
 
     def __post_init__(self) -> None:
-        _finite("Heading", self.t, self.psi, self.sigma)
-        if self.sigma <= 0:
-            raise DataError(f"Heading at t={self.t}: sigma must be > 0")
+        owner = f"Heading at t={_time('Heading', self.t):.6f}"
+        _scalar(owner, "psi", self.psi, -limits.MAX_ANGLE, limits.MAX_ANGLE, "rad; linegraph.limits.MAX_ANGLE")
+        _scalar(owner, "sigma", self.sigma, limits.SIGMA_MIN, limits.SIGMA_ANGLE_MAX,
+                "rad; linegraph.limits.SIGMA_MIN, SIGMA_ANGLE_MAX")
+
+
+_Z_BOUNDS = np.array([limits.MAX_RANGE, limits.MAX_ANGLE])
+_LINE_BOUNDS = np.array([limits.MAX_COORDINATE, limits.MAX_ANGLE])
+_POSE_BOUNDS = np.array([limits.MAX_COORDINATE, limits.MAX_COORDINATE, limits.MAX_ANGLE])
 
 
 @dataclass(frozen=True)
 class LineObservation:
     """One measured line in the vehicle frame: canonical ``z = (rho, theta)``, covariance ``R``,
-    and the seen extent as a :class:`Segment` on that line (``segment.rho/theta == z``)."""
+    and the seen extent as a :class:`Segment` on that line (``segment.rho/theta == z``).
+
+    Refused: a ``z`` that is not a finite pair within ``MAX_RANGE`` / ``MAX_ANGLE``, an ``R``
+    that fails :func:`check_line_covariance`, a ``segment`` that is not a :class:`Segment`.
+    """
 
     z: np.ndarray
     R: np.ndarray
     segment: Segment
 
     def __post_init__(self) -> None:
-        _finite("LineObservation", self.z, self.R)
-        R = np.asarray(self.R, dtype=float)
-        if R.shape != (2, 2):
-            raise DataError(f"LineObservation: R must be 2x2, got shape {R.shape}")
-        if np.linalg.eigvalsh(0.5 * (R + R.T))[0] <= 0:
-            raise DataError(f"LineObservation: R is not positive definite: {R.tolist()}")
+        z = _array("LineObservation", "z", self.z, (2,))
+        _bounded("LineObservation", "z", z, _Z_BOUNDS, "m, rad; linegraph.limits.MAX_RANGE, MAX_ANGLE")
+        check_line_covariance(self.R, "LineObservation")
+        if not isinstance(self.segment, Segment):
+            raise DataError(f"LineObservation: segment must be a Segment, got {type(self.segment).__name__}")
 
     @classmethod
     def from_segment(cls, segment: Segment, R) -> "LineObservation":
@@ -86,7 +195,10 @@ class LineScan:
     lines: tuple[LineObservation, ...] = ()
 
     def __post_init__(self) -> None:
-        _finite("LineScan", self.t)
+        t = _time("LineScan", self.t)
+        for i, ln in enumerate(self.lines):
+            if not isinstance(ln, LineObservation):
+                raise DataError(f"LineScan at t={t:.6f}: lines[{i}] is a {type(ln).__name__}, not a LineObservation")
 
 
 Event = Union[Control, Heading, LineScan]
@@ -116,6 +228,15 @@ class Landmark:
     endpoints: np.ndarray
     n_obs: int = 1
 
+    def __post_init__(self) -> None:
+        # at construction only (the backends move lines in place): finite, the right shapes,
+        # within the map frame's bounds -- a diverged backend's NaN landmark stops here
+        owner = f"Landmark {self.id}"
+        line = _array(owner, "line", self.line, (2,))
+        _bounded(owner, "line", line, _LINE_BOUNDS, "m, rad; linegraph.limits.MAX_COORDINATE, MAX_ANGLE")
+        _array(owner, "cov", self.cov, (2, 2))
+        _array(owner, "endpoints", self.endpoints, (2, 2))
+
     def segment(self) -> Segment:
         """The landmark's extent as a canonical :class:`Segment` on its current line."""
         return segment_from_interval(self.line, project_interval(self.line, self.endpoints))
@@ -144,6 +265,29 @@ class Estimate:
     landmarks: list[Landmark] = field(default_factory=list)
     joint_cov: Optional[np.ndarray] = None
     odometry_scale: Optional[float] = None
+
+    def __post_init__(self) -> None:
+        times = np.asarray(self.times, dtype=float)
+        if times.ndim != 1:
+            raise DataError(f"Estimate: times must be one-dimensional, got shape {times.shape}")
+        _array("Estimate", "times", times, times.shape)
+        poses = np.asarray(self.poses, dtype=float)
+        if poses.shape != (len(times), 3):
+            raise DataError(f"Estimate: poses must have shape ({len(times)}, 3) like the times, got {poses.shape}")
+        bad = np.flatnonzero(~(np.abs(poses) <= _POSE_BOUNDS).all(axis=1))  # also NaN
+        if bad.size:  # a diverged backend: name the first keyframe that left the map
+            k = int(bad[0])
+            raise DataError(f"Estimate: the pose at keyframe {k} (t={_number(times[k])}) is not finite or beyond "
+                            f"+-({limits.MAX_COORDINATE:g} m, {limits.MAX_ANGLE:g} rad) (linegraph.limits)")
+        _array("Estimate", "pose_cov", self.pose_cov, (3, 3))
+        for i, lm in enumerate(self.landmarks):
+            if not isinstance(lm, Landmark):
+                raise DataError(f"Estimate: landmarks[{i}] is a {type(lm).__name__}, not a Landmark")
+        if self.joint_cov is not None:
+            n = 3 + 2 * len(self.landmarks)
+            _array("Estimate", "joint_cov", self.joint_cov, (n, n))
+        if self.odometry_scale is not None:
+            _scalar("Estimate", "odometry_scale", self.odometry_scale, 0.0, np.inf, "a positive factor")
 
     @property
     def pose(self) -> np.ndarray:

@@ -196,5 +196,6 @@ def test_zero_odometry_noise_is_solvable(name):
 
 @pytest.mark.parametrize("name", ["isam2", "batch"])
 def test_near_singular_line_covariance_is_a_clear_error(name):
-    with pytest.raises(DataError, match="singular"):
+    # refused where it enters (the LineObservation's sigma floor), before any factor exists
+    with pytest.raises(DataError, match="over-confident|singular"):
         _degenerate_run(name, np.zeros((3, 3)), np.diag([1e-30, 1e-30]))
