@@ -69,6 +69,7 @@ import numpy as np
 
 from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import canonical_line, wrap_angle
+from linegraph.limits import MAX_ANGLE, MAX_COORDINATE
 
 HALF_PI = 0.5 * np.pi
 MODELS = ("full", "single")
@@ -80,9 +81,12 @@ POSE_COORDS = ("local", "world")
 def _columns(a, n: int, what: str) -> tuple:
     """The ``n`` components of ``a`` (..., n): Python floats for one row (cheap arithmetic),
     arrays of the leading shape otherwise."""
-    a = np.asarray(a, dtype=float)
+    try:
+        a = np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError(f"line model: {what} must be numeric, got {type(a).__name__}") from None
     if a.shape[-1:] != (n,):
-        raise DataError(f"{what} must have {n} components in its last axis, got shape {a.shape}")
+        raise DataError(f"line model: {what} must have {n} components in its last axis, got shape {a.shape}")
     if a.ndim == 1:
         return tuple(a.tolist())
     return tuple(a[..., k] for k in range(n))
@@ -131,6 +135,28 @@ def _check(name: str, value: str, allowed: tuple) -> None:
         raise ConfigError(f"{name} must be one of {allowed}, not {value!r}")
 
 
+def _valid(rho, theta) -> bool:
+    """Whether a result ``(rho, theta)`` is finite with ``|rho| <= MAX_COORDINATE``. Checked on
+    the result, not the inputs: a non-finite input always reaches it (NaN and inf propagate
+    through every equation above, and ``wrap`` of an infinite angle is NaN), and for one case
+    it costs two comparisons instead of seven (the GTSAM callbacks' hot path)."""
+    if isinstance(rho, float) and isinstance(theta, float):
+        return abs(rho) <= MAX_COORDINATE and abs(theta) <= MAX_ANGLE  # False for NaN
+    return bool(np.all(np.abs(rho) <= MAX_COORDINATE) and np.all(np.abs(theta) <= MAX_ANGLE))
+
+
+def _refuse(fn: str, **inputs) -> None:
+    """Raise the one-line :class:`DataError` of an invalid result of ``fn``, naming the input."""
+    for name, a in inputs.items():
+        a = np.asarray(a, dtype=float)
+        bad = a.size - int(np.count_nonzero(np.isfinite(a)))
+        if bad:
+            raise DataError(f"line model {fn}: {name} has {bad} non-finite value(s) of {a.size}")
+    big = max(float(np.abs(np.asarray(a, dtype=float)).max(initial=0.0)) for a in inputs.values())
+    raise DataError(f"line model {fn}: the result is beyond {MAX_COORDINATE:g} m (absurd inputs, values up to "
+                    f"{big:.3g}; linegraph.limits.MAX_COORDINATE)")
+
+
 # -- the equations ----------------------------------------------------------------------------
 
 def _prediction(pose, landmark):
@@ -165,7 +191,10 @@ def _residual(pose, landmark, measured, model: str):
         flip = abs(dtheta) > HALF_PI
         sign, _ = _flip(flip)
         dtheta = _turned_where(flip, dtheta)
-    return sign * rho_p - rho_z, dtheta, sign, (x, y, c, s, theta_p)
+    e_rho = sign * rho_p - rho_z
+    if not _valid(e_rho, dtheta):
+        _refuse("residual", pose=pose, landmark=landmark, measured=measured)
+    return e_rho, dtheta, sign, (x, y, c, s, theta_p)
 
 
 def residual(pose, landmark, measured, model: str = "full") -> np.ndarray:
@@ -203,6 +232,8 @@ def to_vehicle(pose, m, canonical: bool = True, pose_coords: str = "world"):
         sign, shift = _flip(rho_p < 0)
         rho, theta = sign * rho_p, theta_p + shift            # + 0.0 is exact
     theta = wrap_angle(theta)
+    if not _valid(rho, theta):
+        _refuse("to_vehicle", pose=pose, line=m)
     shape = _shape(rho, theta)
     H_pose, H_line = _jacobians(shape, x, y, c, s, theta_p, sign, pose_coords)
     return _pack(shape, [rho, theta]), H_pose, H_line
@@ -236,6 +267,8 @@ def to_world(pose, z, canonical: bool = True):
         sign, shift = _flip(rho < 0)
         rho, theta = sign * rho, a + shift                    # + 0.0 is exact
     theta = wrap_angle(theta)
+    if not _valid(rho, theta):
+        _refuse("to_world", pose=pose, line=z)
     shape = _shape(rho, theta)
     G_x = _pack(shape, [[sign * ca, sign * sa, sign * drho_da], [0.0, 0.0, 1.0]])
     G_z = _pack(shape, [[sign, sign * drho_da], [0.0, 1.0]])

@@ -53,18 +53,18 @@ def _array(owner: str, name: str, a, shape: tuple) -> np.ndarray:
     return a
 
 
-def _bounded(owner: str, name: str, a: np.ndarray, bounds, limits: str) -> None:
-    """Every ``|a[i]| <= bounds[i]`` (``a`` finite already)."""
+def _bounded(owner: str, name: str, a: np.ndarray, bounds, where: str) -> None:
+    """Every ``|a[i]| <= bounds[i]`` (``a`` finite already; ``where``: units and limit names)."""
     over = np.flatnonzero(np.abs(a) > bounds)
     if over.size:
         i = int(over[0])
         raise DataError(f"{owner}: {name}[{i}] = {_number(a[i])} exceeds +-{float(np.broadcast_to(bounds, a.shape)[i]):g}"
-                        f" ({limits})")
+                        f" ({where})")
 
 
-def _covariance(owner: str, name: str, C: np.ndarray, sigma_max) -> np.ndarray:
+def _covariance(owner: str, name: str, C: np.ndarray, sigma_max, axes: tuple) -> np.ndarray:
     """``C`` (finite, square) symmetric positive semi-definite with every standard deviation
-    ``sqrt(C_ii) <= sigma_max[i]``; returns its eigenvalues (ascending)."""
+    ``sqrt(C_ii) <= sigma_max[i]`` (``axes`` name them); returns its eigenvalues (ascending)."""
     scale = float(np.abs(C).max())
     if np.abs(C - C.T).max() > 1e-9 * scale:
         raise DataError(f"{owner}: {name} is not symmetric")
@@ -75,8 +75,8 @@ def _covariance(owner: str, name: str, C: np.ndarray, sigma_max) -> np.ndarray:
     over = np.flatnonzero(sigma > sigma_max)
     if over.size:
         i = int(over[0])
-        raise DataError(f"{owner}: {name} standard deviation {i} is {_number(sigma[i])}, above the ceiling "
-                        f"{float(np.broadcast_to(sigma_max, sigma.shape)[i]):g} (linegraph.limits)")
+        raise DataError(f"{owner}: {name} standard deviation of {axes[i]} is {_number(sigma[i])}, above the ceiling "
+                        f"{float(np.broadcast_to(sigma_max, sigma.shape)[i]):g} (no information; linegraph.limits)")
     return lam
 
 
@@ -90,13 +90,15 @@ def check_line_covariance(R, owner: str = "line covariance") -> np.ndarray:
     ``owner``. The one copy of these checks: events and factors both call it.
     """
     R = _array(owner, "R", R, (2, 2))
-    lam = _covariance(owner, "R", R, np.array([limits.SIGMA_RHO_MAX, limits.SIGMA_ANGLE_MAX]))
-    if not lam[0] > 0:
-        raise DataError(f"{owner}: R is not positive definite (eigenvalues {_number(lam[0])}, {_number(lam[1])})")
-    for i, what in enumerate(("rho (m)", "theta (rad)")):
-        if not R[i, i] >= limits.SIGMA_MIN ** 2:
+    axes = ("rho (m)", "theta (rad)")
+    lam = _covariance(owner, "R", R, np.array([limits.SIGMA_RHO_MAX, limits.SIGMA_ANGLE_MAX]), axes)
+    for i, what in enumerate(axes):
+        # the floor allows a covariance's round trip through a noise model (relative 1e-9)
+        if not R[i, i] >= limits.SIGMA_MIN ** 2 * (1.0 - 1e-9):
             raise DataError(f"{owner}: R standard deviation of {what} is {_number(np.sqrt(R[i, i]))}, below the floor "
                             f"{limits.SIGMA_MIN:g} (an over-confident covariance; linegraph.limits.SIGMA_MIN)")
+    if not lam[0] > 0:
+        raise DataError(f"{owner}: R is not positive definite (eigenvalues {_number(lam[0])}, {_number(lam[1])})")
     if lam[1] > limits.MAX_CONDITION * lam[0]:
         raise DataError(f"{owner}: R has condition number {_number(lam[1] / lam[0])}, above "
                         f"{limits.MAX_CONDITION:g} (numerically singular; linegraph.limits.MAX_CONDITION)")
@@ -131,7 +133,7 @@ class Control:
         _scalar(owner, "dt", self.dt, 0.0, limits.MAX_CONTROL_DT, "s; linegraph.limits.MAX_CONTROL_DT")
         u = _array(owner, "u", self.u, (3,))
         _bounded(owner, "u", u, _U_BOUNDS, "m/s, m/s, rad/s; linegraph.limits.MAX_SPEED, MAX_YAW_RATE")
-        _covariance(owner, "Q", _array(owner, "Q", self.Q, (3, 3)), _Q_SIGMA_MAX)
+        _covariance(owner, "Q", _array(owner, "Q", self.Q, (3, 3)), _Q_SIGMA_MAX, ("v_x", "v_y", "omega"))
 
 
 @dataclass(frozen=True)

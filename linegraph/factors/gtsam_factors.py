@@ -19,8 +19,10 @@ import numpy as np
 from linegraph.errors import DataError
 from linegraph.factors.odometry import OdometryPreintegrator
 from linegraph.geometry import wrap_angle
+from linegraph.limits import MAX_ANGLE, MAX_COORDINATE, MAX_RANGE, SIGMA_ANGLE_MAX, SIGMA_MIN
 from linegraph.line_model import linearise
 from linegraph.robust import ROBUST_K, check_kernel
+from linegraph.stream import check_line_covariance
 
 
 def _gtsam():
@@ -42,24 +44,35 @@ def _checked(J: np.ndarray, rows: int, cols: int, what: str) -> np.ndarray:
 def line_noise_model(R: np.ndarray, robust: str | None = None, robust_k: float | None = None):
     """Gaussian noise model from a 2x2 line covariance, optionally wrapped in a robust kernel.
 
+    ``R`` is checked by :func:`linegraph.stream.check_line_covariance` (finite, positive
+    definite, condition number and sigma floor / ceiling of :mod:`linegraph.limits`).
     ``robust`` is ``None``, ``"huber"`` or ``"cauchy"``; ``robust_k`` defaults to the kernel's
     95%-efficiency constant on whitened residuals (:data:`linegraph.robust.ROBUST_K`).
     """
     gtsam = _gtsam()
-    R = np.asarray(R, dtype=float)
-    if R.shape != (2, 2) or not np.all(np.isfinite(R)):
-        raise DataError(f"line covariance must be a finite 2x2 matrix, got {R!r}")
+    R = check_line_covariance(R, "line_noise_model")
     R = 0.5 * (R + R.T)
-    if np.linalg.eigvalsh(R)[0] <= 0:
-        raise DataError(f"line covariance is not positive definite: {R.tolist()}")
     base = gtsam.noiseModel.Gaussian.Covariance(R)
     if robust is None:
         return base
     check_kernel(robust, DataError)
     est = gtsam.noiseModel.mEstimator
     k = ROBUST_K[robust] if robust_k is None else robust_k
+    if not (isinstance(k, (int, float)) and 0 < k < np.inf):
+        raise DataError(f"line_noise_model: robust_k must be a positive finite number, got {k}")
     kernel = (est.Huber if robust == "huber" else est.Cauchy).Create(k)
     return gtsam.noiseModel.Robust.Create(kernel, base)
+
+
+def _check_line_noise(noise_model) -> None:
+    """A line factor's noise model: 2-dimensional, Gaussian (or a robust kernel on one) whose
+    covariance passes :func:`check_line_covariance` -- so no sigma makes the error infinite."""
+    gtsam = _gtsam()
+    base = noise_model.noise() if isinstance(noise_model, gtsam.noiseModel.Robust) else noise_model
+    if not isinstance(base, gtsam.noiseModel.Gaussian) or base.dim() != 2:
+        raise DataError(f"LineFactor: the noise model must be a 2-dimensional Gaussian (or a robust kernel on one), "
+                        f"got {type(noise_model).__name__}")
+    check_line_covariance(base.covariance(), "LineFactor noise model")
 
 
 def LineFactor(pose_key: int, landmark_key: int, measured: Sequence[float], noise_model):
@@ -67,16 +80,33 @@ def LineFactor(pose_key: int, landmark_key: int, measured: Sequence[float], nois
 
     Error ``e = h(pose, landmark) - measured`` and its analytic Jacobians in ``Pose2`` local
     coordinates: :func:`linegraph.line_model.linearise` (four configurations).
+
+    Refused at construction (:class:`DataError`): a measured line that is not a finite
+    ``(rho, theta)`` within :data:`~linegraph.limits.MAX_RANGE` / ``MAX_ANGLE``, a noise model
+    whose covariance fails :func:`~linegraph.stream.check_line_covariance`. The error callback
+    raises :class:`DataError` (GTSAM passes it out of ``error``, ``linearize``, LM and iSAM2
+    unchanged) when it is evaluated at a pose beyond ``MAX_COORDINATE`` or non-finite, or where
+    the residual is (a NaN or absurd landmark): never an infinite or NaN error.
     """
     gtsam = _gtsam()
-    z = np.array(measured, dtype=float)
-    if z.shape != (2,) or not np.all(np.isfinite(z)):
-        raise DataError(f"measured line must be a finite (rho, theta), got {measured!r}")
+    try:
+        z = np.array(measured, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError(f"LineFactor: measured must be a numeric (rho, theta), got {type(measured).__name__}") from None
+    if z.shape != (2,) or not (abs(z[0]) <= MAX_RANGE and abs(z[1]) <= MAX_ANGLE):
+        raise DataError(f"LineFactor: measured must be a finite (rho, theta) with |rho| <= {MAX_RANGE:g} m and "
+                        f"|theta| <= {MAX_ANGLE:g} rad, got shape {z.shape} "
+                        f"({np.count_nonzero(~np.isfinite(z))} non-finite) (linegraph.limits)")
+    _check_line_noise(noise_model)
 
     def error(this, values, H):
         pose = values.atPose2(this.keys()[0])
+        x, y = pose.x(), pose.y()
+        if not (abs(x) <= MAX_COORDINATE and abs(y) <= MAX_COORDINATE):  # also NaN: two comparisons
+            raise DataError(f"LineFactor: evaluated at a pose (x, y) = ({x:.6g}, {y:.6g}) that is not finite "
+                            f"or beyond {MAX_COORDINATE:g} m (linegraph.limits.MAX_COORDINATE)")
         lm = values.atVector(this.keys()[1])
-        e, Hp, Hl = linearise((pose.x(), pose.y(), pose.theta()), lm, z)
+        e, Hp, Hl = linearise((x, y, pose.theta()), lm, z)  # raises on a NaN or absurd residual
         if H is not None:
             H[0] = _checked(Hp, 2, 3, "LineFactor pose")
             H[1] = _checked(Hl, 2, 2, "LineFactor landmark")
@@ -86,20 +116,32 @@ def LineFactor(pose_key: int, landmark_key: int, measured: Sequence[float], nois
 
 
 def HeadingFactor(pose_key: int, psi: float, sigma: float):
-    """Compass unary factor: ``e = wrap(psi_pose - psi_measured)``, ``H = [0, 0, 1]``."""
+    """Compass unary factor: ``e = wrap(psi_pose - psi_measured)``, ``H = [0, 0, 1]``.
+
+    ``psi`` within :data:`~linegraph.limits.MAX_ANGLE`, ``sigma`` within
+    ``[SIGMA_MIN, SIGMA_ANGLE_MAX]``; the callback raises :class:`DataError` at a
+    non-finite pose angle instead of returning a NaN error.
+    """
     gtsam = _gtsam()
-    if not (np.isfinite(psi) and np.isfinite(sigma)) or sigma <= 0:
-        raise DataError(f"bad heading measurement psi={psi}, sigma={sigma}")
-    psi = float(psi)
+    try:
+        psi, sigma = float(psi), float(sigma)
+    except (TypeError, ValueError):
+        raise DataError("HeadingFactor: psi and sigma must be numbers") from None
+    if not (abs(psi) <= MAX_ANGLE and SIGMA_MIN <= sigma <= SIGMA_ANGLE_MAX):
+        raise DataError(f"HeadingFactor: bad heading measurement psi = {psi:.6g} rad, sigma = {sigma:.6g} rad "
+                        f"(|psi| <= {MAX_ANGLE:g}, sigma in [{SIGMA_MIN:g}, {SIGMA_ANGLE_MAX:g}]; linegraph.limits)")
     H_pose = np.array([[0.0, 0.0, 1.0]])
 
     def error(this, values, H):
         pose = values.atPose2(this.keys()[0])
+        e = wrap_angle(pose.theta() - psi)
+        if not abs(e) <= np.pi:  # NaN
+            raise DataError("HeadingFactor: evaluated at a pose with a non-finite angle")
         if H is not None:
             H[0] = H_pose.copy()
-        return np.array([wrap_angle(pose.theta() - psi)])
+        return np.array([e])
 
-    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(1, float(sigma)), [pose_key], error)
+    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(1, sigma), [pose_key], error)
 
 
 def odometry_factor(key_a: int, key_b: int, pre: OdometryPreintegrator):
@@ -128,6 +170,8 @@ def ScaledOdometryFactor(key_a: int, key_b: int, key_scale: int, pre: OdometryPr
         ka, kb, ks = this.keys()
         xa, xb = values.atPose2(ka), values.atPose2(kb)
         scale = float(values.atVector(ks)[0])
+        if not np.isfinite(scale):
+            raise DataError("ScaledOdometryFactor: evaluated at a non-finite odometry scale")
         Ha = np.zeros((3, 3), order="F")
         Hb = np.zeros((3, 3), order="F")
         Z = xa.between(xb, Ha, Hb)
@@ -137,6 +181,8 @@ def ScaledOdometryFactor(key_a: int, key_b: int, key_scale: int, pre: OdometryPr
         E = M.between(Z, HM, HZ)
         HL = np.zeros((3, 3), order="F")
         e = gtsam.Pose2.Logmap(E, HL)
+        if not np.all(np.isfinite(e)):
+            raise DataError("ScaledOdometryFactor: evaluated at non-finite poses")
         if H is not None:
             H[0] = _checked(HL @ HZ @ Ha, 3, 3, "ScaledOdometryFactor pose a")
             H[1] = _checked(HL @ HZ @ Hb, 3, 3, "ScaledOdometryFactor pose b")

@@ -1,4 +1,4 @@
-"""Motion model (exact arc) and odometry preintegration between keyframes (SPEC section 1).
+"""Motion model (exact arc) and odometry preintegration between keyframes (docs/METHOD.md §1).
 
 Control ``u = (v_x, v_y, omega)``: body-frame surge, sway and yaw rate, held over a step ``T``.
 With ``omega != 0``::
@@ -21,6 +21,7 @@ import numpy as np
 
 from linegraph.errors import DataError
 from linegraph.geometry import rot2, wrap_angle
+from linegraph.limits import MAX_CONTROL_DT, MAX_SPEED, MAX_YAW_RATE
 
 _SMALL = 1e-6
 
@@ -74,6 +75,30 @@ def motion_model(pose: Sequence[float], u: Sequence[float], T: float):
     return new, F_x, F_u
 
 
+_U_MAX = np.array([MAX_SPEED, MAX_SPEED, MAX_YAW_RATE])
+
+
+def _checked_sample(u, T, Q):
+    """``(u, T, Q)`` as float arrays, refused (one line, naming the argument) unless ``u`` is 3
+    velocities within :data:`~linegraph.limits.MAX_SPEED` / ``MAX_YAW_RATE``, ``T`` in
+    ``[0, MAX_CONTROL_DT]`` and ``Q`` a finite 3x3: bounded inputs cannot overflow the arc
+    integration (the events check the same, this guards direct callers)."""
+    try:
+        u, Q, T = np.asarray(u, dtype=float), np.asarray(Q, dtype=float), float(T)
+    except (TypeError, ValueError):
+        raise DataError("odometry: the control u, T and Q must be numeric") from None
+    if u.shape != (3,) or not np.all(np.abs(u) <= _U_MAX):
+        raise DataError(f"odometry: control u must be 3 finite velocities within +-({MAX_SPEED:g} m/s, {MAX_SPEED:g} m/s, "
+                        f"{MAX_YAW_RATE:.3g} rad/s), got shape {u.shape}, largest |u| "
+                        f"{float(np.abs(u).max(initial=0.0)):.6g} (linegraph.limits)")
+    if not 0.0 <= T <= MAX_CONTROL_DT:
+        raise DataError(f"odometry: control interval T = {T:.6g} s is outside [0, {MAX_CONTROL_DT:g}] "
+                        "(linegraph.limits.MAX_CONTROL_DT)")
+    if Q.shape != (3, 3) or not np.all(np.isfinite(Q)):
+        raise DataError(f"odometry: control covariance Q must be a finite 3x3 matrix, got shape {Q.shape}")
+    return u, T, Q
+
+
 @dataclass
 class OdometryPreintegrator:
     """Integrates control samples between two keyframes into one relative pose and covariance.
@@ -91,12 +116,7 @@ class OdometryPreintegrator:
 
     def add(self, u: Sequence[float], T: float, Q: np.ndarray) -> None:
         """Add one control ``u`` held for ``T`` seconds with velocity covariance ``Q`` (3x3)."""
-        u = np.asarray(u, dtype=float)
-        Q = np.asarray(Q, dtype=float)
-        if not (np.all(np.isfinite(u)) and np.isfinite(T)) or T < 0:
-            raise DataError(f"bad control sample u={u}, T={T}")
-        if Q.shape != (3, 3) or not np.all(np.isfinite(Q)):
-            raise DataError(f"control covariance must be a finite 3x3 matrix, got {Q!r}")
+        u, T, Q = _checked_sample(u, T, Q)
         if T == 0:
             return
         new, F_x, F_u = motion_model(self.delta, u, T)
