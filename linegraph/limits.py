@@ -63,3 +63,21 @@ MAX_CONDITION = 1e10
 #: a noise larger than the largest plausible speed or yaw rate carries no information
 SIGMA_SPEED_MAX = MAX_SPEED
 SIGMA_YAW_RATE_MAX = MAX_YAW_RATE
+
+#: a sonar intensity or point weight: fractions of full scale, or raw ADC counts (32-bit: 4.3e9).
+#: Beyond it a value is garbage or in a wrong unit, and the weighted moments of the line fits
+#: (w x^2 summed over 1e6 points at MAX_RANGE) stay twenty orders below overflow
+MAX_INTENSITY = 1e12
+
+#: the smallest positive point weight: the fits square the weights (effective point count
+#: ``(sum w)^2 / sum w^2``), which underflow to zero below ~1e-154. A weight this far below any
+#: intensity scale (float32 denormals reach 1e-45) is a wrong unit; zero weights are dropped
+MIN_WEIGHT = 1e-100
+
+#: cells of a Hough accumulator (2**24, 128 MB of float64). The defaults need 1.2e5 (multibeam,
+#: 100 m at 15 cm x 2 deg) and 6e4 (MSIS, 50 m at 30 cm x 1 deg); a finer grid is a mistake
+MAX_ACCUMULATOR_CELLS = 2 ** 24
+
+#: pixels of a polar-to-Cartesian resampling (about 45 bytes each for the remap tables and their
+#: temporaries: ~1 GB). The MB2250 at 2 cm needs 3.5e5; a long-range sonar needs coarser pixels
+MAX_CARTESIAN_PIXELS = 2 * 10 ** 7

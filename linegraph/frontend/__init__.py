@@ -27,6 +27,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from linegraph.errors import ConfigError, DataError
+from linegraph.limits import MAX_ANGLE, MAX_INTENSITY, MIN_WEIGHT
+
 if TYPE_CHECKING:  # pragma: no cover
     from linegraph.frontend.fitting import ExtractedLine
 
@@ -37,32 +40,58 @@ METHODS = MULTIBEAM_METHODS + ("msis_hough",)
 
 # LineParams fields may be passed straight to extract_lines; anything else goes to the method.
 _SHARED = ("min_points", "min_length", "max_gap", "assign_distance", "merge_angle", "merge_distance",
-           "merge_gap", "covariance", "sigma_rho", "sigma_theta", "max_incidence")
+           "merge_gap", "covariance", "sigma_rho", "sigma_theta", "max_incidence", "max_range")
 
 
-def _validate(bearings, ranges, intensities, xy=None):
-    b = np.asarray(bearings, dtype=float).ravel()
-    r = np.asarray(ranges, dtype=float).ravel()
+def _flat(name: str, a) -> np.ndarray:
+    try:
+        return np.asarray(a, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise DataError(f"extract_lines: {name} must be numeric, got {type(a).__name__}") from None
+
+
+def _validate(bearings, ranges, intensities, xy, max_range: float, beyond: str):
+    """Flat float arrays ``(b, r, w, xy)``, checked; zero-weight points dropped. Returns beyond
+    ``max_range`` are refused (``beyond="refuse"``) or dropped (``"drop"``)."""
+    b, r = _flat("bearings", bearings), _flat("ranges", ranges)
     if b.shape != r.shape:
-        raise ValueError(f"bearings and ranges must have the same length ({b.size} vs {r.size})")
+        raise DataError(f"extract_lines: bearings and ranges must have the same length ({b.size} vs {r.size})")
     w = None
     if intensities is not None:
-        w = np.asarray(intensities, dtype=float).ravel()
+        w = _flat("intensities", intensities)
         if w.shape != r.shape:
-            raise ValueError(f"intensities must match ranges in length ({w.size} vs {r.size})")
-    finite = np.isfinite(b) & np.isfinite(r) & (True if w is None else np.isfinite(w))
-    if not np.all(finite):
-        raise ValueError(f"{int((~finite).sum())} non-finite bearing/range/intensity values; "
-                         "drop them before extracting lines")
-    if np.any(r < 0):
-        raise ValueError("ranges must be >= 0")
+            raise DataError(f"extract_lines: intensities must match ranges in length ({w.size} vs {r.size})")
+    for name, a in (("bearing", b), ("range", r), ("intensity", w)):
+        bad = 0 if a is None else a.size - int(np.count_nonzero(np.isfinite(a)))
+        if bad:
+            raise DataError(f"extract_lines: {bad} non-finite {name} value(s) of {a.size}; "
+                            "drop them before extracting lines")
+    if r.size and r.min() < 0:
+        raise DataError(f"extract_lines: ranges must be >= 0 (smallest {float(r.min()):.6g} m)")
+    if b.size and np.abs(b).max() > MAX_ANGLE:
+        raise DataError(f"extract_lines: bearings beyond +-{MAX_ANGLE:g} rad (largest |bearing| "
+                        f"{float(np.abs(b).max()):.6g}; linegraph.limits.MAX_ANGLE)")
+    if w is not None and w.size:
+        tiny = (w > 0) & (w < MIN_WEIGHT)
+        if not (w.min() >= 0 and w.max() <= MAX_INTENSITY) or tiny.any():
+            raise DataError(f"extract_lines: intensities (weights) must be 0 or in [{MIN_WEIGHT:g}, {MAX_INTENSITY:g}]"
+                            f" (got {float(w.min()):.6g} .. {float(w.max()):.6g}, {int(tiny.sum())} tiny; "
+                            "linegraph.limits.MIN_WEIGHT, MAX_INTENSITY)")
     if xy is not None:
         xy = _validate_xy(xy, b, r)
+    keep = None
+    if r.size and r.max() > max_range:
+        far = int(np.count_nonzero(r > max_range))
+        if beyond == "refuse":
+            raise DataError(f"extract_lines: {far} range(s) beyond max_range = {max_range:g} m (largest "
+                            f"{float(r.max()):.6g} m); a return beyond the sensor's range is corrupt: drop it, or "
+                            "pass the sensor's max_range")
+        keep = r <= max_range
     if w is not None:
-        if np.any(w < 0):
-            raise ValueError("intensities (weights) must be >= 0")
-        keep = w > 0  # zero-weight points carry no information for a weighted fit
-        b, r, w = b[keep], r[keep], w[keep]
+        keep = (w > 0) if keep is None else keep & (w > 0)  # zero weight: no information in a weighted fit
+    if keep is not None:
+        b, r = b[keep], r[keep]
+        w = None if w is None else w[keep]
         xy = None if xy is None else xy[keep]
     return b, r, w, xy
 
@@ -72,30 +101,37 @@ def _validate_xy(xy, b: np.ndarray, r: np.ndarray) -> np.ndarray:
 
     The tolerance (1e-9 relative to the largest range, plus 1e-9 m) admits the rounding of
     either conversion and nothing a different point set could produce."""
-    xy = np.asarray(xy, dtype=float)
+    try:
+        xy = np.asarray(xy, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError(f"extract_lines: xy must be numeric, got {type(xy).__name__}") from None
     if xy.shape != (r.size, 2):
-        raise ValueError(f"xy must have shape ({r.size}, 2) like the ranges, got {xy.shape}")
+        raise DataError(f"extract_lines: xy must have shape ({r.size}, 2) like the ranges, got {xy.shape}")
     if not np.all(np.isfinite(xy)):
-        raise ValueError("xy has non-finite coordinates")
+        raise DataError("extract_lines: xy has non-finite coordinates")
     if r.size:
         err = np.abs(xy - r[:, None] * np.column_stack([np.cos(b), np.sin(b)])).max()
         if err > 1e-9 * (1.0 + float(r.max())):
-            raise ValueError(f"xy is not the points given by bearings/ranges (off by up to {err:.3g} m)")
+            raise DataError(f"extract_lines: xy is not the points given by bearings/ranges (off by up to {err:.3g} m)")
     return xy
 
 
-def _run(method: str, b, r, w, xy, params: dict):
-    """Build the points and call the method (its parameters already split off)."""
+def _run(method: str, bearings, ranges, intensities, xy, params: dict):
+    """Build the method's parameters, check the input against them, build the points and
+    call the method."""
     from linegraph.frontend.fitting import LineParams, make_points
 
     if method == "msis_hough":
         from linegraph.frontend.msis_hough import MsisHoughParams, msis_hough
 
-        if w is not None:
-            raise ValueError("msis_hough counts every echo the same; pass intensities=None")
+        if intensities is not None:
+            raise DataError("extract_lines: msis_hough counts every echo the same; pass intensities=None")
         cfg = MsisHoughParams(**params)
+        # an MSIS turn's echoes beyond the configured range are left out (documented there)
+        b, r, w, xy = _validate(bearings, ranges, None, xy, cfg.max_range, "drop")
         return [] if len(r) < 2 else msis_hough(make_points(b, r, None, xy), cfg)
     line_params = LineParams(**{k: params.pop(k) for k in list(params) if k in _SHARED})
+    b, r, w, xy = _validate(bearings, ranges, intensities, xy, line_params.max_range, "refuse")
     if len(r) < 2:
         return []
     if method == "split_merge":
@@ -133,20 +169,28 @@ def extract_lines(bearings, ranges, intensities=None, method: str = "split_merge
     (its own ``min_points``, ``min_length``, ``max_gap``, covariance floors...; defaults of the
     marina log's 50-m Miniking), no intensities.
 
+    ``max_range`` bounds the data: the multibeam methods refuse returns beyond
+    ``LineParams.max_range`` (100 m by default; pass the sensor's), ``"msis_hough"`` leaves out
+    the echoes beyond ``MsisHoughParams.max_range`` (its configured range). Either way no
+    allocation grows with the data's largest value (the Hough accumulators are sized by the
+    range).
+
     Returns a list of :class:`~linegraph.frontend.fitting.ExtractedLine` (canonical
     ``Segment`` with ``rho >= 0`` in the head frame, 2x2 covariance over ``(rho, theta)``),
-    ordered by bearing (``"msis_hough"``: in the order found, strongest first). Empty or too
-    small input gives ``[]``. Non-finite input raises ``ValueError`` (this function does not
-    silently drop data); so do negative ranges or weights and unknown parameters.
+    ordered by bearing (``"msis_hough"``: in the order found, strongest first). Empty, too
+    small or degenerate input (all points coincident) gives ``[]``. Bad input raises a one-line
+    :class:`~linegraph.errors.DataError` (a ``ValueError``; this function does not silently drop
+    data): non-finite values, negative ranges or weights, ranges beyond ``max_range``, bearings
+    beyond ``MAX_ANGLE`` and weights beyond ``MAX_INTENSITY`` (:mod:`linegraph.limits`); bad
+    parameters a :class:`~linegraph.errors.ConfigError` naming them.
     """
     if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; use one of {METHODS}")
-    b, r, w, xy = _validate(bearings, ranges, intensities, xy)
+        raise ConfigError(f"extract_lines: unknown method {method!r}; use one of {METHODS}")
     try:
-        return _run(method, b, r, w, xy, dict(params))
+        return _run(method, bearings, ranges, intensities, xy, dict(params))
     except TypeError as exc:  # an unknown keyword: say which method rejected it
         if "unexpected keyword" in str(exc):
-            raise ValueError(f"{method}: {exc}") from None
+            raise ConfigError(f"{method}: {exc}") from None
         raise
 
 

@@ -17,7 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from linegraph.errors import ConfigError
 from linegraph.geometry import Segment, wrap_angle
+from linegraph.limits import MAX_RANGE, SIGMA_ANGLE_MAX, SIGMA_MIN, SIGMA_RHO_MAX
 
 
 @dataclass(frozen=True)
@@ -123,7 +125,11 @@ class LineParams:
     (``sigma_rho`` m, ``sigma_theta`` rad, docs/METHOD.md §4.5, the default) or ``"fit"``
     (:func:`fit_covariance`). ``max_incidence`` (rad): segments seen at a steeper angle
     between the ray to their midpoint and their normal are rejected -- a sonar gets no return
-    there, so such "lines" are radial streaks of noise.
+    there, so such "lines" are radial streaks of noise. ``max_range`` (m): the sensor's range;
+    ``extract_lines`` refuses returns beyond it and the Hough accumulator covers
+    ``rho in [0, max_range)`` whatever the data (default: the longest-range multibeam modelled,
+    the P900 at 900 kHz, 100 m; the MB2250 needs 10). Out-of-range values raise
+    :class:`~linegraph.errors.ConfigError` naming the field.
     """
 
     min_points: int = 10
@@ -137,12 +143,34 @@ class LineParams:
     sigma_rho: float = 0.03
     sigma_theta: float = float(np.deg2rad(1.0))
     max_incidence: float = float(np.deg2rad(80.0))
+    max_range: float = 100.0
 
     def __post_init__(self) -> None:
         if self.covariance not in ("constant", "fit"):
-            raise ValueError(f"covariance must be 'constant' or 'fit', got {self.covariance!r}")
-        if self.min_points < 2 or self.min_length < 0 or self.max_gap <= 0:
-            raise ValueError("min_points >= 2, min_length >= 0 and max_gap > 0 are required")
+            raise ConfigError(f"LineParams: covariance must be 'constant' or 'fit', got {self.covariance!r}")
+        check_param("LineParams", "min_points", self.min_points, 2, 1e9, integer=True)
+        for name in ("min_length", "merge_distance", "merge_gap"):
+            check_param("LineParams", name, getattr(self, name), 0.0, MAX_RANGE)
+        for name in ("max_gap", "assign_distance", "max_range"):
+            check_param("LineParams", name, getattr(self, name), 0.0, MAX_RANGE, open_lo=True)
+        for name in ("merge_angle", "max_incidence"):
+            check_param("LineParams", name, getattr(self, name), 0.0, np.pi)
+        # the constant covariance must be one the events accept (linegraph.stream)
+        check_param("LineParams", "sigma_rho", self.sigma_rho, SIGMA_MIN, SIGMA_RHO_MAX)
+        check_param("LineParams", "sigma_theta", self.sigma_theta, SIGMA_MIN, SIGMA_ANGLE_MAX)
+
+
+def check_param(owner: str, name: str, value, lo: float, hi: float, *, open_lo: bool = False,
+                integer: bool = False) -> None:
+    """A finite parameter in ``[lo, hi]`` (``(lo, hi]`` when ``open_lo``), an integer when
+    ``integer``; else a one-line :class:`ConfigError` naming it."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{owner}: {name} must be a number, got {type(value).__name__}") from None
+    if not ((lo < v if open_lo else lo <= v) and v <= hi and np.isfinite(v)) or (integer and v != int(v)):
+        kind = "an integer" if integer else "a number"
+        raise ConfigError(f"{owner}: {name} = {v:.6g} must be {kind} in {'(' if open_lo else '['}{lo:g}, {hi:g}]")
 
 
 @dataclass

@@ -22,6 +22,10 @@ from functools import lru_cache
 
 import numpy as np
 
+from linegraph.errors import ConfigError, DataError
+from linegraph.frontend.fitting import check_param
+from linegraph.limits import MAX_ANGLE, MAX_CARTESIAN_PIXELS, MAX_INTENSITY, MAX_RANGE
+
 CATEGORIES = ("a", "b", "c")
 
 
@@ -49,7 +53,7 @@ class ScanPoints:
             return self.bearing, self.range, None
         if cat == "c":
             return self.bearing, self.range, self.intensity
-        raise ValueError(f"unknown point category {cat!r}; use one of {CATEGORIES}")
+        raise ConfigError(f"ScanPoints.category: unknown point category {cat!r}; use one of {CATEGORIES}")
 
     def __len__(self) -> int:
         return len(self.range)
@@ -118,11 +122,12 @@ def extract_points(intensity: np.ndarray, bearings: np.ndarray, ranges: np.ndarr
     near-field ringing; a wall's peak region is ~10 cm even at grazing incidence) and its beam
     is dropped; ``None`` keeps it.
     """
-    intensity = np.asarray(intensity)
-    bearings = np.asarray(bearings, dtype=float)
-    ranges = np.asarray(ranges, dtype=float)
-    if intensity.shape != (len(bearings), len(ranges)):
-        raise ValueError(f"image shape {intensity.shape} does not match {len(bearings)} beams x {len(ranges)} bins")
+    intensity, bearings, ranges = _checked_image(intensity, bearings, ranges)
+    check_param("extract_points", "threshold", threshold, -MAX_INTENSITY, MAX_INTENSITY)
+    check_param("extract_points", "min_range", min_range, -MAX_RANGE, MAX_RANGE)
+    check_param("extract_points", "min_region_bins", min_region_bins, 0, 1e9, integer=True)
+    if max_region is not None:
+        check_param("extract_points", "max_region", max_region, 0.0, MAX_RANGE, open_lo=True)
     if not np.isfinite(intensity).all():  # treat corrupt pixels as no return (cheap check first)
         intensity = np.nan_to_num(intensity, nan=0.0, posinf=0.0, neginf=0.0)
     sm = smooth(intensity, median=median, gaussian=gaussian)
@@ -135,6 +140,36 @@ def extract_points(intensity: np.ndarray, bearings: np.ndarray, ranges: np.ndarr
     return ScanPoints(bearings[beam], ranges[k], inten.astype(float), beam, k, peak.astype(int))
 
 
+def _checked_image(intensity, bearings, ranges):
+    """The image (numeric, beams x bins, any dtype cv2 takes as float32) and its axes (finite;
+    ranges non-negative and increasing, as bins are), else a one-line :class:`DataError`."""
+    intensity = np.asarray(intensity)
+    if intensity.dtype.kind not in "uif":
+        raise DataError(f"extract_points: intensity must be a numeric image, got dtype {intensity.dtype}")
+    try:
+        bearings = np.asarray(bearings, dtype=float)
+        ranges = np.asarray(ranges, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError("extract_points: bearings and ranges must be numeric") from None
+    if bearings.ndim != 1 or ranges.ndim != 1 or intensity.shape != (len(bearings), len(ranges)):
+        raise DataError(f"extract_points: image shape {intensity.shape} does not match {bearings.size} beams x "
+                        f"{ranges.size} bins")
+    if not (np.all(np.isfinite(bearings)) and np.all(np.isfinite(ranges))):
+        raise DataError("extract_points: bearings and ranges must be finite")
+    if ranges.size and (ranges[0] < 0 or np.any(np.diff(ranges) <= 0) or ranges[-1] > MAX_RANGE):
+        raise DataError(f"extract_points: ranges must increase from >= 0 to <= {MAX_RANGE:g} m (bin centres; "
+                        "linegraph.limits.MAX_RANGE)")
+    if np.abs(bearings).max(initial=0.0) > MAX_ANGLE:
+        raise DataError(f"extract_points: bearings beyond +-{MAX_ANGLE:g} rad (linegraph.limits.MAX_ANGLE)")
+    if intensity.dtype.itemsize > 4 and intensity.size:
+        # values beyond float32 become inf in the filters (and garbage weights downstream)
+        big = float(np.nanmax(np.abs(np.where(np.isfinite(intensity), intensity, 0))))
+        if big > MAX_INTENSITY:
+            raise DataError(f"extract_points: intensity up to {big:.3g}, beyond {MAX_INTENSITY:g} "
+                            "(linegraph.limits.MAX_INTENSITY)")
+    return intensity, bearings, ranges
+
+
 @lru_cache(maxsize=8)
 def _cartesian_maps(b0: float, db: float, n_beams: int, r0: float, dr: float, n_bins: int, pixel: float):
     r_max = r0 + dr * n_bins
@@ -143,6 +178,9 @@ def _cartesian_maps(b0: float, db: float, n_beams: int, r0: float, dr: float, n_
     y_max = r_max * (np.sin(half_fov) if half_fov < np.pi / 2 else 1.0)
     width = int(np.ceil((r_max - x_min) / pixel))
     height = int(np.ceil(2 * y_max / pixel))
+    if width * height > MAX_CARTESIAN_PIXELS:
+        raise DataError(f"polar_to_cartesian: a {width} x {height} image ({r_max:.6g} m at {pixel:g} m pixels) exceeds "
+                        f"{MAX_CARTESIAN_PIXELS} pixels; use coarser pixels (linegraph.limits.MAX_CARTESIAN_PIXELS)")
     u = (np.arange(width) + 0.5) * pixel + x_min
     v = (np.arange(height) + 0.5) * pixel - y_max
     X, Y = np.meshgrid(u, v)
@@ -165,8 +203,10 @@ def polar_to_cartesian(image: np.ndarray, bearings, ranges, pixel: float = 0.02,
     """
     import cv2
 
-    bearings = np.asarray(bearings, dtype=float)
-    ranges = np.asarray(ranges, dtype=float)
+    image, bearings, ranges = _checked_image(image, bearings, ranges)
+    if len(bearings) < 2 or len(ranges) < 2:
+        raise DataError("polar_to_cartesian: needs at least 2 beams and 2 range bins")
+    check_param("polar_to_cartesian", "pixel", pixel, 0.0, MAX_RANGE, open_lo=True)
     db = float(bearings[1] - bearings[0])
     dr = float(ranges[1] - ranges[0])
     mx, my, x0, y0 = _cartesian_maps(float(bearings[0]), db, len(bearings), float(ranges[0]), dr, len(ranges), pixel)

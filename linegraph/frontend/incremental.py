@@ -1,4 +1,4 @@
-"""Incremental (line-tracking) extraction with outlier tolerance (SPEC 4.4).
+"""Incremental (line-tracking) extraction with outlier tolerance (docs/METHOD.md §4.4).
 
 Walk the per-beam representative points in bearing order. A line starts from two
 neighbours closer than ``max_gap``; each next point joins when it is within ``max_gap`` (times
@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import math
 
-
-from linegraph.frontend.fitting import ExtractedLine, LineParams, Points, lines_from_runs, representatives
+from linegraph.frontend.fitting import (
+    ExtractedLine, LineParams, Points, check_param, lines_from_runs, representatives,
+)
+from linegraph.limits import MAX_RANGE
 
 
 def _track(xs: list[float], ys: list[float], max_gap: float, line_threshold: float, max_outliers: int,
@@ -64,6 +66,8 @@ def incremental(points: Points, *, line_threshold: float = 0.04, max_outliers: i
     ``line_threshold`` (m): largest distance of a new point from the running line;
     ``max_outliers``: consecutive rejected points tolerated before a segment is closed.
     """
+    check_param("incremental", "line_threshold", line_threshold, 0.0, MAX_RANGE)
+    check_param("incremental", "max_outliers", max_outliers, 0, 1e6, integer=True)
     if points.n_beams < params.min_points:
         return []
     xr, yr = representatives(points)

@@ -29,6 +29,7 @@ from linegraph.errors import ConfigError
 from linegraph.frontend.fitting import ExtractedLine, Points
 from linegraph.frontend.hough import split_at_gaps
 from linegraph.geometry import Segment
+from linegraph.limits import MAX_ACCUMULATOR_CELLS, MAX_RANGE
 
 
 @dataclass(frozen=True)
@@ -70,15 +71,34 @@ class MsisHoughParams:
     def __post_init__(self) -> None:
         positive = dict(max_range=self.max_range, rho_cell=self.rho_cell, theta_cell_deg=self.theta_cell_deg,
                         inlier=self.inlier, max_gap=self.max_gap, cov_inflation=self.cov_inflation)
-        bad = [k for k, v in positive.items() if not v > 0]
-        if self.consume is not None and not self.consume >= 0:
+        bad = [k for k, v in positive.items() if not 0 < v < np.inf]
+        if self.consume is not None and not 0 <= self.consume < np.inf:
             bad.append("consume")
         bad += [k for k in ("min_length", "sigma_rho_min", "sigma_theta_min_deg", "max_lines", "min_votes")
-                if not getattr(self, k) >= 0]
+                if not 0 <= getattr(self, k) < np.inf]
+        if not self.max_range <= MAX_RANGE:
+            bad.append(f"max_range (at most {MAX_RANGE:g} m, linegraph.limits.MAX_RANGE)")
+        if not self.theta_cell_deg <= 180.0:
+            bad.append("theta_cell_deg (at most 180)")
         if bad:
             raise ConfigError(f"MsisHoughParams: {', '.join(bad)} out of range (see the field comments)")
         if self.min_points < 2:
             raise ConfigError(f"MsisHoughParams: min_points must be >= 2 (a line needs two points), got {self.min_points}")
+        cells = len(_thetas(self)) * _n_rho(self)
+        if cells > MAX_ACCUMULATOR_CELLS:
+            raise ConfigError(f"MsisHoughParams: the accumulator (max_range {self.max_range:g} m at rho_cell "
+                              f"{self.rho_cell:g} m, theta_cell_deg {self.theta_cell_deg:g}) would have {cells} cells, "
+                              f"over {MAX_ACCUMULATOR_CELLS}; use coarser cells (linegraph.limits.MAX_ACCUMULATOR_CELLS)")
+
+
+def _thetas(params: MsisHoughParams) -> np.ndarray:
+    """Cell angles ``[0, 180)`` deg in steps of ``theta_cell_deg``, in radians."""
+    return np.deg2rad(np.arange(0.0, 180.0, params.theta_cell_deg))
+
+
+def _n_rho(params: MsisHoughParams) -> int:
+    """Signed-rho cells over ``[-max_range, max_range]`` (set by the sensor's range, not the data)."""
+    return int(np.ceil(2 * params.max_range / params.rho_cell)) + 1
 
 
 def signed_tls_line(p: np.ndarray) -> tuple[float, float, np.ndarray]:
@@ -123,10 +143,13 @@ def floored_tls_covariance(p: np.ndarray, rho: float, theta: float, c: np.ndarra
 def _votes(pts: np.ndarray, params: MsisHoughParams):
     """``(flat, acc, thetas, n_rho)``: each point's cell index per theta (rows are points) and
     the vote count of every cell ``theta_index * n_rho + rho_index``."""
-    thetas = np.deg2rad(np.arange(0.0, 180.0, params.theta_cell_deg))
+    thetas = _thetas(params)
     ct, st = np.cos(thetas), np.sin(thetas)
-    n_rho = int(np.ceil(2 * params.max_range / params.rho_cell)) + 1
+    n_rho = _n_rho(params)
     ridx = np.floor((pts[:, :1] * ct + pts[:, 1:] * st + params.max_range) / params.rho_cell).astype(np.int64)
+    # a point kept at exactly max_range may sit a rounding beyond it in xy (extract_lines admits
+    # 1e-9 relative): keep its votes in the edge cells rather than in another angle's row
+    np.clip(ridx, 0, n_rho - 1, out=ridx)
     flat = ridx + np.arange(len(thetas)) * n_rho
     acc = np.bincount(flat.ravel(), minlength=len(thetas) * n_rho).astype(np.int64)
     return flat, acc, thetas, n_rho
@@ -188,7 +211,8 @@ def msis_hough(points: Points, params: MsisHoughParams = MsisHoughParams()) -> l
         s = np.empty(len(pts))  # position along the refined line, by point index
         s[idx] = pts[idx] @ np.array([-np.sin(th_f), np.cos(th_f)])
         for run in split_at_gaps(s[idx], idx, params.max_gap):
-            if len(run) < params.min_points or s[run[-1]] - s[run[0]] < params.min_length:
+            # a run shorter than a micrometre (coincident points) has no direction: no wall
+            if len(run) < params.min_points or s[run[-1]] - s[run[0]] < max(params.min_length, 1e-6):
                 continue
             out.append(_segment_line(pts[run], beam[run], params))
     return out

@@ -1,4 +1,4 @@
-"""Split-and-merge line extraction (SPEC 4.4), the extractor to use online.
+"""Split-and-merge line extraction (docs/METHOD.md §4.4), the extractor to use online.
 
 Steps, head frame throughout:
 
@@ -15,7 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from linegraph.frontend.fitting import ExtractedLine, LineParams, Points, lines_from_runs, representatives
+from linegraph.frontend.fitting import (
+    ExtractedLine, LineParams, Points, check_param, lines_from_runs, representatives,
+)
+from linegraph.limits import MAX_RANGE
 
 
 def gap_runs(xr: np.ndarray, yr: np.ndarray, max_gap: float, smooth_window: int = 3) -> list[tuple[int, int]]:
@@ -24,7 +27,7 @@ def gap_runs(xr: np.ndarray, yr: np.ndarray, max_gap: float, smooth_window: int 
     if m < 2:
         return [(0, m - 1)] if m else []
     gaps = np.hypot(np.diff(xr), np.diff(yr))
-    if smooth_window > 1:
+    if 1 < smooth_window <= len(gaps):  # (a longer window cannot smooth, and 'same' would pad)
         sm = np.convolve(gaps, np.ones(smooth_window) / smooth_window, mode="same")
     else:
         sm = gaps
@@ -78,6 +81,8 @@ def split_merge(points: Points, *, split_threshold: float = 0.05, smooth_window:
     ``split_threshold`` (m): largest allowed distance of a point from its run's chord;
     ``smooth_window``: moving-average length (beams) of the neighbour distances.
     """
+    check_param("split_merge", "split_threshold", split_threshold, 0.0, MAX_RANGE)
+    check_param("split_merge", "smooth_window", smooth_window, 1, 1e6, integer=True)
     if points.n_beams < params.min_points:
         return []
     xr, yr = representatives(points)
