@@ -62,6 +62,14 @@ def _bounded(owner: str, name: str, a: np.ndarray, bounds, where: str) -> None:
                         f" ({where})")
 
 
+def _variances(owner: str, name: str, C: np.ndarray) -> None:
+    """A finite covariance of an estimate within ``MAX_COORDINATE**2`` (an uncertainty beyond
+    the size of the Earth is a diverged backend, not a belief)."""
+    if C.size and not np.abs(C).max() <= limits.MAX_COORDINATE ** 2:
+        raise DataError(f"{owner}: {name} has entries beyond {limits.MAX_COORDINATE ** 2:g} (largest "
+                        f"{_number(np.abs(C).max())}; a diverged estimate; linegraph.limits.MAX_COORDINATE)")
+
+
 def _covariance(owner: str, name: str, C: np.ndarray, sigma_max, axes: tuple) -> np.ndarray:
     """``C`` (finite, square) symmetric positive semi-definite with every standard deviation
     ``sqrt(C_ii) <= sigma_max[i]`` (``axes`` name them); returns its eigenvalues (ascending)."""
@@ -236,7 +244,7 @@ class Landmark:
         owner = f"Landmark {self.id}"
         line = _array(owner, "line", self.line, (2,))
         _bounded(owner, "line", line, _LINE_BOUNDS, "m, rad; linegraph.limits.MAX_COORDINATE, MAX_ANGLE")
-        _array(owner, "cov", self.cov, (2, 2))
+        _variances(owner, "cov", _array(owner, "cov", self.cov, (2, 2)))
         _array(owner, "endpoints", self.endpoints, (2, 2))
 
     def segment(self) -> Segment:
@@ -272,7 +280,9 @@ class Estimate:
         times = np.asarray(self.times, dtype=float)
         if times.ndim != 1:
             raise DataError(f"Estimate: times must be one-dimensional, got shape {times.shape}")
-        _array("Estimate", "times", times, times.shape)
+        if times.size and not np.abs(times).max() <= limits.MAX_ABS_TIME:  # also NaN
+            raise DataError(f"Estimate: times must be finite seconds within +-{limits.MAX_ABS_TIME:g} "
+                            "(linegraph.limits.MAX_ABS_TIME)")
         poses = np.asarray(self.poses, dtype=float)
         if poses.shape != (len(times), 3):
             raise DataError(f"Estimate: poses must have shape ({len(times)}, 3) like the times, got {poses.shape}")
@@ -281,13 +291,13 @@ class Estimate:
             k = int(bad[0])
             raise DataError(f"Estimate: the pose at keyframe {k} (t={_number(times[k])}) is not finite or beyond "
                             f"+-({limits.MAX_COORDINATE:g} m, {limits.MAX_ANGLE:g} rad) (linegraph.limits)")
-        _array("Estimate", "pose_cov", self.pose_cov, (3, 3))
+        _variances("Estimate", "pose_cov", _array("Estimate", "pose_cov", self.pose_cov, (3, 3)))
         for i, lm in enumerate(self.landmarks):
             if not isinstance(lm, Landmark):
                 raise DataError(f"Estimate: landmarks[{i}] is a {type(lm).__name__}, not a Landmark")
         if self.joint_cov is not None:
             n = 3 + 2 * len(self.landmarks)
-            _array("Estimate", "joint_cov", self.joint_cov, (n, n))
+            _variances("Estimate", "joint_cov", _array("Estimate", "joint_cov", self.joint_cov, (n, n)))
         if self.odometry_scale is not None:
             _scalar("Estimate", "odometry_scale", self.odometry_scale, 0.0, np.inf, "a positive factor")
 

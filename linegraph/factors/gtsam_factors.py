@@ -57,9 +57,12 @@ def line_noise_model(R: np.ndarray, robust: str | None = None, robust_k: float |
         return base
     check_kernel(robust, DataError)
     est = gtsam.noiseModel.mEstimator
-    k = ROBUST_K[robust] if robust_k is None else robust_k
-    if not (isinstance(k, (int, float)) and 0 < k < np.inf):
-        raise DataError(f"line_noise_model: robust_k must be a positive finite number, got {k}")
+    try:
+        k = float(ROBUST_K[robust] if robust_k is None else robust_k)
+    except (TypeError, ValueError):
+        raise DataError(f"line_noise_model: robust_k must be a number, got {type(robust_k).__name__}") from None
+    if not 0 < k < np.inf:
+        raise DataError(f"line_noise_model: robust_k must be a positive finite number, got {k:.6g}")
     kernel = (est.Huber if robust == "huber" else est.Cauchy).Create(k)
     return gtsam.noiseModel.Robust.Create(kernel, base)
 
