@@ -147,7 +147,7 @@ class LineParams:
 
     def __post_init__(self) -> None:
         if self.covariance not in ("constant", "fit"):
-            raise ConfigError(f"LineParams: covariance must be 'constant' or 'fit', got {self.covariance!r}")
+            raise ConfigError(f"LineParams: covariance must be 'constant' or 'fit', got {str(self.covariance)!r}")
         check_param("LineParams", "min_points", self.min_points, 2, 1e9, integer=True)
         for name in ("min_length", "merge_distance", "merge_gap"):
             check_param("LineParams", name, getattr(self, name), 0.0, MAX_RANGE)
