@@ -32,7 +32,9 @@ def test_fov_range_and_occlusion():
 
 def test_noise_free_observations_are_exact_and_in_vehicle_frame():
     walls = np.array([[[4.0, -3.0], [4.0, 3.0]], [[-2.0, 2.5], [6.0, 2.5]]])
-    cfg = LineSensorConfig(max_range=10.0, fov=np.deg2rad(170), sigma_rho=1e-12, sigma_theta=1e-12,
+    # "noise free" at the events' sigma floor (linegraph.limits.SIGMA_MIN; below it a
+    # covariance is refused as over-confident)
+    cfg = LineSensorConfig(max_range=10.0, fov=np.deg2rad(170), sigma_rho=1e-7, sigma_theta=1e-7,
                            mount=(0.3, 0.1, 0.2))
     pose = np.array([0.5, -0.2, 0.1])
     obs, ids = observe_lines(pose, walls, cfg, np.random.default_rng(0))
