@@ -206,6 +206,9 @@ class LineScan:
 
     def __post_init__(self) -> None:
         t = _time("LineScan", self.t)
+        if not isinstance(self.lines, (tuple, list)):  # a generator would be used up by this check
+            raise DataError(f"LineScan at t={t:.6f}: lines must be a tuple of LineObservation, "
+                            f"got {type(self.lines).__name__}")
         for i, ln in enumerate(self.lines):
             if not isinstance(ln, LineObservation):
                 raise DataError(f"LineScan at t={t:.6f}: lines[{i}] is a {type(ln).__name__}, not a LineObservation")

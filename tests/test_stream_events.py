@@ -159,6 +159,7 @@ def test_messages_name_the_field_and_print_no_numpy_reprs():
     refused(lambda: LineObservation(np.array([1.0, 0.0, 2.0]), R_OK, SEG), "shape")
     refused(lambda: LineObservation(np.array([1.0, 0.0]), R_OK, (1.0, 0.0)), "segment")
     refused(lambda: LineScan(2.0, ([1.0, 0.0],)), "lines[0]")
+    refused(lambda: LineScan(2.0, (o for o in ())), "lines must be a tuple")
     refused(lambda: Control("soon", 0.1, np.zeros(3), np.eye(3)), "t must be a number")
 
 
