@@ -10,9 +10,10 @@ defaults live only in the config class.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any, Optional
 
-from linegraph.config import add_config_arguments, apply_overrides, format_defaults, load_config_file, merge
+from linegraph.config import add_config_arguments, apply_overrides, dump_json, format_defaults, load_config_file, merge
 
 
 def command_parser(prog: str, description: str, config_cls: Optional[type] = None) -> argparse.ArgumentParser:
@@ -33,11 +34,22 @@ def default_of(config_cls: type, key: str) -> Any:
 
 
 def add_flag(parser: argparse.ArgumentParser, flag: str, config_cls: type, key: str, help: str, **kw) -> None:
-    """A named flag for the dotted ``key``; it is applied only when given, and its help shows the default."""
-    if "choices" not in kw:
+    """A named flag for the dotted ``key``; it is applied only when given, and its help shows the default.
+
+    ``type=`` converts the text to the field's type (:func:`comma_list`, :func:`int_ranges`,
+    :func:`float_list` for tuples); ``action="store_const", const=True`` makes a switch.
+    """
+    if "choices" not in kw and kw.get("action", "store") == "store":
         kw.setdefault("metavar", flag.lstrip("-").upper())
     parser.add_argument(flag, default=None, dest=_dest(key),
-                        help=f"{help} [{key}, default: {default_of(config_cls, key)}]", **kw)
+                        help=f"{help} [{key}, default: {_shown(default_of(config_cls, key))}]", **kw)
+    # the flag's own name, for error messages (--sweep-alpha, not the key's last part)
+    parser.set_defaults(_flag_names={**(parser.get_default("_flag_names") or {}), _dest(key): flag})
+
+
+def _shown(value: Any) -> str:
+    """A default as the flag takes it: a tuple as a comma list (``dr,isam2``)."""
+    return ",".join(map(str, value)) if isinstance(value, (tuple, list)) else str(value)
 
 
 def _dest(key: str) -> str:
@@ -59,8 +71,43 @@ def command_config(config_cls: type, args: argparse.Namespace, base: Any = None)
     cfg = config_cls() if base is None else base
     if getattr(args, "config", None):
         cfg = merge(cfg, load_config_file(args.config), where=str(args.config))
+    names = getattr(args, "_flag_names", None) or {}
     for dest, value in sorted(vars(args).items()):
         if dest.startswith("flag__") and value is not None:
             key = dest[len("flag__"):].replace("__", ".")
-            cfg = merge(cfg, _nested(key, value), where=f"--{key.split('.')[-1].replace('_', '-')}")
+            where = names.get(dest, f"--{key.split('.')[-1].replace('_', '-')}")
+            cfg = merge(cfg, _nested(key, value), where=where)
     return apply_overrides(cfg, getattr(args, "set", None) or [])
+
+
+def comma_list(text: str) -> tuple[str, ...]:
+    """``"dr, isam2"`` -> ``("dr", "isam2")``, empty items dropped: the ``type=`` of a list flag."""
+    return tuple(part.strip() for part in text.split(",") if part.strip())
+
+
+def float_list(text: str) -> tuple[float, ...]:
+    """``"0.1,0.6,1.2"`` -> ``(0.1, 0.6, 1.2)``."""
+    try:
+        return tuple(float(v) for v in comma_list(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def int_ranges(text: str) -> tuple[int, ...]:
+    """``"1-5"`` -> ``(1, 2, 3, 4, 5)``, ``"1,2,7"`` -> ``(1, 2, 7)``; ranges and single values mix (``"1-3,7"``)."""
+    out: list[int] = []
+    for part in text.split(","):
+        lo, _, hi = part.partition("-")
+        try:
+            out.extend(range(int(lo), int(hi) + 1) if hi else [int(lo)])
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"bad list {text!r} (use e.g. 1-5 or 1,2,7)") from None
+    return tuple(out)
+
+
+def write_config(cfg: Any, folder: str | Path) -> Path:
+    """``folder/config.json``: the resolved ``cfg``; ``--config`` of this file repeats the run."""
+    path = Path(folder) / "config.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(dump_json(cfg))
+    return path
