@@ -53,9 +53,11 @@ def test_compare_cli(tmp_path, capsys):
     from linegraph.cli import main
 
     assert main(["experiment", "compare", "--scenario", "loop", "--backends", "dr,isam2", "--seeds", "1",
-                 "--out", str(tmp_path)]) == 0
+                 "--out", str(tmp_path), "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "isam2" in out and "/ DR" in out
     summary = json.loads((tmp_path / "table.json").read_text())["summary"]
     assert summary[1]["mean"] < summary[0]["mean"]  # iSAM2 beats dead reckoning on loop
-    assert main(["experiment", "compare", "--seeds", "1-x"]) == 2
+    with pytest.raises(SystemExit) as e:  # argparse's own error for a flag it cannot read
+        main(["experiment", "compare", "--seeds", "1-x"])
+    assert e.value.code == 2 and "bad list '1-x'" in capsys.readouterr().err

@@ -28,6 +28,7 @@ import numpy as np
 
 from linegraph.backends import BACKEND_NAMES, BackendConfig, make_backend
 from linegraph.errors import ConfigError
+from linegraph.experiments._parallel import run_tasks
 from linegraph.jobs.simulate import simulate_stream
 from linegraph.pipeline import run
 from linegraph.pipeline.evaluate import interpolate_poses, xy_errors
@@ -73,6 +74,27 @@ class ComparisonTable:
         raise KeyError(backend)
 
 
+@dataclass(frozen=True)
+class CompareConfig:
+    """What ``linegraph experiment compare`` runs; defaults compare every backend on loop."""
+
+    #: scenario name (``linegraph scenarios`` lists them) or a JSON path
+    scenario: str = "loop"
+    #: backend specs (dr, ekf, ukf, isam2, batch; ekf-single / ukf-single: the naive observation model)
+    backends: tuple[str, ...] = ("dr", "ekf", "ukf", "isam2", "batch")
+    #: one simulated stream per seed, the same stream for every backend; five seeds show the spread
+    seeds: tuple[int, ...] = (1, 2, 3, 4, 5)
+    #: "single" turns every ekf / ukf entry into ekf-single / ukf-single
+    observation_model: str = "full"
+    #: every backend's settings (ekf-single / ukf-single change only filter.observation_model)
+    backend: BackendConfig = field(default_factory=BackendConfig)
+
+    def __post_init__(self) -> None:
+        if not self.backends or not self.seeds:
+            raise ConfigError("compare needs at least one backend and one seed")
+        _specs(self.backends, self.observation_model)  # names checked now, not after the first runs
+
+
 def parse_backend(spec: str) -> tuple[str, str]:
     """``"ekf-single"`` -> ``("ekf", "single")``; ``"isam2"`` -> ``("isam2", "full")``."""
     name, _, model = spec.partition("-")
@@ -106,45 +128,74 @@ def run_backend_on(sim, spec: str, seed: int, backend_config: Optional[BackendCo
                       result.runtime_s)
 
 
-def compare_backends(scenario: str, backends: Sequence[str], seeds: Sequence[int], observation_model: str = "full",
-                     keep_runs: bool = True) -> ComparisonTable:
-    """Every backend on every seed of ``scenario`` (module docstring).
-
-    ``observation_model="single"`` applies to the ``ekf`` and ``ukf`` entries of ``backends``
-    (as ``linegraph simulate --observation-model single``); others are unaffected.
-    Returns a :class:`ComparisonTable`; ``keep_runs=False`` drops the per-keyframe series.
-    """
-    if not backends or not seeds:
-        raise ConfigError("compare_backends needs at least one backend and one seed")
+def _specs(backends: Sequence[str], observation_model: str) -> list[str]:
+    """The backend specs run: ``observation_model="single"`` turns ``ekf`` / ``ukf`` into
+    ``ekf-single`` / ``ukf-single``."""
     if observation_model not in ("full", "single"):
         raise ConfigError(f"observation_model must be 'full' or 'single', not {observation_model!r}")
     specs = []
     for b in backends:
-        name, model = parse_backend(b)
-        if observation_model == "single" and name in ("ekf", "ukf"):
-            b = f"{name}-single"
-        specs.append(b)
+        name, _ = parse_backend(b)
+        specs.append(f"{name}-single" if observation_model == "single" and name in ("ekf", "ukf") else b)
+    return specs
+
+
+def seed_task(scenario: str, specs: Sequence[str], seed: int, backend_config: Optional[BackendConfig] = None,
+              keep_runs: bool = True) -> tuple[list[dict], dict, np.ndarray]:
+    """One seed as a picklable task for :func:`~linegraph.experiments._parallel.run_tasks`: the
+    scenario simulated once, every backend on that stream. Returns the per-run rows, the
+    :class:`BackendRun` by spec (with ``keep_runs=False`` their XY errors only) and the true poses."""
+    sim = simulate_stream(load_scenario(scenario), int(seed))
+    rows, runs = [], {}
+    for spec in specs:
+        r = run_backend_on(sim, spec, int(seed), backend_config)
+        e = r.xy_error
+        rows.append({"backend": spec, "seed": int(seed), "mean": float(e.mean()), "std": float(e.std()),
+                     "max": float(e.max()), "rmse": float(np.sqrt(np.mean(e ** 2))), "final": float(e[-1]),
+                     "keyframes": int(len(e)), "runtime_s": float(r.runtime_s)})
+        runs[spec] = r if keep_runs else r.xy_error  # without the runs only the errors travel back
+    return rows, runs, sim.gt_poses
+
+
+def compare_backends(scenario: str, backends: Sequence[str], seeds: Sequence[int], observation_model: str = "full",
+                     keep_runs: bool = True, backend_config: Optional[BackendConfig] = None, jobs: int = 1,
+                     scheduler: Optional[str] = None, client: Any = None, progress: bool = False) -> ComparisonTable:
+    """Every backend on every seed of ``scenario`` (module docstring).
+
+    ``observation_model="single"`` applies to the ``ekf`` and ``ukf`` entries of ``backends``
+    (as ``linegraph simulate --observation-model single``); others are unaffected.
+    ``backend_config`` is every backend's configuration (default :class:`BackendConfig`).
+    One task per seed goes through :func:`~linegraph.experiments._parallel.run_tasks`
+    (``jobs``, ``scheduler``, ``client``, ``progress``); any scheduling gives the same table.
+    Returns a :class:`ComparisonTable`; ``keep_runs=False`` drops the per-keyframe series.
+    """
+    if not backends or not seeds:
+        raise ConfigError("compare_backends needs at least one backend and one seed")
+    specs = _specs(backends, observation_model)
     sc = load_scenario(scenario)
-    rows, runs, gt_paths = [], {}, {}
-    for seed in seeds:
-        sim = simulate_stream(sc, int(seed))
-        gt_paths[int(seed)] = sim.gt_poses
-        for spec in specs:
-            r = run_backend_on(sim, spec, int(seed))
-            e = r.xy_error
-            rows.append({"backend": spec, "seed": int(seed), "mean": float(e.mean()), "std": float(e.std()),
-                         "max": float(e.max()), "rmse": float(np.sqrt(np.mean(e ** 2))), "final": float(e[-1]),
-                         "keyframes": int(len(e)), "runtime_s": float(r.runtime_s)})
-            runs[(spec, int(seed))] = r
+    seeds = [int(s) for s in seeds]
+    tasks = [(scenario, specs, s, backend_config, keep_runs) for s in seeds]
+    out = run_tasks(seed_task, tasks, jobs=jobs, scheduler=scheduler, client=client, progress=progress,
+                    desc=f"compare {sc.map.name}")
+    rows = [row for seed_rows, _, _ in out for row in seed_rows]
+    by_run = {(spec, s): r for s, (_, seed_runs, _) in zip(seeds, out) for spec, r in seed_runs.items()}
+    errors = {key: (r.xy_error if keep_runs else r) for key, r in by_run.items()}
+    runs = by_run if keep_runs else {}
+    gt_paths = {s: gt for s, (_, _, gt) in zip(seeds, out)}
+    return ComparisonTable(scenario, rows, _summary(specs, seeds, rows, errors), runs, sc.map.segments, gt_paths)
+
+
+def _summary(specs: Sequence[str], seeds: Sequence[int], rows: list[dict], errors: dict) -> list[dict]:
+    """Per backend: the errors of all seeds pooled, the spread of the per-seed means, the mean runtime."""
     summary = []
     for spec in specs:
-        errs = np.concatenate([runs[(spec, int(s))].xy_error for s in seeds])
+        errs = np.concatenate([errors[(spec, s)] for s in seeds])
         means = np.array([r["mean"] for r in rows if r["backend"] == spec])
         summary.append({"backend": spec, "seeds": len(seeds), "mean": float(errs.mean()), "std": float(errs.std()),
                         "max": float(errs.max()), "rmse": float(np.sqrt(np.mean(errs ** 2))),
                         "seed_mean_std": float(means.std()),
                         "runtime_s": float(np.mean([r["runtime_s"] for r in rows if r["backend"] == spec]))})
-    return ComparisonTable(scenario, rows, summary, runs if keep_runs else {}, sc.map.segments, gt_paths)
+    return summary
 
 
 def format_table(table: ComparisonTable, per_seed: bool = True) -> str:
@@ -245,37 +296,35 @@ def plot_sigma_bounds(table: ComparisonTable, seed: int, backends: Optional[Sequ
     return fig
 
 
-def _seed_list(text: str) -> list[int]:
-    """``"1-5"`` or ``"1,2,7"`` -> list of seeds."""
-    out: list[int] = []
-    for part in text.split(","):
-        lo, _, hi = part.partition("-")
-        try:
-            out.extend(range(int(lo), int(hi) + 1) if hi else [int(lo)])
-        except ValueError as exc:
-            raise ConfigError(f"bad seed list {text!r} (use e.g. 1-5 or 1,2,7)") from exc
-    return out
-
-
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """``linegraph experiment compare``: every backend on the same simulated streams."""
-    import argparse
     import json
     from pathlib import Path
 
-    p = argparse.ArgumentParser(prog="linegraph experiment compare",
-                                description="Run several backends on the same simulated streams (one per seed) "
-                                            "and print pooled and per-seed XY error.")
-    p.add_argument("--scenario", default="loop", help="scenario name [loop]")
-    p.add_argument("--backends", default="dr,ekf,ukf,isam2,batch",
-                   help="comma-separated; ekf-single / ukf-single for the unflipped model [dr,ekf,ukf,isam2,batch]")
-    p.add_argument("--seeds", default="1-5", help="e.g. 1-5 or 1,2,7 [1-5]")
-    p.add_argument("--out", default=None, help="optional folder for table.json")
+    from linegraph.commandline import add_flag, comma_list, command_config, command_parser, int_ranges, write_config
+
+    p = command_parser("linegraph experiment compare", "Run several backends on the same simulated streams (one per "
+                       "seed) and print pooled and per-seed XY error.", CompareConfig)
+    add_flag(p, "--scenario", CompareConfig, "scenario", "scenario name ('linegraph scenarios') or JSON path")
+    add_flag(p, "--backends", CompareConfig, "backends",
+             "comma-separated; ekf-single / ukf-single for the unflipped model", type=comma_list)
+    add_flag(p, "--seeds", CompareConfig, "seeds", "e.g. 1-5 or 1,2,7", type=int_ranges)
+    _execution_flags(p)
     args = p.parse_args(argv)
-    table = compare_backends(args.scenario, [b.strip() for b in args.backends.split(",") if b.strip()],
-                             _seed_list(args.seeds), keep_runs=False)
+    cfg = command_config(CompareConfig, args)
+    table = compare_backends(cfg.scenario, cfg.backends, cfg.seeds, cfg.observation_model, keep_runs=False,
+                             backend_config=cfg.backend, jobs=args.jobs, scheduler=args.scheduler,
+                             progress=not args.quiet)
     print(format_table(table))
     if args.out:
-        Path(args.out).mkdir(parents=True, exist_ok=True)
+        write_config(cfg, args.out)
         (Path(args.out) / "table.json").write_text(json.dumps({"summary": table.summary, "rows": table.rows}, indent=1))
     return 0
+
+
+def _execution_flags(p) -> None:
+    """Options that change how the runs are done, not their results (so not in the config)."""
+    p.add_argument("--out", default=None, help="optional folder for table.json and config.json")
+    p.add_argument("--jobs", type=int, default=1, help="local worker processes, one seed each (-1: all cores)")
+    p.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (tcp://host:port)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
