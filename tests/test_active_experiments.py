@@ -26,7 +26,8 @@ def test_tank_main_writes_results_keyed_by_config(tmp_path, monkeypatch, capsys)
     orig = tank.run_grid
     monkeypatch.setattr(tank, "run_grid", lambda s, *a, **k: orig(scen, *a, **k))
     out = tmp_path / "out"
-    assert tank.main(["--type", "I", "--runs", "2", "--backend", "ekf", "--out", str(out), "--jobs", "1"]) == 0
+    assert tank.main(["--type", "I", "--runs", "2", "--backend", "ekf", "--out", str(out), "--jobs", "1",
+                      "--quiet"]) == 0
     res = json.loads((out / "results.json").read_text())
     for c in ("DR", "P1", "P2", "P3", "A1", "A2", "IG"):
         assert {"mean", "std", "max", "frames_with_lines"} <= set(res[c]) and res[c]["runs"] == 2
@@ -37,7 +38,9 @@ def test_tank_main_writes_results_keyed_by_config(tmp_path, monkeypatch, capsys)
     with pytest.raises(SystemExit):
         tank.main(["--type", "IV", "--out", str(out)])
     with pytest.raises(ConfigError):
-        tank.run_tank("I", runs=1, configs=("P9",))
+        tank.TankConfig("I", runs=1, configs=("P9",))
+    with pytest.raises(ConfigError):
+        tank.TankConfig("I", runs=0)
 
 
 def test_same_seed_same_table(tmp_path):
@@ -50,9 +53,10 @@ def test_same_seed_same_table(tmp_path):
     assert {c: aggregate(v) for c, v in a.items()} == {c: aggregate(v) for c, v in b.items()}
 
 
-def test_joblib_and_dask_give_identical_results(tmp_path):
+def test_joblib_and_dask_give_identical_results(tmp_path, capsys):
     distributed = pytest.importorskip("distributed")
     pytest.importorskip("joblib")
+    from linegraph.experiments._parallel import run_tasks
     from linegraph.experiments.tank import run_grid
 
     scen = tiny_tank(tmp_path)
@@ -63,8 +67,11 @@ def test_joblib_and_dask_give_identical_results(tmp_path):
         with distributed.Client(cluster) as client:
             dask = run_grid(scen, configs, "ekf", seeds, client=client)
             by_address = run_grid(scen, ("P1",), "ekf", [1], scheduler=cluster.scheduler_address)
+            # the bar follows completion order; the results still come back in task order
+            shown = run_tasks(abs, [(-3,), (2,), (-1,)], client=client, progress=True, desc="dask tasks")
     assert serial == local == dask
     assert by_address["P1"] == [serial["P1"][1]]
+    assert shown == [3, 2, 1] and "dask tasks" in capsys.readouterr().err
 
 
 def test_parallel_errors():
@@ -93,7 +100,9 @@ def test_simplex_and_flow_field(tmp_path):
 def test_pier_table_small(tmp_path):
     from linegraph.experiments.pier import format_pier_table, run_pier
 
-    res = run_pier(tiny_tank(tmp_path), runs=1, backends=("ekf",))
+    from linegraph.experiments.pier import PierConfig
+
+    res = run_pier(PierConfig(tiny_tank(tmp_path), runs=1, backends=("ekf",)))
     assert set(res["passive"]) == {"DR", "ekf"} and set(res["attentive"]) == {"DR", "ekf"}
     t = format_pier_table(res)
     assert "thesis attentive" in t and "passive (FWD)" in t

@@ -1,4 +1,4 @@
-"""Pier experiment (SPEC section 6, "Attention, simulated", type D; the thesis's Fort William table).
+"""Pier experiment (docs/METHOD.md §6, "Attention, simulated", type D; the thesis's Fort William table).
 
 ``linegraph experiment pier --runs N --out DIR`` flies the pier scenario (``attention_D``:
 pillars joined by cross beams, ~300 m of intertwined loops) ``N`` times with a *passive*
@@ -10,7 +10,9 @@ has the same noise under every configuration and backend. It writes
 * ``DIR/results.json``: ``{"passive": {"DR": stats, "ekf": stats, ...}, "attentive": {...},
   "meta": {...}}`` with ``stats`` as in :func:`~linegraph.experiments.closed_loop.aggregate`
   (``mean``, ``std``, ``max`` XY error in m, ``frames_with_lines``);
-* ``DIR/table.md``: the table beside the thesis's Fort William numbers.
+* ``DIR/table.md``: the table beside the thesis's Fort William numbers;
+* ``DIR/config.json``: the settings (:class:`PierConfig`); ``--config`` of it repeats
+  ``results.json`` (the sweeps included).
 
 Options:
 
@@ -20,21 +22,26 @@ Options:
 * ``--flow PNG``: the attention flow diagram -- at each point of a grid over the map, the best
   look direction of the salience map (A1, true map, heading +X) drawn as an arrow.
 
-Sweeps use ``--sweep-backend`` (default ``ukf``) and ``--sweep-runs`` draws (default 2) on
-``--sweep-scenario`` (default: the main scenario).
+Sweeps use ``--sweep-backend`` and ``--sweep-runs`` draws on ``--sweep-scenario`` (the
+``sweep`` section of :class:`PierConfig`). The sweeps are settings (they add to
+``results.json``); ``--flow`` is an output (a figure of the scenario, no draws), so it stays
+a plain flag.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from linegraph.backends import BACKEND_NAMES
 from linegraph.errors import ConfigError
+from linegraph.experiments._parallel import run_tasks
+from linegraph.experiments.closed_loop import ALL_CONFIGS, aggregate, loop_task
 
 #: The thesis's Fort William pier table (REFERENCE_RESULTS.md): sensor -> backend -> (mean, std, max).
 THESIS_PIER = {
@@ -43,29 +50,93 @@ THESIS_PIER = {
 }
 
 
-def run_pier(scenario: str = "attention_D", runs: int = 5, backends: Sequence[str] = ("ekf", "ukf", "isam2"),
-             attentive: str = "A2", passive: str = "FWD", seed0: int = 0, jobs: int = 1,
-             scheduler: Optional[str] = None, client: Any = None) -> dict:
-    """Passive vs attentive under each backend (and DR): ``{"passive": {...}, "attentive": {...}, "meta": {...}}``."""
-    from linegraph.experiments.closed_loop import aggregate, loop_task
-    from linegraph.experiments._parallel import run_tasks
+#: attentive configurations the pier table compares against the passive one
+ATTENTIVE = ("A1", "A2", "IG")
 
-    if int(runs) < 1:
-        raise ConfigError(f"--runs must be >= 1, got {runs}")
-    seeds = list(range(int(seed0), int(seed0) + int(runs)))
+
+@dataclass(frozen=True)
+class PierSweepConfig:
+    """The optional sweeps of the attentive configuration (same draws for every parameter set)."""
+
+    #: grid spacings (m) of the salience map to try; empty: no grid sweep
+    grid: tuple[float, ...] = ()
+    #: step of the (alpha_a, alpha_o, alpha_d) simplex to try (it must divide 1); None: no alpha sweep
+    alpha_step: Optional[float] = None
+    #: scenario of the sweeps; None: the table's scenario
+    scenario: Optional[str] = None
+    #: estimator of the sweeps (the thesis's attentive gains are UKF's)
+    backend: str = "ukf"
+    #: draws per parameter set (seeds 0 .. runs - 1); a sweep tries many sets, so few draws each
+    runs: int = 2
+
+    def __post_init__(self) -> None:
+        if self.backend not in BACKEND_NAMES:
+            raise ConfigError(f"unknown backend {self.backend!r}; choose from {', '.join(BACKEND_NAMES)}")
+        if self.runs < 1:
+            raise ConfigError(f"runs must be >= 1, got {self.runs}")
+        if self.alpha_step is not None:
+            if not self.alpha_step > 0:
+                raise ConfigError(f"the simplex step must be > 0, got {self.alpha_step}")
+            simplex(self.alpha_step)  # a step that does not divide 1 fails now, not after the table
+
+
+@dataclass(frozen=True)
+class PierConfig:
+    """What ``linegraph experiment pier`` runs; the defaults fly the thesis's Fort William comparison."""
+
+    #: active scenario (name or JSON path): the pier D
+    scenario: str = "attention_D"
+    #: noise draws per configuration and backend; every one flies the same draws
+    runs: int = 5
+    #: estimators compared (dead reckoning is always added)
+    backends: tuple[str, ...] = ("ekf", "ukf", "isam2")
+    #: the attentive configuration (A1, A2 or IG)
+    attentive: str = "A2"
+    #: the passive configuration: FWD, the forward-looking head of the thesis's pier run
+    passive: str = "FWD"
+    #: the first draw: draws are the seeds seed0 .. seed0 + runs - 1
+    seed0: int = 0
+    #: run the passive / attentive table (false: only the sweeps and the --flow figure)
+    table: bool = True
+    sweep: PierSweepConfig = field(default_factory=PierSweepConfig)
+
+    def __post_init__(self) -> None:
+        if self.runs < 1:
+            raise ConfigError(f"runs must be >= 1, got {self.runs}")
+        if not self.backends:
+            raise ConfigError("backends must name at least one backend")
+        bad = [b for b in self.backends if b not in BACKEND_NAMES]
+        if bad:
+            raise ConfigError(f"unknown backend(s) {bad}; choose from {', '.join(BACKEND_NAMES)}")
+        if self.attentive not in ATTENTIVE:
+            raise ConfigError(f"attentive must be one of {', '.join(ATTENTIVE)}, got {self.attentive!r}")
+        if self.passive not in ALL_CONFIGS:
+            raise ConfigError(f"unknown passive configuration {self.passive!r}; choose from {', '.join(ALL_CONFIGS)}")
+
+
+def run_pier(cfg: PierConfig = PierConfig(), jobs: int = 1, scheduler: Optional[str] = None, client: Any = None,
+             progress: bool = False) -> dict:
+    """Passive vs attentive under each backend (and DR): ``{"passive": {...}, "attentive": {...}, "meta": {...}}``.
+
+    ``jobs`` / ``scheduler`` / ``client`` say where the runs go
+    (:func:`~linegraph.experiments._parallel.run_tasks`); any of them gives the same table.
+    """
+    scenario, passive, attentive, backends = cfg.scenario, cfg.passive, cfg.attentive, cfg.backends
+    seeds = list(range(cfg.seed0, cfg.seed0 + cfg.runs))
     t0 = time.perf_counter()
     tasks = [(scenario, "DR", "dr", s, None) for s in seeds]
-    tasks += [(scenario, cfg, be, s, None) for cfg in (passive, attentive) for be in backends for s in seeds]
-    out = run_tasks(loop_task, tasks, jobs=jobs, scheduler=scheduler, client=client)
+    tasks += [(scenario, c, be, s, None) for c in (passive, attentive) for be in backends for s in seeds]
+    out = run_tasks(loop_task, tasks, jobs=jobs, scheduler=scheduler, client=client, progress=progress,
+                    desc="pier runs")
     by: dict[tuple, list] = {}
-    for (_, cfg, be, _, _), r in zip(tasks, out):
-        by.setdefault((cfg, be), []).append(r)
+    for (_, c, be, _, _), r in zip(tasks, out):
+        by.setdefault((c, be), []).append(r)
     dr = aggregate(by[("DR", "dr")])
     res: dict[str, Any] = {"passive": {"DR": dr}, "attentive": {"DR": dr}}
-    for key, cfg in (("passive", passive), ("attentive", attentive)):
+    for key, c in (("passive", passive), ("attentive", attentive)):
         for be in backends:
-            res[key][be] = aggregate(by[(cfg, be)])
-    res["meta"] = {"experiment": "pier", "scenario": scenario, "runs": int(runs), "seeds": seeds,
+            res[key][be] = aggregate(by[(c, be)])
+    res["meta"] = {"experiment": "pier", "scenario": scenario, "runs": cfg.runs, "seeds": seeds,
                    "backends": list(backends), "passive": passive, "attentive": attentive,
                    "sonar_model": "line sensor (linegraph.sim.line_sensor) sampled at the PTU's reached pan",
                    "wall_time_s": round(time.perf_counter() - t0, 2)}
@@ -102,14 +173,12 @@ def simplex(step: float = 0.1) -> list[tuple[float, float, float]]:
 
 
 def sweep(scenario: str, config: str, backend: str, runs: int, param_sets: Sequence[dict], jobs: int = 1,
-          scheduler: Optional[str] = None, client: Any = None) -> list[dict]:
+          scheduler: Optional[str] = None, client: Any = None, progress: bool = False,
+          desc: Optional[str] = None) -> list[dict]:
     """Mean / std / max XY error of ``config`` for each parameter set (same draws for all)."""
-    from linegraph.experiments.closed_loop import aggregate, loop_task
-    from linegraph.experiments._parallel import run_tasks
-
     seeds = list(range(int(runs)))
     tasks = [(scenario, config, backend, s, dict(p)) for p in param_sets for s in seeds]
-    out = run_tasks(loop_task, tasks, jobs=jobs, scheduler=scheduler, client=client)
+    out = run_tasks(loop_task, tasks, jobs=jobs, scheduler=scheduler, client=client, progress=progress, desc=desc)
     rows = []
     for i, p in enumerate(param_sets):
         a = aggregate(out[i * len(seeds):(i + 1) * len(seeds)])
@@ -177,66 +246,84 @@ def plot_flow(scenario: str, path: Path, step: float = 1.0, policy: str = "A1", 
     return f
 
 
-def _floats(s: str) -> list[float]:
-    try:
-        return [float(v) for v in s.split(",") if v.strip()]
-    except ValueError as exc:
-        raise ConfigError(f"expected comma-separated numbers, got {s!r}") from exc
+def _parser():
+    from linegraph.commandline import add_flag, comma_list, command_parser, float_list
 
-
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="linegraph experiment pier", description=__doc__.split("\n\n")[0])
-    p.add_argument("--scenario", default="attention_D", help="active scenario (default: the pier D)")
-    p.add_argument("--runs", type=int, default=5, help="noise draws per configuration")
-    p.add_argument("--backends", default="ekf,ukf,isam2", help="comma-separated backends")
-    p.add_argument("--attentive", default="A2", choices=("A1", "A2", "IG"), help="the attentive configuration")
-    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p = command_parser("linegraph experiment pier", __doc__.split("\n\n")[0], PierConfig)
+    add_flag(p, "--scenario", PierConfig, "scenario", "active scenario")
+    add_flag(p, "--runs", PierConfig, "runs", "noise draws per configuration", type=int)
+    add_flag(p, "--backends", PierConfig, "backends", "comma-separated backends", type=comma_list)
+    add_flag(p, "--attentive", PierConfig, "attentive", "the attentive configuration", choices=ATTENTIVE)
+    add_flag(p, "--skip-table", PierConfig, "table", "only the sweeps / flow diagram", action="store_const",
+             const=False)
+    add_flag(p, "--sweep-grid", PierConfig, "sweep.grid", "grid spacings (m) to sweep, e.g. 0.1,0.6,1.2,2.4,3.6",
+             type=float_list)
+    add_flag(p, "--sweep-alpha", PierConfig, "sweep.alpha_step", "simplex step for the alpha sweep, e.g. 0.1",
+             type=float)
+    add_flag(p, "--sweep-scenario", PierConfig, "sweep.scenario", "scenario of the sweeps (none: --scenario)")
+    add_flag(p, "--sweep-backend", PierConfig, "sweep.backend", "estimator of the sweeps", choices=BACKEND_NAMES)
+    add_flag(p, "--sweep-runs", PierConfig, "sweep.runs", "draws per parameter set", type=int)
+    p.add_argument("--out", type=Path, required=True, help="output directory (results.json, table.md, config.json)")
     p.add_argument("--jobs", type=int, default=1, help="local worker processes (-1: all cores)")
     p.add_argument("--scheduler", default=None, help="address of a running Dask scheduler")
-    p.add_argument("--skip-table", action="store_true", help="only the sweeps / flow diagram")
-    p.add_argument("--sweep-grid", default=None, help="grid spacings (m) to sweep, e.g. 0.1,0.6,1.2,2.4,3.6")
-    p.add_argument("--sweep-alpha", type=float, default=None, help="simplex step for the alpha sweep, e.g. 0.1")
-    p.add_argument("--sweep-scenario", default=None, help="scenario of the sweeps (default --scenario)")
-    p.add_argument("--sweep-backend", default="ukf")
-    p.add_argument("--sweep-runs", type=int, default=2)
     p.add_argument("--flow", type=Path, default=None, help="write the attention flow diagram to this PNG")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 
-def main(argv: Optional[list[str]] = None) -> int:
-    a = _parser().parse_args(argv)
-    a.out.mkdir(parents=True, exist_ok=True)
+def run_sweeps(cfg: PierConfig, jobs: int = 1, scheduler: Optional[str] = None, client: Any = None,
+               progress: bool = False) -> dict:
+    """The sweeps ``cfg.sweep`` asks for: ``{"sweep_grid": {...}, "sweep_alpha": {...}}`` (those run)."""
+    sw = cfg.sweep
+    sc = sw.scenario or cfg.scenario
     res: dict[str, Any] = {}
-    if not a.skip_table:
-        backends = [b.strip() for b in a.backends.split(",") if b.strip()]
-        res = run_pier(a.scenario, a.runs, backends, a.attentive, jobs=a.jobs, scheduler=a.scheduler)
+    kinds = [("sweep_grid", [{"grid_spacing": g} for g in sw.grid])]
+    if sw.alpha_step:
+        sets = [{"alpha_a": x, "alpha_o": y, "alpha_d": z} for x, y, z in simplex(sw.alpha_step)]
+        kinds.append(("sweep_alpha", sets))
+    for key, sets in kinds:
+        if sets:
+            rows = sweep(sc, cfg.attentive, sw.backend, sw.runs, sets, jobs, scheduler, client, progress,
+                         desc=key.replace("_", " "))
+            res[key] = {"scenario": sc, "backend": sw.backend, "runs": sw.runs, "rows": rows}
+    return res
+
+
+def _print_sweeps(res: dict) -> None:
+    if "sweep_grid" in res:
+        print("grid spacing sweep:")
+        for r in res["sweep_grid"]["rows"]:
+            print(f"  g_s {r['params']['grid_spacing']:.2f} m: mean {r['mean']:.3f} std {r['std']:.3f} max {r['max']:.3f}")
+    if "sweep_alpha" in res:
+        print("alpha sweep, best five (alpha_a, alpha_o, alpha_d):")
+        for r in sorted(res["sweep_alpha"]["rows"], key=lambda r: r["mean"])[:5]:
+            p = r["params"]
+            print(f"  ({p['alpha_a']:.1f}, {p['alpha_o']:.1f}, {p['alpha_d']:.1f}): mean {r['mean']:.3f}")
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``linegraph experiment pier``: the table and the sweeps of ``--config`` / the flags, written to ``--out``."""
+    from linegraph.commandline import command_config, write_config
+
+    a = _parser().parse_args(argv)
+    cfg = command_config(PierConfig, a)
+    a.out.mkdir(parents=True, exist_ok=True)
+    write_config(cfg, a.out)
+    res: dict[str, Any] = {}
+    if cfg.table:
+        res = run_pier(cfg, a.jobs, a.scheduler, progress=not a.quiet)
         table = format_pier_table(res)
         (a.out / "table.md").write_text(table)
         print(table, end="")
-    sc = a.sweep_scenario or a.scenario
-    if a.sweep_grid:
-        rows = sweep(sc, a.attentive, a.sweep_backend, a.sweep_runs, [{"grid_spacing": g} for g in _floats(a.sweep_grid)],
-                     a.jobs, a.scheduler)
-        res["sweep_grid"] = {"scenario": sc, "backend": a.sweep_backend, "runs": a.sweep_runs, "rows": rows}
-        print("grid spacing sweep:")
-        for r in rows:
-            print(f"  g_s {r['params']['grid_spacing']:.2f} m: mean {r['mean']:.3f} std {r['std']:.3f} max {r['max']:.3f}")
-    if a.sweep_alpha:
-        sets = [{"alpha_a": x, "alpha_o": y, "alpha_d": z} for x, y, z in simplex(a.sweep_alpha)]
-        rows = sweep(sc, a.attentive, a.sweep_backend, a.sweep_runs, sets, a.jobs, a.scheduler)
-        res["sweep_alpha"] = {"scenario": sc, "backend": a.sweep_backend, "runs": a.sweep_runs, "rows": rows}
-        best = sorted(rows, key=lambda r: r["mean"])[:5]
-        print("alpha sweep, best five (alpha_a, alpha_o, alpha_d):")
-        for r in best:
-            p = r["params"]
-            print(f"  ({p['alpha_a']:.1f}, {p['alpha_o']:.1f}, {p['alpha_d']:.1f}): mean {r['mean']:.3f}")
+    sweeps = run_sweeps(cfg, a.jobs, a.scheduler, progress=not a.quiet)
+    _print_sweeps(sweeps)
+    res.update(sweeps)
     if a.flow:
-        plot_flow(a.scenario, a.flow)
+        plot_flow(cfg.scenario, a.flow)
         print(f"wrote {a.flow}")
     if res:
-        existing = a.out / "results.json"
-        (existing).write_text(json.dumps(res, indent=1))
-        print(f"wrote {existing}")
+        (a.out / "results.json").write_text(json.dumps(res, indent=1))
+        print(f"wrote {a.out / 'results.json'}")
     return 0
 
 

@@ -1,4 +1,4 @@
-"""Tank experiment (SPEC section 6, "Attention, tank"): DR and the sensor configurations.
+"""Tank experiment (docs/METHOD.md §6, "Attention, tank"): DR and the sensor configurations.
 
 ``linegraph experiment tank --type {I,II,III} --runs N --backend ukf --out DIR`` flies the
 4 m x 3 m tank scenario ``tank_<type>`` (``linegraph/scenarios/tank_*.json``) ``N`` times
@@ -11,24 +11,29 @@ per-frame line-noise streams under every configuration. It writes
 * ``DIR/results.json``: one key per configuration with ``mean``, ``std``, ``max`` XY error (m)
   and ``frames_with_lines`` (see :func:`~linegraph.experiments.closed_loop.aggregate`), plus
   ``meta`` (scenario, backend, seeds, settings);
-* ``DIR/table.md``: the table beside the thesis's (``REFERENCE_RESULTS.md``).
+* ``DIR/table.md``: the table beside the thesis's (``REFERENCE_RESULTS.md``);
+* ``DIR/config.json``: the settings (:class:`TankConfig`); ``--config`` of it repeats the table.
 
-Runs go across local cores with ``--jobs`` (joblib) or to a Dask cluster with ``--scheduler``.
+Runs go across local cores with ``--jobs`` (joblib) or to a Dask cluster with ``--scheduler``,
+with a progress bar on stderr unless ``--quiet``.
 ``--sonar multibeam`` replaces the line sensor by the full image chain (a simulated MB2250 frame
 through the frontend), see :func:`~linegraph.experiments.closed_loop.sonar_sampler`.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from linegraph.backends import BACKEND_NAMES
 from linegraph.errors import ConfigError
+from linegraph.experiments._parallel import run_tasks
+from linegraph.experiments.closed_loop import ALL_CONFIGS, aggregate, load_active, loop_task
 
 TYPES = ("I", "II", "III")
 SONAR_MODELS = {"lines": "line sensor (linegraph.sim.line_sensor) sampled at the PTU's reached pan",
@@ -52,44 +57,81 @@ THESIS_TANK = {
 
 def run_grid(scenario: str, configs: Sequence[str], backend: str, seeds: Sequence[int], jobs: int = 1,
              scheduler: Optional[str] = None, client: Any = None, overrides: Optional[dict] = None,
-             backends: Optional[dict] = None, sonar: Optional[str] = None) -> dict[str, list[dict]]:
+             backends: Optional[dict] = None, sonar: Optional[str] = None,
+             progress: bool = False) -> dict[str, list[dict]]:
     """Run every (configuration, seed) once; returns ``{config: [run summary, ...]}`` in seed order.
 
     ``backends`` maps a configuration to its own backend (default ``backend`` for all;
     ``DR`` always uses dead reckoning). Tasks are independent, so any scheduling gives the
     same numbers. ``sonar`` overrides the scenario's sonar model (``"lines"``, ``"multibeam"``).
+    ``progress``: a bar over the runs on stderr.
     """
-    from linegraph.experiments.closed_loop import loop_task
-    from linegraph.experiments._parallel import run_tasks
-
     tasks = [(scenario, c, (backends or {}).get(c, backend), int(s), overrides, sonar) for c in configs for s in seeds]
-    out = run_tasks(loop_task, tasks, jobs=jobs, scheduler=scheduler, client=client)
+    out = run_tasks(loop_task, tasks, jobs=jobs, scheduler=scheduler, client=client, progress=progress,
+                    desc=f"{Path(scenario).stem} runs")
     res: dict[str, list[dict]] = {c: [] for c in configs}
     for (_, c, *_), r in zip(tasks, out):
         res[c].append(r)
     return res
 
 
-def run_tank(tank_type: str = "I", runs: int = 20, backend: str = "ukf", configs: Sequence[str] = TANK_CONFIGS,
-             seed0: int = 0, jobs: int = 1, scheduler: Optional[str] = None, client: Any = None,
-             overrides: Optional[dict] = None, sonar: Optional[str] = None) -> dict:
-    """The tank table as a dict: ``{config: aggregate, ..., "meta": {...}}``."""
-    from linegraph.experiments.closed_loop import ALL_CONFIGS, aggregate, load_active
+@dataclass(frozen=True)
+class TankConfig:
+    """What ``linegraph experiment tank`` runs; the defaults fly the thesis's UKF table of type I."""
 
-    if tank_type not in TYPES:
-        raise ConfigError(f"tank type must be one of {', '.join(TYPES)}, got {tank_type!r}")
-    if int(runs) < 1:
-        raise ConfigError(f"--runs must be >= 1, got {runs}")
-    bad = [c for c in configs if c not in ALL_CONFIGS]
-    if bad:
-        raise ConfigError(f"unknown configuration(s) {bad}; choose from {', '.join(ALL_CONFIGS)}")
-    seeds = list(range(int(seed0), int(seed0) + int(runs)))
+    #: trajectory type I, II or III: the scenario ``tank_<type>``
+    tank_type: str = "I"
+    #: odometry-noise draws per configuration; every configuration flies the same draws
+    runs: int = 20
+    #: the estimator of every configuration but DR (dr, ekf, ukf, isam2, batch); the thesis's tables are UKF
+    backend: str = "ukf"
+    #: sensor configurations flown: DR, the thesis's P1 P2 P3 A1 A2, IG; FWD and OMNI are known too
+    configs: tuple[str, ...] = TANK_CONFIGS
+    #: the first draw: draws are the seeds seed0 .. seed0 + runs - 1
+    seed0: int = 0
+    #: sonar in the loop: "lines" (line sensor) or "multibeam" (simulated MB2250 image through the
+    #: frontend); None: the scenario's own (lines)
+    sonar: Optional[str] = None
+    #: keywords for every configuration's policy over the scenario's attention settings (e.g.
+    #: grid_spacing, alpha_a); empty: the scenario's
+    policy: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.tank_type not in TYPES:
+            raise ConfigError(f"tank type must be one of {', '.join(TYPES)}, got {self.tank_type!r}")
+        if self.runs < 1:
+            raise ConfigError(f"runs must be >= 1, got {self.runs}")
+        if not self.configs:
+            raise ConfigError("configs must name at least one configuration")
+        bad = [c for c in self.configs if c not in ALL_CONFIGS]
+        if bad:
+            raise ConfigError(f"unknown configuration(s) {bad}; choose from {', '.join(ALL_CONFIGS)}")
+        if self.backend not in BACKEND_NAMES:
+            raise ConfigError(f"unknown backend {self.backend!r}; choose from {', '.join(BACKEND_NAMES)}")
+        if self.sonar is not None and self.sonar not in SONAR_MODELS:
+            raise ConfigError(f"sonar must be one of {', '.join(SONAR_MODELS)} or none, got {self.sonar!r}")
+
+    @property
+    def scenario(self) -> str:
+        return f"tank_{self.tank_type}"
+
+
+def run_tank(cfg: TankConfig = TankConfig(), jobs: int = 1, scheduler: Optional[str] = None, client: Any = None,
+             progress: bool = False) -> dict:
+    """The tank table of ``cfg`` as a dict: ``{config: aggregate, ..., "meta": {...}}``.
+
+    ``jobs`` / ``scheduler`` / ``client`` say where the runs go
+    (:func:`~linegraph.experiments._parallel.run_tasks`); any of them gives the same table.
+    """
+    seeds = list(range(cfg.seed0, cfg.seed0 + cfg.runs))
+    overrides = dict(cfg.policy) or None
     t0 = time.perf_counter()
-    raw = run_grid(f"tank_{tank_type}", configs, backend, seeds, jobs, scheduler, client, overrides, sonar=sonar)
-    out: dict[str, Any] = {c: aggregate(raw[c]) for c in configs}
-    out["meta"] = {"experiment": "tank", "type": tank_type, "scenario": f"tank_{tank_type}", "backend": backend,
-                   "runs": int(runs), "seeds": seeds, "configs": list(configs), "overrides": overrides or {},
-                   "sonar_model": SONAR_MODELS[sonar or load_active(f"tank_{tank_type}").sonar],
+    raw = run_grid(cfg.scenario, cfg.configs, cfg.backend, seeds, jobs, scheduler, client, overrides, sonar=cfg.sonar,
+                   progress=progress)
+    out: dict[str, Any] = {c: aggregate(raw[c]) for c in cfg.configs}
+    out["meta"] = {"experiment": "tank", "type": cfg.tank_type, "scenario": cfg.scenario, "backend": cfg.backend,
+                   "runs": cfg.runs, "seeds": seeds, "configs": list(cfg.configs), "overrides": overrides or {},
+                   "sonar_model": SONAR_MODELS[cfg.sonar or load_active(cfg.scenario).sonar],
                    "wall_time_s": round(time.perf_counter() - t0, 2)}
     return out
 
@@ -152,29 +194,28 @@ def write_results(results: dict, out: Path, table: str) -> None:
     (out / "table.md").write_text(table)
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="linegraph experiment tank", description=__doc__.split("\n\n")[0])
-    p.add_argument("--type", dest="tank_type", choices=TYPES, default="I", help="trajectory type")
-    p.add_argument("--runs", type=int, default=20, help="odometry-noise draws per configuration")
-    p.add_argument("--backend", default="ukf", help="dr, ekf, ukf, isam2 or batch")
-    p.add_argument("--out", type=Path, required=True, help="output directory (results.json, table.md)")
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``linegraph experiment tank``: the table of one tank type, written to ``--out``."""
+    from linegraph.commandline import add_flag, comma_list, command_config, command_parser, write_config
+
+    p = command_parser("linegraph experiment tank", __doc__.split("\n\n")[0], TankConfig)
+    add_flag(p, "--type", TankConfig, "tank_type", "trajectory type", choices=TYPES)
+    add_flag(p, "--runs", TankConfig, "runs", "odometry-noise draws per configuration", type=int)
+    add_flag(p, "--backend", TankConfig, "backend", "estimator of the sensing configurations", choices=BACKEND_NAMES)
+    add_flag(p, "--configs", TankConfig, "configs", "comma-separated configurations", type=comma_list)
+    add_flag(p, "--seed0", TankConfig, "seed0", "first draw", type=int)
+    add_flag(p, "--sonar", TankConfig, "sonar", "sonar in the loop: line sensor, or simulated MB2250 image -> "
+             "frontend lines (none: the scenario's)", choices=tuple(SONAR_MODELS))
+    p.add_argument("--out", type=Path, required=True, help="output directory (results.json, table.md, config.json)")
     p.add_argument("--jobs", type=int, default=1, help="local worker processes (-1: all cores)")
     p.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (tcp://host:port)")
-    p.add_argument("--configs", default=",".join(TANK_CONFIGS), help="comma-separated configurations")
-    p.add_argument("--seed0", type=int, default=0, help="first draw")
-    p.add_argument("--sonar", choices=("lines", "multibeam"), default=None,
-                   help="sonar in the loop: line sensor, or simulated MB2250 image -> frontend lines "
-                        "(default: the scenario's, lines)")
-    return p
-
-
-def main(argv: Optional[list[str]] = None) -> int:
-    args = _parser().parse_args(argv)
-    configs = [c.strip() for c in args.configs.split(",") if c.strip()]
-    res = run_tank(args.tank_type, args.runs, args.backend, configs, args.seed0, args.jobs, args.scheduler,
-                   sonar=args.sonar)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    cfg = command_config(TankConfig, args)
+    res = run_tank(cfg, args.jobs, args.scheduler, progress=not args.quiet)
     table = format_table(res)
     write_results(res, args.out, table)
+    write_config(cfg, args.out)
     print(table, end="")
     print(f"wrote {args.out / 'results.json'}")
     return 0
