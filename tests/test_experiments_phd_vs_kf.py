@@ -101,9 +101,9 @@ def test_cli_writes_metrics_series_and_plots(tmp_path, capsys):
     for png in ("landmark_error.png", "visibility.png", "map.png"):
         assert (out / png).stat().st_size > 1000
     assert "GM-PHD" in capsys.readouterr().out
-    # bad option: argparse's exit, not a traceback
-    with pytest.raises(SystemExit):
-        cli_main(["experiment", "phd-vs-kf", "--noise", "loud", "--out", str(out)])
+    # a noise level the arena does not define: a one-line error naming the levels it has
+    assert cli_main(["experiment", "phd-vs-kf", "--noise", "loud", "--out", str(out), "--quiet"]) == 2
+    assert "'loud'" in capsys.readouterr().err
 
 
 def test_footprint_models_are_selectable():

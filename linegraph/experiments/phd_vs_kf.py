@@ -1,4 +1,4 @@
-"""GM-PHD vs KF line mapping on known poses in the five-wall arena (SPEC sections 3 and 6).
+"""GM-PHD vs KF line mapping on known poses in the five-wall arena (docs/METHOD.md §3 and §6).
 
 The arena (``linegraph/scenarios/phd_five_walls.json``) has five walls, the east one an arc
 of the circle centred at (3, 0) with radius sqrt(74), kept in the file as 8 short chords.
@@ -16,7 +16,7 @@ Its ``experiment`` block fixes the run:
   ``Poisson(clutter_rate)`` clutter lines a frame, each a ``length`` m segment whose normal
   foot lies in the field of view at ``rho ~ U(rho_min, max_range)``.
 * **Mappers**: :class:`~linegraph.mapping.kf.KFMapper` (default gate) and
-  :class:`~linegraph.mapping.phd.GMPHDMapper` with SPEC's parameters, its clutter model
+  :class:`~linegraph.mapping.phd.GMPHDMapper` with the parameters of docs/METHOD.md §3, its clutter model
   ``clutter_rate`` lines a frame (at least 0.1, so the birth term never divides by ~0),
   ``rho_max`` the sensor range.
 * **The PHD's detection probability** ``p_D(m)`` (``pd_model``). The missed-detection term
@@ -57,7 +57,6 @@ GM-PHD's extracted components (weight > 0.5).
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from dataclasses import dataclass, field
@@ -75,7 +74,7 @@ from linegraph.jsonio import to_jsonable
 ARENA = "phd-five-walls"
 PD_MODELS = ("occlusion", "footprint")
 SURVIVAL_MODELS = ("fov", "everywhere")
-H_MAPPING = np.deg2rad(10.0)       # d_h: 10 deg counts as one metre (SPEC section 0)
+H_MAPPING = np.deg2rad(10.0)       # d_h: 10 deg counts as one metre (docs/METHOD.md §0)
 
 
 # -- configuration ----------------------------------------------------------------------------
@@ -115,6 +114,33 @@ class ExperimentConfig:
             return self.levels[self.noise]
         except KeyError:
             raise ConfigError(f"unknown noise level {self.noise!r}; the arena defines {sorted(self.levels)}") from None
+
+
+@dataclass(frozen=True)
+class PhdVsKfConfig:
+    """What ``linegraph experiment phd-vs-kf`` runs; the rest of the run is the arena file's
+    ``experiment`` block (:func:`load_experiment`)."""
+
+    #: the arena: a map with "experiment" and "walls" blocks (name or JSON path)
+    arena: str = ARENA
+    #: a noise level of the arena: low [0.15 m, 2 deg], no clutter; high [0.5 m, 5 deg] with clutter lines
+    noise: str = ExperimentConfig.noise
+    #: seed of the trajectory, measurement and clutter draws (one generator each)
+    seed: int = ExperimentConfig.seed
+    #: out-and-back trips; None: the arena's
+    excursions: Optional[int] = None
+    #: GM-PHD detection probability: "occlusion" by its own map, or the bare sensor "footprint"
+    pd_model: str = ExperimentConfig.pd_model
+    #: GM-PHD p_S: "fov" only inside the sensor footprint, or "everywhere" on every component
+    survival: str = ExperimentConfig.survival
+
+    def __post_init__(self) -> None:
+        if self.pd_model not in PD_MODELS:
+            raise ConfigError(f"pd_model must be one of {PD_MODELS}, not {self.pd_model!r}")
+        if self.survival not in SURVIVAL_MODELS:
+            raise ConfigError(f"survival must be one of {SURVIVAL_MODELS}, not {self.survival!r}")
+        if self.excursions is not None and self.excursions < 1:
+            raise ConfigError(f"excursions must be >= 1, got {self.excursions}")
 
 
 def load_experiment(noise: str = "low", seed: int = 1, arena: str | Path = ARENA, **overrides) -> tuple[ExperimentConfig, LineMap]:
@@ -528,10 +554,10 @@ def plot_map(path: str | Path, result: ExperimentResult, m: LineMap) -> None:
 # -- entry points -----------------------------------------------------------------------------
 
 def run_experiment(noise: str = "low", seed: int = 1, out: Optional[str | Path] = None, plot: bool = True,
-                   progress: bool = False, **overrides) -> ExperimentResult:
+                   progress: bool = False, arena: str | Path = ARENA, **overrides) -> ExperimentResult:
     """Load the arena, run both mappers, write ``metrics.json`` (with the per-step series)
-    and the PNGs to ``out``."""
-    cfg, m = load_experiment(noise, seed, **overrides)
+    and the PNGs to ``out``. ``overrides`` replace fields of the :class:`ExperimentConfig`."""
+    cfg, m = load_experiment(noise, seed, arena, **overrides)
     res = run_phd_vs_kf(cfg, m, progress=progress)
     if out is not None:
         out = Path(out)
@@ -559,29 +585,31 @@ def format_metrics(metrics: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="linegraph experiment phd-vs-kf",
-                                description="GM-PHD vs KF line mapping on known poses in the five-wall arena (SPEC section 6).")
-    p.add_argument("--noise", choices=("low", "high"), default="low",
-                   help="low: [0.15 m, 2 deg], no clutter; high: [0.5 m, 5 deg] with clutter lines [low]")
-    p.add_argument("--seed", type=int, default=1, help="random seed [1]")
-    p.add_argument("--out", required=True, help="output folder (metrics.json, landmark_error.png, visibility.png, map.png)")
-    p.add_argument("--excursions", type=int, default=None, help="override the number of out-and-back trips")
-    p.add_argument("--pd-model", choices=PD_MODELS, default="occlusion",
-                   help="GM-PHD detection probability: occlusion by its own map, or the bare sensor footprint [occlusion]")
-    p.add_argument("--survival", choices=SURVIVAL_MODELS, default="fov",
-                   help="GM-PHD p_S: only inside the sensor footprint, or on every component [fov]")
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``linegraph experiment phd-vs-kf``: both mappers on one draw, written to ``--out``."""
+    from linegraph.commandline import add_flag, command_config, command_parser, write_config
+
+    p = command_parser("linegraph experiment phd-vs-kf", "GM-PHD vs KF line mapping on known poses in the "
+                       "five-wall arena (docs/METHOD.md §6).", PhdVsKfConfig)
+    add_flag(p, "--noise", PhdVsKfConfig, "noise",
+             "low: [0.15 m, 2 deg], no clutter; high: [0.5 m, 5 deg] with clutter")
+    add_flag(p, "--seed", PhdVsKfConfig, "seed", "random seed", type=int)
+    add_flag(p, "--excursions", PhdVsKfConfig, "excursions", "override the number of out-and-back trips", type=int)
+    add_flag(p, "--pd-model", PhdVsKfConfig, "pd_model", "GM-PHD detection probability", choices=PD_MODELS)
+    add_flag(p, "--survival", PhdVsKfConfig, "survival", "GM-PHD p_S: inside the sensor footprint, or everywhere",
+             choices=SURVIVAL_MODELS)
+    p.add_argument("--out", required=True,
+                   help="output folder (metrics.json, config.json, landmark_error.png, visibility.png, map.png)")
     p.add_argument("--no-plot", action="store_true", help="skip the PNGs")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    return p
-
-
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    args = build_parser().parse_args(list(argv) if argv is not None else None)
-    overrides = {"pd_model": args.pd_model, "survival": args.survival}
-    if args.excursions is not None:
-        overrides["excursions"] = args.excursions
-    res = run_experiment(args.noise, args.seed, args.out, plot=not args.no_plot, progress=not args.quiet, **overrides)
+    args = p.parse_args(argv)
+    cfg = command_config(PhdVsKfConfig, args)
+    overrides: dict[str, Any] = {"pd_model": cfg.pd_model, "survival": cfg.survival}
+    if cfg.excursions is not None:
+        overrides["excursions"] = cfg.excursions
+    res = run_experiment(cfg.noise, cfg.seed, args.out, plot=not args.no_plot, progress=not args.quiet,
+                         arena=cfg.arena, **overrides)
+    write_config(cfg, args.out)
     print(format_metrics(res.metrics))
     print(f"wrote {Path(args.out) / 'metrics.json'}")
     return 0
