@@ -1,9 +1,10 @@
-"""DGPS-free model selection on the marina log: ``python -m linegraph.studies.marina_select --out DIR``.
+"""DGPS-free model selection on the marina log: ``linegraph experiment select --out DIR``.
 
-Candidates (iSAM2, everything else at the :class:`~linegraph.jobs.marina.MarinaJobConfig`
-defaults): the extractor's ``marina.scan.lines.min_length`` and the joint DVL scale prior
-``backend.graph.odometry_scale_sigma``
-(None = no scale estimated), varied one at a time from the defaults, then the 2 x 2 cross of
+Candidates (iSAM2, everything else at the base :class:`~linegraph.jobs.marina.MarinaJobConfig`:
+the defaults, or a marina run's ``config.json`` given with ``--config``): the extractor's
+``marina.scan.lines.min_length`` and the joint DVL scale prior
+``backend.graph.odometry_scale_sigma`` (None = no scale estimated), varied one at a time from
+the base (:class:`SelectConfig` ``min_lengths`` / ``scale_sigmas``), then the 2 x 2 cross of
 the two best values of each. Each candidate is scored by the **map entropy** of its final
 trajectory (:func:`linegraph.marina.consistency.trajectory_map_entropy`, 0.5-m cells; the
 0.25-m figure is reported beside it): the winner is the minimum. The selection is made from
@@ -18,35 +19,59 @@ by fractions of a cell) gives the size of a difference that means nothing. Two f
 not used to select: the entropy averaged over four grid phases, and the entropy of the first
 and of the second half of the log's keyframes on their own (does the ranking hold in both?).
 
-Outputs: ``DIR/selection.json``, ``DIR/selection.md``, ``DIR/runs/<name>/`` (each run's files).
+Outputs: ``DIR/selection.json``, ``DIR/selection.md``, ``DIR/runs/<name>/`` (each run's files),
+``DIR/config.json`` (the :class:`SelectConfig`; ``--config`` of it repeats the study).
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
-from dataclasses import replace
+from dataclasses import dataclass, fields, replace
 from types import SimpleNamespace
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
 from linegraph.backends import BackendObserver
+from linegraph.errors import ConfigError
+from linegraph.experiments._parallel import run_tasks
 from linegraph.jobs.marina import MarinaJobConfig, run_marina
 from linegraph.jsonio import write_json
 from linegraph.factors import line_residual
 from linegraph.marina.consistency import trajectory_map_entropy
 from linegraph.marina.source import build_stream, load_data
 
-MIN_LENGTHS = (3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
-SCALE_SIGMAS: tuple[Optional[float], ...] = (None, 0.005, 0.01, 0.02, 0.05)
 #: chi2(2) 99 % quantile (the association gate)
 CHI2_2_99 = 9.21
 
 #: DGPS-free fields a candidate is scored on; the DGPS ones are kept apart (``dgps``)
 SCORE = "map_entropy"
+
+
+@dataclass(frozen=True)
+class SelectConfig(MarinaJobConfig):
+    """The study: the base marina job (its fields; a marina run's ``config.json`` sets them) and
+    the candidates. Every candidate runs iSAM2, whatever ``backend_name`` says."""
+
+    #: extractor min_length values (m) tried, each with the base's scale prior
+    min_lengths: tuple[float, ...] = (3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
+    #: DVL scale prior sigmas tried, each with the base's min_length (None: no scale estimated)
+    scale_sigmas: tuple[Optional[float], ...] = (None, 0.005, 0.01, 0.02, 0.05)
+    #: then also the 2 x 2 cross of the two best values of each sweep
+    cross: bool = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.min_lengths or not self.scale_sigmas:
+            raise ConfigError("select needs at least one min_length and one scale sigma")
+        if any(not v > 0 for v in self.min_lengths) or any(s is not None and not s > 0 for s in self.scale_sigmas):
+            raise ConfigError("min_lengths and scale_sigmas must be > 0 (a scale sigma may be none)")
+
+    def job(self) -> MarinaJobConfig:
+        """The base marina job alone (what each candidate's ``config.json`` starts from)."""
+        return MarinaJobConfig(**{f.name: getattr(self, f.name) for f in fields(MarinaJobConfig)})
 
 
 def candidate_config(base: MarinaJobConfig, min_length: float, sigma: Optional[float]) -> MarinaJobConfig:
@@ -185,38 +210,50 @@ def _table(rows: list[dict], chosen: str) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m linegraph.studies.marina_select", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", required=True, help="output folder (selection.md, selection.json, runs/)")
-    ap.add_argument("--data", default=None, help="marina data folder (default: the bundled copy)")
-    ap.add_argument("--no-cross", action="store_true", help="only the one-at-a-time sweeps")
-    args = ap.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    data = load_data(args.data)
-    base = MarinaJobConfig()
+def candidate_task(data, base: MarinaJobConfig, min_length: float, sigma: Optional[float], out: Path) -> tuple:
+    """:func:`run_candidate` as a task for :func:`~linegraph.experiments._parallel.run_tasks`:
+    ``(row, final estimate)``."""
+    estimates: dict = {}
+    row = run_candidate(data, base, min_length, sigma, out, estimates)
+    return row, estimates[row["name"]]
+
+
+def _run_stage(data, base: MarinaJobConfig, keys: Sequence[tuple], out: Path, done: dict, estimates: dict,
+               progress: bool, desc: str) -> None:
+    """Run the candidates ``(min_length, sigma)`` of ``keys`` not in ``done`` yet, in order; add
+    their rows to ``done`` and their estimates to ``estimates``, and report each on stderr."""
+    todo = list(dict.fromkeys(k for k in keys if k not in done))
+    results = run_tasks(candidate_task, [(data, base, L, s, out) for L, s in todo], progress=progress, desc=desc)
+    for key, (r, est) in zip(todo, results):
+        done[key] = r
+        estimates[r["name"]] = est
+        print(f"{r['name']:>14}: H(0.5 m) {r['map_entropy']:.4f}  H(0.25 m) {r['map_entropy_025m']:.4f}  "
+              f"landmarks {r['landmarks']}  ({r['wall_s']:.0f} s)", file=sys.stderr, flush=True)
+
+
+def run_candidates(cfg: SelectConfig, data, out: Path, progress: bool = False) -> tuple[list[dict], dict]:
+    """Every candidate of ``cfg`` (module docstring), in the order first run: the rows and the
+    final estimates by candidate name."""
+    base = cfg.job()
     L0, s0 = base.marina.scan.lines.min_length, base.backend.graph.odometry_scale_sigma
     done: dict[tuple, dict] = {}
     estimates: dict = {}
+    sweep_L = [(float(L), s0) for L in cfg.min_lengths]
+    sweep_s = [(float(L0), s) for s in cfg.scale_sigmas]
+    _run_stage(data, base, sweep_L + sweep_s, out, done, estimates, progress, "select: sweeps")
+    if cfg.cross:
+        best_L = [r["min_length"] for r in sorted((done[k] for k in sweep_L), key=lambda r: r[SCORE])[:2]]
+        best_s = [r["odometry_scale_sigma"] for r in sorted((done[k] for k in sweep_s), key=lambda r: r[SCORE])[:2]]
+        _run_stage(data, base, [(float(L), s) for L in best_L for s in best_s], out, done, estimates, progress,
+                   "select: cross")
+    return list(done.values()), estimates
 
-    def run(L, s):
-        key = (float(L), s)
-        if key not in done:
-            r = run_candidate(data, base, L, s, out, estimates)
-            done[key] = r
-            print(f"{r['name']:>14}: H(0.5 m) {r['map_entropy']:.4f}  H(0.25 m) {r['map_entropy_025m']:.4f}  "
-                  f"landmarks {r['landmarks']}  ({r['wall_s']:.0f} s)", file=sys.stderr, flush=True)
-        return done[key]
 
-    sweep_L = [run(L, s0) for L in MIN_LENGTHS]
-    sweep_s = [run(L0, s) for s in SCALE_SIGMAS]
-    if not args.no_cross:
-        best_L = [r["min_length"] for r in sorted(sweep_L, key=lambda r: r[SCORE])[:2]]
-        best_s = [r["odometry_scale_sigma"] for r in sorted(sweep_s, key=lambda r: r[SCORE])[:2]]
-        for L in best_L:
-            for s in best_s:
-                run(L, s)
-    rows = list(done.values())
+def selection_report(cfg: SelectConfig, data, rows: list[dict], estimates: dict) -> dict:
+    """The selection (made from the DGPS-free fields only), the checks and the agreement
+    figures: the content of ``selection.json``."""
+    base = cfg.job()
+    L0, s0 = base.marina.scan.lines.min_length, base.backend.graph.odometry_scale_sigma
     chosen = select(rows)
     # checks (not used by the selection); the clouds do not depend on min_length or the scale
     # prior (compensation uses dead reckoning), so one stream serves every candidate
@@ -234,15 +271,22 @@ def main(argv=None) -> int:
     agree["spearman_entropy_vs_dgps_mean"] = float(np.corrcoef(_rank(h5), _rank(dg))[0, 1]) if len(rows) > 2 else float("nan")
     tol = 3 * noise["0.5"]["spread"]
     tied = [r["name"] for r in sorted(rows, key=lambda r: r[SCORE]) if r[SCORE] - chosen[SCORE] <= tol]
-    write_json(out / "selection.json", {"criterion": "min map_entropy (0.5-m cells) of the iSAM2 trajectory",
-                                        "defaults": {"min_length": L0, "odometry_scale_sigma": s0},
-                                        "selected": chosen_row, "grid_phase_noise": noise,
-                                        "cells_agree": agree, "within_3x_grid_noise_of_selected": tied,
-                                        "candidates": rows})
-    md = [f"# Marina model selection by map entropy (`python -m linegraph.studies.marina_select --out {args.out}`)", "",
+    return {"criterion": "min map_entropy (0.5-m cells) of the iSAM2 trajectory",
+            "defaults": {"min_length": L0, "odometry_scale_sigma": s0},
+            "selected": chosen_row, "grid_phase_noise": noise,
+            "cells_agree": agree, "within_3x_grid_noise_of_selected": tied,
+            "candidates": rows}
+
+
+def selection_markdown(report: dict, out) -> str:
+    """``selection.md``: the candidates' table and the verdict."""
+    chosen, agree, noise = report["selected"], report["cells_agree"], report["grid_phase_noise"]
+    L0, s0 = report["defaults"]["min_length"], report["defaults"]["odometry_scale_sigma"]
+    tol = 3 * noise["0.5"]["spread"]
+    md = [f"# Marina model selection by map entropy (`python -m linegraph.studies.marina_select --out {out}`)", "",
           f"Defaults at the time of the run: min_length {L0:g} m, odometry_scale_sigma {s0}. "
           "Selected = minimum map entropy on 0.5-m cells (chosen before the DGPS columns are read).", "",
-          _table(rows, chosen["name"]), "",
+          _table(report["candidates"], chosen["name"]), "",
           f"Selected: **min_length {chosen['min_length']:g} m, odometry_scale_sigma "
           f"{chosen['odometry_scale_sigma']}**.",
           f"0.5-m and 0.25-m cells: same minimum {agree['same_minimum']}, rank correlation {agree['spearman']:.3f}.",
@@ -250,9 +294,31 @@ def main(argv=None) -> int:
           f"{agree['spearman_entropy_vs_dgps_mean']:.3f}.",
           f"Grid-phase noise of the selected run (whole trajectory shifted by 0.1-0.4 cell): "
           f"{noise['0.5']['spread']:.4f} nats (0.5 m), {noise['0.25']['spread']:.4f} nats (0.25 m); "
-          f"candidates within 3x that ({tol:.4f} nats) of the selected one: {', '.join(tied)}.", ""]
-    (out / "selection.md").write_text("\n".join(md))
-    print("\n".join(md))
+          f"candidates within 3x that ({tol:.4f} nats) of the selected one: "
+          f"{', '.join(report['within_3x_grid_noise_of_selected'])}.", ""]
+    return "\n".join(md)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``linegraph experiment select``: every candidate, the selection, ``selection.json`` / ``.md``."""
+    from linegraph.commandline import add_flag, command_config, command_parser, write_config
+
+    p = command_parser("linegraph experiment select", __doc__.split("\n\n")[0], SelectConfig)
+    add_flag(p, "--data", SelectConfig, "data", "marina data folder (none: the bundled copy)")
+    add_flag(p, "--no-cross", SelectConfig, "cross", "only the one-at-a-time sweeps", action="store_const", const=False)
+    p.add_argument("--out", required=True, help="output folder (selection.md, selection.json, config.json, runs/)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    cfg = command_config(SelectConfig, args)
+    out = Path(args.out)
+    write_config(cfg, out)
+    data = load_data(cfg.data)
+    rows, estimates = run_candidates(cfg, data, out, progress=not args.quiet)
+    report = selection_report(cfg, data, rows, estimates)
+    write_json(out / "selection.json", report)
+    md = selection_markdown(report, args.out)
+    (out / "selection.md").write_text(md)
+    print(md)
     return 0
 
 
