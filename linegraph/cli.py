@@ -145,15 +145,21 @@ def _registered(table: dict[str, str], what: str, argv: Sequence[str]) -> int:
 
 def bench_main(argv: Sequence[str]) -> int:
     """``linegraph bench NAME``: one benchmark, printing its figures beside a same-run baseline."""
-    from linegraph.commandline import command_parser
+    from linegraph.bench import BenchConfig
+    from linegraph.commandline import add_flag, command_config, command_parser, write_config
 
-    p = command_parser("linegraph bench", "Benchmarks, each against a baseline measured in the same run.")
+    p = command_parser("linegraph bench", "Benchmarks, each against a baseline measured in the same run.", BenchConfig)
     p.add_argument("name", choices=sorted(BENCHMARKS), help="which benchmark")
-    p.add_argument("--quick", action="store_true", help="reduced sizes (smoke run)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the benchmark's random problems [0]")
-    p.add_argument("--out", default=None, help="optional folder for a JSON of the figures")
+    add_flag(p, "--quick", BenchConfig, "quick", "reduced sizes (smoke run)", action="store_const", const=True)
+    add_flag(p, "--seed", BenchConfig, "seed", "seed of the benchmark's random problems", type=int)
+    p.add_argument("--out", default=None, help="optional folder for a JSON of the figures and config.json")
     args = p.parse_args(argv)
-    return int(_resolve(BENCHMARKS[args.name])(args) or 0)
+    cfg = command_config(BenchConfig, args)
+    if args.out:
+        write_config(cfg, args.out)
+    # the benchmark modules read quick / seed / out as attributes
+    run_args = argparse.Namespace(quick=cfg.quick, seed=cfg.seed, out=args.out)
+    return int(_resolve(BENCHMARKS[args.name])(run_args) or 0)
 
 
 def _run(command: str, rest: Sequence[str]) -> int:

@@ -6,7 +6,11 @@ from linegraph.cli import main as cli_main
 
 
 def test_bench_filters_quick(tmp_path, capsys):
-    assert cli_main(["bench", "filters", "--quick", "--seed", "1", "--out", str(tmp_path)]) == 0
+    """Quick mode from a --config file, the seed from its flag; config.json records both."""
+    cfg = tmp_path / "bench.toml"
+    cfg.write_text("quick = true\nseed = 0\n")
+    assert cli_main(["bench", "filters", "--config", str(cfg), "--seed", "1", "--out", str(tmp_path)]) == 0
+    assert json.loads((tmp_path / "config.json").read_text()) == {"quick": True, "seed": 1}
     text = capsys.readouterr().out
     assert "filterpy" in text and "Stone Soup" in text
     res = json.loads((tmp_path / "bench_filters.json").read_text())
