@@ -13,6 +13,7 @@ import argparse
 from pathlib import Path
 from typing import Any, Optional
 
+from linegraph.outdir import atomic_write_text
 from linegraph.config import add_config_arguments, apply_overrides, dump_json, format_defaults, load_config_file, merge
 
 
@@ -109,5 +110,5 @@ def write_config(cfg: Any, folder: str | Path) -> Path:
     """``folder/config.json``: the resolved ``cfg``; ``--config`` of this file repeats the run."""
     path = Path(folder) / "config.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(dump_json(cfg))
+    atomic_write_text(path, dump_json(cfg))
     return path

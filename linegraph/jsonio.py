@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from linegraph.outdir import atomic_write_text
+
 
 def to_jsonable(obj: Any) -> Any:
     """Recursively turn numpy scalars/arrays (and tuples) into JSON-serialisable values."""
@@ -23,5 +25,5 @@ def to_jsonable(obj: Any) -> Any:
 
 
 def write_json(path: str | Path, obj: Any, indent: int = 2) -> None:
-    """Write ``obj`` as JSON, converting numpy types; non-serialisable leftovers become strings."""
-    Path(path).write_text(json.dumps(to_jsonable(obj), indent=indent, default=str))
+    """Write ``obj`` as JSON (atomically), converting numpy types; non-serialisable leftovers become strings."""
+    atomic_write_text(path, json.dumps(to_jsonable(obj), indent=indent, default=str))

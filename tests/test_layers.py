@@ -12,9 +12,9 @@ PACKAGE = Path(linegraph.__file__).parent
 #: top-level modules and packages of linegraph, lowest first; a module may import its own
 #: entry and the ones before it. The frontend, for one, knows nothing of simulation,
 #: estimation or applications.
-LAYERS = ("<root>", "errors", "geometry", "config", "commandline", "jsonio", "data", "plotting", "line_model", "robust",
-          "stream", "recording", "factors", "frontend", "datasets", "sim", "backends", "mapping", "attention",
-          "marina", "pipeline", "jobs", "experiments", "bench", "studies", "cli")
+LAYERS = ("<root>", "errors", "outdir", "geometry", "config", "commandline", "jsonio", "data", "plotting",
+          "line_model", "robust", "stream", "recording", "factors", "frontend", "datasets", "sim", "backends",
+          "mapping", "attention", "marina", "pipeline", "jobs", "experiments", "bench", "studies", "cli")
 
 
 def module_name(path: Path) -> str:

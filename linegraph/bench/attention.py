@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from linegraph.outdir import atomic_write_text
 
 THESIS_MS = {1.0: 2.0, 0.1: 6.6}
 THESIS_EKF_STEP_MS = 2.5  # the thesis's EKF predict + update, for reference
@@ -120,6 +121,6 @@ def main(args) -> int:
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "bench_attention.json").write_text(json.dumps(res, indent=2))
+        atomic_write_text(out / "bench_attention.json", json.dumps(res, indent=2))
         print(f"wrote {out / 'bench_attention.json'}")
     return 0

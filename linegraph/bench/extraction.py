@@ -33,6 +33,7 @@ from linegraph.frontend.sensors import MB2250
 from linegraph.frontend.simulate import ImageNoise, simulate_image, visible_lines
 from linegraph.frontend.uncertainty import H_EXTRACTION
 from linegraph.geometry import Segment, angle_diff, line_distance
+from linegraph.outdir import atomic_write_text
 
 METHODS = ("hough", "incremental", "split_merge")
 LABELS = {"hough": "Hough", "incremental": "Incremental", "split_merge": "Split & merge"}
@@ -222,6 +223,6 @@ def main(args) -> int:
     out = getattr(args, "out", None)
     if out:
         Path(out).mkdir(parents=True, exist_ok=True)
-        (Path(out) / "bench_extraction.json").write_text(json.dumps(res, indent=1))
+        atomic_write_text(Path(out) / "bench_extraction.json", json.dumps(res, indent=1))
         print(f"wrote {Path(out) / 'bench_extraction.json'}")
     return 0

@@ -39,6 +39,7 @@ import numpy as np
 
 from linegraph.geometry import wrap_angle
 from linegraph.line_model import residual
+from linegraph.outdir import atomic_write_text
 
 
 def _median_time(fn: Callable[[], object], repeats: int, setup: Callable[[], object] | None = None) -> float:
@@ -292,5 +293,5 @@ def main(args) -> int:
     out = getattr(args, "out", None)
     if out:
         Path(out).mkdir(parents=True, exist_ok=True)
-        (Path(out) / "bench_filters.json").write_text(json.dumps({"slam": slam, "phd": phd}, indent=2))
+        atomic_write_text(Path(out) / "bench_filters.json", json.dumps({"slam": slam, "phd": phd}, indent=2))
     return 0

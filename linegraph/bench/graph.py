@@ -17,6 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from linegraph.outdir import atomic_write_text
 
 
 def _lm_time(graph, values) -> tuple[float, float]:
@@ -102,5 +103,5 @@ def main(args) -> int:
     print(format_table(rows))
     if args.out:
         Path(args.out).mkdir(parents=True, exist_ok=True)
-        (Path(args.out) / "bench_graph.json").write_text(json.dumps(rows, indent=2))
+        atomic_write_text(Path(args.out) / "bench_graph.json", json.dumps(rows, indent=2))
     return 0

@@ -27,6 +27,7 @@ from linegraph.frontend.simulate import line_space_image, simulate_image, visibl
 from linegraph.frontend.uncertainty import (H_EXTRACTION, bhattacharyya_distance, frobenius_distance,
                                             hough_covariance)
 from linegraph.geometry import line_distance
+from linegraph.outdir import atomic_write_text
 
 
 def line_space_supports(img: np.ndarray) -> dict[str, np.ndarray]:
@@ -146,6 +147,6 @@ def main(args) -> int:
     out = getattr(args, "out", None)
     if out:
         Path(out).mkdir(parents=True, exist_ok=True)
-        (Path(out) / "bench_uncertainty.json").write_text(json.dumps(res, indent=1))
+        atomic_write_text(Path(out) / "bench_uncertainty.json", json.dumps(res, indent=1))
         print(f"wrote {Path(out) / 'bench_uncertainty.json'}")
     return 0

@@ -33,6 +33,7 @@ from linegraph.jobs.simulate import simulate_stream
 from linegraph.pipeline import run
 from linegraph.pipeline.evaluate import interpolate_poses, xy_errors
 from linegraph.sim.scenario import load_scenario
+from linegraph.outdir import atomic_write_text, check_output_folder
 
 
 @dataclass
@@ -312,13 +313,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     _execution_flags(p)
     args = p.parse_args(argv)
     cfg = command_config(CompareConfig, args)
+    if args.out:
+        check_output_folder(args.out)  # before the work, not after it
     table = compare_backends(cfg.scenario, cfg.backends, cfg.seeds, cfg.observation_model, keep_runs=False,
                              backend_config=cfg.backend, jobs=args.jobs, scheduler=args.scheduler,
                              progress=not args.quiet)
     print(format_table(table))
     if args.out:
         write_config(cfg, args.out)
-        (Path(args.out) / "table.json").write_text(json.dumps({"summary": table.summary, "rows": table.rows}, indent=1))
+        atomic_write_text(Path(args.out) / "table.json", json.dumps({"summary": table.summary, "rows": table.rows}, indent=1))
     return 0
 
 

@@ -1,6 +1,6 @@
 """GM-PHD vs KF line mapping on known poses in the five-wall arena (docs/METHOD.md §3 and §6).
 
-The arena (``linegraph/scenarios/phd_five_walls.json``) has five walls, the east one an arc
+The arena (``linegraph/data/scenarios/phd_five_walls.json``) has five walls, the east one an arc
 of the circle centred at (3, 0) with radius sqrt(74), kept in the file as 8 short chords.
 Its ``experiment`` block fixes the run:
 
@@ -70,6 +70,7 @@ from linegraph.geometry import Segment, line_distance, wrap_angle
 from linegraph.sim.world import LineMap, load_map
 from linegraph.stream import LineObservation
 from linegraph.jsonio import to_jsonable
+from linegraph.outdir import atomic_write_text, check_output_folder
 
 ARENA = "phd-five-walls"
 PD_MODELS = ("occlusion", "footprint")
@@ -562,7 +563,7 @@ def run_experiment(noise: str = "low", seed: int = 1, out: Optional[str | Path] 
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "metrics.json").write_text(json.dumps(to_jsonable({**res.metrics, "series": res.series}), indent=1))
+        atomic_write_text(out / "metrics.json", json.dumps(to_jsonable({**res.metrics, "series": res.series}), indent=1))
         if plot:
             names = [w["name"] for w in m.extra["walls"]]
             plot_landmark_error(out / "landmark_error.png", res)
@@ -604,6 +605,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     cfg = command_config(PhdVsKfConfig, args)
+    check_output_folder(args.out)  # before the work, not after it
     overrides: dict[str, Any] = {"pd_model": cfg.pd_model, "survival": cfg.survival}
     if cfg.excursions is not None:
         overrides["excursions"] = cfg.excursions

@@ -42,6 +42,7 @@ from linegraph.backends import BACKEND_NAMES
 from linegraph.errors import ConfigError
 from linegraph.experiments._parallel import run_tasks
 from linegraph.experiments.closed_loop import ALL_CONFIGS, aggregate, loop_task
+from linegraph.outdir import atomic_write_text, check_output_folder
 
 #: The thesis's Fort William pier table (REFERENCE_RESULTS.md): sensor -> backend -> (mean, std, max).
 THESIS_PIER = {
@@ -307,13 +308,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     a = _parser().parse_args(argv)
     cfg = command_config(PierConfig, a)
+    check_output_folder(a.out)  # before the work, not after it
     a.out.mkdir(parents=True, exist_ok=True)
     write_config(cfg, a.out)
     res: dict[str, Any] = {}
     if cfg.table:
         res = run_pier(cfg, a.jobs, a.scheduler, progress=not a.quiet)
         table = format_pier_table(res)
-        (a.out / "table.md").write_text(table)
+        atomic_write_text(a.out / "table.md", table)
         print(table, end="")
     sweeps = run_sweeps(cfg, a.jobs, a.scheduler, progress=not a.quiet)
     _print_sweeps(sweeps)
@@ -322,7 +324,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         plot_flow(cfg.scenario, a.flow)
         print(f"wrote {a.flow}")
     if res:
-        (a.out / "results.json").write_text(json.dumps(res, indent=1))
+        atomic_write_text(a.out / "results.json", json.dumps(res, indent=1))
         print(f"wrote {a.out / 'results.json'}")
     return 0
 

@@ -1,7 +1,7 @@
 """Tank experiment (docs/METHOD.md §6, "Attention, tank"): DR and the sensor configurations.
 
 ``linegraph experiment tank --type {I,II,III} --runs N --backend ukf --out DIR`` flies the
-4 m x 3 m tank scenario ``tank_<type>`` (``linegraph/scenarios/tank_*.json``) ``N`` times
+4 m x 3 m tank scenario ``tank_<type>`` (``linegraph/data/scenarios/tank_*.json``) ``N`` times
 (draws = seeds ``seed0 .. seed0 + N - 1``) with every configuration -- ``DR`` (dead
 reckoning), ``P1`` ``P2`` ``P3`` (passive), ``A1`` ``A2`` (attentive) and ``IG`` (the
 information-driven policy, beyond the thesis) -- in the PTU-aware closed loop of
@@ -34,6 +34,7 @@ from linegraph.backends import BACKEND_NAMES
 from linegraph.errors import ConfigError
 from linegraph.experiments._parallel import run_tasks
 from linegraph.experiments.closed_loop import ALL_CONFIGS, aggregate, load_active, loop_task
+from linegraph.outdir import atomic_write_text, check_output_folder
 
 TYPES = ("I", "II", "III")
 SONAR_MODELS = {"lines": "line sensor (linegraph.sim.line_sensor) sampled at the PTU's reached pan",
@@ -190,8 +191,8 @@ def paired_lines(results: dict) -> list[str]:
 
 def write_results(results: dict, out: Path, table: str) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(json.dumps(results, indent=1))
-    (out / "table.md").write_text(table)
+    atomic_write_text(out / "results.json", json.dumps(results, indent=1))
+    atomic_write_text(out / "table.md", table)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -212,6 +213,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     cfg = command_config(TankConfig, args)
+    check_output_folder(args.out)  # before the work, not after it
     res = run_tank(cfg, args.jobs, args.scheduler, progress=not args.quiet)
     table = format_table(res)
     write_results(res, args.out, table)

@@ -55,14 +55,14 @@ class MsisHoughParams:
     max_gap: float = 3.0
     #: points (not beams) a kept segment needs, like ``min_votes``
     min_points: int = 40
-    #: chosen by map entropy (``python -m linegraph.marina.select``; docs/MARINA.md)
+    #: chosen by map entropy (``python -m linegraph.studies.marina_select``; docs/MARINA.md)
     min_length: float = 6.0
     #: the marina shows a handful of walls per turn
     max_lines: int = 8
     #: neighbouring echo cells are correlated, so ``N`` points carry less than ``N``
     #: independent residuals; the floors dominate anyway
     cov_inflation: float = 10.0
-    #: scan-to-scan NIS (``python -m linegraph.marina.consistency``): mean 1.92 inside the 99 %
+    #: scan-to-scan NIS (``python -m linegraph.studies.marina_consistency``): mean 1.92 inside the 99 %
     #: gate, chi2(2) truncated there has 1.90 (docs/MARINA.md item 4)
     sigma_rho_min: float = 0.40
     sigma_theta_min_deg: float = 1.8

@@ -16,7 +16,7 @@ import numpy as np
 from linegraph.backends import BackendConfig, BackendObserver, make_backend
 from linegraph.pipeline.evaluate import Score, score
 from linegraph.pipeline.loop import RunResult, run
-from linegraph.pipeline.outputs import RunOutputs, write_outputs
+from linegraph.pipeline.outputs import RunOutputs, check_run_folder, write_outputs
 from linegraph.recording import Recording
 
 
@@ -50,7 +50,11 @@ def run_metrics(name: str, result: RunResult) -> dict[str, Any]:
 def run_job(recording: Recording, backend_name: str, backend_config: BackendConfig = BackendConfig(),
             out: Optional[str | Path] = None, config: Optional[dict] = None, plot: bool = True,
             progress: bool = False, observers: Sequence[BackendObserver] = ()) -> JobResult:
-    """Run ``backend_name`` over ``recording``; write ``out`` (with ``config`` as config.json) when given."""
+    """Run ``backend_name`` over ``recording``; write ``out`` (with ``config`` as config.json) when given.
+
+    ``out`` is checked before the run starts, so an unwritable folder fails at once."""
+    if out is not None:
+        check_run_folder(out)
     backend = make_backend(backend_name, backend_config, recording.initial_pose)
     for obs in observers:
         backend.add_observer(obs)

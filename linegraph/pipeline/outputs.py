@@ -10,6 +10,9 @@ Files (``out/``):
   reproduce the run: pass it back with ``--config``);
 * ``trajectory.png`` (trajectories over the map) and ``error.png`` (XY error over time).
 
+The folder is written whole or not at all (:func:`linegraph.outdir.output_folder`): a rerun
+replaces every file, an interrupted run leaves the previous folder as it was.
+
 TUM format: one pose per line, ``t x y z qx qy qz qw`` (z = 0, rotation about z by psi),
 which ``evo`` reads.
 """
@@ -26,10 +29,12 @@ import numpy as np
 from linegraph.errors import DataError
 from linegraph.geometry import wrap_angle
 from linegraph.jsonio import write_json
+from linegraph.outdir import check_output_folder, output_folder
 from linegraph.pipeline.evaluate import Score
 from linegraph.pipeline.loop import RunResult
 from linegraph.recording import Recording
 from linegraph.stream import Estimate
+from linegraph.outdir import atomic_write_text
 
 
 def write_tum(path: str | Path, times: np.ndarray, poses: np.ndarray) -> None:
@@ -83,17 +88,30 @@ def map_document(estimate: Estimate, score: Optional[Score]) -> dict:
             "rotation": R.tolist(), "translation": t.tolist(), "landmarks": landmarks}
 
 
+#: every file a run folder may hold; a folder with anything else is never replaced
+RUN_FILES = frozenset({"trajectory.tum", "ground_truth.tum", "metrics.json", "map.json", "config.json",
+                       "trajectory.png", "error.png"})
+
+
+def check_run_folder(out: str | Path) -> Path:
+    """Refuse, before any work, a run folder that cannot be written or holds foreign files."""
+    return check_output_folder(out, RUN_FILES)
+
+
 def write_outputs(out: str | Path, o: RunOutputs, plot: bool = True) -> None:
-    """Write the run's folder (module docstring)."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    """Write the run's folder (module docstring), replacing a previous run's whole."""
+    with output_folder(out, RUN_FILES) as tmp:
+        _write_files(tmp, o, plot)
+
+
+def _write_files(out: Path, o: RunOutputs, plot: bool) -> None:
     est = o.result.estimate
     poses = est.poses if o.score is None else o.score.aligned
     write_tum(out / "trajectory.tum", est.times, poses)
     if o.score is not None:
         write_tum(out / "ground_truth.tum", est.times, o.score.truth_at)
     write_json(out / "metrics.json", o.metrics)
-    (out / "map.json").write_text(json.dumps(map_document(est, o.score), indent=1))
+    atomic_write_text(out / "map.json", json.dumps(map_document(est, o.score), indent=1))
     write_json(out / "config.json", o.config)
     if plot:
         write_figures(out, o)

@@ -42,6 +42,7 @@ from linegraph.jsonio import write_json
 from linegraph.line_model import residual
 from linegraph.marina.consistency import trajectory_map_entropy
 from linegraph.marina.source import build_stream, load_data
+from linegraph.outdir import atomic_write_text, check_output_folder
 
 #: chi2(2) 99 % quantile (the association gate)
 CHI2_2_99 = 9.21
@@ -310,6 +311,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     cfg = command_config(SelectConfig, args)
+    check_output_folder(args.out)  # before the work, not after it
     out = Path(args.out)
     write_config(cfg, out)
     data = load_data(cfg.data)
@@ -317,7 +319,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     report = selection_report(cfg, data, rows, estimates)
     write_json(out / "selection.json", report)
     md = selection_markdown(report, args.out)
-    (out / "selection.md").write_text(md)
+    atomic_write_text(out / "selection.md", md)
     print(md)
     return 0
 
