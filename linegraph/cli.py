@@ -16,6 +16,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
+import re
 import sys
 from typing import Callable, Sequence
 
@@ -174,7 +176,19 @@ def _run(command: str, rest: Sequence[str]) -> int:
     return _registered(EXPERIMENTS, "experiment", rest)
 
 
+_NUMPY_SCALAR = re.compile(r"np\.(?:float|int|uint|bool_?)\d*\(([^()]*)\)")
+
+
+def one_line(exc: BaseException, limit: int = 400) -> str:
+    """An exception's message on one line: newlines folded, numpy scalar reprs shown as plain
+    numbers, cut at ``limit`` characters."""
+    text = _NUMPY_SCALAR.sub(r"\1", " ".join(str(exc).split())) or type(exc).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Exit codes: 0 done, 2 bad input or settings (one line on stderr), 130 interrupted, 1 a bug
+    (one line too; ``LINEGRAPH_DEBUG=1`` shows the traceback)."""
     parser = _top_parser()
     args = parser.parse_args(argv)
     if args.command is None:
@@ -185,11 +199,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return _run(args.command, args.rest)
     except (CliError, LinegraphError, ValueError, OSError) as exc:
-        print(f"linegraph: error: {exc}", file=sys.stderr)
+        print(f"linegraph: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("linegraph: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug: say so in one line instead of a traceback, unless asked
+        if os.environ.get("LINEGRAPH_DEBUG"):
+            raise
+        print(f"linegraph: internal error ({type(exc).__name__}): {one_line(exc)} "
+              "-- please report it; LINEGRAPH_DEBUG=1 shows the traceback", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -119,3 +119,26 @@ def test_help_lists_every_default_and_scenarios_are_listed(capsys):
     assert main(["scenarios"]) == 0
     listed = capsys.readouterr().out
     assert "loop" in listed and "tank_I" in listed and "attention_D" in listed
+
+
+def test_errors_are_one_line_without_numpy_reprs():
+    from linegraph.cli import one_line
+
+    exc = ValueError(f"sigma {np.float64(0.5)!r} at index {np.int64(3)!r}\nand more")
+    assert one_line(exc) == "sigma 0.5 at index 3 and more"
+    assert len(one_line(ValueError("x" * 2000))) == 400
+
+
+def test_a_bug_is_one_line_with_exit_1_unless_debugging(monkeypatch, capsys):
+    import linegraph.cli as cli
+
+    def broken(argv):
+        raise ZeroDivisionError("division by zero")
+
+    monkeypatch.setattr(cli, "simulate_main", broken)
+    assert cli.main(["simulate"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "ZeroDivisionError" in err and "LINEGRAPH_DEBUG" in err
+    monkeypatch.setenv("LINEGRAPH_DEBUG", "1")
+    with pytest.raises(ZeroDivisionError):
+        cli.main(["simulate"])
