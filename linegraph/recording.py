@@ -67,3 +67,7 @@ class Recording:
     extra_metrics: Optional[Callable[[Estimate], dict]] = None
     #: how positions are named in figures: ("x [m]", "y [m]") or ("east [m]", "north [m]")
     axis_labels: tuple[str, str] = ("x [m]", "y [m]")
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.events, (list, tuple)):
+            self.events = list(self.events)  # a generator would be empty for the baseline's second pass
