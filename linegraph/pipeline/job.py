@@ -14,6 +14,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from linegraph.backends import BackendConfig, BackendObserver, make_backend
+from linegraph.config import to_dict
 from linegraph.pipeline.evaluate import Score, score
 from linegraph.pipeline.loop import RunResult, run
 from linegraph.pipeline.outputs import RunOutputs, check_run_folder, write_outputs
@@ -68,7 +69,9 @@ def run_job(recording: Recording, backend_name: str, backend_config: BackendConf
     if recording.extra_metrics is not None:
         metrics.update(recording.extra_metrics(result.estimate))
     if out is not None:
-        write_outputs(out, RunOutputs(recording, backend_name, result, metrics, config or {}, job.score,
+        # without a command's config, record at least what was run
+        config = config or {"backend_name": backend_name, "backend": to_dict(backend_config)}
+        write_outputs(out, RunOutputs(recording, backend_name, result, metrics, config, job.score,
                                       job.baseline, job.baseline_score), plot=plot)
     return job
 
