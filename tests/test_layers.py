@@ -13,7 +13,7 @@ PACKAGE = Path(linegraph.__file__).parent
 #: entry and the ones before it. The frontend, for one, knows nothing of simulation,
 #: estimation or applications.
 LAYERS = ("<root>", "errors", "outdir", "geometry", "config", "commandline", "jsonio", "data", "plotting",
-          "line_model", "robust", "stream", "recording", "factors", "frontend", "datasets", "sim", "backends",
+          "line_model", "robust", "stream", "recording", "factors", "frontend", "datasets", "bags", "sim", "backends",
           "mapping", "attention", "marina", "pipeline", "jobs", "experiments", "bench", "studies", "cli")
 
 
