@@ -1,0 +1,29 @@
+"""ROS bags in: read ROS 1 bags and ROS 2 bags (sqlite3 or MCAP) with rosbags, no ROS install.
+
+* :mod:`.reader` -- :func:`bag_info` (what a bag holds; ``linegraph bag-info``),
+  :func:`read_messages` / :func:`read_topic` (deserialized messages, header-stamped, in bag
+  order) and :func:`read_samples` (the same as typed samples, by role).
+* :mod:`.messages` -- the typed, self-validating samples (:class:`SonarFrame`,
+  :class:`SonarPing`, :class:`SonarPoints`, :class:`BodyVelocity`, :class:`ImuSample`,
+  :class:`PanSample`, :class:`TruthSample`) and their converters, REP-103 conventions.
+* :mod:`.write` -- :func:`write_bag` and one array constructor per message type, for tests and
+  simulated vehicles.
+* :mod:`.errors` -- :class:`BagError`, the one-line error naming the bag.
+
+rosbags is imported only when a bag is read or written.
+"""
+
+from linegraph.bags.errors import BagError
+from linegraph.bags.messages import (ROLE_TYPES, BodyVelocity, Converter, ImuSample, PanSample, Sample, SonarFrame,
+                                     SonarPing, SonarPoints, TruthSample)
+from linegraph.bags.reader import (BagInfo, TopicSummary, bag_info, open_bag, read_messages, read_samples,
+                                   read_topic)
+from linegraph.bags.write import (FORMATS, Topic, imus, joint_states, laser_scans, nav_sat_fixes, odometry,
+                                  point_clouds, poses, sonar_pings, twists, write_bag)
+
+__all__ = [
+    "BagError", "ROLE_TYPES", "BodyVelocity", "Converter", "ImuSample", "PanSample", "Sample", "SonarFrame",
+    "SonarPing", "SonarPoints", "TruthSample", "BagInfo", "TopicSummary", "bag_info", "open_bag",
+    "read_messages", "read_samples", "read_topic", "FORMATS", "Topic", "imus", "joint_states", "laser_scans",
+    "nav_sat_fixes", "odometry", "point_clouds", "poses", "sonar_pings", "twists", "write_bag",
+]

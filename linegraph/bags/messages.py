@@ -1,0 +1,480 @@
+"""Typed samples from deserialized ROS messages, one converter per role and message type.
+
+Conventions (REP-103, the same as ``docs/METHOD.md §0``): the body frame has x forward, y left,
+z up; the world is ENU (x east, y north); yaw and bearings are counter-clockwise from x, rad,
+wrapped to ``(-pi, pi]``. The time ``t`` of every sample is its message's header stamp, s
+(the reader passes it in; nothing here reads a clock).
+
+Covariances are taken from the message where it gives them, and ``None`` where ROS says it
+does not know: element 0 of a covariance array set to -1 ("no estimate of this quantity";
+for :class:`ImuSample` the value itself is then ``None`` too), an all-zero array
+("covariance unknown", ``sensor_msgs/Imu``), or a zero / negative variance on a component
+the sample uses (a DVL commonly leaves its angular variances at 0). ``None`` means "take it
+from the vehicle config".
+
+Roles and the message types each takes (:data:`ROLE_TYPES`):
+
+* ``sonar`` -- ``sensor_msgs/msg/LaserScan`` gives a :class:`SonarFrame` (a multibeam frame)
+  or, when ``angle_min == angle_max``, a :class:`SonarPing` (one MSIS ping, see there);
+  ``sensor_msgs/msg/PointCloud2`` gives :class:`SonarPoints`.
+* ``velocity`` -- ``geometry_msgs/msg/TwistWithCovarianceStamped``, ``TwistStamped`` or the
+  twist of ``nav_msgs/msg/Odometry`` (expressed in its ``child_frame_id``, the body) give a
+  :class:`BodyVelocity`.
+* ``imu`` -- ``sensor_msgs/msg/Imu`` gives an :class:`ImuSample` (yaw and yaw rate).
+* ``pan`` -- ``sensor_msgs/msg/JointState`` gives a :class:`PanSample` (one joint, by name).
+* ``ground_truth`` -- ``geometry_msgs/msg/PoseStamped``, the pose of ``nav_msgs/msg/Odometry``
+  or ``sensor_msgs/msg/NavSatFix`` (east / north metres about the first fix, no heading) give
+  a :class:`TruthSample`.
+
+The converters read message attributes only (no rosbags import), so the same code serves the
+ROS 1 and ROS 2 type stores and a live ROS node's messages.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Union
+
+import numpy as np
+
+from linegraph.datasets.geo import latlon_to_local
+from linegraph.errors import DataError
+from linegraph.geometry import wrap_angle
+
+LASER_SCAN = "sensor_msgs/msg/LaserScan"
+POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
+TWIST_COV = "geometry_msgs/msg/TwistWithCovarianceStamped"
+TWIST = "geometry_msgs/msg/TwistStamped"
+ODOMETRY = "nav_msgs/msg/Odometry"
+IMU = "sensor_msgs/msg/Imu"
+JOINT_STATE = "sensor_msgs/msg/JointState"
+POSE = "geometry_msgs/msg/PoseStamped"
+NAV_SAT_FIX = "sensor_msgs/msg/NavSatFix"
+
+#: role -> the message types it takes, in the order the docs list them.
+ROLE_TYPES: dict[str, tuple[str, ...]] = {
+    "sonar": (LASER_SCAN, POINT_CLOUD2),
+    "velocity": (TWIST_COV, TWIST, ODOMETRY),
+    "imu": (IMU,),
+    "pan": (JOINT_STATE,),
+    "ground_truth": (POSE, ODOMETRY, NAV_SAT_FIX),
+}
+
+#: symmetric to this fraction of the largest entry, and no eigenvalue below minus this
+#: fraction of it: float64 round-off in a driver's matrix passes, a wrong matrix does not.
+COV_TOLERANCE = 1e-9
+
+
+def ros_type(name: str) -> str:
+    """A message type in the ROS 2 spelling ``pkg/msg/Name`` (ROS 1 writes ``pkg/Name``)."""
+    parts = name.split("/")
+    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else name
+
+
+def _finite(what: str, *values) -> None:
+    for v in values:
+        if v is None:
+            continue
+        # scalars take the math path: the IMU stream runs at 100 Hz and numpy's reductions
+        # cost ~10 us each
+        ok = math.isfinite(v) if isinstance(v, (float, int)) else bool(np.isfinite(np.asarray(v, dtype=float)).all())
+        if not ok:
+            raise DataError(f"{what}: non-finite value {v!r}")
+
+
+def _vector(what: str, a, n: Optional[int] = None) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    if a.ndim != 1 or (n is not None and a.shape != (n,)):
+        raise DataError(f"{what}: expected a ({'n' if n is None else n},) array, got shape {a.shape}")
+    return a
+
+
+@dataclass(frozen=True)
+class SonarFrame:
+    """One forward-looking multibeam frame: the valid returns, one per beam at most.
+
+    Attributes:
+        t: header stamp, s.
+        bearings: (n,) beam bearings in the sonar frame, rad, CCW from its x axis,
+            ``angle_min + i * angle_increment`` for the kept beams ``i``.
+        ranges: (n,) m, each finite, > 0 and within the scan's ``[range_min, range_max]``.
+        intensities: (n,) echo strengths, or None when the message has none.
+        beam_spacing: ``angle_increment``, rad (the spacing before any beam was dropped).
+        range_max: the scan's ``range_max``, m (inf when the driver gives none).
+    """
+
+    t: float
+    bearings: np.ndarray
+    ranges: np.ndarray
+    intensities: Optional[np.ndarray] = None
+    beam_spacing: float = float("nan")
+    range_max: float = float("inf")
+
+    def __post_init__(self) -> None:
+        _finite("SonarFrame", self.t, self.bearings, self.ranges, self.intensities)
+        n = _vector("SonarFrame bearings", self.bearings).size
+        _vector("SonarFrame ranges", self.ranges, n)
+        if self.intensities is not None:
+            _vector("SonarFrame intensities", self.intensities, n)
+        if np.any(np.asarray(self.ranges) <= 0):
+            raise DataError(f"SonarFrame at t={self.t}: ranges must be > 0")
+
+
+@dataclass(frozen=True)
+class SonarPing:
+    """One MSIS ping: a single beam at ``bearing`` and the echo profile along it.
+
+    The bag representation (what :func:`sonar_from_laserscan` reads and
+    :func:`linegraph.bags.write.sonar_pings` writes) is one ``LaserScan`` per ping with
+    ``angle_min == angle_max`` = the head angle and ``angle_increment = 0``; its ``ranges[k]``
+    is the range of bin ``k`` and ``intensities[k]`` that bin's echo strength. A driver that
+    publishes only detections (one range per ping, no intensities) fits the same shape:
+    ``ranges`` is then the detected returns and ``intensities`` None.
+
+    Attributes:
+        t: header stamp, s.
+        bearing: the beam's bearing in the sonar frame, rad, CCW.
+        ranges: (k,) m, the kept bins (finite, > 0, within ``[range_min, range_max]``).
+        intensities: (k,) the bins' echo strengths, or None.
+        range_max: the scan's ``range_max``, m.
+    """
+
+    t: float
+    bearing: float
+    ranges: np.ndarray
+    intensities: Optional[np.ndarray] = None
+    range_max: float = float("inf")
+
+    def __post_init__(self) -> None:
+        _finite("SonarPing", self.t, self.bearing, self.ranges, self.intensities)
+        k = _vector("SonarPing ranges", self.ranges).size
+        if self.intensities is not None:
+            _vector("SonarPing intensities", self.intensities, k)
+        if np.any(np.asarray(self.ranges) <= 0):
+            raise DataError(f"SonarPing at t={self.t}: ranges must be > 0")
+
+
+@dataclass(frozen=True)
+class SonarPoints:
+    """Sonar returns as points: ``xyz`` (n, 3), m, in the cloud's frame; non-finite points dropped."""
+
+    t: float
+    xyz: np.ndarray
+
+    def __post_init__(self) -> None:
+        _finite("SonarPoints", self.t, self.xyz)
+        if np.ndim(self.xyz) != 2 or np.shape(self.xyz)[1] != 3:
+            raise DataError(f"SonarPoints: xyz must be (n, 3), got shape {np.shape(self.xyz)}")
+
+
+def _check_cov(what: str, cov, n: int) -> None:
+    c = np.asarray(cov, dtype=float)
+    if c.shape != (n, n):
+        raise DataError(f"{what}: covariance must be {n}x{n}, got shape {c.shape}")
+    scale = max(float(np.max(np.abs(c))), np.finfo(float).tiny)
+    if np.any(np.abs(c - c.T) > COV_TOLERANCE * scale):
+        raise DataError(f"{what}: covariance is not symmetric: {c.tolist()}")
+    if np.any(np.diag(c) <= 0) or np.linalg.eigvalsh(0.5 * (c + c.T))[0] < -COV_TOLERANCE * scale:
+        raise DataError(f"{what}: covariance is not positive semi-definite with positive variances: {c.tolist()}")
+
+
+@dataclass(frozen=True)
+class BodyVelocity:
+    """Body-frame velocity ``v = (v_x, v_y, omega_z)`` (m/s, m/s, rad/s) and its 3x3 covariance or None."""
+
+    t: float
+    v: np.ndarray
+    cov: Optional[np.ndarray] = None
+
+    def __post_init__(self) -> None:
+        _finite("BodyVelocity", self.t, self.v, self.cov)
+        _vector("BodyVelocity v", self.v, 3)
+        if self.cov is not None:
+            _check_cov(f"BodyVelocity at t={self.t}", self.cov, 3)
+
+
+@dataclass(frozen=True)
+class ImuSample:
+    """Heading and yaw rate from an IMU: ``yaw`` (rad, ENU, CCW from east) from the orientation
+    quaternion, ``yaw_rate`` (rad/s) the angular velocity about body z; each with its variance
+    or None, and each None itself when the message says it has no such estimate."""
+
+    t: float
+    yaw: Optional[float]
+    yaw_var: Optional[float]
+    yaw_rate: Optional[float]
+    yaw_rate_var: Optional[float]
+
+    def __post_init__(self) -> None:
+        _finite("ImuSample", self.t, self.yaw, self.yaw_var, self.yaw_rate, self.yaw_rate_var)
+        if self.yaw is None and self.yaw_rate is None:
+            raise DataError(f"ImuSample at t={self.t}: neither an orientation nor an angular velocity")
+        for value, var, name in ((self.yaw, self.yaw_var, "yaw"), (self.yaw_rate, self.yaw_rate_var, "yaw_rate")):
+            if var is not None and (value is None or var <= 0):
+                raise DataError(f"ImuSample at t={self.t}: {name}_var {var} needs a {name} and must be > 0")
+
+
+@dataclass(frozen=True)
+class PanSample:
+    """The pan angle (rad, CCW about body z) of a pan-tilt unit's joint."""
+
+    t: float
+    pan: float
+
+    def __post_init__(self) -> None:
+        _finite("PanSample", self.t, self.pan)
+
+
+@dataclass(frozen=True)
+class TruthSample:
+    """A ground-truth position (m, ENU) and heading ``psi`` (rad), None when not measured (GNSS)."""
+
+    t: float
+    x: float
+    y: float
+    psi: Optional[float] = None
+
+    def __post_init__(self) -> None:
+        _finite("TruthSample", self.t, self.x, self.y, self.psi)
+
+
+Sample = Union[SonarFrame, SonarPing, SonarPoints, BodyVelocity, ImuSample, PanSample, TruthSample]
+
+
+# --- converters: deserialized message -> sample ------------------------------------------
+
+
+def stamp_seconds(stamp) -> float:
+    """A ``builtin_interfaces/Time`` (``sec``, ``nanosec``) as s: ``sec + nanosec / 1e9``.
+
+    The division is rounded once, so a stamp written from a float of s on the nanosecond grid
+    (:func:`linegraph.bags.write.split_stamp`) reads back as the same float.
+    """
+    return int(stamp.sec) + int(stamp.nanosec) / 1e9
+
+
+def _cov_given(cov) -> bool:
+    """False when ROS marks the covariance array unknown: element 0 is -1 or every element is 0."""
+    c = np.asarray(cov, dtype=float).ravel()
+    return c.size > 0 and c[0] != -1 and bool(c.any())
+
+
+def sonar_from_laserscan(t: float, msg) -> Union[SonarFrame, SonarPing]:
+    """A ``LaserScan`` as a :class:`SonarFrame`, or as a :class:`SonarPing` when ``angle_min == angle_max``.
+
+    Beam ``i`` is at bearing ``angle_min + i * angle_increment`` (REP-117). A return is kept
+    when its range is finite, > 0 and inside ``[range_min, range_max]`` (a limit that is not
+    finite, or a ``range_max <= 0``, is taken as not given) and its intensity, if any, is
+    finite; NaN, +-inf and out-of-limit values are how drivers say "no return".
+    """
+    r = np.asarray(msg.ranges, dtype=float).ravel()
+    inten = np.asarray(msg.intensities, dtype=float).ravel()
+    if inten.size not in (0, r.size):
+        raise DataError(f"LaserScan has {inten.size} intensities for {r.size} ranges")
+    lo, hi = float(msg.range_min), float(msg.range_max)
+    with np.errstate(invalid="ignore"):
+        keep = np.isfinite(r) & (r > 0)
+        if np.isfinite(lo):
+            keep &= r >= lo
+        if np.isfinite(hi) and hi > 0:
+            keep &= r <= hi
+        if inten.size:
+            keep &= np.isfinite(inten)
+    intensities = inten[keep] if inten.size else None
+    range_max = hi if np.isfinite(hi) and hi > 0 else float("inf")
+    a0, a1, inc = float(msg.angle_min), float(msg.angle_max), float(msg.angle_increment)
+    _finite("LaserScan angles", a0, a1, inc)
+    if a0 == a1:
+        return SonarPing(t, wrap_angle(a0), r[keep], intensities, range_max)
+    if r.size > 1 and inc == 0:
+        raise DataError(f"LaserScan of {r.size} beams from {a0} to {a1} rad has angle_increment 0")
+    bearings = wrap_angle(a0 + np.arange(r.size) * inc)
+    return SonarFrame(t, np.atleast_1d(bearings)[keep], r[keep], intensities, inc, range_max)
+
+
+#: PointField datatypes linegraph reads for x, y, z: FLOAT32 = 7, FLOAT64 = 8.
+_POINT_FIELD_FLOATS = {7: "f4", 8: "f8"}
+
+
+def points_from_pointcloud2(t: float, msg) -> SonarPoints:
+    """The ``x``, ``y``, ``z`` fields of a ``PointCloud2`` as (n, 3) points; non-finite points dropped.
+
+    Any ``point_step`` / ``row_step`` layout, either byte order, and dense or not: the three
+    fields are read at their offsets from each point's ``point_step`` bytes.
+    """
+    fields = {f.name: f for f in msg.fields}
+    missing = [n for n in "xyz" if n not in fields]
+    if missing:
+        raise DataError(f"PointCloud2 lacks field(s) {', '.join(missing)}; it has {sorted(fields)}")
+    order = ">" if msg.is_bigendian else "<"
+    formats = []
+    for n in "xyz":
+        f = fields[n]
+        if f.datatype not in _POINT_FIELD_FLOATS or int(f.count) != 1:
+            raise DataError(f"PointCloud2 field {n}: datatype {f.datatype} count {f.count}, "
+                            "linegraph reads one FLOAT32 (7) or FLOAT64 (8)")
+        formats.append(order + _POINT_FIELD_FLOATS[f.datatype])
+    width, height, step, row = int(msg.width), int(msg.height), int(msg.point_step), int(msg.row_step)
+    ends = [fields[n].offset + np.dtype(fmt).itemsize for n, fmt in zip("xyz", formats, strict=True)]
+    data = np.asarray(msg.data, dtype=np.uint8).ravel()
+    if max(ends) > step or row < width * step or data.size < height * row:
+        raise DataError(f"PointCloud2 layout does not fit: fields end at byte {max(ends)}, point_step {step}, "
+                        f"row_step {row}, {width}x{height} points, {data.size} data bytes")
+    dtype = np.dtype({"names": list("xyz"), "formats": formats,
+                      "offsets": [fields[n].offset for n in "xyz"], "itemsize": step})
+    body = np.ascontiguousarray(data[:height * row].reshape(height, row)[:, :width * step])
+    pts = np.frombuffer(body.tobytes(), dtype=dtype)
+    xyz = np.stack([pts[n].astype(float) for n in "xyz"], axis=1).reshape(-1, 3)
+    return SonarPoints(t, xyz[np.all(np.isfinite(xyz), axis=1)])
+
+
+#: (v_x, v_y, omega_z) in the row-major 6x6 twist / pose covariance (x, y, z, rot x, rot y, rot z).
+_PLANAR = np.array([0, 1, 5])
+
+
+def velocity_from_twist(t: float, msg, msgtype: str) -> BodyVelocity:
+    """Body velocity from a ``TwistWithCovarianceStamped``, ``TwistStamped`` or ``Odometry`` (its twist).
+
+    ``v = (linear.x, linear.y, angular.z)``; the covariance is the (x, y, rot z) block of the
+    message's 6x6 (None for ``TwistStamped``, and where ROS marks it unknown or a variance of
+    the block is <= 0).
+    """
+    if msgtype == TWIST:
+        twist, cov6 = msg.twist, None
+    elif msgtype in (TWIST_COV, ODOMETRY):
+        twist, cov6 = msg.twist.twist, msg.twist.covariance
+    else:
+        raise DataError(f"{msgtype} is not a velocity message; velocity takes {', '.join(ROLE_TYPES['velocity'])}")
+    v = np.array([twist.linear.x, twist.linear.y, twist.angular.z], dtype=float)
+    cov = None
+    if cov6 is not None and _cov_given(cov6):
+        block = np.asarray(cov6, dtype=float).reshape(6, 6)[np.ix_(_PLANAR, _PLANAR)]
+        cov = block if np.all(np.diag(block) > 0) else None
+    return BodyVelocity(t, v, cov)
+
+
+def yaw_from_quaternion(q) -> float:
+    """Yaw (rad, about z, CCW) of a quaternion ``(x, y, z, w)``, normalised first:
+    ``psi = atan2(2 (w z + x y), 1 - 2 (y^2 + z^2))`` (the z of a z-y-x Euler decomposition)."""
+    x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)
+    n2 = x * x + y * y + z * z + w * w
+    if not np.isfinite(n2) or n2 == 0:
+        raise DataError(f"orientation quaternion ({x}, {y}, {z}, {w}) has no direction")
+    return wrap_angle(float(np.arctan2(2.0 * (w * z + x * y), n2 - 2.0 * (y * y + z * z))))
+
+
+def _variance(cov9, index: int) -> Optional[float]:
+    """Entry ``index`` of a row-major 3x3 covariance, or None when unknown (ROS -1 / all zero / <= 0)."""
+    if not _cov_given(cov9):
+        return None
+    var = float(np.asarray(cov9, dtype=float).ravel()[index])
+    return var if var > 0 else None
+
+
+def imu_sample(t: float, msg) -> ImuSample:
+    """Yaw from ``orientation``, yaw rate from ``angular_velocity.z``, variances the (z, z) entries.
+
+    ``orientation_covariance[0] == -1`` (REP-145: no orientation estimate) makes ``yaw`` None,
+    and the same on ``angular_velocity_covariance`` makes ``yaw_rate`` None.
+    """
+    has_yaw = float(np.asarray(msg.orientation_covariance, dtype=float).ravel()[0]) != -1
+    has_rate = float(np.asarray(msg.angular_velocity_covariance, dtype=float).ravel()[0]) != -1
+    yaw = yaw_from_quaternion(msg.orientation) if has_yaw else None
+    rate = float(msg.angular_velocity.z) if has_rate else None
+    return ImuSample(t, yaw, _variance(msg.orientation_covariance, 8) if has_yaw else None,
+                     rate, _variance(msg.angular_velocity_covariance, 8) if has_rate else None)
+
+
+def pan_sample(t: float, msg, joint: Optional[str] = None) -> PanSample:
+    """The ``position`` of joint ``joint`` (default: the message's first joint) as a :class:`PanSample`."""
+    names = list(msg.name)
+    pos = np.asarray(msg.position, dtype=float).ravel()
+    if joint is None:
+        k = 0
+    elif joint in names:
+        k = names.index(joint)
+    else:
+        raise DataError(f"JointState has no joint {joint!r}; it has {names}")
+    if k >= pos.size:
+        raise DataError(f"JointState gives {pos.size} position(s) for joints {names}")
+    return PanSample(t, float(pos[k]))
+
+
+def truth_from_pose(t: float, msg, msgtype: str) -> TruthSample:
+    """Position and yaw of a ``PoseStamped`` or of an ``Odometry``'s pose (in its header frame)."""
+    if msgtype == POSE:
+        pose = msg.pose
+    elif msgtype == ODOMETRY:
+        pose = msg.pose.pose
+    else:
+        raise DataError(f"{msgtype} is not a pose message")
+    return TruthSample(t, float(pose.position.x), float(pose.position.y), yaw_from_quaternion(pose.orientation))
+
+
+#: ``sensor_msgs/NavSatStatus.status`` below this is STATUS_NO_FIX: the fix is not a position.
+NAV_SAT_STATUS_FIX = 0
+
+
+def fix_latlon(msg) -> Optional[tuple[float, float]]:
+    """``(latitude, longitude)`` deg of a ``NavSatFix``, or None when it is no fix (status < 0 or NaN)."""
+    lat, lon = float(msg.latitude), float(msg.longitude)
+    if int(msg.status.status) < NAV_SAT_STATUS_FIX or not (np.isfinite(lat) and np.isfinite(lon)):
+        return None
+    return lat, lon
+
+
+def truth_from_fix(t: float, msg, origin: tuple[float, float]) -> Optional[TruthSample]:
+    """A ``NavSatFix`` as east / north metres about ``origin`` (lat, lon deg); None for a no-fix message.
+
+    The local plane is :func:`linegraph.datasets.geo.latlon_to_local` (equirectangular on
+    WGS84); GNSS gives no heading, so ``psi`` is None.
+    """
+    fix = fix_latlon(msg)
+    if fix is None:
+        return None
+    east, north = latlon_to_local(fix[0], fix[1], origin[0], origin[1])
+    return TruthSample(t, float(east), float(north), None)
+
+
+class Converter:
+    """Turns one role's messages of one type into samples; holds a ``NavSatFix`` origin.
+
+    Args:
+        role: a key of :data:`ROLE_TYPES`.
+        msgtype: the topic's message type (ROS 1 or ROS 2 spelling).
+        joint: for ``pan``, the ``JointState`` joint to read (default: the first).
+        origin: for ``NavSatFix`` truth, the local plane's origin (lat, lon deg); by default the
+            first fix converted.
+
+    Calling it with ``(t, msg)`` returns a sample, or None for a message that carries none
+    (a ``NavSatFix`` without a fix). An unknown role or a type the role does not take is a
+    :class:`~linegraph.errors.DataError` naming the types it takes.
+    """
+
+    def __init__(self, role: str, msgtype: str, *, joint: Optional[str] = None,
+                 origin: Optional[tuple[float, float]] = None) -> None:
+        if role not in ROLE_TYPES:
+            raise DataError(f"unknown role {role!r}; roles are {', '.join(ROLE_TYPES)}")
+        self.role, self.msgtype = role, ros_type(msgtype)
+        if self.msgtype not in ROLE_TYPES[role]:
+            raise DataError(f"{role} cannot be a {self.msgtype}; {role} takes {', '.join(ROLE_TYPES[role])}")
+        self.joint, self.origin = joint, origin
+
+    def __call__(self, t: float, msg) -> Optional[Sample]:
+        role, mt = self.role, self.msgtype
+        if role == "sonar":
+            return sonar_from_laserscan(t, msg) if mt == LASER_SCAN else points_from_pointcloud2(t, msg)
+        if role == "velocity":
+            return velocity_from_twist(t, msg, mt)
+        if role == "imu":
+            return imu_sample(t, msg)
+        if role == "pan":
+            return pan_sample(t, msg, self.joint)
+        if mt != NAV_SAT_FIX:
+            return truth_from_pose(t, msg, mt)
+        if self.origin is None:
+            self.origin = fix_latlon(msg)
+            if self.origin is None:
+                return None
+        return truth_from_fix(t, msg, self.origin)
