@@ -8,7 +8,8 @@ functions (``tests/test_layers.py`` holds the order):
 * :mod:`linegraph.stream`, :mod:`linegraph.recording` -- the events every backend consumes, the
   estimate it exposes, and what a source hands the pipeline
 * :mod:`linegraph.factors` (GTSAM factors), :mod:`linegraph.frontend` (sonar simulation, image
-  processing, line extraction), :mod:`linegraph.datasets` (log loaders)
+  processing, line extraction), :mod:`linegraph.datasets` (log loaders), :mod:`linegraph.bags`
+  (ROS 1 / ROS 2 bags: reading, message conversion, writing)
 * :mod:`linegraph.sim` (simulated scenarios), :mod:`linegraph.backends` (dead reckoning,
   iSAM2, batch, EKF, UKF), :mod:`linegraph.mapping` (GM-PHD, KF), :mod:`linegraph.attention`
   (salience, PTU, policies), :mod:`linegraph.marina` (the marina log as a recording)

@@ -43,6 +43,7 @@ COMMANDS: dict[str, str] = {
     "simulate": "simulate the scenario, run SLAM on it and write results (linegraph simulate --help)",
     "marina": "SLAM on the St. Pere Pescador marina log (linegraph marina --help)",
     "scenarios": "list the simulated scenarios shipped with the package",
+    "bag-info": "the topics, message types, rates and time span of a ROS 1 / ROS 2 bag (linegraph bag-info PATH)",
     "bench": f"benchmarks, each against a baseline measured in the same run: {', '.join(BENCHMARKS)}",
     "experiment": f"experiments of the thesis and studies: {', '.join(EXPERIMENTS)}",
 }
@@ -135,6 +136,19 @@ def scenarios_main(argv: Sequence[str]) -> int:
     return 0
 
 
+def bag_info_main(argv: Sequence[str]) -> int:
+    """``linegraph bag-info PATH``: what a bag holds, to write a vehicle config from."""
+    from linegraph.bags import bag_info
+    from linegraph.commandline import command_parser
+
+    p = command_parser("linegraph bag-info", "The topics, message types, rates and time span of a ROS 1 bag, "
+                       "a ROS 2 bag folder (sqlite3 or MCAP) or a single .mcap / .db3 file.")
+    p.add_argument("path", help="the bag")
+    args = p.parse_args(argv)
+    print(bag_info(args.path).format())
+    return 0
+
+
 def _registered(table: dict[str, str], what: str, argv: Sequence[str]) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print(f"usage: linegraph {what} NAME [options]\n\n{what}s: {', '.join(table)}\n"
@@ -171,6 +185,8 @@ def _run(command: str, rest: Sequence[str]) -> int:
         return marina_main(rest)
     if command == "scenarios":
         return scenarios_main(rest)
+    if command == "bag-info":
+        return bag_info_main(rest)
     if command == "bench":
         return bench_main(rest)
     return _registered(EXPERIMENTS, "experiment", rest)

@@ -432,3 +432,16 @@ def test_importing_the_package_does_not_import_rosbags():
     code = "import sys, linegraph.bags; print(any(m.startswith('rosbags') for m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+def test_bag_info_command(bags, tmp_path, capsys):
+    from linegraph.cli import main
+
+    assert main(["bag-info", str(bags["mcap"])]) == 0
+    out = capsys.readouterr().out
+    assert "/sonar/scan" in out and "sensor_msgs/msg/LaserScan" in out
+    broken = tmp_path / "broken.bag"
+    broken.write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 40)
+    assert main(["bag-info", str(broken)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "broken.bag" in err and "Traceback" not in err
