@@ -36,7 +36,7 @@ def test_cli_refuses_a_truncated_bundle(tmp_path, capsys):
     with pytest.warns(Warning, match="truncated"):
         rc = main(["marina", "--backend", "dr", "--data", str(bad), "--out", str(tmp_path / "out"), "--quiet"])
     assert rc == 2
-    assert "truncated or corrupt" in capsys.readouterr().err
+    assert "the DVL log (velocity) ends 1320.4 s early" in capsys.readouterr().err
     assert not (tmp_path / "out" / "trajectory.tum").exists()
 
 

@@ -148,7 +148,7 @@ DGPS_HEADER_RAW = [
 ]
 DGPS_ROWS = ["1093455407.9 4212.225 306.2832 1 -2.1 51.8 23.6 24 0.1 0.1",
              "1093455408.9 4212.225 306.2832 1 -2.1 51.8 25.5 25.9 0.1 0.1",
-             "1093458748.9 4212.1117 306.3652 1 -3.8 51.8 247.4 247.8 0.1 0.1"]
+             "1093455409.9 4212.225 306.2833 1 -2.1 51.8 25.7 26.1 0 0"]
 
 
 def test_dgps_latin1_nmea_both_variants(tmp_path):
@@ -157,7 +157,7 @@ def test_dgps_latin1_nmea_both_variants(tmp_path):
     assert b"\xba" in fa.read_bytes()  # really Latin-1, not UTF-8
     a, b = load_dgps(fa), load_dgps(fb)
     assert a.lat_deg[0] == pytest.approx(42 + 12.225 / 60, abs=1e-12)
-    assert a.lon_deg[2] == pytest.approx(3 + 6.3652 / 60, abs=1e-12)
+    assert a.lon_deg[2] == pytest.approx(3 + 6.2833 / 60, abs=1e-12)
     assert a.speed[0] == pytest.approx(0.1 * 1852 / 3600)
     for key in ("time", "lat_deg", "lon_deg", "status", "true_course_deg"):
         np.testing.assert_array_equal(getattr(a, key), getattr(b, key))

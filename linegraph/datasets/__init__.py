@@ -7,19 +7,23 @@
 * :mod:`~linegraph.datasets.marina_bundle` -- the compact copy in ``datasets/st_pere_pescador``
   (:func:`load_bundled`) and the same from the original files (:func:`load_original`).
 * :mod:`~linegraph.datasets.geo` -- DGPS latitude/longitude to local east/north metres.
+* :mod:`~linegraph.datasets.limits` -- every plausibility limit the loaders check (speed,
+  rate, range, the longest pause between rows), in one place.
 
 All loaders return frozen dataclasses of numpy arrays and raise :class:`MarinaFormatError`
-(a :class:`ValueError`) naming file and line for input they cannot read. Nothing is read at
-import time.
+(a :class:`~linegraph.errors.DataError`, so a :class:`ValueError`) naming file and line (or,
+for the scan bundle, the field) for input they cannot read or whose values lie outside the
+limits. Nothing is read at import time.
 """
 
 from linegraph.datasets._text import MarinaFormatError, MarinaFormatWarning
 from linegraph.datasets.geo import latlon_to_local, local_to_latlon
+from linegraph.datasets.limits import LIMITS, DataLimits
 from linegraph.datasets.marina_bundle import (MarinaDataset, default_bundle_dir, find_log, load_bundled,
                                               load_original, read_scan_bundle, write_scan_bundle)
 from linegraph.datasets.marina_nav import (DgpsLog, DvlLog, MtiLog, PidLog, PingTimes, SonarSetup,
                                            load_dgps, load_dvl, load_mti, load_pid, load_ping_times,
-                                           load_setup, nmea_to_degrees)
+                                           load_setup, nmea_to_degrees, valid_fixes)
 from linegraph.datasets.marina_sonar import (KeyframeScans, KeyframeTimes, PointCloud, RawSonarLog,
                                              beam_to_ping, cloud_to_grid, format_keyframe_times, format_pcd,
                                              load_keyframe_scans,
@@ -28,11 +32,11 @@ from linegraph.datasets.marina_sonar import (KeyframeScans, KeyframeTimes, Point
                                              scan_ping_span)
 
 __all__ = [
-    "MarinaFormatError", "MarinaFormatWarning", "latlon_to_local", "local_to_latlon",
+    "MarinaFormatError", "MarinaFormatWarning", "latlon_to_local", "local_to_latlon", "LIMITS", "DataLimits",
     "MarinaDataset", "default_bundle_dir", "find_log", "load_bundled", "load_original",
     "read_scan_bundle", "write_scan_bundle",
     "DgpsLog", "DvlLog", "MtiLog", "PidLog", "PingTimes", "SonarSetup", "load_dgps", "load_dvl",
-    "load_mti", "load_pid", "load_ping_times", "load_setup", "nmea_to_degrees",
+    "load_mti", "load_pid", "load_ping_times", "load_setup", "nmea_to_degrees", "valid_fixes",
     "KeyframeScans", "KeyframeTimes", "PointCloud", "RawSonarLog", "beam_to_ping", "cloud_to_grid",
     "format_keyframe_times", "format_pcd",
     "load_keyframe_scans", "load_keyframe_times", "load_pcd", "load_raw_sonar", "point_ping_rows",

@@ -11,7 +11,12 @@ One reader serves every text log (DVL, MTi, DGPS, PID, SETUP, IS_timestamps and 
   exception is the *last* data row, which may be truncated (a log cut off mid-write): it is
   dropped with a :class:`MarinaFormatWarning`. Any other malformed row raises
   :class:`MarinaFormatError` naming the file and the 1-based line number;
-* ``nan``/``inf`` tokens parse to floats; what they mean is decided by each loader.
+* ``nan``/``inf`` tokens parse to floats; what they mean is decided by each loader, within
+  the limits of :mod:`linegraph.datasets.limits` (checked by :func:`check_range` and
+  :func:`check_gaps`, which name the file and line of the first row outside them).
+
+Messages are one line: numbers are printed as plain decimals (never a numpy repr) and an
+exception text quoted from below is folded onto one line (:func:`one_line`).
 """
 
 from __future__ import annotations
@@ -64,7 +69,7 @@ def read_text(path: str | os.PathLike) -> str:
     try:
         raw = gzip.decompress(p.read_bytes()) if p.name.endswith(".gz") else p.read_bytes()
     except (OSError, EOFError) as exc:  # missing file, or a corrupt/truncated gzip stream
-        raise MarinaFormatError(f"{p}: cannot read: {exc}") from exc
+        raise MarinaFormatError(f"{p}: cannot read: {one_line(exc)}") from exc
     return raw.decode("latin-1")
 
 
@@ -226,7 +231,8 @@ def order_rows(time: np.ndarray, lines: np.ndarray, path: str, policy: str) -> n
     first = int(lines[idx[bad[0] + 1]])
     if policy == "raise":
         kind = "repeats" if t[bad[0] + 1] == t[bad[0]] else "goes back"
-        raise MarinaFormatError(f"{path}:{first}: time {kind} ({t[bad[0] + 1]!r} after {t[bad[0]]!r})")
+        raise MarinaFormatError(f"{path}:{first}: time {kind} ({float(t[bad[0] + 1]):.3f} s after "
+                                f"{float(t[bad[0]]):.3f} s)")
     order = idx[np.argsort(t, kind="stable")]
     ts = time[order]
     keep = np.concatenate(([True], np.diff(ts) > 0))
@@ -236,3 +242,47 @@ def order_rows(time: np.ndarray, lines: np.ndarray, path: str, policy: str) -> n
                   f"{n_dup} duplicate times; sorted, duplicates dropped (first row kept)",
                   MarinaFormatWarning, stacklevel=3)
     return order[keep]
+
+
+def one_line(exc: BaseException | str, limit: int = 200) -> str:
+    """An exception's (or any) text on one line, at most ``limit`` characters, for a message."""
+    text = " ".join(str(exc).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def check_range(values: np.ndarray, lines: np.ndarray, path: str, what: str, lo: float, hi: float,
+                limit: str) -> None:
+    """Refuse any value of ``values`` (one row per entry of ``lines``; ``(n,)`` or ``(n, k)``)
+    outside ``[lo, hi]``, naming the file, the line of the first such row, the value and the
+    limit (``limit``: e.g. ``"DataLimits.max_speed"``). NaN means
+    "no value" and passes; ``+-inf`` does not.
+
+    Raises:
+        MarinaFormatError: a value outside the range.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    bad = ~(np.isnan(v) | ((v >= lo) & (v <= hi)))
+    rows = bad.reshape(bad.shape[0], -1).any(axis=1)
+    if not rows.any():
+        return
+    i = int(np.argmax(rows))
+    value = float(v.reshape(v.shape[0], -1)[i][bad.reshape(bad.shape[0], -1)[i]][0])
+    more = int(rows.sum()) - 1
+    raise MarinaFormatError(f"{path}:{int(lines[i])}: {what} {value:.6g} outside [{lo:g}, {hi:g}] "
+                            f"({limit})" + (f"; {more} more rows like it" if more else ""))
+
+
+def check_gaps(time: np.ndarray, lines: np.ndarray, path: str, max_gap: float) -> None:
+    """Refuse a pause longer than ``max_gap`` s between consecutive rows (in the given order),
+    naming both lines: after sorting, one corrupt time far from the others shows as such a gap.
+
+    Raises:
+        MarinaFormatError: the first gap above ``max_gap``.
+    """
+    gap = np.diff(np.asarray(time, dtype=np.float64))
+    bad = np.flatnonzero(gap > max_gap)
+    if bad.size:
+        i = int(bad[0])
+        raise MarinaFormatError(f"{path}:{int(lines[i + 1])}: {float(gap[i]):.6g} s after the row at line "
+                                f"{int(lines[i])}, longer than the {max_gap:g}-s limit (DataLimits.max_gap; "
+                                "a corrupt time?)")

@@ -22,13 +22,15 @@ import io
 import math
 import os
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from linegraph.data import marina_dir
-from linegraph.datasets._text import MarinaFormatError
+from linegraph.datasets._text import MarinaFormatError, one_line
+from linegraph.datasets.limits import LIMITS
 from linegraph.datasets.marina_nav import (DgpsLog, DvlLog, MtiLog, PidLog, PingTimes, SonarSetup,
                                            load_dgps, load_dvl, load_mti, load_pid, load_ping_times,
                                            load_setup)
@@ -142,18 +144,113 @@ def write_scan_bundle(scans: KeyframeScans, path: str | os.PathLike) -> dict:
     return summary
 
 
-def read_scan_bundle(path: str | os.PathLike) -> KeyframeScans:
-    """Read ``keyframe_scans.npz`` back into :class:`KeyframeScans` (exact pcd values)."""
+#: Every array of a format-1 bundle: dtype and shape, in sizes ``S`` (scans), ``P`` (points),
+#: ``F`` (that axis's fixes) or numbers.
+BUNDLE_FIELDS = {
+    "format": ("int64", ()),
+    "number": ("int64", ("S",)),
+    "offsets": ("int64", ("S+1",)),
+    "beam": ("uint8", ("P",)),
+    "bin": ("uint16", ("P",)),
+    "range_table": ("float64", (N_BINS,)),
+    "angle_table": ("float64", (PINGS_PER_SCAN,)),
+    "cos_table": ("float64", (PINGS_PER_SCAN,)),
+    "sin_table": ("float64", (PINGS_PER_SCAN,)),
+    "keyframe_begin": ("float64", ("S",)),
+    "keyframe_end": ("float64", ("S",)),
+    "fix_x_index": ("int64", ("Fx",)),
+    "fix_x_units": ("float64", ("Fx",)),
+    "fix_y_index": ("int64", ("Fy",)),
+    "fix_y_units": ("float64", ("Fy",)),
+}
+
+
+def _open_bundle(path) -> dict[str, np.ndarray]:
+    """Every array of the npz (no pickles), or :class:`MarinaFormatError` naming the file."""
     try:
         with np.load(path, allow_pickle=False) as z:
-            d = {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise MarinaFormatError(f"{path}: cannot read scan bundle: {exc}") from exc
-    if int(d.get("format", -1)) != BUNDLE_FORMAT:
-        raise MarinaFormatError(f"{path}: scan bundle format {d.get('format')} is not {BUNDLE_FORMAT}")
+            return {k: z[k] for k in z.files}
+    except AttributeError:  # np.load gave a bare array: a .npy, not an .npz
+        raise MarinaFormatError(f"{path}: cannot read scan bundle: not an npz archive") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        raise MarinaFormatError(f"{path}: cannot read scan bundle: {one_line(exc)}") from exc
+
+
+def _check_bundle_shapes(d: dict[str, np.ndarray], path) -> None:
+    """Every field of :data:`BUNDLE_FIELDS` present with its dtype and shape (file and field named)."""
+    missing = [k for k in BUNDLE_FIELDS if k not in d]
+    if missing:
+        raise MarinaFormatError(f"{path}: scan bundle has no field {', '.join(repr(k) for k in missing)}")
+    for name, (dtype, _) in BUNDLE_FIELDS.items():
+        if d[name].dtype != np.dtype(dtype):
+            raise MarinaFormatError(f"{path}: scan bundle field {name!r} is {d[name].dtype}, expected {dtype}")
+    if d["format"].shape != () or int(d["format"]) != BUNDLE_FORMAT:
+        raise MarinaFormatError(f"{path}: scan bundle format {_summary(d['format'])} is not {BUNDLE_FORMAT}")
+    sizes = {}
+    for name, (_, shape) in BUNDLE_FIELDS.items():
+        arr = d[name]
+        if len(arr.shape) != len(shape):
+            raise MarinaFormatError(f"{path}: scan bundle field {name!r} has shape {arr.shape}, expected {len(shape)}-D")
+        for got, want in zip(arr.shape, shape):
+            if isinstance(want, str):
+                want = sizes.setdefault(want, got if want != "S+1" else sizes["S"] + 1)
+            if got != want:
+                raise MarinaFormatError(f"{path}: scan bundle field {name!r} has shape {arr.shape}, expected "
+                                        f"({want},) to match the other fields")
+
+
+def _check_bundle_values(d: dict[str, np.ndarray], path) -> None:
+    """Indices within the grid and the tables, tables equal to the generating ones (so no
+    index wraps around and no entry moves points silently), times and scan numbers in order."""
+    def refuse(name: str, what: str, bad: np.ndarray) -> None:
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise MarinaFormatError(f"{path}: scan bundle field {name!r}: {what} (entry {i} is "
+                                    f"{d[name].reshape(-1)[i].item()!r}; {int(bad.sum())} such entries)")
+
+    n_points = d["beam"].shape[0]
+    refuse("number", "scan numbers must increase from 1", np.diff(d["number"], prepend=0) <= 0)
+    off = d["offsets"]
+    ends = np.zeros(off.shape, bool)
+    ends[[0, -1]] = off[[0, -1]] != [0, n_points]
+    refuse("offsets", f"offsets must rise from 0 to the {n_points} points",
+           ends | (np.diff(off, prepend=0) < 0))
+    refuse("beam", f"beam index beyond {PINGS_PER_SCAN - 1}", d["beam"] >= PINGS_PER_SCAN)
+    refuse("bin", f"range bin outside 1..{N_BINS}", (d["bin"] < 1) | (d["bin"] > N_BINS))
+    refuse("range_table", "not the bin ranges", ~(np.abs(d["range_table"] - range_table()) <= 1e-9))
+    angle = angle_table()
+    refuse("angle_table", "not the beam angles", ~(np.abs(d["angle_table"] - angle) <= 1e-9))
+    for name, f in (("cos_table", np.cos), ("sin_table", np.sin)):
+        refuse(name, "not the cosines/sines of the beam angles", ~(np.abs(d[name] - f(angle)) <= 1e-9))
+    for name in ("keyframe_begin", "keyframe_end"):
+        refuse(name, "not a finite time", ~np.isfinite(d[name]))
+    refuse("keyframe_end", "a scan ends before it begins", d["keyframe_end"] <= d["keyframe_begin"])
+    for axis in ("x", "y"):
+        idx, units = d[f"fix_{axis}_index"], d[f"fix_{axis}_units"]
+        refuse(f"fix_{axis}_index", f"point index outside 0..{n_points - 1}", (idx < 0) | (idx >= n_points))
+        refuse(f"fix_{axis}_units", "coordinate beyond the sonar's range",
+               ~(np.abs(units) <= LIMITS.max_sonar_range * 1e4))
+
+
+def _summary(a: np.ndarray) -> str:
+    """A field's value for a message: the value if it is one, else its shape and dtype."""
+    return repr(a.item()) if a.size == 1 else f"array {a.shape} of {a.dtype}"
+
+
+def read_scan_bundle(path: str | os.PathLike) -> KeyframeScans:
+    """Read ``keyframe_scans.npz`` back into :class:`KeyframeScans` (exact pcd values).
+
+    Every field is checked against :data:`BUNDLE_FIELDS` and the grid before it is used
+    (:func:`_check_bundle_shapes`, :func:`_check_bundle_values`).
+
+    Raises:
+        MarinaFormatError: an unreadable archive, or a field missing, of the wrong dtype or
+            shape, or with a value off the grid, naming the file and the field.
+    """
+    d = _open_bundle(path)
+    _check_bundle_shapes(d, path)
+    _check_bundle_values(d, path)
     beam, bins, offsets = d["beam"], d["bin"], d["offsets"]
-    if offsets[0] != 0 or offsets[-1] != beam.shape[0] or np.any(np.diff(offsets) < 0):
-        raise MarinaFormatError(f"{path}: inconsistent scan offsets")
     coords = []
     for axis, trig in (("x", d["cos_table"]), ("y", d["sin_table"])):
         u = _units(d["range_table"], trig, beam, bins)

@@ -13,6 +13,13 @@ Invalid values: the value 32767 is the loggers' invalid flag. It is never return
 value: it becomes NaN, and the DVL velocities also get a ``*_valid`` mask. ``nan`` tokens
 stay NaN.
 
+Limits: every value a loader returns lies within :data:`linegraph.datasets.limits.LIMITS`
+(speeds, rates, angle ranges, the longest pause between rows) or is NaN; a finite value
+outside them, or an infinite one, is refused with :class:`MarinaFormatError` naming the file
+and line (a corrupt value would otherwise move the result unnoticed). Where the format has a
+validity flag, only the values it marks valid are held to the limits (a DVL velocity whose
+status is 0 is never used, so its value does not matter).
+
 Row order: the loaders take ``on_disorder`` (see :func:`linegraph.datasets._text.order_rows`):
 ``"sort"`` (default for these logs) sorts by time and drops duplicate times with a
 :class:`MarinaFormatWarning`; ``"raise"`` refuses with :class:`MarinaFormatError` at the
@@ -26,7 +33,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from linegraph.datasets._text import MarinaFormatError, Table, header_lines, order_rows, read_table, read_text
+from linegraph.datasets._text import (MarinaFormatError, Table, check_gaps, check_range, header_lines, order_rows,
+                                      read_table, read_text)
+from linegraph.datasets.geo import latlon_to_local
+from linegraph.datasets.limits import LIMITS
 
 #: The loggers' invalid-value flag.
 INVALID_FLAG = 32767.0
@@ -50,12 +60,31 @@ def _flags_to_nan(values: np.ndarray) -> tuple[np.ndarray, int]:
     return out, int(flagged.sum())
 
 
-def _ordered(table: Table, on_disorder: str) -> tuple[np.ndarray, int]:
-    """Rows in time order with invalid flags as NaN (never in the time column)."""
+def _ordered(table: Table, on_disorder: str) -> tuple[np.ndarray, np.ndarray, int]:
+    """Rows in time order with invalid flags as NaN (never in the time column), their line
+    numbers, and the number of flags; no pause between rows longer than ``LIMITS.max_gap``."""
     idx = order_rows(table.values[:, 0], table.lines, table.path, on_disorder)
-    values = table.values[idx]
+    values, lines = table.values[idx], table.lines[idx]
+    check_gaps(values[:, 0], lines, table.path, LIMITS.max_gap)
     data, n_flags = _flags_to_nan(values[:, 1:])
-    return np.column_stack([values[:, 0], data]), n_flags
+    return np.column_stack([values[:, 0], data]), lines, n_flags
+
+
+def _limit(name: str) -> tuple[float, float, str]:
+    """``(lo, hi, tag)`` of a limit of :data:`LIMITS` for :func:`check_range`: a range as
+    stated, a maximum magnitude as ``[-max, max]``."""
+    value = getattr(LIMITS, name)
+    lo, hi = value if isinstance(value, tuple) else (-value, value)
+    return lo, hi, f"DataLimits.{name}"
+
+
+def _check_codes(values: np.ndarray, lines: np.ndarray, path: str, what: str, allowed) -> None:
+    """Refuse a status code not in ``allowed`` (NaN, the invalid flag, passes: it is no code)."""
+    bad = ~(np.isnan(values) | np.isin(values, allowed))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise MarinaFormatError(f"{path}:{int(lines[i])}: {what} {float(values[i]):g} is not one of "
+                                f"{', '.join(f'{a:g}' for a in allowed)}")
 
 
 @dataclass(frozen=True)
@@ -82,6 +111,7 @@ class DvlLog:
         raw: (n, 32) every column as logged in :data:`DVL_COLUMNS` order (velocities in cm/s,
             angles in deg), with 32767 flags as NaN.
         n_invalid_flags: how many 32767 flags the file held.
+        source: the file read (for messages).
     """
 
     time: np.ndarray
@@ -96,26 +126,40 @@ class DvlLog:
     temperature: np.ndarray
     raw: np.ndarray
     n_invalid_flags: int
+    source: str = ""
 
 
 def load_dvl(path: str | os.PathLike, *, on_disorder: str = "sort") -> DvlLog:
-    """Read ``_040825_1735_DVL.log`` (either header variant)."""
-    values, n_flags = _ordered(read_table(path, len(DVL_COLUMNS), header_word="bottomVel"), on_disorder)
+    """Read ``_040825_1735_DVL.log`` (either header variant).
 
-    def velocity(first: int, status_col: int) -> tuple[np.ndarray, np.ndarray]:
+    Checked (file and line named): the velocity statuses are 0 or 1 (the only codes of this
+    log), a velocity marked valid has no component beyond ``LIMITS.max_speed`` (NaN in it
+    makes the sample invalid, as the 32767 flag does), the heading lies in ``[0, 360]`` deg
+    and pitch and roll in ``[-180, 180]`` deg.
+    """
+    table = read_table(path, len(DVL_COLUMNS), header_word="bottomVel")
+    values, lines, n_flags = _ordered(table, on_disorder)
+
+    def velocity(first: int, status_col: int, what: str) -> tuple[np.ndarray, np.ndarray]:
+        _check_codes(values[:, status_col], lines, table.path, f"{what} status", (0.0, 1.0))
         v = values[:, first:first + 3] / 100.0  # cm/s -> m/s
-        valid = (values[:, status_col] == 1) & np.isfinite(v).all(axis=1)
+        marked = values[:, status_col] == 1
+        check_range(np.where(marked[:, None], v, np.nan), lines, table.path, f"{what} velocity (m/s)",
+                    *_limit("max_speed"))
+        valid = marked & np.isfinite(v).all(axis=1)
         v = np.where(valid[:, None], v, np.nan)
         return v, valid
 
-    water, water_ok = velocity(7, 10)
-    bottom, bottom_ok = velocity(11, 14)
+    water, water_ok = velocity(7, 10, "water-track")
+    bottom, bottom_ok = velocity(11, 14, "bottom-track")
+    check_range(values[:, 22], lines, table.path, "DVL heading (deg)", *_limit("compass_deg"))
+    check_range(values[:, 23:25], lines, table.path, "DVL pitch/roll (deg)", *_limit("attitude_deg"))
     return DvlLog(
         time=values[:, 0], water_velocity=water, water_valid=water_ok,
         bottom_velocity=bottom, bottom_valid=bottom_ok, range_bottom=values[:, 15:18],
         heading=np.deg2rad(values[:, 22]), pitch=np.deg2rad(values[:, 23]),
         roll=np.deg2rad(values[:, 24]), temperature=values[:, 25], raw=values,
-        n_invalid_flags=n_flags,
+        n_invalid_flags=n_flags, source=table.path,
     )
 
 
@@ -135,6 +179,7 @@ class MtiLog:
         gyro: (n, 3) angular rate x, y, z, rad/s.
         accel: (n, 3) acceleration x, y, z, m/s^2 (includes gravity, about -9.8 on z).
         n_invalid_flags: how many 32767 flags the file held (became NaN).
+        source: the file read (for messages).
     """
 
     time: np.ndarray
@@ -144,14 +189,24 @@ class MtiLog:
     gyro: np.ndarray
     accel: np.ndarray
     n_invalid_flags: int
+    source: str = ""
 
 
 def load_mti(path: str | os.PathLike, *, on_disorder: str = "sort") -> MtiLog:
-    """Read ``_040825_1735_MTi.log`` (or the raw variant's ``_MTI.log``)."""
-    values, n_flags = _ordered(read_table(path, 10, header_word="accelerationZ"), on_disorder)
+    """Read ``_040825_1735_MTi.log`` (or the raw variant's ``_MTI.log``).
+
+    Checked (file and line named): roll, pitch, yaw in ``[-180, 180]`` deg, gyro within
+    ``LIMITS.max_rate``, acceleration within ``LIMITS.max_accel``. A NaN (or flagged) yaw or
+    gyro is kept NaN here; the navigation drops such samples.
+    """
+    table = read_table(path, 10, header_word="accelerationZ")
+    values, lines, n_flags = _ordered(table, on_disorder)
+    check_range(values[:, 1:4], lines, table.path, "MTi roll/pitch/yaw (deg)", *_limit("attitude_deg"))
+    check_range(values[:, 4:7], lines, table.path, "MTi gyro (rad/s)", *_limit("max_rate"))
+    check_range(values[:, 7:10], lines, table.path, "MTi acceleration (m/s^2)", *_limit("max_accel"))
     rpy = np.deg2rad(values[:, 1:4])
     return MtiLog(time=values[:, 0], roll=rpy[:, 0], pitch=rpy[:, 1], yaw=rpy[:, 2],
-                  gyro=values[:, 4:7], accel=values[:, 7:10], n_invalid_flags=n_flags)
+                  gyro=values[:, 4:7], accel=values[:, 7:10], n_invalid_flags=n_flags, source=table.path)
 
 
 @dataclass(frozen=True)
@@ -169,6 +224,7 @@ class DgpsLog:
             north, as logged (noisy at these speeds).
         speed_knots: (n,) speed over ground, knots, as logged. speed: (n,) the same in m/s.
         n_invalid_flags: how many 32767 flags the file held (became NaN).
+        source: the file read (for messages).
     """
 
     time: np.ndarray
@@ -182,6 +238,23 @@ class DgpsLog:
     speed_knots: np.ndarray
     speed: np.ndarray
     n_invalid_flags: int
+    source: str = ""
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(n,) bool: a usable fix, see :func:`valid_fixes`."""
+        return valid_fixes(self.lat_deg, self.lon_deg, self.status)
+
+
+#: NMEA GGA fix-quality codes: 0 no fix, 1 GPS, 2 DGPS, 3 PPS, 4-5 RTK, 6 estimated, 7 manual, 8 simulated.
+DGPS_STATUS_CODES = tuple(float(c) for c in range(9))
+
+
+def valid_fixes(lat_deg: np.ndarray, lon_deg: np.ndarray, status: np.ndarray) -> np.ndarray:
+    """A fix is usable when latitude and longitude are numbers and its status says there is a
+    fix: status is the format's validity flag (NMEA fix quality, 0 = no fix; a flagged or NaN
+    status is no fix either). The marina log has status 1 throughout."""
+    return np.isfinite(lat_deg) & np.isfinite(lon_deg) & (np.nan_to_num(status, nan=0.0) >= 1)
 
 
 def nmea_to_degrees(value: np.ndarray) -> np.ndarray:
@@ -201,21 +274,52 @@ def nmea_to_degrees(value: np.ndarray) -> np.ndarray:
 
 
 def load_dgps(path: str | os.PathLike, *, on_disorder: str = "sort") -> DgpsLog:
-    """Read ``_040825_1735_DGPS.log`` (either header variant; Latin-1 degree signs)."""
+    """Read ``_040825_1735_DGPS.log`` (either header variant; Latin-1 degree signs).
+
+    Checked (file and line named): latitude and longitude in range, status an NMEA fix
+    quality (0-8), courses in ``[0, 360]`` deg, speed up to ``LIMITS.max_speed``, and no jump
+    between consecutive valid fixes (:func:`valid_fixes`) faster than ``LIMITS.max_speed``.
+    """
     table = read_table(path, 10, header_word="latitude")
-    values, n_flags = _ordered(table, on_disorder)
+    values, lines, n_flags = _ordered(table, on_disorder)
     coords = []
     for col, what in ((1, "latitude"), (2, "longitude")):
-        try:
-            coords.append(nmea_to_degrees(values[:, col]))
-        except ValueError as exc:
-            raise MarinaFormatError(f"{table.path}: {what}: {exc}") from None
+        a = np.abs(values[:, col])
+        bad = a - 100.0 * np.floor(a / 100.0) >= 60.0  # the minutes part (NaN compares False)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise MarinaFormatError(f"{table.path}:{int(lines[i])}: {what} {float(values[i, col]):g}: "
+                                    "minutes of 60 or more, not NMEA ddmm.mmmm")
+        coords.append(nmea_to_degrees(values[:, col]))
+    check_range(coords[0], lines, table.path, "latitude (deg)", *_limit("latitude_deg"))
+    check_range(coords[1], lines, table.path, "longitude (deg)", *_limit("longitude_deg"))
+    _check_codes(values[:, 3], lines, table.path, "fix status", DGPS_STATUS_CODES)
+    check_range(values[:, 6:8], lines, table.path, "course (deg)", *_limit("compass_deg"))
+    check_range(values[:, 8] * (1852.0 / 3600.0), lines, table.path, "speed over ground (m/s)", 0.0,
+                LIMITS.max_speed, "DataLimits.max_speed")
+    _check_fix_jumps(values[:, 0], coords[0], coords[1], values[:, 3], lines, table.path)
     return DgpsLog(
         time=values[:, 0], lat_deg=coords[0], lon_deg=coords[1], status=values[:, 3],
         altitude=values[:, 4], geoid_altitude=values[:, 5], true_course_deg=values[:, 6],
         magnetic_course_deg=values[:, 7], speed_knots=values[:, 8],
-        speed=values[:, 8] * (1852.0 / 3600.0), n_invalid_flags=n_flags,
+        speed=values[:, 8] * (1852.0 / 3600.0), n_invalid_flags=n_flags, source=table.path,
     )
+
+
+def _check_fix_jumps(t: np.ndarray, lat: np.ndarray, lon: np.ndarray, status: np.ndarray, lines: np.ndarray,
+                     path: str) -> None:
+    """Refuse two consecutive valid fixes further apart than ``LIMITS.max_speed`` allows."""
+    ok = np.flatnonzero(valid_fixes(lat, lon, status))
+    if ok.size < 2:
+        return
+    east, north = latlon_to_local(lat[ok], lon[ok])
+    speed = np.hypot(np.diff(east), np.diff(north)) / np.diff(t[ok])
+    bad = np.flatnonzero(speed > LIMITS.max_speed)
+    if bad.size:
+        i = int(bad[0])
+        raise MarinaFormatError(f"{path}:{int(lines[ok[i + 1]])}: fix jumps {float(speed[i]):.3g} m/s from the fix "
+                                f"at line {int(lines[ok[i]])}, faster than {LIMITS.max_speed:g} m/s "
+                                "(DataLimits.max_speed)")
 
 
 @dataclass(frozen=True)
@@ -229,6 +333,7 @@ class PidLog:
             (``velocity[0,1,2,5]`` in the header).
         velocity_quality: (n, 4) their quality in [0, 1].
         n_invalid_flags: how many 32767 flags the file held (became NaN).
+        source: the file read (for messages).
     """
 
     time: np.ndarray
@@ -236,13 +341,23 @@ class PidLog:
     velocity: np.ndarray
     velocity_quality: np.ndarray
     n_invalid_flags: int
+    source: str = ""
 
 
 def load_pid(path: str | os.PathLike, *, on_disorder: str = "sort") -> PidLog:
-    """Read ``_040825_1735_PID.log`` (a blank line after every row, CRLF)."""
-    values, n_flags = _ordered(read_table(path, 13, header_word="setpoint"), on_disorder)
+    """Read ``_040825_1735_PID.log`` (a blank line after every row, CRLF).
+
+    Checked (file and line named): set-points and qualities in their ranges, velocities u, v,
+    w within ``LIMITS.max_speed`` and r within ``LIMITS.max_rate``.
+    """
+    table = read_table(path, 13, header_word="setpoint")
+    values, lines, n_flags = _ordered(table, on_disorder)
+    check_range(values[:, 1:5], lines, table.path, "set-point", -1.0, 1.0, "a normalised set-point")
+    check_range(values[:, 5:11:2], lines, table.path, "velocity estimate (m/s)", *_limit("max_speed"))
+    check_range(values[:, 11], lines, table.path, "yaw-rate estimate (rad/s)", *_limit("max_rate"))
+    check_range(values[:, 6:13:2], lines, table.path, "velocity quality", 0.0, 1.0, "a quality")
     return PidLog(time=values[:, 0], setpoint=values[:, 1:5], velocity=values[:, 5:13:2],
-                  velocity_quality=values[:, 6:13:2], n_invalid_flags=n_flags)
+                  velocity_quality=values[:, 6:13:2], n_invalid_flags=n_flags, source=table.path)
 
 
 @dataclass(frozen=True)
@@ -271,13 +386,27 @@ class SonarSetup:
 
 
 def load_setup(path: str | os.PathLike) -> SonarSetup:
-    """Read ``_040825_1735_SETUP.log`` (one line, no final newline)."""
+    """Read ``_040825_1735_SETUP.log`` (one line, no final newline).
+
+    Checked: positive values, a range up to ``LIMITS.max_sonar_range``, at most
+    ``LIMITS.max_range_bins`` bins and ``LIMITS.max_pings_per_turn`` pings a turn.
+    """
     table = read_table(path, 3)
     if table.values.shape[0] != 1:
         raise MarinaFormatError(f"{table.path}: expected one set-up row, found {table.values.shape[0]}")
     r, b, s = (float(v) for v in table.values[0])
+    where = f"{table.path}:{int(table.lines[0])}"
     if not (np.isfinite([r, b, s]).all() and r > 0 and b > 0 and s > 0):
-        raise MarinaFormatError(f"{table.path}:{int(table.lines[0])}: set-up values must be positive")
+        raise MarinaFormatError(f"{where}: set-up values must be positive")
+    if r > LIMITS.max_sonar_range:
+        raise MarinaFormatError(f"{where}: range {r:g} m above {LIMITS.max_sonar_range:g} m "
+                                "(DataLimits.max_sonar_range)")
+    if not 1 <= r / b <= LIMITS.max_range_bins:
+        raise MarinaFormatError(f"{where}: {r:g} m in bins of {b:g} m is {r / b:.3g} bins, not 1 to "
+                                f"{LIMITS.max_range_bins} (DataLimits.max_range_bins)")
+    if not 2 <= 2.0 * np.pi / s <= LIMITS.max_pings_per_turn:
+        raise MarinaFormatError(f"{where}: angle step {s:g} rad is {2.0 * np.pi / s:.3g} pings a turn, not 2 to "
+                                f"{LIMITS.max_pings_per_turn} (DataLimits.max_pings_per_turn)")
     return SonarSetup(r, b, s)
 
 
@@ -291,10 +420,12 @@ class PingTimes:
     Attributes:
         time: (n,) logTime of the ping, s.
         sensor_time_ms: (n,) the sonar's own clock, ms (float64; integers in the file).
+        source: the file read (for messages).
     """
 
     time: np.ndarray
     sensor_time_ms: np.ndarray
+    source: str = ""
 
     def __len__(self) -> int:
         return int(self.time.shape[0])
@@ -304,12 +435,14 @@ def load_ping_times(path: str | os.PathLike, *, on_disorder: str = "raise") -> P
     """Read ``_040825_1735_IS_timestamps.log`` (no header; ``logTime sensorTime`` rows).
 
     ``on_disorder`` defaults to ``"raise"``: sorting or dropping pings would shift every
-    later ping's row number and so break the scan-to-ping mapping.
+    later ping's row number and so break the scan-to-ping mapping. No pause between pings
+    may exceed ``LIMITS.max_gap``.
     """
     table = read_table(path, 2)
     idx = order_rows(table.values[:, 0], table.lines, table.path, on_disorder)
     values = table.values[idx]
-    return PingTimes(time=values[:, 0], sensor_time_ms=values[:, 1])
+    check_gaps(values[:, 0], table.lines[idx], table.path, LIMITS.max_gap)
+    return PingTimes(time=values[:, 0], sensor_time_ms=values[:, 1], source=table.path)
 
 
 def read_header(path: str | os.PathLike) -> tuple[str, ...]:

@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from linegraph.datasets._text import MarinaFormatError, iter_table_chunks, read_text, rows_to_float
+from linegraph.datasets._text import MarinaFormatError, check_range, iter_table_chunks, one_line, read_text, rows_to_float
+from linegraph.datasets.limits import LIMITS
 from linegraph.datasets.marina_nav import PingTimes
 from linegraph.geometry import wrap_angle
 
@@ -51,19 +52,21 @@ class RawSonarLog:
         angle: (n,) transducer angle as logged, rad (the head's own frame).
         bins: (n, n_bins) echo intensities as logged, float32; bin ``b`` (1-based) is
             column ``b - 1`` at range ``b * bin_size``.
+        source: the file read (for messages).
     """
 
     time: np.ndarray
     sensor_time_ms: np.ndarray
     angle: np.ndarray
     bins: np.ndarray
+    source: str = ""
 
     def __len__(self) -> int:
         return int(self.time.shape[0])
 
     def ping_times(self) -> PingTimes:
         """The ``IS_timestamps`` table this log gives (its first two columns)."""
-        return PingTimes(time=self.time.copy(), sensor_time_ms=self.sensor_time_ms.copy())
+        return PingTimes(time=self.time.copy(), sensor_time_ms=self.sensor_time_ms.copy(), source=self.source)
 
 
 def load_raw_sonar(path: str | os.PathLike, *, n_bins: int = N_BINS) -> RawSonarLog:
@@ -71,21 +74,28 @@ def load_raw_sonar(path: str | os.PathLike, *, n_bins: int = N_BINS) -> RawSonar
 
     Row order is kept as is: it is the ping order that defines scans. Non-increasing
     times are refused with :class:`MarinaFormatError` (file and line), since no repair
-    keeps the ping numbering right. Read in chunks, so a 50-100 MB log needs about
-    n*n_bins*4 bytes for the intensities plus a few MB.
+    keeps the ping numbering right; so are a pause longer than ``LIMITS.max_gap``, an angle
+    outside ``[0, 2 pi]`` and an intensity outside ``[0, LIMITS.max_echo]``. Read in chunks,
+    so a 50-100 MB log needs about n*n_bins*4 bytes for the intensities plus a few MB.
     """
     times, sensor, angle, bins = [], [], [], []
-    last_time, last_line = -np.inf, 0
+    last_time, last_line = 0.0, 0
     for values, lines in iter_table_chunks(path, 3 + n_bins):
         t = values[:, 0]
-        bad = ~np.isfinite(t)
+        bad = ~np.isfinite(values).all(axis=1)  # no flag in this log: every value is a measurement
         if bad.any():
-            raise MarinaFormatError(f"{path}:{int(lines[np.argmax(bad)])}: time is not a finite number")
-        step = np.diff(np.concatenate(([last_time], t)))
-        if (step <= 0).any():
-            i = int(np.argmax(step <= 0))
-            raise MarinaFormatError(f"{path}:{int(lines[i])}: ping time does not increase "
+            raise MarinaFormatError(f"{path}:{int(lines[np.argmax(bad)])}: a time, angle or intensity is not a "
+                                    "finite number")
+        # the log's first row has no row before it: give it a valid step (1 s)
+        step = np.diff(np.concatenate(([t[0] - 1.0 if last_line == 0 else last_time], t)))
+        bad = (step <= 0) | (step > LIMITS.max_gap)
+        if bad.any():
+            i = int(np.argmax(bad))
+            what = "does not increase" if step[i] <= 0 else f"jumps {float(step[i]):.6g} s (DataLimits.max_gap)"
+            raise MarinaFormatError(f"{path}:{int(lines[i])}: ping time {what} "
                                     f"(after line {last_line if i == 0 else int(lines[i - 1])})")
+        check_range(values[:, 2], lines, str(path), "transducer angle (rad)", 0.0, 2.0 * np.pi, "a head angle")
+        check_range(values[:, 3:], lines, str(path), "echo intensity", 0.0, LIMITS.max_echo, "DataLimits.max_echo")
         last_time, last_line = float(t[-1]), int(lines[-1])
         times.append(t)
         sensor.append(values[:, 1])
@@ -94,7 +104,7 @@ def load_raw_sonar(path: str | os.PathLike, *, n_bins: int = N_BINS) -> RawSonar
     if not times:
         raise MarinaFormatError(f"{path}: no data rows")
     return RawSonarLog(np.concatenate(times), np.concatenate(sensor), np.concatenate(angle),
-                       np.concatenate(bins))
+                       np.concatenate(bins), str(path))
 
 
 def scan_first_pings(angle: np.ndarray, *, pings_per_scan: int = PINGS_PER_SCAN) -> np.ndarray:
@@ -151,51 +161,92 @@ class PointCloud:
 
 
 _PCD_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
+#: The fields of the key-frame clouds, in order.
+XYZ_FIELDS = ("x", "y", "z")
 
 
-def load_pcd(path: str | os.PathLike) -> PointCloud:
-    """Read an ASCII PCD file (``.gz`` allowed). Binary PCD is refused.
+def _pcd_header(lines: list[str], path) -> tuple[dict[str, tuple[int, list[str]]], int]:
+    """``{KEY: (line number, values)}`` of a PCD header and the index of the first data line.
 
-    The number of data rows must equal POINTS (a short file is refused rather than guessed
-    at); every row must have one value per field.
+    Raises:
+        MarinaFormatError: an unknown or repeated key, or no DATA line (file and line named).
     """
-    text = read_text(path)
-    lines = text.split("\n")
-    header: dict[str, list[str]] = {}
-    body_start = None
+    header: dict[str, tuple[int, list[str]]] = {}
     for i, line in enumerate(lines):
         parts = line.split()
         if not parts or parts[0].startswith("#"):
             continue
         key = parts[0].upper()
         if key not in _PCD_KEYS:
-            raise MarinaFormatError(f"{path}:{i + 1}: unexpected PCD header line {line.strip()!r}")
-        header[key] = parts[1:]
+            raise MarinaFormatError(f"{path}:{i + 1}: unexpected PCD header line {one_line(line)!r}")
+        if key in header:
+            raise MarinaFormatError(f"{path}:{i + 1}: PCD header repeats {key} (first at line {header[key][0]})")
+        header[key] = (i + 1, parts[1:])
         if key == "DATA":
-            body_start = i + 1
-            break
-    if body_start is None:
-        raise MarinaFormatError(f"{path}: no DATA line in the PCD header")
-    if header["DATA"] != ["ascii"]:
-        raise MarinaFormatError(f"{path}: PCD DATA {' '.join(header['DATA'])} is not supported, only ascii")
-    fields = tuple(header.get("FIELDS", []))
-    if not fields:
-        raise MarinaFormatError(f"{path}: PCD header has no FIELDS")
-    if any(c != "1" for c in header.get("COUNT", ["1"] * len(fields))):
-        raise MarinaFormatError(f"{path}: PCD fields with COUNT > 1 are not supported")
+            return header, i + 1
+    raise MarinaFormatError(f"{path}: no DATA line in the PCD header")
+
+
+def _pcd_int(header: dict, key: str, path, default: str | None = None) -> int:
+    """A non-negative integer header value (file and line named if it is not one)."""
+    number, values = header.get(key, (0, [default] if default is not None else []))
     try:
-        n_points = int(header["POINTS"][0])
-        viewpoint = tuple(float(v) for v in header.get("VIEWPOINT", "0 0 0 1 0 0 0".split()))
-    except (KeyError, IndexError, ValueError):
-        raise MarinaFormatError(f"{path}: PCD header needs an integer POINTS") from None
+        (text,) = values
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise MarinaFormatError(f"{path}:{number}: PCD {key} needs one non-negative integer, not "
+                                f"{' '.join(values)!r}" if number else f"{path}: PCD header has no {key}")
+    return value
+
+
+def load_pcd(path: str | os.PathLike, *, fields: tuple[str, ...] | None = XYZ_FIELDS) -> PointCloud:
+    """Read an ASCII PCD file (``.gz`` allowed). Binary PCD is refused.
+
+    ``fields``: the FIELDS the cloud must have, in order (default ``x y z``, the key frames'
+    layout); ``None`` accepts any. SIZE, TYPE and COUNT must give one entry per field (COUNT
+    1), WIDTH x HEIGHT must equal POINTS, and the number of data rows must equal POINTS (a
+    short file is refused rather than guessed at); every row must have one value per field.
+
+    Raises:
+        MarinaFormatError: any of the above, naming the file and the header or data line.
+    """
+    text = read_text(path)
+    lines = text.split("\n")
+    header, body_start = _pcd_header(lines, path)
+    if header["DATA"][1] != ["ascii"]:
+        raise MarinaFormatError(f"{path}:{header['DATA'][0]}: PCD DATA {' '.join(header['DATA'][1])} is not "
+                                "supported, only ascii")
+    fields_line, names = header.get("FIELDS", (0, []))
+    if not names:
+        raise MarinaFormatError(f"{path}: PCD header has no FIELDS")
+    if fields is not None and tuple(names) != tuple(fields):
+        raise MarinaFormatError(f"{path}:{fields_line}: PCD FIELDS {' '.join(names)!r}, expected {' '.join(fields)!r}")
+    for key in ("SIZE", "TYPE", "COUNT"):
+        number, values = header.get(key, (0, None))
+        if values is not None and len(values) != len(names):
+            raise MarinaFormatError(f"{path}:{number}: PCD {key} has {len(values)} entries for {len(names)} fields")
+    if any(c != "1" for c in header.get("COUNT", (0, ["1"]))[1]):
+        raise MarinaFormatError(f"{path}:{header['COUNT'][0]}: PCD fields with COUNT > 1 are not supported")
+    n_points = _pcd_int(header, "POINTS", path)
+    if "WIDTH" in header and _pcd_int(header, "WIDTH", path) * _pcd_int(header, "HEIGHT", path, "1") != n_points:
+        raise MarinaFormatError(f"{path}:{header['WIDTH'][0]}: PCD WIDTH x HEIGHT is not POINTS ({n_points})")
+    vp_line, vp = header.get("VIEWPOINT", (0, "0 0 0 1 0 0 0".split()))
+    try:
+        viewpoint = tuple(float(v) for v in vp)
+    except ValueError:
+        viewpoint = ()
+    if len(viewpoint) != 7:
+        raise MarinaFormatError(f"{path}:{vp_line}: PCD VIEWPOINT needs 7 numbers")
     rows = [(i + 1, ln.split()) for i, ln in enumerate(lines[body_start:], start=body_start) if ln.strip()]
     if len(rows) != n_points:
         raise MarinaFormatError(f"{path}: POINTS says {n_points} but the file has {len(rows)} data rows")
     for number, parts in rows:
-        if len(parts) != len(fields):
-            raise MarinaFormatError(f"{path}:{number}: expected {len(fields)} values, found {len(parts)}")
-    values = rows_to_float(rows, str(path)) if rows else np.zeros((0, len(fields)))
-    return PointCloud(values.reshape(n_points, len(fields)), fields, viewpoint)
+        if len(parts) != len(names):
+            raise MarinaFormatError(f"{path}:{number}: expected {len(names)} values, found {len(parts)}")
+    values = rows_to_float(rows, str(path)) if rows else np.zeros((0, len(names)))
+    return PointCloud(values.reshape(n_points, len(names)), tuple(names), viewpoint)
 
 
 def cloud_to_grid(x: np.ndarray, y: np.ndarray, *, pings_per_scan: int = PINGS_PER_SCAN,
@@ -233,8 +284,9 @@ def cloud_to_grid(x: np.ndarray, y: np.ndarray, *, pings_per_scan: int = PINGS_P
     if bad.any():
         i = int(np.argmax(bad))
         raise MarinaFormatError(
-            f"{where}{int(bad.sum())} points off the {pings_per_scan}-beam x {bin_size} m grid; first is "
-            f"point {i} ({x[i]!r}, {y[i]!r}): bin {bf[i]:.4f}, beam {kf[i]:.4f} (tolerance {tolerance})")
+            f"{where}{int(bad.sum())} points off the {pings_per_scan}-beam x {bin_size:g} m grid; first is "
+            f"point {i} ({float(x[i]):.6g}, {float(y[i]):.6g}): bin {float(bf[i]):.4f}, beam {float(kf[i]):.4f} "
+            f"(tolerance {tolerance:g})")
     return (np.mod(k, pings_per_scan).astype(np.uint8 if pings_per_scan <= 256 else np.uint16),
             b.astype(np.uint16))
 
@@ -294,8 +346,8 @@ def load_keyframe_times(path: str | os.PathLike) -> KeyframeTimes:
     number = np.array([r[0] for r in rows], dtype=np.int64)
     begin = np.array([r[1] for r in rows])
     end = np.array([r[2] for r in rows])
-    if np.any(np.diff(number) <= 0):
-        raise MarinaFormatError(f"{path}: key-frame numbers are not increasing")
+    if np.any(np.diff(number) <= 0) or number[0] < 1:
+        raise MarinaFormatError(f"{path}: key-frame numbers are not increasing from 1 or more")
     if not (np.isfinite(begin).all() and np.isfinite(end).all() and np.all(end > begin)):
         raise MarinaFormatError(f"{path}: key-frame times must be finite with end > begin")
     return KeyframeTimes(number, begin, end)
@@ -376,7 +428,7 @@ def load_keyframe_scans(folder: str | os.PathLike, *, tolerance: float = GRID_TO
             path = path.with_name(path.name + ".gz")
         cloud = load_pcd(path)
         x, y = cloud.field("x"), cloud.field("y")
-        if "z" in cloud.fields and np.any(cloud.field("z") != 0):
+        if np.any(cloud.field("z") != 0):
             raise MarinaFormatError(f"{path}: non-zero z; these scans are planar")
         k, b = cloud_to_grid(x, y, tolerance=tolerance, where=f"{path}: ")
         xs.append(x)
@@ -425,11 +477,13 @@ def point_times(scans: KeyframeScans, pings: PingTimes, *, first_ping: int = FIR
     """(P,) logTime (s) of the ping that produced every key-frame point.
 
     Raises:
-        ValueError: the ping table is too short for the scans (wrong table?).
+        DataError: the ping table is too short for the scans (wrong or truncated table?).
     """
     rows = point_ping_rows(scans, first_ping=first_ping)
     if rows.size and rows.max() >= len(pings):
-        raise ValueError(f"scan points need ping row {int(rows.max())} but the table has {len(pings)} rows")
+        last = int(scans.point_scan_numbers()[int(np.argmax(rows >= len(pings)))])
+        raise MarinaFormatError(f"{pings.source or 'ping table'}: scan {last} on needs ping rows up to "
+                                f"{int(rows.max())} but the table has {len(pings)} rows (truncated?)")
     return pings.time[rows]
 
 

@@ -22,14 +22,24 @@ and its bias ``b = median(g_z - dh_mti/dt)`` (about 0.0116 rad/s), again from th
 Velocities. Bottom track where valid, water track where only that is valid, neither: the
 sample is dropped; the remaining samples are linearly interpolated to the MTi times (10 Hz),
 which carry the Control events.
+
+Input checks (whatever built the logs: the loaders check the same limits, with file and
+line): times finite and strictly increasing, no pause longer than ``LIMITS.max_gap``, valid
+DVL velocities within ``LIMITS.max_speed`` and the gyro within ``LIMITS.max_rate``
+(:mod:`linegraph.datasets.limits`), so the integration below cannot overflow. An MTi sample
+without a yaw or a gyro z (NaN, which is also what the loggers' invalid flag becomes) is
+dropped with one warning: the MTi has no other validity flag, and one missing 10-Hz sample
+only lengthens one Control interval.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
 
+from linegraph.datasets.limits import LIMITS
 from linegraph.errors import DataError
 from linegraph.geometry import wrap_angle
 from linegraph.stream import Control, Heading
@@ -102,20 +112,84 @@ def circular_mean(a: np.ndarray) -> float:
     return float(np.arctan2(np.sin(a).mean(), np.cos(a).mean()))
 
 
+def _check_clock(t: np.ndarray, what: str) -> None:
+    """Times finite, strictly increasing, at least two, no pause above ``LIMITS.max_gap``."""
+    if t.size < 2:
+        raise DataError(f"{what}: fewer than two samples")
+    if not np.isfinite(t).all():
+        raise DataError(f"{what}: sample {int(np.argmin(np.isfinite(t)))} has no finite time")
+    step = np.diff(t)
+    if np.any(step <= 0):
+        i = int(np.argmax(step <= 0))
+        raise DataError(f"{what}: times must increase strictly (sample {i + 1} at {float(t[i + 1]):.3f} s "
+                        f"follows {float(t[i]):.3f} s)")
+    if np.any(step > LIMITS.max_gap):
+        i = int(np.argmax(step > LIMITS.max_gap))
+        raise DataError(f"{what}: {float(step[i]):.6g} s without a sample after {float(t[i]):.3f} s, longer "
+                        f"than {LIMITS.max_gap:g} s (DataLimits.max_gap)")
+
+
+def _refuse_beyond(values: np.ndarray, t: np.ndarray, what: str, limit: float, name: str) -> None:
+    """Refuse any ``|value| > limit`` (or non-finite), naming the sample time and the limit."""
+    bad = ~(np.abs(values) <= limit)
+    if bad.ndim > 1:
+        bad = bad.any(axis=1)
+    if bad.any():
+        i = int(np.argmax(bad))
+        v = np.atleast_1d(values[i])
+        worst = float(v[np.argmax(~(np.abs(v) <= limit))])
+        raise DataError(f"{what} {worst:.6g} at {float(t[i]):.3f} s (sample {i}) beyond {limit:g} "
+                        f"(DataLimits.{name}); {int(bad.sum())} such samples")
+
+
 def dvl_body_velocity(dvl, dvl_y_sign: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Valid DVL velocities in V: bottom track, else water track, else dropped.
 
     Returns ``(t, v (m, 2), source)`` with ``source`` 1 bottom, 2 water.
+
+    Raises:
+        DataError: DVL times not finite and increasing, or a velocity marked valid that is
+            not finite or beyond ``LIMITS.max_speed``.
     """
+    _check_clock(np.asarray(dvl.time, dtype=np.float64), "DVL")
     bt = np.asarray(dvl.bottom_valid, bool)
     wt = np.asarray(dvl.water_valid, bool) & ~bt
     keep = bt | wt
     v3 = np.where(bt[:, None], dvl.bottom_velocity, dvl.water_velocity)[keep]
+    tv = np.asarray(dvl.time)[keep]
+    _refuse_beyond(v3[:, :2], tv, "DVL: velocity marked valid (m/s)", LIMITS.max_speed, "max_speed")
     v = np.column_stack([v3[:, 0], dvl_y_sign * v3[:, 1]])
     src = np.where(bt, 1, 2)[keep]
-    if not np.all(np.isfinite(v)):
-        raise DataError("DVL: a sample marked valid is not finite")
-    return np.asarray(dvl.time)[keep], v, src
+    return tv, v, src
+
+
+@dataclass(frozen=True)
+class MtiSamples:
+    """The MTi samples the navigation uses: ``time`` (n,) s, ``yaw`` (n,) rad, ``gyro`` (n, 3) rad/s."""
+
+    time: np.ndarray
+    yaw: np.ndarray
+    gyro: np.ndarray
+
+
+def usable_mti(mti):
+    """``mti`` itself when every sample has a yaw and a gyro z, else :class:`MtiSamples` of
+    those that do (one warning with the count): the module docstring says why.
+
+    Raises:
+        DataError: times not finite and increasing, a gyro z beyond ``LIMITS.max_rate``.
+    """
+    t = np.asarray(mti.time, dtype=np.float64)
+    ok = np.isfinite(np.asarray(mti.yaw, dtype=np.float64)) & np.isfinite(np.asarray(mti.gyro)[:, 2])
+    if not ok.all():
+        first = float(t[np.argmin(ok)])
+        warnings.warn(f"MTi: {int((~ok).sum())} of {t.size} samples without a yaw or gyro z (NaN or the invalid "
+                      f"flag) dropped, the first at {first:.3f} s", stacklevel=3)
+        mti = MtiSamples(t[ok], np.asarray(mti.yaw)[ok], np.asarray(mti.gyro)[ok])
+        t = mti.time
+    _check_clock(t, "MTi")
+    _refuse_beyond(np.asarray(mti.gyro)[:, 2], t, "MTi: gyro z (rad/s)", LIMITS.max_rate, "max_rate")
+    return mti
 
 
 def mti_offset(mti, dvl) -> float:
@@ -179,10 +253,14 @@ def apply_compass_calibration(t: np.ndarray, psi_compass: np.ndarray, lag: float
 
 
 def navigation_series(dvl, mti, cfg: NavConfig = NavConfig()) -> NavSeries:
-    """Resample DVL velocities onto the MTi clock and convert headings/rates to W and V."""
+    """Resample DVL velocities onto the MTi clock and convert headings/rates to W and V.
+
+    Raises:
+        DataError: input outside the checks of the module docstring, fewer than two valid DVL
+            samples, or too long without a valid DVL velocity (``cfg.max_invalid_fraction``).
+    """
+    mti = usable_mti(mti)
     t = np.asarray(mti.time, float)
-    if t.size < 2 or np.any(np.diff(t) <= 0):
-        raise DataError("MTi times must be strictly increasing with at least two samples")
     tv, v, src = dvl_body_velocity(dvl, cfg.dvl_y_sign)
     if tv.size < 2:
         raise DataError("DVL: fewer than two valid velocity samples")
@@ -205,7 +283,11 @@ def navigation_series(dvl, mti, cfg: NavConfig = NavConfig()) -> NavSeries:
     if cfg.heading_source == "mti":
         h = np.asarray(mti.yaw) + off
     elif cfg.heading_source == "dvl":
-        h = np.interp(t, dvl.time, np.unwrap(dvl.heading))
+        hd = np.asarray(dvl.heading, float)
+        ok = np.isfinite(hd)  # a flagged compass sample is skipped, not interpolated through
+        if ok.sum() < 2:
+            raise DataError("DVL: fewer than two samples with a heading (heading_source 'dvl')")
+        h = np.interp(t, np.asarray(dvl.time)[ok], np.unwrap(hd[ok]))
     else:
         raise DataError(f"heading_source must be 'mti' or 'dvl', got {cfg.heading_source!r}")
     b = gyro_bias(mti)
@@ -282,9 +364,16 @@ def dead_reckon(nav: NavSeries, x0: tuple[float, float] = (0.0, 0.0), heading: s
         raise DataError(f"dead_reckon: heading must be 'compass' or 'gyro', got {heading!r}")
     dt = np.diff(nav.t, prepend=nav.t[0])
     c, s = np.cos(psi), np.sin(psi)
-    dx = (c * nav.v[:, 0] - s * nav.v[:, 1]) * dt
-    dy = (s * nav.v[:, 0] + c * nav.v[:, 1]) * dt
-    return np.column_stack([x0[0] + np.cumsum(dx), x0[1] + np.cumsum(dy), wrap_angle(psi)])
+    with np.errstate(over="ignore", invalid="ignore"):  # refused below, in one line
+        dx = (c * nav.v[:, 0] - s * nav.v[:, 1]) * dt
+        dy = (s * nav.v[:, 0] + c * nav.v[:, 1]) * dt
+        poses = np.column_stack([x0[0] + np.cumsum(dx), x0[1] + np.cumsum(dy), wrap_angle(psi)])
+    bad = ~np.isfinite(poses).all(axis=1)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise DataError(f"dead_reckon: the track is not finite from sample {i} ({float(nav.t[i]):.3f} s): "
+                        "velocities, heading or times out of range")
+    return poses
 
 
 def interpolate_track(t_query: np.ndarray, t: np.ndarray, poses: np.ndarray) -> np.ndarray:

@@ -11,17 +11,17 @@ DGPS-free map entropy of the estimate
 
 from __future__ import annotations
 
-import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Optional
 
 import numpy as np
 
-from linegraph.datasets import latlon_to_local, load_bundled, load_original, point_times
+from linegraph.datasets import latlon_to_local, load_bundled, load_original, point_times, valid_fixes
 from linegraph.errors import DataError
 from linegraph.marina.config import MarinaConfig
 from linegraph.marina.consistency import trajectory_map_entropy
+from linegraph.marina.coverage import check_coverage, clip_log
 from linegraph.marina.navigation import dead_reckon, navigation_events, navigation_series
 from linegraph.marina.scans import scan_events
 from linegraph.recording import Evaluation, Recording, Truth
@@ -56,22 +56,26 @@ def load_data(path: Optional[str | Path] = None):
 
 
 def _scans_inside_dgps(scans: list, data, t0: float) -> tuple[list, float]:
-    """The scans inside the DGPS span (the run is evaluated against it), warning when many are not."""
+    """The scans inside the DGPS span (the run is evaluated against it; that the DGPS covers
+    the scans is checked before, :func:`~linegraph.marina.coverage.check_coverage`)."""
     t1 = min(scans[-1].t, float(data.dgps.time[-1]))
-    inside = [s for s in scans if t0 <= s.t <= t1]
-    if len(inside) < 0.9 * len(scans):
-        warnings.warn(f"only {len(inside)} of {len(scans)} scans lie inside the DGPS log "
-                      f"({data.dgps.time[0]:.0f}-{data.dgps.time[-1]:.0f} s); the others are not estimated "
-                      "(truncated DGPS file?)", stacklevel=3)
-    return inside, t1
+    return [s for s in scans if t0 <= s.t <= t1], t1
 
 
 def build_stream(data, cfg: MarinaConfig = MarinaConfig(), scan_indices=None,
                  t_end: float = np.inf) -> MarinaStream:
-    """Navigation + scan events, time-ordered, starting at the first usable scan's first ping."""
+    """Navigation + scan events, time-ordered, starting at the first usable scan's first ping.
+
+    The navigation logs must cover the scans (:func:`~linegraph.marina.coverage.check_coverage`);
+    with ``cfg.allow_partial_navigation`` a short log makes the run keep the part every log
+    covers instead (the DVL and MTi logs are clipped to it, with a warning).
+    """
+    tp = point_times(data.scans, data.pings)
+    common = check_coverage(data, tp, cfg.allow_partial_navigation, scan_indices, t_end)
+    if common is not None:
+        data = replace(data, dvl=clip_log(data.dvl, *common), mti=clip_log(data.mti, *common))
     nav = navigation_series(data.dvl, data.mti, cfg.nav)
     track = dead_reckon(nav, heading=cfg.nav.compensation_heading)
-    tp = point_times(data.scans, data.pings)
     scans, clouds = scan_events(data.scans, tp, nav.t, track, cfg.scan, scan_indices)
     times = {key: s.t for key, s in zip(clouds, scans, strict=True)}  # one cloud per event, in order
     scans = [s for s in scans if s.t <= t_end]
@@ -88,12 +92,15 @@ def build_stream(data, cfg: MarinaConfig = MarinaConfig(), scan_indices=None,
 
 
 def dgps_truth(dgps) -> Truth:
-    """DGPS as local ``(east, north)`` metres about the first fix; position only (psi column 0)."""
-    e, n = latlon_to_local(dgps.lat_deg, dgps.lon_deg)
-    ok = np.isfinite(e) & np.isfinite(n)
+    """DGPS as local ``(east, north)`` metres about the first fix; position only (psi column 0).
+
+    Only valid fixes count (:func:`~linegraph.datasets.marina_nav.valid_fixes`: finite, and a
+    fix status other than 0 = no fix; the marina log's are all valid)."""
+    ok = valid_fixes(dgps.lat_deg, dgps.lon_deg, dgps.status)
     if ok.sum() < 2:
-        raise DataError("DGPS: fewer than two finite fixes")
-    return Truth(np.asarray(dgps.time)[ok], np.column_stack([e[ok], n[ok], np.zeros(ok.sum())]),
+        raise DataError("DGPS: fewer than two valid fixes")
+    e, n = latlon_to_local(np.asarray(dgps.lat_deg)[ok], np.asarray(dgps.lon_deg)[ok])
+    return Truth(np.asarray(dgps.time)[ok], np.column_stack([e, n, np.zeros(ok.sum())]),
                  heading_known=False, label="DGPS")
 
 
