@@ -16,7 +16,7 @@ for the scan bundle, the field) for input they cannot read or whose values lie o
 limits. Nothing is read at import time.
 """
 
-from linegraph.datasets._text import MarinaFormatError, MarinaFormatWarning
+from linegraph.datasets._text import MarinaFileMissing, MarinaFormatError, MarinaFormatWarning
 from linegraph.datasets.geo import latlon_to_local, local_to_latlon
 from linegraph.datasets.limits import LIMITS, DataLimits
 from linegraph.datasets.marina_bundle import (MarinaDataset, default_bundle_dir, find_log, load_bundled,
@@ -32,7 +32,8 @@ from linegraph.datasets.marina_sonar import (KeyframeScans, KeyframeTimes, Point
                                              scan_ping_span)
 
 __all__ = [
-    "MarinaFormatError", "MarinaFormatWarning", "latlon_to_local", "local_to_latlon", "LIMITS", "DataLimits",
+    "MarinaFileMissing", "MarinaFormatError", "MarinaFormatWarning", "latlon_to_local", "local_to_latlon",
+    "LIMITS", "DataLimits",
     "MarinaDataset", "default_bundle_dir", "find_log", "load_bundled", "load_original",
     "read_scan_bundle", "write_scan_bundle",
     "DgpsLog", "DvlLog", "MtiLog", "PidLog", "PingTimes", "SonarSetup", "load_dgps", "load_dvl",

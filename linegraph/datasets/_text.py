@@ -30,7 +30,7 @@ from typing import Iterator, Sequence
 
 import numpy as np
 
-from linegraph.errors import DataError
+from linegraph.errors import ConfigError, DataError
 
 #: Rows converted to floats at once; bounds the memory of the token lists (the raw sonar
 #: log has 503 fields per row).
@@ -39,6 +39,11 @@ _CHUNK_ROWS = 2000
 
 class MarinaFormatError(DataError):
     """A marina log that cannot be read as its documented format (message names file:line)."""
+
+
+class MarinaFileMissing(MarinaFormatError, FileNotFoundError):
+    """A file or folder of the dataset is not there: a :class:`DataError` like every bad input,
+    and a :class:`FileNotFoundError` for callers that test for that."""
 
 
 class MarinaFormatWarning(UserWarning):
@@ -69,7 +74,8 @@ def read_text(path: str | os.PathLike) -> str:
     try:
         raw = gzip.decompress(p.read_bytes()) if p.name.endswith(".gz") else p.read_bytes()
     except (OSError, EOFError) as exc:  # missing file, or a corrupt/truncated gzip stream
-        raise MarinaFormatError(f"{p}: cannot read: {one_line(exc)}") from exc
+        kind = MarinaFileMissing if isinstance(exc, FileNotFoundError) else MarinaFormatError
+        raise kind(f"{p}: cannot read: {one_line(exc)}") from exc
     return raw.decode("latin-1")
 
 
@@ -213,7 +219,7 @@ def order_rows(time: np.ndarray, lines: np.ndarray, path: str, policy: str) -> n
         int64 indices into the rows.
     """
     if policy not in ORDER_POLICIES:
-        raise ValueError(f"on_disorder must be one of {ORDER_POLICIES}, not {policy!r}")
+        raise ConfigError(f"on_disorder must be one of {', '.join(ORDER_POLICIES)}, not {policy!r}")
     finite = np.isfinite(time)
     if not finite.all():
         first = int(lines[np.argmin(finite)])

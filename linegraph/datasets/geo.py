@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from linegraph.errors import DataError
+
 #: WGS84 semi-major axis, m, and first eccentricity squared.
 WGS84_A = 6378137.0
 WGS84_E2 = 6.69437999014e-3
@@ -39,7 +41,7 @@ def latlon_to_local(lat_deg, lon_deg, lat0_deg: float | None = None,
     if lat0_deg is None or lon0_deg is None:
         ok = np.flatnonzero(np.isfinite(lat) & np.isfinite(lon))
         if ok.size == 0:
-            raise ValueError("no finite fix to use as origin")
+            raise DataError("lat_deg, lon_deg: no finite fix to use as origin")
         lat0_deg = float(lat.flat[ok[0]]) if lat0_deg is None else lat0_deg
         lon0_deg = float(lon.flat[ok[0]]) if lon0_deg is None else lon0_deg
     m, n = radii_of_curvature(lat0_deg)

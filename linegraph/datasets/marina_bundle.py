@@ -22,14 +22,13 @@ import io
 import math
 import os
 import zipfile
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from linegraph.data import marina_dir
-from linegraph.datasets._text import MarinaFormatError, one_line
+from linegraph.datasets._text import MarinaFileMissing, MarinaFormatError, one_line
 from linegraph.datasets.limits import LIMITS
 from linegraph.datasets.marina_nav import (DgpsLog, DvlLog, MtiLog, PidLog, PingTimes, SonarSetup,
                                            load_dgps, load_dvl, load_mti, load_pid, load_ping_times,
@@ -58,14 +57,18 @@ def find_log(folder: str | os.PathLike, sensor: str) -> Path:
     since the raw variant spells ``_MTI.log``).
 
     Raises:
-        FileNotFoundError: none, or more than one, matches.
+        MarinaFileMissing: no such folder, or none, or more than one, matches (a
+            :class:`FileNotFoundError` and a :class:`~linegraph.errors.DataError`).
     """
     folder = Path(folder)
+    if not folder.is_dir():
+        raise MarinaFileMissing(f"{folder}: no such folder")
     want = f"_{sensor.lower()}.log"
     hits = sorted(p for p in folder.iterdir()
                   if p.name.lower().endswith(want) or p.name.lower().endswith(want + ".gz"))
     if len(hits) != 1:
-        raise FileNotFoundError(f"{folder}: expected one *_{sensor}.log[.gz], found {[p.name for p in hits]}")
+        raise MarinaFileMissing(f"{folder}: expected one *_{sensor}.log[.gz], found "
+                                f"{', '.join(p.name for p in hits) if hits else 'none'}")
     return hits[0]
 
 
@@ -168,12 +171,17 @@ BUNDLE_FIELDS = {
 def _open_bundle(path) -> dict[str, np.ndarray]:
     """Every array of the npz (no pickles), or :class:`MarinaFormatError` naming the file."""
     try:
-        with np.load(path, allow_pickle=False) as z:
+        z = np.load(path, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):  # a bare .npy array, not an archive
+            raise MarinaFormatError(f"{path}: cannot read scan bundle: not an npz archive")
+        with z:
             return {k: z[k] for k in z.files}
-    except AttributeError:  # np.load gave a bare array: a .npy, not an .npz
-        raise MarinaFormatError(f"{path}: cannot read scan bundle: not an npz archive") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
-        raise MarinaFormatError(f"{path}: cannot read scan bundle: {one_line(exc)}") from exc
+    except MarinaFormatError:
+        raise
+    except Exception as exc:  # noqa: BLE001 -- parsing damaged bytes fails in many ways (zip CRC, zlib,
+        # an npy header that does not parse: SyntaxError, TokenError; a shape too big to allocate): all mean
+        # the same for the reader, an archive it cannot read
+        raise MarinaFormatError(f"{path}: cannot read scan bundle: {type(exc).__name__}: {one_line(exc)}") from exc
 
 
 def _check_bundle_shapes(d: dict[str, np.ndarray], path) -> None:
@@ -185,18 +193,24 @@ def _check_bundle_shapes(d: dict[str, np.ndarray], path) -> None:
         if d[name].dtype != np.dtype(dtype):
             raise MarinaFormatError(f"{path}: scan bundle field {name!r} is {d[name].dtype}, expected {dtype}")
     if d["format"].shape != () or int(d["format"]) != BUNDLE_FORMAT:
-        raise MarinaFormatError(f"{path}: scan bundle format {_summary(d['format'])} is not {BUNDLE_FORMAT}")
-    sizes = {}
+        raise MarinaFormatError(f"{path}: scan bundle field 'format' is {_summary(d['format'])}, not format "
+                                f"{BUNDLE_FORMAT}")
+    sizes: dict[str, tuple[int, str]] = {}  # size name -> (size, the field that set it)
     for name, (_, shape) in BUNDLE_FIELDS.items():
         arr = d[name]
         if len(arr.shape) != len(shape):
-            raise MarinaFormatError(f"{path}: scan bundle field {name!r} has shape {arr.shape}, expected {len(shape)}-D")
+            raise MarinaFormatError(f"{path}: scan bundle field {name!r} has shape {arr.shape}, "
+                                    f"expected {len(shape)}-D")
         for got, want in zip(arr.shape, shape):
-            if isinstance(want, str):
-                want = sizes.setdefault(want, got if want != "S+1" else sizes["S"] + 1)
+            like = ""
+            if want == "S+1":
+                want, like = sizes["S"][0] + 1, " (one more than the scans of 'number')"
+            elif isinstance(want, str):
+                want, first = sizes.setdefault(want, (got, name))
+                like = f" like field {first!r}"
             if got != want:
                 raise MarinaFormatError(f"{path}: scan bundle field {name!r} has shape {arr.shape}, expected "
-                                        f"({want},) to match the other fields")
+                                        f"({want},){like}")
 
 
 def _check_bundle_values(d: dict[str, np.ndarray], path) -> None:
@@ -224,12 +238,12 @@ def _check_bundle_values(d: dict[str, np.ndarray], path) -> None:
         refuse(name, "not the cosines/sines of the beam angles", ~(np.abs(d[name] - f(angle)) <= 1e-9))
     for name in ("keyframe_begin", "keyframe_end"):
         refuse(name, "not a finite time", ~np.isfinite(d[name]))
-    refuse("keyframe_end", "a scan ends before it begins", d["keyframe_end"] <= d["keyframe_begin"])
+    refuse("keyframe_end", "a scan ends before its 'keyframe_begin'", d["keyframe_end"] <= d["keyframe_begin"])
     for axis in ("x", "y"):
         idx, units = d[f"fix_{axis}_index"], d[f"fix_{axis}_units"]
         refuse(f"fix_{axis}_index", f"point index outside 0..{n_points - 1}", (idx < 0) | (idx >= n_points))
-        refuse(f"fix_{axis}_units", "coordinate beyond the sonar's range",
-               ~(np.abs(units) <= LIMITS.max_sonar_range * 1e4))
+        refuse(f"fix_{axis}_units", "not a whole number of 1e-4 m within the sonar's range",
+               ~(np.abs(units) <= LIMITS.max_sonar_range * 1e4) | (units != np.rint(units)))
 
 
 def _summary(a: np.ndarray) -> str:
@@ -293,7 +307,7 @@ def load_bundled(root: str | os.PathLike | None = None, *, on_disorder: str = "s
     """Load the bundled copy (default :func:`default_bundle_dir`); about a second."""
     folder = Path(root) if root is not None else default_bundle_dir()
     if not (folder / SCANS_FILE).exists():
-        raise FileNotFoundError(f"no bundled marina data at {folder} (set ${DATA_ENV} or pass root)")
+        raise MarinaFileMissing(f"no bundled marina data at {folder} (set ${DATA_ENV} or pass root)")
     return _load_nav(folder, read_scan_bundle(folder / SCANS_FILE), on_disorder)
 
 

@@ -257,20 +257,29 @@ def valid_fixes(lat_deg: np.ndarray, lon_deg: np.ndarray, status: np.ndarray) ->
     return np.isfinite(lat_deg) & np.isfinite(lon_deg) & (np.nan_to_num(status, nan=0.0) >= 1)
 
 
+def nmea_minutes(value: np.ndarray) -> np.ndarray:
+    """The minutes part ``mm.mmmm`` of NMEA ``(d)ddmm.mmmm`` values; NaN where not finite."""
+    value = np.asarray(value, dtype=np.float64)
+    a = np.abs(np.where(np.isfinite(value), value, 0.0))
+    return np.where(np.isfinite(value), a - 100.0 * np.floor(a / 100.0), np.nan)
+
+
 def nmea_to_degrees(value: np.ndarray) -> np.ndarray:
-    """NMEA ``(d)ddmm.mmmm`` to decimal degrees; NaN stays NaN.
+    """NMEA ``(d)ddmm.mmmm`` to decimal degrees; NaN stays NaN (and +-inf stays +-inf, for the
+    range checks to refuse).
 
     Raises:
-        ValueError: a minutes part of 60 or more (not NMEA).
+        MarinaFormatError: a minutes part of 60 or more (not NMEA).
     """
     value = np.asarray(value, dtype=np.float64)
-    sign = np.sign(value)
-    a = np.abs(value)
-    degrees = np.floor(a / 100.0)
-    minutes = a - 100.0 * degrees
+    minutes = nmea_minutes(value)
     if np.any(minutes >= 60.0):
-        raise ValueError("minutes of 60 or more: not NMEA ddmm.mmmm")
-    return sign * (degrees + minutes / 60.0)
+        raise MarinaFormatError(f"value {float(value.reshape(-1)[np.argmax(minutes.reshape(-1) >= 60.0)]):g}: minutes "
+                                "of 60 or more, not NMEA ddmm.mmmm")
+    degrees = np.floor(np.abs(value) / 100.0)
+    with np.errstate(invalid="ignore"):  # inf - inf where the value is infinite: replaced below
+        out = np.sign(value) * (degrees + minutes / 60.0)
+    return np.where(np.isfinite(value), out, value)
 
 
 def load_dgps(path: str | os.PathLike, *, on_disorder: str = "sort") -> DgpsLog:
@@ -284,8 +293,7 @@ def load_dgps(path: str | os.PathLike, *, on_disorder: str = "sort") -> DgpsLog:
     values, lines, n_flags = _ordered(table, on_disorder)
     coords = []
     for col, what in ((1, "latitude"), (2, "longitude")):
-        a = np.abs(values[:, col])
-        bad = a - 100.0 * np.floor(a / 100.0) >= 60.0  # the minutes part (NaN compares False)
+        bad = nmea_minutes(values[:, col]) >= 60.0  # (NaN compares False)
         if bad.any():
             i = int(np.argmax(bad))
             raise MarinaFormatError(f"{table.path}:{int(lines[i])}: {what} {float(values[i, col]):g}: "

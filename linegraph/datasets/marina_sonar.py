@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from linegraph.datasets._text import MarinaFormatError, check_range, iter_table_chunks, one_line, read_text, rows_to_float
+from linegraph.datasets._text import (MarinaFormatError, check_range, iter_table_chunks, one_line, read_text,
+                                      rows_to_float)
 from linegraph.datasets.limits import LIMITS
 from linegraph.datasets.marina_nav import PingTimes
 from linegraph.geometry import wrap_angle
@@ -131,7 +132,7 @@ def rotation_sense(angle: np.ndarray) -> int:
     d = wrap_angle(np.diff(np.asarray(angle, dtype=np.float64)))
     s = np.sign(np.median(d))
     if s == 0:
-        raise ValueError("the head does not turn")
+        raise MarinaFormatError("angle: the head does not turn (median step between pings is 0)")
     return int(s)
 
 
@@ -157,7 +158,7 @@ class PointCloud:
         try:
             return self.values[:, self.fields.index(name)]
         except ValueError:
-            raise KeyError(f"no field {name!r} in {self.fields}") from None
+            raise MarinaFormatError(f"no field {name!r} in this cloud (fields {' '.join(self.fields)})") from None
 
 
 _PCD_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
@@ -451,7 +452,8 @@ def beam_to_ping(beam: np.ndarray, *, pings_per_scan: int = PINGS_PER_SCAN) -> n
     """
     k = np.asarray(beam, dtype=np.int64)
     if np.any((k < 0) | (k >= pings_per_scan)):
-        raise ValueError(f"beam index out of 0..{pings_per_scan - 1}")
+        bad = k[(k < 0) | (k >= pings_per_scan)]
+        raise MarinaFormatError(f"beam: index {int(bad[0])} outside 0..{pings_per_scan - 1} ({bad.size} such)")
     return np.where(k == 0, pings_per_scan, pings_per_scan - k)
 
 
@@ -464,7 +466,7 @@ def scan_ping_rows(scan_number, beam, *, first_ping: int = FIRST_SCAN_PING,
     """
     n = np.asarray(scan_number, dtype=np.int64)
     if np.any(n < 1):
-        raise ValueError("scan numbers start at 1")
+        raise MarinaFormatError(f"scan_number: scan numbers start at 1, not {int(n[n < 1].reshape(-1)[0])}")
     return first_ping - 1 + pings_per_scan * (n - 1) + beam_to_ping(beam, pings_per_scan=pings_per_scan)
 
 
