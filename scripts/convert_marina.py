@@ -58,8 +58,11 @@ def gzip_bytes(data: bytes) -> bytes:
 
 
 def same(a, b) -> bool:
-    """Equal loader results (dataclasses of arrays), NaN == NaN."""
+    """Equal loader results (dataclasses of arrays), NaN == NaN; ``source`` (the file each was
+    read from) is not compared."""
     for key, va in vars(a).items():
+        if key == "source":
+            continue
         vb = getattr(b, key)
         if isinstance(va, np.ndarray):
             if not np.array_equal(va, vb, equal_nan=va.dtype.kind == "f"):

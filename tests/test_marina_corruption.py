@@ -31,13 +31,14 @@ from linegraph.cli import main
 from linegraph.datasets import (LIMITS, KeyframeScans, KeyframeTimes, MarinaFormatWarning, default_bundle_dir,
                                 format_keyframe_times, format_pcd, load_bundled, load_dgps, load_dvl,
                                 load_keyframe_scans, load_mti, load_original, load_pcd, load_pid, load_ping_times,
-                                load_setup, point_times, read_scan_bundle, write_scan_bundle)
+                                load_raw_sonar, load_setup, point_times, read_scan_bundle, write_scan_bundle)
 from linegraph.errors import DataError, LinegraphError
 from linegraph.marina.config import MarinaConfig
 from linegraph.marina.coverage import clip_log
 from linegraph.marina.navigation import NavConfig, dead_reckon, navigation_series
 from linegraph.marina.source import build_stream, dgps_truth
 from linegraph.stream import LineScan
+from tests.test_marina_loaders import _raw_is_log
 from tests.test_marina_pipeline import _tiny_logs
 
 BUNDLE = default_bundle_dir()
@@ -389,6 +390,28 @@ def test_a_nan_heading_is_dropped_not_an_svd_failure(tmp_path):
     # the same from a file: a nan token and the invalid flag in the yaw column load as NaN
     m = load_mti(_row_file(tmp_path, "MTi", 2, 3, "nan"))
     assert np.isnan(m.yaw[2])
+
+
+def test_the_raw_sonar_log_refuses_values_off_its_limits(tmp_path):
+    path, *_ = _raw_is_log(tmp_path, n_rows=12, first_zero=3, eol="\n")
+    lines = path.read_text().split("\n")
+    first = next(i for i, ln in enumerate(lines) if ln and not ln.startswith("%"))
+    assert len(load_raw_sonar(path)) == 12
+
+    def refused(row: int, column: int, token: str, message: str) -> None:
+        bad = list(lines)
+        parts = bad[first + row].split()
+        parts[column] = token
+        bad[first + row] = " ".join(parts)
+        f = tmp_path / "bad_IS.log"
+        f.write_text("\n".join(bad))
+        with pytest.raises(DataError, match=rf"bad_IS\.log:{first + row + 1}: {message}"):
+            load_raw_sonar(f)
+
+    refused(4, 100, "300", r"echo intensity 300 outside \[0, 255\] \(DataLimits\.max_echo\)")
+    refused(4, 2, "nan", "a time, angle or intensity is not a finite number")
+    refused(4, 2, "7", r"transducer angle \(rad\) 7 outside \[0, 6\.28319\]")
+    refused(11, 0, "1093459224.578", r"ping time jumps \d+\.?\d* s \(DataLimits\.max_gap\)")
 
 
 def test_a_pcd_whose_fields_are_not_xyz_is_refused_with_file_and_line(tmp_path):

@@ -14,6 +14,12 @@ the reader recomputes the value in units of 1e-4 m, then patches any point liste
 ``fix_*`` arrays (none for this data; they make the format lossless for any input). The
 result is bit-for-bit the float64 value of the decimal text, the sign of ``-0.0000``
 included.
+
+Reading checks every field before it is used (:data:`BUNDLE_FIELDS`): present, of its dtype
+and shape, indices inside the grid (so no index wraps around or runs off a table), tables
+equal to the generating ones, offsets, scan numbers and times in order; any failure is a
+:class:`MarinaFormatError` naming the file and the field. A value changed *within* its domain
+(one beam index for another) cannot be told from data; ``SHA256SUMS`` catches that.
 """
 
 from __future__ import annotations
