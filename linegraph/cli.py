@@ -16,6 +16,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
+import re
 import sys
 from typing import Callable, Sequence
 
@@ -41,6 +43,7 @@ COMMANDS: dict[str, str] = {
     "simulate": "simulate the scenario, run SLAM on it and write results (linegraph simulate --help)",
     "marina": "SLAM on the St. Pere Pescador marina log (linegraph marina --help)",
     "scenarios": "list the simulated scenarios shipped with the package",
+    "bag-info": "the topics, message types, rates and time span of a ROS 1 / ROS 2 bag (linegraph bag-info PATH)",
     "bench": f"benchmarks, each against a baseline measured in the same run: {', '.join(BENCHMARKS)}",
     "experiment": f"experiments of the thesis and studies: {', '.join(EXPERIMENTS)}",
 }
@@ -133,6 +136,19 @@ def scenarios_main(argv: Sequence[str]) -> int:
     return 0
 
 
+def bag_info_main(argv: Sequence[str]) -> int:
+    """``linegraph bag-info PATH``: what a bag holds, to write a vehicle config from."""
+    from linegraph.bags import bag_info
+    from linegraph.commandline import command_parser
+
+    p = command_parser("linegraph bag-info", "The topics, message types, rates and time span of a ROS 1 bag, "
+                       "a ROS 2 bag folder (sqlite3 or MCAP) or a single .mcap / .db3 file.")
+    p.add_argument("path", help="the bag")
+    args = p.parse_args(argv)
+    print(bag_info(args.path).format())
+    return 0
+
+
 def _registered(table: dict[str, str], what: str, argv: Sequence[str]) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print(f"usage: linegraph {what} NAME [options]\n\n{what}s: {', '.join(table)}\n"
@@ -145,15 +161,21 @@ def _registered(table: dict[str, str], what: str, argv: Sequence[str]) -> int:
 
 def bench_main(argv: Sequence[str]) -> int:
     """``linegraph bench NAME``: one benchmark, printing its figures beside a same-run baseline."""
-    from linegraph.commandline import command_parser
+    from linegraph.bench import BenchConfig
+    from linegraph.commandline import add_flag, command_config, command_parser, write_config
 
-    p = command_parser("linegraph bench", "Benchmarks, each against a baseline measured in the same run.")
+    p = command_parser("linegraph bench", "Benchmarks, each against a baseline measured in the same run.", BenchConfig)
     p.add_argument("name", choices=sorted(BENCHMARKS), help="which benchmark")
-    p.add_argument("--quick", action="store_true", help="reduced sizes (smoke run)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the benchmark's random problems [0]")
-    p.add_argument("--out", default=None, help="optional folder for a JSON of the figures")
+    add_flag(p, "--quick", BenchConfig, "quick", "reduced sizes (smoke run)", action="store_const", const=True)
+    add_flag(p, "--seed", BenchConfig, "seed", "seed of the benchmark's random problems", type=int)
+    p.add_argument("--out", default=None, help="optional folder for a JSON of the figures and config.json")
     args = p.parse_args(argv)
-    return int(_resolve(BENCHMARKS[args.name])(args) or 0)
+    cfg = command_config(BenchConfig, args)
+    if args.out:
+        write_config(cfg, args.out)
+    # the benchmark modules read quick / seed / out as attributes
+    run_args = argparse.Namespace(quick=cfg.quick, seed=cfg.seed, out=args.out)
+    return int(_resolve(BENCHMARKS[args.name])(run_args) or 0)
 
 
 def _run(command: str, rest: Sequence[str]) -> int:
@@ -163,12 +185,26 @@ def _run(command: str, rest: Sequence[str]) -> int:
         return marina_main(rest)
     if command == "scenarios":
         return scenarios_main(rest)
+    if command == "bag-info":
+        return bag_info_main(rest)
     if command == "bench":
         return bench_main(rest)
     return _registered(EXPERIMENTS, "experiment", rest)
 
 
+_NUMPY_SCALAR = re.compile(r"np\.(?:float|int|uint|bool_?)\d*\(([^()]*)\)")
+
+
+def one_line(exc: BaseException, limit: int = 400) -> str:
+    """An exception's message on one line: newlines folded, numpy scalar reprs shown as plain
+    numbers, cut at ``limit`` characters."""
+    text = _NUMPY_SCALAR.sub(r"\1", " ".join(str(exc).split())) or type(exc).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Exit codes: 0 done, 2 bad input or settings (one line on stderr), 130 interrupted, 1 a bug
+    (one line too; ``LINEGRAPH_DEBUG=1`` shows the traceback)."""
     parser = _top_parser()
     args = parser.parse_args(argv)
     if args.command is None:
@@ -179,11 +215,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return _run(args.command, args.rest)
     except (CliError, LinegraphError, ValueError, OSError) as exc:
-        print(f"linegraph: error: {exc}", file=sys.stderr)
+        print(f"linegraph: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("linegraph: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug: say so in one line instead of a traceback, unless asked
+        if os.environ.get("LINEGRAPH_DEBUG"):
+            raise
+        print(f"linegraph: internal error ({type(exc).__name__}): {one_line(exc)} "
+              "-- please report it; LINEGRAPH_DEBUG=1 shows the traceback", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

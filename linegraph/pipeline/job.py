@@ -14,9 +14,10 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from linegraph.backends import BackendConfig, BackendObserver, make_backend
+from linegraph.config import to_dict
 from linegraph.pipeline.evaluate import Score, score
 from linegraph.pipeline.loop import RunResult, run
-from linegraph.pipeline.outputs import RunOutputs, write_outputs
+from linegraph.pipeline.outputs import RunOutputs, check_run_folder, write_outputs
 from linegraph.recording import Recording
 
 
@@ -50,7 +51,11 @@ def run_metrics(name: str, result: RunResult) -> dict[str, Any]:
 def run_job(recording: Recording, backend_name: str, backend_config: BackendConfig = BackendConfig(),
             out: Optional[str | Path] = None, config: Optional[dict] = None, plot: bool = True,
             progress: bool = False, observers: Sequence[BackendObserver] = ()) -> JobResult:
-    """Run ``backend_name`` over ``recording``; write ``out`` (with ``config`` as config.json) when given."""
+    """Run ``backend_name`` over ``recording``; write ``out`` (with ``config`` as config.json) when given.
+
+    ``out`` is checked before the run starts, so an unwritable folder fails at once."""
+    if out is not None:
+        check_run_folder(out)
     backend = make_backend(backend_name, backend_config, recording.initial_pose)
     for obs in observers:
         backend.add_observer(obs)
@@ -64,7 +69,9 @@ def run_job(recording: Recording, backend_name: str, backend_config: BackendConf
     if recording.extra_metrics is not None:
         metrics.update(recording.extra_metrics(result.estimate))
     if out is not None:
-        write_outputs(out, RunOutputs(recording, backend_name, result, metrics, config or {}, job.score,
+        # without a command's config, record at least what was run
+        config = config or {"backend_name": backend_name, "backend": to_dict(backend_config)}
+        write_outputs(out, RunOutputs(recording, backend_name, result, metrics, config, job.score,
                                       job.baseline, job.baseline_score), plot=plot)
     return job
 
