@@ -44,11 +44,9 @@ class AssociationConfig:
 
     @property
     def threshold(self) -> float:
-        """``chi2_2(alpha)``, the gate on ``v^T S^-1 v``."""
-        # scipy.stats is imported here, not at module level: it costs seconds of CLI start-up
-        from scipy.stats import chi2
-
-        return float(chi2.ppf(self.alpha, df=2))
+        """``chi2_2(alpha)``, the gate on ``v^T S^-1 v``: in two dimensions the quantile has the
+        closed form ``-2 ln(1 - alpha)`` (no statistics library on the hot path)."""
+        return float(-2.0 * np.log1p(-self.alpha))
 
 
 @dataclass(frozen=True)
