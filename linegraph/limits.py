@@ -6,9 +6,11 @@ the line extractors (:mod:`linegraph.frontend`) -- refuse a value outside them w
 one-line :class:`~linegraph.errors.DataError` naming the field. The limits are loose on
 purpose: they catch corrupt, mis-scaled and absurd values, never a real measurement of the
 sensors and vehicles linegraph models (the marina log's largest values are quoted beside).
+:class:`DataLimits` (below) holds the stricter plausibility limits of a vehicle's logs.
 """
 
 import math
+from dataclasses import dataclass
 
 #: |t| (s). Times are seconds: from 0 in a simulation, Unix or day time in a log (the marina
 #: log: 1.09e9). 1e10 s is 317 years: beyond it a value is a timestamp in ms / us / ns, or garbage
@@ -81,3 +83,53 @@ MAX_ACCUMULATOR_CELLS = 2 ** 24
 #: pixels of a polar-to-Cartesian resampling (about 45 bytes each for the remap tables and their
 #: temporaries: ~1 GB). The MB2250 at 2 cm needs 3.5e5; a long-range sonar needs coarser pixels
 MAX_CARTESIAN_PIXELS = 2 * 10 ** 7
+
+
+@dataclass(frozen=True)
+class DataLimits:
+    """What a vehicle's logs may hold: the plausibility limits the loaders of
+    :mod:`linegraph.datasets` and the marina navigation check, stricter than the boundary limits
+    above (a log is a real survey vehicle's, not any input). ``NaN`` and the loggers' 32767 flag
+    mean "no value" and are never outside a limit; ``+-inf`` is outside every one. Each is far from
+    what the real log holds (its largest value is quoted beside it) and from what a corrupt token
+    gives, so they bound plausibility and are not tuning parameters. :data:`LIMITS` is the one
+    instance every check uses."""
+
+    #: m/s, fastest plausible motion on any axis (DVL velocity, DGPS speed and fix-to-fix
+    #: motion, PID velocity estimate): a small AUV moves a few m/s at most; the log's largest
+    #: is 3.5 m/s (a DVL water-track sample)
+    max_speed: float = 10.0
+    #: rad/s, fastest plausible turn on any axis (MTi gyro, PID yaw-rate estimate): half a turn
+    #: a second; the log's largest is 0.19 rad/s
+    max_rate: float = math.pi
+    #: m/s^2, the MTi accelerometer's full scale (5 g); the log's largest is 9.96 (gravity)
+    max_accel: float = 50.0
+    #: m, longest sonar range: the Miniking MSIS's largest range setting (the marina's is 50 m)
+    max_sonar_range: float = 100.0
+    #: range bins per ping: far above any MSIS setting (the marina's is 500); bounds the
+    #: memory a set-up asks for
+    max_range_bins: int = 10_000
+    #: pings per head turn: a 0.05-deg step, finer than any MSIS step setting (the marina's
+    #: is 1.8 deg, 200 pings)
+    max_pings_per_turn: int = 7200
+    #: largest echo intensity: the MSIS logs 8-bit amplitudes
+    max_echo: float = 255.0
+    #: s, longest pause between consecutive rows of a log: the navigation logs' longest is
+    #: 1.0 s (DGPS, 1 Hz) and the ping table's 10.6 s (a pause of the head); a longer hole is a
+    #: corrupt time or rows of another run, and would be integrated over as one step
+    max_gap: float = 60.0
+    #: s, how much later a navigation log may start, or earlier end, than the span the scans
+    #: need (:mod:`linegraph.marina.coverage`): the shipped logs start within 0.9 s of each
+    #: other; 2 s is two DGPS periods
+    coverage_slack: float = 2.0
+    #: deg, range of a compass heading or a course over ground (clockwise from north)
+    compass_deg: tuple = (0.0, 360.0)
+    #: deg, range of a logged attitude angle (roll, pitch, MTi yaw)
+    attitude_deg: tuple = (-180.0, 180.0)
+    #: deg, WGS84 latitude and longitude ranges
+    latitude_deg: tuple = (-90.0, 90.0)
+    longitude_deg: tuple = (-180.0, 180.0)
+
+
+#: The limits every loader and the marina navigation check against.
+LIMITS = DataLimits()

@@ -7,7 +7,7 @@
 * :mod:`~linegraph.datasets.marina_bundle` -- the compact copy in ``datasets/st_pere_pescador``
   (:func:`load_bundled`) and the same from the original files (:func:`load_original`).
 * :mod:`~linegraph.datasets.geo` -- DGPS latitude/longitude to local east/north metres.
-* :mod:`~linegraph.datasets.limits` -- every plausibility limit the loaders check (speed,
+* :mod:`~linegraph.limits` (``DataLimits``) -- every plausibility limit the loaders check (speed,
   rate, range, the longest pause between rows), in one place.
 
 All loaders return frozen dataclasses of numpy arrays and raise :class:`MarinaFormatError`
@@ -18,7 +18,7 @@ limits. Nothing is read at import time.
 
 from linegraph.datasets._text import MarinaFileMissing, MarinaFormatError, MarinaFormatWarning
 from linegraph.datasets.geo import latlon_to_local, local_to_latlon
-from linegraph.datasets.limits import LIMITS, DataLimits
+from linegraph.limits import LIMITS, DataLimits
 from linegraph.datasets.marina_bundle import (MarinaDataset, default_bundle_dir, find_log, load_bundled,
                                               load_original, read_scan_bundle, write_scan_bundle)
 from linegraph.datasets.marina_nav import (DgpsLog, DvlLog, MtiLog, PidLog, PingTimes, SonarSetup,

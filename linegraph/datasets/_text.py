@@ -12,7 +12,7 @@ One reader serves every text log (DVL, MTi, DGPS, PID, SETUP, IS_timestamps and 
   dropped with a :class:`MarinaFormatWarning`. Any other malformed row raises
   :class:`MarinaFormatError` naming the file and the 1-based line number;
 * ``nan``/``inf`` tokens parse to floats; what they mean is decided by each loader, within
-  the limits of :mod:`linegraph.datasets.limits` (checked by :func:`check_range` and
+  the limits of :mod:`linegraph.limits` (checked by :func:`check_range` and
   :func:`check_gaps`, which name the file and line of the first row outside them).
 
 Messages are one line: numbers are printed as plain decimals (never a numpy repr) and an

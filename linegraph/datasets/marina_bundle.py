@@ -35,7 +35,7 @@ import numpy as np
 
 from linegraph.data import marina_dir
 from linegraph.datasets._text import MarinaFileMissing, MarinaFormatError, one_line
-from linegraph.datasets.limits import LIMITS
+from linegraph.limits import LIMITS
 from linegraph.datasets.marina_nav import (DgpsLog, DvlLog, MtiLog, PidLog, PingTimes, SonarSetup,
                                            load_dgps, load_dvl, load_mti, load_pid, load_ping_times,
                                            load_setup)

@@ -13,7 +13,7 @@ Invalid values: the value 32767 is the loggers' invalid flag. It is never return
 value: it becomes NaN, and the DVL velocities also get a ``*_valid`` mask. ``nan`` tokens
 stay NaN.
 
-Limits: every value a loader returns lies within :data:`linegraph.datasets.limits.LIMITS`
+Limits: every value a loader returns lies within :data:`linegraph.limits.LIMITS`
 (speeds, rates, angle ranges, the longest pause between rows) or is NaN; a finite value
 outside them, or an infinite one, is refused with :class:`MarinaFormatError` naming the file
 and line (a corrupt value would otherwise move the result unnoticed). Where the format has a
@@ -36,7 +36,7 @@ import numpy as np
 from linegraph.datasets._text import (MarinaFormatError, Table, check_gaps, check_range, header_lines, order_rows,
                                       read_table, read_text)
 from linegraph.datasets.geo import latlon_to_local
-from linegraph.datasets.limits import LIMITS
+from linegraph.limits import LIMITS
 
 #: The loggers' invalid-value flag.
 INVALID_FLAG = 32767.0

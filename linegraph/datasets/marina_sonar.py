@@ -27,7 +27,7 @@ import numpy as np
 
 from linegraph.datasets._text import (MarinaFormatError, check_range, iter_table_chunks, one_line, read_text,
                                       rows_to_float)
-from linegraph.datasets.limits import LIMITS
+from linegraph.limits import LIMITS
 from linegraph.datasets.marina_nav import PingTimes
 from linegraph.geometry import wrap_angle
 

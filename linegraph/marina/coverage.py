@@ -24,7 +24,7 @@ from typing import Optional
 
 import numpy as np
 
-from linegraph.datasets.limits import LIMITS
+from linegraph.limits import LIMITS
 from linegraph.errors import DataError
 
 #: The navigation sources of a run: field of the dataset, name, what it gives.

@@ -26,7 +26,7 @@ which carry the Control events.
 Input checks (whatever built the logs: the loaders check the same limits, with file and
 line): times finite and strictly increasing, no pause longer than ``LIMITS.max_gap``, valid
 DVL velocities within ``LIMITS.max_speed`` and the gyro within ``LIMITS.max_rate``
-(:mod:`linegraph.datasets.limits`), so the integration below cannot overflow. An MTi sample
+(:mod:`linegraph.limits`), so the integration below cannot overflow. An MTi sample
 without a yaw or a gyro z (NaN, which is also what the loggers' invalid flag becomes) is
 dropped with one warning: the MTi has no other validity flag, and one missing 10-Hz sample
 only lengthens one Control interval.
@@ -39,7 +39,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from linegraph.datasets.limits import LIMITS
+from linegraph.limits import LIMITS
 from linegraph.errors import DataError
 from linegraph.geometry import wrap_angle
 from linegraph.stream import Control, Heading
