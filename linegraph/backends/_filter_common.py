@@ -25,9 +25,10 @@ from typing import Optional, Sequence
 import numpy as np
 
 from linegraph.backends.association import associate, mahalanobis, merge_extent, observation_endpoints_world
-from linegraph.backends.base import Backend, PoseBelief, initial_covariance
+from linegraph.backends.base import (STEP_ERRORS, Backend, PoseBelief, check_heading_growth, initial_covariance,
+                                     reported_as, step_error)
 from linegraph.backends.config import BackendConfig
-from linegraph.errors import ConfigError
+from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import wrap_angle
 from linegraph.robust import robust_weight
 from linegraph.stream import Control, Estimate, Heading, Landmark, LineObservation, LineScan, stack_poses
@@ -63,18 +64,74 @@ def motion_batch(poses: np.ndarray, u: np.ndarray, T: float) -> np.ndarray:
 
 # -- Kalman pieces ---------------------------------------------------------------------------
 
+#: a negative eigenvalue of a covariance no larger than this times its largest one is round-off
+#: (a long run of rank-2 downdates of an ill-conditioned P accumulates ~1e-13 relative): it is
+#: floored; anything larger means the covariance has lost positive definiteness for real
+ROUND_OFF = 1e-9
+#: the eigenvalue floor (relative to the largest eigenvalue) a round-off repair puts back: keeps
+#: the condition number <= 1e12, where a Cholesky factorisation still succeeds
+EIG_FLOOR = 1e-12
+
+
 def symmetrise(P: np.ndarray) -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
-def repair_psd(P: np.ndarray, floor: float = 1e-12) -> np.ndarray:
-    """Nearest symmetric matrix with eigenvalues ``>= floor`` (eigen-clipping).
+def floor_eigenvalues(P: np.ndarray, what: str = "the covariance") -> np.ndarray:
+    """``P`` made positive definite when only round-off pushed it off, else a :class:`DataError`.
 
-    Only used when a Cholesky factorisation fails -- a guard against round-off in very
-    ill-conditioned cases, not part of the normal step (it costs ``O(N^3)``).
+    With ``P = V diag(w) V^T`` (symmetrised): if ``w_min >= -ROUND_OFF w_max`` the result is
+    ``V diag(max(w, EIG_FLOOR w_max)) V^T`` (eigen-clipping); otherwise the negative
+    eigenvalue is real and the error names ``what``. Only called when a Cholesky factorisation
+    failed -- a guard, not part of a normal step (it costs ``O(N^3)``).
     """
     w, V = np.linalg.eigh(symmetrise(P))
-    return symmetrise((V * np.maximum(w, floor)) @ V.T)
+    scale = max(float(w[-1]), 0.0)
+    if not scale > 0 or w[0] < -ROUND_OFF * scale:
+        raise DataError(f"{what} is not positive definite (eigenvalues from {w[0]:.3g} to {w[-1]:.3g})")
+    return symmetrise((V * np.maximum(w, EIG_FLOOR * scale)) @ V.T)
+
+
+def _is_pd(A: np.ndarray) -> bool:
+    try:
+        np.linalg.cholesky(A)
+        return True
+    except np.linalg.LinAlgError:
+        return False
+
+
+def checked_block(P: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``P`` after checking that its block ``P[idx, idx]`` (what an update just changed) is
+    positive definite; a failure within round-off is repaired on the whole ``P`` by
+    :func:`floor_eigenvalues`, anything worse is a :class:`DataError`. A Cholesky factorisation
+    of the small block: cheap enough for every update."""
+    if _is_pd(P[np.ix_(idx, idx)]):
+        return P
+    P = floor_eigenvalues(P, "the state covariance")
+    if not _is_pd(P[np.ix_(idx, idx)]):
+        raise DataError("the state covariance is not positive definite even after the eigenvalue floor")
+    return P
+
+
+def checked_state(x: np.ndarray, P: np.ndarray, full: bool = False) -> np.ndarray:
+    """``P`` after checking the state: ``x`` finite, ``P``'s diagonal finite and positive, the
+    pose block and every landmark's 2x2 marginal positive definite -- ``O(N)``, run at every
+    keyframe -- and with ``full``, ``P`` itself (one ``O(N^3)`` Cholesky factorisation: the
+    state can hold hundreds of landmarks, so only at the end of a run). A failure within
+    round-off is repaired by :func:`floor_eigenvalues`, anything worse is a :class:`DataError`."""
+    if not np.all(np.isfinite(x)):
+        raise DataError("the estimate became non-finite; look for absurd values or covariances in the input")
+    d = np.diag(P)
+    if not np.all(np.isfinite(d)):
+        raise DataError("the covariance became non-finite; look for absurd covariances in the input")
+    off = np.diagonal(P, offset=1)[3::2]                       # P[rho_i, theta_i]
+    marginals_pd = np.all(d > 0) and np.all(d[3::2] * d[4::2] > off * off)
+    if marginals_pd and _is_pd(P[:3, :3]) and (not full or _is_pd(P)):
+        return P
+    P = floor_eigenvalues(P, "the state covariance")
+    if full and not _is_pd(P):
+        raise DataError("the state covariance is not positive definite even after the eigenvalue floor")
+    return P
 
 
 def kalman_update(x: np.ndarray, P: np.ndarray, cols: np.ndarray, Hc: np.ndarray, nu: np.ndarray,
@@ -89,14 +146,18 @@ def kalman_update(x: np.ndarray, P: np.ndarray, cols: np.ndarray, Hc: np.ndarray
     The Joseph product is expanded with ``U = P H^T`` so it costs ``O(N^2 m)``, not
     ``O(N^3)``: ``P' = P - U K^T - K U^T + K S K^T``; every term is written in a symmetric
     pair, and the result is symmetrised against round-off. Returns ``(x', P', nu^T S^-1 nu)``.
+
+    ``S`` must be positive definite: with ``R`` positive definite it can only fail to be when
+    ``P`` has lost positive definiteness along ``H``, which is reported (a :class:`DataError`),
+    not repaired -- a repaired ``S`` would hide a broken ``P`` and the update would be garbage.
     """
     U = P[:, cols] @ Hc.T                       # N x m
     S = symmetrise(Hc @ U[cols] + R)
     try:
         cf = np.linalg.cholesky(S)
     except np.linalg.LinAlgError:
-        S = repair_psd(S)
-        cf = np.linalg.cholesky(S)
+        raise DataError("the innovation covariance S = H P H^T + R is not positive definite: the state "
+                        "covariance has lost positive definiteness") from None
     # K = U S^-1 via the Cholesky factor (S symmetric PD)
     Kt = np.linalg.solve(cf.T, np.linalg.solve(cf, U.T))   # m x N
     K = Kt.T
@@ -105,6 +166,16 @@ def kalman_update(x: np.ndarray, P: np.ndarray, cols: np.ndarray, Hc: np.ndarray
     P = P - U @ Kt - K @ U.T + KS @ Kt
     d2 = float(nu @ np.linalg.solve(S, nu))
     return x, symmetrise(P), d2
+
+
+def check_innovation(d2: float, max_nis: float, what: str) -> None:
+    """Refuse an update whose normalised innovation squared ``d2 = nu^T S^-1 nu`` exceeds
+    ``max_nis`` (``filter.max_nis``) or is not finite: the filter's covariances then no longer
+    describe its errors, and applying the update would only make that worse."""
+    if not d2 <= max_nis:
+        raise DataError(f"{what} has NIS {d2:.3g} > filter.max_nis = {max_nis:g}: the filter's "
+                        "covariances no longer describe its errors; the line covariances R (or the compass "
+                        "sigma, or the odometry Q) are likely over-confident")
 
 
 # -- unscented transform pieces ---------------------------------------------------------------
@@ -200,6 +271,22 @@ class LineFilterSlam(Backend):
        world pose coordinates); update with each associated line in turn (subclass); grow
        the extents of the matched landmarks with the observed extents placed with the
        updated pose; add the unmatched lines as new landmarks (subclass); record the pose.
+
+    Every step is checked, so a filter stops with a one-line :class:`DataError` naming the
+    backend, the keyframe (index and time) and the likely cause instead of drifting quietly
+    (docs/METHOD.md §3, "Numerical safety"):
+
+    * every line and compass update: ``S`` positive definite (:func:`kalman_update`) and the
+      NIS ``nu^T S^-1 nu <= filter.max_nis`` (:func:`check_innovation`), checked *before*
+      the update is applied;
+    * every predict: the heading standard deviation the odometry added since the last keyframe
+      ``<= HEADING_SD_MAX`` (1 rad, :func:`~linegraph.backends.base.check_heading_growth`);
+    * every line update: the pose-landmark block it changed positive definite
+      (:func:`checked_block`); every keyframe: ``x`` finite, ``P``'s diagonal, pose block and
+      landmark marginals sound (:func:`checked_state`, ``O(N)``); the end of the run
+      (:meth:`finish`): all of ``P`` positive definite. A failure within round-off is repaired
+      by an eigenvalue floor (:func:`floor_eigenvalues`), anything else is an error;
+    * floating-point overflow or invalid operations inside a step raise rather than warn.
     """
 
     name = "filter"
@@ -212,6 +299,10 @@ class LineFilterSlam(Backend):
         self.landmarks: list[Landmark] = []
         self._times: list[float] = []
         self._poses: list[np.ndarray] = []
+        # the naive "single" model is inconsistent by construction (its innovation is wrong by
+        # pi in configurations 2-4, which is what it is kept to show), so it skips the NIS check
+        self._max_nis = config.filter.max_nis if self.observation_model == "full" else np.inf
+        self._heading_growth = 0.0   # heading variance the odometry added since the last keyframe
 
     # -- layout ---------------------------------------------------------------------------
     @property
@@ -256,48 +347,93 @@ class LineFilterSlam(Backend):
             lm.line = self.x[3 + 2 * i:5 + 2 * i].copy()
 
     # -- stream ---------------------------------------------------------------------------
+    def predict(self, control: Control) -> None:
+        """The subclass's motion step, refused when the odometry since the last keyframe would
+        lose the heading (:func:`~linegraph.backends.base.check_heading_growth`).
+
+        ``psi' = psi + omega T`` is linear, so each control adds exactly ``T^2 Q_omegaomega`` to
+        the heading variance in both filters; the sum since the keyframe is checked before the
+        step, as the factor graphs check their preintegrated interval (and because the UKF's
+        wrapped sigma points alias a lost heading back into ``(-pi, pi]`` and would hide it).
+        Run at the odometry rate: the error message is only built on failure."""
+        if control.dt == 0:
+            return
+        try:
+            with np.errstate(over="raise", invalid="raise"):
+                self._heading_growth += control.dt ** 2 * float(np.asarray(control.Q)[2, 2])
+                check_heading_growth(self._heading_growth)
+                self._predict(control)
+        except STEP_ERRORS as exc:
+            where = f"the control at t={control.t:g} (dt={control.dt:g} s) {self._after()}"
+            raise step_error(self.name, where, exc) from exc
+
     def heading(self, heading: Heading) -> None:
         """``z = psi + noise``: ``H = e_psi``, innovation ``wrap(psi_z - psi)``."""
         if not self.config.use_heading:
             return
-        nu = np.array([wrap_angle(heading.psi - self.x[2])])
-        self.x, self.P, _ = kalman_update(self.x, self.P, np.array([2]), np.array([[1.0]]), nu,
-                                          np.array([[heading.sigma ** 2]]))
-        self._normalise()
+        with reported_as(self.name, f"the heading at t={heading.t:g} {self._after()}"):
+            nu = np.array([wrap_angle(heading.psi - self.x[2])])
+            x, P, d2 = kalman_update(self.x, self.P, np.array([2]), np.array([[1.0]]), nu,
+                                     np.array([[heading.sigma ** 2]]))
+            check_innovation(d2, self._max_nis, "the compass innovation")
+            self.x, self.P = x, P
+            self._normalise()
 
     def update(self, scan: LineScan) -> None:
-        if scan.lines:
-            self._sync_landmarks()
-            pose = self.x[:3].copy()
-            matches = associate(pose, self.P[:3, :3], self.landmarks, scan.lines, self.config.association,
-                                landmark_cov=lambda lm: self.landmark_cov(lm.id), pose_coords="world")
-            matched = [(obs, j) for obs, j in zip(scan.lines, matches) if j is not None]
-            new = [obs for obs, j in zip(scan.lines, matches) if j is None]
-            for obs, j in matched:
-                if self.config.robust is not None:
-                    obs = self._robust_observation(obs, j)
-                self._update_line(obs, j)
-                self._normalise()
-                self._notify_line(len(self._times), j, obs, False)
-            self._sync_landmarks()
-            pose = self.x[:3]
-            for obs, j in matched:
-                lm = self.landmarks[j]
-                lm.endpoints = merge_extent(lm, observation_endpoints_world(pose, obs))
-                lm.n_obs += 1
-            for obs in new:
-                j = self.n_landmarks
-                self._augment(obs)
-                self._normalise()
-                line = self.x[3 + 2 * j:5 + 2 * j].copy()
-                self.landmarks.append(Landmark(j, line, self.landmark_cov(j),
-                                               observation_endpoints_world(self.x[:3], obs)))
-                self._notify_line(len(self._times), j, obs, True)
+        """Associate and use the lines (class docstring), then check the state
+        (:func:`checked_state`)."""
+        with reported_as(self.name, f"keyframe {len(self._times)} (t={scan.t:g})"):
+            if scan.lines:
+                self._use_lines(scan)
+            self.P = checked_state(self.x, self.P)
         self._times.append(float(scan.t))
         self._poses.append(self.x[:3].copy())
+        self._heading_growth = 0.0
+
+    def _use_lines(self, scan: LineScan) -> None:
+        self._sync_landmarks()
+        pose = self.x[:3].copy()
+        matches = associate(pose, self.P[:3, :3], self.landmarks, scan.lines, self.config.association,
+                            landmark_cov=lambda lm: self.landmark_cov(lm.id), pose_coords="world")
+        matched = [(obs, j) for obs, j in zip(scan.lines, matches) if j is not None]
+        new = [obs for obs, j in zip(scan.lines, matches) if j is None]
+        for obs, j in matched:
+            if self.config.robust is not None:
+                obs = self._robust_observation(obs, j)
+            self._update_line(obs, j)
+            self.P = checked_block(self.P, np.concatenate([np.arange(3), self.slots(j)]))
+            self._normalise()
+            self._notify_line(len(self._times), j, obs, False)
+        self._sync_landmarks()
+        pose = self.x[:3]
+        for obs, j in matched:
+            lm = self.landmarks[j]
+            lm.endpoints = merge_extent(lm, observation_endpoints_world(pose, obs))
+            lm.n_obs += 1
+        for obs in new:
+            j = self.n_landmarks
+            self._augment(obs)
+            self._normalise()
+            line = self.x[3 + 2 * j:5 + 2 * j].copy()
+            self.landmarks.append(Landmark(j, line, self.landmark_cov(j),
+                                           observation_endpoints_world(self.x[:3], obs)))
+            self._notify_line(len(self._times), j, obs, True)
+
+    def _after(self) -> str:
+        """Where the stream stands, for an error message: the latest keyframe."""
+        if not self._times:
+            return "before the first keyframe"
+        return f"after keyframe {len(self._times) - 1} (t={self._times[-1]:g})"
 
     def pose_belief(self) -> PoseBelief:
         return PoseBelief(self.x[:3].copy(), symmetrise(self.P[:3, :3]))
+
+    def finish(self) -> Estimate:
+        """The final estimate, after checking all of ``P`` once (:func:`checked_state`, full)."""
+        where = f"the end of the run {self._after()}"
+        with reported_as(self.name, where):
+            self.P = checked_state(self.x, self.P, full=True)
+        return self.estimate()
 
     def estimate(self) -> Estimate:
         self._sync_landmarks()
@@ -308,7 +444,7 @@ class LineFilterSlam(Backend):
                         symmetrise(self.P[:3, :3]), lms, symmetrise(self.P[np.ix_(idx, idx)]))
 
     # -- what each filter provides ----------------------------------------------------------
-    def predict(self, control: Control) -> None:  # pragma: no cover - abstract
+    def _predict(self, control: Control) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
 
     def _update_line(self, obs: LineObservation, j: int) -> None:  # pragma: no cover

@@ -16,8 +16,9 @@ backend touches its private state.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import ClassVar, Sequence
+from typing import ClassVar, Iterator, Sequence
 
 import numpy as np
 
@@ -94,3 +95,61 @@ class Backend(ABC):
 def initial_covariance(config: BackendConfig) -> np.ndarray:
     """``diag(initial_sigma^2)``: the prior covariance of the first pose."""
     return np.diag(np.square(np.asarray(config.initial_sigma, dtype=float)))
+
+
+#: the largest heading standard deviation (rad) the odometry between two keyframes may add
+#: (sqrt of the integrated ``T^2 var(omega)``) before a line backend refuses it as a gap in the
+#: odometry. Beyond it a Gaussian no longer describes the heading for the models that use it
+#: (the UKF's sigma points sit sqrt(3) of it out, +-99 deg; the EKF's linearised rotation is off
+#: by ~sigma^2/2 = 50 %; +-2 sigma spans 230 deg against a 30 deg association pre-gate).
+#: Measured without the check, on the loop scenario with a gap in the odometry: adding 1.0 rad,
+#: EKF, UKF, iSAM2 and batch agree within 0.3 m; adding 1.5 rad, the UKF ends 10 m from where
+#: the other three agree; adding 2 rad, iSAM2 becomes singular. Valid runs add <= 0.025 rad a
+#: keyframe (marina, loop). The prior and compass are not counted: a wide prior on psi that a
+#: compass then fixes is a valid start.
+HEADING_SD_MAX = 1.0
+
+
+def check_heading_growth(var_added: float) -> None:
+    """:class:`DataError` when the heading variance ``var_added`` that the odometry added since
+    the last keyframe exceeds ``HEADING_SD_MAX^2``."""
+    if not var_added <= HEADING_SD_MAX ** 2:
+        raise DataError(f"the odometry since the last keyframe adds a heading standard deviation of "
+                        f"{np.sqrt(abs(var_added)):.4g} rad (> {HEADING_SD_MAX:g} rad): the heading is lost for the "
+                        "line models; a gap in the odometry (a control held for a very long dt)?")
+
+
+#: what can go wrong inside a backend step and becomes a :class:`DataError` naming the step
+STEP_ERRORS = (DataError, np.linalg.LinAlgError, FloatingPointError)
+
+
+def step_error(backend: str, where: str, exc: BaseException) -> DataError:
+    """One one-line :class:`DataError` ``"<backend>: <where>: <cause>"`` for ``exc`` (one of
+    :data:`STEP_ERRORS`)."""
+    if isinstance(exc, np.linalg.LinAlgError):
+        cause = f"a matrix factorisation failed ({one_line(exc)}); look for degenerate covariances in the input"
+    elif isinstance(exc, FloatingPointError):
+        cause = f"floating-point {one_line(exc)}; look for absurd values or covariances in the input"
+    else:
+        cause = one_line(exc)
+    return DataError(f"{backend}: {where}: {cause}")
+
+
+@contextmanager
+def reported_as(backend: str, where: str) -> Iterator[None]:
+    """Run one backend step with floating-point overflow and invalid operations raised, not
+    warned (``np.errstate(over="raise", invalid="raise")``: from finite input no value can
+    then turn non-finite quietly), and re-raise whatever of :data:`STEP_ERRORS` goes wrong as
+    :func:`step_error` -- so that no step returns garbage quietly. (Hot paths that run at the
+    odometry rate use the same two pieces inline, to build ``where`` only on failure.)"""
+    try:
+        with np.errstate(over="raise", invalid="raise"):
+            yield
+    except STEP_ERRORS as exc:
+        raise step_error(backend, where, exc) from exc
+
+
+def one_line(exc: BaseException, limit: int = 300) -> str:
+    """An exception's message on one line (whitespace runs collapsed), cut at ``limit`` characters."""
+    text = " ".join(str(exc).split())
+    return text if len(text) <= limit else text[:limit] + "..."

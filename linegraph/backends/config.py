@@ -97,6 +97,12 @@ class FilterConfig:
     ukf_beta: float = 2.0
     #: UKF kappa
     ukf_kappa: float = 0.0
+    #: a line or compass innovation with a larger NIS nu^T S^-1 nu stops the run (DataError):
+    #: 1e4 is a 100-sigma innovation (chi2 tail ~e^-5000), which neither an outlier that passed
+    #: the association gate nor round-off explains -- the covariances no longer describe the
+    #: errors (over-confident R or Q). Valid runs stay below 15 (marina, loop, filter-slam);
+    #: R x 1e-4 reaches 3e4 and ends worse than dead reckoning. inf disables the check
+    max_nis: float = 1e4
 
     def __post_init__(self) -> None:
         if self.observation_model not in OBSERVATION_MODELS:
@@ -104,6 +110,8 @@ class FilterConfig:
                               f"not {self.observation_model!r}")
         if self.ukf_alpha is not None and not self.ukf_alpha > 0:
             raise ConfigError(f"filter.ukf_alpha must be > 0 or None, got {self.ukf_alpha}")
+        if not self.max_nis > 0:
+            raise ConfigError(f"filter.max_nis must be > 0 (inf disables the check), got {self.max_nis}")
 
 
 @dataclass(frozen=True)

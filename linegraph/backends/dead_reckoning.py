@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from linegraph.backends.base import Backend, PoseBelief, initial_covariance
+from linegraph.backends.base import STEP_ERRORS, Backend, PoseBelief, initial_covariance, step_error
 from linegraph.backends.config import BackendConfig
 from linegraph.factors.odometry import motion_model
 from linegraph.geometry import wrap_angle
@@ -16,6 +16,10 @@ class DeadReckoning(Backend):
 
     With a compass, the heading is fused as a scalar Kalman update on ``psi`` (the position
     still drifts) -- the same information the other backends get.
+
+    Dead reckoning integrates whatever the odometry says (a long gap included: its output is
+    the reference the others are measured against); it only refuses a control whose
+    integration overflows, with a one-line :class:`DataError` naming it.
     """
 
     name = "dr"
@@ -28,8 +32,16 @@ class DeadReckoning(Backend):
         self._poses: list[np.ndarray] = []
 
     def predict(self, control: Control) -> None:
-        self.x, Fx, Fu = motion_model(self.x, control.u, control.dt)
-        self.P = Fx @ self.P @ Fx.T + Fu @ control.Q @ Fu.T
+        # overflow raised, not warned: from finite input the pose cannot turn non-finite quietly
+        try:
+            with np.errstate(over="raise", invalid="raise"):
+                x, Fx, Fu = motion_model(self.x, control.u, control.dt)
+                P = Fx @ self.P @ Fx.T + Fu @ control.Q @ Fu.T
+        except STEP_ERRORS as exc:
+            after = f"after keyframe {len(self._times) - 1} (t={self._times[-1]:g})" if self._times else \
+                "before the first keyframe"
+            raise step_error(self.name, f"the control at t={control.t:g} (dt={control.dt:g} s) {after}", exc) from exc
+        self.x, self.P = x, P
 
     def heading(self, heading: Heading) -> None:
         if not self.config.use_heading:

@@ -13,6 +13,9 @@ State ``[x, y, psi, rho_0, theta_0, ...]`` in W, ``P_0`` from ``config.initial_s
       e, H_x, H_m = linearise(pose, m_j, z, "world")   (four configurations, wrapped angle)
       nu = -e,  S = H P H^T + R,  K = P H^T S^-1,  x += K nu,  P Joseph form
 
+  refused (a ``DataError``) when ``S`` is not positive definite or ``nu^T S^-1 nu`` exceeds
+  ``filter.max_nis`` (:class:`~linegraph.backends._filter_common.LineFilterSlam`).
+
   ``observation_model="single"`` uses the naive never-flipped model instead (its
   innovation is wrong by ``pi`` in configurations 2-4: kept to show the divergence).
 * **Augment** with ``m = g(pose, z)`` (canonical, :func:`~linegraph.line_model.to_world`)::
@@ -24,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from linegraph.backends._filter_common import LineFilterSlam, kalman_update, symmetrise
+from linegraph.backends._filter_common import LineFilterSlam, check_innovation, kalman_update, symmetrise
 from linegraph.factors.odometry import motion_model
 from linegraph.line_model import linearise, to_world
 from linegraph.stream import Control, LineObservation
@@ -38,9 +41,7 @@ class EKFSlam(LineFilterSlam):
 
     name = "ekf"
 
-    def predict(self, control: Control) -> None:
-        if control.dt == 0:
-            return
+    def _predict(self, control: Control) -> None:
         new, Fx, Fu = motion_model(self.x[:3], control.u, control.dt)
         P = self.P
         P[:3, :3] = Fx @ P[:3, :3] @ Fx.T + Fu @ control.Q @ Fu.T
@@ -56,7 +57,9 @@ class EKFSlam(LineFilterSlam):
         e, Hx, Hm = linearise(pose, m, obs.z, pose_coords="world", model=self.observation_model)
         cols = np.concatenate([[0, 1, 2], s])
         Hc = np.hstack([Hx, Hm])
-        self.x, self.P, _ = kalman_update(self.x, self.P, cols, Hc, -e, obs.R)
+        x, P, d2 = kalman_update(self.x, self.P, cols, Hc, -e, obs.R)
+        check_innovation(d2, self._max_nis, f"the line innovation on landmark {j}")
+        self.x, self.P = x, P
 
     def _augment(self, obs: LineObservation) -> None:
         m, Gx, Gz = to_world(self.x[:3], obs.z)

@@ -22,7 +22,8 @@ from typing import Optional
 import numpy as np
 
 from linegraph.backends.association import associate, merge_extent, observation_endpoints_world
-from linegraph.backends.base import Backend, PoseBelief, initial_covariance
+from linegraph.backends.base import (Backend, PoseBelief, check_heading_growth, initial_covariance, one_line,
+                                     reported_as)
 from linegraph.backends.config import BackendConfig
 from linegraph.factors.gtsam_factors import (
     HeadingFactor, LineFactor, ScaledOdometryFactor, line_noise_model, odometry_factor,
@@ -58,17 +59,6 @@ def local_to_world_cov(psi: float, C: np.ndarray) -> np.ndarray:
     A = np.eye(3)
     A[:2, :2] = rot2(psi)
     return A @ C @ A.T
-
-
-@contextmanager
-def _singular_as_data_error(backend: str, where: str):
-    """GTSAM reports a numerically singular system as a bare ``RuntimeError``
-    ("Indeterminant linear system"); give the user the likely cause instead."""
-    try:
-        yield
-    except RuntimeError as exc:
-        raise DataError(f"{backend}: the factor graph became singular at {where}; look for zero or "
-                        f"near-singular covariances in the input ({str(exc).strip()[:200]})") from exc
 
 
 @dataclass
@@ -127,6 +117,8 @@ class _FactorGraphBackend(Backend):
             self.times[0] = scan.t
         heading = self._heading_at_keyframe()
         if self.pre.duration > 0 or self.pre.samples > 0:
+            with reported_as(self.name, f"keyframe {self.k + 1} (t={scan.t:g})"):
+                check_heading_growth(float(self.pre.cov[2, 2]))
             pose, cov = self._predict_new_pose()
             self.k += 1
             self.times.append(scan.t)
@@ -145,9 +137,10 @@ class _FactorGraphBackend(Backend):
         if self._tentative:
             life = self.graph_config.tentative_lifetime
             self._tentative = [t for t in self._tentative if self.k - t.last_k <= life]
-        with _singular_as_data_error(self.name, f"keyframe {self.k} (t={scan.t})"):
+        with self._step(f"keyframe {self.k} (t={scan.t:g})"):
             self._add_lines(scan, pose, cov)  # reads marginals, so it can meet the singularity too
             self._solve_step()
+            self._check_estimate()
 
     def pose_belief(self) -> PoseBelief:
         """The latest keyframe's pose, its marginal rotated from ``Pose2`` local to world coordinates."""
@@ -237,8 +230,66 @@ class _FactorGraphBackend(Backend):
                 promoted.add(ti)
         self._tentative = [t for i, t in enumerate(self._tentative) if i not in promoted]
 
+    @contextmanager
+    def _step(self, where: str):
+        """One solver step with every failure as a one-line :class:`DataError` naming ``where``:
+        what :func:`~linegraph.backends.base.reported_as` converts, and GTSAM's report of a
+        numerically singular system -- a bare ``RuntimeError`` ("Indeterminant linear system")
+        over several lines, which is also what a factor with a NaN or infinite error makes of the
+        elimination -- with the likely cause instead."""
+        try:
+            with reported_as(self.name, where):
+                yield
+        except RuntimeError as exc:
+            gtsam_says = one_line(exc, 200)
+            bad = self._nonfinite_factor()
+            if bad is not None:
+                raise DataError(f"{self.name}: {where}: {bad} has a non-finite error, which made the system "
+                                f"singular; look for absurd line values or covariances in the input "
+                                f"({gtsam_says})") from exc
+            raise DataError(f"{self.name}: the factor graph became singular at {where}; look for zero or "
+                            f"near-singular covariances in the input, or a gap in the odometry ({gtsam_says})") from exc
+
+    def _nonfinite_factor(self) -> Optional[str]:
+        """After a failed solve only: the first factor of the ones being added whose error is
+        not finite at the values the solver started from (described by its keys), or None."""
+        gtsam = _gtsam()
+        graph, values = self._factors_and_start()
+        for i in range(graph.size()):
+            factor = graph.at(i)
+            if factor is None or not all(values.exists(key) for key in factor.keys()):
+                continue
+            try:
+                finite = np.isfinite(factor.error(values))
+            except Exception:  # noqa: BLE001 - a factor that cannot even be evaluated is the culprit too
+                finite = False
+            if not finite:
+                return "the factor on " + ", ".join(gtsam.Symbol(key).string() for key in factor.keys())
+        return None
+
+    def _check_estimate(self) -> None:
+        """:class:`DataError` when the solver returned a non-finite estimate: the latest pose, its
+        marginal, a landmark line or the odometry scale (all read after every step anyway, so
+        the check is free)."""
+        bad = None
+        if not np.all(np.isfinite(self._last_pose)):
+            bad = f"pose x{self.k}"
+        elif not np.all(np.isfinite(self._last_cov)):
+            bad = f"the covariance of pose x{self.k}"
+        elif not np.isfinite(self.scale):
+            bad = "the odometry scale"
+        else:
+            bad = next((f"landmark l{lm.id}" for lm in self.landmarks if not np.all(np.isfinite(lm.line))), None)
+        if bad is not None:
+            raise DataError(f"the estimate became non-finite ({bad}): a factor with an infinite or NaN error "
+                            "reached the graph; look for absurd line values or covariances in the input")
+
     # -- what each solver provides ---------------------------------------------------------
     def _current_pose_and_cov(self) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def _factors_and_start(self):
+        """The factors a failed solve was adding and the values it started from (diagnosis)."""
         raise NotImplementedError
 
     def _landmark_cov(self, lm: Landmark) -> np.ndarray:
@@ -276,6 +327,8 @@ class ISAM2Backend(_FactorGraphBackend):
         self._solve_step()
 
     def _solve_step(self) -> None:
+        # kept until the next step: what to diagnose if reading the result fails (_step)
+        self._added = (self._new_factors, self._new_values)
         self.isam.update(self._new_factors, self._new_values)
         gtsam = _gtsam()
         self._new_factors = gtsam.NonlinearFactorGraph()
@@ -292,11 +345,25 @@ class ISAM2Backend(_FactorGraphBackend):
     def _current_pose_and_cov(self):
         return self._last_pose.copy(), self._last_cov.copy()
 
+    def _factors_and_start(self):
+        # the factors of the failed update (or of the last one, when reading its result failed)
+        # at their new values plus the estimates kept here: the failed update may have left
+        # iSAM2 itself half-changed, so it is not asked
+        gtsam = _gtsam()
+        factors, new_values = (self._new_factors, self._new_values) if self._new_factors.size() else self._added
+        values = gtsam.Values(new_values)
+        if self.k > 0 and not values.exists(X(self.k - 1)):
+            values.insert(X(self.k - 1), gtsam.Pose2(*self._last_pose))
+        for lm in self.landmarks:
+            if not values.exists(L(lm.id)):
+                values.insert(L(lm.id), np.asarray(lm.line, dtype=float))
+        return factors, values
+
     def _landmark_cov(self, lm: Landmark) -> np.ndarray:
         return self.isam.marginalCovariance(L(lm.id))
 
     def estimate(self) -> Estimate:
-        with _singular_as_data_error(self.name, "the estimate"):
+        with self._step("the estimate"):
             est = self._estimate_from(self.isam.calculateEstimate(), self._last_cov)
             for lm in est.landmarks:
                 lm.cov = self.isam.marginalCovariance(L(lm.id))
@@ -329,7 +396,14 @@ class BatchBackend(_FactorGraphBackend):
         gtsam = _gtsam()
         params = gtsam.LevenbergMarquardtParams()
         params.setMaxIterations(self.graph_config.lm_max_iterations)
-        self.values = gtsam.LevenbergMarquardtOptimizer(self.graph, self.values, params).optimize()
+        optimizer = gtsam.LevenbergMarquardtOptimizer(self.graph, self.values, params)
+        self.values = optimizer.optimize()
+        # LM compares errors to accept a step: with an inf / NaN error it stops and returns the
+        # values it was given, so a finite estimate alone does not prove the graph is sound
+        if not np.isfinite(optimizer.error()):
+            raise DataError(f"the graph error is {optimizer.error()} after Levenberg-Marquardt: a factor with an "
+                            "infinite or NaN error reached the graph; look for absurd line values or covariances "
+                            "in the input")
         self._marginals = gtsam.Marginals(self.graph, self.values)
         for lm in self.landmarks:
             lm.line = self.values.atVector(L(lm.id))
@@ -351,6 +425,9 @@ class BatchBackend(_FactorGraphBackend):
         # between solves the covariance grows with odometry (see _predict_new_pose)
         return self._last_pose.copy(), self._last_cov.copy()
 
+    def _factors_and_start(self):
+        return self.graph, self.values
+
     def _predict_new_pose(self):
         pose, cov = super()._predict_new_pose()
         self._last_cov = cov
@@ -369,11 +446,12 @@ class BatchBackend(_FactorGraphBackend):
 
     def finish(self) -> Estimate:
         self._absorb()
-        with _singular_as_data_error(self.name, "the final solve"):
+        with self._step("the final solve"):
             self._solve()
-        p = self.values.atPose2(X(self.k))
-        self._last_pose = np.array([p.x(), p.y(), p.theta()])
-        self._last_cov = self._marginals.marginalCovariance(X(self.k))
+            p = self.values.atPose2(X(self.k))
+            self._last_pose = np.array([p.x(), p.y(), p.theta()])
+            self._last_cov = self._marginals.marginalCovariance(X(self.k))
+            self._check_estimate()
         est = self.estimate()
         for lm in est.landmarks:
             lm.cov = self._marginals.marginalCovariance(L(lm.id))

@@ -11,7 +11,13 @@ Scaled unscented transform with ``2N+1`` sigma points, ``lambda = alpha^2 (N + k
   the form facing ``z``)::
 
       P_zz = sum Wc (Z - z_hat)(Z - z_hat)^T + R,   P_xz = sum Wc (X - x)(Z - z_hat)^T
-      K = P_xz P_zz^-1,   x += K (z - z_hat),   P -= K P_zz K^T
+      K = P_xz P_zz^-1,   x += K (z - z_hat)
+      P' = P - K P_xz^T - P_xz K^T + K P_zz K^T
+
+  The covariance update is the symmetric (Joseph-equivalent) form: equal to ``P - K P_zz K^T``
+  for the optimal ``K``, but stationary in ``K``, so the round-off in ``K`` enters only to
+  second order. Refused (a ``DataError``) when ``P_zz`` is not positive definite or the NIS
+  ``nu^T P_zz^-1 nu`` exceeds ``filter.max_nis``.
 
 * **Augment** by pushing sigma points of ``[x; z]`` (covariance ``diag(P, R)``) through
   ``g``: the new landmark's mean, covariance and cross-covariance with the whole state.
@@ -37,26 +43,29 @@ from __future__ import annotations
 
 import numpy as np
 
-from linegraph.backends._filter_common import (LineFilterSlam, motion_batch, repair_psd, symmetrise, ut_moments,
-                                               ut_weights)
+from linegraph.backends._filter_common import (LineFilterSlam, check_innovation, floor_eigenvalues, motion_batch,
+                                               symmetrise, ut_moments, ut_weights)
 from linegraph.backends.config import BackendConfig
+from linegraph.errors import DataError
 from linegraph.line_model import residual, to_world
 from linegraph.stream import Control, LineObservation
 
 
-def _chol(A: np.ndarray) -> np.ndarray:
-    """Cholesky factor, repairing a matrix that round-off pushed off positive definiteness."""
+def _chol(A: np.ndarray, what: str) -> np.ndarray:
+    """Cholesky factor, repairing a matrix that round-off pushed off positive definiteness
+    (:func:`~linegraph.backends._filter_common.floor_eigenvalues`; a real loss of positive
+    definiteness of ``what`` is a :class:`DataError`)."""
     A = symmetrise(A)
     try:
         return np.linalg.cholesky(A)
     except np.linalg.LinAlgError:
-        return np.linalg.cholesky(repair_psd(A))
+        return np.linalg.cholesky(floor_eigenvalues(A, what))
 
 
 def leading_sqrt_columns(P: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """The first ``r = len(idx)`` columns ``P[:, idx] L_rr^-T`` of a square root of ``P`` whose
     other columns vanish on the rows ``idx`` (block Cholesky with ``idx`` ordered first)."""
-    L_rr = _chol(P[np.ix_(idx, idx)])
+    L_rr = _chol(P[np.ix_(idx, idx)], "the state covariance")
     return np.linalg.solve(L_rr, P[idx, :]).T        # N x r  ( = P[:, idx] L_rr^-T )
 
 
@@ -79,14 +88,12 @@ class UKFSlam(LineFilterSlam):
         return ut_weights(n, self.alpha, self.beta, self.kappa)
 
     # -- predict ---------------------------------------------------------------------------
-    def predict(self, control: Control) -> None:
-        if control.dt == 0:
-            return
+    def _predict(self, control: Control) -> None:
         N = len(self.x)
         c, W0m, W0c, Wi, _ = self._weights(N + 3)
         sc = np.sqrt(c)
         L = leading_sqrt_columns(self.P, np.arange(3))           # N x 3: pose columns
-        LQ = _chol(np.asarray(control.Q, dtype=float) + 1e-18 * np.eye(3))
+        LQ = _chol(np.asarray(control.Q, dtype=float) + 1e-18 * np.eye(3), "the odometry covariance Q")
         u = np.asarray(control.u, dtype=float)
         pose = self.x[:3]
         # 6 pairs: pose columns (pose +/- sc L_pp[:, k], u) and control columns (pose, u +/- sc LQ[:, k])
@@ -123,11 +130,18 @@ class UKFSlam(LineFilterSlam):
         Em = residual(Xm[:, :3], Xm[:, 3:], z, model)
         e_mean, Pzz, Dp, Dm = ut_moments(E0, Ep, Em, [1], W0m, W0c, Wi)
         Pzz = symmetrise(Pzz + obs.R)
+        try:
+            np.linalg.cholesky(Pzz)
+        except np.linalg.LinAlgError:
+            raise DataError("the innovation covariance P_zz is not positive definite: the state covariance "
+                            "has lost positive definiteness (or the sigma-point weights are negative)") from None
         Pxz = Wi * sc * L @ (Dp - Dm)                             # N x 2
-        K = np.linalg.solve(Pzz, Pxz.T).T
         nu = -e_mean                                               # z - z_hat, angle wrapped
+        check_innovation(float(nu @ np.linalg.solve(Pzz, nu)), self._max_nis, f"the line innovation on landmark {j}")
+        K = np.linalg.solve(Pzz, Pxz.T).T
         self.x = self.x + K @ nu
-        self.P = symmetrise(self.P - K @ Pzz @ K.T)
+        KPxz = K @ Pxz.T
+        self.P = symmetrise(self.P - KPxz - KPxz.T + (K @ Pzz) @ K.T)
 
     # -- augment ---------------------------------------------------------------------------
     def _augment(self, obs: LineObservation) -> None:
@@ -135,7 +149,7 @@ class UKFSlam(LineFilterSlam):
         c, W0m, W0c, Wi, _ = self._weights(N + 2)
         sc = np.sqrt(c)
         L = leading_sqrt_columns(self.P, np.arange(3))            # N x 3
-        LR = _chol(obs.R)
+        LR = _chol(obs.R, "the line covariance R")
         pose = self.x[:3]
         z = np.asarray(obs.z, dtype=float)
         poses_p = np.vstack([pose + sc * L[:3].T, np.tile(pose, (2, 1))])
