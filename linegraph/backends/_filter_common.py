@@ -88,7 +88,8 @@ def floor_eigenvalues(P: np.ndarray, what: str = "the covariance") -> np.ndarray
     w, V = np.linalg.eigh(symmetrise(P))
     scale = max(float(w[-1]), 0.0)
     if not scale > 0 or w[0] < -ROUND_OFF * scale:
-        raise DataError(f"{what} is not positive definite (eigenvalues from {w[0]:.3g} to {w[-1]:.3g})")
+        raise DataError(f"{what} is not positive definite (eigenvalues from {w[0]:.3g} to {w[-1]:.3g}, beyond "
+                        "round-off); look for over-confident, inconsistent or absurd covariances in the input")
     return symmetrise((V * np.maximum(w, EIG_FLOOR * scale)) @ V.T)
 
 
