@@ -174,7 +174,7 @@ def test_nan_reaching_a_filter_update_is_refused(name, monkeypatch):
 
     monkeypatch.setattr(module, fn, poisoned)
     b = make_backend(name, BackendConfig(), START)
-    with pytest.raises(DataError, match="NIS nan" if name == "ekf" else "NIS nan|P_zz is not positive definite") as info:
+    with pytest.raises(DataError, match="NIS nan") as info:
         for ev in SIM.events:
             feed(b, ev)
     assert_one_line_error(info, name)
@@ -323,8 +323,8 @@ def test_ut_moments_are_a_symmetric_psd_covariance(seed, r, extra, spread):
 @given(seed=st.integers(0, 2 ** 32 - 1), n_landmarks=st.integers(1, 4), log_cond=st.floats(0, 6),
        noise=st.floats(0.0, 3.0))
 def test_ukf_update_keeps_the_covariance_symmetric_positive_definite(seed, n_landmarks, log_cond, noise):
-    """The Joseph-equivalent ``P - K P_xz^T - P_xz K^T + K P_zz K^T`` on random well- to
-    ill-conditioned states: symmetric, positive definite, finite, never more uncertain."""
+    """``P - K P_zz K^T`` (symmetrised) on random well- to ill-conditioned states: symmetric,
+    positive definite, finite, never more uncertain."""
     rng = np.random.default_rng(seed)
     n = 3 + 2 * n_landmarks
     f = make_backend("ukf")

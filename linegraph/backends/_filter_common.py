@@ -361,9 +361,10 @@ class LineFilterSlam(Backend):
             return
         try:
             with np.errstate(over="raise", invalid="raise"):
-                self._heading_growth += control.dt ** 2 * float(np.asarray(control.Q)[2, 2])
-                check_heading_growth(self._heading_growth)
+                growth = self._heading_growth + control.dt ** 2 * float(np.asarray(control.Q)[2, 2])
+                check_heading_growth(growth)
                 self._predict(control)
+                self._heading_growth = growth
         except STEP_ERRORS as exc:
             where = f"the control at t={control.t:g} (dt={control.dt:g} s) {self._after()}"
             raise step_error(self.name, where, exc) from exc

@@ -38,8 +38,7 @@ class DeadReckoning(Backend):
                 x, Fx, Fu = motion_model(self.x, control.u, control.dt)
                 P = Fx @ self.P @ Fx.T + Fu @ control.Q @ Fu.T
         except STEP_ERRORS as exc:
-            after = f"after keyframe {len(self._times) - 1} (t={self._times[-1]:g})" if self._times else \
-                "before the first keyframe"
+            after = f"after keyframe {len(self._times) - 1} (t={self._times[-1]:g})" if self._times else "at the start"
             raise step_error(self.name, f"the control at t={control.t:g} (dt={control.dt:g} s) {after}", exc) from exc
         self.x, self.P = x, P
 

@@ -11,13 +11,15 @@ Scaled unscented transform with ``2N+1`` sigma points, ``lambda = alpha^2 (N + k
   the form facing ``z``)::
 
       P_zz = sum Wc (Z - z_hat)(Z - z_hat)^T + R,   P_xz = sum Wc (X - x)(Z - z_hat)^T
-      K = P_xz P_zz^-1,   x += K (z - z_hat)
-      P' = P - K P_xz^T - P_xz K^T + K P_zz K^T
+      K = P_xz P_zz^-1,   x += K (z - z_hat),   P -= K P_zz K^T   (symmetrised)
 
-  The covariance update is the symmetric (Joseph-equivalent) form: equal to ``P - K P_zz K^T``
-  for the optimal ``K``, but stationary in ``K``, so the round-off in ``K`` enters only to
-  second order. Refused (a ``DataError``) when ``P_zz`` is not positive definite or the NIS
-  ``nu^T P_zz^-1 nu`` exceeds ``filter.max_nis``.
+  Refused (a ``DataError``) when ``P_zz`` is not positive definite or the NIS
+  ``nu^T P_zz^-1 nu`` exceeds ``filter.max_nis``. The textbook downdate is kept, not the
+  symmetric Joseph-equivalent ``P - K P_xz^T - P_xz K^T + K P_zz K^T``: that form was measured
+  to make no difference to positive definiteness (none lost with either, R x 1e-6 .. 1e-12 on
+  the loop and filter-slam streams with the NIS gate off), while its different round-off
+  changes the closed-loop pier experiment (the estimate steers the sonar) by 0.03 m; the
+  block and keyframe checks of :class:`LineFilterSlam` catch a lost positive definiteness.
 
 * **Augment** by pushing sigma points of ``[x; z]`` (covariance ``diag(P, R)``) through
   ``g``: the new landmark's mean, covariance and cross-covariance with the whole state.
@@ -140,8 +142,7 @@ class UKFSlam(LineFilterSlam):
         check_innovation(float(nu @ np.linalg.solve(Pzz, nu)), self._max_nis, f"the line innovation on landmark {j}")
         K = np.linalg.solve(Pzz, Pxz.T).T
         self.x = self.x + K @ nu
-        KPxz = K @ Pxz.T
-        self.P = symmetrise(self.P - KPxz - KPxz.T + (K @ Pzz) @ K.T)
+        self.P = symmetrise(self.P - K @ Pzz @ K.T)
 
     # -- augment ---------------------------------------------------------------------------
     def _augment(self, obs: LineObservation) -> None:
