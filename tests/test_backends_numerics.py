@@ -65,14 +65,24 @@ def assert_one_line_error(exc_info, name):
 
 # -- over-confident line covariances -----------------------------------------------------------
 
+def test_lines_over_confident_by_1e12_are_refused_at_the_event():
+    """R x 1e-12 (sigma 1e6 times too small, below the sigma floor of linegraph.limits): the
+    observation itself is refused, in one line, before any backend sees it."""
+    obs = next(o for ev in SIM.events if isinstance(ev, LineScan) for o in ev.lines)
+    with pytest.raises(DataError, match="below the floor") as info:
+        replace(obs, R=obs.R * 1e-12)
+    assert "\n" not in str(info.value) and "np.float64" not in str(info.value)
+
+
 @pytest.mark.parametrize("name", LINE_BACKENDS)
-def test_lines_over_confident_by_1e12_are_refused(name):
-    """Before: the EKF ended kilometres away with P indefinite, the UKF 9 m off, both exit 0;
-    the graphs gave GTSAM's multi-line message. Now every one stops at a named keyframe."""
+def test_lines_over_confident_by_1e8_are_refused(name):
+    """Before: with R x 1e-12 the EKF ended kilometres away with P indefinite, the UKF 9 m off,
+    both exit 0; the graphs gave GTSAM's multi-line message. R x 1e-8 passes the sigma floor,
+    and every backend stops at a named keyframe."""
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no RuntimeWarning on the way either
         with pytest.raises(DataError, match=KEYFRAME) as info:
-            run(make_backend(name, BackendConfig(), START), scaled_R(SIM.events, 1e-12))
+            run(make_backend(name, BackendConfig(), START), scaled_R(SIM.events, 1e-8))
     assert_one_line_error(info, name)
     if name in FILTERS:
         assert "NIS" in str(info.value) and "over-confident" in str(info.value)
@@ -121,11 +131,12 @@ def test_over_confident_compass_is_refused():
 
 @pytest.mark.parametrize("name", LINE_BACKENDS)
 def test_a_huge_time_gap_is_refused(name):
-    """A control held for 1e6 s adds a heading standard deviation of 2e4 rad. Before: the EKF
-    ended non-finite (filter-slam) or 1e74 m away (loop), the UKF's wrapped sigma points hid
-    the loss; now every line backend stops there with the cause."""
-    with pytest.raises(DataError, match="heading standard deviation of 2.0[0-9]*e\\+04 rad") as info:
-        run(make_backend(name, BackendConfig(), START), with_gap(SIM.events, 1e6))
+    """A control held for 3000 s (within the events' 3600-s limit; a 1e6-s one is refused by the
+    Control itself) adds a heading standard deviation of 60 rad. Before: the EKF ended
+    non-finite (filter-slam) or 1e74 m away (loop), the UKF's wrapped sigma points hid the loss;
+    now every line backend stops there with the cause."""
+    with pytest.raises(DataError, match="heading standard deviation of 60.2[0-9]* rad") as info:
+        run(make_backend(name, BackendConfig(), START), with_gap(SIM.events, 3000.0))
     assert_one_line_error(info, name)
     assert "gap in the odometry" in str(info.value)
     assert ("after keyframe" if name in FILTERS else "keyframe") in str(info.value)
@@ -133,7 +144,7 @@ def test_a_huge_time_gap_is_refused(name):
 
 def test_dead_reckoning_integrates_a_gap():
     """Dead reckoning is the reference and integrates what the odometry says, gap included."""
-    est = run(make_backend("dr", BackendConfig(), START), with_gap(SIM.events, 1e6)).estimate
+    est = run(make_backend("dr", BackendConfig(), START), with_gap(SIM.events, 3000.0)).estimate
     assert np.all(np.isfinite(est.poses)) and np.all(np.isfinite(est.pose_cov))
 
 
@@ -184,16 +195,15 @@ def test_nan_reaching_a_filter_update_is_refused(name, monkeypatch):
 @pytest.mark.parametrize("name", FILTERS)
 def test_an_absurd_line_covariance_is_an_error_not_a_warning(name):
     """One line with R = 1e300 I. Before: the EKF overflowed with 500 RuntimeWarnings and ended
-    with a non-finite pose, exit 0. Now: overflow is raised, not warned (EKF), and the UKF's
-    covariance check catches what the round-off of 1e300 does to its neighbours."""
+    with a non-finite pose, exit 0. Now the observation is refused where it is made (its
+    standard deviation is above the ceiling of linegraph.limits), in one line, before the
+    filter (``name``) could see it."""
     k = next(i for i, e in enumerate(SIM.events) if isinstance(e, LineScan) and e.lines)
-    events = list(SIM.events)
-    events[k] = replace(events[k], lines=(replace(events[k].lines[0], R=np.eye(2) * 1e300),) + events[k].lines[1:])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        with pytest.raises(DataError, match=KEYFRAME) as info:
-            run(make_backend(name, BackendConfig(), START), events)
-    assert_one_line_error(info, name)
+        with pytest.raises(DataError, match="above the ceiling") as info:
+            replace(SIM.events[k].lines[0], R=np.eye(2) * 1e300)
+    assert "\n" not in str(info.value)
 
 
 def test_overflow_in_dead_reckoning_is_an_error():
@@ -204,7 +214,7 @@ def test_overflow_in_dead_reckoning_is_an_error():
         warnings.simplefilter("error")
         with pytest.raises(DataError, match=r"dr: the control at t=0.1 \(dt=0.1 s\) after keyframe 0 \(t=0\): "
                                             r"floating-point overflow"):
-            b.predict(Control(0.1, 0.1, np.array([1e3, 0.0, 0.1]), np.eye(3)))
+            b.predict(Control(0.1, 0.1, np.array([10.0, 0.0, 0.1]), np.eye(3)))
 
 
 @pytest.mark.parametrize("name", ["isam2", "batch"])
