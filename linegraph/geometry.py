@@ -1,6 +1,6 @@
 """Planar geometry for line-feature SLAM: angles, SE(2) poses, lines and segments.
 
-Conventions (SPEC section 0):
+Conventions (docs/METHOD.md §0):
 
 * A pose is ``(x, y, psi)``; angles wrap to ``(-pi, pi]``. Vehicle frame: x forward,
   y left, psi counter-clockwise.
@@ -122,7 +122,7 @@ def canonical_line(rho, theta):
 
 @dataclass(frozen=True)
 class Segment:
-    """A line segment ``(rho, theta, l, d)`` as SPEC section 0.
+    """A line segment ``(rho, theta, l, d)`` as docs/METHOD.md §0.
 
     ``l >= 0`` is the length, ``d`` the signed midpoint position along
     ``t = (-sin theta, cos theta)`` from the foot of the normal.
@@ -206,7 +206,7 @@ def line_distance(a: Sequence[float], b: Sequence[float], h: float = np.deg2rad(
 
     Both lines are canonicalised first so either form of the same line gives 0. ``h`` is
     the angle that counts as one metre: 25 deg for the extraction benchmarks, 10 deg for
-    the mapping benchmarks (SPEC section 0). Vectorised over leading dimensions.
+    the mapping benchmarks (docs/METHOD.md §0). Vectorised over leading dimensions.
     """
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)

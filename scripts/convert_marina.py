@@ -6,7 +6,8 @@
 The default ``--out`` is the package's own folder (:func:`linegraph.data.marina_dir`), which
 ``datasets/st_pere_pescador`` links to, so the wheel ships what this writes.
 
-``--src`` holds ``st_pere_pescador/`` (navigation logs, ``SOURCE.txt``) and
+``--src`` is the original distribution, outside the repository (default ``../shared/datasets``
+beside it); it holds ``st_pere_pescador/`` (navigation logs, ``SOURCE.txt``) and
 ``st_pere_pescador_keyframe_pcd/`` (230 pcd files, ``keyFrameTimeStamps.csv``, ``SOURCE.txt``).
 
 What it writes (the output is byte-for-byte deterministic):

@@ -1,4 +1,4 @@
-"""Salience map (SPEC section 5): grids, local map, the three weights, IoLR, choose_pan."""
+"""Salience map (docs/METHOD.md §5): grids, local map, the three weights, IoLR, choose_pan."""
 
 import numpy as np
 import pytest
@@ -29,7 +29,7 @@ def on_step_grid(pan: float) -> bool:
 
 
 def reference_weights(grid, lmap, fov, max_range):
-    """Slow, literal SPEC 5.3 (a loop over segments, float64) to check the vectorised kernel."""
+    """Slow, literal docs/METHOD.md §5.3 (a loop over segments, float64) to check the vectorised kernel."""
     ga = np.zeros(len(grid))
     go = np.zeros(len(grid))
     gd = np.zeros(len(grid))

@@ -1,4 +1,4 @@
-"""PHD vs KF mapping experiment (SPEC section 6): the arena, the metrics, the must-shows, the CLI."""
+"""PHD vs KF mapping experiment (docs/METHOD.md §6): the arena, the metrics, the must-shows, the CLI."""
 
 import json
 

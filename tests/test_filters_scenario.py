@@ -1,4 +1,4 @@
-"""The filter-slam scenario (SPEC section 6): its shape, and the filters on it (seed 1)."""
+"""The filter-slam scenario (docs/METHOD.md §6): its shape, and the filters on it (seed 1)."""
 
 import numpy as np
 import pytest

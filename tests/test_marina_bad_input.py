@@ -41,8 +41,9 @@ def test_cli_refuses_a_truncated_bundle(tmp_path, capsys):
 
 
 def test_original_distribution_gives_the_same_run_as_the_bundle():
-    """``--data`` on the original files (when ../shared is beside the repository) reproduces
-    the bundled run exactly: the bundle is lossless end to end."""
+    """``--data`` on the original files reproduces the bundled run exactly: the bundle is lossless
+    end to end. An optional external cross-check: it runs only when the original distribution
+    is at ../shared/datasets beside the repository (not part of it), else it is skipped."""
     from pathlib import Path
 
     from linegraph.jobs.marina import MarinaJobConfig, run_marina
@@ -50,7 +51,7 @@ def test_original_distribution_gives_the_same_run_as_the_bundle():
 
     originals = Path(__file__).resolve().parents[2] / "shared" / "datasets"
     if not (originals / "st_pere_pescador").is_dir():
-        pytest.skip("original files not at ../shared/datasets")
+        pytest.skip("optional external cross-check: original files not at ../shared/datasets")
     dr = MarinaJobConfig(backend_name="dr")
     a = run_marina(dr, load_data(originals), progress=False, plot=False).metrics
     b = run_marina(dr, load_data(None), progress=False, plot=False).metrics

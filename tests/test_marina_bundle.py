@@ -2,7 +2,9 @@
 
 Needs only the repository. The original files' checksums are in the bundle
 (``ORIGINAL_SHA256SUMS``), so regenerating them from the bundle checks the round trip
-without ``../shared``; a cross-check against ``../shared`` runs when it is there.
+without the original files; an optional external cross-check against them (the original
+distribution at ``../shared/datasets`` beside the repository, not part of it) runs when
+they are there.
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ from linegraph.datasets import (DgpsLog, DvlLog, KeyframeScans, MtiLog, PingTime
 from linegraph.datasets.marina_bundle import SCANS_FILE
 
 BUNDLE = default_bundle_dir()
+# Optional external cross-check (tests skip without it): the original distribution beside
+# the repository, not part of it.
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "datasets"
 
 
@@ -177,7 +181,7 @@ def test_bundle_reader_refuses_a_damaged_file(tmp_path):
         load_bundled(tmp_path / "nowhere")
 
 
-@pytest.mark.skipif(not (SHARED / "st_pere_pescador").is_dir(), reason="original files not at ../shared")
+@pytest.mark.skipif(not (SHARED / "st_pere_pescador").is_dir(), reason="optional external cross-check: originals not at ../shared")
 def test_cross_check_against_the_originals(data):
     orig = load_original(SHARED / "st_pere_pescador", SHARED / "st_pere_pescador_keyframe_pcd")
     for part in ("dvl", "mti", "dgps", "pid", "pings"):

@@ -1,4 +1,4 @@
-"""scripts/convert_marina.py on a tiny stand-in for ../shared/datasets."""
+"""scripts/convert_marina.py on a tiny stand-in for the original files (the distribution outside the repository)."""
 
 from __future__ import annotations
 

@@ -42,6 +42,8 @@ from tests.test_marina_loaders import _raw_is_log
 from tests.test_marina_pipeline import _tiny_logs
 
 BUNDLE = default_bundle_dir()
+# Optional external cross-check (tests skip without it): the original distribution beside
+# the repository, not part of it.
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "datasets"
 REPO = Path(__file__).resolve().parents[1]
 PROPERTY = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -650,13 +652,13 @@ def test_cli_refuses_a_heading_log_that_ends_early(tmp_path, capsys):
     assert "navigation does not cover the scans: the MTi log (heading, yaw rate) ends" in err
 
 
-@pytest.mark.skipif(not (SHARED / "st_pere_pescador").is_dir(), reason="original files not at ../shared")
+@pytest.mark.skipif(not (SHARED / "st_pere_pescador").is_dir(), reason="optional external cross-check: originals not at ../shared")
 def test_original_distribution_with_a_corrupt_pcd_is_refused(tmp_path):
     pcd = tmp_path / "pcd"
     shutil.copytree(SHARED / "st_pere_pescador_keyframe_pcd", pcd)
     f = pcd / "pclKeyFrame7.pcd"
     f.chmod(0o644)
     f.write_text(f.read_text().replace("FIELDS x y z", "FIELDS x y"))
-    pcd.chmod(0o755)  # copied read-only from ../shared; let the tmp folder be removed
+    pcd.chmod(0o755)  # copied read-only from the originals; let the tmp folder be removed
     with pytest.raises(DataError, match=r"pclKeyFrame7\.pcd:2: PCD FIELDS 'x y', expected 'x y z'"):
         load_original(SHARED / "st_pere_pescador", pcd)

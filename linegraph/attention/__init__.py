@@ -1,4 +1,4 @@
-"""Attention: where to point the sonar (SPEC section 5).
+"""Attention: where to point the sonar (docs/METHOD.md §5).
 
 * :func:`choose_pan` -- the attentive pan choice (A1 / A2) from a pose and map segments;
 * :func:`salience_maps` -- the weights, ``S_comb``, IoLR and ``S_map`` behind it (plots);

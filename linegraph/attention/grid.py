@@ -1,4 +1,4 @@
-"""Candidate look points around the vehicle (SPEC section 5.2), in the vehicle frame.
+"""Candidate look points around the vehicle (docs/METHOD.md §5.2), in the vehicle frame.
 
 Two layouts, both limited to the disc ``r <= r_max`` and both with spacing about ``g_s``:
 

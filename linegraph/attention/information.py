@@ -1,4 +1,4 @@
-"""Information-driven pan choice (**beyond** the thesis; SPEC section 5, last paragraph).
+"""Information-driven pan choice (**beyond** the thesis; docs/METHOD.md §5, last paragraph).
 
 The salience map scores *where the walls are*; this policy scores *what looking there does
 to the pose estimate*. For a candidate pan ``c`` and each landmark ``n`` with line

@@ -1,4 +1,4 @@
-"""The local map the attention module reasons about (SPEC section 5.1).
+"""The local map the attention module reasons about (docs/METHOD.md §5.1).
 
 Input: the vehicle pose ``(x, y, psi)`` in the map frame W and landmark segments as an
 ``(N, 2, 2)`` array of W-frame endpoints (what :meth:`linegraph.stream.Estimate.landmark_segments`
@@ -94,7 +94,7 @@ def local_map(pose, segments, max_range: float, min_length: float = 1e-9) -> Loc
     idx = np.nonzero(keep)[0]
     p0, p1, d, v_pts, dist = p0[idx], p1[idx], d[idx], v_pts[idx], dist[idx]
     length = np.sqrt(length2[idx])
-    # Normal = direction rotated by -90 deg, flipped so rho >= 0 (canonical, SPEC section 0).
+    # Normal = direction rotated by -90 deg, flipped so rho >= 0 (canonical, docs/METHOD.md §0).
     n = np.stack([d[:, 1], -d[:, 0]], axis=1) / length[:, None]
     rho = np.einsum("ij,ij->i", p0, n)
     flip = rho < 0

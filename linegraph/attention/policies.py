@@ -1,4 +1,4 @@
-"""Sensor-pointing policies behind one interface (SPEC section 5, "sensor configurations").
+"""Sensor-pointing policies behind one interface (docs/METHOD.md §5, "sensor configurations").
 
 Every policy answers, at a sonar time ``t``::
 

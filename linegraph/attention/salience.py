@@ -1,4 +1,4 @@
-"""Salience map and the attentive choice of a pan angle (SPEC section 5, steps 4-7).
+"""Salience map and the attentive choice of a pan angle (docs/METHOD.md §5, steps 4-7).
 
 Over the grid of look points (:mod:`~linegraph.attention.grid`) and the local map
 (:mod:`~linegraph.attention.local_map`), with the weights of :mod:`~linegraph.attention.weights`::
@@ -37,7 +37,7 @@ from linegraph.attention.weights import SIGMA_IOLR, Weights, iolr, segment_weigh
 from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import wrap_angle
 
-#: Default weights of S_comb (SPEC 5.4: good, picks corners).
+#: Default weights of S_comb (docs/METHOD.md §5.4: good, picks corners).
 ALPHA_A, ALPHA_O, ALPHA_D = 0.24, 0.51, 0.25
 #: Default mix of S_comb and IoLR for A2 (the thesis's vehicle trial).
 K_IOLR = 0.9

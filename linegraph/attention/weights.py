@@ -1,4 +1,4 @@
-"""The salience weights of SPEC section 5.3 and the inhibition of large rotation (5.5).
+"""The salience weights of docs/METHOD.md §5.3 and the inhibition of large rotation (5.5).
 
 For every grid point ``g`` (range ``r_g``, bearing ``b_g``, vehicle frame) and every local
 segment ``i`` (normal ``(rho_i, theta_i)``, span ``span_i`` centred on bearing ``c_i``; see
@@ -17,7 +17,7 @@ over the ``N_L`` local segments::
 
 Overlap: the kernel alone would give ``exp(-2) = 0.135`` to a segment with no overlap at
 all (``d_o = 0``), contradicting "a segment outside the FoV scores nothing" (issue 6, which
-wins over the SPEC); we keep the SPEC kernel wherever the FoV and the segment overlap and
+wins over the thesis); we keep its kernel wherever the FoV and the segment overlap and
 gate it to 0 where they do not.
 
 Distance: the ray from the vehicle along ``b_g`` meets segment ``i`` exactly when ``b_g``
@@ -41,9 +41,9 @@ from linegraph.attention.local_map import LocalMap
 
 TWO_PI = 2.0 * np.pi
 
-#: Standard deviation of the incidence kernel (SPEC 5.3).
+#: Standard deviation of the incidence kernel (docs/METHOD.md §5.3).
 SIGMA_INCIDENCE = np.pi / 6
-#: Standard deviation of the IoLR kernel (SPEC 5.5).
+#: Standard deviation of the IoLR kernel (docs/METHOD.md §5.5).
 SIGMA_IOLR = np.pi / 2
 
 

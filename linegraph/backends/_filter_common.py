@@ -1,6 +1,6 @@
 """What the EKF- and UKF-SLAM backends share: state layout, Kalman update, bookkeeping.
 
-State (SPEC section 3)::
+State (docs/METHOD.md §3)::
 
     x = [x, y, psi, rho_0, theta_0, rho_1, theta_1, ...]        (all in W)
     P = (3 + 2n) x (3 + 2n)
@@ -186,7 +186,7 @@ def ut_weights(n: int, alpha: Optional[float], beta: float = 2.0, kappa: float =
 
     ``lambda = alpha^2 (n + kappa) - n``, ``c = n + lambda``, ``W0m = lambda / c``,
     ``W0c = W0m + 1 - alpha^2 + beta``, ``Wi = 1 / (2c)`` for the ``2n`` outer points
-    (SPEC section 3). ``alpha=None`` picks ``alpha^2 = 3 / (n + kappa)`` so that ``c = 3``:
+    (docs/METHOD.md §3). ``alpha=None`` picks ``alpha^2 = 3 / (n + kappa)`` so that ``c = 3``:
     the sigma points then sit ``sqrt(3)`` standard deviations out whatever the number of
     landmarks (a fixed alpha would push the pose points ever further out as the map grows,
     ``alpha sqrt(n)`` sigmas, far into the non-linearity of ``psi``).

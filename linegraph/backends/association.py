@@ -1,4 +1,4 @@
-"""Nearest-neighbour data association with the individual compatibility gate (SPEC section 3).
+"""Nearest-neighbour data association with the individual compatibility gate (docs/METHOD.md §3).
 
 For an observation ``z`` (vehicle frame, covariance ``R``) and a landmark ``m`` (W, covariance
 ``P_m``) seen from a pose with covariance ``P_x``, the innovation is the line residual ``v``

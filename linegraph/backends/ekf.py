@@ -1,4 +1,4 @@
-"""EKF-SLAM with line landmarks (SPEC section 3).
+"""EKF-SLAM with line landmarks (docs/METHOD.md §3).
 
 State ``[x, y, psi, rho_0, theta_0, ...]`` in W, ``P_0`` from ``config.initial_sigma``
 (``1e-2`` per axis, i.e. ``1e-4 I``).

@@ -1,4 +1,4 @@
-"""UKF-SLAM with line landmarks (SPEC section 3).
+"""UKF-SLAM with line landmarks (docs/METHOD.md §3).
 
 Scaled unscented transform with ``2N+1`` sigma points, ``lambda = alpha^2 (N + kappa) - N``,
 ``beta = 2``, ``kappa = 0``, ``W0m = lambda/(N + lambda)``, ``W0c = W0m + 1 - alpha^2 + beta``,

@@ -1,4 +1,4 @@
-"""Experiments of the thesis, reproduced (SPEC section 6), and backend comparisons.
+"""Experiments of the thesis, reproduced (docs/METHOD.md §6), and backend comparisons.
 
 * :mod:`linegraph.experiments.phd_vs_kf` -- GM-PHD vs KF line mapping on known poses in the
   five-wall arena (``linegraph experiment phd-vs-kf``);

@@ -87,7 +87,7 @@ class LoopResult:
                 "sightings": self.sightings().tolist()}
 
     def sightings(self) -> np.ndarray:
-        """How many frames saw each wall (landmark sightings, SPEC section 6)."""
+        """How many frames saw each wall (landmark sightings, docs/METHOD.md §6)."""
         ids = np.concatenate([np.unique(np.asarray(w, dtype=int)) for w in self.wall_ids] + [np.zeros(0, int)])
         return np.bincount(ids[ids >= 0], minlength=self.n_walls)  # -1: a line of no wall (clutter)
 

@@ -44,7 +44,7 @@ from linegraph.experiments._parallel import run_tasks
 from linegraph.experiments.closed_loop import ALL_CONFIGS, aggregate, loop_task
 from linegraph.outdir import atomic_write_text, check_output_folder
 
-#: The thesis's Fort William pier table (REFERENCE_RESULTS.md): sensor -> backend -> (mean, std, max).
+#: The thesis's Fort William pier table (docs/METHOD.md §6): sensor -> backend -> (mean, std, max).
 THESIS_PIER = {
     "passive": {"DR": (9.82, 8.19, 26.14), "ekf": (6.49, 4.11, 14.89), "ukf": (3.90, 2.67, 8.86)},
     "attentive": {"DR": (9.82, 8.19, 26.14), "ekf": (5.37, 3.30, 12.49), "ukf": (1.06, 0.77, 2.18)},

@@ -11,7 +11,7 @@ per-frame line-noise streams under every configuration. It writes
 * ``DIR/results.json``: one key per configuration with ``mean``, ``std``, ``max`` XY error (m)
   and ``frames_with_lines`` (see :func:`~linegraph.experiments.closed_loop.aggregate`), plus
   ``meta`` (scenario, backend, seeds, settings);
-* ``DIR/table.md``: the table beside the thesis's (``REFERENCE_RESULTS.md``);
+* ``DIR/table.md``: the table beside the thesis's (docs/METHOD.md §6);
 * ``DIR/config.json``: the settings (:class:`TankConfig`); ``--config`` of it repeats the table.
 
 Runs go across local cores with ``--jobs`` (joblib) or to a Dask cluster with ``--scheduler``,
@@ -42,7 +42,7 @@ SONAR_MODELS = {"lines": "line sensor (linegraph.sim.line_sensor) sampled at the
                              "sampled at the PTU's reached pan"}
 TANK_CONFIGS = ("DR", "P1", "P2", "P3", "A1", "A2", "IG")
 
-#: The thesis's UKF tank tables (REFERENCE_RESULTS.md): config -> (DR mean, UKF mean, DR std, UKF std, DR max, UKF max).
+#: The thesis's UKF tank tables (docs/METHOD.md §6): config -> (DR mean, UKF mean, DR std, UKF std, DR max, UKF max).
 THESIS_TANK = {
     "I": {"P1": (0.300, 0.229, 0.049, 0.060, 0.486, 0.387), "P2": (0.300, 0.190, 0.049, 0.063, 0.484, 0.342),
           "P3": (0.301, 0.151, 0.049, 0.056, 0.490, 0.297), "A1": (0.301, 0.094, 0.049, 0.028, 0.485, 0.160),

@@ -1,4 +1,4 @@
-"""Polar sonar image -> points ``(bearing, range, intensity)`` (SPEC 4.3), three categories.
+"""Polar sonar image -> points ``(bearing, range, intensity)`` (docs/METHOD.md §4.3), three categories.
 
 Pipeline, all on the polar image (beams x bins) directly:
 
@@ -10,7 +10,7 @@ Pipeline, all on the polar image (beams x bins) directly:
 4. per beam, keep only the *first* region above threshold and drop everything behind it
    (ghosts / multipath returns arrive later than the true first surface).
 
-Point categories (SPEC 4.4): **a** one point per beam, the maximum of the first region;
+Point categories (docs/METHOD.md §4.4): **a** one point per beam, the maximum of the first region;
 **b** every bin of the first region; **c** as b with the smoothed intensity as weight.
 Bearings are head-frame radians, ranges metres (bin centres).
 """
@@ -113,11 +113,11 @@ def _region_points(smoothed: np.ndarray, start, stop, has):
 def extract_points(intensity: np.ndarray, bearings: np.ndarray, ranges: np.ndarray, threshold: float = 0.01,
                    min_range: float = 0.0, median: bool = True, min_region_bins: int = 2,
                    gaussian: bool = True, max_region: float | None = 0.5) -> ScanPoints:
-    """Image processing of SPEC 4.3: smoothed, thresholded first-peak points of every beam.
+    """Image processing of docs/METHOD.md §4.3: smoothed, thresholded first-peak points of every beam.
 
     ``min_region_bins`` drops first regions shorter than that many bins (left-over speckle;
     a wall return is several bins long since sigma >= 2 cm). ``median`` / ``gaussian`` switch
-    the filters off (line-space images of SPEC 4.2 are counts and must not be smoothed).
+    the filters off (line-space images of docs/METHOD.md §4.2 are counts and must not be smoothed).
     ``max_region`` (m): a first region longer than this is no surface return (saturation,
     near-field ringing; a wall's peak region is ~10 cm even at grazing incidence) and its beam
     is dropped; ``None`` keeps it.

@@ -1,10 +1,10 @@
-"""Sonar sensor models as plain data (SPEC section 4.1).
+"""Sonar sensor models as plain data (docs/METHOD.md §4.1).
 
 Frames: the *sonar head frame* has x along the boresight, y to the left and z up. A beam's
 bearing ``b`` is measured counter-clockwise from the boresight in the head's horizontal plane
 (radians in code, degrees in the data fields whose names end in ``_deg``). Ranges are metres.
 
-Beam profile (SPEC 4.2): a ray hitting a surface at incidence ``beta`` (degrees, between the
+Beam profile (docs/METHOD.md §4.2): a ray hitting a surface at incidence ``beta`` (degrees, between the
 ray and the surface normal) gives the range profile ``I(r) = A exp(-(r - r_hit)^2 / sigma^2)``
 with ``A = m_A beta + b_A`` (fraction of full scale) and ``sigma = m_s beta + b_s``
 (centimetres). Parameters ``[m_A, b_A, m_s, b_s]`` are the published BlueView figures.
@@ -45,8 +45,8 @@ P900_PROFILE = BeamProfile(-0.013, 0.5, 0.07, 1.81)
 class SonarModel:
     """An imaging sonar: geometry of the fan, resolution, rate, beam profile, line noise.
 
-    ``sigma_rho`` (m) and ``sigma_theta`` (rad) are the *constant* line uncertainty of SPEC
-    4.5 for lines extracted from this sensor's images (tuned once, see
+    ``sigma_rho`` (m) and ``sigma_theta`` (rad) are the *constant* line uncertainty of docs/METHOD.md
+    §4.5 for lines extracted from this sensor's images (tuned once, see
     :func:`linegraph.frontend.uncertainty.constant_covariance`).
     """
 

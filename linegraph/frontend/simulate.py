@@ -1,4 +1,4 @@
-"""2D multibeam sonar simulation: ray casting, beam profile, image artefacts (SPEC 4.2).
+"""2D multibeam sonar simulation: ray casting, beam profile, image artefacts (docs/METHOD.md §4.2).
 
 Frames: map segments are ``(N, 2, 2)`` endpoints in the map frame W (metres). The sonar
 pose ``(x, y, psi)`` places the sonar head in W (``psi`` = boresight heading, rad, CCW).
@@ -319,7 +319,7 @@ def visible_lines(image: PolarImage, segments, pose, sensor: SonarModel = MB2250
 
 
 def sample_lines(line, cov, n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` lines ``(rho, theta)`` drawn from ``N(line, cov)`` (SPEC 4.2 line-space simulation)."""
+    """``n`` lines ``(rho, theta)`` drawn from ``N(line, cov)`` (docs/METHOD.md §4.2 line-space simulation)."""
     return rng.multivariate_normal(np.asarray(line, dtype=float)[:2], np.asarray(cov, dtype=float), size=n)
 
 

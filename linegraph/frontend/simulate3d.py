@@ -1,4 +1,4 @@
-"""3D sonar simulation over a triangle mesh with Open3D's ``RaycastingScene`` (SPEC 4.2, beyond).
+"""3D sonar simulation over a triangle mesh with Open3D's ``RaycastingScene`` (docs/METHOD.md §4.2, beyond).
 
 World frame W: x, y as in the 2D maps, z up (depth is negative z), metres. The vehicle is at
 ``(x, y, z)`` with heading ``psi``. The sonar head sits at the vehicle origin on a pan-tilt

@@ -1,4 +1,4 @@
-"""Line uncertainty (SPEC 4.5): constant per sensor, Hough-accumulator region growing, and
+"""Line uncertainty (docs/METHOD.md §4.5): constant per sensor, Hough-accumulator region growing, and
 the distances used to compare covariances.
 
 All covariances are 2x2 over ``(rho, theta)`` in the head frame (m^2, m rad, rad^2).

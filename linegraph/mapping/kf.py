@@ -1,4 +1,4 @@
-"""KF line mapper on known poses: one linear Kalman filter per landmark (SPEC section 3).
+"""KF line mapper on known poses: one linear Kalman filter per landmark (docs/METHOD.md §3).
 
 Each frame's lines are associated with the map by nearest neighbour and the individual
 compatibility gate (:func:`linegraph.backends.association.associate`, the pose known

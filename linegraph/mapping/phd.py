@@ -1,4 +1,4 @@
-"""GM-PHD line mapper on known poses (Vo & Ma 2006), SPEC section 3.
+"""GM-PHD line mapper on known poses (Vo & Ma 2006), docs/METHOD.md §3.
 
 The map is the PHD (intensity) ``v(m) = sum_j w_j N(m; m_j, P_j)`` over lines
 ``m = (rho, theta)`` in W; ``sum_j w_j`` is the expected number of lines. One frame at a
@@ -46,7 +46,7 @@ from linegraph.stream import LineObservation
 
 @dataclass(frozen=True)
 class PHDConfig:
-    """GM-PHD parameters (SPEC section 3 defaults). ``clutter_rate`` is the expected number
+    """GM-PHD parameters (docs/METHOD.md §3 defaults). ``clutter_rate`` is the expected number
     of clutter lines per frame, spread uniformly over ``rho in [0, rho_max]``, all angles."""
 
     p_survival: float = 0.97

@@ -3,7 +3,7 @@
 The trajectory, odometry noise and frame times are those of :func:`linegraph.sim.scenario.simulate`
 for the same seed; only the sensor differs. At each frame a multibeam image (MB2250 by
 default, with background noise, speckle, dropouts and ghosts) is ray-cast from the sonar
-pose, turned into first-peak points (SPEC 4.3) and into lines by the frontend's extractor
+pose, turned into first-peak points (docs/METHOD.md §4.3) and into lines by the frontend's extractor
 (split and merge on category c by default); lines are moved to the vehicle frame through the
 sensor mounting. Nothing of the ground truth reaches the backend.
 """
