@@ -101,38 +101,33 @@ def _is_pd(A: np.ndarray) -> bool:
         return False
 
 
-def checked_block(P: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """``P`` after checking that its block ``P[idx, idx]`` (what an update just changed) is
-    positive definite; a failure within round-off is repaired on the whole ``P`` by
-    :func:`floor_eigenvalues`, anything worse is a :class:`DataError`. A Cholesky factorisation
-    of the small block: cheap enough for every update."""
-    if _is_pd(P[np.ix_(idx, idx)]):
-        return P
-    P = floor_eigenvalues(P, "the state covariance")
-    if not _is_pd(P[np.ix_(idx, idx)]):
-        raise DataError("the state covariance is not positive definite even after the eigenvalue floor")
-    return P
-
-
 def checked_state(x: np.ndarray, P: np.ndarray, full: bool = False) -> np.ndarray:
     """``P`` after checking the state: ``x`` finite, ``P``'s diagonal finite and positive, the
     pose block and every landmark's 2x2 marginal positive definite -- ``O(N)``, run at every
     keyframe -- and with ``full``, ``P`` itself (one ``O(N^3)`` Cholesky factorisation: the
     state can hold hundreds of landmarks, so only at the end of a run). A failure within
     round-off is repaired by :func:`floor_eigenvalues`, anything worse is a :class:`DataError`."""
-    if not np.all(np.isfinite(x)):
+    if not np.isfinite(x).all():
         raise DataError("the estimate became non-finite; look for absurd values or covariances in the input")
-    d = np.diag(P)
-    if not np.all(np.isfinite(d)):
+    d = P.diagonal()
+    if not np.isfinite(d).all():
         raise DataError("the covariance became non-finite; look for absurd covariances in the input")
-    off = np.diagonal(P, offset=1)[3::2]                       # P[rho_i, theta_i]
-    marginals_pd = np.all(d > 0) and np.all(d[3::2] * d[4::2] > off * off)
-    if marginals_pd and _is_pd(P[:3, :3]) and (not full or _is_pd(P)):
+    if _marginals_pd(P, d) and (not full or _is_pd(P)):
         return P
     P = floor_eigenvalues(P, "the state covariance")
     if full and not _is_pd(P):
         raise DataError("the state covariance is not positive definite even after the eigenvalue floor")
     return P
+
+
+def _marginals_pd(P: np.ndarray, d: np.ndarray) -> bool:
+    """Every variance positive, every landmark's 2x2 marginal and the pose block positive
+    definite (Sylvester: leading minors ``> 0``; in floats, a keyframe's check costs ~10 us)."""
+    off = P.diagonal(1)[3::2]                                  # P[rho_i, theta_i]
+    if not (d.min() > 0 and (d[3::2] * d[4::2] - off * off > 0).all()):
+        return False
+    (a, b, c), (_, e, f), (_, _, i) = P[:3, :3].tolist()
+    return a * e - b * b > 0 and a * (e * i - f * f) - b * (b * i - f * c) + c * (b * f - e * c) > 0
 
 
 def kalman_update(x: np.ndarray, P: np.ndarray, cols: np.ndarray, Hc: np.ndarray, nu: np.ndarray,
@@ -282,11 +277,12 @@ class LineFilterSlam(Backend):
       the update is applied;
     * every predict: the heading standard deviation the odometry added since the last keyframe
       ``<= HEADING_SD_MAX`` (1 rad, :func:`~linegraph.backends.base.check_heading_growth`);
-    * every line update: the pose-landmark block it changed positive definite
-      (:func:`checked_block`); every keyframe: ``x`` finite, ``P``'s diagonal, pose block and
-      landmark marginals sound (:func:`checked_state`, ``O(N)``); the end of the run
-      (:meth:`finish`): all of ``P`` positive definite. A failure within round-off is repaired
-      by an eigenvalue floor (:func:`floor_eigenvalues`), anything else is an error;
+    * every keyframe: ``x`` finite, ``P``'s diagonal, pose block and landmark marginals sound
+      (:func:`checked_state`, ``O(N)``); the end of the run (:meth:`finish`): all of ``P``
+      positive definite; the UKF's square roots of the blocks it reads, at every step. A
+      failure within round-off is repaired by an eigenvalue floor (:func:`floor_eigenvalues`),
+      anything else is an error (an update meeting a ``P`` broken along its ``H`` fails on
+      ``S`` first);
     * floating-point overflow or invalid operations inside a step raise rather than warn.
     """
 
@@ -403,7 +399,6 @@ class LineFilterSlam(Backend):
             if self.config.robust is not None:
                 obs = self._robust_observation(obs, j)
             self._update_line(obs, j)
-            self.P = checked_block(self.P, np.concatenate([np.arange(3), self.slots(j)]))
             self._normalise()
             self._notify_line(len(self._times), j, obs, False)
         self._sync_landmarks()

@@ -100,8 +100,9 @@ class FilterConfig:
     #: a line or compass innovation with a larger NIS nu^T S^-1 nu stops the run (DataError):
     #: 1e4 is a 100-sigma innovation (chi2 tail ~e^-5000), which neither an outlier that passed
     #: the association gate nor round-off explains -- the covariances no longer describe the
-    #: errors (over-confident R or Q). Valid runs stay below 15 (marina, loop, filter-slam);
-    #: R x 1e-4 reaches 3e4 and ends worse than dead reckoning. inf disables the check
+    #: errors (over-confident R or Q). Valid runs stay below 15 (marina, loop, filter-slam; the
+    #: pier experiment, whose passive EKF diverges, reaches 551); R x 1e-4 reaches 2e4 (and,
+    #: ungated, ends worse than dead reckoning). inf disables the check
     max_nis: float = 1e4
 
     def __post_init__(self) -> None:
