@@ -17,7 +17,6 @@ import argparse
 import importlib
 import json
 import os
-import re
 import sys
 from typing import Callable, Sequence
 
@@ -192,16 +191,6 @@ def _run(command: str, rest: Sequence[str]) -> int:
     return _registered(EXPERIMENTS, "experiment", rest)
 
 
-_NUMPY_SCALAR = re.compile(r"np\.(?:float|int|uint|bool_?)\d*\(([^()]*)\)")
-
-
-def one_line(exc: BaseException, limit: int = 400) -> str:
-    """An exception's message on one line: newlines folded, numpy scalar reprs shown as plain
-    numbers, cut at ``limit`` characters."""
-    text = _NUMPY_SCALAR.sub(r"\1", " ".join(str(exc).split())) or type(exc).__name__
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Exit codes: 0 done, 2 bad input or settings (one line on stderr), 130 interrupted, 1 a bug
     (one line too; ``LINEGRAPH_DEBUG=1`` shows the traceback)."""
@@ -210,7 +199,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    from linegraph.errors import LinegraphError
+    from linegraph.errors import LinegraphError, one_line
 
     try:
         return _run(args.command, args.rest)

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any, Optional
 
 from linegraph.outdir import atomic_write_text
-from linegraph.config import add_config_arguments, apply_overrides, dump_json, format_defaults, load_config_file, merge
+from linegraph.config import add_config_arguments, dump_json, format_defaults, resolve
 
 
 def command_parser(prog: str, description: str, config_cls: Optional[type] = None) -> argparse.ArgumentParser:
@@ -69,16 +69,13 @@ def _nested(key: str, value: Any) -> dict:
 
 def command_config(config_cls: type, args: argparse.Namespace, base: Any = None):
     """``base`` (default ``config_cls()``) <- the ``--config`` file <- the named flags given <- ``--set``."""
-    cfg = config_cls() if base is None else base
-    if getattr(args, "config", None):
-        cfg = merge(cfg, load_config_file(args.config), where=str(args.config))
     names = getattr(args, "_flag_names", None) or {}
+    flags = []
     for dest, value in sorted(vars(args).items()):
         if dest.startswith("flag__") and value is not None:
             key = dest[len("flag__"):].replace("__", ".")
-            where = names.get(dest, f"--{key.split('.')[-1].replace('_', '-')}")
-            cfg = merge(cfg, _nested(key, value), where=where)
-    return apply_overrides(cfg, getattr(args, "set", None) or [])
+            flags.append((_nested(key, value), names.get(dest, f"--{key.split('.')[-1].replace('_', '-')}")))
+    return resolve(config_cls, args, base, flags)
 
 
 def comma_list(text: str) -> tuple[str, ...]:

@@ -581,15 +581,18 @@ def add_config_arguments(parser):
     return parser
 
 
-def resolve(cls, args, base=None):
+def resolve(cls, args, base=None, flags=()):
     """The config of one command: ``base`` (default ``cls()``) <- the ``--config`` file <- the
-    ``--set`` items of the parsed ``args``, in that order."""
+    named ``flags`` (``(overrides dict, where)`` pairs, e.g. ``--seed``) <- the ``--set`` items of
+    the parsed ``args``, in that order."""
     cfg = cls() if base is None else base
     if not isinstance(cfg, cls):
         raise TypeError(f"resolve: base is a {type(cfg).__name__}, not a {cls.__name__}")
     path = getattr(args, "config", None)
     if path:
         cfg = merge(cfg, load_config_file(path), where=str(path))
+    for overrides, where in flags:
+        cfg = merge(cfg, overrides, where=where)
     return apply_overrides(cfg, getattr(args, "set", None) or [])
 
 

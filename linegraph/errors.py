@@ -1,4 +1,16 @@
-"""The one root exception type of linegraph; the CLI maps it to a clean exit code."""
+"""The one root exception type of linegraph (the CLI maps it to a clean exit code), and the one
+way a message is put on one line."""
+
+import re
+
+_NUMPY_SCALAR = re.compile(r"np\.(?:float|int|uint|bool_?)\d*\(([^()]*)\)")
+
+
+def one_line(exc: BaseException | str, limit: int = 400) -> str:
+    """An exception's (or any) text on one line for a message: whitespace runs folded, numpy
+    scalar reprs (``np.float64(0.5)``) shown as plain numbers, cut to ``limit`` characters."""
+    text = _NUMPY_SCALAR.sub(r"\1", " ".join(str(exc).split())) or type(exc).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 class LinegraphError(Exception):

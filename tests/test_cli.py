@@ -122,7 +122,7 @@ def test_help_lists_every_default_and_scenarios_are_listed(capsys):
 
 
 def test_errors_are_one_line_without_numpy_reprs():
-    from linegraph.cli import one_line
+    from linegraph.errors import one_line
 
     exc = ValueError(f"sigma {np.float64(0.5)!r} at index {np.int64(3)!r}\nand more")
     assert one_line(exc) == "sigma 0.5 at index 3 and more"

@@ -24,7 +24,7 @@ from typing import ClassVar, Sequence
 import numpy as np
 
 from linegraph.backends.config import BackendConfig
-from linegraph.errors import DataError
+from linegraph.errors import DataError, one_line
 from linegraph.stream import Control, Estimate, Heading, LineObservation, LineScan
 
 
@@ -128,11 +128,11 @@ def step_error(backend: str, where: str, exc: BaseException) -> DataError:
     """One one-line :class:`DataError` ``"<backend>: <where>: <cause>"`` for ``exc`` (one of
     :data:`STEP_ERRORS`)."""
     if isinstance(exc, np.linalg.LinAlgError):
-        cause = f"a matrix factorisation failed ({one_line(exc)}); look for degenerate covariances in the input"
+        cause = f"a matrix factorisation failed ({one_line(exc, 300)}); look for degenerate covariances in the input"
     elif isinstance(exc, FloatingPointError):
-        cause = f"floating-point {one_line(exc)}; look for absurd values or covariances in the input"
+        cause = f"floating-point {one_line(exc, 300)}; look for absurd values or covariances in the input"
     else:
-        cause = one_line(exc)
+        cause = one_line(exc, 300)
     return DataError(f"{backend}: {where}: {cause}")
 
 
@@ -150,7 +150,3 @@ def reported_as(backend: str, where: str) -> Iterator[None]:
         raise step_error(backend, where, exc) from exc
 
 
-def one_line(exc: BaseException, limit: int = 300) -> str:
-    """An exception's message on one line (whitespace runs collapsed), cut at ``limit`` characters."""
-    text = " ".join(str(exc).split())
-    return text if len(text) <= limit else text[:limit] + "..."

@@ -22,13 +22,13 @@ from typing import Optional
 import numpy as np
 
 from linegraph.backends.association import associate, merge_extent, observation_endpoints_world
-from linegraph.backends.base import (Backend, PoseBelief, check_heading_growth, initial_covariance, one_line,
-                                     reported_as, step_error)
+from linegraph.backends.base import (Backend, PoseBelief, check_heading_growth, initial_covariance, reported_as,
+                                     step_error)
 from linegraph.backends.config import BackendConfig
 from linegraph.factors.gtsam_factors import (
     HeadingFactor, LineFactor, ScaledOdometryFactor, line_noise_model, odometry_factor,
 )
-from linegraph.errors import DataError
+from linegraph.errors import DataError, one_line
 from linegraph.factors.odometry import OdometryPreintegrator
 from linegraph.geometry import compose, rot2
 from linegraph.line_model import to_world

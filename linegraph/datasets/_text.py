@@ -16,7 +16,7 @@ One reader serves every text log (DVL, MTi, DGPS, PID, SETUP, IS_timestamps and 
   :func:`check_gaps`, which name the file and line of the first row outside them).
 
 Messages are one line: numbers are printed as plain decimals (never a numpy repr) and an
-exception text quoted from below is folded onto one line (:func:`one_line`).
+exception text quoted from below is folded onto one line (:func:`linegraph.errors.one_line`).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from typing import Iterator, Sequence
 
 import numpy as np
 
-from linegraph.errors import ConfigError, DataError
+from linegraph.errors import ConfigError, DataError, one_line
 
 #: Rows converted to floats at once; bounds the memory of the token lists (the raw sonar
 #: log has 503 fields per row).
@@ -75,7 +75,7 @@ def read_text(path: str | os.PathLike) -> str:
         raw = gzip.decompress(p.read_bytes()) if p.name.endswith(".gz") else p.read_bytes()
     except (OSError, EOFError) as exc:  # missing file, or a corrupt/truncated gzip stream
         kind = MarinaFileMissing if isinstance(exc, FileNotFoundError) else MarinaFormatError
-        raise kind(f"{p}: cannot read: {one_line(exc)}") from exc
+        raise kind(f"{p}: cannot read: {one_line(exc, 200)}") from exc
     return raw.decode("latin-1")
 
 
@@ -248,12 +248,6 @@ def order_rows(time: np.ndarray, lines: np.ndarray, path: str, policy: str) -> n
                   f"{n_dup} duplicate times; sorted, duplicates dropped (first row kept)",
                   MarinaFormatWarning, stacklevel=3)
     return order[keep]
-
-
-def one_line(exc: BaseException | str, limit: int = 200) -> str:
-    """An exception's (or any) text on one line, at most ``limit`` characters, for a message."""
-    text = " ".join(str(exc).split())
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def check_range(values: np.ndarray, lines: np.ndarray, path: str, what: str, lo: float, hi: float,

@@ -34,7 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from linegraph.data import marina_dir
-from linegraph.datasets._text import MarinaFileMissing, MarinaFormatError, one_line
+from linegraph.datasets._text import MarinaFileMissing, MarinaFormatError
+from linegraph.errors import one_line
 from linegraph.limits import LIMITS
 from linegraph.datasets.marina_nav import (DgpsLog, DvlLog, MtiLog, PidLog, PingTimes, SonarSetup,
                                            load_dgps, load_dvl, load_mti, load_pid, load_ping_times,
@@ -187,7 +188,7 @@ def _open_bundle(path) -> dict[str, np.ndarray]:
     except Exception as exc:  # noqa: BLE001 -- parsing damaged bytes fails in many ways (zip CRC, zlib,
         # an npy header that does not parse: SyntaxError, TokenError; a shape too big to allocate): all mean
         # the same for the reader, an archive it cannot read
-        raise MarinaFormatError(f"{path}: cannot read scan bundle: {type(exc).__name__}: {one_line(exc)}") from exc
+        raise MarinaFormatError(f"{path}: cannot read scan bundle: {type(exc).__name__}: {one_line(exc, 200)}") from exc
 
 
 def _check_bundle_shapes(d: dict[str, np.ndarray], path) -> None:

@@ -25,11 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from linegraph.datasets._text import (MarinaFormatError, check_range, iter_table_chunks, one_line, read_text,
+from linegraph.datasets._text import (MarinaFormatError, check_range, iter_table_chunks, read_text,
                                       rows_to_float)
 from linegraph.limits import LIMITS
 from linegraph.datasets.marina_nav import PingTimes
 from linegraph.geometry import wrap_angle
+from linegraph.errors import one_line
 
 #: Pings per 360-degree head turn, and range bin size (m).
 PINGS_PER_SCAN = 200
@@ -179,7 +180,7 @@ def _pcd_header(lines: list[str], path) -> tuple[dict[str, tuple[int, list[str]]
             continue
         key = parts[0].upper()
         if key not in _PCD_KEYS:
-            raise MarinaFormatError(f"{path}:{i + 1}: unexpected PCD header line {one_line(line)!r}")
+            raise MarinaFormatError(f"{path}:{i + 1}: unexpected PCD header line {one_line(line, 200)!r}")
         if key in header:
             raise MarinaFormatError(f"{path}:{i + 1}: PCD header repeats {key} (first at line {header[key][0]})")
         header[key] = (i + 1, parts[1:])
