@@ -196,6 +196,18 @@ def inverse_transform_points(pose: Sequence[float], points) -> np.ndarray:
     return (p - np.asarray(pose[:2], dtype=float)) @ rot2(pose[2])
 
 
+def compensate(q: np.ndarray, poses_p: np.ndarray, pose_ref: np.ndarray) -> np.ndarray:
+    """Motion compensation of points seen over time: ``q_ref = T_ref^-1 T_p q`` for points ``q``
+    (P, 2), each in the body frame at its own pose ``poses_p[i]`` (P, 3), into the body frame at
+    ``pose_ref`` (an MSIS turn or sector moved to its last ping)."""
+    c, s = np.cos(poses_p[:, 2]), np.sin(poses_p[:, 2])
+    wx = poses_p[:, 0] + c * q[:, 0] - s * q[:, 1]
+    wy = poses_p[:, 1] + s * q[:, 0] + c * q[:, 1]
+    dx, dy = wx - pose_ref[0], wy - pose_ref[1]
+    cr, sr = np.cos(pose_ref[2]), np.sin(pose_ref[2])
+    return np.column_stack([cr * dx + sr * dy, -sr * dx + cr * dy])
+
+
 def angle_diff(a, b):
     """Wrapped difference ``a - b`` in ``(-pi, pi]``."""
     return wrap_angle(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))

@@ -8,7 +8,8 @@ import pytest
 from linegraph.pipeline.evaluate import align_first_window
 from linegraph.marina.navigation import NavConfig, dead_reckon, navigation_events, navigation_series
 from linegraph.frontend.msis_hough import MsisHoughParams
-from linegraph.marina.scans import ScanConfig, compensate, head_to_vehicle, scan_lines
+from linegraph.geometry import compensate
+from linegraph.marina.scans import ScanConfig, head_to_vehicle, scan_lines
 from linegraph.stream import Control, Heading
 
 

@@ -28,6 +28,7 @@ import numpy as np
 
 from linegraph.frontend import extract_lines
 from linegraph.frontend.msis_hough import MsisHoughParams
+from linegraph.geometry import compensate
 from linegraph.stream import LineObservation, LineScan
 
 
@@ -46,16 +47,6 @@ class ScanConfig:
     confirm_gate: float = 0.0
     #: the wall-line extractor (frontend ``msis_hough``); defaults and their reasons are there
     lines: MsisHoughParams = field(default_factory=MsisHoughParams)
-
-
-def compensate(q: np.ndarray, poses_p: np.ndarray, pose_ref: np.ndarray) -> np.ndarray:
-    """``q_ref = T_ref^-1 T_p q`` for points ``q`` (P, 2) in V at their ping poses (P, 3)."""
-    c, s = np.cos(poses_p[:, 2]), np.sin(poses_p[:, 2])
-    wx = poses_p[:, 0] + c * q[:, 0] - s * q[:, 1]
-    wy = poses_p[:, 1] + s * q[:, 0] + c * q[:, 1]
-    dx, dy = wx - pose_ref[0], wy - pose_ref[1]
-    cr, sr = np.cos(pose_ref[2]), np.sin(pose_ref[2])
-    return np.column_stack([cr * dx + sr * dy, -sr * dx + cr * dy])
 
 
 def head_to_vehicle(head_angle: np.ndarray, r: np.ndarray, cfg: ScanConfig) -> np.ndarray:

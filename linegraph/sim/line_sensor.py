@@ -16,10 +16,8 @@ from typing import Sequence
 
 import numpy as np
 
-from linegraph.geometry import (
-    Segment, compose, inverse_transform_points, project_interval, segment_from_interval, transform_points,
-)
-from linegraph.line_model import to_world
+from linegraph.frontend.scan import sensor_line_to_vehicle
+from linegraph.geometry import Segment, compose, inverse_transform_points
 from linegraph.stream import LineObservation
 
 
@@ -108,12 +106,3 @@ def observe_lines(pose: Sequence[float], walls: np.ndarray, cfg: LineSensorConfi
         obs.append(sensor_line_to_vehicle(mount, noisy, cfg.R, local))
         ids.append(wall)
     return obs, ids
-
-
-def sensor_line_to_vehicle(mount: Sequence[float], z_sensor, R_sensor: np.ndarray, ends_sensor: np.ndarray) -> LineObservation:
-    """A sensor-frame line (with the two points bounding its extent) as a vehicle-frame
-    observation: ``z_v = g_mount(z)``, ``R_v = G_z R G_z^T``, extent projected on ``z_v``."""
-    z_v, _, G_z = to_world(mount, z_sensor)
-    ends_v = transform_points(mount, ends_sensor)
-    seg = segment_from_interval(z_v, project_interval(z_v, ends_v))
-    return LineObservation(np.array([seg.rho, seg.theta]), G_z @ np.asarray(R_sensor, float) @ G_z.T, seg)

@@ -19,7 +19,7 @@ from linegraph.frontend.image import extract_points
 from linegraph.frontend.sensors import MB2250, SonarModel
 from linegraph.frontend.simulate import simulate_image
 from linegraph.geometry import compose
-from linegraph.sim.line_sensor import sensor_line_to_vehicle
+from linegraph.frontend.scan import sensor_line_to_vehicle
 from linegraph.sim.scenario import Scenario, Simulation, simulate
 from linegraph.stream import LineScan
 

@@ -1,0 +1,134 @@
+"""A sonar frame as a keyframe: lines found in the sonar's frame, moved into the vehicle's.
+
+* :func:`frame_to_scan` -- one frame (bearings, ranges, optional intensities, the sonar's
+  mounting in the vehicle frame) to a :class:`~linegraph.stream.LineScan`; what a user with
+  their own sonar calls, and what ``linegraph run`` calls for every multibeam message.
+* :func:`sensor_line_to_vehicle` -- one sensor-frame line as a vehicle-frame observation.
+* :func:`frame_thresholds` -- extractor settings derived from the frame itself (beam
+  spacing, range, measured noise), so a 30-m sonar with 5-cm noise gets thresholds that fit
+  it instead of the 10-m, 1-cm defaults of :class:`~linegraph.frontend.fitting.LineParams`.
+
+Mounting: the sonar frame S sits at ``mount = (x, y, yaw)`` in the vehicle frame V (REP-103:
+x forward, y left, yaw counter-clockwise, docs/METHOD.md §0). A line ``z_s = (rho, theta)`` in
+S is ``z_v = g_mount(z_s)`` in V with covariance ``G_z R G_z^T`` (docs/METHOD.md §2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+from linegraph.frontend import extract_lines
+from linegraph.geometry import project_interval, segment_from_interval, transform_points
+from linegraph.line_model import to_world
+from linegraph.stream import LineObservation, LineScan
+
+#: Gaussian consistency factor of the median absolute value: sigma = 1.4826 * median(|e|)
+_MAD = 1.4826
+
+
+def sensor_line_to_vehicle(mount: Sequence[float], z_sensor, R_sensor: np.ndarray,
+                           ends_sensor: np.ndarray) -> LineObservation:
+    """A sensor-frame line (with the two points bounding its extent) as a vehicle-frame
+    observation: ``z_v = g_mount(z)``, ``R_v = G_z R G_z^T``, extent projected on ``z_v``."""
+    z_v, _, G_z = to_world(mount, z_sensor)
+    ends_v = transform_points(mount, ends_sensor)
+    seg = segment_from_interval(z_v, project_interval(z_v, ends_v))
+    return LineObservation(np.array([seg.rho, seg.theta]), G_z @ np.asarray(R_sensor, float) @ G_z.T, seg)
+
+
+@dataclass(frozen=True)
+class FrameThresholds:
+    """What :func:`frame_thresholds` measured and the split-and-merge settings it derived.
+
+    ``noise`` (m): the returns' scatter about the surface they lie on; ``spacing`` (m): the
+    median distance between neighbouring returns on one surface; ``samples``: the point
+    triples the noise was measured on (0: too few, the floors below were used).
+    """
+
+    noise: float
+    spacing: float
+    samples: int
+    split_threshold: float
+    max_gap: float
+    assign_distance: float
+    merge_distance: float
+    merge_gap: float
+    sigma_rho: float
+
+    def params(self) -> dict:
+        """The settings as :func:`~linegraph.frontend.extract_lines` keywords (``split_merge``)."""
+        d = asdict(self)
+        for k in ("noise", "spacing", "samples"):
+            d.pop(k)
+        return d
+
+
+def _chord_distances(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For consecutive returns ``p_{i-1}, p_i, p_{i+1}``: the distance of ``p_i`` from the chord
+    ``p_{i-1} p_{i+1}`` and the chord's length."""
+    ax, ay = x[2:] - x[:-2], y[2:] - y[:-2]
+    chord = np.hypot(ax, ay)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.abs(ax * (y[1:-1] - y[:-2]) - ay * (x[1:-1] - x[:-2])) / chord
+    return d, chord
+
+
+def frame_thresholds(bearings, ranges, floor: Optional[dict] = None) -> FrameThresholds:
+    """Split-and-merge thresholds measured on one frame (one return per beam, sorted by bearing).
+
+    The spacing ``s`` is the median neighbour distance where the bearing step is one beam's
+    (``r * db``, larger at oblique incidence). The noise: for three consecutive returns on one
+    surface the middle one's distance ``d`` from the outer two's chord is, for independent
+    errors of standard deviation ``sigma`` across the surface, ``N(0, 1.5 sigma^2)``, so
+    ``sigma = 1.4826 median(|d|) / sqrt(1.5)`` over the triples whose chord is at most ``4 s``
+    (the same surface; a corner or a jump to another wall is an outlier the median ignores).
+    Then (each no lower than the :class:`~linegraph.frontend.fitting.LineParams` default,
+    ``floor``)::
+
+        split_threshold = 4 sigma          max_gap = 3 s + 4 sigma
+        assign_distance = 3 sigma          merge_distance = 2 sigma
+        merge_gap = 2 max_gap              sigma_rho = sigma (the line's constant covariance)
+    """
+    from linegraph.frontend.fitting import LineParams
+
+    base = LineParams()
+    floor = {"split_threshold": 0.05, "max_gap": base.max_gap, "assign_distance": base.assign_distance,
+             "merge_distance": base.merge_distance, "merge_gap": base.merge_gap,
+             "sigma_rho": base.sigma_rho, **(floor or {})}
+    b, r = np.asarray(bearings, float), np.asarray(ranges, float)
+    order = np.argsort(b, kind="stable")
+    b, r = b[order], r[order]
+    x, y = r * np.cos(b), r * np.sin(b)
+    step = np.hypot(np.diff(x), np.diff(y))
+    spacing = float(np.median(step)) if step.size else 0.0
+    noise, n = 0.0, 0
+    if b.size >= 3:
+        d, chord = _chord_distances(x, y)
+        same = np.isfinite(d) & (chord <= 4.0 * max(spacing, 1e-9))
+        n = int(same.sum())
+        if n >= 5:
+            noise = float(_MAD * np.median(d[same]) / np.sqrt(1.5))
+    max_gap = max(floor["max_gap"], 3.0 * spacing + 4.0 * noise)
+    return FrameThresholds(
+        noise, spacing, n, split_threshold=max(floor["split_threshold"], 4.0 * noise), max_gap=max_gap,
+        assign_distance=max(floor["assign_distance"], 3.0 * noise),
+        merge_distance=max(floor["merge_distance"], 2.0 * noise),
+        merge_gap=max(floor["merge_gap"], 2.0 * max_gap), sigma_rho=max(floor["sigma_rho"], noise))
+
+
+def frame_to_scan(t: float, bearings, ranges, intensities=None, mount: Sequence[float] = (0.0, 0.0, 0.0),
+                  method: str = "split_merge", **params) -> LineScan:
+    """The lines of one sonar frame as a vehicle-frame :class:`~linegraph.stream.LineScan` at ``t``.
+
+    ``bearings`` (rad, CCW from the sonar's x axis), ``ranges`` (m) and ``intensities`` as
+    :func:`~linegraph.frontend.extract_lines` takes them (invalid returns already removed);
+    ``mount`` the sonar's pose in the vehicle frame ``(x m, y m, yaw rad)``, including the pan
+    of a pan-tilt unit; ``params`` the extractor's settings (``**frame_thresholds(...).params()``
+    for settings measured on the frame).
+    """
+    lines = extract_lines(bearings, ranges, intensities, method=method, **params)
+    return LineScan(float(t), tuple(sensor_line_to_vehicle(mount, ln.as_array(), ln.cov, ln.segment.endpoints())
+                                    for ln in lines))
