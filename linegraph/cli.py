@@ -42,6 +42,7 @@ COMMANDS: dict[str, str] = {
     "simulate": "simulate the scenario, run SLAM on it and write results (linegraph simulate --help)",
     "marina": "SLAM on the St. Pere Pescador marina log (linegraph marina --help)",
     "scenarios": "list the simulated scenarios shipped with the package",
+    "run": "SLAM on a ROS 1 / ROS 2 bag of your own vehicle (linegraph run --bag PATH --config vehicle.toml)",
     "bag-info": "the topics, message types, rates and time span of a ROS 1 / ROS 2 bag (linegraph bag-info PATH)",
     "bench": f"benchmarks, each against a baseline measured in the same run: {', '.join(BENCHMARKS)}",
     "experiment": f"experiments of the thesis and studies: {', '.join(EXPERIMENTS)}",
@@ -122,6 +123,39 @@ def marina_main(argv: Sequence[str]) -> int:
     return 0
 
 
+def run_main(argv: Sequence[str]) -> int:
+    """``linegraph run``: one backend on a bag, with the vehicle config."""
+    from linegraph.backends import BACKEND_NAMES
+    from linegraph.commandline import add_flag, command_config, command_parser
+    from linegraph.jobs.run import RunConfig, dry_run, run_bag
+
+    p = command_parser("linegraph run", "SLAM on a ROS 1 bag, a ROS 2 bag folder (sqlite3 or MCAP) or a single "
+                       ".mcap / .db3 file; the vehicle config (--config vehicle.toml) names the topics and the "
+                       "sonar's mounting (docs/OWN_DATA.md).", RunConfig)
+    p.add_argument("--bag", required=True, help="the bag")
+    add_flag(p, "--backend", RunConfig, "backend_name", "estimator", choices=BACKEND_NAMES)
+    p.add_argument("--online", action="store_true",
+                   help="replay the bag message by message through the online API and report latency")
+    p.add_argument("--dry-run", action="store_true", help="list the bag's topics and the ones the config uses; run nothing")
+    p.add_argument("--out", default=None, help="output folder (required unless --dry-run)")
+    p.add_argument("--no-plot", action="store_true", help="skip the PNGs")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    cfg = command_config(RunConfig, args)
+    if args.dry_run:
+        print(dry_run(cfg, args.bag))
+        return 0
+    if not args.out:
+        raise CliError("--out is required (or --dry-run)")
+    m = run_bag(cfg, args.bag, out=args.out, plot=not args.no_plot, progress=not args.quiet, online=args.online).metrics
+    keys = ["xy_error_mean", "xy_error_max", "dr_xy_error_mean", "ratio_to_dr_mean", "keyframes", "landmarks",
+            "odometry_scale", "runtime_s", "realtime_factor", "latency_keyframe_ms_median", "latency_keyframe_ms_p95",
+            "latency_keyframe_ms_max"]
+    print(" ".join(f"{k}={m[k]:.3g}" for k in keys if k in m))
+    print(f"results written to {args.out}")
+    return 0
+
+
 def scenarios_main(argv: Sequence[str]) -> int:
     """``linegraph scenarios``: every shipped scenario with its description."""
     from linegraph.commandline import command_parser
@@ -184,6 +218,8 @@ def _run(command: str, rest: Sequence[str]) -> int:
         return marina_main(rest)
     if command == "scenarios":
         return scenarios_main(rest)
+    if command == "run":
+        return run_main(rest)
     if command == "bag-info":
         return bag_info_main(rest)
     if command == "bench":

@@ -13,8 +13,8 @@ PACKAGE = Path(linegraph.__file__).parent
 #: entry and the ones before it. The frontend, for one, knows nothing of simulation,
 #: estimation or applications.
 LAYERS = ("<root>", "errors", "limits", "outdir", "geometry", "config", "commandline", "jsonio", "data", "plotting",
-          "line_model", "robust", "stream", "recording", "factors", "frontend", "datasets", "bags", "sim", "backends",
-          "mapping", "attention", "marina", "pipeline", "jobs", "experiments", "bench", "studies", "cli")
+          "line_model", "robust", "stream", "recording", "factors", "frontend", "datasets", "bags", "vehicle", "sim", "backends",
+          "mapping", "attention", "marina", "pipeline", "online", "jobs", "experiments", "bench", "studies", "cli")
 
 
 def module_name(path: Path) -> str:

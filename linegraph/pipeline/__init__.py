@@ -8,9 +8,9 @@
 """
 
 from linegraph.pipeline.evaluate import Score, score
-from linegraph.pipeline.job import JobResult, run_job
+from linegraph.pipeline.job import JobResult, complete_job, run_job
 from linegraph.pipeline.loop import Hook, RunResult, feed, run
 from linegraph.pipeline.outputs import read_tum, write_outputs, write_tum
 
-__all__ = ["Hook", "JobResult", "RunResult", "Score", "feed", "read_tum", "run", "run_job", "score",
+__all__ = ["Hook", "JobResult", "RunResult", "complete_job", "Score", "feed", "read_tum", "run", "run_job", "score",
            "write_outputs", "write_tum"]

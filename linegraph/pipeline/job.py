@@ -1,8 +1,9 @@
 """One job for every command that runs a backend over a recording and writes its folder.
 
-``run_job`` makes the backend, runs the loop, runs dead reckoning on the same events as the
-baseline to beat, scores both against the truth (when there is one) with the recording's
-evaluation, collects the metrics and writes the outputs (:mod:`linegraph.pipeline.outputs`).
+``run_job`` makes the backend, runs the loop and hands the run to ``complete_job``, which
+runs dead reckoning on the same events as the baseline to beat, scores both against the truth
+(when there is one) with the recording's evaluation, collects the metrics and writes the
+outputs (:mod:`linegraph.pipeline.outputs`).
 """
 
 from __future__ import annotations
@@ -61,8 +62,17 @@ def run_job(recording: Recording, backend_name: str, backend_config: BackendConf
         backend.add_observer(obs)
     result = run(backend, recording.events, progress=progress, total=len(recording.events),
                  desc=f"{recording.name} {backend_name}")
-    metrics = run_metrics(backend_name, result)
-    metrics.update(recording.info)
+    return complete_job(recording, backend_name, backend_config, result, out, config, plot)
+
+
+def complete_job(recording: Recording, backend_name: str, backend_config: BackendConfig, result: RunResult,
+                 out: Optional[str | Path] = None, config: Optional[dict] = None, plot: bool = True,
+                 metrics: Optional[dict[str, Any]] = None) -> JobResult:
+    """Score a finished run of ``backend_name`` over ``recording`` and write ``out`` when given.
+
+    The second half of :func:`run_job`, for a run made elsewhere (the online API replays a
+    bag message by message); ``metrics`` are added to the run's own (online latency)."""
+    metrics = {**run_metrics(backend_name, result), **recording.info, **(metrics or {})}
     job = JobResult(metrics, result, None)
     if recording.truth is not None:
         _score_against_truth(job, recording, backend_name, backend_config)

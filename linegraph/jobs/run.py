@@ -1,0 +1,97 @@
+"""``linegraph run``: SLAM on a ROS 1 / ROS 2 bag of your own vehicle.
+
+The bag is read with the vehicle config (:class:`~linegraph.vehicle.VehicleConfig`: topics,
+sonar mounting, everything else defaulted) and run through one backend, either as a replay
+of the whole bag (:func:`linegraph.vehicle.bag_recording`, then the pipeline's loop) or
+message by message through the online API (:class:`linegraph.online.OnlineSlam`, with the
+per-message latency in the metrics). Outputs as every run folder
+(:mod:`linegraph.pipeline.outputs`); with ground truth, errors after a rigid fit over the
+first ``vehicle.align_window`` s, beside dead reckoning on the same events.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Optional
+
+from linegraph.backends import BACKEND_NAMES, BackendConfig
+from linegraph.bags import bag_info, read_samples
+from linegraph.config import to_dict
+from linegraph.errors import ConfigError, DataError
+from linegraph.online import OnlineSlam, vehicle_backend_config
+from linegraph.pipeline import JobResult, complete_job, run_job
+from linegraph.pipeline.outputs import check_run_folder
+from linegraph.recording import Evaluation, Recording
+from linegraph.vehicle import VehicleConfig, bag_recording
+from linegraph.vehicle.source import frontend_info, truth_from_samples, warn_silent_frames
+
+
+@dataclass(frozen=True)
+class RunConfig(VehicleConfig):
+    """What ``linegraph run`` runs: the vehicle (its fields at the top level, so the minimal
+    vehicle.toml is ``[topics]`` and ``[sonar]``), the estimator and the backend's settings."""
+
+    #: which estimator runs (dr, isam2, batch, ekf, ukf)
+    backend_name: str = "isam2"
+    #: defaults for a vehicle nobody tuned them for (linegraph.online.vehicle_backend_config)
+    backend: BackendConfig = field(default_factory=vehicle_backend_config)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.backend_name not in BACKEND_NAMES:
+            raise ConfigError(f"unknown backend {self.backend_name!r}; choose from {', '.join(BACKEND_NAMES)}")
+
+    @property
+    def vehicle(self) -> VehicleConfig:
+        """The vehicle part alone."""
+        return VehicleConfig(**{f.name: getattr(self, f.name) for f in fields(VehicleConfig)})
+
+
+def dry_run(cfg: RunConfig, bag) -> str:
+    """What the bag holds and which topic fills each role of the config (``run --dry-run``)."""
+    info = bag_info(bag)
+    lines = [info.format(), "", "the vehicle config would use:"]
+    roles = cfg.vehicle.topics.roles()
+    for role in ("sonar", "velocity", "imu", "pan", "ground_truth"):
+        topic = roles.get(role)
+        if topic is None:
+            lines.append(f"  {role:<13} -")
+            continue
+        t = info.topic(topic)  # a BagError listing the topics when the bag lacks it
+        ok = role in t.roles
+        lines.append(f"  {role:<13} {topic} ({t.msgtype}, {t.count} messages)"
+                     + ("" if ok else f"  <- not a type {role} takes"))
+    cfg.vehicle.require_topics()
+    return "\n".join(lines)
+
+
+def _online(cfg: RunConfig, bag) -> tuple[Recording, "object", dict]:
+    """Replay ``bag`` message by message through :class:`OnlineSlam`: its recording, run and latency."""
+    slam = OnlineSlam(cfg.vehicle, cfg.backend_name, cfg.backend)
+    v = cfg.vehicle
+    for role, sample in read_samples(bag, v.require_topics(), joint=v.sonar.pan_joint or None, origin=v.origin,
+                                     stamp=v.stamp):
+        slam.add_sample(role, sample)
+    result = slam.finish()
+    warn_silent_frames(slam.source, str(bag))
+    info = {"bag": str(bag), "topics": v.require_topics(), **frontend_info(slam.source), "online": True}
+    rec = Recording(Path(bag).stem or Path(bag).name, slam.events, (0.0, 0.0, slam.source.initial_yaw),
+                    truth_from_samples(slam.truth), Evaluation(v.align_window), info=info)
+    return rec, result, slam.latency_stats()
+
+
+def run_bag(cfg: RunConfig, bag, out: Optional[str | Path] = None, plot: bool = True, progress: bool = True,
+            online: bool = False) -> JobResult:
+    """Run ``cfg`` on the bag at ``bag``; write ``out`` when given (module docstring)."""
+    if out is not None:
+        check_run_folder(out)
+    if not online:
+        rec = bag_recording(bag, cfg.vehicle)
+        return run_job(rec, cfg.backend_name, cfg.backend, out, to_dict(cfg), plot, progress)
+    with warnings.catch_warnings():
+        rec, result, latency = _online(cfg, bag)
+    if not result.online_times.size:
+        raise DataError(f"{bag}: no sonar keyframe could be made")
+    return complete_job(rec, cfg.backend_name, cfg.backend, result, out, to_dict(cfg), plot, latency)

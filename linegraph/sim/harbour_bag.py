@@ -1,0 +1,164 @@
+"""Simulated ROS bags of a vehicle surveying a harbour: the sensors a new user's vehicle has.
+
+The ``harbour`` scenario's walls and trajectory (``linegraph/data/scenarios/harbour.json``)
+are flown ``laps`` times; the bag holds, with header stamps from ``t0``:
+
+* ``/sonar/scan`` -- a forward-looking multibeam (``LaserScan``, ``beams`` beams over
+  ``fov_deg``, first returns ray-cast to ``range_max``, Gaussian range noise, dropouts as
+  ``inf``), or an MSIS (one single-beam ``LaserScan`` per ping, the head stepping
+  ``step_deg``, each bin's echo a Gaussian about the wall's range plus background noise);
+* ``/dvl/twist`` -- body velocity with a scale error ``dvl_scale`` and white noise, its message
+  claiming ``dvl_sigma``;
+* ``/imu/data`` -- the yaw rate with a small bias and noise, and a compass whose bias wanders
+  ``compass_drift_deg`` (a sinusoid of period ``compass_period`` s) while its message claims
+  ``compass_claimed_deg``;
+* ``/gt/pose`` -- the true pose (``PoseStamped``), for evaluation.
+
+The sonar sits at ``mount`` in the vehicle frame (the vehicle config's ``[sonar]``). One
+seed gives the same bag.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from linegraph.bags.write import imus, laser_scans, poses, sonar_pings, twists, write_bag
+from linegraph.factors.odometry import motion_model
+from linegraph.frontend.simulate import cast_rays
+from linegraph.geometry import compose, wrap_angle
+from linegraph.sim.scenario import load_scenario, true_controls
+
+#: the topics of a simulated bag, as a vehicle config's [topics] names them
+TOPICS = {"sonar": "/sonar/scan", "velocity": "/dvl/twist", "imu": "/imu/data", "ground_truth": "/gt/pose"}
+
+
+@dataclass(frozen=True)
+class HarbourBagConfig:
+    """The simulated survey and its sensors (module docstring); defaults: the issue's harbour."""
+
+    scenario: str = "harbour"
+    laps: int = 1
+    #: "multibeam" or "msis"
+    sonar: str = "multibeam"
+    seed: int = 0
+    t0: float = 1_700_000_000.0
+    mount: tuple[float, float, float] = (0.4, 0.0, 0.0)
+    beams: int = 256
+    fov_deg: float = 130.0
+    range_max: float = 30.0
+    range_noise: float = 0.05
+    frame_rate: float = 5.0
+    dropout: float = 0.05
+    ping_rate: float = 20.0
+    step_deg: float = 1.8
+    bin_size: float = 0.1
+    dvl_rate: float = 5.0
+    dvl_scale: float = 1.03
+    dvl_noise: float = 0.01
+    dvl_sigma: float = 0.01
+    imu_rate: float = 20.0
+    gyro_bias: float = 2e-4
+    gyro_noise: float = 2e-3
+    compass_drift_deg: float = 4.0
+    compass_period: float = 600.0
+    compass_noise_deg: float = 0.3
+    compass_claimed_deg: float = 1.0
+    truth_rate: float = 10.0
+
+
+class _Track:
+    """The true trajectory at the scenario's control steps, interpolated to any time (s from start)."""
+
+    def __init__(self, sc, laps: int):
+        U = np.vstack([true_controls(sc)] * laps)
+        P = [np.array(sc.start, dtype=float)]
+        for u in U:
+            P.append(motion_model(P[-1], u, sc.dt)[0])
+        self.t = np.arange(len(P)) * sc.dt
+        self.P = np.array(P)
+        self.psi = np.unwrap(self.P[:, 2])
+        self.U = np.vstack([U, U[-1:]])
+        self.duration = float(self.t[-1])
+
+    def pose(self, t: np.ndarray) -> np.ndarray:
+        return np.column_stack([np.interp(t, self.t, self.P[:, 0]), np.interp(t, self.t, self.P[:, 1]),
+                                np.interp(t, self.t, self.psi)])
+
+    def control(self, t: np.ndarray) -> np.ndarray:
+        k = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.U) - 1)
+        return self.U[k]
+
+
+def _times(rate: float, duration: float) -> np.ndarray:
+    return np.arange(0.0, duration, 1.0 / rate)
+
+
+def _multibeam(cfg: HarbourBagConfig, track: _Track, walls: np.ndarray, rng):
+    t = _times(cfg.frame_rate, track.duration)
+    half = np.deg2rad(cfg.fov_deg) / 2
+    beams = np.linspace(-half, half, cfg.beams)
+    ranges = np.empty((len(t), cfg.beams))
+    for i, p in enumerate(track.pose(t)):
+        s = compose(p, cfg.mount)
+        r, _, _ = cast_rays(walls, s[:2], s[2] + beams, 0.0, cfg.range_max)
+        r = r + rng.normal(0.0, cfg.range_noise, r.shape)
+        r[(rng.random(r.shape) < cfg.dropout) | ~(r <= cfg.range_max)] = np.inf
+        ranges[i] = r
+    return laser_scans(cfg.t0 + t, ranges, angle_min=-half, angle_increment=beams[1] - beams[0],
+                       range_min=0.5, range_max=cfg.range_max)
+
+
+def _msis(cfg: HarbourBagConfig, track: _Track, walls: np.ndarray, rng):
+    t = _times(cfg.ping_rate, track.duration)
+    bearing = wrap_angle(np.arange(len(t)) * np.deg2rad(cfg.step_deg))
+    bins = np.arange(cfg.bin_size, cfg.range_max, cfg.bin_size)
+    echo = rng.uniform(0.0, 0.2, (len(t), len(bins)))
+    for i, p in enumerate(track.pose(t)):
+        s = compose(p, cfg.mount)
+        r, _, _ = cast_rays(walls, s[:2], np.array([s[2] + bearing[i]]), 0.0, cfg.range_max)
+        if np.isfinite(r[0]):
+            hit = r[0] + rng.normal(0.0, cfg.range_noise)
+            echo[i] += np.exp(-0.5 * ((bins - hit) / 0.15) ** 2)
+    return sonar_pings(cfg.t0 + t, bearing, bins, echo, range_min=cfg.bin_size, range_max=cfg.range_max)
+
+
+def _navigation(cfg: HarbourBagConfig, track: _Track, rng) -> dict:
+    tv = _times(cfg.dvl_rate, track.duration)[1:]
+    u = track.control(tv)
+    v = np.column_stack([u[:, 0] * cfg.dvl_scale, u[:, 1] * cfg.dvl_scale, np.zeros(len(tv))])
+    v[:, :2] += rng.normal(0.0, cfg.dvl_noise, (len(tv), 2))
+    dvl_cov = np.diag([cfg.dvl_sigma ** 2, cfg.dvl_sigma ** 2, -1.0])
+    dvl_cov[2, 2] = 1.0  # angular rate: the DVL does not measure it; a large variance
+    ti = _times(cfg.imu_rate, track.duration)
+    phase = rng.uniform(0, 2 * np.pi)
+    bias = np.deg2rad(cfg.compass_drift_deg) * np.sin(2 * np.pi * ti / cfg.compass_period + phase)
+    yaw = wrap_angle(track.pose(ti)[:, 2] + bias + rng.normal(0.0, np.deg2rad(cfg.compass_noise_deg), len(ti)))
+    rate = track.control(ti)[:, 2] + cfg.gyro_bias + rng.normal(0.0, cfg.gyro_noise, len(ti))
+    tt = _times(cfg.truth_rate, track.duration)
+    gt = track.pose(tt)
+    return {TOPICS["velocity"]: twists(cfg.t0 + tv, v, cov=dvl_cov),
+            TOPICS["imu"]: imus(cfg.t0 + ti, yaw=yaw, yaw_var=np.deg2rad(cfg.compass_claimed_deg) ** 2,
+                                yaw_rate=rate, yaw_rate_var=cfg.gyro_noise ** 2),
+            TOPICS["ground_truth"]: poses(cfg.t0 + tt, gt[:, 0], gt[:, 1], wrap_angle(gt[:, 2]))}
+
+
+def write_harbour_bag(path, fmt: str = "ros1", cfg: HarbourBagConfig = HarbourBagConfig()) -> Path:
+    """Write the simulated survey ``cfg`` as a bag (``fmt``: ros1, sqlite3, mcap) at ``path``."""
+    sc = load_scenario(cfg.scenario)
+    track = _Track(sc, cfg.laps)
+    walls = sc.map.segments
+    rng_sonar = np.random.default_rng([cfg.seed, 1])
+    rng_nav = np.random.default_rng([cfg.seed, 2])
+    sonar = _multibeam(cfg, track, walls, rng_sonar) if cfg.sonar == "multibeam" else _msis(cfg, track, walls, rng_sonar)
+    topics = {TOPICS["sonar"]: sonar, **_navigation(cfg, track, rng_nav)}
+    return write_bag(path, fmt, topics)
+
+
+def minimal_config_toml(mount: tuple[float, float, float] = HarbourBagConfig.mount) -> str:
+    """The vehicle config a user writes for such a bag: topics and the sonar's mounting, nothing else."""
+    return (f'[topics]\nsonar = "{TOPICS["sonar"]}"\nvelocity = "{TOPICS["velocity"]}"\n'
+            f'imu = "{TOPICS["imu"]}"\nground_truth = "{TOPICS["ground_truth"]}"\n'
+            f"[sonar]\nx = {mount[0]}\ny = {mount[1]}\nyaw_deg = {np.rad2deg(mount[2])}\n")

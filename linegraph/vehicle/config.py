@@ -1,0 +1,165 @@
+"""The vehicle config: which topics carry what, where the sonar sits, and how messages become events.
+
+Minimal by default: the ``[topics]`` table and the sonar's mounting are what a user writes
+(``docs/OWN_DATA.md``); every other field has a default that holds for a forward-looking
+multibeam of up to 50 m range and for a mechanically scanned sonar (MSIS), with its reason
+beside it. A TOML file of the command's config (``linegraph run --config vehicle.toml``) may
+set any field, e.g. ``[sonar] keyframe_interval = 0.5``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from linegraph.errors import ConfigError
+from linegraph.frontend import MULTIBEAM_METHODS
+from linegraph.frontend.msis_hough import MsisHoughParams
+
+#: the roles a topic can fill, in the order a bag is described (linegraph.bags.messages.ROLE_TYPES)
+ROLES = ("sonar", "velocity", "imu", "pan", "ground_truth")
+
+
+@dataclass(frozen=True)
+class TopicsConfig:
+    """Topic names by role; "" leaves a role out (sonar and velocity are required)."""
+
+    #: sensor_msgs/LaserScan (a multibeam frame, or one MSIS ping) or sensor_msgs/PointCloud2
+    sonar: str = ""
+    #: body-frame velocity: geometry_msgs/TwistWithCovarianceStamped, TwistStamped or nav_msgs/Odometry
+    velocity: str = ""
+    #: sensor_msgs/Imu: heading (orientation) and yaw rate (angular velocity z)
+    imu: str = ""
+    #: sensor_msgs/JointState of a pan-tilt unit (its pan joint turns the sonar about its mounting)
+    pan: str = ""
+    #: for evaluation only: geometry_msgs/PoseStamped, nav_msgs/Odometry or sensor_msgs/NavSatFix
+    ground_truth: str = ""
+
+    def roles(self) -> dict[str, str]:
+        """Role -> topic for the roles that are set."""
+        return {r: getattr(self, r) for r in ROLES if getattr(self, r)}
+
+
+@dataclass(frozen=True)
+class SonarConfig:
+    """The sonar's mounting and how its messages become keyframes."""
+
+    #: mounting in the vehicle frame (REP-103: x forward, y left), m
+    x: float = 0.0
+    y: float = 0.0
+    #: the sonar's x axis against the vehicle's, counter-clockwise, deg
+    yaw_deg: float = 0.0
+    #: multibeam: at most one keyframe per this many seconds (a frame in between adds little
+    #: the next one does not, and the graph grows with keyframes); 0 uses every frame
+    keyframe_interval: float = 1.0
+    #: multibeam extractor (split_merge, incremental, hough)
+    method: str = "split_merge"
+    #: derive the extractor's thresholds from the data instead of fixed defaults: multibeam
+    #: from each frame (beam spacing, range, measured noise; linegraph.frontend.scan.frame_thresholds),
+    #: MSIS from its pings (range bin, head step, range; SonarFrontend.msis_params)
+    auto_thresholds: bool = True
+    #: a frame with at least this many returns but no line is counted and reported (the
+    #: extractor settings likely do not fit the sonar; docs/OWN_DATA.md)
+    warn_returns: int = 50
+    #: MSIS: head rotation that completes one line set, deg (360: one full turn, as the marina)
+    sector_deg: float = 360.0
+    #: MSIS: a bin is a return when its intensity is at least this fraction of the ping's
+    #: strongest (the strongest bin is the first echo of a wall in open water)
+    ping_threshold: float = 0.5
+    #: MSIS: ... and at least this many times the ping's median intensity (its background), so
+    #: a ping into open water, whose strongest bin is noise, gives no return
+    ping_snr: float = 4.0
+    #: MSIS: bins closer than this are the vehicle's own ringing, m
+    min_range: float = 1.0
+    #: MSIS and point clouds: the point Hough extractor's settings (its defaults: a 50-m MSIS)
+    lines: MsisHoughParams = field(default_factory=MsisHoughParams)
+    #: name of the pan joint in the JointState messages; "" takes the first joint
+    pan_joint: str = ""
+
+    def __post_init__(self) -> None:
+        if self.method not in MULTIBEAM_METHODS:
+            raise ConfigError(f"sonar.method must be one of {', '.join(MULTIBEAM_METHODS)}, got {self.method!r}")
+        if not self.keyframe_interval >= 0 or not 0 < self.sector_deg <= 720:
+            raise ConfigError("sonar.keyframe_interval must be >= 0 and sonar.sector_deg in (0, 720]")
+        if not 0 < self.ping_threshold <= 1 or not self.min_range >= 0 or self.warn_returns < 1:
+            raise ConfigError("sonar.ping_threshold must be in (0, 1], min_range >= 0, warn_returns >= 1")
+        if not self.ping_snr >= 0:
+            raise ConfigError(f"sonar.ping_snr must be >= 0, got {self.ping_snr}")
+
+    @property
+    def mount(self) -> tuple[float, float, float]:
+        """``(x, y, yaw rad)`` of the sonar in the vehicle frame."""
+        return (float(self.x), float(self.y), float(np.deg2rad(self.yaw_deg)))
+
+
+@dataclass(frozen=True)
+class NavigationConfig:
+    """How velocity and IMU messages become controls and compass headings (docs/OWN_DATA.md)."""
+
+    #: DVL velocity standard deviation per axis when the message gives none, m/s
+    velocity_sigma: float = 0.05
+    #: no velocity is trusted beyond this (a DVL's stated 1 mm/s ignores its scale error and
+    #: the current), m/s
+    velocity_sigma_floor: float = 0.02
+    #: yaw-rate standard deviation when the IMU gives none, rad/s
+    yaw_rate_sigma: float = 0.01
+    #: floor of the yaw-rate standard deviation (gyro bias and vibration), rad/s
+    yaw_rate_sigma_floor: float = 0.002
+    #: compass standard deviation when the IMU gives none, deg
+    compass_sigma_deg: float = 5.0
+    #: a compass's slowly drifting bias (magnetic disturbance near steel quays): each heading's
+    #: standard deviation is at least sqrt(stated^2 + this^2), deg; a compass claiming 1 deg
+    #: that wanders by several does not pull the estimate
+    compass_bias_deg: float = 3.0
+    #: one compass heading per this many seconds: the bias is correlated over minutes, so more
+    #: frequent headings would count the same error many times over
+    heading_interval: float = 10.0
+    #: the gyro (the sample stream, "imu") must have reached a velocity sample's stamp
+    #: before its control is made; a gap longer than this on it is reported, s
+    max_gap: float = 5.0
+    #: use the compass at all (False: gyro and the map only)
+    use_compass: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("velocity_sigma", "velocity_sigma_floor", "yaw_rate_sigma", "yaw_rate_sigma_floor",
+                     "compass_sigma_deg", "heading_interval", "max_gap"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"navigation.{name} must be > 0, got {getattr(self, name)}")
+        if not self.compass_bias_deg >= 0:
+            raise ConfigError(f"navigation.compass_bias_deg must be >= 0, got {self.compass_bias_deg}")
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """Everything about the vehicle and its bag; ``[topics]`` and ``[sonar]`` x / y / yaw_deg are
+    what a user must say, the rest has defaults."""
+
+    topics: TopicsConfig = field(default_factory=TopicsConfig)
+    sonar: SonarConfig = field(default_factory=SonarConfig)
+    navigation: NavigationConfig = field(default_factory=NavigationConfig)
+    #: seconds at the start of the estimate used for the rigid fit onto the ground truth
+    #: (the truth's frame is not the estimate's; the error after it is not hidden by any fit)
+    align_window: float = 60.0
+    #: "header" times messages by their header stamps (ROS's convention); "receive" by the
+    #: bag's record times, for a driver that leaves its stamps unset
+    stamp: str = "header"
+    #: NavSatFix truth: (lat, lon) deg of the local plane's origin; None: the first fix
+    origin: Optional[tuple[float, float]] = None
+
+    def __post_init__(self) -> None:
+        if self.stamp not in ("header", "receive"):
+            raise ConfigError(f"stamp must be 'header' or 'receive', got {self.stamp!r}")
+        if not self.align_window > 0:
+            raise ConfigError(f"align_window must be > 0 s, got {self.align_window}")
+
+    def require_topics(self) -> dict[str, str]:
+        """Role -> topic, refusing a config without a sonar or a velocity topic."""
+        roles = self.topics.roles()
+        missing = [r for r in ("sonar", "velocity") if r not in roles]
+        if missing:
+            raise ConfigError(f"the vehicle config names no {' and no '.join(missing)} topic; set "
+                              + ", ".join(f"topics.{r}" for r in missing)
+                              + " (linegraph bag-info PATH lists the bag's topics)")
+        return roles

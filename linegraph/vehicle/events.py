@@ -1,0 +1,122 @@
+"""A vehicle's samples, as they arrive, turned into the time-ordered events the backends take.
+
+Samples arrive in bag (receive) order, and across topics their stamps need not be in order:
+a sonar frame is often recorded after the DVL samples that follow its stamp. So samples wait
+in a buffer and are processed in stamp order once every stream that events depend on has
+passed their stamp (the *watermark*: the smallest latest stamp over the velocity, IMU and
+sonar streams that have been configured): a keyframe is then made only when its odometry is
+in. At equal stamps the IMU goes first, then velocity, pan and sonar, so a keyframe sees
+its own odometry. Processing is :class:`~linegraph.vehicle.navigation.Navigator` (controls,
+headings) and :class:`~linegraph.vehicle.sonar.SonarFrontend` (keyframes); a keyframe is
+preceded by a compass heading when one is due.
+
+A stamp that goes back on its own stream, or that arrives behind what has already been
+processed, is a one-line :class:`~linegraph.errors.DataError`; sonar before the first velocity
+sample (no odometry to place it) is counted and left out.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+from typing import Optional, Sequence
+
+from linegraph.bags.messages import (BodyVelocity, ImuSample, PanSample, Sample, SonarFrame, SonarPing,
+                                     SonarPoints)
+from linegraph.errors import DataError
+from linegraph.stream import Event, LineScan
+from linegraph.vehicle.config import VehicleConfig
+from linegraph.vehicle.navigation import Navigator
+from linegraph.vehicle.sonar import SonarFrontend
+
+#: processing order of samples with equal stamps
+_PRIORITY = {"imu": 0, "velocity": 1, "pan": 2, "sonar": 3}
+
+
+class VehicleEvents:
+    """``push(role, sample)`` returns the events that became ready; ``finish()`` the rest.
+
+    ``roles`` are the streams to wait for (default: those the config's topics name, except
+    ground truth, which never becomes an event).
+    """
+
+    def __init__(self, cfg: VehicleConfig = VehicleConfig(), roles: Optional[Sequence[str]] = None):
+        self.cfg = cfg
+        roles = cfg.topics.roles() if roles is None else {r: r for r in roles}
+        self.waits = [r for r in ("velocity", "imu", "sonar") if r in roles]
+        self.nav = Navigator(cfg.navigation)
+        self.sonar = SonarFrontend(cfg.sonar, self.nav.pose_at)
+        self._heap: list = []
+        self._seq = itertools.count()
+        self._latest: dict[str, float] = {}
+        self._done = -math.inf  # stamp of the last sample processed
+        self._started = False  # a velocity sample was processed
+        self.early_sonar = 0
+        self.samples = dict.fromkeys(_PRIORITY, 0)
+
+    def push(self, role: str, sample: Sample) -> list[Event]:
+        """Add one sample of ``role``; the events that are now ready, in time order."""
+        if role not in _PRIORITY:
+            raise DataError(f"no events come from role {role!r}; roles: {', '.join(_PRIORITY)}")
+        t = float(sample.t)
+        last = self._latest.get(role)
+        if last is not None and t < last:
+            raise DataError(f"{role} stamps go back: {t:.6f} s after {last:.6f} s")
+        if t < self._done:
+            raise DataError(f"{role} sample at {t:.6f} s arrived after events up to {self._done:.6f} s were made")
+        self._latest[role] = t
+        heapq.heappush(self._heap, (t, _PRIORITY[role], next(self._seq), role, sample))
+        if any(r not in self._latest for r in self.waits):
+            return []
+        return self._release(min(self._latest[r] for r in self.waits))
+
+    def finish(self) -> list[Event]:
+        """Process every sample still waiting (the end of a bag)."""
+        return self._release(math.inf)
+
+    def _release(self, until: float) -> list[Event]:
+        out: list[Event] = []
+        while self._heap and self._heap[0][0] <= until:
+            t, _, _, role, sample = heapq.heappop(self._heap)
+            self._done = t
+            self.samples[role] += 1
+            out.extend(self._process(role, sample))
+        return out
+
+    def _process(self, role: str, s: Sample) -> list[Event]:
+        if role == "imu":
+            assert isinstance(s, ImuSample)
+            self.nav.imu(s)
+            return []
+        if role == "velocity":
+            assert isinstance(s, BodyVelocity)
+            self._started = True
+            ctrl = self.nav.velocity(s)
+            return [] if ctrl is None else [ctrl]
+        if role == "pan":
+            assert isinstance(s, PanSample)
+            self.sonar.pan = float(s.pan)
+            return []
+        if not self._started:
+            self.early_sonar += 1
+            return []
+        scan = self._keyframe(s)
+        if scan is None:
+            return []
+        heading = self.nav.heading(scan.t)
+        return [scan] if heading is None else [heading, scan]
+
+    def _keyframe(self, s: Sample) -> Optional[LineScan]:
+        if isinstance(s, SonarFrame):
+            return self.sonar.frame(s)
+        if isinstance(s, SonarPing):
+            return self.sonar.ping(s)
+        if isinstance(s, SonarPoints):
+            return self.sonar.points(s)
+        raise DataError(f"a sonar sample must be a frame, a ping or points, got {type(s).__name__}")
+
+    @property
+    def initial_yaw(self) -> float:
+        """The first compass yaw (the map frame's heading at the start), 0 without a compass."""
+        return self.nav.first_yaw if self.nav.first_yaw is not None and self.cfg.navigation.use_compass else 0.0

@@ -1,0 +1,145 @@
+"""Sonar samples as keyframes: multibeam frames, MSIS pings gathered into sectors, point clouds.
+
+* A multibeam frame (:class:`~linegraph.bags.messages.SonarFrame`) is one
+  :class:`~linegraph.stream.LineScan` (at most one per ``keyframe_interval``), through
+  :func:`linegraph.frontend.scan.frame_to_scan` with thresholds measured on the frame.
+* MSIS pings (:class:`~linegraph.bags.messages.SonarPing`) each give their returns (bins at
+  least ``ping_threshold`` of the ping's strongest and ``ping_snr`` times its median, beyond
+  ``min_range``), placed in the
+  vehicle frame at the ping's time. When the head has turned ``sector_deg`` the sector's
+  points are motion-compensated to its last ping, ``q_ref = T(t_ref)^-1 T(t_p) q`` with the
+  dead-reckoned poses ``T`` (:mod:`linegraph.vehicle.navigation`; only the relative motion
+  over one sector enters), and go to the point Hough (``msis_hough``), as the marina log does.
+* A point cloud (:class:`~linegraph.bags.messages.SonarPoints`) is projected on the sonar's
+  x-y plane and goes to the same point Hough.
+
+A frame with at least ``warn_returns`` returns that yields no line is counted
+(:attr:`SonarFrontend.silent_frames`): the sign of settings that do not fit the sonar.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, replace
+from typing import Callable, Optional
+
+import numpy as np
+
+from linegraph.bags.messages import SonarFrame, SonarPing, SonarPoints
+from linegraph.frontend import extract_lines
+from linegraph.frontend.msis_hough import MsisHoughParams
+from linegraph.frontend.scan import frame_thresholds, frame_to_scan
+from linegraph.geometry import compensate, compose, transform_points, wrap_angle
+from linegraph.stream import LineObservation, LineScan
+from linegraph.vehicle.config import SonarConfig
+
+
+def point_lines(t: float, xy: np.ndarray, params: MsisHoughParams) -> LineScan:
+    """Vehicle-frame points ``xy`` (P, 2) of one sector or cloud as a :class:`LineScan` (point Hough)."""
+    b = np.arctan2(xy[:, 1], xy[:, 0])
+    r = np.hypot(xy[:, 0], xy[:, 1])
+    lines = extract_lines(b, r, method="msis_hough", xy=xy, **asdict(params))
+    return LineScan(float(t), tuple(LineObservation.from_segment(ln.segment, ln.cov) for ln in lines))
+
+
+class SonarFrontend:
+    """Sonar samples in, keyframes out (module docstring); ``pose_at(t)`` gives dead-reckoned poses."""
+
+    def __init__(self, cfg: SonarConfig, pose_at: Callable[[np.ndarray], np.ndarray]):
+        self.cfg = cfg
+        self.pose_at = pose_at
+        self.pan = 0.0
+        self.frames = 0
+        self.silent_frames = 0
+        self.thresholds: list = []  # FrameThresholds of the frames used
+        self._last_frame = -np.inf
+        self._pings: list[tuple[float, np.ndarray]] = []  # (t, (k, 2) points in V)
+        self._turned = 0.0
+        self._last_bearing: Optional[float] = None
+        self._steps: list[float] = []  # head steps between pings, rad
+        self._bin = np.nan  # range-bin spacing of the pings, m
+        self._range_max = np.inf
+
+    def _mount(self) -> tuple[float, float, float]:
+        return compose(self.cfg.mount, (0.0, 0.0, self.pan))
+
+    def _count(self, n_returns: int, scan: LineScan) -> LineScan:
+        self.frames += 1
+        if n_returns >= self.cfg.warn_returns and not scan.lines:
+            self.silent_frames += 1
+        return scan
+
+    def frame(self, s: SonarFrame) -> Optional[LineScan]:
+        """One multibeam frame as a keyframe, or None within ``keyframe_interval`` of the last."""
+        if s.t - self._last_frame < self.cfg.keyframe_interval:
+            return None
+        self._last_frame = s.t
+        params: dict = {"max_range": float(s.range_max)} if np.isfinite(s.range_max) else {}
+        if self.cfg.auto_thresholds and self.cfg.method == "split_merge":
+            th = frame_thresholds(s.bearings, s.ranges)
+            self.thresholds.append(th)
+            params.update(th.params())
+        scan = frame_to_scan(s.t, s.bearings, s.ranges, s.intensities, self._mount(), self.cfg.method, **params)
+        return self._count(len(s.ranges), scan)
+
+    def _ping_points(self, s: SonarPing) -> np.ndarray:
+        """The ping's returns in V at its own time, (k, 2)."""
+        r = np.asarray(s.ranges, float)
+        keep = r >= self.cfg.min_range
+        if s.intensities is not None and keep.any():
+            w = np.asarray(s.intensities, float)
+            floor = max(self.cfg.ping_threshold * w[keep].max(), self.cfg.ping_snr * float(np.median(w)))
+            keep &= (w >= floor) & (w > 0)
+        r = r[keep]
+        q = np.column_stack([r * np.cos(s.bearing), r * np.sin(s.bearing)])
+        return transform_points(self._mount(), q) if len(q) else np.zeros((0, 2))
+
+    def ping(self, s: SonarPing) -> Optional[LineScan]:
+        """Add one MSIS ping; a keyframe when the head has turned ``sector_deg`` since the sector began."""
+        if self._last_bearing is not None:
+            step = abs(float(wrap_angle(s.bearing - self._last_bearing)))
+            self._turned += step
+            if len(self._steps) < 100:
+                self._steps.append(step)
+        self._last_bearing = float(s.bearing)
+        if np.isnan(self._bin) and s.intensities is not None and len(s.ranges) > 1:
+            self._bin = float(np.median(np.diff(np.sort(s.ranges))))
+        self._range_max = min(self._range_max, float(s.range_max))
+        self._pings.append((s.t, self._ping_points(s)))
+        if self._turned < np.deg2rad(self.cfg.sector_deg):
+            return None
+        return self._close_sector()
+
+    def _close_sector(self) -> LineScan:
+        pings, self._pings, self._turned = self._pings, [], 0.0
+        t = np.concatenate([np.full(len(q), tp) for tp, q in pings])
+        q = np.concatenate([q for _, q in pings]) if pings else np.zeros((0, 2))
+        t_ref = pings[-1][0]
+        if len(q) < 2:
+            return self._count(len(q), LineScan(t_ref))
+        qc = compensate(q, self.pose_at(t), self.pose_at(np.array([t_ref]))[0])
+        return self._count(len(qc), point_lines(t_ref, qc, self.msis_params()))
+
+    def msis_params(self) -> MsisHoughParams:
+        """The point Hough's settings for these pings: with ``auto_thresholds`` the covariance
+        floors are one range bin (``sigma_rho_min``) and one head step (``sigma_theta_min_deg``),
+        the resolution of the data, instead of the marina's echo-band widths, and the range is
+        the pings' ``range_max``."""
+        p = self.cfg.lines
+        if not self.cfg.auto_thresholds:
+            return p
+        changes: dict = {}
+        if np.isfinite(self._range_max):
+            changes["max_range"] = self._range_max
+        if np.isfinite(self._bin) and self._bin > 0:
+            changes["sigma_rho_min"] = self._bin
+        if self._steps:
+            changes["sigma_theta_min_deg"] = float(np.rad2deg(np.median(self._steps)))
+        return replace(p, **changes)
+
+    def points(self, s: SonarPoints) -> LineScan:
+        """One point cloud as a keyframe (its x-y plane in the sonar frame)."""
+        xyz = np.asarray(s.xyz, float)
+        xy = transform_points(self._mount(), xyz[:, :2]) if len(xyz) else np.zeros((0, 2))
+        if len(xy) < 2:
+            return self._count(len(xy), LineScan(s.t))
+        return self._count(len(xy), point_lines(s.t, xy, self.cfg.lines))

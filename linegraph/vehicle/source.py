@@ -1,0 +1,94 @@
+"""A ROS bag as a :class:`~linegraph.recording.Recording`: events, start pose, and the truth if any.
+
+The bag's samples (:func:`linegraph.bags.read_samples`, by the roles of the vehicle config's
+``[topics]``) go through :class:`~linegraph.vehicle.events.VehicleEvents`; the ground-truth
+topic, when there is one, becomes the :class:`~linegraph.recording.Truth` (with a heading
+only when every sample has one; a GNSS fix has none), scored after a rigid fit over the
+first ``align_window`` s. The map frame starts at the vehicle's first pose, heading the
+first compass yaw.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+
+from linegraph.bags import read_samples
+from linegraph.bags.reader import storage_kind
+from linegraph.bags.errors import BagError
+from linegraph.bags.messages import TruthSample
+from linegraph.errors import DataError
+from linegraph.recording import Evaluation, Recording, Truth
+from linegraph.vehicle.config import VehicleConfig
+from linegraph.vehicle.events import VehicleEvents
+
+
+class NoLinesWarning(UserWarning):
+    """Sonar frames with many returns gave no line: the extractor settings may not fit the sonar."""
+
+
+def truth_from_samples(samples: list[TruthSample], label: str = "ground truth") -> Optional[Truth]:
+    """The truth of a run from its samples; None for fewer than two."""
+    if len(samples) < 2:
+        return None
+    known = all(s.psi is not None for s in samples)
+    poses = np.array([[s.x, s.y, s.psi if known else 0.0] for s in samples])
+    return Truth(np.array([s.t for s in samples]), poses, heading_known=known,
+                 label=label if known else f"{label} (position only)")
+
+
+def frontend_info(ev: VehicleEvents) -> dict[str, Any]:
+    """What the sonar frontend did, for the run's metrics (and what to look at when it found nothing)."""
+    sonar = ev.sonar
+    info: dict[str, Any] = {"samples": dict(ev.samples), "sonar_keyframes": sonar.frames,
+                            "sonar_frames_without_lines": sonar.silent_frames,
+                            "sonar_before_odometry": ev.early_sonar}
+    if sonar.thresholds:
+        for key in ("noise", "spacing", "split_threshold", "max_gap"):
+            info[f"frame_{key}_median_m"] = float(np.median([getattr(th, key) for th in sonar.thresholds]))
+    return info
+
+
+def warn_silent_frames(ev: VehicleEvents, where: str) -> None:
+    """One warning when frames with many returns gave no line (docs/OWN_DATA.md says what to do)."""
+    s = ev.sonar
+    if s.silent_frames:
+        warnings.warn(f"{where}: {s.silent_frames} of {s.frames} sonar keyframes had at least "
+                      f"{ev.cfg.sonar.warn_returns} returns but no line; see docs/OWN_DATA.md, "
+                      "'When the frontend finds no lines'", NoLinesWarning, stacklevel=2)
+
+
+def bag_recording(path, cfg: VehicleConfig = VehicleConfig()) -> Recording:
+    """The bag at ``path`` as a recording, read with the vehicle config ``cfg`` (module docstring).
+
+    Bad input is a one-line :class:`~linegraph.bags.errors.BagError` (unreadable or truncated
+    bag, a topic the bag lacks, a type a role does not take, stamps out of order) or
+    :class:`~linegraph.errors.DataError` (a value no sensor gives).
+    """
+    path = Path(path)
+    roles = cfg.require_topics()
+    kind = storage_kind(path)
+    ev = VehicleEvents(cfg)
+    events: list = []
+    truth: list[TruthSample] = []
+    samples = read_samples(path, roles, joint=cfg.sonar.pan_joint or None, origin=cfg.origin, stamp=cfg.stamp)
+    try:
+        for role, sample in samples:
+            if role == "ground_truth":
+                truth.append(sample)
+            else:
+                events.extend(ev.push(role, sample))
+        events.extend(ev.finish())
+    except DataError as err:
+        if isinstance(err, BagError):
+            raise
+        raise BagError(f"{path}: {err}") from None
+    if not any(getattr(e, "lines", None) is not None for e in events):
+        raise BagError(f"{path}: no sonar keyframe could be made (no sonar message after the first velocity sample)")
+    warn_silent_frames(ev, str(path))
+    info = {"bag": str(path), "storage": kind, "topics": roles, **frontend_info(ev)}
+    return Recording(path.stem or path.name, events, (0.0, 0.0, ev.initial_yaw), truth_from_samples(truth),
+                     Evaluation(cfg.align_window), info=info)
