@@ -84,7 +84,7 @@ EOF
 out="$tmp/marina"
 "$tmp/venv/bin/linegraph" marina --backend isam2 --out "$out" --no-plot --quiet >"$tmp/run.log" 2>&1 \
     || fail "$tmp/run.log" "linegraph marina failed"
-for f in trajectory.tum metrics.json; do
+for f in trajectory.tum trajectory_aligned.tum ground_truth.tum metrics.json; do
     [ -s "$out/$f" ] || fail "$tmp/run.log" "linegraph marina wrote no $f"
 done
 xy="$("$vpy" -c 'import json, sys; print(json.load(open(sys.argv[1]))["xy_error_mean"])' "$out/metrics.json")" \

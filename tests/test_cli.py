@@ -24,7 +24,8 @@ def test_help_and_version(capsys):
 def test_simulate_writes_outputs(tmp_path):
     out = tmp_path / "run"
     assert main(["simulate", "--scenario", "loop", "--backend", "isam2", "--seed", "3", "--out", str(out), "--quiet"]) == 0
-    for name in ("trajectory.tum", "ground_truth.tum", "metrics.json", "map.json", "trajectory.png", "config.json"):
+    for name in ("trajectory.tum", "trajectory_aligned.tum", "ground_truth.tum", "metrics.json", "map.json",
+                 "trajectory.png", "config.json"):
         assert (out / name).exists(), name
     m = json.loads((out / "metrics.json").read_text())
     for key in ("xy_error_mean", "xy_error_max", "xy_error_rmse", "runtime_s"):

@@ -87,7 +87,7 @@ def test_smoke_run_on_a_slice_of_the_bundled_data(tmp_path):
     from linegraph.jobs.marina import run_marina
 
     m = run_marina(out=tmp_path, plot=False, progress=False, scan_indices=range(12, 40)).metrics
-    for f in ("trajectory.tum", "ground_truth.tum", "metrics.json", "map.json"):
+    for f in ("trajectory.tum", "trajectory_aligned.tum", "ground_truth.tum", "metrics.json", "map.json"):
         assert (tmp_path / f).exists()
     assert m["keyframes"] >= 20 and np.isfinite(m["xy_error_mean"])
     assert m["xy_error_mean"] < 10.0

@@ -23,7 +23,7 @@ def test_a_rerun_leaves_no_stale_file(tmp_path):
     assert (out / "trajectory.png").exists() and (out / "error.png").exists()
     assert main(SIM + ["--out", str(out), "--no-plot"]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["config.json", "ground_truth.tum", "map.json", "metrics.json",
-                                                     "trajectory.tum"]
+                                                     "trajectory.tum", "trajectory_aligned.tum"]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
@@ -32,7 +32,7 @@ def test_an_interrupt_while_writing_keeps_the_previous_folder(tmp_path, monkeypa
     assert main(SIM + ["--out", str(out), "--no-plot"]) == 0
     before = _snapshot(out)
 
-    def half_written(path, times, poses):
+    def half_written(path, times, poses, *args, **kwargs):
         open(path, "w").write("# t x y\n0.0 1.0")  # a truncated file...
         raise KeyboardInterrupt                    # ...and Ctrl-C
 

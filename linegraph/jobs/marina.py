@@ -1,8 +1,10 @@
 """``linegraph marina``: the St. Pere Pescador log through one backend, evaluated against DGPS.
 
 Outputs as every run folder (:mod:`linegraph.pipeline.outputs`): ``trajectory.tum`` (keyframe
-poses, log time s, x east / y north m after the first-300-s rigid fit), ``ground_truth.tum``
-(DGPS at the same times), ``metrics.json`` (with the DGPS-free map entropy), ``map.json``,
+poses, log time s, in the estimate's frame W), ``trajectory_aligned.tum`` (the same, x east /
+y north m after the first-300-s rigid fit), ``ground_truth.tum`` (DGPS at the same times,
+position only: its quaternions are marked placeholders), ``metrics.json`` (with the DGPS-free
+map entropy and the evo commands that repeat its errors), ``map.json``,
 ``config.json`` (pass it back with ``--config`` to repeat the run exactly), ``trajectory.png``
 and ``error.png``.
 """

@@ -80,12 +80,19 @@ def apply_rigid_2d(R: np.ndarray, t: np.ndarray, poses: np.ndarray) -> np.ndarra
     return out
 
 
+def fit_mask(times: np.ndarray, window: float) -> np.ndarray:
+    """The estimates the rigid fit uses: ``t_i - t_0 <= window``. Times are increasing, so they
+    are the first ``mask.sum()`` estimates (what ``evo_ape --n_to_align`` counts)."""
+    times = np.asarray(times, float)
+    return times - times[0] <= window
+
+
 def align_first_window(times: np.ndarray, poses: np.ndarray, gt_t: np.ndarray, gt: np.ndarray,
                        window: float = 300.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rigid fit of ``poses`` onto truth over ``t - times[0] <= window``; returns
     ``(aligned poses, R, t)``. Estimates outside the truth's time span are refused."""
     g = interpolate_poses(times, gt_t, gt)
-    mask = times - times[0] <= window
+    mask = fit_mask(times, window)
     if mask.sum() < 2:
         raise DataError(f"fewer than two estimates in the first {window} s")
     R, t = align_rigid_2d(poses, g, mask)
@@ -95,7 +102,8 @@ def align_first_window(times: np.ndarray, poses: np.ndarray, gt_t: np.ndarray, g
 @dataclass
 class Score:
     """A trajectory scored against its truth: the poses in the truth's frame (``aligned``),
-    the truth at the same times, the XY error of each, its statistics and the fit ``R, t``."""
+    the truth at the same times, the XY error of each, its statistics, the fit ``R, t`` and how
+    many (first) estimates the fit used (0: no fit)."""
 
     aligned: np.ndarray
     truth_at: np.ndarray
@@ -103,6 +111,7 @@ class Score:
     stats: dict[str, float]
     R: np.ndarray
     t: np.ndarray
+    n_fit: int = 0
 
 
 def score(times: np.ndarray, poses: np.ndarray, truth: Truth, evaluation: Evaluation = Evaluation(),
@@ -111,9 +120,10 @@ def score(times: np.ndarray, poses: np.ndarray, truth: Truth, evaluation: Evalua
     times = np.asarray(times, dtype=float)
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     if evaluation.align_window is None:
-        aligned, R, t = poses, np.eye(2), np.zeros(2)
+        aligned, R, t, n_fit = poses, np.eye(2), np.zeros(2), 0
     else:
         aligned, R, t = align_first_window(times, poses, truth.times, truth.poses, evaluation.align_window)
+        n_fit = int(fit_mask(times, evaluation.align_window).sum())
     g = interpolate_poses(times, truth.times, truth.poses)
     err = np.hypot(aligned[:, 0] - g[:, 0], aligned[:, 1] - g[:, 1])
-    return Score(aligned, g, err, error_stats(err, prefix), R, t)
+    return Score(aligned, g, err, error_stats(err, prefix), R, t, n_fit)

@@ -2,19 +2,25 @@
 
 Files (``out/``):
 
-* ``trajectory.tum`` -- the estimate at every keyframe, in the truth's frame when the run is
-  evaluated with a rigid fit (the marina: east/north m), else in the map frame W;
-* ``ground_truth.tum`` -- the truth at the same times (when there is truth);
-* ``metrics.json``, ``map.json`` (landmarks with extents and covariances in W, and their
-  endpoints placed with the fit as ``endpoints_aligned``), ``config.json`` (the settings that
-  reproduce the run: pass it back with ``--config``);
+* ``trajectory.tum`` -- the estimate at every keyframe as the backend produced it, in its own
+  frame (the map frame W, or the simulator's frame when the run is scored without a fit);
+* ``trajectory_aligned.tum`` -- the same keyframes in the truth's frame after the evaluation's
+  rigid fit (the marina: east/north m, fit over the first 300 s), when there is truth;
+* ``ground_truth.tum`` -- the truth interpolated at the same time stamps (when there is truth);
+  a position-only truth (the marina DGPS) is marked :data:`ORIENTATION_NOT_MEASURED` and its
+  quaternions are placeholders;
+* ``metrics.json`` (with an ``evaluation`` block: truth, fit, pairs and the evo commands that
+  give the same ``xy_error_*``), ``map.json`` (landmarks with extents and covariances in W, and
+  their endpoints placed with the fit as ``endpoints_aligned``), ``config.json`` (the settings
+  that reproduce the run: pass it back with ``--config``);
 * ``trajectory.png`` (trajectories over the map) and ``error.png`` (XY error over time).
 
 The folder is written whole or not at all (:func:`linegraph.outdir.output_folder`): a rerun
 replaces every file, an interrupted run leaves the previous folder as it was.
 
-TUM format: one pose per line, ``t x y z qx qy qz qw`` (z = 0, rotation about z by psi),
-which ``evo`` reads.
+TUM format: one pose per line, ``t x y z qx qy qz qw`` (t: message time in s; z = 0, rotation
+about z by psi), which ``evo`` reads; the ``#`` header lines (which evo skips) state the frame,
+the time base and the ``evo_ape`` command that reproduces metrics.json (:func:`evo_commands`).
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
@@ -37,28 +43,51 @@ from linegraph.stream import Estimate
 from linegraph.outdir import atomic_write_text
 
 
-def write_tum(path: str | Path, times: np.ndarray, poses: np.ndarray) -> None:
-    """Write ``(t, x, y, psi)`` rows as a TUM trajectory."""
+#: the comment that marks a TUM file whose quaternions are placeholders (position-only truth)
+ORIENTATION_NOT_MEASURED = "orientation not measured"
+
+
+def write_tum(path: str | Path, times: np.ndarray, poses: np.ndarray, comments: Sequence[str] = (),
+              orientation: bool = True) -> None:
+    """Write ``(t, x, y, psi)`` rows as a TUM trajectory, ``comments`` first as ``#`` lines.
+
+    ``orientation=False`` (a truth that measures position only) writes the placeholder
+    ``qx = qy = qz = 0, qw = 1`` and always puts the :data:`ORIENTATION_NOT_MEASURED` marker
+    first, so no file carries an unmeasured orientation unmarked. Positions and quaternions
+    have 9 decimals (nm), so errors recomputed from the files match metrics.json to ~1e-9 m.
+    """
     times = np.asarray(times, dtype=float)
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     if len(times) != len(poses):
         raise DataError(f"write_tum: {len(times)} times but {len(poses)} poses")
-    half = 0.5 * poses[:, 2]
-    rows = np.column_stack([times, poses[:, 0], poses[:, 1], np.zeros(len(times)), np.zeros(len(times)),
-                            np.zeros(len(times)), np.sin(half), np.cos(half)])
-    np.savetxt(path, rows, fmt="%.6f", header="t x y z qx qy qz qw")
+    half = 0.5 * poses[:, 2] if orientation else np.zeros(len(times))
+    zero = np.zeros(len(times))
+    rows = np.column_stack([times, poses[:, 0], poses[:, 1], zero, zero, zero, np.sin(half), np.cos(half)])
+    lines = list(comments)
+    if not orientation:
+        lines.insert(0, f"{ORIENTATION_NOT_MEASURED}: qx=qy=qz=0 qw=1 is a placeholder; use position-only "
+                        "metrics (evo_ape --pose_relation trans_part, evo_rpe --pose_relation point_distance); "
+                        "--align_origin, evo_ape -r full/rot_part/angle_* and evo_rpe -r trans_part/full use "
+                        "the placeholder and mean nothing")
+    np.savetxt(path, rows, fmt=["%.6f"] + ["%.9f"] * 7, header="\n".join(lines + ["t x y z qx qy qz qw"]))
 
 
 def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """Read a TUM file written by :func:`write_tum` (or evo) into ``(times, (x, y, psi))``."""
+    """Read a TUM file written by :func:`write_tum` (or evo) into ``(times, (x, y, psi))``.
+
+    ``#`` lines are comments (as evo reads them); a file marked :data:`ORIENTATION_NOT_MEASURED`
+    gives ``psi = nan``, so its placeholder is never taken for a heading."""
     try:
-        data = np.loadtxt(path, comments="#", ndmin=2)
-    except (OSError, ValueError) as exc:
+        lines = Path(path).read_text().splitlines()
+        data = np.loadtxt([ln for ln in lines if not ln.startswith("#")], ndmin=2)
+    except (OSError, ValueError, UnicodeDecodeError) as exc:
         raise DataError(f"cannot read TUM file {path}: {exc}") from exc
     if data.shape[1] != 8:
         raise DataError(f"{path}: TUM rows need 8 columns, found {data.shape[1]}")
     qz, qw = data[:, 6], data[:, 7]
     psi = wrap_angle(2.0 * np.arctan2(qz, qw))
+    if any(ln.startswith("#") and ORIENTATION_NOT_MEASURED in ln for ln in lines):
+        psi = np.full(len(data), np.nan)
     return data[:, 0], np.column_stack([data[:, 1], data[:, 2], psi])
 
 
@@ -88,8 +117,15 @@ def map_document(estimate: Estimate, score: Optional[Score]) -> dict:
             "rotation": R.tolist(), "translation": t.tolist(), "landmarks": landmarks}
 
 
+#: the estimate as the backend produced it, in its own frame (always written)
+TRAJECTORY = "trajectory.tum"
+#: the estimate in the truth's frame after the evaluation's fit (with truth)
+TRAJECTORY_ALIGNED = "trajectory_aligned.tum"
+#: the truth at the estimate's times (with truth)
+GROUND_TRUTH = "ground_truth.tum"
+
 #: every file a run folder may hold; a folder with anything else is never replaced
-RUN_FILES = frozenset({"trajectory.tum", "ground_truth.tum", "metrics.json", "map.json", "config.json",
+RUN_FILES = frozenset({TRAJECTORY, TRAJECTORY_ALIGNED, GROUND_TRUTH, "metrics.json", "map.json", "config.json",
                        "trajectory.png", "error.png"})
 
 
@@ -106,15 +142,92 @@ def write_outputs(out: str | Path, o: RunOutputs, plot: bool = True) -> None:
 
 def _write_files(out: Path, o: RunOutputs, plot: bool) -> None:
     est = o.result.estimate
-    poses = est.poses if o.score is None else o.score.aligned
-    write_tum(out / "trajectory.tum", est.times, poses)
+    write_tum(out / TRAJECTORY, est.times, est.poses, trajectory_comments(o, aligned=False))
+    metrics = o.metrics
     if o.score is not None:
-        write_tum(out / "ground_truth.tum", est.times, o.score.truth_at)
-    write_json(out / "metrics.json", o.metrics)
+        write_tum(out / TRAJECTORY_ALIGNED, est.times, o.score.aligned, trajectory_comments(o, aligned=True))
+        write_tum(out / GROUND_TRUTH, est.times, o.score.truth_at, truth_comments(o),
+                  orientation=o.recording.truth.heading_known)
+        metrics = {**metrics, "evaluation": evaluation_block(o)}
+    write_json(out / "metrics.json", metrics)
     atomic_write_text(out / "map.json", json.dumps(map_document(est, o.score), indent=1))
     write_json(out / "config.json", o.config)
     if plot:
         write_figures(out, o)
+
+
+def evo_commands(o: RunOutputs) -> dict[str, str]:
+    """The ``evo_ape`` commands (run inside the folder) whose rmse, mean, std and max are
+    metrics.json's ``xy_error_*``, one per trajectory file.
+
+    The files share their time stamps, so evo's nearest-time association (``t_max_diff``
+    0.01 s) pairs each keyframe with its own truth; z = 0, so evo's translation error is the
+    XY error. With a fit, ``--align --n_to_align K`` (Umeyama, no scale, over the first K
+    poses) is our rigid fit over the first ``align_window`` s, which holds those K keyframes.
+    """
+    ape = f"evo_ape tum {GROUND_TRUTH} {{}} --pose_relation trans_part"
+    plain = ape.format(TRAJECTORY)
+    if o.score.n_fit:
+        plain += f" --align --n_to_align {o.score.n_fit}"
+    return {TRAJECTORY: plain, TRAJECTORY_ALIGNED: ape.format(TRAJECTORY_ALIGNED)}
+
+
+def _frames(o: RunOutputs) -> tuple[str, str]:
+    """How to name the estimate's own frame and the truth's frame in comments."""
+    rec = o.recording
+    truth = None if rec.truth is None else f"the {rec.truth.label} frame ({rec.axis_labels[0]}, {rec.axis_labels[1]})"
+    if o.score is not None and not o.score.n_fit:
+        return f"{truth}, shared by the estimate (no fit)", truth
+    x, y, psi = rec.initial_pose
+    return f"W, the backend's map frame (its first pose at x = {x:g} m, y = {y:g} m, psi = {psi:.6f} rad)", truth
+
+
+def trajectory_comments(o: RunOutputs, aligned: bool) -> list[str]:
+    """Header of ``trajectory.tum`` / ``trajectory_aligned.tum``: what, frame, time, evo."""
+    own, truth_frame = _frames(o)
+    lines = [f"linegraph {o.backend_name} on {o.recording.name}: the estimate at every keyframe"]
+    if aligned:
+        ev = o.recording.evaluation
+        fit = (f"no fit (the rows of {TRAJECTORY})" if not o.score.n_fit else
+               f"after the rigid 2D fit onto {GROUND_TRUTH} over the first {ev.align_window:g} s "
+               f"({o.score.n_fit} keyframes; rotation {_rotation_deg(o.score):.6f} deg)")
+        lines.append(f"frame: {truth_frame}, {fit}")
+    else:
+        lines.append(f"frame: {own}, as the backend estimated it")
+    lines.append("t: message time [s]; x, y [m]; z = 0; rotation about z by the estimated heading")
+    if o.score is not None:
+        lines.append(f"metrics.json xy_error_*: {evo_commands(o)[TRAJECTORY_ALIGNED if aligned else TRAJECTORY]}")
+    return lines
+
+
+def truth_comments(o: RunOutputs) -> list[str]:
+    """Header of ``ground_truth.tum``."""
+    truth = o.recording.truth
+    _, frame = _frames(o)
+    return [f"{truth.label} interpolated (linear in x, y) at the keyframe times of {TRAJECTORY}",
+            f"frame: {frame}; t: message time [s], the same stamps as {TRAJECTORY}; z = 0",
+            f"metrics.json xy_error_*: {evo_commands(o)[TRAJECTORY_ALIGNED]}"]
+
+
+def evaluation_block(o: RunOutputs) -> dict[str, Any]:
+    """metrics.json's ``evaluation``: how ``xy_error_*`` were computed and how evo repeats them."""
+    truth, window, sc = o.recording.truth, o.recording.evaluation.align_window, o.score
+    alignment = ("none: the estimate and the truth share a frame" if not sc.n_fit else
+                 f"rigid 2D fit (rotation and translation, no scale; least squares) of the estimate onto the "
+                 f"truth over the estimate's first {window:g} s ({sc.n_fit} keyframes), applied to every keyframe")
+    return {"truth": truth.label, "truth_heading_measured": bool(truth.heading_known),
+            "alignment": alignment, "align_window_s": window, "align_pairs": sc.n_fit,
+            "pairs": len(sc.errors),
+            "error": "XY distance between each keyframe and the truth interpolated at its time",
+            "files": {TRAJECTORY: "estimate, own frame", TRAJECTORY_ALIGNED: "estimate, truth's frame",
+                      GROUND_TRUTH: "truth at the keyframe times"},
+            "evo_ape": evo_commands(o),
+            "evo_stats": "evo's rmse, mean, std, max = xy_error_rmse, _mean, _std, _max",
+            "not_in_files": "online_xy_error_* (online poses) and dr_xy_error_* (dead-reckoning baseline)"}
+
+
+def _rotation_deg(sc: Score) -> float:
+    return float(np.rad2deg(np.arctan2(sc.R[1, 0], sc.R[0, 0])))
 
 
 def write_figures(out: Path, o: RunOutputs) -> None:

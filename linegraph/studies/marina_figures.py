@@ -21,6 +21,7 @@ from linegraph.datasets import load_bundled, point_times
 from linegraph.marina.calibration import mounting_sweep
 from linegraph.marina.navigation import NavConfig, dead_reckon, interpolate_track, navigation_series
 from linegraph.pipeline import read_tum
+from linegraph.pipeline.outputs import GROUND_TRUTH, TRAJECTORY_ALIGNED
 from linegraph.plotting import pyplot
 
 
@@ -73,7 +74,7 @@ def compare_runs_figure(run_dirs: dict, out: Path) -> dict:
     """Trajectories (aligned) over DGPS and XY error over time for several finished runs.
 
     ``run_dirs`` maps a backend name to the folder a ``linegraph marina`` run wrote; the
-    figure is built from their ``trajectory.tum`` / ``ground_truth.tum`` only. Returns the
+    figure is built from their ``trajectory_aligned.tum`` / ``ground_truth.tum`` only. Returns the
     mean XY error per backend, recomputed from those files.
     """
     plt = pyplot()
@@ -81,8 +82,8 @@ def compare_runs_figure(run_dirs: dict, out: Path) -> dict:
     fig, (ax_map, ax_err) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1, 1.6]})
     means, gt_drawn = {}, False
     for name, folder in run_dirs.items():
-        t, p = read_tum(Path(folder) / "trajectory.tum")
-        tg, g = read_tum(Path(folder) / "ground_truth.tum")
+        t, p = read_tum(Path(folder) / TRAJECTORY_ALIGNED)
+        tg, g = read_tum(Path(folder) / GROUND_TRUTH)
         if not gt_drawn:
             ax_map.plot(g[:, 0], g[:, 1], "k-", lw=1.5, label="DGPS")
             gt_drawn = True
