@@ -36,6 +36,7 @@ EXPERIMENTS: dict[str, str] = {
     "tank": "linegraph.experiments.tank:main",
     "pier": "linegraph.experiments.pier:main",
     "select": "linegraph.studies.marina_select:main",
+    "harbour-bag": "linegraph.experiments.harbour_bag:main",
 }
 
 COMMANDS: dict[str, str] = {

@@ -151,3 +151,13 @@ def test_not_a_bag(vehicle_toml, tmp_path, capsys):
     err = _error(capsys, "run", "--bag", str(junk), "--config", str(vehicle_toml), "--out", str(tmp_path / "o"))
     assert "junk.bag" in err
     shutil.rmtree(tmp_path / "o", ignore_errors=True)
+
+
+def test_harbour_bag_experiment_prints_the_table(tmp_path, capsys):
+    assert main(["experiment", "harbour-bag", "--laps", "1", "--sonars", "msis", "--fmt", "mcap",
+                 "--seed", "5", "--out", str(tmp_path / "hb")]) == 0
+    table = capsys.readouterr().out
+    assert table.startswith("| sonar | survey [s]") and "| msis | 4" in table
+    r = json.loads((tmp_path / "hb" / "results.json").read_text())["msis"]
+    assert r["ratio_to_dr_mean"] <= 0.5 and r["latency_keyframe_ms_p95"] > 0
+    assert (tmp_path / "hb" / "vehicle.toml").read_text() == minimal_config_toml()
