@@ -41,7 +41,9 @@ difference is mechanical (no wrap), as for IoLR.
 
 When no landmark is visible at any pan (start of a mission, nothing within range) the
 policy falls back to the attentive A2 choice (:class:`~linegraph.attention.policies.Attentive`),
-which does the initial full sweep and sweeps again when the local map is empty.
+which does the initial full sweep and sweeps again when the local map is empty; and, like
+A2, it looks along the motion while the vehicle is on new ground
+(:meth:`~linegraph.attention.policies.Attentive.on_new_ground`).
 
 All of it is vectorised over candidates x landmarks x sample points along each landmark.
 """
@@ -243,8 +245,11 @@ class InformationPolicy(Policy):
             raise DataError(f"pose_cov must be a finite 3x3 matrix, got shape {P.shape}")
         segs = np.stack([lm.segment().endpoints() for lm in landmarks]) if landmarks else np.zeros((0, 2, 2))
         # The fallback keeps its own state (initial sweep); ask it first so the sweep completes.
+        # On new ground it looks along the motion, and so does IG: the gain, like the salience,
+        # knows only mapped walls, and walls mapped from the present pose give the marginal
+        # form's gain without correcting anything.
         fb = self.fallback.next_pan(t, pose, velocity_dir, segs, ptu_state)
-        if self.fallback.sweeping or not landmarks:
+        if self.fallback.sweeping or self.fallback.guarded or not landmarks:
             return fb
         lines = np.array([lm.line for lm in landmarks])
         covs = np.array([lm.cov for lm in landmarks])

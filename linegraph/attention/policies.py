@@ -19,6 +19,9 @@ moves toward it within its rate limit.
 * **A1** attentive winner-take-all without IoLR, **A2** with IoLR (``k = 0.9``); both do a
   full sweep (to one pan limit and on to the other) before attending, and sweep again
   whenever nothing is known within ``r_max`` (:func:`~linegraph.attention.salience.attend`).
+  By default (``explore=True``, beyond the thesis) they look along the motion while the
+  vehicle is on new ground (:meth:`Attentive.on_new_ground`) and attend when it revisits
+  (``explore=False``: the thesis's policies).
 
 Policies keep only their own small state (sweep direction, smoothing history) and are
 deterministic: the same inputs give the same pans. :meth:`Policy.reset` starts a new run.
@@ -34,6 +37,7 @@ import numpy as np
 
 from linegraph.attention.ptu import PTUState
 from linegraph.attention.salience import (
+    DEFAULT_MAX_RANGE,
     PAN_LIMITS,
     PAN_RESOLUTION,
     attend,
@@ -165,13 +169,26 @@ class Attentive(Policy):
 
     ``initial_sweep``: before the first attentive choice, sweep to one pan limit and on to
     the other (a full turn), so the map around the start is known. ``smooth``: circular mean
-    of the last ``smooth`` winners (1 = off). Other keyword arguments go to
+    of the last ``smooth`` winners (1 = off).
+
+    ``explore`` (default on, beyond the thesis): after the initial sweep, while the vehicle
+    is on new ground (:meth:`on_new_ground`) the head looks along the motion. The salience
+    map scores only walls already mapped, and on a first pass those were mapped from the
+    present, drifting pose: attending to them (in practice: looking back at what was just
+    passed) corrects nothing, while the forward view maps both sides of the way ahead --
+    the walls that will correct the pose when the vehicle comes back. On a revisit the
+    attentive choice is made as in the thesis. ``guarded`` says whether the last answer
+    looked along the motion; ``explore=False`` is the thesis's policy.
+    ``revisit_radius`` (m; default half the attention range ``r_max / 2``: the walls seen
+    from there were within the sonar's range from the path): see :meth:`on_new_ground`.
+    Other keyword arguments go to
     :func:`~linegraph.attention.salience.salience_maps` (``fov``, ``max_range``,
     ``grid_spacing``, ``grid``, ``alpha_*``, ``k``).
     """
 
     def __init__(self, name: str = "A2", smooth: int = 1, initial_sweep: bool = True,
-                 resolution: float = PAN_RESOLUTION, **params):
+                 resolution: float = PAN_RESOLUTION, explore: bool = True, revisit_radius: Optional[float] = None,
+                 **params):
         super().__init__(resolution)
         if name not in ("A1", "A2"):
             raise ConfigError(f"attentive policy must be 'A1' or 'A2', got {name!r}")
@@ -180,7 +197,12 @@ class Attentive(Policy):
         self.name = name
         self.smooth = int(smooth)
         self.initial_sweep = bool(initial_sweep)
+        self.explore = bool(explore)
         self.params = params
+        r = 0.5 * float(params.get("max_range", DEFAULT_MAX_RANGE)) if revisit_radius is None else float(revisit_radius)
+        if not (np.isfinite(r) and r > 0):
+            raise ConfigError(f"revisit_radius must be > 0 m, got {revisit_radius}")
+        self.revisit_radius = r
         self.reset()
 
     def reset(self) -> None:
@@ -188,13 +210,36 @@ class Attentive(Policy):
         self.sweep_dir = 1
         self._limits_seen: set[int] = set()
         self.sweeping = self.initial_sweep
+        self.guarded = False
+        self._track: list[np.ndarray] = []  # positions (W) handed to earlier calls
 
     def _sweep(self, pan: float) -> float:
         target, self.sweep_dir = sweep_target(pan, self.sweep_dir, self.resolution)
         return target
 
+    def on_new_ground(self, pose: np.ndarray, course: float) -> bool:
+        """Whether the way ahead is new: no earlier position lies within ``revisit_radius``
+        ``d`` of the point ``d`` ahead along ``course``, ``q = p + d (cos course, sin course)``.
+
+        The present position is exactly ``d`` from ``q`` and the track just driven lies
+        behind it, so only an earlier pass near the way ahead counts as a revisit.
+        """
+        if not self._track:
+            return True
+        d = self.revisit_radius
+        q = pose[:2] + d * np.array([np.cos(course), np.sin(course)])
+        return bool(np.min(np.linalg.norm(np.asarray(self._track) - q, axis=1)) >= d)
+
     def next_pan(self, t, pose, velocity_dir, segments, ptu_state) -> float:
         pan = reached_pan(ptu_state)
+        self.guarded = False
+        p = check_pose(pose)
+        course = course_angle(velocity_dir)
+        new_ground = self.explore and not self.sweeping and course is not None and self.on_new_ground(p, course)
+        self._track.append(p[:2].copy())
+        if new_ground:
+            self.guarded = True
+            return self._look(course - p[2], ptu_state)
         if self.sweeping:
             # Count a limit as seen once the head is within half a step of it.
             for sign, lim in ((1, PAN_LIMITS[1]), (-1, PAN_LIMITS[0])):

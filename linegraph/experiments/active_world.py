@@ -110,6 +110,14 @@ class ActiveWorld:
         self.sample_sonar = sonar_sampler(asc)
         self.k = 0
         self.times, self.true_poses, self.pans_reached, self.n_lines, self.wall_ids = [], [], [], [], []
+        # id(observation) -> (observation, wall): the ground truth of every line emitted, for
+        # the association audit (the observation is kept so its id stays unique)
+        self._truth: dict[int, tuple] = {}
+
+    def wall_of(self, observation) -> Optional[int]:
+        """The true wall of a line this world emitted (``-1``: clutter); ``None`` if not ours."""
+        hit = self._truth.get(id(observation))
+        return hit[1] if hit is not None and hit[0] is observation else None
 
     def planned_controls(self) -> np.ndarray:
         """The autopilot's noise-free set-points over the next sonar interval (from step ``k``)."""
@@ -145,4 +153,5 @@ class ActiveWorld:
         self.pans_reached.append(pan)
         self.n_lines.append(len(obs))
         self.wall_ids.append(list(ids))
+        self._truth.update((id(o), (o, int(w))) for o, w in zip(obs, ids))
         return LineScan(t, tuple(obs))

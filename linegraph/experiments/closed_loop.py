@@ -42,6 +42,7 @@ from linegraph.backends import AssociationConfig, BackendConfig, make_backend
 from linegraph.errors import ConfigError
 from linegraph.experiments.active_scenario import ActiveScenario, load_active
 from linegraph.experiments.active_world import ActiveWorld
+from linegraph.experiments.association_audit import AssociationAudit
 from linegraph.experiments.attention_hook import AttentionHook
 from linegraph.pipeline import run
 
@@ -68,6 +69,10 @@ class LoopResult:
     n_lines: np.ndarray
     wall_ids: list = field(default_factory=list)  # true wall index of each line, per frame
     n_walls: int = 0
+    #: :meth:`~.association_audit.AssociationAudit.summary` of the run (empty for DR)
+    associations: dict = field(default_factory=dict)
+    #: (keyframe, wall, landmark origin wall) of each wrong association
+    wrong_associations: list = field(default_factory=list)
 
     @property
     def xy_errors(self) -> np.ndarray:
@@ -84,7 +89,7 @@ class LoopResult:
                 "mean": float(e.mean()), "std": float(e.std()), "max": float(e.max()),
                 "final": float(e[-1]), "rmse": float(np.sqrt(np.mean(e ** 2))),
                 "frames_with_lines": self.frames_with_lines, "frames": int(len(e)),
-                "sightings": self.sightings().tolist()}
+                "sightings": self.sightings().tolist(), "associations": dict(self.associations)}
 
     def sightings(self) -> np.ndarray:
         """How many frames saw each wall (landmark sightings, docs/METHOD.md §6)."""
@@ -146,11 +151,13 @@ def run_closed_loop(asc: ActiveScenario, config: str, backend: str = "ukf", seed
     world = ActiveWorld(asc, seed, PanTiltUnit(asc.ptu, pan=0.0), sensing=policy is not None,
                         pan_schedule=policy.pan_at if continuous else None, odometry_period=odometry_period)
     hook = AttentionHook(policy, world, lookahead, continuous)
+    audit = AssociationAudit(asc.base.map.segments, world.wall_of)
+    be.add_observer(audit)
     result = run(be, world.events(), hooks=[hook])
     return LoopResult(config, be.name, int(seed), np.asarray(world.times), result.online_poses,
                       np.asarray(world.true_poses).reshape(-1, 3), np.asarray(world.pans_reached),
                       np.asarray(hook.pans_commanded), np.asarray(world.n_lines, dtype=int), world.wall_ids,
-                      len(asc.base.map.segments))
+                      len(asc.base.map.segments), audit.summary(), audit.events)
 
 
 def loop_task(scenario: str, config: str, backend: str, seed: int, overrides: Optional[dict] = None,
@@ -178,7 +185,8 @@ def aggregate(summaries: list[dict]) -> dict:
     (the spread a reader of one run sees); ``max``: the largest error of any frame of any draw;
     ``frames_with_lines``: the mean fraction of sonar frames with at least one line;
     ``error_by_tenth``: the mean XY error over draws in each tenth of the run (frames split
-    into ten consecutive blocks) -- whether the error grows, or is set early and stays.
+    into ten consecutive blocks) -- whether the error grows, or is set early and stays;
+    ``associations``: the mean per run of each association count (:mod:`.association_audit`).
     """
     if not summaries:
         raise ConfigError("no runs to aggregate")
@@ -193,4 +201,11 @@ def aggregate(summaries: list[dict]) -> dict:
             "error_by_tenth": np.mean([[float(np.mean(b)) if len(b) else float("nan")
                                         for b in np.array_split(np.asarray(s["errors"]), 10)] for s in summaries],
                                       axis=0).round(5).tolist(),
+            "associations": _mean_counts([s.get("associations", {}) for s in summaries]),
             "runs": len(summaries), "run_means": means.round(6).tolist()}
+
+
+def _mean_counts(counts: list[dict]) -> dict:
+    """Mean over runs of each key of the per-run count dictionaries (keys of the first run)."""
+    keys = counts[0].keys() if counts else ()
+    return {k: round(float(np.mean([c.get(k, 0) for c in counts])), 2) for k in keys}
