@@ -111,7 +111,8 @@ def test_pier_config_repeats_table_and_sweep(tmp_path):
     saved = json.loads((a / "config.json").read_text())
     assert saved["sweep"]["grid"] == [1.0] and saved["sweep"]["backend"] == "ekf" and saved["table"] is True
     res = json.loads((a / "results.json").read_text())
-    assert set(res) == {"passive", "attentive", "meta", "sweep_grid"}
+    assert set(res) == {"passive", "attentive", "configs", "paired", "meta", "sweep_grid"}
+    assert set(res["paired"]) == {"A1", "A2", "IG"} and set(res["paired"]["A2"]["ekf"]) == {"diff", "se2", "lower", "ratio"}
     assert main(["experiment", "pier", "--config", str(a / "config.json"), "--out", str(b), "--quiet"]) == 0
     assert _results(a / "results.json") == _results(b / "results.json")
 

@@ -19,9 +19,9 @@ moves toward it within its rate limit.
 * **A1** attentive winner-take-all without IoLR, **A2** with IoLR (``k = 0.9``); both do a
   full sweep (to one pan limit and on to the other) before attending, and sweep again
   whenever nothing is known within ``r_max`` (:func:`~linegraph.attention.salience.attend`).
-  By default (``explore=True``, beyond the thesis) they look along the motion while the
-  vehicle is on new ground (:meth:`Attentive.on_new_ground`) and attend when it revisits
-  (``explore=False``: the thesis's policies).
+  With ``explore=True`` (beyond the thesis; off by default, docs/ATTENTION.md: it fixes pier C
+  and costs pier D) they look along the motion while the vehicle is on new ground
+  (:meth:`Attentive.on_new_ground`) and attend when it revisits.
 
 Policies keep only their own small state (sweep direction, smoothing history) and are
 deterministic: the same inputs give the same pans. :meth:`Policy.reset` starts a new run.
@@ -171,7 +171,9 @@ class Attentive(Policy):
     the other (a full turn), so the map around the start is known. ``smooth``: circular mean
     of the last ``smooth`` winners (1 = off).
 
-    ``explore`` (default on, beyond the thesis): after the initial sweep, while the vehicle
+    ``explore`` (beyond the thesis; default off -- on pier C it brings A2 from 1.79 to 0.84 m
+    beside FWD's 0.78 m, but on pier D it takes A2 from 1.60 to 6.78 m, iSAM2, 3 draws,
+    docs/ATTENTION.md): after the initial sweep, while the vehicle
     is on new ground (:meth:`on_new_ground`) the head looks along the motion. The salience
     map scores only walls already mapped, and on a first pass those were mapped from the
     present, drifting pose: attending to them (in practice: looking back at what was just
@@ -187,7 +189,7 @@ class Attentive(Policy):
     """
 
     def __init__(self, name: str = "A2", smooth: int = 1, initial_sweep: bool = True,
-                 resolution: float = PAN_RESOLUTION, explore: bool = True, revisit_radius: Optional[float] = None,
+                 resolution: float = PAN_RESOLUTION, explore: bool = False, revisit_radius: Optional[float] = None,
                  **params):
         super().__init__(resolution)
         if name not in ("A1", "A2"):

@@ -3,14 +3,16 @@
 ``linegraph experiment pier --runs N --out DIR`` flies the pier scenario (``attention_D``:
 pillars joined by cross beams, ~300 m of intertwined loops) ``N`` times with a *passive*
 forward-looking head (``FWD``, pan 0) and an *attentive* one (``A2`` by default, ``--attentive``
-chooses ``A1``, ``A2`` or ``IG``) under each backend (``--backends ekf,ukf,isam2``), plus dead
+chooses ``A1``, ``A2`` or ``IG``) under each backend (``--backends ukf,isam2`` by default), plus dead
 reckoning, in the PTU-aware closed loop of :mod:`linegraph.experiments.closed_loop`. Draw ``s``
 has the same noise under every configuration and backend. It writes
 
 * ``DIR/results.json``: ``{"passive": {"DR": stats, "ekf": stats, ...}, "attentive": {...},
   "meta": {...}}`` with ``stats`` as in :func:`~linegraph.experiments.closed_loop.aggregate`
   (``mean``, ``std``, ``max`` XY error in m, ``frames_with_lines``);
-* ``DIR/table.md``: the table beside the thesis's Fort William numbers;
+* ``DIR/table.md``: the table beside the thesis's Fort William numbers, and the paired table:
+  every configuration of ``--compare`` (default ``A1,A2,IG``) against the passive one, draw
+  by draw (``results.json``: ``configs``, ``paired``);
 * ``DIR/config.json``: the settings (:class:`PierConfig`); ``--config`` of it repeats
   ``results.json`` (the sweeps included).
 
@@ -89,10 +91,13 @@ class PierConfig:
     scenario: str = "attention_D"
     #: noise draws per configuration and backend; every one flies the same draws
     runs: int = 5
-    #: estimators compared (dead reckoning is always added)
-    backends: tuple[str, ...] = ("ekf", "ukf", "isam2")
-    #: the attentive configuration (A1, A2 or IG)
+    #: estimators compared (dead reckoning is always added): the smoother and the better
+    #: filter (the passive EKF diverges on the pier, docs/ATTENTION.md); ekf on request
+    backends: tuple[str, ...] = ("ukf", "isam2")
+    #: the attentive configuration of the thesis-style table (A1, A2 or IG)
     attentive: str = "A2"
+    #: attentive configurations of the paired table against the passive one (same draws)
+    compare: tuple[str, ...] = ("A1", "A2", "IG")
     #: the passive configuration: FWD, the forward-looking head of the thesis's pier run
     passive: str = "FWD"
     #: the first draw: draws are the seeds seed0 .. seed0 + runs - 1
@@ -111,6 +116,9 @@ class PierConfig:
             raise ConfigError(f"unknown backend(s) {bad}; choose from {', '.join(BACKEND_NAMES)}")
         if self.attentive not in ATTENTIVE:
             raise ConfigError(f"attentive must be one of {', '.join(ATTENTIVE)}, got {self.attentive!r}")
+        bad = [c for c in self.compare if c not in ATTENTIVE]
+        if bad:
+            raise ConfigError(f"compare: unknown attentive configuration(s) {bad}; choose from {', '.join(ATTENTIVE)}")
         if self.passive not in ALL_CONFIGS:
             raise ConfigError(f"unknown passive configuration {self.passive!r}; choose from {', '.join(ALL_CONFIGS)}")
 
@@ -126,7 +134,8 @@ def run_pier(cfg: PierConfig = PierConfig(), jobs: int = 1, scheduler: Optional[
     seeds = list(range(cfg.seed0, cfg.seed0 + cfg.runs))
     t0 = time.perf_counter()
     tasks = [(scenario, "DR", "dr", s, None) for s in seeds]
-    tasks += [(scenario, c, be, s, None) for c in (passive, attentive) for be in backends for s in seeds]
+    configs = list(dict.fromkeys((passive, attentive) + tuple(cfg.compare)))
+    tasks += [(scenario, c, be, s, None) for c in configs for be in backends for s in seeds]
     out = run_tasks(loop_task, tasks, jobs=jobs, scheduler=scheduler, client=client, progress=progress,
                     desc="pier runs")
     by: dict[tuple, list] = {}
@@ -137,8 +146,11 @@ def run_pier(cfg: PierConfig = PierConfig(), jobs: int = 1, scheduler: Optional[
     for key, c in (("passive", passive), ("attentive", attentive)):
         for be in backends:
             res[key][be] = aggregate(by[(c, be)])
+    res["configs"] = {c: {be: aggregate(by[(c, be)]) for be in backends} for c in configs}
+    res["paired"] = {c: {be: paired(by[(c, be)], by[(passive, be)]) for be in backends}
+                     for c in configs if c != passive}
     res["meta"] = {"experiment": "pier", "scenario": scenario, "runs": cfg.runs, "seeds": seeds,
-                   "backends": list(backends), "passive": passive, "attentive": attentive,
+                   "backends": list(backends), "passive": passive, "attentive": attentive, "compare": configs,
                    "sonar_model": "line sensor (linegraph.sim.line_sensor) sampled at the PTU's reached pan",
                    "wall_time_s": round(time.perf_counter() - t0, 2)}
     return res
@@ -162,6 +174,39 @@ def format_pier_table(res: dict) -> str:
         lines.append(f"| thesis {key} | " + " | ".join(tcells) + " |  |")
     m = res["meta"]
     return (f"Pier ({m['scenario']}), {m['runs']} draws, XY error (m). The thesis's row has DR, EKF and UKF only.\n\n"
+            + "\n".join(lines) + "\n")
+
+
+def paired(runs: list[dict], reference: list[dict]) -> dict:
+    """Draw-by-draw comparison of two configurations flown on the same draws (in seed order):
+    ``diff`` the mean of ``d_s = mean_s(config) - mean_s(reference)`` (m), ``se2`` twice its
+    standard error, ``lower`` the fraction of draws with ``d_s < 0``, ``ratio`` the ratio of means."""
+    a = np.array([r["mean"] for r in runs])
+    b = np.array([r["mean"] for r in reference])
+    d = a - b
+    se2 = 2.0 * d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
+    return {"diff": float(d.mean()), "se2": float(se2), "lower": float(np.mean(d < 0)),
+            "ratio": float(a.mean() / max(b.mean(), 1e-12))}
+
+
+def format_paired_table(res: dict) -> str:
+    """Markdown: each configuration's mean XY error per backend and, for the attentive ones,
+    the paired difference to the passive one (same draws)."""
+    m = res["meta"]
+    bes = m["backends"]
+    head = "| config | " + " | ".join(f"{b} mean (m) | {b} - {m['passive']} (m, +-2 SE) | {b} lower" for b in bes) + " |"
+    lines = [head, "|" + "---|" * (1 + 3 * len(bes))]
+    for c in m["compare"]:
+        cells = []
+        for b in bes:
+            r = res["configs"][c][b]
+            if c == m["passive"]:
+                cells.append(f"{r['mean']:.2f} |  | ")
+            else:
+                p = res["paired"][c][b]
+                cells.append(f"{r['mean']:.2f} | {p['diff']:+.2f} +- {p['se2']:.2f} (x{p['ratio']:.2f}) | {100 * p['lower']:.0f} %")
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    return (f"Pier ({m['scenario']}), {m['runs']} draws, paired against {m['passive']} (XY error, m)\n\n"
             + "\n".join(lines) + "\n")
 
 
@@ -255,6 +300,7 @@ def _parser():
     add_flag(p, "--runs", PierConfig, "runs", "noise draws per configuration", type=int)
     add_flag(p, "--backends", PierConfig, "backends", "comma-separated backends", type=comma_list)
     add_flag(p, "--attentive", PierConfig, "attentive", "the attentive configuration", choices=ATTENTIVE)
+    add_flag(p, "--compare", PierConfig, "compare", "attentive configurations of the paired table", type=comma_list)
     add_flag(p, "--skip-table", PierConfig, "table", "only the sweeps / flow diagram", action="store_const",
              const=False)
     add_flag(p, "--sweep-grid", PierConfig, "sweep.grid", "grid spacings (m) to sweep, e.g. 0.1,0.6,1.2,2.4,3.6",
@@ -314,7 +360,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     res: dict[str, Any] = {}
     if cfg.table:
         res = run_pier(cfg, a.jobs, a.scheduler, progress=not a.quiet)
-        table = format_pier_table(res)
+        table = format_pier_table(res) + "\n" + format_paired_table(res)
         atomic_write_text(a.out / "table.md", table)
         print(table, end="")
     sweeps = run_sweeps(cfg, a.jobs, a.scheduler, progress=not a.quiet)
