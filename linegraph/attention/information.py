@@ -50,12 +50,13 @@ All of it is vectorised over candidates x landmarks x sample points along each l
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
+from linegraph.attention.coverage import Coverage
 from linegraph.attention.policies import Attentive, Policy, reached_pan
-from linegraph.attention.salience import PAN_LIMITS, PAN_RESOLUTION, quantise_pan
+from linegraph.attention.salience import DEFAULT_GRID_SPACING, PAN_LIMITS, PAN_RESOLUTION, quantise_pan
 from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import wrap_angle
 from linegraph.line_model import to_vehicle
@@ -191,7 +192,7 @@ class InformationPolicy(Policy):
     def __init__(self, fov: float = np.deg2rad(90.0), max_range: float = 4.0, R: Optional[np.ndarray] = None,
                  min_length: float = 0.3, period: float = 1.0, pan_rate: float = np.deg2rad(30.0),
                  gamma: float = 0.5, min_gain: float = 1e-3, criterion: str = "xy", sample_step: float = 0.1,
-                 resolution: float = PAN_RESOLUTION, **attentive):
+                 resolution: float = PAN_RESOLUTION, explore_unseen: bool = True, use_joint: bool = True, **attentive):
         super().__init__(resolution)
         if not (0 < gamma <= 1):
             raise ConfigError(f"gamma must lie in (0, 1], got {gamma}")
@@ -206,40 +207,60 @@ class InformationPolicy(Policy):
         self.sample_step = float(sample_step)
         self.pans = pan_candidates(resolution)
         self.fallback = Attentive("A2", resolution=resolution, fov=fov, max_range=max_range, **attentive)
+        self.explore_unseen = bool(explore_unseen)
+        self.use_joint = bool(use_joint)
+        # cells of the salience grid's spacing: the scale at which the attention already resolves space
+        self.coverage = Coverage(fov, max_range, float(attentive.get("grid_spacing", DEFAULT_GRID_SPACING)))
         self.last_gains: Optional[np.ndarray] = None
 
     def reset(self) -> None:
         self.fallback.reset()
+        self.coverage.reset()
         self.last_gains = None
 
     def next_pan(self, t, pose, velocity_dir, segments, ptu_state) -> float:
         return self.fallback.next_pan(t, pose, velocity_dir, segments, ptu_state)
 
     def utilities(self, pose, pose_cov, lines, covs, endpoints, prev_pan: float,
-                  joint_cov: Optional[np.ndarray] = None) -> np.ndarray:
-        """``(C,)`` discounted gains over :attr:`pans` (see the module docstring); the joint
-        form when ``joint_cov`` (pose and ``lines``, in order) is given."""
+                  joint_of: Optional[Callable[[np.ndarray], Optional[np.ndarray]]] = None) -> np.ndarray:
+        """``(C,)`` discounted gains over :attr:`pans` (see the module docstring). ``joint_of(idx)``:
+        the joint covariance of the pose and the landmarks ``idx`` (positions in ``lines``, in
+        order), or ``None``; with it the joint form, over the landmarks within range only (the
+        others are seen at no pan, so they change nothing)."""
         # Only landmarks with some part within range can be seen at any pan (a cheap pre-filter:
         # the distance from the pose to each segment).
-        near = segment_distance(pose, endpoints) <= self.max_range
-        vis = np.zeros((len(self.pans), len(lines)), dtype=bool)
-        if near.any():
-            vis[:, near] = visible_lengths(pose, endpoints[near], self.pans, self.fov, self.max_range,
-                                           self.sample_step) >= self.min_length
-        if joint_cov is not None:
-            post = joint_posterior(pose, joint_cov, lines, self.R, vis)
-            gain = _entropy_gain(np.asarray(joint_cov)[:3, :3], post, 2 if self.criterion == "xy" else 3)
+        near = np.flatnonzero(segment_distance(pose, endpoints) <= self.max_range)
+        vis = np.zeros((len(self.pans), len(near)), dtype=bool)
+        if len(near):
+            vis[:] = visible_lengths(pose, endpoints[near], self.pans, self.fov, self.max_range,
+                                     self.sample_step) >= self.min_length
+        joint = joint_of(near) if joint_of is not None and vis.any() else None
+        if joint is not None:
+            post = joint_posterior(pose, joint, lines[near], self.R, vis)
+            gain = _entropy_gain(np.asarray(joint)[:3, :3], post, 2 if self.criterion == "xy" else 3)
         else:
-            gain = information_gain(pose_cov, landmark_information(pose, lines, covs, self.R), vis, self.criterion)
+            gain = information_gain(pose_cov, landmark_information(pose, lines[near], covs[near], self.R), vis,
+                                    self.criterion)
         steps = np.ceil(np.abs(self.pans - prev_pan) / (self.pan_rate * self.period) - 1e-9)
         return gain * self.gamma ** np.maximum(steps - 1.0, 0.0)
 
+    def exploration(self, pose, prev_pan: float, best_gain: float) -> np.ndarray:
+        """``(C,)`` value of looking into space no frame has covered: ``f(c) g_best``, discounted
+        like the gain (``f``: :meth:`Coverage.unseen_fraction`; ``g_best``: the largest discounted
+        gain of a mapped wall). Optimism about the unknown: an unseen view is valued as if
+        it held a wall as useful as the best one known now."""
+        steps = np.ceil(np.abs(self.pans - prev_pan) / (self.pan_rate * self.period) - 1e-9)
+        return best_gain * self.coverage.unseen_fraction(pose, self.pans) * self.gamma ** np.maximum(steps - 1.0, 0.0)
+
     def next_pan_from_estimate(self, t: float, pose, velocity_dir, pose_cov, landmarks: Sequence, ptu_state,
-                               joint_cov: Optional[np.ndarray] = None) -> float:
+                               joint_of: Optional[Callable[[np.ndarray], Optional[np.ndarray]]] = None,
+                               frame_pose=None) -> float:
         """Pan command from the pose, its covariance ``pose_cov`` (3x3, W) and the landmarks
         (objects with ``line``, ``cov``, ``segment().endpoints()``, as in :class:`~linegraph.stream.Landmark`);
-        ``joint_cov`` (pose and ``landmarks`` in order, :attr:`Estimate.joint_cov`) selects the joint form."""
+        ``joint_of`` (see :meth:`utilities`) selects the joint form."""
         prev = reached_pan(ptu_state)
+        if frame_pose is not None:
+            self.coverage.add(np.asarray(frame_pose, dtype=float), prev)
         P = np.asarray(pose_cov, dtype=float)
         if P.shape != (3, 3) or not np.all(np.isfinite(P)):
             raise DataError(f"pose_cov must be a finite 3x3 matrix, got shape {P.shape}")
@@ -253,7 +274,9 @@ class InformationPolicy(Policy):
             return fb
         lines = np.array([lm.line for lm in landmarks])
         covs = np.array([lm.cov for lm in landmarks])
-        u = self.utilities(pose, P, lines, covs, segs, prev, joint_cov)
+        u = self.utilities(pose, P, lines, covs, segs, prev, joint_of if self.use_joint else None)
+        if self.explore_unseen:
+            u = u + self.exploration(pose, prev, float(u.max()))
         self.last_gains = u
         if float(u.max()) < self.min_gain:
             return fb

@@ -19,7 +19,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import ClassVar, Sequence
+from typing import ClassVar, Optional, Sequence
 
 import numpy as np
 
@@ -91,6 +91,13 @@ class Backend(ABC):
     def finish(self) -> Estimate:
         """End of the stream; returns the final estimate."""
         return self.estimate()
+
+    def pose_landmark_covariance(self, landmark_ids: Sequence[int]) -> Optional[np.ndarray]:
+        """The joint covariance of the latest pose and the landmarks ``landmark_ids`` (their
+        :attr:`~linegraph.stream.Landmark.id`, in that order), ``(3 + 2N)``-square in world
+        ``(x, y, psi, rho_1, theta_1, ...)``; ``None`` when the backend does not give it (a filter
+        gives its whole joint covariance in :attr:`Estimate.joint_cov` instead)."""
+        return None
 
 
 def initial_covariance(config: BackendConfig) -> np.ndarray:

@@ -365,6 +365,15 @@ class ISAM2Backend(_FactorGraphBackend):
     def _landmark_cov(self, lm: Landmark) -> np.ndarray:
         return self.isam.marginalCovariance(L(lm.id))
 
+    def pose_landmark_covariance(self, landmark_ids) -> np.ndarray:
+        """iSAM2's joint marginal of ``X(k)`` and ``L(j)`` for ``j`` in ``landmark_ids``; the pose
+        rows go from ``Pose2`` local to world coordinates, ``A C A^T`` with ``A = blockdiag(R(psi), 1, I)``."""
+        keys = [X(self.k)] + [L(int(j)) for j in landmark_ids]
+        C = self.isam.jointMarginalCovariance(keys).fullMatrix()
+        A = np.eye(len(C))
+        A[:2, :2] = rot2(float(self._last_pose[2]))
+        return A @ C @ A.T
+
     def estimate(self) -> Estimate:
         with self._step("the estimate"):
             est = self._estimate_from(self.isam.calculateEstimate(), self._last_cov)

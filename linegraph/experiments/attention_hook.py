@@ -37,7 +37,7 @@ class AttentionHook(Hook):
     def on_start(self, backend: Backend) -> None:
         if self.policy is None:
             return
-        pan = self.policy.pan_at(0.0) if self.continuous else self.decide(backend, 0.0)
+        pan = self.policy.pan_at(0.0) if self.continuous else self.decide(backend, 0.0, sampled=False)
         self.world.ptu.command(pan)
 
     def on_keyframe(self, backend: Backend, scan: LineScan, belief: PoseBelief) -> None:
@@ -68,19 +68,40 @@ class AttentionHook(Hook):
             return None
         return float(wrap_angle(p[2] + np.arctan2(u_next[1], u_next[0])))
 
-    def decide(self, backend: Backend, t: float) -> float:
-        """The policy's next pan from the predicted estimate."""
+    def decide(self, backend: Backend, t: float, sampled: bool = True) -> float:
+        """The policy's next pan from the predicted estimate (``sampled``: a sonar frame has just
+        been taken at the reached pan from the latest keyframe pose)."""
         est, p, P, F_all = self._predicted(backend)
         course = self._course(p)
         state = self.world.ptu.state
         if not self.policy.needs_estimate:
             return self.policy.next_pan(t, p, course, est.landmark_segments(), state)
-        joint = None
-        if est.joint_cov is not None and len(est.poses):
-            # the same prediction on the joint covariance: the pose block is P, the
-            # pose-landmark cross terms are carried by the motion Jacobians
-            joint = est.joint_cov.copy()
+        return self.policy.next_pan_from_estimate(t, p, course, P, est.landmarks, state,
+                                                  joint_of=self._joint_of(backend, est, P, F_all),
+                                                  frame_pose=est.pose if sampled and len(est.poses) else None)
+
+    @staticmethod
+    def _joint_of(backend: Backend, est, P: np.ndarray, F_all: np.ndarray):
+        """``joint_of(idx)``: the joint covariance of the predicted pose and the landmarks at
+        positions ``idx`` of ``est.landmarks`` -- from the filter's ``est.joint_cov``, else from
+        :meth:`Backend.pose_landmark_covariance` (``None`` if the backend has neither) -- with
+        the same prediction: the pose block is ``P``, the pose-landmark cross terms are carried
+        by the motion Jacobians, ``F_all C_pl``."""
+        if not len(est.poses):
+            return None
+
+        def joint_of(idx):
+            idx = np.asarray(idx, dtype=int)
+            if est.joint_cov is not None:
+                rows = np.concatenate([np.arange(3), (3 + 2 * idx[:, None] + np.arange(2)).ravel()])
+                joint = est.joint_cov[np.ix_(rows, rows)].copy()
+            else:
+                joint = backend.pose_landmark_covariance([est.landmarks[i].id for i in idx])
+                if joint is None:
+                    return None
             joint[:3, :3] = P
             joint[:3, 3:] = F_all @ joint[:3, 3:]
             joint[3:, :3] = joint[:3, 3:].T
-        return self.policy.next_pan_from_estimate(t, p, course, P, est.landmarks, state, joint_cov=joint)
+            return joint
+
+        return joint_of
