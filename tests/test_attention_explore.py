@@ -73,3 +73,108 @@ def test_association_audit_counts_right_collinear_and_wrong():
     audit.on_line(4, 9, object(), True)  # not the world's observation: not counted
     assert audit.summary() == {"right": 1, "collinear": 1, "wrong": 1, "landmarks": 2, "duplicates": 0}
     assert audit.events == [(3, 2, 0)]
+
+
+# -- the information-driven policy on new ground (issue 14: the default attentive policy) ------
+
+def _landmark(i, p0, p1, var=1e-6):
+    from linegraph.geometry import Segment
+    from linegraph.stream import Landmark
+
+    s = Segment.from_endpoints(np.array(p0, float), np.array(p1, float))
+    return Landmark(i, np.array([s.rho, s.theta]), np.eye(2) * var, np.array([p0, p1], float))
+
+
+def _fly_ig(explore, xs):
+    """IG along y = 3 past a quay mapped along y = 0 (C in small); the PTU reaches each command."""
+    from linegraph.attention.information import InformationPolicy
+
+    pol = InformationPolicy(fov=D(90), max_range=5.0, period=1.0, initial_sweep=False, explore=explore)
+    quay = [_landmark(0, (0, 0), (10, 0))]
+    pans, pan, last = [], D(-120), None
+    for x in xs:
+        pan = pol.next_pan_from_estimate(0.0, (x, 3.0, 0.0), 0.0, np.diag([0.05, 0.05, 1e-3]), quay, pan,
+                                         frame_pose=last)
+        last = (x, 3.0, 0.0)
+        pans.append(pan)
+    return np.array(pans)
+
+
+def test_ig_on_new_ground_turns_from_the_mapped_quay_to_the_way_ahead():
+    xs = np.arange(0.0, 10.5, 1.0)
+    # without the value of unseen space, the head stays on the quay behind (C's failure mode)
+    assert np.all(_fly_ig(False, xs) < D(-100))
+    # with it, the head comes round to the way ahead, where both sides are still unseen
+    ours = _fly_ig(True, xs)
+    assert np.all(np.abs(ours[3:]) < D(60)) and ours.max() > 0
+
+
+def test_coverage_counts_what_was_seen_and_weights_what_stays_in_reach():
+    from linegraph.attention.coverage import Coverage, wedge_points
+
+    cov = Coverage(D(90), 5.0, 0.5)
+    pans = np.array([0.0, np.pi / 2, np.pi])
+    assert np.allclose(cov.unseen_fraction((0, 0, 0), pans), 1.0)
+    # standing still every point stays in reach: the plain unseen fraction
+    assert np.allclose(cov.unseen_in_reach((0, 0, 0), pans, None), 1.0)
+    # moving along +x: ahead stays in reach longest, behind leaves it
+    w = cov.unseen_in_reach((0, 0, 0), pans, 0.0)
+    assert w[0] > w[1] > w[2] > 0
+    cov.add((0, 0, 0), 0.0)
+    f = cov.unseen_fraction((0, 0, 0), np.array([0.0, np.pi / 4, np.pi / 2, np.pi]))
+    assert f[0] == 0.0 and f[3] == 1.0 and f[2] > 0.9  # the abeam wedge only touches the one ahead
+    assert 0.35 < f[1] < 0.65  # the wedge at 45 deg shares half of it
+    # about one template point per cell of the wedge's area
+    assert len(wedge_points(D(90), 5.0, 0.5)) == pytest.approx(np.pi * 25 / 4 / 0.25, rel=0.1)
+
+
+def test_walls_the_association_could_confuse_are_flagged_ambiguous():
+    from linegraph.attention.information import ALIAS_GATE, ambiguous
+
+    # the two x-parallel faces of a 0.8-m pillar, seen from 3 m south; and a wall far along the line
+    faces = [_landmark(0, (4.6, 3.0), (5.4, 3.0)), _landmark(1, (4.6, 3.8), (5.4, 3.8)),
+             _landmark(2, (12.0, 3.0), (13.0, 3.0))]
+    lines = np.array([lm.line for lm in faces])
+    covs = np.array([lm.cov for lm in faces])
+    ends = np.array([lm.endpoints for lm in faces])
+    R = np.diag([0.02 ** 2, D(1) ** 2])
+    drifted = ambiguous((5.0, 0.0, 0.0), np.diag([0.3 ** 2, 0.3 ** 2, 1e-3]), lines, covs, ends, R, ALIAS_GATE, 1.0)
+    assert drifted.tolist() == [True, True, False]  # the far wall is 6.6 m along the line: no overlap
+    sure = ambiguous((5.0, 0.0, 0.0), np.diag([0.05 ** 2, 0.05 ** 2, 1e-4]), lines, covs, ends, R, ALIAS_GATE, 1.0)
+    assert not sure.any()
+    assert ALIAS_GATE == pytest.approx(9.21034, abs=1e-5)
+
+
+def test_isam2_gives_the_joint_pose_landmark_covariance_in_world_coordinates():
+    asc = load_active("attention_A")
+    from linegraph.attention.policies import Forward
+    from linegraph.attention.ptu import PanTiltUnit
+    from linegraph.backends.graph import L, X
+    from linegraph.experiments.active_world import ActiveWorld
+    from linegraph.experiments.attention_hook import AttentionHook
+    from linegraph.experiments.closed_loop import _loop_backend
+    from linegraph.pipeline import run
+
+    be = _loop_backend(asc, "FWD", "isam2", None)
+    world = ActiveWorld(asc, 0, PanTiltUnit(asc.ptu, pan=0.0), sensing=True)
+    run(be, world.events(), hooks=[AttentionHook(Forward(), world)])
+    ids = [lm.id for lm in be.landmarks[:3]]
+    J = be.pose_landmark_covariance(ids)
+    assert J.shape == (9, 9) and np.allclose(J, J.T) and np.all(np.linalg.eigvalsh(J) > 0)
+    assert np.allclose(J[:3, :3], be.pose_belief().cov, atol=1e-12)  # the world-frame pose marginal
+    assert np.allclose(J[5:7, 5:7], be.isam.marginalCovariance(L(ids[1])), atol=1e-12)
+    assert np.abs(J[:3, 3:]).max() > 1e-6  # the cross terms the marginal form leaves out
+    assert X(be.k) != L(ids[0])
+    filt = _loop_backend(asc, "FWD", "ukf", None)
+    assert filt.pose_landmark_covariance([]) is None  # a filter gives Estimate.joint_cov instead
+
+
+def test_pier_c_ig_maps_the_pillars_on_the_way_out_and_beats_the_thesis():
+    # one draw of pier C, iSAM2: the default attentive policy (IG) against the thesis's A2
+    asc = load_active("attention_C")
+    ig = run_closed_loop(asc, "IG", "isam2", seed=1)
+    a2 = run_closed_loop(asc, "A2", "isam2", seed=1)
+    out = (ig.times > 30.0) & (ig.true_poses[:, 0] < 37.0) & (np.abs(ig.true_poses[:, 2]) < D(5))
+    # outbound, A2 looks right at the quay; IG also looks left, where the pillars are
+    assert np.mean(ig.pans_reached[out] > D(10)) > 0.25 and np.mean(a2.pans_reached[out] > D(10)) < 0.05
+    assert ig.xy_errors.mean() < 0.5 * a2.xy_errors.mean()

@@ -55,7 +55,7 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 
 from linegraph.attention.coverage import Coverage
-from linegraph.attention.policies import Attentive, Policy, reached_pan
+from linegraph.attention.policies import Attentive, Policy, course_angle, reached_pan
 from linegraph.attention.salience import DEFAULT_GRID_SPACING, PAN_LIMITS, PAN_RESOLUTION, quantise_pan
 from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import wrap_angle
@@ -63,6 +63,10 @@ from linegraph.line_model import to_vehicle
 
 #: Name of the policy in experiment tables.
 INFO_NAME = "IG"
+#: Gate of the ambiguity test: the backends' association gate ``chi2_2(0.99) = -2 ln(0.01)``
+#: (:class:`linegraph.backends.AssociationConfig` with its default ``alpha``), so that a wall
+#: counts as ambiguous exactly when the association could pick its neighbour instead.
+ALIAS_GATE = float(-2.0 * np.log(0.01))
 
 
 def pan_candidates(resolution: float = PAN_RESOLUTION, limits=PAN_LIMITS) -> np.ndarray:
@@ -149,6 +153,33 @@ def joint_posterior(pose, joint_cov: np.ndarray, lines: np.ndarray, R: np.ndarra
     return Sig[None, :3, :3] - G_c @ np.linalg.solve(S_c, np.swapaxes(G_c, 1, 2))
 
 
+def ambiguous(pose, pose_cov: np.ndarray, lines: np.ndarray, covs: np.ndarray, endpoints: np.ndarray,
+              R: np.ndarray, gate: float, max_gap: float) -> np.ndarray:
+    """``(N,)`` whether an observation of landmark ``n`` could as well associate with another
+    landmark ``m``: the predicted vehicle-frame lines differ by ``d = h_m - h_n`` with
+    ``d^T S_n^-1 d <= gate`` (``S_n = H P H^T + L P_n L^T + R``, the association's innovation
+    covariance) and the two extents lie within ``max_gap`` along the line (the association's
+    overlap test) -- opposite faces of a pillar once the pose has drifted by their width."""
+    lines = np.asarray(lines, dtype=float).reshape(-1, 2)
+    n = len(lines)
+    if n < 2:
+        return np.zeros(n, dtype=bool)
+    z, H, L = to_vehicle(pose, lines, canonical=True)
+    S = H @ np.asarray(pose_cov, dtype=float) @ np.swapaxes(H, 1, 2) + L @ covs @ np.swapaxes(L, 1, 2) + R
+    d = z[None, :, :] - z[:, None, :]  # (n, m, 2): h_m - h_n
+    d[..., 1] = wrap_angle(d[..., 1])
+    D2 = np.einsum("nmi,nij,nmj->nm", d, np.linalg.inv(S), d)
+    E = np.asarray(endpoints, dtype=float).reshape(-1, 2, 2)
+    u = np.stack([-np.sin(lines[:, 1]), np.cos(lines[:, 1])], axis=1)  # direction along each line
+    t = np.einsum("mki,ni->nmk", E, u)  # (n, m, 2): m's endpoints along n's direction
+    lo, hi = t.min(axis=2), t.max(axis=2)
+    own_lo, own_hi = np.diagonal(lo)[:, None], np.diagonal(hi)[:, None]
+    gap = np.maximum(0.0, np.maximum(lo, own_lo) - np.minimum(hi, own_hi))
+    close = (D2 <= gate) & (gap <= max_gap)
+    np.fill_diagonal(close, False)
+    return close.any(axis=1)
+
+
 def _entropy_gain(P: np.ndarray, post: np.ndarray, k: int = 2) -> np.ndarray:
     """``0.5 (log det P_k - log det P'_k)`` per candidate over the leading ``k`` coordinates
     (2: position, 3: whole pose); 0 where a determinant is not > 0."""
@@ -192,12 +223,15 @@ class InformationPolicy(Policy):
     def __init__(self, fov: float = np.deg2rad(90.0), max_range: float = 4.0, R: Optional[np.ndarray] = None,
                  min_length: float = 0.3, period: float = 1.0, pan_rate: float = np.deg2rad(30.0),
                  gamma: float = 0.5, min_gain: float = 1e-3, criterion: str = "xy", sample_step: float = 0.1,
-                 resolution: float = PAN_RESOLUTION, explore_unseen: bool = True, use_joint: bool = True, **attentive):
+                 resolution: float = PAN_RESOLUTION, explore: bool = True, alias_gate: Optional[float] = ALIAS_GATE,
+                 alias_gap: float = 1.0, **attentive):
         super().__init__(resolution)
         if not (0 < gamma <= 1):
             raise ConfigError(f"gamma must lie in (0, 1], got {gamma}")
         if period <= 0 or pan_rate <= 0:
             raise ConfigError("period and pan_rate must be > 0")
+        if alias_gate is not None and not alias_gate > 0:
+            raise ConfigError(f"alias_gate must be > 0 (or None: off), got {alias_gate}")
         self.fov, self.max_range, self.min_length = float(fov), float(max_range), float(min_length)
         self.R = np.diag([0.02 ** 2, np.deg2rad(1.0) ** 2]) if R is None else np.asarray(R, dtype=float)
         self.period, self.pan_rate, self.gamma, self.min_gain = float(period), float(pan_rate), float(gamma), float(min_gain)
@@ -207,8 +241,8 @@ class InformationPolicy(Policy):
         self.sample_step = float(sample_step)
         self.pans = pan_candidates(resolution)
         self.fallback = Attentive("A2", resolution=resolution, fov=fov, max_range=max_range, **attentive)
-        self.explore_unseen = bool(explore_unseen)
-        self.use_joint = bool(use_joint)
+        self.explore = bool(explore)
+        self.alias_gate, self.alias_gap = alias_gate, float(alias_gap)
         # cells of the salience grid's spacing: the scale at which the attention already resolves space
         self.coverage = Coverage(fov, max_range, float(attentive.get("grid_spacing", DEFAULT_GRID_SPACING)))
         self.last_gains: Optional[np.ndarray] = None
@@ -234,6 +268,11 @@ class InformationPolicy(Policy):
         if len(near):
             vis[:] = visible_lengths(pose, endpoints[near], self.pans, self.fov, self.max_range,
                                      self.sample_step) >= self.min_length
+        if self.alias_gate is not None and len(near):
+            # a view of a wall the association may confuse with a neighbour risks a wrong
+            # constraint; it is not counted as information
+            vis[:, ambiguous(pose, pose_cov, lines[near], covs[near], endpoints[near], self.R,
+                             self.alias_gate, self.alias_gap)] = False
         joint = joint_of(near) if joint_of is not None and vis.any() else None
         if joint is not None:
             post = joint_posterior(pose, joint, lines[near], self.R, vis)
@@ -244,20 +283,21 @@ class InformationPolicy(Policy):
         steps = np.ceil(np.abs(self.pans - prev_pan) / (self.pan_rate * self.period) - 1e-9)
         return gain * self.gamma ** np.maximum(steps - 1.0, 0.0)
 
-    def exploration(self, pose, prev_pan: float, best_gain: float) -> np.ndarray:
-        """``(C,)`` value of looking into space no frame has covered: ``f(c) g_best``, discounted
-        like the gain (``f``: :meth:`Coverage.unseen_fraction`; ``g_best``: the largest discounted
-        gain of a mapped wall). Optimism about the unknown: an unseen view is valued as if
-        it held a wall as useful as the best one known now."""
+    def exploration(self, pose, prev_pan: float, value: float, course: Optional[float]) -> np.ndarray:
+        """``(C,)`` value of looking into space no frame has covered: ``value`` times the
+        reach-weighted unseen fraction of each wedge (:meth:`Coverage.unseen_in_reach`),
+        discounted like the gain."""
         steps = np.ceil(np.abs(self.pans - prev_pan) / (self.pan_rate * self.period) - 1e-9)
-        return best_gain * self.coverage.unseen_fraction(pose, self.pans) * self.gamma ** np.maximum(steps - 1.0, 0.0)
+        return value * self.coverage.unseen_in_reach(pose, self.pans, course) * self.gamma ** np.maximum(steps - 1.0, 0.0)
 
     def next_pan_from_estimate(self, t: float, pose, velocity_dir, pose_cov, landmarks: Sequence, ptu_state,
                                joint_of: Optional[Callable[[np.ndarray], Optional[np.ndarray]]] = None,
                                frame_pose=None) -> float:
         """Pan command from the pose, its covariance ``pose_cov`` (3x3, W) and the landmarks
         (objects with ``line``, ``cov``, ``segment().endpoints()``, as in :class:`~linegraph.stream.Landmark`);
-        ``joint_of`` (see :meth:`utilities`) selects the joint form."""
+        ``joint_of`` (see :meth:`utilities`) selects the joint form. ``frame_pose``: the pose of
+        the sonar frame just taken at the reached pan (it goes into the coverage; ``None``
+        before the first frame)."""
         prev = reached_pan(ptu_state)
         if frame_pose is not None:
             self.coverage.add(np.asarray(frame_pose, dtype=float), prev)
@@ -274,9 +314,9 @@ class InformationPolicy(Policy):
             return fb
         lines = np.array([lm.line for lm in landmarks])
         covs = np.array([lm.cov for lm in landmarks])
-        u = self.utilities(pose, P, lines, covs, segs, prev, joint_of if self.use_joint else None)
-        if self.explore_unseen:
-            u = u + self.exploration(pose, prev, float(u.max()))
+        u = self.utilities(pose, P, lines, covs, segs, prev, joint_of)
+        if self.explore:
+            u = u + self.exploration(pose, prev, float(u.max()), course_angle(velocity_dir))
         self.last_gains = u
         if float(u.max()) < self.min_gain:
             return fb

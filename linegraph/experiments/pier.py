@@ -2,7 +2,7 @@
 
 ``linegraph experiment pier --runs N --out DIR`` flies the pier scenario (``attention_D``:
 pillars joined by cross beams, ~300 m of intertwined loops) ``N`` times with a *passive*
-forward-looking head (``FWD``, pan 0) and an *attentive* one (``A2`` by default, ``--attentive``
+forward-looking head (``FWD``, pan 0) and an *attentive* one (``IG`` by default, ``--attentive``
 chooses ``A1``, ``A2`` or ``IG``) under each backend (``--backends ukf,isam2`` by default), plus dead
 reckoning, in the PTU-aware closed loop of :mod:`linegraph.experiments.closed_loop`. Draw ``s``
 has the same noise under every configuration and backend. It writes
@@ -94,8 +94,10 @@ class PierConfig:
     #: estimators compared (dead reckoning is always added): the smoother and the better
     #: filter (the passive EKF diverges on the pier, docs/ATTENTION.md); ekf on request
     backends: tuple[str, ...] = ("ukf", "isam2")
-    #: the attentive configuration of the thesis-style table (A1, A2 or IG)
-    attentive: str = "A2"
+    #: the attentive configuration of the thesis-style table (A1, A2 or IG): IG, the one that
+    #: is at most FWD's error on pier A, B and D with one setting (docs/ATTENTION.md; the
+    #: thesis's A2 fails pier C by a factor 2.3)
+    attentive: str = "IG"
     #: attentive configurations of the paired table against the passive one (same draws)
     compare: tuple[str, ...] = ("A1", "A2", "IG")
     #: the passive configuration: FWD, the forward-looking head of the thesis's pier run
@@ -274,17 +276,23 @@ def plot_flow(scenario: str, path: Path, step: float = 1.0, policy: str = "A1", 
     own = ax is None
     if own:
         fig, ax = plt.subplots(figsize=(9, 9 * max(0.4, (y1 - y0) / max(x1 - x0, 1e-9))))
-    for s in segs:
-        ax.plot(s[:, 0], s[:, 1], "k-", lw=1.5)
+    for i, s in enumerate(segs):
+        ax.plot(s[:, 0], s[:, 1], "k-", lw=1.5, label="walls (true map)" if i == 0 else None)
     ok = np.isfinite(f["direction"])
     q = ax.quiver(f["x"][ok], f["y"][ok], np.cos(f["direction"][ok]), np.sin(f["direction"][ok]), f["strength"][ok],
-                  cmap="viridis", scale=1.0 / (0.7 * step), scale_units="xy", angles="xy", width=0.003)
+                  cmap="viridis", scale=1.0 / (0.7 * step), scale_units="xy", angles="xy", width=0.003,
+                  label=f"best look direction ({policy}) of a vehicle here, heading +x")
+    none = ~ok
+    if none.any():
+        ax.plot(f["x"][none], f["y"][none], ".", color="0.7", ms=3, label=f"no wall within {p['max_range']:.0f} m")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"Attention flow ({policy}): best look direction, {scenario}, r_max {p['max_range']:.0f} m")
+    ax.set_title(f"Attention flow ({policy}): best look direction, {scenario}, r_max {p['max_range']:.0f} m, "
+                 f"grid {step:g} m")
+    ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.12), ncol=3, fontsize=8, frameon=False)
     if own:
-        fig.colorbar(q, ax=ax, label="winning S_map", shrink=0.7)
+        fig.colorbar(q, ax=ax, label="S_map of the winning look point (dimensionless, 0-1)", shrink=0.7)
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, dpi=110, bbox_inches="tight")
@@ -402,18 +410,24 @@ def plot_salience_figure(scenario: str, pose=(1.0, 1.0, 0.3), prev_pan: float = 
     walls = [inverse_transform_points(pose, s) for s in asc.base.map.segments]
     for ax, (title, v) in zip(axes.ravel(), panels):
         sc = ax.scatter(g.x, g.y, c=v, s=max(4.0, 60.0 * g.spacing), cmap="viridis", marker="s")
-        for w in walls:
-            ax.plot(w[:, 0], w[:, 1], "r-", lw=2)
+        for i, w in enumerate(walls):
+            ax.plot(w[:, 0], w[:, 1], "r-", lw=2, label="walls (true map)" if i == 0 else None)
         if m.winner is not None:
-            ax.plot(g.x[m.winner], g.y[m.winner], "w*", ms=14, mec="k")
-        ax.plot(0, 0, "k^", ms=9)
+            ax.plot(g.x[m.winner], g.y[m.winner], "w*", ms=14, mec="k", label="winner (S_map maximum)")
+        ax.plot(0, 0, "k^", ms=9, label="vehicle (faces +x)")
         ax.set_xlim(-g.max_range, g.max_range)
         ax.set_ylim(-g.max_range, g.max_range)
         ax.set_aspect("equal")
         ax.set_title(title)
-        fig.colorbar(sc, ax=ax, shrink=0.75)
-    fig.suptitle(f"Salience around pose {tuple(round(float(v), 2) for v in pose)} in {scenario} (vehicle frame; star = winner)")
-    fig.tight_layout()
+        ax.set_xlabel("x forward (m)")
+        ax.set_ylabel("y left (m)")
+        fig.colorbar(sc, ax=ax, shrink=0.75, label="weight (dimensionless, 0-1)")
+    handles, labels = axes.ravel()[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, frameon=False,
+               title=f"squares: look points of the grid ({g.spacing:g} m), coloured by each panel's weight")
+    fig.suptitle(f"Salience around pose {tuple(round(float(v), 2) for v in pose)} (m, m, rad) in {scenario}, "
+                 "vehicle frame")
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     if path is not None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
