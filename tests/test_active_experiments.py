@@ -105,7 +105,10 @@ def test_pier_table_small(tmp_path):
     res = run_pier(PierConfig(tiny_tank(tmp_path), runs=1, backends=("ekf",)))
     assert set(res["passive"]) == {"DR", "ekf"} and set(res["attentive"]) == {"DR", "ekf"}
     t = format_pier_table(res)
-    assert "thesis attentive" in t and "passive (FWD)" in t
+    # the thesis's rows are its Fort William pier: beside attention_D only
+    assert "passive (FWD)" in t and "attentive (IG)" in t and "thesis" not in t
+    res["meta"]["scenario"] = "attention_D"
+    assert "thesis attentive" in format_pier_table(res)
 
 
 def test_aggregate_statistics_by_hand():

@@ -19,31 +19,50 @@ with ``P`` the backend's pose marginal (predicted to the next sonar time).
 
 **Joint form.** In SLAM the landmarks are correlated with the pose (and with each other): a
 wall mapped from the present, drifted pose says little about where the vehicle is. When the
-backend gives the joint covariance ``Sigma`` of ``(pose, m_1..m_N)`` (EKF, UKF), the gain is
-the exact linear-Gaussian update of the pose block for the stacked observation of the
-visible landmarks, ``A_n = [H_n, 0.., L_n, ..0]`` (rows of the visible ``n`` only)::
+backend gives the joint covariance ``Sigma`` of ``(pose, m_1..m_N)`` (EKF, UKF: the filter
+state's; iSAM2: its joint marginal, ``Backend.pose_landmark_covariance``), the gain is the
+exact linear-Gaussian update of the pose block for the stacked observation of the visible
+landmarks, ``A_n = [H_n, 0.., L_n, ..0]`` (rows of the visible ``n`` only)::
 
     S = A Sigma A^T + blockdiag(R),   G = Sigma[pose, :] A^T,   P' = P - G S^-1 G^T
 
-and ``gain(c)`` compares ``P'`` with ``P`` as above. Without it (factor graphs) the
-marginal form treats each landmark as independent of the pose. A landmark counts
-as *visible* at ``c`` when at least ``min_length`` of its extent lies within ``max_range``
-and within ``fov/2`` of the sonar axis ``psi + c`` (occlusion is ignored: cheap, and the
-walls of a tank or a pier rarely hide each other at 4 m).
+and ``gain(c)`` compares ``P'`` with ``P`` as above (over the landmarks within range only:
+the others are seen at no pan). Without it the marginal form treats each landmark as
+independent of the pose. A landmark counts as *visible* at ``c`` when at least
+``min_length`` of its extent lies within ``max_range`` and within ``fov/2`` of the sonar axis
+``psi + c`` (occlusion is ignored: cheap, and the walls of a tank or a pier rarely hide each
+other at 4 m).
+
+**Ambiguous walls** (:func:`ambiguous`) count as not visible: a landmark whose predicted
+observation lies within the association gate ``ALIAS_GATE`` of a parallel, overlapping
+neighbour's (the opposite faces of a pillar once the pose has drifted by their width) may
+be associated with either, and a wrong association moves the pose by the spacing.
 
 The PTU is rate limited, so a pan ``n_c`` sonar intervals away is discounted::
 
-    n_c = ceil(|c - pan_prev| / (rate T)),   utility(c) = gain(c) gamma^max(n_c - 1, 0)
+    n_c = ceil(|c - pan_prev| / (rate T)),   d_c = gamma^max(n_c - 1, 0)
 
 (``gamma = 0.5``): a slightly better view far round the mechanical range loses against a good
 one reachable now, but a much better one still wins. ``pan_prev`` is the *reached* pan and the
 difference is mechanical (no wrap), as for IoLR.
 
+**Unseen space** (``explore``, default on; issue 14, docs/ATTENTION.md). The gain, like the
+salience, knows only mapped walls; on a first pass it looks at what was just mapped (pier C:
+the quay behind) and never at the unmapped side, which is what the vehicle needs on its way
+back. So the utility adds the value of looking where no frame has looked yet::
+
+    utility(c) = d_c gain(c) + d_c g_best u(c),     g_best = max_c d_c gain(c)
+
+with ``u(c)`` the unseen share of the wedge at ``c``, each point weighted by how long it
+stays within range as the vehicle goes on (:meth:`~linegraph.attention.coverage.Coverage.unseen_in_reach`):
+optimism about the unknown -- an unseen view is valued as if it held a wall as useful as the
+best one in view now -- and what is mapped ahead is seen again on the following frames and
+passed, what is mapped behind is not. Once every direction has been looked at (a tank after
+the initial sweep) ``u`` is 0 and the policy is the gain alone.
+
 When no landmark is visible at any pan (start of a mission, nothing within range) the
 policy falls back to the attentive A2 choice (:class:`~linegraph.attention.policies.Attentive`),
-which does the initial full sweep and sweeps again when the local map is empty; and, like
-A2, it looks along the motion while the vehicle is on new ground
-(:meth:`~linegraph.attention.policies.Attentive.on_new_ground`).
+which does the initial full sweep and sweeps again when the local map is empty.
 
 All of it is vectorised over candidates x landmarks x sample points along each landmark.
 """
@@ -306,9 +325,6 @@ class InformationPolicy(Policy):
             raise DataError(f"pose_cov must be a finite 3x3 matrix, got shape {P.shape}")
         segs = np.stack([lm.segment().endpoints() for lm in landmarks]) if landmarks else np.zeros((0, 2, 2))
         # The fallback keeps its own state (initial sweep); ask it first so the sweep completes.
-        # On new ground it looks along the motion, and so does IG: the gain, like the salience,
-        # knows only mapped walls, and walls mapped from the present pose give the marginal
-        # form's gain without correcting anything.
         fb = self.fallback.next_pan(t, pose, velocity_dir, segs, ptu_state)
         if self.fallback.sweeping or self.fallback.guarded or not landmarks:
             return fb

@@ -159,8 +159,10 @@ def run_pier(cfg: PierConfig = PierConfig(), jobs: int = 1, scheduler: Optional[
 
 
 def format_pier_table(res: dict) -> str:
-    """Markdown: one row per sensor, mean / std / max per backend, and the thesis's row below ours."""
+    """Markdown: one row per sensor, mean / std / max per backend, and the thesis's row below ours
+    (pier D only: the thesis's numbers are of its Fort William pier, which attention_D models)."""
     bes = ["DR"] + list(res["meta"]["backends"])
+    thesis = Path(str(res["meta"]["scenario"])).stem == "attention_D"
     head = "| sensor | " + " | ".join(f"{b} mean | {b} std | {b} max" for b in bes) + " | frames with lines |"
     lines = [head, "|" + "---|" * (2 + 3 * len(bes))]
     for key in ("passive", "attentive"):
@@ -171,12 +173,13 @@ def format_pier_table(res: dict) -> str:
         fwl = np.mean([res[key][b]["frames_with_lines"] for b in bes if b != "DR"])
         name = f"{key} ({res['meta'][key]})"
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {fwl:.2f} |")
-        th = THESIS_PIER[key]
-        tcells = [" | ".join("%.2f" % v for v in th[b]) if b in th else " |  | " for b in bes]
-        lines.append(f"| thesis {key} | " + " | ".join(tcells) + " |  |")
+        if thesis:
+            th = THESIS_PIER[key]
+            tcells = [" | ".join("%.2f" % v for v in th[b]) if b in th else " |  | " for b in bes]
+            lines.append(f"| thesis {key} | " + " | ".join(tcells) + " |  |")
     m = res["meta"]
-    return (f"Pier ({m['scenario']}), {m['runs']} draws, XY error (m). The thesis's row has DR, EKF and UKF only.\n\n"
-            + "\n".join(lines) + "\n")
+    note = " The thesis's row has DR, EKF and UKF only." if thesis else ""
+    return f"Pier ({m['scenario']}), {m['runs']} draws, XY error (m).{note}\n\n" + "\n".join(lines) + "\n"
 
 
 def paired(runs: list[dict], reference: list[dict]) -> dict:
