@@ -176,3 +176,15 @@ def test_sonar_before_any_odometry_is_counted_and_left_out():
     ev.push("velocity", BodyVelocity(0.1, np.array([0.5, 0, 0])))
     assert ev.finish() == [] and ev.early_sonar == 1
     assert math.isclose(ev.initial_yaw, 0.0)
+
+
+def test_the_pan_of_a_pan_tilt_unit_turns_the_sonar_about_its_mounting():
+    ev = _events(roles=("velocity", "imu", "sonar", "pan"))
+    b, r = _wall_frame(distance=6.0, sigma=0.0)
+    ev.push("imu", _imu(0.0, rate=0.0))
+    ev.push("velocity", BodyVelocity(0.0, np.array([0.0, 0, 0])))
+    ev.push("pan", PanSample(0.0, np.pi / 2))  # the head looks to port
+    ev.push("sonar", SonarFrame(0.5, b, r))
+    ev.push("velocity", BodyVelocity(1.0, np.array([0.0, 0, 0])))
+    scans = [e for e in ev.finish() if isinstance(e, LineScan)]
+    assert scans[0].lines[0].z == pytest.approx([6.0, np.pi / 2], abs=1e-6)

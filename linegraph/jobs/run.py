@@ -11,7 +11,6 @@ first ``vehicle.align_window`` s, beside dead reckoning on the same events.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Optional
@@ -21,7 +20,7 @@ from linegraph.bags import bag_info, read_samples
 from linegraph.config import to_dict
 from linegraph.errors import ConfigError, DataError
 from linegraph.online import OnlineSlam, vehicle_backend_config
-from linegraph.pipeline import JobResult, complete_job, run_job
+from linegraph.pipeline import JobResult, RunResult, complete_job, run_job
 from linegraph.pipeline.outputs import check_run_folder
 from linegraph.recording import Evaluation, Recording
 from linegraph.vehicle import VehicleConfig, bag_recording
@@ -67,13 +66,19 @@ def dry_run(cfg: RunConfig, bag) -> str:
     return "\n".join(lines)
 
 
-def _online(cfg: RunConfig, bag) -> tuple[Recording, "object", dict]:
+def _online(cfg: RunConfig, bag, progress: bool) -> tuple[Recording, RunResult, dict]:
     """Replay ``bag`` message by message through :class:`OnlineSlam`: its recording, run and latency."""
     slam = OnlineSlam(cfg.vehicle, cfg.backend_name, cfg.backend)
     v = cfg.vehicle
-    for role, sample in read_samples(bag, v.require_topics(), joint=v.sonar.pan_joint or None, origin=v.origin,
-                                     stamp=v.stamp):
+    from tqdm import tqdm  # a second of import only when a bag is replayed
+
+    samples = read_samples(bag, v.require_topics(), joint=v.sonar.pan_joint or None, origin=v.origin, stamp=v.stamp)
+    bar = tqdm(desc=f"{Path(bag).name} {cfg.backend_name} online", unit="msg", mininterval=0.5, leave=False,
+               disable=not progress)
+    for role, sample in samples:
         slam.add_sample(role, sample)
+        bar.update(1)
+    bar.close()
     result = slam.finish()
     warn_silent_frames(slam.source, str(bag))
     info = {"bag": str(bag), "topics": v.require_topics(), **frontend_info(slam.source), "online": True}
@@ -90,8 +95,7 @@ def run_bag(cfg: RunConfig, bag, out: Optional[str | Path] = None, plot: bool = 
     if not online:
         rec = bag_recording(bag, cfg.vehicle)
         return run_job(rec, cfg.backend_name, cfg.backend, out, to_dict(cfg), plot, progress)
-    with warnings.catch_warnings():
-        rec, result, latency = _online(cfg, bag)
+    rec, result, latency = _online(cfg, bag, progress)
     if not result.online_times.size:
         raise DataError(f"{bag}: no sonar keyframe could be made")
     return complete_job(rec, cfg.backend_name, cfg.backend, result, out, to_dict(cfg), plot, latency)
