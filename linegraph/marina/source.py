@@ -4,9 +4,11 @@ Stream: Control (10 Hz, MTi clock) + one calibrated compass Heading at every key
 from :mod:`~linegraph.marina.navigation`, one LineScan per 360-deg turn (its last ping) from
 :mod:`~linegraph.marina.scans`, starting at the first usable scan's first ping. Truth: DGPS in
 local east/north metres (position only: no heading), scored after a rigid fit over the first
-``align_window`` s of the estimate. The run's metrics carry the navigation calibration and the
+``align_window`` s of the estimate. The run's metrics carry the navigation calibration, the
 DGPS-free map entropy of the estimate
-(:func:`linegraph.marina.consistency.trajectory_map_entropy`, nats; 0.5-m and 0.25-m cells).
+(:func:`linegraph.marina.consistency.trajectory_map_entropy`, nats; 0.5-m and 0.25-m cells)
+and the map's quality (:func:`linegraph.mapping.quality.map_quality`: landmarks, near-duplicate
+pairs, the share of the segments supported by echoes within 1 m).
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ import numpy as np
 from linegraph.datasets import latlon_to_local, load_bundled, load_original, point_times, valid_fixes
 from linegraph.errors import DataError
 from linegraph.marina.config import MarinaConfig
-from linegraph.marina.consistency import trajectory_map_entropy
+from linegraph.mapping.quality import map_quality
+from linegraph.marina.consistency import place_clouds, trajectory_map_entropy
 from linegraph.marina.coverage import check_coverage, clip_log
 from linegraph.marina.navigation import dead_reckon, navigation_events, navigation_series
 from linegraph.marina.scans import scan_events
@@ -119,7 +122,8 @@ def marina_recording(data, cfg: MarinaConfig = MarinaConfig(), stream: Optional[
 
     def map_metrics(estimate) -> dict:
         return {"map_entropy": trajectory_map_entropy(stream, estimate, cell=0.5),
-                "map_entropy_025m": trajectory_map_entropy(stream, estimate, cell=0.25)}
+                "map_entropy_025m": trajectory_map_entropy(stream, estimate, cell=0.25),
+                **map_quality(estimate.landmark_segments(), place_clouds(stream, estimate))}
 
     return Recording("marina", stream.events, (0.0, 0.0, stream.psi0), dgps_truth(data.dgps),
                      Evaluation(cfg.align_window), info=navigation_info(stream.nav), extra_metrics=map_metrics,

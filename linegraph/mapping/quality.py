@@ -1,0 +1,77 @@
+"""How good a line map is, without ground truth: near-duplicate landmarks and echo support.
+
+Near-duplicates. Two segments ``a`` and ``b`` (W, endpoints) are an overlapping near-duplicate
+pair within ``(max_angle, max_distance)`` when the angle between their lines is at most
+``max_angle`` and, over the part of ``a``'s extent that ``b`` overlaps (``b``'s endpoints
+projected on ``a``'s direction), both ends of that common part on ``b`` lie within
+``max_distance`` of ``a``'s line. One wall mapped as two landmarks gives such a pair; two
+parallel walls farther apart than ``max_distance``, and collinear walls with a gap, do not.
+
+Support. A segment is sampled every ``step`` m; a sample is supported when some placed echo
+point lies within ``radius`` m of it. The support of a map is the length-weighted share of
+supported samples: 1 when every landmark sits on echoes, lower for a landmark off the wall.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+def _direction(seg: np.ndarray) -> np.ndarray:
+    d = seg[1] - seg[0]
+    n = np.linalg.norm(d)
+    return d / n if n > 0 else np.array([1.0, 0.0])
+
+
+def _pair_is_duplicate(a: np.ndarray, b: np.ndarray, cos_max: float, max_distance: float) -> bool:
+    ta, tb = _direction(a), _direction(b)
+    if abs(float(ta @ tb)) < cos_max:
+        return False
+    na = np.array([-ta[1], ta[0]])
+    sa = sorted(((a - a[0]) @ ta).tolist())
+    sb = (b - a[0]) @ ta
+    lo, hi = max(sa[0], min(sb)), min(sa[1], max(sb))
+    if hi <= lo:
+        return False  # no common part along the line (collinear walls with a gap stay two)
+    # b's points at the two ends of the common part, and their distance to a's line
+    u = (np.array([lo, hi]) - sb[0]) / (sb[1] - sb[0]) if sb[1] != sb[0] else np.zeros(2)
+    ends = b[0] + u[:, None] * (b[1] - b[0])
+    return bool(np.all(np.abs((ends - a[0]) @ na) <= max_distance))
+
+
+def duplicate_pairs(segments: np.ndarray, max_angle_deg: float = 10.0, max_distance: float = 3.0) -> int:
+    """Overlapping near-duplicate pairs among ``segments`` (N, 2, 2) (module docstring)."""
+    seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
+    cos_max = float(np.cos(np.deg2rad(max_angle_deg)))
+    return sum(_pair_is_duplicate(seg[i], seg[j], cos_max, max_distance)
+               for i in range(len(seg)) for j in range(i + 1, len(seg)))
+
+
+def echo_support(segments: np.ndarray, points: np.ndarray, radius: float = 1.0, step: float = 0.25) -> float:
+    """Length-weighted share of the segments' samples within ``radius`` of a point (module docstring)."""
+    seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
+    if len(seg) == 0:
+        return float("nan")
+    tree = cKDTree(np.asarray(points, dtype=float))
+    supported = total = 0.0
+    for a, b in seg:
+        n = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
+        s = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+        d, _ = tree.query(s, distance_upper_bound=radius)
+        length = float(np.linalg.norm(b - a))
+        supported += length * float(np.mean(np.isfinite(d)))
+        total += length
+    return supported / total if total > 0 else float("nan")
+
+
+def map_quality(segments: np.ndarray, points=None) -> dict:
+    """The map figures a run reports: landmarks, the duplicate pairs at 10 deg / 3 m and
+    15 deg / 5 m, total segment length, and (with placed echo ``points``) the echo support."""
+    seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
+    out = {"map_landmarks": int(len(seg)), "map_length_m": float(np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1).sum()),
+           "duplicate_pairs_10deg_3m": duplicate_pairs(seg, 10.0, 3.0),
+           "duplicate_pairs_15deg_5m": duplicate_pairs(seg, 15.0, 5.0)}
+    if points is not None:
+        out["echo_support_1m"] = echo_support(seg, points, radius=1.0)
+    return out
