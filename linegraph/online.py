@@ -168,6 +168,10 @@ def vehicle_backend_config() -> BackendConfig:
       clutter and half-seen corners never constrain a pose (graph.confirm_observations = 2);
     * the DVL's scale is estimated with the map (a few per cent is usual; sigma 0.05), since
       revisited walls observe the distance travelled (graph.odometry_scale_sigma = 0.05);
-    * a landmark is reported in the map after two observations, like the marina's.
+    * a landmark is reported in the map after two observations, like the marina's;
+    * two landmarks that a joint-covariance test at 99.9 % cannot tell apart, with overlapping
+      or adjacent extents, are one wall seen twice (a revisit after the pose drifted past the
+      gate) and are merged, which restores the loop closure (graph.merge_alpha = 0.999).
     """
-    return BackendConfig(min_observations=2, graph=GraphConfig(confirm_observations=2, odometry_scale_sigma=0.05))
+    return BackendConfig(min_observations=2, graph=GraphConfig(confirm_observations=2, odometry_scale_sigma=0.05,
+                                                               merge_alpha=0.999))

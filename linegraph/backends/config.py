@@ -70,8 +70,17 @@ class GraphConfig:
     #: estimate an odometry (DVL) scale factor ``s ~ N(1, sigma^2)`` jointly with the map when
     #: set; None trusts the odometry's scale
     odometry_scale_sigma: Optional[float] = None
+    #: merge two landmarks whose lines pass a joint-covariance test at this probability and
+    #: whose extents overlap or leave at most association.max_gap (linegraph.backends.merging);
+    #: None never merges
+    merge_alpha: Optional[float] = None
+    #: standard deviations (m, rad) by which two fits of one wall may differ beyond their
+    #: covariances (a thick echo band fits differently from different viewpoints); 0: none
+    merge_wall_sigma: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
+        if self.merge_alpha is not None and not 0.0 < self.merge_alpha < 1.0:
+            raise ConfigError(f"graph.merge_alpha must be in (0, 1) or None, got {self.merge_alpha}")
         if self.relinearize_threshold <= 0 or self.relinearize_skip < 1:
             raise ConfigError("graph.relinearize_threshold must be > 0 and relinearize_skip >= 1")
         if self.batch_every < 1 or self.lm_max_iterations < 1:

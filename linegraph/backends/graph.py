@@ -21,12 +21,13 @@ from typing import Optional
 
 import numpy as np
 
+import linegraph.backends.merging as merging
 from linegraph.backends.association import associate, merge_extent, observation_endpoints_world
 from linegraph.backends.base import (Backend, PoseBelief, check_heading_growth, initial_covariance, reported_as,
                                      step_error)
 from linegraph.backends.config import BackendConfig
 from linegraph.factors.gtsam_factors import (
-    HeadingFactor, LineFactor, ScaledOdometryFactor, line_noise_model, odometry_factor,
+    HeadingFactor, LineEqualityFactor, LineFactor, ScaledOdometryFactor, line_noise_model, odometry_factor,
 )
 from linegraph.errors import DataError, one_line
 from linegraph.factors.odometry import OdometryPreintegrator
@@ -82,6 +83,9 @@ class _FactorGraphBackend(Backend):
         self.k = 0
         self.times: list[Optional[float]] = [None]
         self.landmarks: list[Landmark] = []
+        self._retired: set[int] = set()  # landmarks merged into another (linegraph.backends.merging)
+        self._touched: list[int] = []  # landmarks observed since the last merge pass
+        self.merges: list[tuple[int, int, float]] = []  # (kept, retired, D^2) of every merge
         self._pending_heading: Optional[tuple[Heading, float, float]] = None
         self._tentative: list[_Tentative] = []
         self._new_factors = gtsam.NonlinearFactorGraph()
@@ -143,6 +147,7 @@ class _FactorGraphBackend(Backend):
             self._add_lines(scan, pose, cov)  # reads marginals, so it can meet the singularity too
             self._solve_step()
             self._check_estimate()
+            self._merge_landmarks()
 
     def pose_belief(self) -> PoseBelief:
         """The latest keyframe's pose, its marginal rotated from ``Pose2`` local to world coordinates."""
@@ -171,16 +176,24 @@ class _FactorGraphBackend(Backend):
         cov = Ad @ prev_cov @ Ad.T + self.pre.local_covariance()
         return compose(prev, d), cov
 
+    def _active_landmarks(self) -> list[Landmark]:
+        """The landmarks association and the map see: all but the retired (merged) ones."""
+        if not self._retired:
+            return self.landmarks
+        return [lm for lm in self.landmarks if lm.id not in self._retired]
+
     def _add_lines(self, scan: LineScan, pose: np.ndarray, pose_cov: np.ndarray) -> None:
         if not scan.lines:
             return
-        matches = associate(pose, pose_cov, self.landmarks, scan.lines, self.config.association,
+        active = self._active_landmarks()
+        matches = associate(pose, pose_cov, active, scan.lines, self.config.association,
                             landmark_cov=self._landmark_cov)
         unmatched = []
-        for obs, j in zip(scan.lines, matches):
-            if j is None:
+        for obs, i in zip(scan.lines, matches):
+            if i is None:
                 unmatched.append(obs)
                 continue
+            j = active[i].id
             lm = self.landmarks[j]
             lm.endpoints = merge_extent(lm, observation_endpoints_world(pose, obs))
             lm.n_obs += 1
@@ -195,6 +208,7 @@ class _FactorGraphBackend(Backend):
         noise = line_noise_model(obs.R, self.config.robust)
         self._new_factors.add(LineFactor(X(k), L(j), obs.z, noise))
         self.n_line_factors += 1
+        self._touched.append(j)
         self._notify_line(k, j, obs, new)
 
     def _start_landmark(self, pose, observations, endpoints, line=None) -> None:
@@ -231,6 +245,34 @@ class _FactorGraphBackend(Backend):
                 self._start_landmark(pose, t.pending, t.landmark.endpoints, line=t.landmark.line)
                 promoted.add(ti)
         self._tentative = [t for i, t in enumerate(self._tentative) if i not in promoted]
+
+    def _merge_landmarks(self) -> None:
+        """Merge the landmarks observed since the last pass with the ones they duplicate
+        (:mod:`linegraph.backends.merging`); the equality factors join the next solve. iSAM2
+        passes at every keyframe, batch after each of its solves (when it has joint marginals)."""
+        thr = merging.threshold(self.graph_config.merge_alpha)
+        if thr == -np.inf or not self._touched or not self._joint_ready():
+            return
+        a = self.config.association
+        active = [j not in self._retired for j in range(len(self.landmarks))]
+        touched, self._touched = sorted(set(self._touched)), []
+        pairs = merging.merge_candidates(touched, self.landmarks, active, a.coarse_rho, a.coarse_theta, a.max_gap)
+        wall = np.diag(np.square(self.graph_config.merge_wall_sigma))
+        for keep, retire, flip, d2 in merging.select_merges(pairs, self.landmarks, self._joint_cov, thr, wall):
+            kept, gone = self.landmarks[keep], self.landmarks[retire]
+            sigma = np.maximum(self.graph_config.merge_wall_sigma, 1e-3)
+            self._new_factors.add(LineEqualityFactor(L(keep), L(retire), flip, sigma))
+            kept.endpoints = merging.merged_endpoints(kept, gone)
+            kept.n_obs += gone.n_obs
+            self._retired.add(retire)
+            self.merges.append((keep, retire, d2))
+
+    def _joint_ready(self) -> bool:
+        """Whether joint marginals of the landmarks can be read now."""
+        return True
+
+    def _joint_cov(self, a: int, b: int) -> np.ndarray:
+        raise NotImplementedError
 
     @contextmanager
     def _step(self, where: str):
@@ -304,7 +346,7 @@ class _FactorGraphBackend(Backend):
     def _estimate_from(self, values, pose_cov_local: np.ndarray) -> Estimate:
         poses = np.array([[p.x(), p.y(), p.theta()] for p in (values.atPose2(X(k)) for k in range(self.k + 1))])
         lms = []
-        for lm in self.landmarks:
+        for lm in self._active_landmarks():
             if lm.n_obs < self.config.min_observations:
                 continue
             line = values.atVector(L(lm.id))
@@ -364,6 +406,11 @@ class ISAM2Backend(_FactorGraphBackend):
 
     def _landmark_cov(self, lm: Landmark) -> np.ndarray:
         return self.isam.marginalCovariance(L(lm.id))
+
+    def _joint_cov(self, a: int, b: int) -> np.ndarray:
+        gtsam = _gtsam()
+        keys = gtsam.KeyVector([L(a), L(b)])
+        return self.isam.jointMarginalCovariance(keys).fullMatrix()
 
     def estimate(self) -> Estimate:
         with self._step("the estimate"):
@@ -435,6 +482,17 @@ class BatchBackend(_FactorGraphBackend):
         pose, cov = super()._predict_new_pose()
         self._last_cov = cov
         return pose, cov
+
+    def _joint_ready(self) -> bool:
+        # joint marginals exist right after a solve, and only for the landmarks it saw
+        return self._marginals is not None and self._since_solve == 0
+
+    def _joint_cov(self, a: int, b: int) -> np.ndarray:
+        gtsam = _gtsam()
+        try:
+            return self._marginals.jointMarginalCovariance(gtsam.KeyVector([L(a), L(b)])).fullMatrix()
+        except (RuntimeError, IndexError):
+            return np.full((4, 4), np.inf)  # created after the last solve: no merge yet
 
     def _landmark_cov(self, lm: Landmark) -> np.ndarray:
         if self._marginals is not None:

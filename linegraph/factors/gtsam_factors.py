@@ -193,3 +193,28 @@ def ScaledOdometryFactor(key_a: int, key_b: int, key_scale: int, pre: OdometryPr
         return np.asarray(e, dtype=float)
 
     return gtsam.CustomFactor(noise, [key_a, key_b, key_scale], error)
+
+
+def LineEqualityFactor(key_a: int, key_b: int, flip: bool, sigma: Sequence[float] = (1e-3, 1e-3)):
+    """Two line landmarks that are one wall: ``e = (rho_a - s rho_b, wrap(theta_a - theta_b - f pi))``.
+
+    ``flip`` says that ``b`` is stored in the other branch of the same line,
+    ``(rho, theta) ~ (-rho, theta + pi)``: then ``s = -1``, ``f = 1``, else ``s = 1``, ``f = 0``
+    (fixed when the merge is made). Jacobians ``I`` and ``-diag(s, 1)``. ``sigma`` (m, rad)
+    is tight: the two landmarks become one in everything but their keys.
+    """
+    gtsam = _gtsam()
+    s, shift = (-1.0, np.pi) if flip else (1.0, 0.0)
+    Ha, Hb = np.eye(2), -np.diag([s, 1.0])
+
+    def error(this, values, H):
+        a, b = values.atVector(this.keys()[0]), values.atVector(this.keys()[1])
+        e = np.array([a[0] - s * b[0], wrap_angle(a[1] - b[1] - shift)])
+        if not np.all(np.isfinite(e)):
+            raise DataError("LineEqualityFactor: evaluated at a non-finite landmark")
+        if H is not None:
+            H[0] = Ha.copy()
+            H[1] = Hb.copy()
+        return e
+
+    return gtsam.CustomFactor(gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigma, dtype=float)), [key_a, key_b], error)

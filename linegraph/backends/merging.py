@@ -1,0 +1,115 @@
+"""Landmark merging: two landmarks that are one wall become one (docs/METHOD.md §3).
+
+A wall first seen in pieces, or seen again after the pose drifted past the association gate,
+starts a second landmark beside the first. After each keyframe every landmark that keyframe
+observed is tested against the others:
+
+* coarse gate: the lines differ by less than ``coarse_rho`` / ``coarse_theta`` (the
+  association's) once ``b`` is written in ``a``'s branch of the line,
+  ``(rho, theta) ~ (-rho, theta + pi)``;
+* extents: ``b``'s extent, projected on ``a``'s line, overlaps ``a``'s or leaves a gap of at
+  most ``max_gap`` (the association's): collinear walls with a larger gap stay two;
+* compatibility under the joint covariance ``C`` of ``(l_a, l_b)`` (the solver's joint
+  marginal, cross-covariance included; landmarks seen from the same drifting poses are
+  correlated)::
+
+      d = l_a - F l_b (angle wrapped),   F = diag(+-1, 1),   J = [I, -F]
+      D^2 = d^T (J C J^T)^-1 d  <  chi2_2(merge_alpha) = -2 ln(1 - merge_alpha)
+
+A pair that passes is merged: a tight :func:`~linegraph.factors.gtsam_factors.LineEqualityFactor`
+joins the two variables; the younger landmark is retired (association and the map see the
+older one, whose extent becomes the union and whose observation count the sum). The test is
+the decision's statistic; ``merge_alpha`` is close to 1 so that only walls a second look
+cannot tell apart are merged. Reversal rule: none -- a merge is final. A factor graph keeps
+every observation, so a wrong merge would pull two walls together for the rest of the run;
+the strict gate (joint covariance, overlap or a short gap) is what guards against it.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+from linegraph.backends.association import merge_extent
+from linegraph.geometry import interval_gap, project_interval, wrap_angle
+from linegraph.stream import Landmark
+
+
+def branch_difference(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``(d, flip)``: ``b`` written in ``a``'s branch and ``d = l_a - F l_b`` (module docstring)."""
+    dth = float(wrap_angle(a[1] - b[1]))
+    if abs(dth) <= np.pi / 2:
+        return np.array([a[0] - b[0], dth]), False
+    return np.array([a[0] + b[0], float(wrap_angle(dth - np.pi))]), True
+
+
+def merge_statistic(a: np.ndarray, b: np.ndarray, joint_cov: np.ndarray,
+                    wall: np.ndarray = np.zeros((2, 2))) -> tuple[float, bool]:
+    """``(D^2, flip)`` of the pair under the 4x4 joint covariance of ``(l_a, l_b)``, plus
+    ``wall``: how far two fits of one wall may differ beyond their covariances."""
+    d, flip = branch_difference(a, b)
+    F = np.diag([-1.0 if flip else 1.0, 1.0])
+    J = np.hstack([np.eye(2), -F])
+    S = J @ joint_cov @ J.T + wall
+    try:
+        return float(d @ np.linalg.solve(S, d)), flip
+    except np.linalg.LinAlgError:
+        return np.inf, flip
+
+
+def extents_gap(a: Landmark, b: Landmark) -> float:
+    """Gap (m) along ``a``'s line between the two extents (< 0: they overlap)."""
+    return interval_gap(project_interval(a.line, a.endpoints), project_interval(a.line, b.endpoints))
+
+
+def merge_candidates(touched: Sequence[int], landmarks: Sequence[Landmark], active: Sequence[bool],
+                     coarse_rho: float, coarse_theta: float, max_gap: float) -> list[tuple[int, int]]:
+    """Pairs ``(older, younger)`` of active landmarks, one of them in ``touched``, that pass
+    the coarse gate and the extent rule (module docstring), nearest first."""
+    idx = [i for i, ok in enumerate(active) if ok]
+    if len(idx) < 2:
+        return []
+    lines = np.array([landmarks[i].line for i in idx])
+    pairs: dict[tuple[int, int], float] = {}
+    for t in touched:
+        if not active[t]:
+            continue
+        for i, line in zip(idx, lines):
+            if i == t:
+                continue
+            d, _ = branch_difference(landmarks[t].line, line)
+            if abs(d[0]) >= coarse_rho or abs(d[1]) >= coarse_theta:
+                continue
+            a, b = (i, t) if i < t else (t, i)
+            if (a, b) not in pairs and extents_gap(landmarks[a], landmarks[b]) <= max_gap:
+                pairs[(a, b)] = abs(d[0]) + abs(d[1])
+    return sorted(pairs, key=pairs.get)
+
+
+def select_merges(pairs: Sequence[tuple[int, int]], landmarks: Sequence[Landmark],
+                  joint_cov: Callable[[int, int], np.ndarray], threshold: float,
+                  wall: np.ndarray = np.zeros((2, 2))) -> list[tuple[int, int, bool, float]]:
+    """``(keep, retire, flip, D^2)`` for the pairs that pass the joint test, nearest first; a
+    landmark retires at most once and a retired one keeps nothing (a kept one may absorb
+    several: each is tested against its pre-merge estimate, the looser one)."""
+    retired: set[int] = set()
+    out = []
+    for a, b in pairs:
+        if a in retired or b in retired:
+            continue
+        d2, flip = merge_statistic(landmarks[a].line, landmarks[b].line, joint_cov(a, b), wall)
+        if d2 < threshold:
+            out.append((a, b, flip, d2))
+            retired.add(b)
+    return out
+
+
+def merged_endpoints(keep: Landmark, retire: Landmark) -> np.ndarray:
+    """The union of both extents on ``keep``'s line."""
+    return merge_extent(keep, retire.endpoints)
+
+
+def threshold(alpha: Optional[float]) -> float:
+    """``chi2_2(alpha) = -2 ln(1 - alpha)``; None (merging off) gives -inf."""
+    return -np.inf if alpha is None else float(-2.0 * np.log1p(-alpha))

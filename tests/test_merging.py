@@ -1,0 +1,79 @@
+"""Landmark merging (linegraph.backends.merging) on constructed cases: a wall that an over-tight
+association gate splits into many landmarks becomes one; two parallel walls 2 m apart stay two;
+collinear walls with a gap beyond the gap rule stay two; and the test statistic itself."""
+
+import numpy as np
+import pytest
+
+from linegraph.backends import AssociationConfig, BackendConfig, GraphConfig, make_backend
+from linegraph.backends.merging import branch_difference, merge_candidates, merge_statistic
+from linegraph.sim.line_sensor import LineSensorConfig, observe_lines
+from linegraph.stream import Control, Landmark, LineScan
+
+
+def _run(walls, merge_alpha, backend="isam2", steps=40, seed=0):
+    """A vehicle driving along x at 0.5 m/s past ``walls``, one frame a second; association's gate
+    is made so tight (alpha = 1e-4) that almost every sighting starts a landmark of its own."""
+    rng = np.random.default_rng(seed)
+    cfg = BackendConfig(association=AssociationConfig(alpha=1e-4),
+                        graph=GraphConfig(merge_alpha=merge_alpha, relinearize_skip=1))
+    be = make_backend(backend, cfg, (0.0, 0.0, 0.0))
+    sensor = LineSensorConfig(max_range=15.0, fov=np.deg2rad(170), sigma_rho=0.02, sigma_theta=np.deg2rad(0.5))
+    Q = np.diag([0.01 ** 2, 0.01 ** 2, 0.002 ** 2])
+    for k in range(1, steps + 1):
+        be.predict(Control(float(k), 1.0, np.array([0.5, 0.0, 0.0]), Q))
+        obs, _ = observe_lines((0.5 * k, 0.0, 0.0), np.asarray(walls, float), sensor, rng)
+        be.update(LineScan(float(k), tuple(obs)))
+    return be, be.finish()
+
+
+WALL = [[[-5.0, 4.0], [30.0, 4.0]]]
+
+
+@pytest.mark.parametrize("backend", ["isam2", "batch"])
+def test_a_wall_split_by_a_tight_gate_becomes_one_landmark(backend):
+    _, split = _run(WALL, None, backend)
+    be, merged = _run(WALL, 0.999, backend)
+    assert len(split.landmarks) > 5  # the tight gate makes many
+    assert len(merged.landmarks) == 1 and be.merges
+    (lm,) = merged.landmarks
+    assert lm.line == pytest.approx([4.0, np.pi / 2], abs=0.02)
+    assert lm.segment().length > 25.0  # the union of every piece's extent
+
+
+def test_two_parallel_walls_2m_apart_stay_two():
+    # a step in a quay: y = 4 up to x = 12, y = 6 beyond it (its start hidden behind the first)
+    be, est = _run([[[-5.0, 4.0], [12.0, 4.0]], [[8.0, 6.0], [30.0, 6.0]]], 0.999)
+    ys = sorted(round(float(lm.line[0] * np.sin(lm.line[1])), 1) for lm in est.landmarks)
+    assert ys == [4.0, 6.0]
+
+
+def test_collinear_walls_with_a_gap_beyond_the_rule_stay_two():
+    # a 4-m gap along the line, beyond association.max_gap (1 m)
+    _, est = _run([[[-5.0, 4.0], [8.0, 4.0]], [[12.0, 4.0], [30.0, 4.0]]], 0.999)
+    assert len(est.landmarks) == 2
+    ends = sorted(sorted(lm.segment().endpoints()[:, 0]) for lm in est.landmarks)
+    assert ends[0][1] < 9.0 and ends[1][0] > 11.0
+
+
+def test_the_statistic_uses_the_joint_covariance_and_the_branch():
+    a = np.array([4.0, np.pi / 2])
+    b = np.array([-4.1, -np.pi / 2])  # the same line written in the other branch, 0.1 m off
+    d, flip = branch_difference(a, b)
+    assert flip and d == pytest.approx([-0.1, 0.0], abs=1e-12)
+    C = np.diag([0.01, 1e-4, 0.01, 1e-4])
+    d2, _ = merge_statistic(a, b, C)
+    assert d2 == pytest.approx(0.01 / 0.02)
+    # positively correlated estimates (seen from the same poses) make the same gap less likely
+    C[0, 2] = C[2, 0] = -0.009  # b stored flipped: rho_b = -rho, so a positive correlation is negative here
+    assert merge_statistic(a, b, C)[0] > 5 * d2
+
+
+def test_candidates_respect_the_gap_rule():
+    def lm(i, x0, x1):
+        return Landmark(i, np.array([4.0, np.pi / 2]), np.eye(2) * 1e-4, np.array([[x0, 4.0], [x1, 4.0]]))
+
+    lms = [lm(0, 0, 5), lm(1, 5.5, 9), lm(2, 11, 14)]
+    pairs = merge_candidates([1], lms, [True] * 3, 3.0, 0.5, max_gap=1.0)
+    assert pairs == [(0, 1)]  # 0.5 m gap: a candidate; 2 m gap to landmark 2: not
+    assert merge_candidates([1], lms, [False, True, True], 3.0, 0.5, 1.0) == []  # retired ones never
