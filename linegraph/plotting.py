@@ -29,10 +29,15 @@ def pyplot():
 def trajectory_figure(path: str | Path, est_poses: np.ndarray, label: str, landmark_segments: np.ndarray,
                       truth_poses: Optional[np.ndarray] = None, truth_label: str = "ground truth",
                       dr_poses: Optional[np.ndarray] = None, walls: Optional[np.ndarray] = None,
-                      axis_labels: Sequence[str] = ("x [m]", "y [m]"), title: str = "") -> None:
-    """The estimate, the truth and dead reckoning over the mapped walls (and the true ones), equal axes."""
+                      axis_labels: Sequence[str] = ("x [m]", "y [m]"), title: str = "",
+                      echoes: Optional[np.ndarray] = None) -> None:
+    """The estimate, the truth and dead reckoning over the mapped walls (and the true ones, and
+    the sonar echoes placed with the estimate in light grey), equal axes."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 8))
+    if echoes is not None and len(echoes):
+        ax.scatter(echoes[:, 0], echoes[:, 1], s=0.2, color="0.8", lw=0, rasterized=True,
+                   label="sonar echoes (placed with the estimate)")
     for k, s in enumerate(walls if walls is not None else ()):
         ax.plot(s[:, 0], s[:, 1], color="0.75", lw=4, solid_capstyle="butt", label="true walls" if k == 0 else None)
     for k, s in enumerate(landmark_segments):
@@ -45,7 +50,7 @@ def trajectory_figure(path: str | Path, est_poses: np.ndarray, label: str, landm
     ax.set_aspect("equal")
     ax.set_xlabel(axis_labels[0])
     ax.set_ylabel(axis_labels[1])
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right", markerscale=20)
     ax.set_title(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -65,6 +65,9 @@ class Recording:
     walls: Optional[np.ndarray] = None
     info: dict[str, Any] = field(default_factory=dict)
     extra_metrics: Optional[Callable[[Estimate], dict]] = None
+    #: the sonar returns placed in W with an estimate, ``(N, 2)`` (optional; the trajectory
+    #: figure draws them under the mapped walls, so a reader sees whether walls sit on echoes)
+    echoes: Optional[Callable[[Estimate], np.ndarray]] = None
     #: how positions are named in figures: ("x [m]", "y [m]") or ("east [m]", "north [m]")
     axis_labels: tuple[str, str] = ("x [m]", "y [m]")
 

@@ -127,4 +127,4 @@ def marina_recording(data, cfg: MarinaConfig = MarinaConfig(), stream: Optional[
 
     return Recording("marina", stream.events, (0.0, 0.0, stream.psi0), dgps_truth(data.dgps),
                      Evaluation(cfg.align_window), info=navigation_info(stream.nav), extra_metrics=map_metrics,
-                     axis_labels=("east [m]", "north [m]"))
+                     echoes=lambda estimate: place_clouds(stream, estimate), axis_labels=("east [m]", "north [m]"))

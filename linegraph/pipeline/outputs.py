@@ -240,9 +240,10 @@ def write_figures(out: Path, o: RunOutputs) -> None:
     truth = rec.truth
     dr = None if o.baseline_score is None else o.baseline_score.aligned
     mean = "" if o.score is None else f", mean XY error {o.score.stats['xy_error_mean']:.2f} m"
+    echoes = None if rec.echoes is None else rec.echoes(est) @ R.T + t
     trajectory_figure(out / "trajectory.png", est.poses if o.score is None else o.score.aligned, name, segs,
                       None if truth is None else truth.poses, "truth" if truth is None else truth.label, dr,
-                      rec.walls, rec.axis_labels, f"{rec.name}: {name}{mean}")
+                      rec.walls, rec.axis_labels, f"{rec.name}: {name}{mean}", echoes)
     if o.score is None:
         return
     errors = {name: (est.times, o.score.errors)}
