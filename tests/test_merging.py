@@ -1,4 +1,5 @@
-"""Landmark merging (linegraph.backends.merging) on constructed cases: a wall that an over-tight
+"""Landmark merging (linegraph.backends.merging) and joint-compatibility association (JCBB) on
+constructed cases. Merging: a wall that an over-tight
 association gate splits into many landmarks becomes one; two parallel walls 2 m apart stay two;
 collinear walls with a gap beyond the gap rule stay two; and the test statistic itself."""
 
@@ -77,3 +78,52 @@ def test_candidates_respect_the_gap_rule():
     pairs = merge_candidates([1], lms, [True] * 3, 3.0, 0.5, max_gap=1.0)
     assert pairs == [(0, 1)]  # 0.5 m gap: a candidate; 2 m gap to landmark 2: not
     assert merge_candidates([1], lms, [False, True, True], 3.0, 0.5, 1.0) == []  # retired ones never
+
+
+# -- joint compatibility (association.method = "jcbb") ----------------------------------------
+
+from linegraph.backends.association import associate, chi2_even_quantile, jcbb  # noqa: E402
+from linegraph.geometry import Segment  # noqa: E402
+from linegraph.stream import LineObservation  # noqa: E402
+
+
+def test_chi2_even_quantile_matches_the_closed_forms():
+    assert chi2_even_quantile(0.99, 2) == pytest.approx(-2 * np.log(0.01), rel=1e-9)
+    assert chi2_even_quantile(0.95, 4) == pytest.approx(9.487729, rel=1e-6)
+    assert chi2_even_quantile(0.99, 10) == pytest.approx(23.209251, rel=1e-6)
+
+
+def _obs(rho, theta, sigma=0.05):
+    seg = Segment(rho, theta, 4.0, 0.0)
+    return LineObservation.from_segment(seg, np.diag([sigma ** 2, np.deg2rad(1.0) ** 2]))
+
+
+def test_jcbb_takes_the_pairing_a_shared_pose_error_explains():
+    """Two parallel walls 1 m apart (y = 3 and y = 4) and a wall x = 5, seen from the origin by a
+    vehicle that believes it is at y = 0.6 (its covariance allows it). Nearest neighbour pairs
+    both wall lines with the wall y = 4 (the line at 3 m is 0.4 m from its prediction 3.4, 0.6 m
+    from the other's 2.4); jointly only y = 3 -> 3, 4 -> 4 explains both by one pose error."""
+    lms = [Landmark(0, np.array([3.0, np.pi / 2]), np.eye(2) * 1e-6, np.array([[-5.0, 3.0], [5.0, 3.0]])),
+           Landmark(1, np.array([4.0, np.pi / 2]), np.eye(2) * 1e-6, np.array([[-5.0, 4.0], [5.0, 4.0]])),
+           Landmark(2, np.array([5.0, 0.0]), np.eye(2) * 1e-6, np.array([[5.0, -5.0], [5.0, 5.0]]))]
+    pose = np.array([0.0, 0.6, 0.0])  # the truth is (0, 0, 0)
+    P = np.diag([0.01 ** 2, 0.4 ** 2, 1e-6])
+    obs = [_obs(3.0, np.pi / 2), _obs(4.0, np.pi / 2), _obs(5.0, 0.0)]  # seen from the true pose
+    cfg = AssociationConfig(alpha=0.99, max_gap=20.0)
+    assert jcbb(pose, P, lms, obs, cfg) == [0, 1, 2]
+    nn = associate(pose, P, lms, obs, cfg)
+    assert nn[:2] == [1, 1]  # the individually nearest: one wall twice
+    assert associate(pose, P, lms, obs, AssociationConfig(alpha=0.99, max_gap=20.0, method="jcbb")) == [0, 1, 2]
+
+
+def test_jcbb_leaves_a_line_unpaired_rather_than_break_joint_compatibility():
+    """Walls y = 3 and y = 8 seen at 2.5 and 8.5 m: each alone fits a 0.5-m pose error (the pose
+    is uncertain by 0.3 m), together they demand opposite shifts of the one pose."""
+    lms = [Landmark(0, np.array([3.0, np.pi / 2]), np.eye(2) * 1e-6, np.array([[-5.0, 3.0], [5.0, 3.0]])),
+           Landmark(1, np.array([8.0, np.pi / 2]), np.eye(2) * 1e-6, np.array([[-5.0, 8.0], [5.0, 8.0]]))]
+    P = np.diag([0.3 ** 2, 0.3 ** 2, 1e-6])
+    obs = [_obs(2.5, np.pi / 2), _obs(8.5, np.pi / 2)]
+    cfg = AssociationConfig(alpha=0.99, max_gap=20.0)
+    assert associate(np.zeros(3), P, lms, obs, cfg) == [0, 1]  # individually both pass
+    out = jcbb(np.zeros(3), P, lms, obs, cfg)
+    assert out.count(None) == 1

@@ -1,4 +1,5 @@
-"""Nearest-neighbour data association with the individual compatibility gate (docs/METHOD.md §3).
+"""Data association (docs/METHOD.md §3): nearest neighbour with the individual compatibility
+gate, and joint compatibility (JCBB) over a keyframe's lines.
 
 For an observation ``z`` (vehicle frame, covariance ``R``) and a landmark ``m`` (W, covariance
 ``P_m``) seen from a pose with covariance ``P_x``, the innovation is the line residual ``v``
@@ -68,6 +69,115 @@ def mahalanobis(pose, pose_cov, landmark_line, landmark_cov, obs: LineObservatio
     return (d2 if np.isfinite(d2) else np.inf), v
 
 
+def chi2_even_quantile(alpha: float, dof: int) -> float:
+    """``chi2_dof(alpha)`` for an even ``dof = 2n``, whose CDF has the closed form
+    ``F(x) = 1 - exp(-x/2) sum_{k<n} (x/2)^k / k!``; inverted by bisection (no statistics library)."""
+    n = dof // 2
+
+    def cdf(x: float) -> float:
+        h, term, acc = x / 2.0, 1.0, 1.0
+        for k in range(1, n):
+            term *= h / k
+            acc += term
+        return 1.0 - np.exp(-h) * acc
+
+    lo, hi = 0.0, 2.0 * dof + 50.0
+    while cdf(hi) < alpha:
+        hi *= 2.0
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if cdf(mid) < alpha else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def _candidates(pose, pose_cov, landmarks, obs, config, get_cov, cov_cache, pose_coords):
+    """``[(landmark index, d2, v, H_x, H_m, P_m)]`` of the individually compatible landmarks, nearest first."""
+    world_pts = observation_endpoints_world(pose, obs)
+    lines = np.array([lm.line for lm in landmarks])
+    e = residual(pose, lines, obs.z)
+    near = np.flatnonzero((np.abs(e[:, 0]) < config.coarse_rho) & (np.abs(e[:, 1]) < config.coarse_theta))
+    out = []
+    for i in near:
+        lm = landmarks[i]
+        if extent_gap(lm, world_pts) > config.max_gap:
+            continue
+        if i not in cov_cache:
+            cov_cache[i] = get_cov(lm)
+        v, Hx, Hm = linearise(pose, lm.line, obs.z, pose_coords=pose_coords)
+        S = Hx @ pose_cov @ Hx.T + Hm @ cov_cache[i] @ Hm.T + obs.R
+        try:
+            d2 = float(v @ np.linalg.solve(S, v))
+        except np.linalg.LinAlgError:
+            continue
+        if d2 < config.threshold:
+            out.append((int(i), d2, v, Hx, Hm, cov_cache[i]))
+    return sorted(out, key=lambda c: c[1])
+
+
+def joint_nis(pose_cov: np.ndarray, pairs: Sequence[tuple], observations: Sequence[LineObservation]) -> float:
+    """Joint NIS of a hypothesis ``pairs = [(obs index, candidate)]``: the stacked innovations
+    ``v`` against ``S = H_x P_x H_x^T + blockdiag(H_m P_m H_m^T + R)`` -- the shared pose
+    correlates every pairing, which is what the individual gate cannot see."""
+    v = np.concatenate([c[2] for _, c in pairs])
+    Hx = np.vstack([c[3] for _, c in pairs])
+    S = Hx @ pose_cov @ Hx.T
+    for n, (i, c) in enumerate(pairs):
+        b = slice(2 * n, 2 * n + 2)
+        S[b, b] += c[4] @ c[5] @ c[4].T + observations[i].R
+    try:
+        return float(v @ np.linalg.solve(S, v))
+    except np.linalg.LinAlgError:
+        return np.inf
+
+
+def jcbb(pose, pose_cov, landmarks, observations, config: AssociationConfig = AssociationConfig(),
+         landmark_cov: Optional[Callable[[Landmark], np.ndarray]] = None, pose_coords: str = "local",
+         max_nodes: int = 5000) -> list[Optional[int]]:
+    """Joint-compatibility branch and bound (Neira and Tardos, 2001) over one keyframe's lines.
+
+    The hypothesis with the most pairings whose joint NIS is below ``chi2_{2n}(alpha)`` wins
+    (ties: the lower joint NIS); each landmark pairs at most one line. Candidates are the
+    individually compatible landmarks (the gate of :func:`associate`); the search visits at
+    most ``max_nodes`` nodes and keeps the best hypothesis found by then.
+    """
+    get_cov = landmark_cov or (lambda lm: lm.cov)
+    if not landmarks:
+        return [None] * len(observations)
+    cache: dict[int, np.ndarray] = {}
+    cands = [_candidates(pose, pose_cov, landmarks, o, config, get_cov, cache, pose_coords) for o in observations]
+    best: dict = {"pairs": [], "nis": np.inf}
+    nodes = [0]
+    thresholds: dict[int, float] = {}
+
+    def visit(i: int, pairs: list, used: frozenset) -> None:
+        nodes[0] += 1
+        if i == len(observations):
+            nis = joint_nis(pose_cov, pairs, observations) if pairs else 0.0
+            if len(pairs) > len(best["pairs"]) or (len(pairs) == len(best["pairs"]) and nis < best["nis"]):
+                best.update(pairs=list(pairs), nis=nis)
+            return
+        possible = len(pairs) + sum(1 for c in cands[i:] if c)
+        if possible < len(best["pairs"]) or nodes[0] > max_nodes:
+            return
+        for c in cands[i]:
+            if c[0] in used:
+                continue
+            trial = pairs + [(i, c)]
+            n = len(trial)
+            if n not in thresholds:
+                thresholds[n] = chi2_even_quantile(config.alpha, 2 * n)
+            if joint_nis(pose_cov, trial, observations) < thresholds[n]:
+                visit(i + 1, trial, used | {c[0]})
+        if len(pairs) + sum(1 for c in cands[i + 1:] if c) >= len(best["pairs"]):
+            visit(i + 1, pairs, used)  # line i left unpaired (a new landmark or clutter)
+
+    visit(0, [], frozenset())
+    out: list[Optional[int]] = [None] * len(observations)
+    for i, c in best["pairs"]:
+        out[i] = c[0]
+    return out
+
+
 def associate(
     pose: Sequence[float],
     pose_cov: np.ndarray,
@@ -81,8 +191,11 @@ def associate(
 
     ``landmark_cov`` returns a landmark's current 2x2 covariance (default: ``lm.cov``); it is
     called only for landmarks that pass the coarse pre-gate, so a backend whose marginals
-    are expensive (iSAM2) computes few of them.
+    are expensive (iSAM2) computes few of them. ``config.method == "jcbb"`` hands the lines to
+    :func:`jcbb` instead.
     """
+    if config.method == "jcbb":
+        return jcbb(pose, pose_cov, landmarks, observations, config, landmark_cov, pose_coords)
     get_cov = landmark_cov or (lambda lm: lm.cov)
     cov_cache: dict[int, np.ndarray] = {}
     threshold = config.threshold

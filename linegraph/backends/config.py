@@ -20,6 +20,7 @@ from linegraph.errors import ConfigError
 
 ROBUST_KERNELS = ("huber", "cauchy")
 OBSERVATION_MODELS = ("full", "single")
+ASSOCIATION_METHODS = ("nn", "jcbb")
 
 
 @dataclass(frozen=True)
@@ -35,8 +36,13 @@ class AssociationConfig:
     coarse_rho: float = 3.0
     #: cheap pre-gate: |dtheta| in rad (30 deg)
     coarse_theta: float = float(np.deg2rad(30.0))
+    #: "nn": each line to its nearest individually compatible landmark; "jcbb": the keyframe's
+    #: lines jointly (joint-compatibility branch and bound, linegraph.backends.association.jcbb)
+    method: str = "nn"
 
     def __post_init__(self) -> None:
+        if self.method not in ASSOCIATION_METHODS:
+            raise ConfigError(f"association.method must be one of {', '.join(ASSOCIATION_METHODS)}, got {self.method!r}")
         if not 0.0 < self.alpha < 1.0:
             raise ConfigError(f"association.alpha must be in (0, 1), got {self.alpha}")
         if self.max_gap < 0 or self.coarse_rho <= 0 or self.coarse_theta <= 0:
