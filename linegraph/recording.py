@@ -42,9 +42,12 @@ class Truth:
 @dataclass(frozen=True)
 class Evaluation:
     """How a run is scored against its truth: the XY error after a rigid 2D fit over the
-    first ``align_window`` s of the estimate (None: no fit, both start in the same frame)."""
+    first ``align_window`` s of the estimate (None: no fit, both start in the same frame);
+    with ``split_at`` the errors of the estimates from ``split_at`` s after the first one on
+    are reported apart as well (the marina's second half, which no parameter choice looked at)."""
 
     align_window: Optional[float] = None
+    split_at: Optional[float] = None
 
 
 @dataclass

@@ -19,6 +19,9 @@ class MarinaConfig:
     #: seconds at the start of the estimate used for the rigid fit onto DGPS (the error after
     #: it is not hidden by any fit)
     align_window: float = 300.0
+    #: the errors from this many seconds after the first keyframe on are reported apart: the
+    #: second half of the log, which no DGPS-looking choice may use (docs/MARINA.md, protocol)
+    split_at: float = 1500.0
     #: when a navigation log (DVL, MTi, DGPS) starts late or ends early against the scans, run
     #: on the part every log covers, with a warning; False refuses such a log, since a short
     #: log is usually a truncated copy and would leave scans unestimated without a word

@@ -126,5 +126,5 @@ def marina_recording(data, cfg: MarinaConfig = MarinaConfig(), stream: Optional[
                 **map_quality(estimate.landmark_segments(), place_clouds(stream, estimate))}
 
     return Recording("marina", stream.events, (0.0, 0.0, stream.psi0), dgps_truth(data.dgps),
-                     Evaluation(cfg.align_window), info=navigation_info(stream.nav), extra_metrics=map_metrics,
+                     Evaluation(cfg.align_window, cfg.split_at), info=navigation_info(stream.nav), extra_metrics=map_metrics,
                      echoes=lambda estimate: place_clouds(stream, estimate), axis_labels=("east [m]", "north [m]"))

@@ -6,7 +6,7 @@ the rotation ``R`` and translation ``t`` minimising ``sum |R p_i + t - g_i|^2`` 
 estimates with ``t_i - t_0 <= W`` (Kabsch, 2D) are applied to the whole trajectory, so drift
 after the window shows in full; with ``None`` the estimate and the truth share their frame
 (the simulator's) and no fit hides anything. Statistics (mean, STD, max, RMSE, final) are over
-all estimates.
+all estimates, and with ``split_at`` also over those from ``split_at`` s on (``*_second_half``).
 """
 
 from __future__ import annotations
@@ -126,4 +126,9 @@ def score(times: np.ndarray, poses: np.ndarray, truth: Truth, evaluation: Evalua
         n_fit = int(fit_mask(times, evaluation.align_window).sum())
     g = interpolate_poses(times, truth.times, truth.poses)
     err = np.hypot(aligned[:, 0] - g[:, 0], aligned[:, 1] - g[:, 1])
-    return Score(aligned, g, err, error_stats(err, prefix), R, t, n_fit)
+    stats = error_stats(err, prefix)
+    if evaluation.split_at is not None:
+        late = times - times[0] >= evaluation.split_at
+        if late.any():
+            stats.update(error_stats(err[late], f"{prefix}_second_half"))
+    return Score(aligned, g, err, stats, R, t, n_fit)
