@@ -57,10 +57,35 @@ def _ray_blocked(origin: np.ndarray, targets: np.ndarray, walls: np.ndarray, own
     return hit.any(axis=1)
 
 
+def _walls_within(origin: np.ndarray, walls: np.ndarray, radius: float) -> np.ndarray:
+    """Indices (ascending) of the walls with a point within ``radius`` of ``origin``: the
+    distance from ``origin`` to each segment, ``|a + clip(t, 0, 1) e - origin|`` with
+    ``t = (origin - a).e / |e|^2``."""
+    a = walls[:, 0]
+    e = walls[:, 1] - a
+    t = np.clip(np.einsum("ij,ij->i", origin - a, e) / np.einsum("ij,ij->i", e, e), 0.0, 1.0)
+    d = a + t[:, None] * e - origin
+    return np.flatnonzero(np.einsum("ij,ij->i", d, d) <= radius * radius)
+
+
 def visible_parts(sensor_pose: Sequence[float], walls: np.ndarray, cfg: LineSensorConfig) -> list[tuple[int, np.ndarray]]:
-    """``[(wall index, (2,2) world endpoints of a visible run), ...]`` for a sensor at ``sensor_pose``."""
+    """``[(wall index, (2,2) world endpoints of a visible run), ...]`` for a sensor at ``sensor_pose``.
+
+    Only walls within ``max_range`` are sampled: a farther wall has no sample in range and
+    cannot cut a ray shorter than the range (the ray lies inside the range disk), so the
+    result is the same as over all walls, at a cost set by the walls nearby, not the map
+    (the long surveys of :mod:`linegraph.sim.survey` have thousands)."""
     origin = np.asarray(sensor_pose[:2], dtype=float)
+    walls = np.asarray(walls, dtype=float)
+    near = _walls_within(origin, walls, cfg.max_range + 1e-6) if len(walls) else np.zeros(0, dtype=int)
+    return [(int(near[i]), ends) for i, ends in _visible_parts_of(origin, sensor_pose, walls[near], cfg)]
+
+
+def _visible_parts_of(origin: np.ndarray, sensor_pose, walls: np.ndarray, cfg: LineSensorConfig) -> list:
+    """:func:`visible_parts` over the walls given (indices into them)."""
     samples, owner = [], []
+    if not len(walls):
+        return []
     for i, (p0, p1) in enumerate(walls):
         n = max(2, int(np.ceil(np.linalg.norm(p1 - p0) / cfg.sample_step)) + 1)
         s = np.linspace(0.0, 1.0, n)[:, None]
