@@ -81,6 +81,8 @@ POSE_COORDS = ("local", "world")
 def _columns(a, n: int, what: str) -> tuple:
     """The ``n`` components of ``a`` (..., n): Python floats for one row (cheap arithmetic),
     arrays of the leading shape otherwise."""
+    if type(a) is tuple and len(a) == n and all(type(v) is float for v in a):
+        return a  # already the one-row form (the GTSAM callbacks pass these): no array round trip
     try:
         a = np.asarray(a, dtype=float)
     except (TypeError, ValueError):

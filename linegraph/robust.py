@@ -28,10 +28,18 @@ def check_kernel(kernel: str, error: type = ConfigError) -> str:
     return kernel
 
 
-def robust_weight(d2: float, kernel: str) -> float:
+def robust_weight(d2, kernel: str):
     """M-estimator weight at squared Mahalanobis distance ``d2`` (module docstring); a tiny
-    weight (1e-6) for a non-finite distance."""
+    weight (1e-6) for a non-finite distance. ``d2`` a float, or an array (weights elementwise)."""
     k = ROBUST_K[check_kernel(kernel)]
+    if isinstance(d2, np.ndarray):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if kernel == "huber":
+                d = np.sqrt(np.maximum(d2, 0.0))
+                w = np.where(d <= k, 1.0, k / d)
+            else:
+                w = 1.0 / (1.0 + d2 / k ** 2)
+        return np.where(np.isfinite(d2), w, 1e-6)
     if not np.isfinite(d2):
         return 1e-6
     if kernel == "huber":

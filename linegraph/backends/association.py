@@ -68,6 +68,16 @@ def mahalanobis(pose, pose_cov, landmark_line, landmark_cov, obs: LineObservatio
     return (d2 if np.isfinite(d2) else np.inf), v
 
 
+def extent_gaps(lines: np.ndarray, endpoints: np.ndarray, world_endpoints: np.ndarray) -> np.ndarray:
+    """:func:`extent_gap` of one observed extent against several landmarks at once: ``lines``
+    (C, 2), their extents ``endpoints`` (C, 2, 2). Along each landmark's direction
+    ``t = (-sin theta, cos theta)`` the gap is ``max(lo_a, lo_b) - min(hi_a, hi_b)``."""
+    tx, ty = -np.sin(lines[:, 1]), np.cos(lines[:, 1])
+    a = endpoints[:, :, 0] * tx[:, None] + endpoints[:, :, 1] * ty[:, None]                  # (C, 2)
+    b = world_endpoints[None, :, 0] * tx[:, None] + world_endpoints[None, :, 1] * ty[:, None]  # (C, 2)
+    return np.maximum(a.min(axis=1), b.min(axis=1)) - np.minimum(a.max(axis=1), b.max(axis=1))
+
+
 def associate(
     pose: Sequence[float],
     pose_cov: np.ndarray,
@@ -76,33 +86,46 @@ def associate(
     config: AssociationConfig = AssociationConfig(),
     landmark_cov: Optional[Callable[[Landmark], np.ndarray]] = None,
     pose_coords: str = "local",
+    lines: Optional[np.ndarray] = None,
+    landmark_line: Optional[Callable[[int], np.ndarray]] = None,
 ) -> list[Optional[int]]:
     """Index into ``landmarks`` of each observation's nearest compatible landmark, or ``None``.
 
     ``landmark_cov`` returns a landmark's current 2x2 covariance (default: ``lm.cov``); it is
-    called only for landmarks that pass the coarse pre-gate, so a backend whose marginals
-    are expensive (iSAM2) computes few of them.
+    called only for landmarks that pass the coarse pre-gate and the extent test, so a backend
+    whose marginals are expensive (iSAM2) computes few of them. ``lines`` (M, 2) are the lines
+    the coarse pre-gate tests (default: every ``lm.line``; a backend keeps them as one array
+    so a step does not rebuild it); ``landmark_line(i)`` returns landmark ``i``'s current line
+    for the tests after the pre-gate (default ``lm.line``: a backend whose ``lines`` may lag
+    the solver refreshes the candidates there, so only the pre-gate sees a lagging line).
     """
     get_cov = landmark_cov or (lambda lm: lm.cov)
+    get_line = landmark_line or (lambda i: landmarks[i].line)
     cov_cache: dict[int, np.ndarray] = {}
+    line_cache: dict[int, np.ndarray] = {}
     threshold = config.threshold
     result: list[Optional[int]] = []
     if not landmarks:
         return [None] * len(observations)
-    lines = np.array([lm.line for lm in landmarks])
+    if lines is None:
+        lines = np.array([lm.line for lm in landmarks])
     for obs in observations:
         world_pts = observation_endpoints_world(pose, obs)
         # coarse pre-gate on the residual against every landmark at once (the form facing z)
         e = residual(pose, lines, obs.z)
         candidates = np.flatnonzero((np.abs(e[:, 0]) < config.coarse_rho) & (np.abs(e[:, 1]) < config.coarse_theta))
         best, best_d2 = None, threshold
+        if candidates.size:
+            for i in candidates:
+                if i not in line_cache:
+                    line_cache[i] = np.asarray(get_line(int(i)), dtype=float)
+            cand_lines = np.array([line_cache[i] for i in candidates])
+            ends = np.array([landmarks[i].endpoints for i in candidates], dtype=float)
+            candidates = candidates[~(extent_gaps(cand_lines, ends, world_pts) > config.max_gap)]  # as NaN passed before
         for i in candidates:
-            lm = landmarks[i]
-            if extent_gap(lm, world_pts) > config.max_gap:
-                continue
             if i not in cov_cache:
-                cov_cache[i] = get_cov(lm)
-            d2, _ = mahalanobis(pose, pose_cov, lm.line, cov_cache[i], obs, pose_coords)
+                cov_cache[i] = get_cov(landmarks[i])
+            d2, _ = mahalanobis(pose, pose_cov, line_cache[i], cov_cache[i], obs, pose_coords)
             if d2 < best_d2:
                 best, best_d2 = int(i), d2
         result.append(best)
