@@ -24,6 +24,7 @@ from linegraph import __version__
 
 BENCHMARKS: dict[str, str] = {
     "graph": "linegraph.bench.graph:main",
+    "scaling": "linegraph.bench.scaling:main",
     "extraction": "linegraph.bench.extraction:main",
     "uncertainty": "linegraph.bench.uncertainty:main",
     "filters": "linegraph.bench.filters:main",
