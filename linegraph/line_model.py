@@ -65,6 +65,8 @@ replaced did (~5-7 us a call).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from linegraph.errors import ConfigError, DataError
@@ -307,3 +309,41 @@ def configuration(pose, landmark, measured):
     map_cuts = predict(pose, np.stack([rho_m, theta_m], axis=-1))[..., 0] < 0
     meas_cuts = cuts_origin_vehicle(pose, measured)
     return _scalar(1 + np.asarray(map_cuts, dtype=int) + 2 * np.asarray(meas_cuts, dtype=int))
+
+
+def from_anchor(anchor, line_a) -> tuple[tuple[float, float], tuple[float, float]]:
+    """A line kept relative to an anchor point ``a`` of W, back in W (one case, scalar maths).
+
+    A factor graph keeps each landmark in the frame of W translated to a point near where it
+    was first seen: ``l = (rho_a, theta)``, ``rho_a = rho - a_x cos theta - a_y sin theta``
+    (:func:`to_anchor`). Its W line and the Jacobian ``J = dm/dl`` are ``g(l)`` of the pose
+    ``(a_x, a_y, 0)``, not canonicalised (so the map is continuous)::
+
+        m = (rho_a + a_x cos theta + a_y sin theta, theta),   J = [[1, -a_x sin theta + a_y cos theta], [0, 1]]
+
+    Why: in W coordinates a wall ``d`` metres from the origin has ``drho/dtheta ~ d`` between its
+    two coordinates, so the landmark's information matrix has a condition number ~``d^2`` and
+    the relinearisation threshold meets ``d`` times larger steps in rho; kilometres out, the
+    elimination loses every digit (GTSAM's "indeterminant linear system") and relinearises
+    hundreds of variables a step. Near the anchor both stay as at the origin.
+
+    Returns ``((rho, theta), (J01,))`` as Python floats: ``J`` is the identity but for ``J01``.
+    """
+    ax, ay = anchor
+    rho_a, theta = float(line_a[0]), float(line_a[1])
+    c, s = math.cos(theta), math.sin(theta)
+    return (rho_a + ax * c + ay * s, theta), (-ax * s + ay * c,)
+
+
+def to_anchor(anchor, line) -> np.ndarray:
+    """The inverse of :func:`from_anchor`: a W line relative to the anchor ``a``,
+    ``(rho - a_x cos theta - a_y sin theta, theta)``."""
+    rho, theta = float(line[0]), float(line[1])
+    return np.array([rho - anchor[0] * math.cos(theta) - anchor[1] * math.sin(theta), theta])
+
+
+def anchored_covariance(anchor, line_a, cov_a: np.ndarray) -> np.ndarray:
+    """The W covariance ``J P J^T`` of an anchored line with covariance ``P`` (:func:`from_anchor`)."""
+    _, (j01,) = from_anchor(anchor, line_a)
+    J = np.array([[1.0, j01], [0.0, 1.0]])
+    return J @ np.asarray(cov_a, dtype=float) @ J.T

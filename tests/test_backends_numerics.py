@@ -32,7 +32,7 @@ from linegraph.backends._filter_common import (
 )
 from linegraph.backends.base import HEADING_SD_MAX
 from linegraph.errors import ConfigError, DataError
-from linegraph.factors.gtsam_factors import LineFactor
+from linegraph.factors.gtsam_factors import KeyframeLinesFactor, LineFactor
 from linegraph.geometry import Segment, wrap_angle
 from linegraph.line_model import expected
 from linegraph.pipeline import feed, run
@@ -230,15 +230,17 @@ def test_a_factor_with_a_non_finite_error_is_refused(name, bad, monkeypatch):
     """A line factor whose error turns NaN / inf (whatever the factor's own checks let through).
     Before: batch's Levenberg-Marquardt met an inf error, accepted no step and returned its
     initial values, exit 0 (iSAM2: a multi-line "singular" message). Now both name it."""
+    import gtsam
+
+    from linegraph.line_model import linearise
+
     count = [0]
 
-    def poisoned_factor(pose_key, landmark_key, measured, noise):
+    def poisoned_factor(pose_key, landmark_key, measured, noise, anchor=None):
+        # batch: one factor per line; the 40th is poisoned (its error need only be non-finite)
         count[0] += 1
         if count[0] != 40:
-            return LineFactor(pose_key, landmark_key, measured, noise)
-        import gtsam
-
-        from linegraph.line_model import linearise
+            return LineFactor(pose_key, landmark_key, measured, noise, anchor=anchor)
 
         def error(this, values, H):
             p = values.atPose2(this.keys()[0])
@@ -249,11 +251,30 @@ def test_a_factor_with_a_non_finite_error_is_refused(name, bad, monkeypatch):
 
         return gtsam.CustomFactor(noise, [pose_key, landmark_key], error)
 
+    def poisoned_group(pose_key, landmark_keys, measured, covariances, robust=None, anchors=None):
+        # iSAM2: one factor per keyframe; the 20th is the real one with a non-finite error added
+        count[0] += 1
+        real = KeyframeLinesFactor(pose_key, landmark_keys, measured, covariances, robust, anchors)
+        if count[0] != 20:
+            return real
+        keys = list(real.keys())
+
+        def error(this, values, H):
+            if H is not None:
+                A, _ = real.linearize(values).jacobian()  # columns: the pose's 3, then 2 a landmark
+                for i, (a, b) in enumerate(zip([0, *range(3, A.shape[1], 2)], range(3, A.shape[1] + 1, 2))):
+                    H[i] = np.ascontiguousarray(A[:, a:b])
+            e = real.unwhitenedError(values)
+            return e + np.where(np.arange(len(e)) == 0, bad, 0.0)
+
+        return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(2 * len(measured)), keys, error)
+
     monkeypatch.setattr(graph_module, "LineFactor", poisoned_factor)
+    monkeypatch.setattr(graph_module, "KeyframeLinesFactor", poisoned_group)
     with pytest.raises(DataError, match=KEYFRAME) as info:
         run(make_backend(name, BackendConfig(), START), SIM.events)
     assert_one_line_error(info, name)
-    expected = r"the factor on x\d+, l\d+ has a non-finite error" if name == "isam2" else "graph error is (nan|inf)"
+    expected = r"the factor on x\d+(, l\d+)+ has a non-finite error" if name == "isam2" else "graph error is (nan|inf)"
     assert info.match(expected)
 
 

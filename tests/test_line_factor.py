@@ -164,7 +164,18 @@ def test_bad_inputs_raise_clear_errors():
 def test_heading_factor_wraps():
     f = HeadingFactor(0, np.pi - 0.01, 0.02)
     v = gtsam.Values(); v.insert(0, gtsam.Pose2(0, 0, -np.pi + 0.01))
-    assert f.unwhitenedError(v)[0] == pytest.approx(0.02, abs=1e-12)
+    assert f.unwhitenedError(v)[2] == pytest.approx(0.02, abs=1e-12)
+
+
+def test_heading_factor_weighs_the_angle_only():
+    """The C++ prior with zero precision on x, y is the heading factor: error
+    0.5 (dpsi / sigma)^2 wherever the pose is, Jacobian [0, 0, 1] / sigma."""
+    f = HeadingFactor(0, 0.3, 0.02)
+    for x, y in [(0.0, 0.0), (1234.5, -678.0)]:
+        v = gtsam.Values(); v.insert(0, gtsam.Pose2(x, y, 0.3 + 0.01))
+        assert f.error(v) == pytest.approx(0.5 * (0.01 / 0.02) ** 2, rel=1e-9)
+        A, b = f.linearize(v).jacobian()
+        np.testing.assert_allclose(A[np.abs(A).sum(axis=1) > 0], [[0.0, 0.0, 1 / 0.02]], atol=1e-9)
 
 
 def test_optimisation_pulls_perturbed_landmark_back():

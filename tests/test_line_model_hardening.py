@@ -124,11 +124,13 @@ def test_absurd_sigmas_and_measurements_are_refused_at_construction():
     refused(lambda: HeadingFactor(0, np.nan, 0.01), "psi")
 
 
-def test_heading_and_scaled_odometry_callbacks_raise_at_non_finite_values():
+def test_heading_error_is_not_finite_at_a_non_finite_angle_and_scaled_odometry_refuses():
+    # the heading factor is GTSAM's own (no callback to raise from): its error is NaN there,
+    # which the backends' diagnosis names (test_backends_numerics)
     h = HeadingFactor(0, 0.1, 0.01)
     v = gtsam.Values()
     v.insert(0, gtsam.Pose2(0.0, 0.0, np.nan))
-    refused(lambda: h.error(v), "non-finite")
+    assert not np.isfinite(h.error(v))
     pre = OdometryPreintegrator()
     pre.add([0.5, 0.0, 0.1], 1.0, np.eye(3) * 1e-3)
     f = ScaledOdometryFactor(0, 1, 2, pre)

@@ -5,12 +5,18 @@ One keyframe per sonar frame. At each keyframe:
 1. predict the new pose: previous estimate composed with the preintegrated odometry, its
    covariance ``Ad(delta^-1) P_prev Ad(delta^-1)^T + C_odo`` (``Pose2`` local coordinates);
 2. associate each line with the nearest compatible landmark (gate on the marginals);
-3. add the between factor, the compass factor and one :func:`LineFactor` per line; a line
-   that matched nothing starts a landmark initialised with ``g(z)``;
+3. add the between factor, the compass factor and the line factors -- iSAM2 one
+   :func:`KeyframeLinesFactor` per keyframe (one Python call per linearisation, and inside
+   iSAM2 each call copies the whole estimate), batch one :func:`LineFactor` per line (its
+   Levenberg-Marquardt compares the robust kernel's loss, which only per-line factors give);
+   a line that matched nothing starts a landmark initialised with ``g(z)``;
 4. solve: iSAM2 updates once; batch re-solves the whole graph every ``batch_every``
    keyframes (so association sees a fresh estimate) and once more at :meth:`finish`.
 
-Keys: pose ``k`` is ``X(k)``, landmark ``j`` is ``L(j)``.
+Keys: pose ``k`` is ``X(k)``, landmark ``j`` is ``L(j)``. A landmark's value is its line
+relative to an anchor, the position of the pose that started it
+(:func:`linegraph.line_model.from_anchor`: in W coordinates a wall kilometres from the origin
+makes a near-singular system); everything outside the graph sees W lines and covariances.
 """
 
 from __future__ import annotations
@@ -26,12 +32,12 @@ from linegraph.backends.base import (Backend, PoseBelief, check_heading_growth, 
                                      step_error)
 from linegraph.backends.config import BackendConfig
 from linegraph.factors.gtsam_factors import (
-    HeadingFactor, LineFactor, ScaledOdometryFactor, line_noise_model, odometry_factor,
+    HeadingFactor, KeyframeLinesFactor, LineFactor, ScaledOdometryFactor, line_noise_model, odometry_factor,
 )
 from linegraph.errors import DataError, one_line
 from linegraph.factors.odometry import OdometryPreintegrator
 from linegraph.geometry import compose, rot2
-from linegraph.line_model import to_world
+from linegraph.line_model import anchored_covariance, from_anchor, to_anchor, to_world
 from linegraph.stream import Control, Estimate, Heading, Landmark, LineScan
 
 
@@ -54,6 +60,11 @@ def S() -> int:
     return _gtsam().symbol("s", 0)
 
 
+#: a landmark key L(j) is the character 'l' in the top byte and j below (gtsam.Symbol)
+_LANDMARK_CHR = ord("l")
+_LANDMARK_0 = _LANDMARK_CHR << 56
+
+
 def local_to_world_cov(psi: float, C: np.ndarray) -> np.ndarray:
     """Pose covariance from ``Pose2`` local (body) coordinates to world ``(x, y, psi)``."""
     A = np.eye(3)
@@ -74,6 +85,9 @@ class _Tentative:
 class _FactorGraphBackend(Backend):
     """What iSAM2 and batch share: the graph construction and association."""
 
+    #: one factor per keyframe for its lines (see the module docstring)
+    group_lines = False
+
     def __init__(self, config: BackendConfig = BackendConfig(), initial_pose=(0.0, 0.0, 0.0)):
         super().__init__(config, initial_pose)
         gtsam = _gtsam()
@@ -92,6 +106,9 @@ class _FactorGraphBackend(Backend):
         self._last_pose = self.initial_pose.copy()
         self._last_cov = initial_covariance(config)
         self.n_line_factors = 0
+        self._lines_to_add: list[tuple[int, int, object]] = []
+        self._line_buffer = np.zeros((64, 2))  # every landmark's line, rows 0..M-1 (association's pre-gate)
+        self._anchors: list[tuple[float, float]] = []  # landmark j's value is its line relative to _anchors[j]
         self.scale = 1.0
         if config.graph.odometry_scale_sigma is not None:
             self._new_values.insert(S(), np.array([1.0]))
@@ -141,6 +158,7 @@ class _FactorGraphBackend(Backend):
             self._tentative = [t for t in self._tentative if self.k - t.last_k <= life]
         with self._step(f"keyframe {self.k} (t={scan.t:g})"):
             self._add_lines(scan, pose, cov)  # reads marginals, so it can meet the singularity too
+            self._flush_lines()
             self._solve_step()
             self._check_estimate()
 
@@ -175,7 +193,7 @@ class _FactorGraphBackend(Backend):
         if not scan.lines:
             return
         matches = associate(pose, pose_cov, self.landmarks, scan.lines, self.config.association,
-                            landmark_cov=self._landmark_cov)
+                            landmark_cov=self._landmark_cov, lines=self._lines(), landmark_line=self._landmark_line)
         unmatched = []
         for obs, j in zip(scan.lines, matches):
             if j is None:
@@ -192,10 +210,25 @@ class _FactorGraphBackend(Backend):
             self._handle_tentative(pose, pose_cov, unmatched)
 
     def _add_line_factor(self, k: int, j: int, obs, new: bool) -> None:
-        noise = line_noise_model(obs.R, self.config.robust)
-        self._new_factors.add(LineFactor(X(k), L(j), obs.z, noise))
+        self._lines_to_add.append((k, j, obs))
         self.n_line_factors += 1
         self._notify_line(k, j, obs, new)
+
+    def _flush_lines(self) -> None:
+        """The step's line observations as factors: grouped by keyframe, or one per line."""
+        lines, self._lines_to_add = self._lines_to_add, []
+        if not self.group_lines:
+            for k, j, obs in lines:
+                self._new_factors.add(LineFactor(X(k), L(j), obs.z, line_noise_model(obs.R, self.config.robust),
+                                                 anchor=self._anchors[j]))
+            return
+        by_keyframe: dict[int, list] = {}
+        for k, j, obs in lines:
+            by_keyframe.setdefault(k, []).append((j, obs))
+        for k, group in by_keyframe.items():
+            self._new_factors.add(KeyframeLinesFactor(X(k), [L(j) for j, _ in group], [obs.z for _, obs in group],
+                                                      [obs.R for _, obs in group], self.config.robust,
+                                                      anchors=[self._anchors[j] for j, _ in group]))
 
     def _start_landmark(self, pose, observations, endpoints, line=None) -> None:
         """A confirmed landmark: value ``g(z)`` of its first observation, and its factors."""
@@ -203,7 +236,11 @@ class _FactorGraphBackend(Backend):
             line, _, _ = to_world(pose, observations[0][1].z)
         j = len(self.landmarks)
         self.landmarks.append(Landmark(j, np.asarray(line, float), np.eye(2), endpoints, len(observations)))
-        self._new_values.insert(L(j), np.asarray(line, float))
+        if j == len(self._line_buffer):
+            self._line_buffer = np.vstack([self._line_buffer, np.zeros_like(self._line_buffer)])
+        self._line_buffer[j] = line
+        self._anchors.append((float(pose[0]), float(pose[1])))
+        self._new_values.insert(L(j), to_anchor(self._anchors[j], line))
         for i, (k, obs) in enumerate(observations):
             self._add_line_factor(k, j, obs, new=i == 0)
 
@@ -280,12 +317,32 @@ class _FactorGraphBackend(Backend):
             bad = f"the covariance of pose x{self.k}"
         elif not np.isfinite(self.scale):
             bad = "the odometry scale"
-        elif self.landmarks and not np.all(np.isfinite(np.concatenate([lm.line for lm in self.landmarks]))):
+        elif not np.all(np.isfinite(self._lines())):
             # one vectorised test (a per-landmark loop costs 0.4 ms a step at 200 landmarks)
             bad = next(f"landmark l{lm.id}" for lm in self.landmarks if not np.all(np.isfinite(lm.line)))
         if bad is not None:
             raise DataError(f"the estimate became non-finite ({bad}): a factor with an infinite or NaN error "
                             "reached the graph; look for absurd line values or covariances in the input")
+
+    def _lines(self) -> np.ndarray:
+        """The landmarks' lines as one (M, 2) array (a view: rows follow :meth:`_set_line`)."""
+        return self._line_buffer[:len(self.landmarks)]
+
+    def _set_line(self, j: int, line) -> None:
+        self.landmarks[j].line = line
+        self._line_buffer[j] = line
+
+    def _landmark_line(self, j: int) -> np.ndarray:
+        """Landmark ``j``'s line as the solver has it now (association's candidates)."""
+        return self.landmarks[j].line
+
+    def _world_line(self, j: int, value) -> np.ndarray:
+        """Landmark ``j``'s W line from its value in the graph (relative to its anchor)."""
+        return np.array(from_anchor(self._anchors[j], value)[0])
+
+    def _world_cov(self, j: int, value, cov: np.ndarray) -> np.ndarray:
+        """Landmark ``j``'s W covariance from its value's marginal in the graph."""
+        return anchored_covariance(self._anchors[j], value, cov)
 
     # -- what each solver provides ---------------------------------------------------------
     def _current_pose_and_cov(self) -> tuple[np.ndarray, np.ndarray]:
@@ -307,7 +364,7 @@ class _FactorGraphBackend(Backend):
         for lm in self.landmarks:
             if lm.n_obs < self.config.min_observations:
                 continue
-            line = values.atVector(L(lm.id))
+            line = self._world_line(lm.id, values.atVector(L(lm.id)))
             lms.append(Landmark(lm.id, line, lm.cov, lm.endpoints, lm.n_obs))
         times = np.array([t if t is not None else 0.0 for t in self.times], dtype=float)
         scale = None if self.graph_config.odometry_scale_sigma is None else float(self.scale)
@@ -318,6 +375,7 @@ class ISAM2Backend(_FactorGraphBackend):
     """Incremental smoothing and mapping: one ``ISAM2.update`` per keyframe."""
 
     name = "isam2"
+    group_lines = True
 
     def __init__(self, config: BackendConfig = BackendConfig(), initial_pose=(0.0, 0.0, 0.0)):
         super().__init__(config, initial_pose)
@@ -332,7 +390,7 @@ class ISAM2Backend(_FactorGraphBackend):
     def _solve_step(self) -> None:
         # kept until the next step: what to diagnose if reading the result fails (_step)
         self._added = (self._new_factors, self._new_values)
-        self.isam.update(self._new_factors, self._new_values)
+        result = self.isam.update(self._new_factors, self._new_values)
         gtsam = _gtsam()
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
@@ -341,9 +399,15 @@ class ISAM2Backend(_FactorGraphBackend):
         if self.graph_config.odometry_scale_sigma is not None:
             self.scale = float(self.isam.calculateEstimateVector(S())[0])
         self._last_cov = self.isam.marginalCovariance(X(self.k))
-        # landmark lines move after each update; refresh the ones association reads
-        for lm in self.landmarks:
-            lm.line = self.isam.calculateEstimateVector(L(lm.id))
+        # refresh the lines of the landmarks this update re-eliminated because they were
+        # observed or relinearised (getMarkedKeys: the ones that move); the rest move only as
+        # far as the back-substitution carries small changes (below the relinearisation
+        # threshold), and association reads a candidate's line afresh anyway (_landmark_line),
+        # so a step costs what changed, not the map
+        for key in result.getMarkedKeys():
+            if key >> 56 == _LANDMARK_CHR:
+                j = key - _LANDMARK_0
+                self._set_line(j, self._world_line(j, self.isam.calculateEstimateVector(L(j))))
 
     def _current_pose_and_cov(self):
         return self._last_pose.copy(), self._last_cov.copy()
@@ -359,17 +423,22 @@ class ISAM2Backend(_FactorGraphBackend):
             values.insert(X(self.k - 1), gtsam.Pose2(*self._last_pose))
         for lm in self.landmarks:
             if not values.exists(L(lm.id)):
-                values.insert(L(lm.id), np.asarray(lm.line, dtype=float))
+                values.insert(L(lm.id), to_anchor(self._anchors[lm.id], lm.line))
         return factors, values
 
     def _landmark_cov(self, lm: Landmark) -> np.ndarray:
-        return self.isam.marginalCovariance(L(lm.id))
+        return self._world_cov(lm.id, self.isam.calculateEstimateVector(L(lm.id)), self.isam.marginalCovariance(L(lm.id)))
+
+    def _landmark_line(self, j: int) -> np.ndarray:
+        line = self._world_line(j, self.isam.calculateEstimateVector(L(j)))
+        self._set_line(j, line)
+        return line
 
     def estimate(self) -> Estimate:
         with self._step("the estimate"):
             est = self._estimate_from(self.isam.calculateEstimate(), self._last_cov)
             for lm in est.landmarks:
-                lm.cov = self.isam.marginalCovariance(L(lm.id))
+                lm.cov = self._landmark_cov(lm)
         return est
 
 
@@ -409,7 +478,7 @@ class BatchBackend(_FactorGraphBackend):
                             "in the input")
         self._marginals = gtsam.Marginals(self.graph, self.values)
         for lm in self.landmarks:
-            lm.line = self.values.atVector(L(lm.id))
+            self._set_line(lm.id, self._world_line(lm.id, self.values.atVector(L(lm.id))))
         if self.graph_config.odometry_scale_sigma is not None:
             self.scale = float(self.values.atVector(S())[0])
         self._since_solve = 0
@@ -439,7 +508,7 @@ class BatchBackend(_FactorGraphBackend):
     def _landmark_cov(self, lm: Landmark) -> np.ndarray:
         if self._marginals is not None:
             try:
-                return self._marginals.marginalCovariance(L(lm.id))
+                return self._world_cov(lm.id, self.values.atVector(L(lm.id)), self._marginals.marginalCovariance(L(lm.id)))
             except (RuntimeError, IndexError):
                 pass  # landmark created after the last solve
         return np.diag([0.5 ** 2, np.deg2rad(10) ** 2])
@@ -457,5 +526,5 @@ class BatchBackend(_FactorGraphBackend):
             self._check_estimate()
         est = self.estimate()
         for lm in est.landmarks:
-            lm.cov = self._marginals.marginalCovariance(L(lm.id))
+            lm.cov = self._world_cov(lm.id, self.values.atVector(L(lm.id)), self._marginals.marginalCovariance(L(lm.id)))
         return est

@@ -18,10 +18,9 @@ import numpy as np
 
 from linegraph.errors import DataError
 from linegraph.factors.odometry import OdometryPreintegrator
-from linegraph.geometry import wrap_angle
 from linegraph.limits import MAX_ANGLE, MAX_COORDINATE, MAX_RANGE, SIGMA_ANGLE_MAX, SIGMA_MIN
-from linegraph.line_model import linearise
-from linegraph.robust import ROBUST_K, check_kernel
+from linegraph.line_model import from_anchor, linearise
+from linegraph.robust import ROBUST_K, check_kernel, robust_weight
 from linegraph.stream import check_line_covariance
 
 
@@ -32,11 +31,13 @@ def _gtsam():
     return gtsam
 
 
-def _checked(J: np.ndarray, rows: int, cols: int, what: str) -> np.ndarray:
+def _checked(J: np.ndarray, rows: int, cols: int, what: str, finite: bool = False) -> np.ndarray:
+    """``J`` as GTSAM takes it, or :class:`DataError` when its shape is not ``(rows, cols)`` or
+    an entry is not finite (``finite=True``: the caller has tested the entries already)."""
     J = np.ascontiguousarray(J, dtype=np.float64)
     if J.shape != (rows, cols):
         raise DataError(f"{what}: Jacobian has shape {J.shape}, expected ({rows}, {cols})")
-    if not np.all(np.isfinite(J)):
+    if not finite and not np.isfinite(J).all():
         raise DataError(f"{what}: non-finite Jacobian")
     return J
 
@@ -78,8 +79,56 @@ def _check_line_noise(noise_model) -> None:
     check_line_covariance(base.covariance(), "LineFactor noise model")
 
 
-def LineFactor(pose_key: int, landmark_key: int, measured: Sequence[float], noise_model):
-    """A factor between a ``Pose2`` and a line landmark ``(rho, theta)`` in W.
+def _measured_line(measured, what: str) -> np.ndarray:
+    """``measured`` as a finite ``(rho, theta)`` within the limits, else :class:`DataError`."""
+    try:
+        z = np.array(measured, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError(f"{what}: measured must be a numeric (rho, theta), got {type(measured).__name__}") from None
+    if z.shape != (2,) or not (abs(z[0]) <= MAX_RANGE and abs(z[1]) <= MAX_ANGLE):
+        raise DataError(f"{what}: measured must be a finite (rho, theta) with |rho| <= {MAX_RANGE:g} m and "
+                        f"|theta| <= {MAX_ANGLE:g} rad, got shape {z.shape} "
+                        f"({np.count_nonzero(~np.isfinite(z))} non-finite) (linegraph.limits)")
+    return z
+
+
+def _pose_xy(pose, what: str) -> tuple[float, float]:
+    """The pose's ``(x, y)``, or :class:`DataError` when not finite or beyond ``MAX_COORDINATE``."""
+    x, y = pose.x(), pose.y()
+    if not (abs(x) <= MAX_COORDINATE and abs(y) <= MAX_COORDINATE):  # also NaN: two comparisons
+        raise DataError(f"{what}: evaluated at a pose (x, y) = ({x:.6g}, {y:.6g}) that is not finite "
+                        f"or beyond {MAX_COORDINATE:g} m (linegraph.limits.MAX_COORDINATE)")
+    return x, y
+
+
+def _anchored_linearise(p, lm_a, anchor, z):
+    """``(e, H_pose, H_l)`` of :func:`linearise` for a landmark kept relative to ``anchor``:
+    the W line ``m = from_anchor(anchor, l)`` and ``H_l = H_m J`` (``J`` the identity but for
+    ``J01``, so only the angle column changes: ``H_m[:, 0] J01 + H_m[:, 1]``)."""
+    if anchor is None:
+        return linearise(p, lm_a, z)
+    m, (j01,) = from_anchor(anchor, lm_a)
+    e, Hp, Hm = linearise(p, m, z)  # p, m, z tuples of floats: line_model's cheapest path
+    Hm[:, 1] += Hm[:, 0] * j01
+    return e, Hp, Hm
+
+
+def _anchor(anchor, what: str):
+    """``None`` for the origin (no transform), else the anchor as two finite floats."""
+    if anchor is None:
+        return None
+    try:
+        ax, ay = (float(v) for v in anchor)
+    except (TypeError, ValueError):
+        raise DataError(f"{what}: an anchor is a point (x, y), got {anchor!r}") from None
+    if not (abs(ax) <= MAX_COORDINATE and abs(ay) <= MAX_COORDINATE):
+        raise DataError(f"{what}: anchor ({ax:.6g}, {ay:.6g}) is not finite or beyond {MAX_COORDINATE:g} m")
+    return None if ax == 0.0 and ay == 0.0 else (ax, ay)
+
+
+def LineFactor(pose_key: int, landmark_key: int, measured: Sequence[float], noise_model, anchor=None):
+    """A factor between a ``Pose2`` and a line landmark ``(rho, theta)`` in W, or relative to
+    an ``anchor`` point of W (:func:`linegraph.line_model.from_anchor`; None: the origin).
 
     Error ``e = h(pose, landmark) - measured`` and its analytic Jacobians in ``Pose2`` local
     coordinates: :func:`linegraph.line_model.linearise` (four configurations).
@@ -92,24 +141,15 @@ def LineFactor(pose_key: int, landmark_key: int, measured: Sequence[float], nois
     the residual is (a NaN or absurd landmark): never an infinite or NaN error.
     """
     gtsam = _gtsam()
-    try:
-        z = np.array(measured, dtype=float)
-    except (TypeError, ValueError):
-        raise DataError(f"LineFactor: measured must be a numeric (rho, theta), got {type(measured).__name__}") from None
-    if z.shape != (2,) or not (abs(z[0]) <= MAX_RANGE and abs(z[1]) <= MAX_ANGLE):
-        raise DataError(f"LineFactor: measured must be a finite (rho, theta) with |rho| <= {MAX_RANGE:g} m and "
-                        f"|theta| <= {MAX_ANGLE:g} rad, got shape {z.shape} "
-                        f"({np.count_nonzero(~np.isfinite(z))} non-finite) (linegraph.limits)")
+    z = _measured_line(measured, "LineFactor")
     _check_line_noise(noise_model)
+    anchor = _anchor(anchor, "LineFactor")
 
     def error(this, values, H):
         pose = values.atPose2(this.keys()[0])
-        x, y = pose.x(), pose.y()
-        if not (abs(x) <= MAX_COORDINATE and abs(y) <= MAX_COORDINATE):  # also NaN: two comparisons
-            raise DataError(f"LineFactor: evaluated at a pose (x, y) = ({x:.6g}, {y:.6g}) that is not finite "
-                            f"or beyond {MAX_COORDINATE:g} m (linegraph.limits.MAX_COORDINATE)")
+        x, y = _pose_xy(pose, "LineFactor")
         lm = values.atVector(this.keys()[1])
-        e, Hp, Hl = linearise((x, y, pose.theta()), lm, z)  # raises on a NaN or absurd residual
+        e, Hp, Hl = _anchored_linearise((x, y, pose.theta()), lm, anchor, z)  # raises on a NaN or absurd residual
         if H is not None:
             H[0] = _checked(Hp, 2, 3, "LineFactor pose")
             H[1] = _checked(Hl, 2, 2, "LineFactor landmark")
@@ -118,12 +158,84 @@ def LineFactor(pose_key: int, landmark_key: int, measured: Sequence[float], nois
     return gtsam.CustomFactor(noise_model, [pose_key, landmark_key], error)
 
 
+def _whitener(R: np.ndarray) -> np.ndarray:
+    """Upper-triangular ``W`` with ``W^T W = R^-1`` (what a Gaussian noise model whitens by)."""
+    return np.linalg.cholesky(np.linalg.inv(R)).T
+
+
+def KeyframeLinesFactor(pose_key: int, landmark_keys: Sequence[int], measured: Sequence, covariances: Sequence,
+                        robust: str | None = None, anchors: Sequence | None = None):
+    """All the line observations of one keyframe as one factor: one Python call per
+    linearisation instead of one per line.
+
+    Line ``i`` (landmark ``landmark_keys[i]``, measured ``z_i``, covariance ``R_i``) contributes
+    the rows ``s_i W_i e_i`` (``e_i`` of :func:`LineFactor`, ``W_i^T W_i = R_i^-1``) and their
+    Jacobians ``s_i W_i H_i``, with ``s_i = sqrt(w(|W_i e_i|))`` the robust kernel's weight
+    (:func:`linegraph.robust.robust_weight`; 1 without a kernel) -- exactly what GTSAM's robust
+    noise model does to each line's whitened system, so the linear system equals the one
+    :func:`LineFactor` per line gives. Without a kernel the factor's error
+    ``0.5 sum |W_i e_i|^2`` is theirs too; with one it is ``0.5 sum w_i |W_i e_i|^2``, not the
+    kernel's loss, so only a solver that never compares errors (iSAM2) may use it with a
+    kernel. Two lines on one landmark share its key; ``anchors[i]`` is line ``i``'s landmark's
+    anchor (:func:`LineFactor`; None: all at the origin). Checks as :func:`LineFactor`.
+    """
+    gtsam = _gtsam()
+    n = len(measured)
+    if n == 0 or len(landmark_keys) != n or len(covariances) != n:
+        raise DataError(f"KeyframeLinesFactor: one landmark key and covariance per measured line, got "
+                        f"{len(landmark_keys)} keys, {n} lines, {len(covariances)} covariances")
+    if robust is not None:
+        check_kernel(robust, DataError)
+    Z = [tuple(_measured_line(z, "KeyframeLinesFactor")) for z in measured]
+    A = [_anchor(a, "KeyframeLinesFactor") for a in anchors] if anchors is not None else [None] * n
+    if len(A) != n:
+        raise DataError(f"KeyframeLinesFactor: one anchor per line, got {len(A)} for {n} lines")
+    W = [_whitener(check_line_covariance(np.asarray(R, float), "KeyframeLinesFactor")) for R in covariances]
+    keys = list(dict.fromkeys(int(k) for k in landmark_keys))
+    column = [keys.index(int(k)) for k in landmark_keys]
+    Ws = np.array(W)                                   # (n, 2, 2)
+    lines_of = [[i for i, c in enumerate(column) if c == u] for u in range(len(keys))]
+    rows_of = [np.array([[2 * i, 2 * i + 1] for i in lines]).ravel() for lines in lines_of]
+
+    def error(this, values, H):
+        pose = values.atPose2(pose_key)
+        p = (*_pose_xy(pose, "KeyframeLinesFactor"), pose.theta())
+        lms = [values.atVector(k) for k in keys]
+        E = np.empty((n, 2))
+        HP = np.empty((n, 2, 3))
+        HL = np.empty((n, 2, 2))
+        for i, (z, c, a) in enumerate(zip(Z, column, A)):
+            E[i], HP[i], HL[i] = _anchored_linearise(p, lms[c], a, z)  # raises on a NaN or absurd residual
+        # whiten and weigh all lines at once: r_i = W_i e_i, then s_i r_i, s_i W_i H_i
+        r = np.matmul(Ws, E[:, :, None])[:, :, 0]
+        s = None if robust is None else np.sqrt(robust_weight(np.einsum("ij,ij->i", r, r), robust))
+        e_all = (r if s is None else r * s[:, None]).ravel()
+        if H is not None:
+            HPw, HLw = np.matmul(Ws, HP), np.matmul(Ws, HL)
+            if s is not None:
+                HPw, HLw = HPw * s[:, None, None], HLw * s[:, None, None]
+            if not (np.isfinite(HPw).all() and np.isfinite(HLw).all()):
+                raise DataError("KeyframeLinesFactor: non-finite Jacobian")
+            H[0] = _checked(HPw.reshape(2 * n, 3), 2 * n, 3, "KeyframeLinesFactor pose", finite=True)
+            for u, (lines, rows) in enumerate(zip(lines_of, rows_of)):
+                J = np.zeros((2 * n, 2))
+                J[rows] = HLw[lines].reshape(-1, 2)
+                H[1 + u] = _checked(J, 2 * n, 2, "KeyframeLinesFactor landmark", finite=True)
+        return e_all
+
+    return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(2 * n), [pose_key, *keys], error)
+
+
 def HeadingFactor(pose_key: int, psi: float, sigma: float):
     """Compass unary factor: ``e = wrap(psi_pose - psi_measured)``, ``H = [0, 0, 1]``.
 
-    ``psi`` within :data:`~linegraph.limits.MAX_ANGLE`, ``sigma`` within
-    ``[SIGMA_MIN, SIGMA_ANGLE_MAX]``; the callback raises :class:`DataError` at a
-    non-finite pose angle instead of returning a NaN error.
+    A C++ ``PriorFactorPose2`` at ``Pose2(0, 0, psi)`` whose noise model has zero precision
+    on x and y: its error is ``Log(prior^-1 X) = (.., .., wrap(psi_X - psi))`` and only the
+    angle row is weighted (``Pose2.Logmap``'s angle does not depend on the translation, so
+    that row's Jacobian is ``[0, 0, 1]``), i.e. exactly the heading factor, without a Python
+    callback (each costs a copy of the whole estimate inside iSAM2). ``psi`` within
+    :data:`~linegraph.limits.MAX_ANGLE`, ``sigma`` within ``[SIGMA_MIN, SIGMA_ANGLE_MAX]``; at a
+    non-finite pose angle its error is NaN, which the backends name (``_step``).
     """
     gtsam = _gtsam()
     try:
@@ -133,18 +245,8 @@ def HeadingFactor(pose_key: int, psi: float, sigma: float):
     if not (abs(psi) <= MAX_ANGLE and SIGMA_MIN <= sigma <= SIGMA_ANGLE_MAX):
         raise DataError(f"HeadingFactor: bad heading measurement psi = {psi:.6g} rad, sigma = {sigma:.6g} rad "
                         f"(|psi| <= {MAX_ANGLE:g}, sigma in [{SIGMA_MIN:g}, {SIGMA_ANGLE_MAX:g}]; linegraph.limits)")
-    H_pose = np.array([[0.0, 0.0, 1.0]])
-
-    def error(this, values, H):
-        pose = values.atPose2(this.keys()[0])
-        e = wrap_angle(pose.theta() - psi)
-        if not abs(e) <= np.pi:  # NaN
-            raise DataError("HeadingFactor: evaluated at a pose with a non-finite angle")
-        if H is not None:
-            H[0] = H_pose.copy()
-        return np.array([e])
-
-    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(1, sigma), [pose_key], error)
+    noise = gtsam.noiseModel.Diagonal.Precisions(np.array([0.0, 0.0, sigma ** -2]))
+    return gtsam.PriorFactorPose2(pose_key, gtsam.Pose2(0.0, 0.0, psi), noise)
 
 
 def odometry_factor(key_a: int, key_b: int, pre: OdometryPreintegrator):
