@@ -186,7 +186,7 @@ def KeyframeLinesFactor(pose_key: int, landmark_keys: Sequence[int], measured: S
                         f"{len(landmark_keys)} keys, {n} lines, {len(covariances)} covariances")
     if robust is not None:
         check_kernel(robust, DataError)
-    Z = [tuple(_measured_line(z, "KeyframeLinesFactor")) for z in measured]
+    Z = [tuple(_measured_line(z, "KeyframeLinesFactor").tolist()) for z in measured]  # floats: line_model's cheap path
     A = [_anchor(a, "KeyframeLinesFactor") for a in anchors] if anchors is not None else [None] * n
     if len(A) != n:
         raise DataError(f"KeyframeLinesFactor: one anchor per line, got {len(A)} for {n} lines")
@@ -200,7 +200,7 @@ def KeyframeLinesFactor(pose_key: int, landmark_keys: Sequence[int], measured: S
     def error(this, values, H):
         pose = values.atPose2(pose_key)
         p = (*_pose_xy(pose, "KeyframeLinesFactor"), pose.theta())
-        lms = [values.atVector(k) for k in keys]
+        lms = [tuple(values.atVector(k).tolist()) for k in keys]
         E = np.empty((n, 2))
         HP = np.empty((n, 2, 3))
         HL = np.empty((n, 2, 2))

@@ -36,9 +36,9 @@ def marina_backend_config() -> BackendConfig:
         robust="cauchy",
         min_observations=2,
         # 218 keyframes make a small graph: relinearise every step and iSAM2 converges to the
-        # batch solution (0.005 on anchored landmarks gives the errors 0.01 gave on W lines,
+        # batch solution (0.008 on anchored landmarks gives the errors 0.01 gave on W lines,
         # within 0.01 m); batch re-solves every 2 keyframes so association sees fresh poses.
         # No DVL scale estimate: chosen by map entropy (python -m linegraph.studies.marina_select)
-        graph=GraphConfig(batch_every=2, relinearize_threshold=0.005, relinearize_skip=1,
+        graph=GraphConfig(batch_every=2, relinearize_threshold=0.008, relinearize_skip=1,
                           confirm_observations=1, odometry_scale_sigma=None),
     )
