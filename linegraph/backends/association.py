@@ -121,7 +121,8 @@ def associate(
                     line_cache[i] = np.asarray(get_line(int(i)), dtype=float)
             cand_lines = np.array([line_cache[i] for i in candidates])
             ends = np.array([landmarks[i].endpoints for i in candidates], dtype=float)
-            candidates = candidates[~(extent_gaps(cand_lines, ends, world_pts) > config.max_gap)]  # as NaN passed before
+            # ~(gap > max_gap), not gap <= max_gap: a NaN gap passes, as it did one at a time
+            candidates = candidates[~(extent_gaps(cand_lines, ends, world_pts) > config.max_gap)]
         for i in candidates:
             if i not in cov_cache:
                 cov_cache[i] = get_cov(landmarks[i])

@@ -6,9 +6,9 @@ One keyframe per sonar frame. At each keyframe:
    covariance ``Ad(delta^-1) P_prev Ad(delta^-1)^T + C_odo`` (``Pose2`` local coordinates);
 2. associate each line with the nearest compatible landmark (gate on the marginals);
 3. add the between factor, the compass factor and the line factors -- iSAM2 one
-   :func:`KeyframeLinesFactor` per keyframe (one Python call per linearisation, and inside
-   iSAM2 each call copies the whole estimate), batch one :func:`LineFactor` per line (its
-   Levenberg-Marquardt compares the robust kernel's loss, which only per-line factors give);
+   :func:`KeyframeLinesFactor` per keyframe (one Python call per linearisation instead of one
+   per line), batch one :func:`LineFactor` per line (its Levenberg-Marquardt compares the
+   robust kernel's loss, which only per-line factors give);
    a line that matched nothing starts a landmark initialised with ``g(z)``;
 4. solve: iSAM2 updates once; batch re-solves the whole graph every ``batch_every``
    keyframes (so association sees a fresh estimate) and once more at :meth:`finish`.
@@ -433,7 +433,8 @@ class ISAM2Backend(_FactorGraphBackend):
         return factors, values
 
     def _landmark_cov(self, lm: Landmark) -> np.ndarray:
-        return self._world_cov(lm.id, self.isam.calculateEstimateVector(L(lm.id)), self.isam.marginalCovariance(L(lm.id)))
+        key = L(lm.id)
+        return self._world_cov(lm.id, self.isam.calculateEstimateVector(key), self.isam.marginalCovariance(key))
 
     def _landmark_line(self, j: int) -> np.ndarray:
         line = self._world_line(j, self.isam.calculateEstimateVector(L(j)))
@@ -514,7 +515,8 @@ class BatchBackend(_FactorGraphBackend):
     def _landmark_cov(self, lm: Landmark) -> np.ndarray:
         if self._marginals is not None:
             try:
-                return self._world_cov(lm.id, self.values.atVector(L(lm.id)), self._marginals.marginalCovariance(L(lm.id)))
+                key = L(lm.id)
+                return self._world_cov(lm.id, self.values.atVector(key), self._marginals.marginalCovariance(key))
             except (RuntimeError, IndexError):
                 pass  # landmark created after the last solve
         return np.diag([0.5 ** 2, np.deg2rad(10) ** 2])
@@ -532,5 +534,6 @@ class BatchBackend(_FactorGraphBackend):
             self._check_estimate()
         est = self.estimate()
         for lm in est.landmarks:
-            lm.cov = self._world_cov(lm.id, self.values.atVector(L(lm.id)), self._marginals.marginalCovariance(L(lm.id)))
+            key = L(lm.id)
+            lm.cov = self._world_cov(lm.id, self.values.atVector(key), self._marginals.marginalCovariance(key))
         return est

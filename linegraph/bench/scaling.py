@@ -5,9 +5,10 @@ hundreds to thousands of walls, a forward 130 deg sonar) is fed to the iSAM2 bac
 without a compass. Around each checkpoint of N keyframes the per-keyframe update time
 (association + factor construction + ``ISAM2.update`` + what association reads back) is
 summarised by the median and 95th percentile over the last ``window`` keyframes, beside the
-number of landmarks then (CPU time of the process, so a machine shared with other jobs
-does not spread it; the wall-clock median is kept beside it); at N itself Levenberg-Marquardt re-solves the graph iSAM2 holds
-from iSAM2's estimate (warm: what a batch system pays per keyframe at best), and both
+number of landmarks then (CPU time of the process, so a machine shared with other jobs does
+not spread it; the wall-clock median is kept beside it); at N itself Levenberg-Marquardt
+re-solves the graph iSAM2 holds from iSAM2's estimate (warm: what a batch system pays per
+keyframe at best; its CPU time too), and both
 solutions are scored against the truth (mean xy error of the keyframes), so the table shows
 iSAM2 agreeing with batch as well as being flat. What to read is the ratio of the medians
 at the last and the first checkpoints, and p95 over the median: absolute times move with
@@ -110,8 +111,8 @@ def run_scaling(survey=None, checkpoints=CHECKPOINTS, window: int = 200, seed: i
 
 
 def format_table(rows: list[dict]) -> str:
-    head = (f"{'keyframes':>9} {'lmks':>5} {'lines':>7} | {'iSAM2 median':>12} {'p95':>9} {'p95/med':>7} {'wall med':>9} "
-            f"{'xy err':>7} | {'LM warm':>9} {'its':>3} {'xy err':>7} | {'LM/median':>9}")
+    head = (f"{'keyframes':>9} {'lmks':>5} {'lines':>7} | {'iSAM2 median':>12} {'p95':>9} {'p95/med':>7} "
+            f"{'wall med':>9} {'xy err':>7} | {'LM warm':>9} {'its':>3} {'xy err':>7} | {'LM/median':>9}")
     lines = [head, "-" * len(head)]
     for r in rows:
         s = (f"{r['keyframes']:>9} {r['landmarks']:>5} {r['line_factors']:>7} | {r['isam2_step_ms_median']:>10.2f}ms "

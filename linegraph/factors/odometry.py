@@ -116,8 +116,8 @@ class OdometryPreintegrator:
         """Add one control ``u`` held for ``T`` seconds with velocity covariance ``Q`` (3x3).
 
         :func:`motion_model` from ``delta`` written out on Python floats (a sample every
-        DVL ping makes this the busiest function of a run: ~19 us against ~54 us through the
-        array form); ``F_x`` and ``F_u`` are assembled as there::
+        DVL ping makes this the busiest function of a run: about half the cost of the
+        array form, measured side by side); ``F_x`` and ``F_u`` are assembled as there::
 
             F_x = [[1, 0, -dp_y], [0, 1, dp_x], [0, 0, 1]],   F_u = [[R J_u[:2]], [0, 0, T]]
         """
