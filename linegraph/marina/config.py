@@ -19,6 +19,9 @@ class MarinaConfig:
     #: seconds at the start of the estimate used for the rigid fit onto DGPS (the error after
     #: it is not hidden by any fit)
     align_window: float = 300.0
+    #: the errors from this many seconds after the first keyframe on are reported apart: the
+    #: second half of the log, which no DGPS-looking choice may use (docs/MARINA.md, protocol)
+    split_at: float = 1500.0
     #: when a navigation log (DVL, MTi, DGPS) starts late or ends early against the scans, run
     #: on the part every log covers, with a warning; False refuses such a log, since a short
     #: log is usually a truncated copy and would leave scans unestimated without a word
@@ -36,8 +39,9 @@ def marina_backend_config() -> BackendConfig:
         robust="cauchy",
         min_observations=2,
         # 218 keyframes make a small graph: relinearise every step and iSAM2 converges to the
-        # batch solution; batch re-solves every 2 keyframes so association sees fresh poses.
+        # batch solution (0.008 on anchored landmarks gives the errors 0.01 gave on W lines,
+        # within 0.01 m); batch re-solves every 2 keyframes so association sees fresh poses.
         # No DVL scale estimate: chosen by map entropy (python -m linegraph.studies.marina_select)
-        graph=GraphConfig(batch_every=2, relinearize_threshold=0.01, relinearize_skip=1,
+        graph=GraphConfig(batch_every=2, relinearize_threshold=0.008, relinearize_skip=1,
                           confirm_observations=1, odometry_scale_sigma=None),
     )
