@@ -149,7 +149,6 @@ def test_isam2_gives_the_joint_pose_landmark_covariance_in_world_coordinates():
     asc = load_active("attention_A")
     from linegraph.attention.policies import Forward
     from linegraph.attention.ptu import PanTiltUnit
-    from linegraph.backends.graph import L, X
     from linegraph.experiments.active_world import ActiveWorld
     from linegraph.experiments.attention_hook import AttentionHook
     from linegraph.experiments.closed_loop import _loop_backend
@@ -158,13 +157,15 @@ def test_isam2_gives_the_joint_pose_landmark_covariance_in_world_coordinates():
     be = _loop_backend(asc, "FWD", "isam2", None)
     world = ActiveWorld(asc, 0, PanTiltUnit(asc.ptu, pan=0.0), sensing=True)
     run(be, world.events(), hooks=[AttentionHook(Forward(), world)])
-    ids = [lm.id for lm in be.landmarks[:3]]
+    est = be.estimate()
+    ids = [lm.id for lm in est.landmarks[:3]]
     J = be.pose_landmark_covariance(ids)
     assert J.shape == (9, 9) and np.allclose(J, J.T) and np.all(np.linalg.eigvalsh(J) > 0)
-    assert np.allclose(J[:3, :3], be.pose_belief().cov, atol=1e-12)  # the world-frame pose marginal
-    assert np.allclose(J[5:7, 5:7], be.isam.marginalCovariance(L(ids[1])), atol=1e-12)
+    assert np.allclose(J[:3, :3], est.pose_cov, atol=1e-12)  # the world-frame pose marginal
+    # each landmark block is the W covariance the estimate reports (anchored lines moved to W)
+    for i, lm in enumerate(est.landmarks[:3]):
+        assert np.allclose(J[3 + 2 * i:5 + 2 * i, 3 + 2 * i:5 + 2 * i], lm.cov, rtol=1e-9, atol=1e-14)
     assert np.abs(J[:3, 3:]).max() > 1e-6  # the cross terms the marginal form leaves out
-    assert X(be.k) != L(ids[0])
     filt = _loop_backend(asc, "FWD", "ukf", None)
     assert filt.pose_landmark_covariance([]) is None  # a filter gives Estimate.joint_cov instead
 

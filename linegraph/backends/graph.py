@@ -502,12 +502,15 @@ class ISAM2Backend(_FactorGraphBackend):
         return self._joint_to_world(a, b, va, vb, C)
 
     def pose_landmark_covariance(self, landmark_ids) -> np.ndarray:
-        """iSAM2's joint marginal of ``X(k)`` and ``L(j)`` for ``j`` in ``landmark_ids``; the pose
-        rows go from ``Pose2`` local to world coordinates, ``A C A^T`` with ``A = blockdiag(R(psi), 1, I)``."""
-        keys = [X(self.k)] + [L(int(j)) for j in landmark_ids]
-        C = self.isam.jointMarginalCovariance(keys).fullMatrix()
+        """iSAM2's joint marginal of ``X(k)`` and ``L(j)`` for ``j`` in ``landmark_ids``, moved to
+        W: ``A C A^T`` with ``A = blockdiag(R(psi), 1, J_1, J_2, ...)`` -- the pose from ``Pose2``
+        local coordinates, each anchored line by its :func:`from_anchor` Jacobian ``J_j``."""
+        ids = [int(j) for j in landmark_ids]
+        C = self.isam.jointMarginalCovariance([X(self.k)] + [L(j) for j in ids]).fullMatrix()
         A = np.eye(len(C))
         A[:2, :2] = rot2(float(self._last_pose[2]))
+        for i, j in enumerate(ids):
+            A[3 + 2 * i, 4 + 2 * i] = from_anchor(self._anchors[j], self.isam.calculateEstimateVector(L(j)))[1][0]
         return A @ C @ A.T
 
     def estimate(self) -> Estimate:
