@@ -18,6 +18,7 @@ import numpy as np
 
 from linegraph.errors import DataError
 from linegraph.factors.odometry import OdometryPreintegrator
+from linegraph.geometry import wrap_angle
 from linegraph.limits import MAX_ANGLE, MAX_COORDINATE, MAX_RANGE, SIGMA_ANGLE_MAX, SIGMA_MIN
 from linegraph.line_model import from_anchor, linearise
 from linegraph.robust import ROBUST_K, check_kernel, robust_weight
