@@ -38,13 +38,32 @@ def test_arena_files_are_what_the_generator_makes():
 def test_extraction_benchmark_quick(tmp_path, capsys):
     assert extraction.main(Namespace(quick=True, seed=0, out=str(tmp_path))) == 0
     text = capsys.readouterr().out
-    assert "Split & merge c" in text and "cv2.HoughLinesP" in text and "targets" in text
+    assert "Split & merge c" in text and "targets, plain call" in text and "targets, thesis" in text
+    assert "cv2.HoughLinesP, image chain" in text
     res = json.loads((tmp_path / "bench_extraction.json").read_text())
     sm = res["rows"]["split_merge c"]
     assert sm["visible"] > 50 and sm["pct_found"] > 80 and sm["rmse_dh_cm"] < 10
+    # the plain call on one point per beam finds most lines too (it is a fair baseline, not a
+    # broken one), and the row printed as cv2.HoughLinesP is that call
+    plain, chain = res["rows"]["cv2.HoughLinesP"], res["rows"]["cv2.HoughLinesP, image chain"]
+    assert plain["visible"] == sm["visible"] and plain["pct_found"] > 80
+    assert plain["ms_per_frame"] < chain["ms_per_frame"]       # no remap, no thick mask
+    assert res["config"]["repeats"] >= 3 and res["config"]["raster_ms_per_frame"] > 0
+    ratio = plain["ms_per_frame"] / sm["ms_per_frame"]
+    assert f"{ratio:.2f}x faster than the plain cv2.HoughLinesP call" in text
     for name, row in res["rows"].items():
         assert row["frames"] == res["config"]["frames"], name
-        assert np.isfinite(row["fps"]), name
+        assert np.isfinite(row["fps"]) and row["ms_per_frame"] > 0, name
+
+
+def test_raster_points_one_pixel_per_point():
+    from linegraph.bench.extraction import raster_points
+
+    b = np.array([0.0, 0.0, np.pi / 2, 0.1])
+    r = np.array([0.05, 0.055, 0.03, 50.0])          # the first two share a pixel, the last is off the grid
+    img = raster_points(b, r, (0.0, -0.1), (10, 10), pixel=0.02)
+    assert img.dtype == np.uint8 and int(np.count_nonzero(img)) == 2
+    assert img[5, 2] == img[6, 0] == 255                 # row v = floor((y + 0.1) / 0.02), column u = floor(x / 0.02)
 
 
 def test_uncertainty_benchmark_quick(tmp_path, capsys):
