@@ -17,6 +17,7 @@ Only numpy is used here; every higher layer builds on this module.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -66,7 +67,13 @@ def between(a: Sequence[float], b: Sequence[float]) -> np.ndarray:
 
 
 def _check_finite(*values: float) -> None:
-    if not np.all(np.isfinite(np.asarray(values, dtype=float))):
+    # math.isfinite per value: the same test as numpy's, without building an array
+    # (every extracted line passes here)
+    try:
+        finite = all(math.isfinite(v) for v in values)
+    except TypeError:          # not a real scalar: numpy decides (and raises for junk)
+        finite = bool(np.all(np.isfinite(np.asarray(values, dtype=float))))
+    if not finite:
         raise GeometryError(f"non-finite geometry input: {values}")
 
 

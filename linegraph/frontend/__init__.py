@@ -61,6 +61,26 @@ def _validate(bearings, ranges, intensities, xy, max_range: float, beyond: str):
         w = _flat("intensities", intensities)
         if w.shape != r.shape:
             raise DataError(f"extract_lines: intensities must match ranges in length ({w.size} vs {r.size})")
+    if xy is None and _plainly_valid(b, r, w, max_range):
+        return b, r, w, None
+    return _checked(b, r, w, xy, max_range, beyond)
+
+
+def _plainly_valid(b: np.ndarray, r: np.ndarray, w, max_range: float) -> bool:
+    """True when the input needs neither a message nor a mask: every value within its bounds
+    (``0 <= r <= max_range``, ``|b| <= MAX_ANGLE``, ``MIN_WEIGHT <= w <= MAX_INTENSITY``).
+    Six reductions; a NaN fails every comparison, so non-finite input takes the full checks
+    of :func:`_checked` (which name the problem)."""
+    if not r.size:
+        return False
+    ok = r.min() >= 0 and r.max() <= max_range and b.min() >= -MAX_ANGLE and b.max() <= MAX_ANGLE
+    return bool(ok and (w is None or (w.min() >= MIN_WEIGHT and w.max() <= MAX_INTENSITY)))
+
+
+def _checked(b: np.ndarray, r: np.ndarray, w, xy, max_range: float, beyond: str):
+    """The full checks of :func:`_validate`: a one-line :class:`DataError` for bad input, else
+    the arrays with the points beyond ``max_range`` (``beyond="drop"``) or of zero weight left
+    out."""
     for name, a in (("bearing", b), ("range", r), ("intensity", w)):
         bad = 0 if a is None else a.size - int(np.count_nonzero(np.isfinite(a)))
         if bad:

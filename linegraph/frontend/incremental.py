@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import math
 
-from linegraph.frontend.fitting import (
-    ExtractedLine, LineParams, Points, check_param, lines_from_runs, representatives,
-)
+import numpy as np
+
+from linegraph.frontend.fitting import ExtractedLine, LineParams, Points, beam_atoms, check_param, lines_from_runs
 from linegraph.limits import MAX_RANGE
 
 
@@ -70,6 +70,7 @@ def incremental(points: Points, *, line_threshold: float = 0.04, max_outliers: i
     check_param("incremental", "max_outliers", max_outliers, 0, 1e6, integer=True)
     if points.n_beams < params.min_points:
         return []
-    xr, yr = representatives(points)
-    runs = _track(xr.tolist(), yr.tolist(), params.max_gap, line_threshold, max_outliers, params.min_points)
-    return lines_from_runs(points, xr, yr, runs, params)
+    atoms = beam_atoms(points)
+    runs = _track(atoms.x.tolist(), atoms.y.tolist(), params.max_gap, line_threshold, max_outliers, params.min_points)
+    runs = np.array(runs, dtype=np.intp).reshape(-1, 2)
+    return lines_from_runs(atoms, runs[:, 0], runs[:, 1], params)

@@ -1,13 +1,14 @@
 """Split-and-merge line extraction (docs/METHOD.md §4.4), the extractor to use online.
 
-Steps, head frame throughout:
+Steps, head frame throughout, everything per beam (a beam's points are summed into one atom
+first, :func:`fitting.beam_atoms`):
 
-1. one representative point per beam (the peak), ordered by bearing;
+1. one representative point per beam, the atom's centroid, in bearing order;
 2. neighbour distances, smoothed by a moving average of ``smooth_window``; cut the sequence
    where the smoothed distance exceeds ``max_gap`` (at the largest raw gap of each such run);
 3. iterative end-point fit: split a run at its point farthest from the chord while that
    distance exceeds ``split_threshold``; runs with < ``min_points`` beams are dropped;
-4. assign every point of the category to its nearest candidate segment;
+4. assign every beam to its nearest candidate segment;
 5-8. weighted TLS, extents, collinear merge, covariance (:func:`fitting.finish_lines`).
 """
 
@@ -15,63 +16,55 @@ from __future__ import annotations
 
 import numpy as np
 
-from linegraph.frontend.fitting import (
-    ExtractedLine, LineParams, Points, check_param, lines_from_runs, representatives,
-)
+from linegraph.frontend.fitting import ExtractedLine, LineParams, Points, beam_atoms, check_param, lines_from_runs
 from linegraph.limits import MAX_RANGE
 
 
-def gap_runs(xr: np.ndarray, yr: np.ndarray, max_gap: float, smooth_window: int = 3) -> list[tuple[int, int]]:
-    """Step 2: inclusive index runs ``[lo, hi]`` of the bearing-ordered points between gaps."""
+def gap_runs(xr: np.ndarray, yr: np.ndarray, max_gap: float, smooth_window: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Step 2: inclusive index runs ``lo[k] .. hi[k]`` of the bearing-ordered points between gaps.
+
+    With raw gaps ``g_i = |p_{i+1} - p_i|`` and their moving average ``gbar_i`` (window
+    ``smooth_window``, centred), a stretch of ``gbar_i > max_gap`` or ``g_i > smooth_window
+    max_gap`` is cut once, between the points of its largest raw gap."""
     m = len(xr)
     if m < 2:
-        return [(0, m - 1)] if m else []
-    gaps = np.hypot(np.diff(xr), np.diff(yr))
+        return np.zeros(min(m, 1), dtype=np.intp), np.full(min(m, 1), m - 1, dtype=np.intp)
+    gaps = np.hypot(xr[1:] - xr[:-1], yr[1:] - yr[:-1])
     if 1 < smooth_window <= len(gaps):  # (a longer window cannot smooth, and 'same' would pad)
-        sm = np.convolve(gaps, np.ones(smooth_window) / smooth_window, mode="same")
+        sm = np.convolve(gaps, np.full(smooth_window, 1.0 / smooth_window), mode="same")
     else:
         sm = gaps
-    above = sm > max_gap
     # also cut on any single gap far beyond max_gap (a jump the average could hide at the
     # ends of the sequence, where 'same' convolution pads with zeros)
-    above |= gaps > smooth_window * max_gap
-    cuts = []
-    if above.any():
-        edges = np.diff(np.concatenate([[0], above.astype(np.int8), [0]]))
-        starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-        for a, b in zip(starts, stops):
-            cuts.append(a + int(np.argmax(gaps[a:b])))
-    runs, lo = [], 0
-    for c in cuts:  # cut between point c and c + 1
-        runs.append((lo, c))
-        lo = c + 1
-    runs.append((lo, m - 1))
-    return runs
+    above = (sm > max_gap) | (gaps > smooth_window * max_gap)
+    edges = (np.concatenate(([False], above)) != np.concatenate((above, [False]))).nonzero()[0]
+    cuts = [a + int(gaps[a:b].argmax()) for a, b in zip(edges[0::2].tolist(), edges[1::2].tolist())]
+    cut = np.array(cuts, dtype=np.intp)            # a cut between point c and c + 1
+    return np.concatenate(([0], cut + 1)), np.concatenate((cut, [m - 1]))
 
 
-def endpoint_fit(xr: np.ndarray, yr: np.ndarray, runs, split_threshold: float, min_points: int):
-    """Step 3: iterative end-point fit; the split point ends the left part and starts the
-    right one (it is a corner and the later assignment decides where it goes)."""
-    out = []
-    stack = [r for r in runs if r[1] - r[0] + 1 >= min_points]
+def endpoint_fit(xr: np.ndarray, yr: np.ndarray, lo: np.ndarray, hi: np.ndarray, split_threshold: float,
+                 min_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Step 3: iterative end-point fit of the runs ``lo .. hi``; the split point ends the left
+    part and starts the right one (it is a corner and the later assignment decides where it
+    goes). A run's distances from its chord ``p_lo -> p_hi`` are
+    ``|(p - p_lo) x (p_hi - p_lo)| / |p_hi - p_lo|`` (``|p - p_lo|`` for a degenerate chord)."""
+    out, stack = [], [(a, b) for a, b in zip(lo.tolist(), hi.tolist()) if b - a + 1 >= min_points]
+    xs, ys = xr.tolist(), yr.tolist()
     while stack:
-        lo, hi = stack.pop()
-        x, y = xr[lo:hi + 1], yr[lo:hi + 1]
-        vx, vy = x[-1] - x[0], y[-1] - y[0]
+        a, b = stack.pop()
+        vx, vy = xs[b] - xs[a], ys[b] - ys[a]
+        dx, dy = xr[a:b + 1] - xs[a], yr[a:b + 1] - ys[a]
         norm = np.hypot(vx, vy)
-        if norm < 1e-9:
-            d = np.hypot(x - x[0], y - y[0])
+        d = np.abs(dx * vy - dy * vx) / norm if norm >= 1e-9 else np.hypot(dx, dy)
+        k = int(d.argmax())
+        if d[k] > split_threshold and 0 < k < b - a:
+            stack.extend(p for p in ((a, a + k), (a + k, b)) if p[1] - p[0] + 1 >= min_points)
         else:
-            d = np.abs((x - x[0]) * vy - (y - y[0]) * vx) / norm
-        k = int(np.argmax(d))
-        if d[k] > split_threshold and 0 < k < len(x) - 1:
-            for part in ((lo, lo + k), (lo + k, hi)):
-                if part[1] - part[0] + 1 >= min_points:
-                    stack.append(part)
-        else:
-            out.append((lo, hi))
+            out.append((a, b))
     out.sort()
-    return out
+    runs = np.array(out, dtype=np.intp).reshape(-1, 2)
+    return runs[:, 0], runs[:, 1]
 
 
 def split_merge(points: Points, *, split_threshold: float = 0.05, smooth_window: int = 3,
@@ -85,7 +78,7 @@ def split_merge(points: Points, *, split_threshold: float = 0.05, smooth_window:
     check_param("split_merge", "smooth_window", smooth_window, 1, 1e6, integer=True)
     if points.n_beams < params.min_points:
         return []
-    xr, yr = representatives(points)
-    runs = gap_runs(xr, yr, params.max_gap, smooth_window)
-    runs = endpoint_fit(xr, yr, runs, split_threshold, params.min_points)
-    return lines_from_runs(points, xr, yr, runs, params)
+    atoms = beam_atoms(points)
+    lo, hi = gap_runs(atoms.x, atoms.y, params.max_gap, smooth_window)
+    lo, hi = endpoint_fit(atoms.x, atoms.y, lo, hi, split_threshold, params.min_points)
+    return lines_from_runs(atoms, lo, hi, params)
