@@ -1,12 +1,14 @@
-"""The split-and-merge pieces (docs/METHOD.md §4.4): beam atoms, end-point fit, one-pass merge."""
+"""The split-and-merge pieces (docs/METHOD.md §4.4), compiled in linegraph.frontend.kernels:
+beam atoms, gap cuts, end-point fit, one-pass merge; numba only once lines are extracted."""
+
+import subprocess
+import sys
 
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from linegraph.frontend import extract_lines
-from linegraph.frontend.fitting import LineParams, beam_atoms, make_points, merge_neighbours, point_moments
-from linegraph.frontend.fitting import Groups, moment_lines
-from linegraph.frontend.split_merge import endpoint_fit, gap_runs
+from linegraph.frontend import extract_lines, kernels
+from linegraph.frontend.fitting import LineParams, beam_atoms, make_points, point_moments
 
 
 def _recursive_split(x, y, lo, hi, thr, min_points):
@@ -29,9 +31,29 @@ def test_endpoint_fit_equals_the_recursive_definition(wiggle, min_points, thr):
     m = len(wiggle)
     x = np.linspace(0.0, 3.0, m)
     y = np.cumsum(np.asarray(wiggle)) * 0.2                      # a random polyline
-    lo, hi = gap_runs(x, y, max_gap=10.0)                        # one run
-    got = list(zip(*endpoint_fit(x, y, lo, hi, thr, min_points)))
+    lo, hi = kernels.gap_runs(x, y, 10.0, 3)                    # one run
+    got = list(zip(*(v.tolist() for v in kernels.endpoint_fit(x, y, lo, hi, thr, float(min_points)))))
     assert got == sorted(_recursive_split(x, y, 0, m - 1, thr, min_points))
+
+
+def _numpy_gap_runs(x, y, max_gap, w):
+    """The gap cuts by their definition with numpy: ``'same'`` moving average, stretches above."""
+    gaps = np.hypot(np.diff(x), np.diff(y))
+    sm = np.convolve(gaps, np.full(w, 1.0 / w), mode="same") if 1 < w <= len(gaps) else gaps
+    above = np.concatenate(([False], (sm > max_gap) | (gaps > w * max_gap), [False]))
+    edges = np.flatnonzero(above[1:] != above[:-1])
+    cuts = [a + int(np.argmax(gaps[a:b])) for a, b in zip(edges[0::2], edges[1::2])]
+    return [0] + [c + 1 for c in cuts], cuts + [len(x) - 1]
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.floats(0.0, 0.3), min_size=2, max_size=40), st.integers(1, 6))
+def test_gap_runs_equal_the_moving_average_definition(steps, window):
+    x = np.cumsum(np.asarray(steps))                            # gaps around max_gap = 0.1
+    y = np.zeros_like(x)
+    lo, hi = kernels.gap_runs(x, y, 0.1, window)
+    want_lo, want_hi = _numpy_gap_runs(x, y, 0.1, window)
+    assert lo.tolist() == want_lo and hi.tolist() == want_hi
 
 
 def test_beam_atom_moments_are_the_points_moments():
@@ -89,17 +111,47 @@ def _groups(lines, s0, s1):
         s = np.linspace(s0[i], s1[i], 11)
         x, y = rh * np.cos(t) - s * np.sin(t), rh * np.sin(t) + s * np.cos(t)
         M[i] = point_moments(x, y, None).sum(axis=0)
-    return Groups(M, rho, th, np.asarray(s0, float), np.asarray(s1, float), np.full(len(lines), 11), np.full(len(lines), 11))
+    count = np.full(len(lines), 11, dtype=np.int64)
+    return M, rho, th, np.asarray(s0, float), np.asarray(s1, float), count, count.copy()
+
+
+def _merge(groups, p=LineParams()):
+    return kernels.merge_neighbours(*groups, p.merge_angle, p.merge_distance, p.merge_gap)
 
 
 def test_one_pass_merge_joins_collinear_chains_only():
     # three pieces of the wall x = 3 (gaps 0.1 m), then a wall at 90 deg to it
     g = _groups([(3.0, 0.0)] * 3 + [(2.0, np.pi / 2)], [-1.0, 0.1, 1.2, -3.0], [0.0, 1.1, 2.0, 2.0])
-    out = merge_neighbours(g, LineParams())
-    assert len(out.n) == 2 and out.nb.tolist() == [33, 11]
-    np.testing.assert_allclose([out.rho[0], out.theta[0], out.s0[0], out.s1[0]], [3.0, 0.0, -1.0, 2.0], atol=1e-9)
-    rho, theta = moment_lines(g.M[:3].sum(axis=0, keepdims=True))   # one fit of the summed moments
-    assert out.rho[0] == rho[0] and out.theta[0] == theta[0]
+    M, rho, theta, s0, s1, n, nb = _merge(g)
+    assert len(n) == 2 and nb.tolist() == [33, 11]
+    np.testing.assert_allclose([rho[0], theta[0], s0[0], s1[0]], [3.0, 0.0, -1.0, 2.0], atol=1e-9)
+    rho3, theta3 = kernels.moment_lines(g[0][:3].sum(axis=0, keepdims=True))   # one fit of the summed moments
+    assert rho[0] == rho3[0] and theta[0] == theta3[0]
     # a gap beyond merge_gap keeps them apart
-    far = merge_neighbours(_groups([(3.0, 0.0)] * 2, [-1.0, 0.5], [0.0, 1.0]), LineParams())
-    assert len(far.n) == 2
+    far = _merge(_groups([(3.0, 0.0)] * 2, [-1.0, 0.5], [0.0, 1.0]))
+    assert len(far[5]) == 2
+
+
+def test_group_fits_groups_in_any_label_order_like_sorted_labels():
+    # Hough labels its point groups in peak order; relabelling them in bearing order changes nothing
+    b, r = _polygon_scan([(2.0, -4.0), (5.0, -1.0), (5.0, 2.0), (-1.0, 2.0), (-1.0, -4.0)])
+    keep = np.isfinite(r)
+    atoms = beam_atoms(make_points(b[keep], r[keep], None))
+    runs_lo, runs_hi = kernels.gap_runs(atoms.x, atoms.y, 0.1, 3)
+    lo, hi = kernels.endpoint_fit(atoms.x, atoms.y, runs_lo, runs_hi, 0.05, 10.0)
+    labels = kernels.run_labels(atoms.M, atoms.x, atoms.y, lo, hi, 0.08)
+    assert len(lo) >= 3
+    shuffled = np.where(labels >= 0, (len(lo) - 1) - labels, -1)   # reversed group numbers
+    args = (atoms.M, atoms.x, atoms.y, atoms.bearing, atoms.n, np.arange(len(atoms.x)))
+    want = kernels.group_fits(*args, labels, 0.04)
+    got = kernels.group_fits(*args, shuffled, 0.04)
+    assert len(want[1]) == len(lo)
+    for a, c in zip(want, got):
+        assert np.array_equal(a, c)
+
+
+def test_extract_lines_imports_numba_only_when_it_extracts():
+    code = ("import sys, numpy as np, linegraph, linegraph.cli, linegraph.frontend as f; a = 'numba' in sys.modules; "
+            "f.extract_lines(np.linspace(-0.5, 0.5, 20), np.full(20, 3.0)); print(a, 'numba' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["False", "True"]

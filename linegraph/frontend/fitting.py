@@ -161,6 +161,14 @@ class LineParams:
         check_param("LineParams", "sigma_rho", self.sigma_rho, SIGMA_MIN, SIGMA_RHO_MAX)
         check_param("LineParams", "sigma_theta", self.sigma_theta, SIGMA_MIN, SIGMA_ANGLE_MAX)
 
+    @cached_property
+    def kernel_params(self) -> tuple[float, ...]:
+        """The fields the compiled steps read (:mod:`linegraph.frontend.kernels`), in their
+        order: ``min_points, min_length, max_gap, assign_distance, merge_angle, merge_distance,
+        merge_gap, max_incidence``."""
+        return tuple(float(v) for v in (self.min_points, self.min_length, self.max_gap, self.assign_distance,
+                                        self.merge_angle, self.merge_distance, self.merge_gap, self.max_incidence))
+
 
 def check_param(owner: str, name: str, value, lo: float, hi: float, *, open_lo: bool = False,
                 integer: bool = False) -> None:
@@ -243,53 +251,20 @@ def make_points(bearings: np.ndarray, ranges: np.ndarray, weights: np.ndarray | 
     return Points(bearings, ranges, weights, starts, xy)
 
 
-# ---- vectorised weighted TLS over many groups at once -------------------------------------
-# Anything fitted is summarised by its raw weighted moments [W, Sx, Sy, Sxx, Sxy, Syy, W2]:
-# the TLS line, residual variance and spread follow in closed form, and the moments of a
-# union are the sums of the parts' moments (merging needs no refit over points).
+# ---- atoms and the shared steps ------------------------------------------------------------
+# The steps themselves are compiled (linegraph.frontend.kernels, imported on first use so that
+# numba loads only when lines are extracted); these functions adapt the extractors' data.
+
+NO_ARRAY = np.empty(0)                                 # "no weights" / "one atom per beam"
+NO_INDEX = np.empty(0, dtype=np.int64)
+
 
 def point_moments(x: np.ndarray, y: np.ndarray, w: np.ndarray | None) -> np.ndarray:
-    """``(P, 7)`` moments of single points."""
+    """``(P, 7)`` raw weighted moments ``[W, Sx, Sy, Sxx, Sxy, Syy, W2]`` of single points
+    (``W2 = sum w^2``; the moments of a union are the sums of the parts' moments)."""
     ww = np.ones(len(x)) if w is None else w
     wx, wy = ww * x, ww * y
     return np.column_stack((ww, wx, wy, wx * x, wx * y, wy * y, ww * ww))
-
-
-def moment_lines(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Canonical ``rho, theta`` (``rho >= 0``, ``theta in (-pi, pi]``) of each moment row.
-
-    Centred scatter per unit weight ``cxx, cxy, cyy`` about the centroid ``(xbar, ybar)``::
-
-        theta = 0.5 atan2(-2 cxy, cyy - cxx),   rho = xbar cos theta + ybar sin theta
-
-    (the minor eigenvector of the scatter), flipped by pi where ``rho < 0``."""
-    W = np.maximum(M[:, 0], 1e-300)
-    xb, yb = M[:, 1] / W, M[:, 2] / W
-    theta = 0.5 * np.arctan2(-2.0 * (M[:, 4] / W - xb * yb), (M[:, 5] / W - yb * yb) - (M[:, 3] / W - xb * xb))
-    rho = xb * np.cos(theta) + yb * np.sin(theta)
-    flip = rho < 0
-    if flip.any():  # theta in [-pi/2, pi/2]: theta + pi wrapped into (-pi, pi]
-        theta = np.where(flip, np.where(theta > 0, theta - np.pi, theta + np.pi), theta)
-    return np.abs(rho), theta
-
-
-def moment_stats(M: np.ndarray, theta: np.ndarray):
-    """``sigma2, n_eff, var_s, s_mean`` of each moment row fitted by the line of normal ``theta``.
-
-    With the scatter's eigenvalues ``lambda_min <= lambda_max`` (residual and along-line
-    variance per unit weight) and ``n_eff = W^2 / W2``::
-
-        sigma2 = lambda_min n_eff / max(n_eff - 2, 1),   var_s = lambda_max,
-        s_mean = -xbar sin theta + ybar cos theta
-    """
-    W = np.maximum(M[:, 0], 1e-300)
-    xb, yb = M[:, 1] / W, M[:, 2] / W
-    cxx, cxy, cyy = M[:, 3] / W - xb * xb, M[:, 4] / W - xb * yb, M[:, 5] / W - yb * yb
-    disc = np.sqrt(np.maximum(0.25 * (cxx - cyy) ** 2 + cxy ** 2, 0.0))
-    half_tr = 0.5 * (cxx + cyy)
-    n_eff = M[:, 0] ** 2 / np.maximum(M[:, 6], 1e-300)
-    sigma2 = np.maximum(half_tr - disc, 0.0) * n_eff / np.maximum(n_eff - 2.0, 1.0)
-    return sigma2, n_eff, half_tr + disc, -xb * np.sin(theta) + yb * np.cos(theta)
 
 
 @dataclass
@@ -315,174 +290,43 @@ class Atoms:
 
 
 def beam_atoms(p: Points) -> Atoms:
-    """One atom per beam, its moments summed along the beam's ray. With ``c, s = cos b, sin b``
-    and the beam's sums ``W = sum w``, ``R1 = sum w r``, ``R2 = sum w r^2``, ``W2 = sum w^2``
-    (``w = 1`` unweighted)::
+    """One atom per beam, its moments summed along the beam's ray
+    (:func:`linegraph.frontend.kernels.beam_atoms`)."""
+    from linegraph.frontend import kernels
 
-        M = [W, c R1, s R1, c^2 R2, c s R2, s^2 R2, W2],   centroid = (c, s) R1 / W
-
-    (exact: a beam's points share its bearing), so the per-point work is three products and
-    four sums per beam. The centroid is the beam's representative in split and merge and
-    incremental (docs/METHOD.md §4.4 step 1): the point itself in category a, the mean range in
-    b, the intensity-weighted mean range in c.
-    """
-    r, w, st = p.range, p.weight, p.starts
-    if w is None:
-        sums = [r, r * r]
-    else:
-        wr = w * r
-        sums = [wr, wr * r, w, w * w]
-    if len(st) < len(r):                              # several points in some beam
-        sums = [np.add.reduceat(a, st) for a in sums]
-    R1, R2 = sums[:2]
-    W, W2 = (p.counts.astype(float),) * 2 if w is None else sums[2:]
-    c, s = p.beam_cos_sin
-    r_bar = R1 / W
-    M = np.column_stack((W, c * R1, s * R1, (c * c) * R2, (c * s) * R2, (s * s) * R2, W2))
-    return Atoms(M, c * r_bar, s * r_bar, p.bearing[st], p.counts)
+    M, x, y = kernels.beam_atoms(p.range, NO_ARRAY if p.weight is None else p.weight, p.starts, *p.beam_cos_sin)
+    return Atoms(M, x, y, p.bearing[p.starts], p.counts)
 
 
 def point_atoms(p: Points) -> Atoms:
-    return Atoms(point_moments(p.x, p.y, p.weight), p.x, p.y, p.bearing, np.ones(len(p.x), dtype=int), p.beam)
-
-
-@dataclass
-class Groups:
-    """Fitted groups of atoms in bearing order: moments ``M`` ``(G, 7)``, the TLS line
-    ``rho, theta`` of each (:func:`moment_lines`), its extent ``[s0, s1]`` along
-    ``t = (-sin theta, cos theta)``, points ``n`` and beams ``nb``."""
-
-    M: np.ndarray
-    rho: np.ndarray
-    theta: np.ndarray
-    s0: np.ndarray
-    s1: np.ndarray
-    n: np.ndarray
-    nb: np.ndarray
-
-    def take(self, idx) -> "Groups":
-        return Groups(self.M[idx], self.rho[idx], self.theta[idx], self.s0[idx], self.s1[idx], self.n[idx],
-                      self.nb[idx])
+    return Atoms(point_moments(p.x, p.y, p.weight), p.x, p.y, p.bearing, np.ones(len(p.x), dtype=np.int64), p.beam)
 
 
 def finish_lines(atoms: Atoms, labels: np.ndarray, n_groups: int, params: LineParams) -> list[ExtractedLine]:
     """Steps 5-8 of split and merge (docs/METHOD.md §4.4), shared by all extractors.
 
     ``labels`` gives each atom's group (-1 = none). Fit every group by weighted TLS, drop
-    atoms farther than ``assign_distance / 2`` from the fit and fit again, compute extents
-    (:func:`group_fits`), merge collinear neighbours in one pass (:func:`merge_neighbours`),
-    drop short, sparse or grazing segments and attach covariances (:func:`emit_lines`).
+    atoms farther than ``assign_distance / 2`` from the fit and fit again, compute extents,
+    merge collinear neighbours in one pass, drop short, sparse or grazing segments
+    (:func:`linegraph.frontend.kernels.finish_lines`) and attach covariances (:func:`emit_lines`).
     """
+    from linegraph.frontend import kernels
+
     if n_groups == 0:
         return []
-    g = group_fits(atoms, labels, params)
-    if g is None:
-        return []
-    return emit_lines(merge_neighbours(g, params), params)
+    beam = NO_INDEX if atoms.beam is None else atoms.beam
+    rows = kernels.finish_lines(atoms.M, atoms.x, atoms.y, atoms.bearing, atoms.n, beam, labels,
+                                params.kernel_params)
+    return emit_lines(rows, params)
 
 
-def _sorted_groups(labels: np.ndarray):
-    """``(ok, starts, gi)``: the labelled atoms sorted by label (stable; no sort when already
-    sorted, as for the run-based extractors), the first of every group and each one's group."""
-    ok = (labels >= 0).nonzero()[0]
-    lab = labels[ok]
-    step = lab[1:] - lab[:-1]
-    if (step < 0).any():                               # Hough: groups in any order
-        order = np.argsort(lab, kind="stable")
-        ok, lab = ok[order], lab[order]
-        step = lab[1:] - lab[:-1]
-    starts = np.concatenate(([0], step.nonzero()[0] + 1))
-    return ok, starts, np.repeat(np.arange(len(starts)), group_sizes(starts, len(ok)))
-
-
-def group_fits(atoms: Atoms, labels: np.ndarray, params: LineParams) -> Groups | None:
-    """Steps 5-6: weighted TLS of every group, the ``assign_distance / 2`` residual gate and
-    the refit, extents of the kept atoms; groups of >= 2 beams, ordered by mean bearing.
-    ``reduceat`` for every per-group sum, minimum and maximum."""
-    if np.count_nonzero(labels >= 0) < 2:
-        return None
-    ok, starts, gi = _sorted_groups(labels)
-    x, y, Ma = atoms.x[ok], atoms.y[ok], atoms.M[ok]
-    M = np.add.reduceat(Ma, starts, axis=0)
-    rho, theta = moment_lines(M)
-    c, s = np.cos(theta)[gi], np.sin(theta)[gi]
-    keep = np.abs(x * c + y * s - rho[gi]) < 0.5 * params.assign_distance
-    if not keep.all():  # zeroed rows contribute nothing to the sums
-        M = np.add.reduceat(Ma * keep[:, None], starts, axis=0)
-        rho, theta = moment_lines(M)
-        c, s = np.cos(theta)[gi], np.sin(theta)[gi]
-    s_along = -x * s + y * c
-    s0 = np.minimum.reduceat(np.where(keep, s_along, np.inf), starts)
-    s1 = np.maximum.reduceat(np.where(keep, s_along, -np.inf), starts)
-    n = np.add.reduceat(atoms.n[ok] * keep, starts)
-    if atoms.beam is None:                             # one atom per beam
-        nb = np.add.reduceat(keep.astype(np.intp), starts)
-    else:
-        kg, kb = gi[keep], atoms.beam[ok][keep]
-        first = np.concatenate(([True], (kg[1:] != kg[:-1]) | (kb[1:] != kb[:-1]))) if len(kg) else np.zeros(0, bool)
-        nb = np.bincount(kg[first], minlength=len(starts))
-    g = Groups(M, rho, theta, s0, s1, n, nb)
-    mean_b = np.add.reduceat(np.where(keep, atoms.bearing[ok], 0.0), starts) / np.maximum(nb, 1)
-    order = np.argsort(mean_b)
-    order = order[(nb[order] >= 2) & (M[order, 0] > 0)]
-    return g if len(order) == len(nb) and (order[1:] > order[:-1]).all() else g.take(order)
-
-
-def merge_neighbours(g: Groups, params: LineParams) -> Groups:
-    """Step 7 in one pass: neighbours ``i, i + 1`` (bearing order) join when collinear --
-    normals agree (mod pi) within ``merge_angle``, each one's end points lie within
-    ``merge_distance`` of the other's line, and the gap between them along ``i``'s line is below
-    ``merge_gap``; runs of joined neighbours become one segment. Moments add, so each merged
-    segment is fitted once from the summed moments, and its extent spans its parts' end
-    points projected on the new line. End points: ``rho n + s0 t`` and ``rho n + s1 t``."""
-    if len(g.n) < 2:
-        return g
-    c, s = np.cos(g.theta), np.sin(g.theta)
-    fx, fy = g.rho * c, g.rho * s
-    ex, ey = (np.concatenate((fx - g.s0 * s, fx - g.s1 * s)), np.concatenate((fy + g.s0 * c, fy + g.s1 * c)))
-    G = len(g.n)
-    a, b = np.arange(G - 1), np.arange(1, G)
-    pa, pb = np.concatenate((a, a)), np.concatenate((b, b))       # the two end points of each
-    ia, ib = np.concatenate((a, a + G)), np.concatenate((b, b + G))
-    near = np.maximum(np.abs(ex[ib] * c[pa] + ey[ib] * s[pa] - g.rho[pa]),   # b's ends from a's line
-                      np.abs(ex[ia] * c[pb] + ey[ia] * s[pb] - g.rho[pb]))   # and a's from b's
-    near = np.maximum(near[:G - 1], near[G - 1:])
-    sb = -ex[ib] * s[pa] + ey[ib] * c[pa]                          # b's ends along a's line
-    sb0, sb1 = sb[:G - 1], sb[G - 1:]
-    gap = np.maximum(g.s0[a], np.minimum(sb0, sb1)) - np.minimum(g.s1[a], np.maximum(sb0, sb1))
-    join = ((np.abs(wrap_angle(2.0 * (g.theta[a] - g.theta[b]))) / 2.0 <= params.merge_angle)
-            & (near <= params.merge_distance) & (gap <= params.merge_gap))
-    if not join.any():
-        return g
-    starts = np.concatenate(([0], (~join).nonzero()[0] + 1))
-    M = np.add.reduceat(g.M, starts, axis=0)
-    rho, theta = moment_lines(M)
-    ci = np.repeat(np.arange(len(starts)), group_sizes(starts, G))
-    ci = np.concatenate((ci, ci))
-    p = -ex * np.sin(theta)[ci] + ey * np.cos(theta)[ci]
-    p0, p1 = np.minimum(p[:G], p[G:]), np.maximum(p[:G], p[G:])
-    return Groups(M, rho, theta, np.minimum.reduceat(p0, starts), np.maximum.reduceat(p1, starts),
-                  np.add.reduceat(g.n, starts), np.add.reduceat(g.nb, starts))
-
-
-def emit_lines(g: Groups, params: LineParams) -> list[ExtractedLine]:
-    """Step 8: keep segments of >= ``min_points`` beams and ``min_length``, seen at no more
-    than ``max_incidence`` (angle between the ray to the midpoint and the normal), with their
-    covariance (docs/METHOD.md §4.5)."""
-    length, mid = g.s1 - g.s0, 0.5 * (g.s0 + g.s1)
-    c, s = np.cos(g.theta), np.sin(g.theta)
-    incidence = np.abs(wrap_angle(np.arctan2(g.rho * s + mid * c, g.rho * c - mid * s) - g.theta))
-    ok = np.flatnonzero((g.nb >= params.min_points) & (length >= params.min_length)
-                        & (incidence <= params.max_incidence))
-    if len(ok) == 0:
-        return []
-    sigma2, n_eff, var_s, s_mean = moment_stats(g.M[ok], g.theta[ok])
-    const = np.diag([params.sigma_rho ** 2, params.sigma_theta ** 2])
+def emit_lines(rows: np.ndarray, params: LineParams) -> list[ExtractedLine]:
+    """:class:`ExtractedLine` of every row ``[rho, theta, length, mid, s0, s1, n, nb, sigma2,
+    n_eff, var_s, s_mean]`` of :func:`linegraph.frontend.kernels.emit`, with the constant
+    covariance or :func:`fit_covariance` (docs/METHOD.md §4.5)."""
     out = []
-    cols = zip(g.rho[ok].tolist(), g.theta[ok].tolist(), length[ok].tolist(), mid[ok].tolist(), g.s0[ok].tolist(),
-               g.s1[ok].tolist(), g.n[ok].tolist(), g.nb[ok].tolist(), sigma2.tolist(), n_eff.tolist(),
-               var_s.tolist(), s_mean.tolist())
-    for rho, theta, ln, d, s0, s1, n, nb, s2, ne, vs, sm in cols:
+    const = np.diag([params.sigma_rho ** 2, params.sigma_theta ** 2])
+    for rho, theta, ln, d, s0, s1, n, nb, s2, ne, vs, sm in rows.tolist():
         if params.covariance == "constant":
             cov = const.copy()
         else:
@@ -491,45 +335,13 @@ def emit_lines(g: Groups, params: LineParams) -> list[ExtractedLine]:
     return out
 
 
-def run_lines(M: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Weighted TLS line ``(rho, theta)`` of the atoms (moments ``M``) of each inclusive run
-    ``[lo, hi]``: differences of cumulative moments, one pass for all runs."""
-    csum = np.cumsum(M, axis=0)
-    sums = csum[hi] - csum[lo] + M[lo]
-    return moment_lines(sums)
-
-
-def assign_by_runs(atoms: Atoms, lo: np.ndarray, hi: np.ndarray, rho: np.ndarray, theta: np.ndarray,
-                   max_distance: float) -> np.ndarray:
-    """Step 4 for beam atoms: each beam goes to the nearer (perpendicular distance of its
-    centroid) of the candidate lines of the first and last run containing it -- two at a split
-    point shared by adjacent runs -- if closer than ``max_distance``. Beams in no run stay
-    unassigned (-1). Returns labels."""
-    n_b = len(atoms)
-    c_lo = np.full(n_b, -1)
-    c_hi = np.full(n_b, -1)
-    for k, (a, b) in enumerate(zip(lo.tolist(), hi.tolist())):
-        c_hi[a:b + 1] = k
-        part = c_lo[a:b + 1]
-        part[part < 0] = k
-    labels = np.full(n_b, -1)
-    idx = (c_hi >= 0).nonzero()[0]
-    k0, k1 = c_lo[idx], c_hi[idx]
-    ct, st = np.cos(theta), np.sin(theta)
-    px, py = atoms.x[idx], atoms.y[idx]
-    d0 = np.abs(px * ct[k0] + py * st[k0] - rho[k0])
-    d1 = np.abs(px * ct[k1] + py * st[k1] - rho[k1])
-    ok = np.minimum(d0, d1) < max_distance
-    labels[idx[ok]] = np.where(d1 < d0, k1, k0)[ok]
-    return labels
-
-
 def lines_from_runs(atoms: Atoms, lo: np.ndarray, hi: np.ndarray, params: LineParams) -> list[ExtractedLine]:
     """Steps 4-8 shared by the run-based extractors: a weighted TLS line per run of beam
-    atoms, every beam assigned to its nearest run line, then the refinement, merge and
-    covariance of :func:`finish_lines`."""
+    atoms, every beam assigned to its nearest run line
+    (:func:`linegraph.frontend.kernels.run_labels`), then :func:`finish_lines`."""
+    from linegraph.frontend import kernels
+
     if len(lo) == 0:
         return []
-    rho, theta = run_lines(atoms.M, lo, hi)
-    labels = assign_by_runs(atoms, lo, hi, rho, theta, params.assign_distance)
+    labels = kernels.run_labels(atoms.M, atoms.x, atoms.y, lo, hi, params.assign_distance)
     return finish_lines(atoms, labels, len(lo), params)
