@@ -49,6 +49,9 @@ def test_extraction_benchmark_quick(tmp_path, capsys):
     assert plain["visible"] == sm["visible"] and plain["pct_found"] > 80
     assert plain["ms_per_frame"] < chain["ms_per_frame"]       # no remap, no thick mask
     assert res["config"]["repeats"] >= 3 and res["config"]["raster_ms_per_frame"] > 0
+    # the one-off start of the compiled kernels is reported apart from the per-frame times
+    assert res["config"]["first_calls_ms"] > 0 and res["config"]["jit"] in ("compiled", "loaded from cache")
+    assert f"(numba kernels {res['config']['jit']})" in text
     ratio = plain["ms_per_frame"] / sm["ms_per_frame"]
     assert f"{ratio:.2f}x faster than the plain cv2.HoughLinesP call" in text
     for name, row in res["rows"].items():

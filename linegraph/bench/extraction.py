@@ -19,7 +19,9 @@ the same loop the OpenCV baselines on 2 cm Cartesian images of the same scan:
   ray cast);
 * **found**: some extracted segment has ``d_h < 0.3`` (25 deg = 1 m) to the visible line and
   overlaps its visible part along the line; its error is that of the best such segment;
-* times: every timed call runs ``REPEATS`` times per frame and counts its median; a row's
+* times: before the first frame's timing, every extractor runs once on it untimed per frame
+  (the numba kernels compile, or load from numba's cache: a one-off cost, printed apart as
+  "first calls"); every timed call runs ``REPEATS`` times per frame and counts its median; a row's
   ``ms_per_frame`` is the median over frames of those (``fps = 1000 / ms_per_frame``), so a
   ratio measured in one run holds on a machine shared with other jobs. They count extraction
   only (points -> lines, raster -> lines, or mask -> Cartesian -> lines); "fps+img" adds the
@@ -194,6 +196,20 @@ def _opencv_rows(im, pts, vis, tallies: dict, lsd, raster_times: list) -> None:
         match(segs, vis, tallies["cv2 LSD"])
 
 
+def _first_calls(pts) -> dict:
+    """Every multibeam extractor once on every category of ``pts``, timed together: the
+    one-off start-up of the compiled kernels (numba compiles them on a fresh cache, else loads
+    them from it), kept out of the per-frame times."""
+    from linegraph.frontend import kernels
+
+    t0 = time.perf_counter()
+    for m in METHODS:
+        for c in CATEGORIES:
+            extract_lines(*pts.category(c), method=m)
+    ms = 1e3 * (time.perf_counter() - t0)
+    return {"first_calls_ms": ms, "jit": "loaded from cache" if kernels.split_merge.stats.cache_hits else "compiled"}
+
+
 def _frames(stride: int, progress: bool):
     """``(arena, segments, pose)`` of every ``stride``-th pose of every arena."""
     for arena in ARENAS:
@@ -224,12 +240,14 @@ def run_extraction(quick: bool = False, seed: int = 0, stride: int | None = None
         tallies["cv2 LSD"] = Tally()
     except (AttributeError, cv2.error):
         pass
-    image_times, raster_times = [], []
+    image_times, raster_times, first = [], [], {"first_calls_ms": float("nan"), "jit": "not run"}
     for _, segments, pose in _frames(stride, progress):
         im = simulate_image(segments, pose, sensor, rng, noise)
         vis = visible_lines(im, segments, pose, sensor, THRESHOLD)
         pts, dt = _timed(lambda: extract_points(im.intensity, im.bearings, im.ranges, THRESHOLD, sensor.min_range))
         image_times.append(dt)
+        if not raster_times:
+            first = _first_calls(pts)
         for m in METHODS:
             for c in CATEGORIES:
                 b, r, w = pts.category(c)
@@ -242,7 +260,7 @@ def run_extraction(quick: bool = False, seed: int = 0, stride: int | None = None
     return {"rows": rows, "config": {"quick": quick, "seed": seed, "stride": stride, "frames": len(image_times),
                                      "repeats": REPEATS, "image_ms_per_frame": image_ms,
                                      "raster_ms_per_frame": 1e3 * float(np.median(raster_times)) if raster_times else float("nan"),
-                                     "found_gate_dh": FOUND_GATE, "cart_pixel_m": CART_PIXEL,
+                                     "found_gate_dh": FOUND_GATE, "cart_pixel_m": CART_PIXEL, **first,
                                      "opencv": cv2.__version__}}
 
 
@@ -257,7 +275,8 @@ def format_extraction(result: dict) -> str:
              f"{cfg['seed']}); ms = median per frame of the median of {cfg['repeats']} runs; image processing "
              f"{cfg['image_ms_per_frame']:.2f} ms/frame; raster for {HLP} {cfg['raster_ms_per_frame']:.3f} ms/frame "
              f"(not in its row); x HLP = {HLP} ms / row ms; d_h, d_rho in cm (25 deg = 1 m), d_theta in deg; "
-             f"found = d_h < {cfg['found_gate_dh']} m and overlapping", head, "-" * len(head)]
+             f"found = d_h < {cfg['found_gate_dh']} m and overlapping; first calls of the extractors (numba kernels "
+             f"{cfg['jit']}) {cfg['first_calls_ms']:.0f} ms, once, not in the rows", head, "-" * len(head)]
     for name, r in rows.items():
         m, _, c = name.partition(" ")
         label = f"{LABELS[m]} {c}" if m in LABELS else name
