@@ -140,7 +140,7 @@ def gap_runs(xr, yr, max_gap, smooth_window):
         gaps[i] = math.sqrt(dx * dx + dy * dy)        # (hypot is 3x slower; no overflow here)
     w = smooth_window if 1 < smooth_window <= n else 1  # (a longer window cannot smooth)
     inv, off = 1.0 / w, (w - 1) // 2
-    cuts = []
+    cuts, n_cuts = np.empty(n, np.int64), 0
     a = -1                                              # start of the current stretch
     for i in range(n + 1):
         above = False
@@ -158,12 +158,13 @@ def gap_runs(xr, yr, max_gap, smooth_window):
             for j in range(a + 1, i):
                 if gaps[j] > gaps[best]:
                     best = j
-            cuts.append(best)                           # a cut between point best and best + 1
+            cuts[n_cuts] = best                         # a cut between point best and best + 1
+            n_cuts += 1
             a = -1
-    lo, hi = np.empty(len(cuts) + 1, np.int64), np.empty(len(cuts) + 1, np.int64)
-    lo[0], hi[-1] = 0, m - 1
-    for k, c in enumerate(cuts):
-        hi[k], lo[k + 1] = c, c + 1
+    lo, hi = np.empty(n_cuts + 1, np.int64), np.empty(n_cuts + 1, np.int64)
+    lo[0], hi[n_cuts] = 0, m - 1
+    for k in range(n_cuts):
+        hi[k], lo[k + 1] = cuts[k], cuts[k] + 1
     return lo, hi
 
 
@@ -175,13 +176,17 @@ def endpoint_fit(xr, yr, lo, hi, split_threshold, min_points):
     goes); parts of fewer than ``min_points`` points are dropped. Distances from the chord:
     ``|(p - p_lo) x (p_hi - p_lo)| / |p_hi - p_lo|`` (``|p - p_lo|`` for a degenerate chord).
     Depth first, left part first, so the runs come out in order."""
-    out_lo, out_hi, stack = [0], [0], [(0, 0)]
-    out_lo.pop(), out_hi.pop(), stack.pop()            # (typed empty lists)
+    m = len(xr)
+    # a run splits into two sharing one point, so there are < m runs and < m + len(lo) pending
+    out, n_out = np.empty((m, 2), np.int64), 0
+    stack, top = np.empty((m + len(lo), 2), np.int64), 0
     for k in range(len(lo) - 1, -1, -1):
         if hi[k] - lo[k] + 1 >= min_points:
-            stack.append((lo[k], hi[k]))
-    while len(stack):
-        a, b = stack.pop()
+            stack[top, 0], stack[top, 1] = lo[k], hi[k]
+            top += 1
+    while top:
+        top -= 1
+        a, b = stack[top, 0], stack[top, 1]
         vx, vy = xr[b] - xr[a], yr[b] - yr[a]
         norm = math.hypot(vx, vy)
         kbest, dbest = 0, -1.0
@@ -191,14 +196,16 @@ def endpoint_fit(xr, yr, lo, hi, split_threshold, min_points):
             if d > dbest:
                 kbest, dbest = i - a, d
         if dbest > split_threshold and 0 < kbest < b - a:
-            if b - (a + kbest) + 1 >= min_points:
-                stack.append((a + kbest, b))
+            if b - (a + kbest) + 1 >= min_points:      # right part below the left: popped later
+                stack[top, 0], stack[top, 1] = a + kbest, b
+                top += 1
             if kbest + 1 >= min_points:
-                stack.append((a, a + kbest))
+                stack[top, 0], stack[top, 1] = a, a + kbest
+                top += 1
         else:
-            out_lo.append(a)
-            out_hi.append(b)
-    return np.array(out_lo, np.int64), np.array(out_hi, np.int64)
+            out[n_out, 0], out[n_out, 1] = a, b
+            n_out += 1
+    return out[:n_out, 0].copy(), out[:n_out, 1].copy()
 
 
 @njit(cache=True)
@@ -237,6 +244,47 @@ def run_labels(M, x, y, lo, hi, max_distance):
 
 
 @njit(cache=True)
+def _by_label(labels):
+    """The labelled atoms (``labels >= 0``) grouped by label, each group in the atoms' order
+    (a counting sort): ``(order, starts)``, group ``g`` being ``order[starts[g]:starts[g + 1]]``
+    (empty for an unused label). Fewer than 2 labelled atoms: no groups."""
+    G, count = 0, 0
+    for lab in labels:
+        if lab >= 0:
+            G, count = max(G, lab + 1), count + 1
+    if count < 2:
+        G = 0
+    starts = np.zeros(G + 1, np.int64)
+    for lab in labels:
+        if 0 <= lab < G:
+            starts[lab + 1] += 1
+    for g in range(G):
+        starts[g + 1] += starts[g]
+    order, fill = np.empty(starts[G], np.int64), starts[:G].copy()
+    for i in range(len(labels)):
+        lab = labels[i]
+        if 0 <= lab < G:
+            order[fill[lab]] = i
+            fill[lab] += 1
+    return order, starts
+
+
+@njit(cache=True)
+def _stable_order(keys, ok):
+    """Indices ``g`` with ``ok[g]`` sorted by ``keys[g]``, ties in index order (an insertion
+    sort: there are tens of groups)."""
+    idx, L = np.empty(len(keys), np.int64), 0
+    for g in range(len(keys)):
+        if ok[g]:
+            j = L
+            while j > 0 and keys[idx[j - 1]] > keys[g]:
+                idx[j] = idx[j - 1]
+                j -= 1
+            idx[j], L = g, L + 1
+    return idx[:L]
+
+
+@njit(cache=True)
 def _add_row(A, i, B, j):
     """``A[i] += B[j]`` over the 7 moments, without a temporary."""
     for k in range(7):
@@ -249,45 +297,34 @@ def group_fits(M, x, y, bearing, n, beam, labels, half_gate):
     residual gate ``|x cos theta + y sin theta - rho| < half_gate`` and the refit of the kept
     atoms, their extent ``[s0, s1]`` along ``t = (-sin theta, cos theta)``, points ``n`` and
     beams ``nb`` (``beam`` empty: one atom per beam, else each atom's beam). Returns the
-    groups of >= 2 beams and positive weight ordered by mean bearing, as
-    ``(M, rho, theta, s0, s1, n, nb)``. Groups keep the atoms' order (stable)."""
-    ok = np.flatnonzero(labels >= 0)
-    if len(ok) < 2:
-        ok = ok[:0]
-    lab = labels[ok]
-    if len(lab) > 1 and (lab[1:] < lab[:-1]).any():    # Hough: groups in any order
-        order = np.argsort(lab, kind="mergesort")
-        ok, lab = ok[order], lab[order]
-    starts = [0]
-    for i in range(1, len(lab)):
-        if lab[i] != lab[i - 1]:
-            starts.append(i)
-    starts.append(len(lab))
-    G = len(starts) - 1 if len(lab) else 0
+    groups of >= 2 beams and positive weight ordered by mean bearing (ties: by label), as
+    ``(M, rho, theta, s0, s1, n, nb)``."""
+    order, starts = _by_label(labels)
+    G = len(starts) - 1
     Mg, rho, theta = np.zeros((G, 7)), np.empty(G), np.empty(G)
     s0, s1, ng, nb, mean_b = np.empty(G), np.empty(G), np.zeros(G, np.int64), np.zeros(G, np.int64), np.empty(G)
-    keep = np.ones(len(ok), np.bool_)
+    keep = np.ones(len(order), np.bool_)
     for g in range(G):
         a, b = starts[g], starts[g + 1]
         for i in range(a, b):
-            _add_row(Mg, g, M, ok[i])
+            _add_row(Mg, g, M, order[i])
         rho[g], theta[g] = moment_line(Mg, g)
         c, s = math.cos(theta[g]), math.sin(theta[g])
         all_kept = True
         for i in range(a, b):
-            keep[i] = abs(x[ok[i]] * c + y[ok[i]] * s - rho[g]) < half_gate
+            keep[i] = abs(x[order[i]] * c + y[order[i]] * s - rho[g]) < half_gate
             all_kept &= keep[i]
         if not all_kept:                               # refit the kept atoms
             Mg[g] = 0.0
             for i in range(a, b):
                 if keep[i]:
-                    _add_row(Mg, g, M, ok[i])
+                    _add_row(Mg, g, M, order[i])
             rho[g], theta[g] = moment_line(Mg, g)
             c, s = math.cos(theta[g]), math.sin(theta[g])
         lo, hi, sb, last = np.inf, -np.inf, 0.0, -1
         for i in range(a, b):
             if keep[i]:
-                j = ok[i]
+                j = order[i]
                 t = -x[j] * s + y[j] * c
                 lo, hi = min(lo, t), max(hi, t)
                 ng[g] += n[j]
@@ -297,9 +334,16 @@ def group_fits(M, x, y, bearing, n, beam, labels, half_gate):
                     nb[g] += 1
                 last = bj
         s0[g], s1[g], mean_b[g] = lo, hi, sb / max(nb[g], 1)
-    order = np.argsort(mean_b, kind="mergesort")
-    order = order[(nb[order] >= 2) & (Mg[order, 0] > 0)]
-    return Mg[order], rho[order], theta[order], s0[order], s1[order], ng[order], nb[order]
+    out = _stable_order(mean_b, (nb >= 2) & (Mg[:, 0] > 0))
+    K = len(out)
+    Mo, ro, to, s0o, s1o = np.empty((K, 7)), np.empty(K), np.empty(K), np.empty(K), np.empty(K)
+    no, nbo = np.empty(K, np.int64), np.empty(K, np.int64)
+    for k in range(K):
+        g = out[k]
+        Mo[k] = 0.0
+        _add_row(Mo, k, Mg, g)
+        ro[k], to[k], s0o[k], s1o[k], no[k], nbo[k] = rho[g], theta[g], s0[g], s1[g], ng[g], nb[g]
+    return Mo, ro, to, s0o, s1o, no, nbo
 
 
 @njit(cache=True)
@@ -316,7 +360,8 @@ def merge_neighbours(M, rho, theta, s0, s1, n, nb, merge_angle, merge_distance, 
     c, s = np.cos(theta), np.sin(theta)
     fx, fy = rho * c, rho * s
     ex0, ey0, ex1, ey1 = fx - s0 * s, fy + s0 * c, fx - s1 * s, fy + s1 * c
-    starts = [0]
+    starts, C = np.empty(G + 1, np.int64), 1
+    starts[0] = 0
     for a in range(G - 1):
         b = a + 1
         near = max(max(abs(ex0[b] * c[a] + ey0[b] * s[a] - rho[a]), abs(ex0[a] * c[b] + ey0[a] * s[b] - rho[b])),
@@ -325,11 +370,10 @@ def merge_neighbours(M, rho, theta, s0, s1, n, nb, merge_angle, merge_distance, 
         gap = max(s0[a], min(sb0, sb1)) - min(s1[a], max(sb0, sb1))
         if not (abs(wrap(2.0 * (theta[a] - theta[b]))) / 2.0 <= merge_angle and near <= merge_distance
                 and gap <= merge_gap):
-            starts.append(b)
-    C = len(starts)
+            starts[C], C = b, C + 1
     if C == G:
         return M, rho, theta, s0, s1, n, nb
-    starts.append(G)
+    starts[C] = G
     Mc, rc, tc = np.zeros((C, 7)), np.empty(C), np.empty(C)
     c0, c1, nc, nbc = np.empty(C), np.empty(C), np.zeros(C, np.int64), np.zeros(C, np.int64)
     for k in range(C):
@@ -391,5 +435,9 @@ def split_merge(bearing, rng, weight, starts, cos_b, sin_b, split_threshold, smo
     if len(lo) == 0:
         return np.empty((0, 12))
     labels = run_labels(M, x, y, lo, hi, assign_distance)
-    return finish_lines(M, x, y, bearing[starts], np.diff(np.append(starts, len(rng))), np.empty(0, np.int64),
-                        labels, params)
+    B = len(starts)
+    head, count = np.empty(B), np.empty(B, np.int64)   # each beam's bearing and points
+    for k in range(B):
+        head[k] = bearing[starts[k]]
+        count[k] = (starts[k + 1] if k + 1 < B else len(rng)) - starts[k]
+    return finish_lines(M, x, y, head, count, np.empty(0, np.int64), labels, params)
