@@ -67,10 +67,14 @@ def between(a: Sequence[float], b: Sequence[float]) -> np.ndarray:
 
 
 def _check_finite(*values: float) -> None:
-    # math.isfinite per value: the same test as numpy's, without building an array
-    # (every extracted line passes here)
+    # math.isfinite per value: the same test as numpy's, without building an array (every
+    # extracted line passes here, so a plain loop: all() over a generator costs twice as much)
+    finite = True
     try:
-        finite = all(math.isfinite(v) for v in values)
+        for v in values:
+            if not math.isfinite(v):
+                finite = False
+                break
     except TypeError:          # not a real scalar: numpy decides (and raises for junk)
         finite = bool(np.all(np.isfinite(np.asarray(values, dtype=float))))
     if not finite:

@@ -162,6 +162,12 @@ class LineParams:
         check_param("LineParams", "sigma_theta", self.sigma_theta, SIGMA_MIN, SIGMA_ANGLE_MAX)
 
     @cached_property
+    def constant_cov(self) -> np.ndarray:
+        """``diag(sigma_rho^2, sigma_theta^2)``, every line's covariance when ``covariance`` is
+        ``"constant"`` (each line gets a copy)."""
+        return np.diag([self.sigma_rho ** 2, self.sigma_theta ** 2])
+
+    @cached_property
     def kernel_params(self) -> tuple[float, ...]:
         """The fields the compiled steps read (:mod:`linegraph.frontend.kernels`), in their
         order: ``min_points, min_length, max_gap, assign_distance, merge_angle, merge_distance,
@@ -246,7 +252,8 @@ def make_points(bearings: np.ndarray, ranges: np.ndarray, weights: np.ndarray | 
         weights = None if weights is None else weights[order]
         xy = None if xy is None else xy[order]
         step = bearings[1:] - bearings[:-1]
-    starts = step.nonzero()[0] + 1 if len(bearings) else np.zeros(0, dtype=np.intp)
+    # (nonzero of the boolean array: numpy's float nonzero is ~5x slower on 5000 points)
+    starts = (step != 0).nonzero()[0] + 1 if len(bearings) else np.zeros(0, dtype=np.intp)
     starts = np.concatenate(([0], starts)) if len(bearings) else starts
     return Points(bearings, ranges, weights, starts, xy)
 
@@ -325,10 +332,9 @@ def emit_lines(rows: np.ndarray, params: LineParams) -> list[ExtractedLine]:
     n_eff, var_s, s_mean]`` of :func:`linegraph.frontend.kernels.emit`, with the constant
     covariance or :func:`fit_covariance` (docs/METHOD.md §4.5)."""
     out = []
-    const = np.diag([params.sigma_rho ** 2, params.sigma_theta ** 2])
     for rho, theta, ln, d, s0, s1, n, nb, s2, ne, vs, sm in rows.tolist():
         if params.covariance == "constant":
-            cov = const.copy()
+            cov = params.constant_cov.copy()
         else:
             cov = fit_covariance(Fit(rho, theta, s0, s1, sm, s2, ne, vs))
         out.append(ExtractedLine(Segment(rho, theta, ln, d), cov, int(n), int(nb), math.sqrt(s2)))
