@@ -155,3 +155,18 @@ def test_extract_lines_imports_numba_only_when_it_extracts():
             "f.extract_lines(np.linspace(-0.5, 0.5, 20), np.full(20, 3.0)); print(a, 'numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "True"]
+
+
+def test_read_only_input_reuses_the_compiled_kernels():
+    # numba would compile (seconds) a second variant for read-only arrays; extract_lines copies them
+    b, r = _polygon_scan([(2.0, -4.0), (5.0, -1.0), (5.0, 2.0), (-1.0, 2.0), (-1.0, -4.0)])
+    keep = np.isfinite(r)
+    b, r = b[keep], r[keep]
+    w = np.linspace(0.2, 0.9, len(r))
+    want = extract_lines(b, r, w)
+    signatures = len(kernels.split_merge.signatures)
+    for a in (b, r, w):
+        a.flags.writeable = False
+    got = extract_lines(b, r, w)
+    assert len(kernels.split_merge.signatures) == signatures
+    assert [ln.segment for ln in got] == [ln.segment for ln in want] and len(want) >= 3

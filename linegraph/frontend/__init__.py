@@ -45,9 +45,12 @@ _SHARED = ("min_points", "min_length", "max_gap", "assign_distance", "merge_angl
 
 def _flat(name: str, a) -> np.ndarray:
     try:
-        return np.asarray(a, dtype=float).ravel()
+        flat = np.asarray(a, dtype=float).ravel()
     except (TypeError, ValueError):
         raise DataError(f"extract_lines: {name} must be numeric, got {type(a).__name__}") from None
+    # numba types a read-only array apart and would compile the kernels again for it (seconds,
+    # once per machine): read-only input (np.frombuffer of a message, say) is copied instead
+    return flat if flat.flags.writeable else flat.copy()
 
 
 def _validate(bearings, ranges, intensities, xy, max_range: float, beyond: str):
