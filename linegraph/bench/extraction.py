@@ -200,7 +200,7 @@ def _first_calls(pts) -> dict:
     """Every multibeam extractor once on every category of ``pts``, timed together: the
     one-off start-up of the compiled kernels (numba compiles them on a fresh cache, else loads
     them from it), kept out of the per-frame times."""
-    from linegraph.frontend import kernels
+    import linegraph.frontend.kernels as kernels
 
     t0 = time.perf_counter()
     for m in METHODS:

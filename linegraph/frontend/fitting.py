@@ -299,7 +299,7 @@ class Atoms:
 def beam_atoms(p: Points) -> Atoms:
     """One atom per beam, its moments summed along the beam's ray
     (:func:`linegraph.frontend.kernels.beam_atoms`)."""
-    from linegraph.frontend import kernels
+    import linegraph.frontend.kernels as kernels
 
     M, x, y = kernels.beam_atoms(p.range, NO_ARRAY if p.weight is None else p.weight, p.starts, *p.beam_cos_sin)
     return Atoms(M, x, y, p.bearing[p.starts], p.counts)
@@ -317,7 +317,7 @@ def finish_lines(atoms: Atoms, labels: np.ndarray, n_groups: int, params: LinePa
     merge collinear neighbours in one pass, drop short, sparse or grazing segments
     (:func:`linegraph.frontend.kernels.finish_lines`) and attach covariances (:func:`emit_lines`).
     """
-    from linegraph.frontend import kernels
+    import linegraph.frontend.kernels as kernels
 
     if n_groups == 0:
         return []
@@ -345,7 +345,7 @@ def lines_from_runs(atoms: Atoms, lo: np.ndarray, hi: np.ndarray, params: LinePa
     """Steps 4-8 shared by the run-based extractors: a weighted TLS line per run of beam
     atoms, every beam assigned to its nearest run line
     (:func:`linegraph.frontend.kernels.run_labels`), then :func:`finish_lines`."""
-    from linegraph.frontend import kernels
+    import linegraph.frontend.kernels as kernels
 
     if len(lo) == 0:
         return []

@@ -27,7 +27,7 @@ def split_merge(points: Points, *, split_threshold: float = 0.05, smooth_window:
     ``smooth_window``: moving-average length (beams) of the neighbour distances. The steps run
     compiled, in one call (:func:`linegraph.frontend.kernels.split_merge`).
     """
-    from linegraph.frontend import kernels
+    import linegraph.frontend.kernels as kernels
 
     check_param("split_merge", "split_threshold", split_threshold, 0.0, MAX_RANGE)
     check_param("split_merge", "smooth_window", smooth_window, 1, 1e6, integer=True)
