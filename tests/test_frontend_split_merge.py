@@ -122,7 +122,7 @@ def _merge(groups, p=LineParams()):
 def test_one_pass_merge_joins_collinear_chains_only():
     # three pieces of the wall x = 3 (gaps 0.1 m), then a wall at 90 deg to it
     g = _groups([(3.0, 0.0)] * 3 + [(2.0, np.pi / 2)], [-1.0, 0.1, 1.2, -3.0], [0.0, 1.1, 2.0, 2.0])
-    M, rho, theta, s0, s1, n, nb = _merge(g)
+    _, rho, theta, s0, s1, n, nb = _merge(g)
     assert len(n) == 2 and nb.tolist() == [33, 11]
     np.testing.assert_allclose([rho[0], theta[0], s0[0], s1[0]], [3.0, 0.0, -1.0, 2.0], atol=1e-9)
     rho3, theta3 = kernels.moment_lines(g[0][:3].sum(axis=0, keepdims=True))   # one fit of the summed moments
