@@ -23,6 +23,12 @@ OBSERVATION_MODELS = ("full", "single")
 ASSOCIATION_METHODS = ("nn", "jcbb")
 
 
+def chi2_2_quantile(alpha: float) -> float:
+    """``chi2_2(alpha)``: in two dimensions the quantile has the closed form ``-2 ln(1 - alpha)``
+    (no statistics library on the hot path)."""
+    return float(-2.0 * np.log1p(-alpha))
+
+
 @dataclass(frozen=True)
 class AssociationConfig:
     """Gate settings of nearest-neighbour association (docs/METHOD.md §3)."""
@@ -50,9 +56,8 @@ class AssociationConfig:
 
     @property
     def threshold(self) -> float:
-        """``chi2_2(alpha)``, the gate on ``v^T S^-1 v``: in two dimensions the quantile has the
-        closed form ``-2 ln(1 - alpha)`` (no statistics library on the hot path)."""
-        return float(-2.0 * np.log1p(-self.alpha))
+        """``chi2_2(alpha)``, the gate on ``v^T S^-1 v`` (:func:`chi2_2_quantile`)."""
+        return chi2_2_quantile(self.alpha)
 
 
 @dataclass(frozen=True)

@@ -303,7 +303,7 @@ class _FactorGraphBackend(Backend):
             sigma = np.maximum(self.graph_config.merge_wall_sigma, 1e-3)
             self._new_factors.add(LineEqualityFactor(L(keep), L(retire), flip, sigma,
                                                      anchors=(self._anchors[keep], self._anchors[retire])))
-            kept.endpoints = merging.merged_endpoints(kept, gone)
+            kept.endpoints = merge_extent(kept, gone.endpoints)
             kept.n_obs += gone.n_obs
             self._retired.add(retire)
             self.merges.append((keep, retire, d2))

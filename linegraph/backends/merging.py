@@ -31,8 +31,9 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from linegraph.backends.association import merge_extent
-from linegraph.geometry import interval_gap, project_interval, wrap_angle
+from linegraph.backends.association import extent_gap
+from linegraph.backends.config import chi2_2_quantile
+from linegraph.geometry import wrap_angle
 from linegraph.stream import Landmark
 
 
@@ -58,11 +59,6 @@ def merge_statistic(a: np.ndarray, b: np.ndarray, joint_cov: np.ndarray,
         return np.inf, flip
 
 
-def extents_gap(a: Landmark, b: Landmark) -> float:
-    """Gap (m) along ``a``'s line between the two extents (< 0: they overlap)."""
-    return interval_gap(project_interval(a.line, a.endpoints), project_interval(a.line, b.endpoints))
-
-
 def merge_candidates(touched: Sequence[int], landmarks: Sequence[Landmark], active: Sequence[bool],
                      coarse_rho: float, coarse_theta: float, max_gap: float) -> list[tuple[int, int]]:
     """Pairs ``(older, younger)`` of active landmarks, one of them in ``touched``, that pass
@@ -82,7 +78,7 @@ def merge_candidates(touched: Sequence[int], landmarks: Sequence[Landmark], acti
             if abs(d[0]) >= coarse_rho or abs(d[1]) >= coarse_theta:
                 continue
             a, b = (i, t) if i < t else (t, i)
-            if (a, b) not in pairs and extents_gap(landmarks[a], landmarks[b]) <= max_gap:
+            if (a, b) not in pairs and extent_gap(landmarks[a], landmarks[b].endpoints) <= max_gap:
                 pairs[(a, b)] = abs(d[0]) + abs(d[1])
     return sorted(pairs, key=pairs.get)
 
@@ -105,11 +101,6 @@ def select_merges(pairs: Sequence[tuple[int, int]], landmarks: Sequence[Landmark
     return out
 
 
-def merged_endpoints(keep: Landmark, retire: Landmark) -> np.ndarray:
-    """The union of both extents on ``keep``'s line."""
-    return merge_extent(keep, retire.endpoints)
-
-
 def threshold(alpha: Optional[float]) -> float:
-    """``chi2_2(alpha) = -2 ln(1 - alpha)``; None (merging off) gives -inf."""
-    return -np.inf if alpha is None else float(-2.0 * np.log1p(-alpha))
+    """``chi2_2(alpha)`` (:func:`~linegraph.backends.config.chi2_2_quantile`); None (merging off) gives -inf."""
+    return -np.inf if alpha is None else chi2_2_quantile(alpha)
