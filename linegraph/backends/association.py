@@ -51,12 +51,11 @@ def merge_extent(landmark: Landmark, world_endpoints: np.ndarray) -> np.ndarray:
     return np.stack([foot + lo * t, foot + hi * t])
 
 
-def mahalanobis(pose, pose_cov, landmark_line, landmark_cov, obs: LineObservation,
-                pose_coords: str = "local", cross: Optional[np.ndarray] = None) -> tuple[float, np.ndarray]:
-    """``(v^T S^-1 v, v)`` for one observation against one landmark.
-
-    ``cross`` is the optional 3x2 pose-landmark cross-covariance (filters).
-    """
+def innovation(pose, pose_cov, landmark_line, landmark_cov, obs: LineObservation, pose_coords: str = "local",
+               cross: Optional[np.ndarray] = None) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """``(v^T S^-1 v, v, H_x, H_m)`` for one observation against one landmark (module docstring);
+    ``inf`` when ``S`` is singular or the result is not finite. ``cross`` is the optional 3x2
+    pose-landmark cross-covariance (filters)."""
     v, Hx, Hm = linearise(pose, landmark_line, obs.z, pose_coords=pose_coords)
     S = Hx @ pose_cov @ Hx.T + Hm @ landmark_cov @ Hm.T + obs.R
     if cross is not None:
@@ -65,8 +64,15 @@ def mahalanobis(pose, pose_cov, landmark_line, landmark_cov, obs: LineObservatio
     try:
         d2 = float(v @ np.linalg.solve(S, v))
     except np.linalg.LinAlgError:
-        return np.inf, v
-    return (d2 if np.isfinite(d2) else np.inf), v
+        return np.inf, v, Hx, Hm
+    return (d2 if np.isfinite(d2) else np.inf), v, Hx, Hm
+
+
+def mahalanobis(pose, pose_cov, landmark_line, landmark_cov, obs: LineObservation,
+                pose_coords: str = "local", cross: Optional[np.ndarray] = None) -> tuple[float, np.ndarray]:
+    """``(v^T S^-1 v, v)`` for one observation against one landmark (:func:`innovation`)."""
+    d2, v, _, _ = innovation(pose, pose_cov, landmark_line, landmark_cov, obs, pose_coords, cross)
+    return d2, v
 
 
 def extent_gaps(lines: np.ndarray, endpoints: np.ndarray, world_endpoints: np.ndarray) -> np.ndarray:
@@ -100,25 +106,33 @@ def chi2_even_quantile(alpha: float, dof: int) -> float:
     return 0.5 * (lo + hi)
 
 
-def _candidates(pose, pose_cov, landmarks, obs, config, get_cov, cov_cache, pose_coords):
-    """``[(landmark index, d2, v, H_x, H_m, P_m)]`` of the individually compatible landmarks, nearest first."""
+def _gated(pose, obs: LineObservation, landmarks, lines: np.ndarray, config: AssociationConfig,
+           get_line: Callable[[int], np.ndarray], line_cache: dict) -> np.ndarray:
+    """Indices of the landmarks that pass the coarse pre-gate on ``lines`` (every landmark at
+    once, the form facing ``z``) and then the extent test on their current lines (``get_line``,
+    cached in ``line_cache``)."""
     world_pts = observation_endpoints_world(pose, obs)
-    lines = np.array([lm.line for lm in landmarks])
     e = residual(pose, lines, obs.z)
-    near = np.flatnonzero((np.abs(e[:, 0]) < config.coarse_rho) & (np.abs(e[:, 1]) < config.coarse_theta))
+    candidates = np.flatnonzero((np.abs(e[:, 0]) < config.coarse_rho) & (np.abs(e[:, 1]) < config.coarse_theta))
+    if not candidates.size:
+        return candidates
+    for i in candidates:
+        if i not in line_cache:
+            line_cache[i] = np.asarray(get_line(int(i)), dtype=float)
+    cand_lines = np.array([line_cache[i] for i in candidates])
+    ends = np.array([landmarks[i].endpoints for i in candidates], dtype=float)
+    # ~(gap > max_gap), not gap <= max_gap: a NaN gap passes, as it did one at a time
+    return candidates[~(extent_gaps(cand_lines, ends, world_pts) > config.max_gap)]
+
+
+def _compatible(pose, pose_cov, landmarks, obs, config, lines, get_line, get_cov, caches, pose_coords) -> list:
+    """``[(landmark index, d2, v, H_x, H_m, P_m)]`` of the individually compatible landmarks, nearest first."""
+    line_cache, cov_cache = caches
     out = []
-    for i in near:
-        lm = landmarks[i]
-        if extent_gap(lm, world_pts) > config.max_gap:
-            continue
+    for i in _gated(pose, obs, landmarks, lines, config, get_line, line_cache):
         if i not in cov_cache:
-            cov_cache[i] = get_cov(lm)
-        v, Hx, Hm = linearise(pose, lm.line, obs.z, pose_coords=pose_coords)
-        S = Hx @ pose_cov @ Hx.T + Hm @ cov_cache[i] @ Hm.T + obs.R
-        try:
-            d2 = float(v @ np.linalg.solve(S, v))
-        except np.linalg.LinAlgError:
-            continue
+            cov_cache[i] = get_cov(landmarks[i])
+        d2, v, Hx, Hm = innovation(pose, pose_cov, line_cache[i], cov_cache[i], obs, pose_coords)
         if d2 < config.threshold:
             out.append((int(i), d2, v, Hx, Hm, cov_cache[i]))
     return sorted(out, key=lambda c: c[1])
@@ -142,19 +156,25 @@ def joint_nis(pose_cov: np.ndarray, pairs: Sequence[tuple], observations: Sequen
 
 def jcbb(pose, pose_cov, landmarks, observations, config: AssociationConfig = AssociationConfig(),
          landmark_cov: Optional[Callable[[Landmark], np.ndarray]] = None, pose_coords: str = "local",
-         max_nodes: int = 5000) -> list[Optional[int]]:
+         max_nodes: int = 5000, lines: Optional[np.ndarray] = None,
+         landmark_line: Optional[Callable[[int], np.ndarray]] = None) -> list[Optional[int]]:
     """Joint-compatibility branch and bound (Neira and Tardos, 2001) over one keyframe's lines.
 
     The hypothesis with the most pairings whose joint NIS is below ``chi2_{2n}(alpha)`` wins
     (ties: the lower joint NIS); each landmark pairs at most one line. Candidates are the
-    individually compatible landmarks (the gate of :func:`associate`); the search visits at
-    most ``max_nodes`` nodes and keeps the best hypothesis found by then.
+    individually compatible landmarks (the gate of :func:`associate`, with its ``lines`` and
+    ``landmark_line``); the search visits at most ``max_nodes`` nodes and keeps the best
+    hypothesis found by then.
     """
-    get_cov = landmark_cov or (lambda lm: lm.cov)
     if not landmarks:
         return [None] * len(observations)
-    cache: dict[int, np.ndarray] = {}
-    cands = [_candidates(pose, pose_cov, landmarks, o, config, get_cov, cache, pose_coords) for o in observations]
+    get_cov = landmark_cov or (lambda lm: lm.cov)
+    get_line = landmark_line or (lambda i: landmarks[i].line)
+    if lines is None:
+        lines = np.array([lm.line for lm in landmarks])
+    caches: tuple[dict, dict] = ({}, {})
+    cands = [_compatible(pose, pose_cov, landmarks, o, config, lines, get_line, get_cov, caches, pose_coords)
+             for o in observations]
     best: dict = {"pairs": [], "nis": np.inf}
     nodes = [0]
     thresholds: dict[int, float] = {}
@@ -211,32 +231,21 @@ def associate(
     :func:`jcbb` instead.
     """
     if config.method == "jcbb":
-        return jcbb(pose, pose_cov, landmarks, observations, config, landmark_cov, pose_coords)
+        return jcbb(pose, pose_cov, landmarks, observations, config, landmark_cov, pose_coords,
+                    lines=lines, landmark_line=landmark_line)
+    if not landmarks:
+        return [None] * len(observations)
     get_cov = landmark_cov or (lambda lm: lm.cov)
     get_line = landmark_line or (lambda i: landmarks[i].line)
     cov_cache: dict[int, np.ndarray] = {}
     line_cache: dict[int, np.ndarray] = {}
     threshold = config.threshold
     result: list[Optional[int]] = []
-    if not landmarks:
-        return [None] * len(observations)
     if lines is None:
         lines = np.array([lm.line for lm in landmarks])
     for obs in observations:
-        world_pts = observation_endpoints_world(pose, obs)
-        # coarse pre-gate on the residual against every landmark at once (the form facing z)
-        e = residual(pose, lines, obs.z)
-        candidates = np.flatnonzero((np.abs(e[:, 0]) < config.coarse_rho) & (np.abs(e[:, 1]) < config.coarse_theta))
         best, best_d2 = None, threshold
-        if candidates.size:
-            for i in candidates:
-                if i not in line_cache:
-                    line_cache[i] = np.asarray(get_line(int(i)), dtype=float)
-            cand_lines = np.array([line_cache[i] for i in candidates])
-            ends = np.array([landmarks[i].endpoints for i in candidates], dtype=float)
-            # ~(gap > max_gap), not gap <= max_gap: a NaN gap passes, as it did one at a time
-            candidates = candidates[~(extent_gaps(cand_lines, ends, world_pts) > config.max_gap)]
-        for i in candidates:
+        for i in _gated(pose, obs, landmarks, lines, config, get_line, line_cache):
             if i not in cov_cache:
                 cov_cache[i] = get_cov(landmarks[i])
             d2, _ = mahalanobis(pose, pose_cov, line_cache[i], cov_cache[i], obs, pose_coords)
