@@ -22,8 +22,8 @@ from linegraph.backends.base import PoseBelief
 from linegraph.backends.config import GraphConfig
 from linegraph.bags.messages import Converter, Sample, TruthSample, ros_type
 from linegraph.errors import DataError
-from linegraph.pipeline.loop import RunResult, feed
-from linegraph.stream import Estimate, Event, LineScan
+from linegraph.pipeline.loop import KeyframeRecord, RunResult
+from linegraph.stream import Estimate, Event
 from linegraph.vehicle import VehicleConfig, VehicleEvents
 
 
@@ -73,10 +73,7 @@ class OnlineSlam:
         #: ``(role, seconds, keyframes made)`` of every add_sample call: a sonar sample waits until
         #: the odometry has reached its stamp, so its keyframe is made in a later call
         self.latency: list[tuple[str, float, int]] = []
-        self._times: list[float] = []
-        self._poses: list[np.ndarray] = []
-        self._covs: list[np.ndarray] = []
-        self._updates: list[float] = []
+        self.record = KeyframeRecord()
         self._t0 = time.perf_counter()
 
     def add_message(self, topic: str, msg, msgtype: Optional[str] = None) -> Optional[PoseBelief]:
@@ -101,13 +98,13 @@ class OnlineSlam:
     def add_sample(self, role: str, sample: Sample) -> Optional[PoseBelief]:
         """One typed sample of ``role``; the pose belief after it (None before the first keyframe)."""
         start = time.perf_counter()
-        keyframes = len(self._times)
+        keyframes = len(self.record.times)
         if role == "ground_truth":
             self.truth.append(sample)
         else:
             for ev in self.source.push(role, sample):
                 self.add_event(ev)
-        self.latency.append((role, time.perf_counter() - start, len(self._times) - keyframes))
+        self.latency.append((role, time.perf_counter() - start, len(self.record.times) - keyframes))
         return self.pose()
 
     def add_event(self, event: Event) -> None:
@@ -115,20 +112,11 @@ class OnlineSlam:
         if self.backend is None:
             self.backend = make_backend(self.backend_name, self.backend_config, (0.0, 0.0, self.source.initial_yaw))
         self.events.append(event)
-        if not isinstance(event, LineScan):
-            feed(self.backend, event)
-            return
-        t1 = time.perf_counter()
-        self.backend.update(event)
-        self._updates.append(time.perf_counter() - t1)
-        belief = self.backend.pose_belief()
-        self._times.append(event.t)
-        self._poses.append(belief.pose)
-        self._covs.append(belief.cov)
+        self.record.step(self.backend, event)
 
     def pose(self) -> Optional[PoseBelief]:
         """The latest keyframe's pose belief, or None before the first keyframe."""
-        return self.backend.pose_belief() if self.backend is not None and self._times else None
+        return self.backend.pose_belief() if self.backend is not None and self.record.times else None
 
     def estimate(self) -> Estimate:
         """The current estimate (poses at every keyframe, the map)."""
@@ -142,10 +130,7 @@ class OnlineSlam:
             self.add_event(ev)
         if self.backend is None:
             raise DataError("the run ended before any event was made (no velocity and sonar messages?)")
-        final = self.backend.finish()
-        return RunResult(final, np.asarray(self._times, dtype=float), np.asarray(self._poses).reshape(-1, 3),
-                         time.perf_counter() - self._t0, np.asarray(self._updates),
-                         np.asarray(self._covs).reshape(-1, 3, 3))
+        return self.record.result(self.backend.finish(), time.perf_counter() - self._t0)
 
     def latency_stats(self) -> dict[str, float]:
         """Median, p95 and max wall time per call, ms: of the calls that made a keyframe (the

@@ -61,6 +61,37 @@ def feed(backend: Backend, event: Event) -> None:
         raise DataError(f"not a stream event: {type(event).__name__}")
 
 
+class KeyframeRecord:
+    """What a run records as it goes: the online belief right after each keyframe and the wall
+    time of each ``backend.update`` -- the one bookkeeping of :func:`run` and of
+    :class:`linegraph.online.OnlineSlam`."""
+
+    def __init__(self) -> None:
+        self.times: list[float] = []
+        self.poses: list[np.ndarray] = []
+        self.covs: list[np.ndarray] = []
+        self.update_times: list[float] = []
+
+    def step(self, backend: Backend, event: Event) -> Optional[PoseBelief]:
+        """Feed ``event``; for a keyframe, time the update and return (and record) the belief after it."""
+        if not isinstance(event, LineScan):
+            feed(backend, event)
+            return None
+        t1 = time.perf_counter()
+        backend.update(event)
+        self.update_times.append(time.perf_counter() - t1)
+        belief = backend.pose_belief()
+        self.times.append(event.t)
+        self.poses.append(belief.pose)
+        self.covs.append(belief.cov)
+        return belief
+
+    def result(self, final: Estimate, runtime_s: float) -> RunResult:
+        """The run: the final estimate, the recorded beliefs and timings."""
+        return RunResult(final, np.asarray(self.times, dtype=float), np.asarray(self.poses).reshape(-1, 3),
+                         runtime_s, np.asarray(self.update_times), np.asarray(self.covs).reshape(-1, 3, 3))
+
+
 def _progress_bar(progress: bool, total: Optional[int], desc: str):
     if not progress:
         return None
@@ -76,24 +107,16 @@ def run(backend: Backend, events: Iterable[Event], hooks: Sequence[Hook] = (), p
     Raises :class:`linegraph.errors.DataError` when a timestamp goes backwards.
     """
     bar = _progress_bar(progress, total, desc or backend.name)
-    times, poses, covs, upd = [], [], [], []
+    record = KeyframeRecord()
     t0 = time.perf_counter()
     for hook in hooks:
         hook.on_start(backend)
     for ev in check_time_order(events):
-        if isinstance(ev, LineScan):
-            t1 = time.perf_counter()
-            backend.update(ev)
-            upd.append(time.perf_counter() - t1)
-            belief = backend.pose_belief()
-            times.append(ev.t)
-            poses.append(belief.pose)
-            covs.append(belief.cov)
-            for hook in hooks:
+        belief = record.step(backend, ev)
+        for hook in hooks:
+            if isinstance(ev, LineScan):
                 hook.on_keyframe(backend, ev, belief)
-        else:
-            feed(backend, ev)
-            for hook in hooks:
+            else:
                 hook.on_event(backend, ev)
         if bar is not None:
             bar.update(1)
@@ -101,5 +124,4 @@ def run(backend: Backend, events: Iterable[Event], hooks: Sequence[Hook] = (), p
     runtime = time.perf_counter() - t0
     if bar is not None:
         bar.close()
-    return RunResult(final, np.asarray(times, dtype=float), np.asarray(poses).reshape(-1, 3), runtime,
-                     np.asarray(upd), np.asarray(covs).reshape(-1, 3, 3))
+    return record.result(final, runtime)
