@@ -207,6 +207,13 @@ def inverse_transform_points(pose: Sequence[float], points) -> np.ndarray:
     return (p - np.asarray(pose[:2], dtype=float)) @ rot2(pose[2])
 
 
+def interpolate_continuous(t_query, times: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Poses ``(n, 3)`` at ``t_query``, every column linear in time between ``times`` (held
+    beyond the ends). ``poses[:, 2]`` must be continuous (``np.unwrap`` it first), so a turn
+    between two samples goes the short way round; the result's heading is continuous too."""
+    return np.column_stack([np.interp(t_query, times, poses[:, i]) for i in range(3)])
+
+
 def compensate(q: np.ndarray, poses_p: np.ndarray, pose_ref: np.ndarray) -> np.ndarray:
     """Motion compensation of points seen over time: ``q_ref = T_ref^-1 T_p q`` for points ``q``
     (P, 2), each in the body frame at its own pose ``poses_p[i]`` (P, 3), into the body frame at

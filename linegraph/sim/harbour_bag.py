@@ -28,7 +28,7 @@ import numpy as np
 from linegraph.bags.write import imus, laser_scans, poses, sonar_pings, twists, write_bag
 from linegraph.factors.odometry import motion_model
 from linegraph.frontend.simulate import cast_rays
-from linegraph.geometry import compose, wrap_angle
+from linegraph.geometry import compose, interpolate_continuous, wrap_angle
 from linegraph.sim.scenario import load_scenario, true_controls
 
 #: the topics of a simulated bag, as a vehicle config's [topics] names them
@@ -79,13 +79,12 @@ class _Track:
             P.append(motion_model(P[-1], u, sc.dt)[0])
         self.t = np.arange(len(P)) * sc.dt
         self.P = np.array(P)
-        self.psi = np.unwrap(self.P[:, 2])
+        self.P[:, 2] = np.unwrap(self.P[:, 2])  # continuous heading, for interpolation
         self.U = np.vstack([U, U[-1:]])
         self.duration = float(self.t[-1])
 
     def pose(self, t: np.ndarray) -> np.ndarray:
-        return np.column_stack([np.interp(t, self.t, self.P[:, 0]), np.interp(t, self.t, self.P[:, 1]),
-                                np.interp(t, self.t, self.psi)])
+        return interpolate_continuous(t, self.t, self.P)
 
     def control(self, t: np.ndarray) -> np.ndarray:
         k = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.U) - 1)

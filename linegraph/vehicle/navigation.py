@@ -30,7 +30,7 @@ import numpy as np
 from linegraph.bags.messages import BodyVelocity, ImuSample
 from linegraph.errors import DataError
 from linegraph.factors.odometry import motion_model
-from linegraph.geometry import wrap_angle
+from linegraph.geometry import interpolate_continuous, wrap_angle
 from linegraph.stream import Control, Heading
 from linegraph.vehicle.config import NavigationConfig
 
@@ -136,7 +136,6 @@ class Navigator:
         """Dead-reckoned poses ``(n, 3)`` at times ``t`` (interpolated; held beyond the ends)."""
         if not self._track:
             return np.zeros((len(t), 3))
-        tt = np.asarray(self._track_t)
-        P = np.asarray(self._track)
-        psi = np.unwrap(P[:, 2])
-        return np.column_stack([np.interp(t, tt, P[:, 0]), np.interp(t, tt, P[:, 1]), np.interp(t, tt, psi)])
+        P = np.array(self._track)
+        P[:, 2] = np.unwrap(P[:, 2])
+        return interpolate_continuous(t, np.asarray(self._track_t), P)

@@ -116,7 +116,8 @@ class SonarFrontend:
         t_ref = pings[-1][0]
         if len(q) < 2:
             return self._count(len(q), LineScan(t_ref))
-        qc = compensate(q, self.pose_at(t), self.pose_at(np.array([t_ref]))[0])
+        poses = self.pose_at(np.append(t, t_ref))  # the pings' poses and the last ping's, at once
+        qc = compensate(q, poses[:-1], poses[-1])
         return self._count(len(qc), point_lines(t_ref, qc, self.msis_params()))
 
     def msis_params(self) -> MsisHoughParams:
