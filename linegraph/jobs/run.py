@@ -16,15 +16,15 @@ from pathlib import Path
 from typing import Optional
 
 from linegraph.backends import BACKEND_NAMES, BackendConfig
-from linegraph.bags import bag_info, read_samples
+from linegraph.bags import bag_info
 from linegraph.config import to_dict
-from linegraph.errors import ConfigError, DataError
+from linegraph.errors import ConfigError
 from linegraph.online import OnlineSlam, vehicle_backend_config
 from linegraph.pipeline import JobResult, RunResult, complete_job, run_job
 from linegraph.pipeline.outputs import check_run_folder
-from linegraph.recording import Evaluation, Recording
+from linegraph.recording import Recording
 from linegraph.vehicle import VehicleConfig, bag_recording
-from linegraph.vehicle.source import frontend_info, truth_from_samples, warn_silent_frames
+from linegraph.vehicle.source import bag_errors, read_bag_samples, vehicle_recording
 
 
 @dataclass(frozen=True)
@@ -66,24 +66,20 @@ def dry_run(cfg: RunConfig, bag) -> str:
     return "\n".join(lines)
 
 
-def _online(cfg: RunConfig, bag, progress: bool) -> tuple[Recording, RunResult, dict]:
+def _online(cfg: RunConfig, bag: Path, progress: bool) -> tuple[Recording, RunResult, dict]:
     """Replay ``bag`` message by message through :class:`OnlineSlam`: its recording, run and latency."""
-    slam = OnlineSlam(cfg.vehicle, cfg.backend_name, cfg.backend)
-    v = cfg.vehicle
     from tqdm import tqdm  # a second of import only when a bag is replayed
 
-    samples = read_samples(bag, v.require_topics(), joint=v.sonar.pan_joint or None, origin=v.origin, stamp=v.stamp)
-    bar = tqdm(desc=f"{Path(bag).name} {cfg.backend_name} online", unit="msg", mininterval=0.5, leave=False,
+    slam = OnlineSlam(cfg.vehicle, cfg.backend_name, cfg.backend)
+    bar = tqdm(desc=f"{bag.name} {cfg.backend_name} online", unit="msg", mininterval=0.5, leave=False,
                disable=not progress)
-    for role, sample in samples:
-        slam.add_sample(role, sample)
-        bar.update(1)
-    bar.close()
-    result = slam.finish()
-    warn_silent_frames(slam.source, str(bag))
-    info = {"bag": str(bag), "topics": v.require_topics(), **frontend_info(slam.source), "online": True}
-    rec = Recording(Path(bag).stem or Path(bag).name, slam.events, (0.0, 0.0, slam.source.initial_yaw),
-                    truth_from_samples(slam.truth), Evaluation(v.align_window), info=info)
+    with bag_errors(bag):
+        for role, sample in read_bag_samples(bag, cfg.vehicle):
+            slam.add_sample(role, sample)
+            bar.update(1)
+        bar.close()
+        result = slam.finish()
+    rec = vehicle_recording(bag, cfg.vehicle, slam.source, slam.events, slam.truth, online=True)
     return rec, result, slam.latency_stats()
 
 
@@ -95,7 +91,5 @@ def run_bag(cfg: RunConfig, bag, out: Optional[str | Path] = None, plot: bool = 
     if not online:
         rec = bag_recording(bag, cfg.vehicle)
         return run_job(rec, cfg.backend_name, cfg.backend, out, to_dict(cfg), plot, progress)
-    rec, result, latency = _online(cfg, bag, progress)
-    if not result.online_times.size:
-        raise DataError(f"{bag}: no sonar keyframe could be made")
+    rec, result, latency = _online(cfg, Path(bag), progress)
     return complete_job(rec, cfg.backend_name, cfg.backend, result, out, to_dict(cfg), plot, latency)

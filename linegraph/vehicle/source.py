@@ -11,8 +11,9 @@ first compass yaw.
 from __future__ import annotations
 
 import warnings
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Iterator, Optional
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from linegraph.bags.errors import BagError
 from linegraph.bags.messages import TruthSample
 from linegraph.errors import DataError
 from linegraph.recording import Evaluation, Recording, Truth
+from linegraph.stream import LineScan
 from linegraph.vehicle.config import VehicleConfig
 from linegraph.vehicle.events import VehicleEvents
 
@@ -61,34 +63,55 @@ def warn_silent_frames(ev: VehicleEvents, where: str) -> None:
                       "'When the frontend finds no lines'", NoLinesWarning, stacklevel=2)
 
 
+@contextmanager
+def bag_errors(path: Path) -> Iterator[None]:
+    """Name the bag in every :class:`~linegraph.errors.DataError` from turning its samples into
+    events (a :class:`~linegraph.bags.errors.BagError` names it already)."""
+    try:
+        yield
+    except DataError as err:
+        if isinstance(err, BagError):
+            raise
+        raise BagError(f"{path}: {err}") from None
+
+
+def vehicle_recording(path: Path, cfg: VehicleConfig, ev: VehicleEvents, events: list,
+                      truth: list[TruthSample], **info: Any) -> Recording:
+    """The recording of a bag whose samples ``ev`` turned into ``events``: refused without a
+    keyframe, with one warning for frames that gave no lines, the frontend's figures and ``info``
+    in its metrics."""
+    if not any(isinstance(e, LineScan) for e in events):
+        raise BagError(f"{path}: no sonar keyframe could be made (no sonar message after the first velocity sample)")
+    warn_silent_frames(ev, str(path))
+    info = {"bag": str(path), "storage": storage_kind(path), "topics": cfg.require_topics(), **frontend_info(ev),
+            **info}
+    return Recording(path.stem or path.name, events, (0.0, 0.0, ev.initial_yaw), truth_from_samples(truth),
+                     Evaluation(cfg.align_window), info=info)
+
+
+def read_bag_samples(path: Path, cfg: VehicleConfig):
+    """``(role, sample)`` of the config's topics in bag order (:func:`linegraph.bags.read_samples`)."""
+    return read_samples(path, cfg.require_topics(), joint=cfg.sonar.pan_joint or None, origin=cfg.origin,
+                        stamp=cfg.stamp)
+
+
 def bag_recording(path, cfg: VehicleConfig = VehicleConfig()) -> Recording:
     """The bag at ``path`` as a recording, read with the vehicle config ``cfg`` (module docstring).
 
     Bad input is a one-line :class:`~linegraph.bags.errors.BagError` (unreadable or truncated
-    bag, a topic the bag lacks, a type a role does not take, stamps out of order) or
-    :class:`~linegraph.errors.DataError` (a value no sensor gives).
+    bag, a topic the bag lacks, a type a role does not take, stamps out of order, a value no
+    sensor gives).
     """
     path = Path(path)
-    roles = cfg.require_topics()
-    kind = storage_kind(path)
+    cfg.require_topics()  # a config without a sonar or velocity topic fails before the bag is read
     ev = VehicleEvents(cfg)
     events: list = []
     truth: list[TruthSample] = []
-    samples = read_samples(path, roles, joint=cfg.sonar.pan_joint or None, origin=cfg.origin, stamp=cfg.stamp)
-    try:
-        for role, sample in samples:
+    with bag_errors(path):
+        for role, sample in read_bag_samples(path, cfg):
             if role == "ground_truth":
                 truth.append(sample)
             else:
                 events.extend(ev.push(role, sample))
         events.extend(ev.finish())
-    except DataError as err:
-        if isinstance(err, BagError):
-            raise
-        raise BagError(f"{path}: {err}") from None
-    if not any(getattr(e, "lines", None) is not None for e in events):
-        raise BagError(f"{path}: no sonar keyframe could be made (no sonar message after the first velocity sample)")
-    warn_silent_frames(ev, str(path))
-    info = {"bag": str(path), "storage": kind, "topics": roles, **frontend_info(ev)}
-    return Recording(path.stem or path.name, events, (0.0, 0.0, ev.initial_yaw), truth_from_samples(truth),
-                     Evaluation(cfg.align_window), info=info)
+    return vehicle_recording(path, cfg, ev, events, truth)
