@@ -73,8 +73,8 @@ def _top_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _job_flags(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", required=True, help="output folder")
+def _job_flags(p: argparse.ArgumentParser, out_help: str = "output folder", out_required: bool = True) -> None:
+    p.add_argument("--out", required=out_required, default=None, help=out_help)
     p.add_argument("--no-plot", action="store_true", help="skip the PNGs")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -139,9 +139,7 @@ def run_main(argv: Sequence[str]) -> int:
     p.add_argument("--online", action="store_true",
                    help="replay the bag message by message through the online API and report latency")
     p.add_argument("--dry-run", action="store_true", help="list the bag's topics and the ones the config uses; run nothing")
-    p.add_argument("--out", default=None, help="output folder (required unless --dry-run)")
-    p.add_argument("--no-plot", action="store_true", help="skip the PNGs")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _job_flags(p, "output folder (required unless --dry-run)", out_required=False)
     args = p.parse_args(argv)
     cfg = command_config(RunConfig, args)
     if args.dry_run:
@@ -214,18 +212,10 @@ def bench_main(argv: Sequence[str]) -> int:
 
 
 def _run(command: str, rest: Sequence[str]) -> int:
-    if command == "simulate":
-        return simulate_main(rest)
-    if command == "marina":
-        return marina_main(rest)
-    if command == "scenarios":
-        return scenarios_main(rest)
-    if command == "run":
-        return run_main(rest)
-    if command == "bag-info":
-        return bag_info_main(rest)
-    if command == "bench":
-        return bench_main(rest)
+    mains = {"simulate": simulate_main, "marina": marina_main, "scenarios": scenarios_main, "run": run_main,
+             "bag-info": bag_info_main, "bench": bench_main}
+    if command in mains:
+        return mains[command](rest)
     return _registered(EXPERIMENTS, "experiment", rest)
 
 

@@ -129,8 +129,8 @@ def _navigation(cfg: HarbourBagConfig, track: _Track, rng) -> dict:
     u = track.control(tv)
     v = np.column_stack([u[:, 0] * cfg.dvl_scale, u[:, 1] * cfg.dvl_scale, np.zeros(len(tv))])
     v[:, :2] += rng.normal(0.0, cfg.dvl_noise, (len(tv), 2))
-    dvl_cov = np.diag([cfg.dvl_sigma ** 2, cfg.dvl_sigma ** 2, -1.0])
-    dvl_cov[2, 2] = 1.0  # angular rate: the DVL does not measure it; a large variance
+    # angular rate: the DVL does not measure it; a large variance
+    dvl_cov = np.diag([cfg.dvl_sigma ** 2, cfg.dvl_sigma ** 2, 1.0])
     ti = _times(cfg.imu_rate, track.duration)
     phase = rng.uniform(0, 2 * np.pi)
     bias = np.deg2rad(cfg.compass_drift_deg) * np.sin(2 * np.pi * ti / cfg.compass_period + phase)
