@@ -92,6 +92,29 @@ def test_association_keeps_collinear_separate_walls_apart():
     assert associate(pose, cov, [], [obs]) == [None]
 
 
+def test_association_extent_pregate_reads_only_nearby_walls():
+    """Along a quay every collinear wall passes the residual pre-gate; the extent pre-gate on
+    the stored lines keeps the far ones from being refreshed or gated (a step costs what is
+    near, not the map), and a stored line that lags the fresh one still reaches the exact test."""
+    R = np.diag([0.02 ** 2, np.deg2rad(1) ** 2])
+    quay = np.array([5.0, np.pi / 2])
+    # 50 collinear 8 m walls on y = 5, one every 20 m; the vehicle is at x = 4, by wall 0
+    ends = [np.array([[x0, 5.0], [x0 + 8.0, 5.0]]) for x0 in np.arange(0.0, 1000.0, 20.0)]
+    lms = [Landmark(i, quay.copy(), np.diag([1e-4, 1e-5]), e) for i, e in enumerate(ends)]
+    pose, cov = np.array([4.0, 0.0, 0.0]), np.diag([1e-3, 1e-3, 1e-4])
+    obs = LineObservation.from_segment(Segment.from_endpoints([-2.0, 5.0], [2.0, 5.0]), R)
+    stored = np.array([lm.line for lm in lms])
+    refreshed = []
+    fresh = lambda i: refreshed.append(i) or lms[i].line  # noqa: E731
+    assert associate(pose, cov, lms, [obs], lines=stored, landmark_line=fresh) == [0]
+    assert refreshed == [0]
+    # the stored line of wall 0 lags by 0.005 rad: still refreshed, and matched on its fresh line
+    stored[0, 1] += 0.005
+    refreshed.clear()
+    assert associate(pose, cov, lms, [obs], lines=stored, landmark_line=fresh) == [0]
+    assert refreshed == [0]
+
+
 def test_gate_probability_changes_threshold():
     assert AssociationConfig(alpha=0.99).threshold > AssociationConfig(alpha=0.95).threshold
 

@@ -12,6 +12,12 @@ out (marginals only), which is what a factor graph offers cheaply; the filters m
 ``cross`` to include theirs. Extents matter too: a landmark only qualifies when the
 observation's extent, placed in W, lies within ``max_gap`` of the landmark's extent along
 the line -- two collinear walls with a gap between them stay two landmarks.
+
+Before any covariance (or fresh line) is read, two vectorised pre-gates over every landmark
+at once discard the hopeless ones: the coarse residual gate, and the extent test on the lines
+as the caller last stored them with ``max_gap + EXTENT_SLACK``. Along a quay the infinite
+lines of the finger ends and of the quay face pass the residual gate for kilometres; without
+the extent pre-gate each step would refresh all of them, a cost that grows with the survey.
 """
 
 from __future__ import annotations
@@ -85,6 +91,13 @@ def extent_gaps(lines: np.ndarray, endpoints: np.ndarray, world_endpoints: np.nd
     return np.maximum(a.min(axis=1), b.min(axis=1)) - np.minimum(a.max(axis=1), b.max(axis=1))
 
 
+#: metres added to ``max_gap`` in the extent pre-gate on stored lines: a stored line lags the
+#: solver by a direction change ``d theta``, which moves a gap by at most ``|d theta|`` times the
+#: distance between the endpoints compared (0.01 rad over 100 m is 1 m); the exact test on the
+#: fresh line follows, so the slack only has to keep every landmark the exact test would keep
+EXTENT_SLACK = 5.0
+
+
 def chi2_even_quantile(alpha: float, dof: int) -> float:
     """``chi2_dof(alpha)`` for an even ``dof = 2n``, whose CDF has the closed form
     ``F(x) = 1 - exp(-x/2) sum_{k<n} (x/2)^k / k!``; inverted by bisection (no statistics library)."""
@@ -106,14 +119,18 @@ def chi2_even_quantile(alpha: float, dof: int) -> float:
     return 0.5 * (lo + hi)
 
 
-def _gated(pose, obs: LineObservation, landmarks, lines: np.ndarray, config: AssociationConfig,
-           get_line: Callable[[int], np.ndarray], line_cache: dict) -> np.ndarray:
-    """Indices of the landmarks that pass the coarse pre-gate on ``lines`` (every landmark at
-    once, the form facing ``z``) and then the extent test on their current lines (``get_line``,
-    cached in ``line_cache``)."""
+def _gated(pose, obs: LineObservation, landmarks, lines: np.ndarray, extents: np.ndarray,
+           config: AssociationConfig, get_line: Callable[[int], np.ndarray], line_cache: dict) -> np.ndarray:
+    """Indices of the landmarks that pass the pre-gates on the stored ``lines`` (M, 2) and
+    ``extents`` (M, 2, 2) -- every landmark at once, the form facing ``z`` (module docstring)
+    -- and then the extent test on their current lines (``get_line``, cached in ``line_cache``)."""
     world_pts = observation_endpoints_world(pose, obs)
     e = residual(pose, lines, obs.z)
     candidates = np.flatnonzero((np.abs(e[:, 0]) < config.coarse_rho) & (np.abs(e[:, 1]) < config.coarse_theta))
+    if not candidates.size:
+        return candidates
+    stale_gaps = extent_gaps(lines[candidates], extents[candidates], world_pts)
+    candidates = candidates[~(stale_gaps > config.max_gap + EXTENT_SLACK)]
     if not candidates.size:
         return candidates
     for i in candidates:
@@ -125,17 +142,27 @@ def _gated(pose, obs: LineObservation, landmarks, lines: np.ndarray, config: Ass
     return candidates[~(extent_gaps(cand_lines, ends, world_pts) > config.max_gap)]
 
 
-def _compatible(pose, pose_cov, landmarks, obs, config, lines, get_line, get_cov, caches, pose_coords) -> list:
+def _compatible(pose, pose_cov, landmarks, obs, config, lines, extents, get_line, get_cov, caches,
+                pose_coords) -> list:
     """``[(landmark index, d2, v, H_x, H_m, P_m)]`` of the individually compatible landmarks, nearest first."""
     line_cache, cov_cache = caches
     out = []
-    for i in _gated(pose, obs, landmarks, lines, config, get_line, line_cache):
+    for i in _gated(pose, obs, landmarks, lines, extents, config, get_line, line_cache):
         if i not in cov_cache:
             cov_cache[i] = get_cov(landmarks[i])
         d2, v, Hx, Hm = innovation(pose, pose_cov, line_cache[i], cov_cache[i], obs, pose_coords)
         if d2 < config.threshold:
             out.append((int(i), d2, v, Hx, Hm, cov_cache[i]))
     return sorted(out, key=lambda c: c[1])
+
+
+def _stored(landmarks, lines: Optional[np.ndarray], extents: Optional[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The pre-gates' ``lines`` (M, 2) and ``extents`` (M, 2, 2): the caller's, else the landmarks'."""
+    if lines is None:
+        lines = np.array([lm.line for lm in landmarks], dtype=float)
+    if extents is None:
+        extents = np.array([lm.endpoints for lm in landmarks], dtype=float)
+    return lines, extents
 
 
 def joint_nis(pose_cov: np.ndarray, pairs: Sequence[tuple], observations: Sequence[LineObservation]) -> float:
@@ -157,24 +184,24 @@ def joint_nis(pose_cov: np.ndarray, pairs: Sequence[tuple], observations: Sequen
 def jcbb(pose, pose_cov, landmarks, observations, config: AssociationConfig = AssociationConfig(),
          landmark_cov: Optional[Callable[[Landmark], np.ndarray]] = None, pose_coords: str = "local",
          max_nodes: int = 5000, lines: Optional[np.ndarray] = None,
-         landmark_line: Optional[Callable[[int], np.ndarray]] = None) -> list[Optional[int]]:
+         landmark_line: Optional[Callable[[int], np.ndarray]] = None,
+         extents: Optional[np.ndarray] = None) -> list[Optional[int]]:
     """Joint-compatibility branch and bound (Neira and Tardos, 2001) over one keyframe's lines.
 
     The hypothesis with the most pairings whose joint NIS is below ``chi2_{2n}(alpha)`` wins
     (ties: the lower joint NIS); each landmark pairs at most one line. Candidates are the
-    individually compatible landmarks (the gate of :func:`associate`, with its ``lines`` and
-    ``landmark_line``); the search visits at most ``max_nodes`` nodes and keeps the best
+    individually compatible landmarks (the gate of :func:`associate`, with its ``lines``,
+    ``extents`` and ``landmark_line``); the search visits at most ``max_nodes`` nodes and keeps the best
     hypothesis found by then.
     """
     if not landmarks:
         return [None] * len(observations)
     get_cov = landmark_cov or (lambda lm: lm.cov)
     get_line = landmark_line or (lambda i: landmarks[i].line)
-    if lines is None:
-        lines = np.array([lm.line for lm in landmarks])
+    lines, extents = _stored(landmarks, lines, extents)
     caches: tuple[dict, dict] = ({}, {})
-    cands = [_compatible(pose, pose_cov, landmarks, o, config, lines, get_line, get_cov, caches, pose_coords)
-             for o in observations]
+    cands = [_compatible(pose, pose_cov, landmarks, o, config, lines, extents, get_line, get_cov, caches,
+                         pose_coords) for o in observations]
     best: dict = {"pairs": [], "nis": np.inf}
     nodes = [0]
     thresholds: dict[int, float] = {}
@@ -218,6 +245,7 @@ def associate(
     pose_coords: str = "local",
     lines: Optional[np.ndarray] = None,
     landmark_line: Optional[Callable[[int], np.ndarray]] = None,
+    extents: Optional[np.ndarray] = None,
 ) -> list[Optional[int]]:
     """Index into ``landmarks`` of each observation's nearest compatible landmark, or ``None``.
 
@@ -225,14 +253,15 @@ def associate(
     called only for landmarks that pass the coarse pre-gate and the extent test, so a backend
     whose marginals are expensive (iSAM2) computes few of them. ``lines`` (M, 2) are the lines
     the coarse pre-gate tests (default: every ``lm.line``; a backend keeps them as one array
-    so a step does not rebuild it); ``landmark_line(i)`` returns landmark ``i``'s current line
+    so a step does not rebuild it) and ``extents`` (M, 2, 2) their endpoints as stored with
+    them (default: every ``lm.endpoints``); ``landmark_line(i)`` returns landmark ``i``'s current line
     for the tests after the pre-gate (default ``lm.line``: a backend whose ``lines`` may lag
     the solver refreshes the candidates there, so only the pre-gate sees a lagging line). ``config.method == "jcbb"`` hands the lines to
     :func:`jcbb` instead.
     """
     if config.method == "jcbb":
         return jcbb(pose, pose_cov, landmarks, observations, config, landmark_cov, pose_coords,
-                    lines=lines, landmark_line=landmark_line)
+                    lines=lines, landmark_line=landmark_line, extents=extents)
     if not landmarks:
         return [None] * len(observations)
     get_cov = landmark_cov or (lambda lm: lm.cov)
@@ -241,11 +270,10 @@ def associate(
     line_cache: dict[int, np.ndarray] = {}
     threshold = config.threshold
     result: list[Optional[int]] = []
-    if lines is None:
-        lines = np.array([lm.line for lm in landmarks])
+    lines, extents = _stored(landmarks, lines, extents)
     for obs in observations:
         best, best_d2 = None, threshold
-        for i in _gated(pose, obs, landmarks, lines, config, get_line, line_cache):
+        for i in _gated(pose, obs, landmarks, lines, extents, config, get_line, line_cache):
             if i not in cov_cache:
                 cov_cache[i] = get_cov(landmarks[i])
             d2, _ = mahalanobis(pose, pose_cov, line_cache[i], cov_cache[i], obs, pose_coords)

@@ -112,7 +112,8 @@ class _FactorGraphBackend(Backend):
         self._last_cov = initial_covariance(config)
         self.n_line_factors = 0
         self._lines_to_add: list[tuple[int, int, object]] = []
-        self._line_buffer = np.zeros((64, 2))  # every landmark's line, rows 0..M-1 (association's pre-gate)
+        self._line_buffer = np.zeros((64, 2))  # every landmark's line, rows 0..M-1 (association's pre-gates)
+        self._extent_buffer = np.zeros((64, 2, 2))  # and its endpoints
         self._anchors: list[tuple[float, float]] = []  # landmark j's value is its line relative to _anchors[j]
         self.scale = 1.0
         if config.graph.odometry_scale_sigma is not None:
@@ -205,9 +206,12 @@ class _FactorGraphBackend(Backend):
         if not scan.lines:
             return
         active = self._active_landmarks()
-        lines = self._lines() if active is self.landmarks else self._lines()[[lm.id for lm in active]]
+        lines, extents = self._lines(), self._extent_buffer[:len(self.landmarks)]
+        if active is not self.landmarks:
+            ids = [lm.id for lm in active]
+            lines, extents = lines[ids], extents[ids]
         matches = associate(pose, pose_cov, active, scan.lines, self.config.association,
-                            landmark_cov=self._landmark_cov, lines=lines,
+                            landmark_cov=self._landmark_cov, lines=lines, extents=extents,
                             landmark_line=lambda i: self._landmark_line(active[i].id))
         unmatched = []
         for obs, i in zip(scan.lines, matches):
@@ -216,7 +220,7 @@ class _FactorGraphBackend(Backend):
                 continue
             j = active[i].id
             lm = self.landmarks[j]
-            lm.endpoints = merge_extent(lm, observation_endpoints_world(pose, obs))
+            self._set_extent(j, merge_extent(lm, observation_endpoints_world(pose, obs)))
             lm.n_obs += 1
             self._add_line_factor(self.k, j, obs, new=False)
         if self.graph_config.confirm_observations <= 1:
@@ -254,8 +258,10 @@ class _FactorGraphBackend(Backend):
         j = len(self.landmarks)
         self.landmarks.append(Landmark(j, np.asarray(line, float), np.eye(2), endpoints, len(observations)))
         if j == len(self._line_buffer):
-            self._line_buffer = np.vstack([self._line_buffer, np.zeros_like(self._line_buffer)])
+            self._line_buffer = np.concatenate([self._line_buffer, np.zeros_like(self._line_buffer)])
+            self._extent_buffer = np.concatenate([self._extent_buffer, np.zeros_like(self._extent_buffer)])
         self._line_buffer[j] = line
+        self._extent_buffer[j] = endpoints
         self._anchors.append((float(pose[0]), float(pose[1])))
         self._new_values.insert(L(j), to_anchor(self._anchors[j], line))
         for i, (k, obs) in enumerate(observations):
@@ -303,7 +309,7 @@ class _FactorGraphBackend(Backend):
             sigma = np.maximum(self.graph_config.merge_wall_sigma, 1e-3)
             self._new_factors.add(LineEqualityFactor(L(keep), L(retire), flip, sigma,
                                                      anchors=(self._anchors[keep], self._anchors[retire])))
-            kept.endpoints = merge_extent(kept, gone.endpoints)
+            self._set_extent(keep, merge_extent(kept, gone.endpoints))
             kept.n_obs += gone.n_obs
             self._retired.add(retire)
             self.merges.append((keep, retire, d2))
@@ -385,6 +391,10 @@ class _FactorGraphBackend(Backend):
     def _set_line(self, j: int, line) -> None:
         self.landmarks[j].line = line
         self._line_buffer[j] = line
+
+    def _set_extent(self, j: int, endpoints: np.ndarray) -> None:
+        self.landmarks[j].endpoints = endpoints
+        self._extent_buffer[j] = endpoints
 
     def _landmark_line(self, j: int) -> np.ndarray:
         """Landmark ``j``'s line as the solver has it now (association's candidates)."""
