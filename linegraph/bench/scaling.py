@@ -13,6 +13,15 @@ solutions are scored against the truth (mean xy error of the keyframes), so the 
 iSAM2 agreeing with batch as well as being flat. What to read is the ratio of the medians
 at the last and the first checkpoints, and p95 over the median: absolute times move with
 the machine.
+
+Beside it, in the same run, GTSAM alone (:func:`gtsam_chain_medians`): ``ISAM2.update`` on a
+chain of C++ ``BetweenFactorPose2`` with the same iSAM2 settings and no Python in the loop.
+GTSAM 4.3.0's update grows with the size of the Bayes tree on its own (measured: 0.028 ms at
+1000 poses, 0.142 ms at 4000; GTSAM 4.2.2 on the same chain 0.016 and 0.020 ms): the
+temporary tree an incremental update eliminates holds the old tree as its orphans, and its
+destructor walks every clique below it (the breadth-first destructor GTSAM added against
+stack overflow on deep trees). That growth is outside this package, so the table prints it
+as a baseline for what part of iSAM2's growth is GTSAM's own.
 """
 
 from __future__ import annotations
@@ -51,15 +60,71 @@ def _xy_error(values, truth: np.ndarray) -> float:
     return float(np.mean(np.hypot(*(est - truth[:, :2]).T)))
 
 
+def gtsam_chain_medians(checkpoints, window: int, graph_config=None) -> dict[int, float]:
+    """Median CPU ms of ``ISAM2.update`` over the ``window`` poses before each checkpoint, on a
+    chain of ``BetweenFactorPose2`` (1 m steps) with a loose position prior every 10 poses (so
+    the chain stays determinate, as a compass and walls keep the survey), iSAM2 settings of
+    ``graph_config`` (default :class:`~linegraph.backends.config.GraphConfig`): GTSAM alone."""
+    import gtsam
+
+    from linegraph.backends.config import GraphConfig
+
+    graph = graph_config or GraphConfig()
+    params = gtsam.ISAM2Params()
+    params.setRelinearizeThreshold(graph.relinearize_threshold)
+    params.relinearizeSkip = graph.relinearize_skip
+    isam = gtsam.ISAM2(params)
+    odometry = gtsam.noiseModel.Diagonal.Sigmas(np.array([0.05, 0.05, 0.01]))
+    loose = gtsam.noiseModel.Isotropic.Sigma(3, 1.0)
+    factors, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    factors.add(gtsam.PriorFactorPose2(0, gtsam.Pose2(), odometry))
+    values.insert(0, gtsam.Pose2())
+    isam.update(factors, values)
+    times, targets = [], set(checkpoints)
+    out = {}
+    for k in range(1, max(checkpoints) + 1):
+        factors, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        factors.add(gtsam.BetweenFactorPose2(k - 1, k, gtsam.Pose2(1.0, 0.0, 0.0), odometry))
+        values.insert(k, gtsam.Pose2(float(k), 0.0, 0.0))
+        if k % 10 == 0:
+            factors.add(gtsam.PriorFactorPose2(k, gtsam.Pose2(float(k), 0.0, 0.0), loose))
+        t0 = time.process_time()
+        isam.update(factors, values)
+        times.append(time.process_time() - t0)
+        if k in targets:
+            out[k] = float(np.median(times[-window:]) * 1e3)
+    return out
+
+
+class _TimedISAM2:
+    """The backend's ``ISAM2`` with the CPU time of each ``update`` call (its Python line-factor
+    callbacks included) recorded in ``times``: what of a step is the solver's."""
+
+    def __init__(self, isam):
+        self._isam, self.times = isam, []
+
+    def update(self, *args):
+        t0 = time.process_time()
+        result = self._isam.update(*args)
+        self.times.append(time.process_time() - t0)
+        return result
+
+    def __getattr__(self, name):
+        return getattr(self._isam, name)
+
+
 def _checkpoint_row(backend, n: int, step_times: list, wall_times: list, window: int, truth: np.ndarray,
                     batch: bool) -> dict:
     recent = np.array(step_times[-window:])
+    solver = np.array(backend.isam.times[-window:])
     graph = backend.isam.getFactorsUnsafe()
     est = backend.isam.calculateEstimate()
     row = {"keyframes": n, "landmarks": len(backend.landmarks), "line_factors": backend.n_line_factors,
            "isam2_step_ms_median": float(np.median(recent) * 1e3),
            "isam2_step_ms_p95": float(np.percentile(recent, 95) * 1e3),
            "isam2_step_wall_ms_median": float(np.median(wall_times[-window:]) * 1e3),
+           "isam2_update_ms_median": float(np.median(solver) * 1e3),
+           "outside_update_ms_median": float(np.median(recent - solver) * 1e3),
            "isam2_xy_error_m": _xy_error(est, truth)}
     if batch:
         t, solution, iterations = _lm(graph, est)
@@ -82,6 +147,7 @@ def run_scaling(survey=None, checkpoints=CHECKPOINTS, window: int = 200, seed: i
     sim = simulate(sc, seed=seed)
     truth = np.vstack([np.asarray(sc.start, float)[None], sim.scan_poses])
     backend = make_backend("isam2", backend_config or BackendConfig(), sc.start)
+    backend.isam = _TimedISAM2(backend.isam)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -112,7 +178,8 @@ def run_scaling(survey=None, checkpoints=CHECKPOINTS, window: int = 200, seed: i
 
 def format_table(rows: list[dict]) -> str:
     head = (f"{'keyframes':>9} {'lmks':>5} {'lines':>7} | {'iSAM2 median':>12} {'p95':>9} {'p95/med':>7} "
-            f"{'wall med':>9} {'xy err':>7} | {'LM warm':>9} {'its':>3} {'xy err':>7} | {'LM/median':>9}")
+            f"{'wall med':>9} {'xy err':>7} | {'LM warm':>9} {'its':>3} {'xy err':>7} | {'LM/median':>9} | "
+            f"{'update()':>9} {'outside':>8} | {'GTSAM chain':>11}")
     lines = [head, "-" * len(head)]
     for r in rows:
         s = (f"{r['keyframes']:>9} {r['landmarks']:>5} {r['line_factors']:>7} | {r['isam2_step_ms_median']:>10.2f}ms "
@@ -121,7 +188,10 @@ def format_table(rows: list[dict]) -> str:
              f"{r['isam2_xy_error_m']:>6.2f}m |")
         if "batch_warm_ms" in r:
             s += (f" {r['batch_warm_ms']:>7.0f}ms {r['batch_iterations']:>3} {r['batch_xy_error_m']:>6.2f}m |"
-                  f" {r['batch_warm_ms'] / r['isam2_step_ms_median']:>8.0f}x")
+                  f" {r['batch_warm_ms'] / r['isam2_step_ms_median']:>8.0f}x |")
+        s += f" {r['isam2_update_ms_median']:>7.2f}ms {r['outside_update_ms_median']:>6.2f}ms |"
+        if "gtsam_chain_ms_median" in r:
+            s += f" {r['gtsam_chain_ms_median']:>9.3f}ms"
         lines.append(s)
     return "\n".join(lines)
 
@@ -132,8 +202,15 @@ def flatness(rows: list[dict], first: int = 1000, last: int = 4000) -> str:
     by_n = {r["keyframes"]: r for r in rows}
     a, b = by_n.get(first, rows[0]), by_n.get(last, rows[-1])
     worst = max(r["isam2_step_ms_p95"] / r["isam2_step_ms_median"] for r in rows)
-    return (f"median at {b['keyframes']} / median at {a['keyframes']} keyframes: "
+    text = (f"median at {b['keyframes']} / median at {a['keyframes']} keyframes: "
             f"{b['isam2_step_ms_median'] / a['isam2_step_ms_median']:.2f}x; largest p95/median: {worst:.1f}")
+    text += (f"; ISAM2.update alone {b['isam2_update_ms_median'] / a['isam2_update_ms_median']:.2f}x, the rest of "
+             f"the step {b['outside_update_ms_median'] / a['outside_update_ms_median']:.2f}x")
+    if "gtsam_chain_ms_median" in a and "gtsam_chain_ms_median" in b:
+        grown = b["gtsam_chain_ms_median"] - a["gtsam_chain_ms_median"]
+        text += (f"; GTSAM alone (C++ chain) {b['gtsam_chain_ms_median'] / a['gtsam_chain_ms_median']:.1f}x, "
+                 f"{grown:+.2f} ms of iSAM2's {b['isam2_step_ms_median'] - a['isam2_step_ms_median']:+.2f} ms")
+    return text
 
 
 def main(args) -> int:
@@ -142,11 +219,15 @@ def main(args) -> int:
     checkpoints = QUICK_CHECKPOINTS if args.quick else CHECKPOINTS
     window = 50 if args.quick else 200
     results = {}
+    chain = gtsam_chain_medians(checkpoints, window)
     for label, kw in VARIANTS:
         rows = run_scaling(SurveyConfig(**kw), checkpoints, window=window, seed=args.seed, progress=True)
+        for r in rows:
+            r["gtsam_chain_ms_median"] = chain[r["keyframes"]]
         results[label] = rows
         print(f"{label}: iSAM2 per-keyframe update (CPU median, p95 over the last {window}; wall median) vs a "
-              "warm Levenberg-Marquardt re-solve of the same graph (same run)")
+              "warm Levenberg-Marquardt re-solve of the same graph, and GTSAM's own ISAM2.update on a C++ "
+              "chain of as many poses (same run)")
         print(format_table(rows))
         print(flatness(rows, *((checkpoints[1], checkpoints[-1]) if args.quick else (1000, 4000))))
         print()
