@@ -33,12 +33,12 @@ def robust_weight(d2, kernel: str):
     weight (1e-6) for a non-finite distance. ``d2`` a float, or an array (weights elementwise)."""
     k = ROBUST_K[check_kernel(kernel)]
     if isinstance(d2, np.ndarray):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            if kernel == "huber":
+        if kernel == "huber":
+            with np.errstate(divide="ignore", invalid="ignore"):  # k / 0 where d = 0, masked below
                 d = np.sqrt(np.maximum(d2, 0.0))
                 w = np.where(d <= k, 1.0, k / d)
-            else:
-                w = 1.0 / (1.0 + d2 / k ** 2)
+        else:
+            w = 1.0 / (1.0 + d2 / k ** 2)  # d2 >= 0 or NaN: no division by zero
         return np.where(np.isfinite(d2), w, 1e-6)
     if not np.isfinite(d2):
         return 1e-6

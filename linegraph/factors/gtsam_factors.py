@@ -195,8 +195,9 @@ def KeyframeLinesFactor(pose_key: int, landmark_keys: Sequence[int], measured: S
     keys = list(dict.fromkeys(int(k) for k in landmark_keys))
     column = [keys.index(int(k)) for k in landmark_keys]
     Ws = np.array(W)                                   # (n, 2, 2)
-    lines_of = [[i for i, c in enumerate(column) if c == u] for u in range(len(keys))]
-    rows_of = [np.array([[2 * i, 2 * i + 1] for i in lines]).ravel() for lines in lines_of]
+    # landmark u's Jacobian is (2n, 2), zero but for rows 2i, 2i+1 of each line i on it: all of
+    # them are filled by one assignment into a (U, 2n, 2) stack at (block_of_row, row)
+    block_of_row, row = np.repeat(column, 2), np.arange(2 * n)
 
     def error(this, values, H):
         pose = values.atPose2(pose_key)
@@ -208,20 +209,20 @@ def KeyframeLinesFactor(pose_key: int, landmark_keys: Sequence[int], measured: S
         for i, (z, c, a) in enumerate(zip(Z, column, A)):
             E[i], HP[i], HL[i] = _anchored_linearise(p, lms[c], a, z)  # raises on a NaN or absurd residual
         # whiten and weigh all lines at once: r_i = W_i e_i, then s_i r_i, s_i W_i H_i
-        r = np.matmul(Ws, E[:, :, None])[:, :, 0]
-        s = None if robust is None else np.sqrt(robust_weight(np.einsum("ij,ij->i", r, r), robust))
+        r = (Ws @ E[:, :, None])[:, :, 0]
+        s = None if robust is None else np.sqrt(robust_weight((r * r).sum(axis=1), robust))
         e_all = (r if s is None else r * s[:, None]).ravel()
         if H is not None:
-            HPw, HLw = np.matmul(Ws, HP), np.matmul(Ws, HL)
+            HPw, HLw = Ws @ HP, Ws @ HL
             if s is not None:
                 HPw, HLw = HPw * s[:, None, None], HLw * s[:, None, None]
             if not (np.isfinite(HPw).all() and np.isfinite(HLw).all()):
                 raise DataError("KeyframeLinesFactor: non-finite Jacobian")
             H[0] = _checked(HPw.reshape(2 * n, 3), 2 * n, 3, "KeyframeLinesFactor pose", finite=True)
-            for u, (lines, rows) in enumerate(zip(lines_of, rows_of)):
-                J = np.zeros((2 * n, 2))
-                J[rows] = HLw[lines].reshape(-1, 2)
-                H[1 + u] = _checked(J, 2 * n, 2, "KeyframeLinesFactor landmark", finite=True)
+            J = np.zeros((len(keys), 2 * n, 2))
+            J[block_of_row, row] = HLw.reshape(2 * n, 2)
+            for u in range(len(keys)):
+                H[1 + u] = _checked(J[u], 2 * n, 2, "KeyframeLinesFactor landmark", finite=True)
         return e_all
 
     return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(2 * n), [pose_key, *keys], error)
