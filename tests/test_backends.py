@@ -115,6 +115,33 @@ def test_association_extent_pregate_reads_only_nearby_walls():
     assert refreshed == [0]
 
 
+def test_sided_association_keeps_a_pillars_far_face_apart():
+    """Pier C's failure in small: a 0.8 m pillar's south face is mapped from the south; from
+    the north, with a drifted pose, the unmapped north face passes the gate of the south face's
+    landmark. Unsided association takes it for that landmark; sided, the vehicle stands behind
+    the south face, so the line starts a landmark of its own."""
+    from linegraph.backends.association import behind_faces, front_normal
+
+    R = np.diag([0.05 ** 2, np.deg2rad(2) ** 2])
+    south = np.array([0.0, np.pi / 2])                     # the line y = 0, mapped from y = -5
+    front = front_normal((0.0, -5.0, 0.0), south)
+    lm = Landmark(0, south, np.diag([0.05 ** 2, 1e-4]), np.array([[-0.4, 0.0], [0.4, 0.0]]))
+    # from the north (true y = 5): the north face y = 0.8, seen 4.2 m ahead; the estimate has
+    # drifted 0.8 m north and is uncertain by 0.5 m, so the line lands on y = 0
+    pose, cov = np.array([0.0, 4.2 + 0.8 - 0.8, -np.pi / 2]), np.diag([0.25, 0.25, 1e-3])
+    obs = LineObservation.from_segment(Segment.from_endpoints([4.2, -0.4], [4.2, 0.4]), R)
+    unsided, sided = AssociationConfig(max_gap=1.0), AssociationConfig(max_gap=1.0, sided=True)
+    assert associate(pose, cov, [lm], [obs], unsided, fronts=np.array([front])) == [0]
+    assert associate(pose, cov, [lm], [obs], sided, fronts=np.array([front])) == [None]
+    # from the south the same face is still found, sided or not
+    pose_s = np.array([0.0, -4.2, np.pi / 2])
+    assert associate(pose_s, cov, [lm], [obs], sided, fronts=np.array([front])) == [0]
+    # the test does not depend on the line's form, and an unknown front is never behind
+    flipped = np.array([[-south[0], south[1] + np.pi]])
+    assert behind_faces(pose, flipped, np.array([front]), 0.5).tolist() == [True]
+    assert behind_faces(pose, flipped, np.array([np.nan]), 0.5).tolist() == [False]
+
+
 def test_gate_probability_changes_threshold():
     assert AssociationConfig(alpha=0.99).threshold > AssociationConfig(alpha=0.95).threshold
 

@@ -24,7 +24,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from linegraph.backends.association import associate, mahalanobis, merge_extent, observation_endpoints_world
+from linegraph.backends.association import (associate, front_normal, mahalanobis, merge_extent,
+                                            observation_endpoints_world)
 from linegraph.backends.base import (STEP_ERRORS, Backend, PoseBelief, check_heading_growth, initial_covariance,
                                      reported_as, step_error)
 from linegraph.backends.config import BackendConfig
@@ -294,6 +295,7 @@ class LineFilterSlam(Backend):
         self.x = self.initial_pose.copy()
         self.P = initial_covariance(config)
         self.landmarks: list[Landmark] = []
+        self._fronts: list[float] = []  # W angle of each landmark's front normal (association.sided)
         self._times: list[float] = []
         self._poses: list[np.ndarray] = []
         # the naive "single" model is inconsistent by construction (its innovation is wrong by
@@ -392,7 +394,8 @@ class LineFilterSlam(Backend):
         self._sync_landmarks()
         pose = self.x[:3].copy()
         matches = associate(pose, self.P[:3, :3], self.landmarks, scan.lines, self.config.association,
-                            landmark_cov=lambda lm: self.landmark_cov(lm.id), pose_coords="world")
+                            landmark_cov=lambda lm: self.landmark_cov(lm.id), pose_coords="world",
+                            fronts=np.asarray(self._fronts))
         matched = [(obs, j) for obs, j in zip(scan.lines, matches) if j is not None]
         new = [obs for obs, j in zip(scan.lines, matches) if j is None]
         for obs, j in matched:
@@ -414,6 +417,7 @@ class LineFilterSlam(Backend):
             line = self.x[3 + 2 * j:5 + 2 * j].copy()
             self.landmarks.append(Landmark(j, line, self.landmark_cov(j),
                                            observation_endpoints_world(self.x[:3], obs)))
+            self._fronts.append(front_normal(self.x[:3], line))
             self._notify_line(len(self._times), j, obs, True)
 
     def _after(self) -> str:

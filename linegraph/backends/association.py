@@ -18,6 +18,13 @@ at once discard the hopeless ones: the coarse residual gate, and the extent test
 as the caller last stored them with ``max_gap + EXTENT_SLACK``. Along a quay the infinite
 lines of the finger ends and of the quay face pass the residual gate for kilometres; without
 the extent pre-gate each step would refresh all of them, a cost that grows with the survey.
+
+With ``config.sided`` a landmark is one face of a wall, seen only from its front: the caller
+passes each landmark's front normal (``fronts``, the W angle of the normal pointing to where
+it was first seen from, :func:`front_normal`) and a landmark the vehicle stands behind --
+offset along the front normal below ``-sided_margin`` -- is no candidate
+(:func:`behind_faces`). Without it the observation of a pillar's unmapped far face is
+nearest to the landmark of its mapped near face, a pillar's width away.
 """
 
 from __future__ import annotations
@@ -81,6 +88,23 @@ def mahalanobis(pose, pose_cov, landmark_line, landmark_cov, obs: LineObservatio
     return d2, v
 
 
+def front_normal(pose: Sequence[float], line: Sequence[float]) -> float:
+    """The W angle of the normal of ``line`` ``(rho, theta)`` that points to ``pose``'s side:
+    ``theta`` when ``x cos theta + y sin theta - rho >= 0``, else ``theta + pi``."""
+    offset = pose[0] * np.cos(line[1]) + pose[1] * np.sin(line[1]) - line[0]
+    return float(line[1] if offset >= 0 else line[1] + np.pi)
+
+
+def behind_faces(pose: Sequence[float], lines: np.ndarray, fronts: np.ndarray, margin: float) -> np.ndarray:
+    """Whether ``pose`` stands behind each face (M,): its offset from line ``(rho, theta)``
+    along the front normal ``phi``, ``sign(cos(theta - phi)) (x cos theta + y sin theta - rho)``,
+    is below ``-margin``. The sign makes it independent of the line's form; a NaN front
+    (unknown) is never behind."""
+    c, s = np.cos(lines[:, 1]), np.sin(lines[:, 1])
+    offset = np.sign(np.cos(lines[:, 1] - fronts)) * (pose[0] * c + pose[1] * s - lines[:, 0])
+    return offset < -margin
+
+
 def extent_gaps(lines: np.ndarray, endpoints: np.ndarray, world_endpoints: np.ndarray) -> np.ndarray:
     """:func:`extent_gap` of one observed extent against several landmarks at once: ``lines``
     (C, 2), their extents ``endpoints`` (C, 2, 2). Along each landmark's direction
@@ -120,13 +144,16 @@ def chi2_even_quantile(alpha: float, dof: int) -> float:
 
 
 def _gated(pose, obs: LineObservation, landmarks, lines: np.ndarray, extents: np.ndarray,
-           config: AssociationConfig, get_line: Callable[[int], np.ndarray], line_cache: dict) -> np.ndarray:
+           config: AssociationConfig, get_line: Callable[[int], np.ndarray], line_cache: dict,
+           behind: Optional[np.ndarray] = None) -> np.ndarray:
     """Indices of the landmarks that pass the pre-gates on the stored ``lines`` (M, 2) and
-    ``extents`` (M, 2, 2) -- every landmark at once, the form facing ``z`` (module docstring)
-    -- and then the extent test on their current lines (``get_line``, cached in ``line_cache``)."""
+    ``extents`` (M, 2, 2) -- every landmark at once, the form facing ``z`` (module docstring),
+    and not ``behind`` (M,) when given -- and then the extent test on their current lines
+    (``get_line``, cached in ``line_cache``)."""
     world_pts = observation_endpoints_world(pose, obs)
     e = residual(pose, lines, obs.z)
-    candidates = np.flatnonzero((np.abs(e[:, 0]) < config.coarse_rho) & (np.abs(e[:, 1]) < config.coarse_theta))
+    near = (np.abs(e[:, 0]) < config.coarse_rho) & (np.abs(e[:, 1]) < config.coarse_theta)
+    candidates = np.flatnonzero(near if behind is None else near & ~behind)
     if not candidates.size:
         return candidates
     stale_gaps = extent_gaps(lines[candidates], extents[candidates], world_pts)
@@ -143,17 +170,24 @@ def _gated(pose, obs: LineObservation, landmarks, lines: np.ndarray, extents: np
 
 
 def _compatible(pose, pose_cov, landmarks, obs, config, lines, extents, get_line, get_cov, caches,
-                pose_coords) -> list:
+                pose_coords, behind=None) -> list:
     """``[(landmark index, d2, v, H_x, H_m, P_m)]`` of the individually compatible landmarks, nearest first."""
     line_cache, cov_cache = caches
     out = []
-    for i in _gated(pose, obs, landmarks, lines, extents, config, get_line, line_cache):
+    for i in _gated(pose, obs, landmarks, lines, extents, config, get_line, line_cache, behind):
         if i not in cov_cache:
             cov_cache[i] = get_cov(landmarks[i])
         d2, v, Hx, Hm = innovation(pose, pose_cov, line_cache[i], cov_cache[i], obs, pose_coords)
         if d2 < config.threshold:
             out.append((int(i), d2, v, Hx, Hm, cov_cache[i]))
     return sorted(out, key=lambda c: c[1])
+
+
+def _behind(pose, lines: np.ndarray, fronts: Optional[np.ndarray], config: AssociationConfig) -> Optional[np.ndarray]:
+    """:func:`behind_faces` when ``config.sided`` and the caller keeps fronts, else None."""
+    if not config.sided or fronts is None:
+        return None
+    return behind_faces(pose, lines, np.asarray(fronts, dtype=float), config.sided_margin)
 
 
 def _stored(landmarks, lines: Optional[np.ndarray], extents: Optional[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -185,13 +219,13 @@ def jcbb(pose, pose_cov, landmarks, observations, config: AssociationConfig = As
          landmark_cov: Optional[Callable[[Landmark], np.ndarray]] = None, pose_coords: str = "local",
          max_nodes: int = 5000, lines: Optional[np.ndarray] = None,
          landmark_line: Optional[Callable[[int], np.ndarray]] = None,
-         extents: Optional[np.ndarray] = None) -> list[Optional[int]]:
+         extents: Optional[np.ndarray] = None, fronts: Optional[np.ndarray] = None) -> list[Optional[int]]:
     """Joint-compatibility branch and bound (Neira and Tardos, 2001) over one keyframe's lines.
 
     The hypothesis with the most pairings whose joint NIS is below ``chi2_{2n}(alpha)`` wins
     (ties: the lower joint NIS); each landmark pairs at most one line. Candidates are the
     individually compatible landmarks (the gate of :func:`associate`, with its ``lines``,
-    ``extents`` and ``landmark_line``); the search visits at most ``max_nodes`` nodes and keeps the best
+    ``extents``, ``fronts`` and ``landmark_line``); the search visits at most ``max_nodes`` nodes and keeps the best
     hypothesis found by then.
     """
     if not landmarks:
@@ -199,9 +233,10 @@ def jcbb(pose, pose_cov, landmarks, observations, config: AssociationConfig = As
     get_cov = landmark_cov or (lambda lm: lm.cov)
     get_line = landmark_line or (lambda i: landmarks[i].line)
     lines, extents = _stored(landmarks, lines, extents)
+    behind = _behind(pose, lines, fronts, config)
     caches: tuple[dict, dict] = ({}, {})
     cands = [_compatible(pose, pose_cov, landmarks, o, config, lines, extents, get_line, get_cov, caches,
-                         pose_coords) for o in observations]
+                         pose_coords, behind) for o in observations]
     best: dict = {"pairs": [], "nis": np.inf}
     nodes = [0]
     thresholds: dict[int, float] = {}
@@ -246,6 +281,7 @@ def associate(
     lines: Optional[np.ndarray] = None,
     landmark_line: Optional[Callable[[int], np.ndarray]] = None,
     extents: Optional[np.ndarray] = None,
+    fronts: Optional[np.ndarray] = None,
 ) -> list[Optional[int]]:
     """Index into ``landmarks`` of each observation's nearest compatible landmark, or ``None``.
 
@@ -254,14 +290,15 @@ def associate(
     whose marginals are expensive (iSAM2) computes few of them. ``lines`` (M, 2) are the lines
     the coarse pre-gate tests (default: every ``lm.line``; a backend keeps them as one array
     so a step does not rebuild it) and ``extents`` (M, 2, 2) their endpoints as stored with
-    them (default: every ``lm.endpoints``); ``landmark_line(i)`` returns landmark ``i``'s current line
+    them (default: every ``lm.endpoints``), ``fronts`` (M,) their front normals for
+    ``config.sided`` (module docstring; None: unsided); ``landmark_line(i)`` returns landmark ``i``'s current line
     for the tests after the pre-gate (default ``lm.line``: a backend whose ``lines`` may lag
     the solver refreshes the candidates there, so only the pre-gate sees a lagging line). ``config.method == "jcbb"`` hands the lines to
     :func:`jcbb` instead.
     """
     if config.method == "jcbb":
         return jcbb(pose, pose_cov, landmarks, observations, config, landmark_cov, pose_coords,
-                    lines=lines, landmark_line=landmark_line, extents=extents)
+                    lines=lines, landmark_line=landmark_line, extents=extents, fronts=fronts)
     if not landmarks:
         return [None] * len(observations)
     get_cov = landmark_cov or (lambda lm: lm.cov)
@@ -271,9 +308,10 @@ def associate(
     threshold = config.threshold
     result: list[Optional[int]] = []
     lines, extents = _stored(landmarks, lines, extents)
+    behind = _behind(pose, lines, fronts, config)
     for obs in observations:
         best, best_d2 = None, threshold
-        for i in _gated(pose, obs, landmarks, lines, extents, config, get_line, line_cache):
+        for i in _gated(pose, obs, landmarks, lines, extents, config, get_line, line_cache, behind):
             if i not in cov_cache:
                 cov_cache[i] = get_cov(landmarks[i])
             d2, _ = mahalanobis(pose, pose_cov, line_cache[i], cov_cache[i], obs, pose_coords)

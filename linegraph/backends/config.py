@@ -45,6 +45,13 @@ class AssociationConfig:
     #: "nn": each line to its nearest individually compatible landmark; "jcbb": the keyframe's
     #: lines jointly (joint-compatibility branch and bound, linegraph.backends.association.jcbb)
     method: str = "nn"
+    #: a landmark is one face of a solid wall, seen only from its front (the side of the line
+    #: the vehicle was on when it was first seen): an observer behind it sees another face
+    #: (a pillar's opposite side, a pontoon's other edge), so that landmark is not a candidate
+    sided: bool = False
+    #: metres an observer may stand behind a face's line and still count as in front: the
+    #: pose and line uncertainty at a wall seen edge-on (the test is on the estimated pose)
+    sided_margin: float = 0.5
 
     def __post_init__(self) -> None:
         if self.method not in ASSOCIATION_METHODS:
@@ -53,6 +60,8 @@ class AssociationConfig:
             raise ConfigError(f"association.alpha must be in (0, 1), got {self.alpha}")
         if self.max_gap < 0 or self.coarse_rho <= 0 or self.coarse_theta <= 0:
             raise ConfigError("association.max_gap must be >= 0 and the coarse gates > 0")
+        if not self.sided_margin >= 0:
+            raise ConfigError(f"association.sided_margin must be >= 0 m, got {self.sided_margin}")
 
     @property
     def threshold(self) -> float:

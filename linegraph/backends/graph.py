@@ -28,7 +28,7 @@ from typing import Optional
 import numpy as np
 
 import linegraph.backends.merging as merging
-from linegraph.backends.association import associate, merge_extent, observation_endpoints_world
+from linegraph.backends.association import associate, front_normal, merge_extent, observation_endpoints_world
 from linegraph.backends.base import (Backend, PoseBelief, check_heading_growth, initial_covariance, reported_as,
                                      step_error)
 from linegraph.backends.config import BackendConfig
@@ -114,6 +114,7 @@ class _FactorGraphBackend(Backend):
         self._lines_to_add: list[tuple[int, int, object]] = []
         self._line_buffer = np.zeros((64, 2))  # every landmark's line, rows 0..M-1 (association's pre-gates)
         self._extent_buffer = np.zeros((64, 2, 2))  # and its endpoints
+        self._front_buffer = np.zeros(64)  # and the W angle of its front normal (association.sided)
         self._anchors: list[tuple[float, float]] = []  # landmark j's value is its line relative to _anchors[j]
         self.scale = 1.0
         if config.graph.odometry_scale_sigma is not None:
@@ -206,12 +207,13 @@ class _FactorGraphBackend(Backend):
         if not scan.lines:
             return
         active = self._active_landmarks()
-        lines, extents = self._lines(), self._extent_buffer[:len(self.landmarks)]
+        m = len(self.landmarks)
+        lines, extents, fronts = self._lines(), self._extent_buffer[:m], self._front_buffer[:m]
         if active is not self.landmarks:
             ids = [lm.id for lm in active]
-            lines, extents = lines[ids], extents[ids]
+            lines, extents, fronts = lines[ids], extents[ids], fronts[ids]
         matches = associate(pose, pose_cov, active, scan.lines, self.config.association,
-                            landmark_cov=self._landmark_cov, lines=lines, extents=extents,
+                            landmark_cov=self._landmark_cov, lines=lines, extents=extents, fronts=fronts,
                             landmark_line=lambda i: self._landmark_line(active[i].id))
         unmatched = []
         for obs, i in zip(scan.lines, matches):
@@ -260,8 +262,10 @@ class _FactorGraphBackend(Backend):
         if j == len(self._line_buffer):
             self._line_buffer = np.concatenate([self._line_buffer, np.zeros_like(self._line_buffer)])
             self._extent_buffer = np.concatenate([self._extent_buffer, np.zeros_like(self._extent_buffer)])
+            self._front_buffer = np.concatenate([self._front_buffer, np.zeros_like(self._front_buffer)])
         self._line_buffer[j] = line
         self._extent_buffer[j] = endpoints
+        self._front_buffer[j] = front_normal(pose, line)
         self._anchors.append((float(pose[0]), float(pose[1])))
         self._new_values.insert(L(j), to_anchor(self._anchors[j], line))
         for i, (k, obs) in enumerate(observations):
