@@ -130,7 +130,7 @@ def test_sided_association_keeps_a_pillars_far_face_apart():
     # drifted 0.8 m north and is uncertain by 0.5 m, so the line lands on y = 0
     pose, cov = np.array([0.0, 4.2 + 0.8 - 0.8, -np.pi / 2]), np.diag([0.25, 0.25, 1e-3])
     obs = LineObservation.from_segment(Segment.from_endpoints([4.2, -0.4], [4.2, 0.4]), R)
-    unsided, sided = AssociationConfig(max_gap=1.0), AssociationConfig(max_gap=1.0, sided=True)
+    unsided, sided = AssociationConfig(max_gap=1.0, sided=False), AssociationConfig(max_gap=1.0, sided=True)
     assert associate(pose, cov, [lm], [obs], unsided, fronts=np.array([front])) == [0]
     assert associate(pose, cov, [lm], [obs], sided, fronts=np.array([front])) == [None]
     # from the south the same face is still found, sided or not

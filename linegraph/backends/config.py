@@ -47,8 +47,10 @@ class AssociationConfig:
     method: str = "nn"
     #: a landmark is one face of a solid wall, seen only from its front (the side of the line
     #: the vehicle was on when it was first seen): an observer behind it sees another face
-    #: (a pillar's opposite side, a pontoon's other edge), so that landmark is not a candidate
-    sided: bool = False
+    #: (a pillar's opposite side, a pontoon's other edge), so that landmark is not a candidate.
+    #: On: pier C's wrong associations fall from 52 (FWD) / 70 (IG) a run to 0.2 / 0, and the
+    #: marina's iSAM2 error and map entropy improve (docs/ATTENTION.md, docs/MARINA.md)
+    sided: bool = True
     #: metres an observer may stand behind a face's line and still count as in front: the
     #: pose and line uncertainty at a wall seen edge-on (the test is on the estimated pose)
     sided_margin: float = 0.5
