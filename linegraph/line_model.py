@@ -171,16 +171,20 @@ def _prediction(pose, landmark):
     return x, y, c, s, rho_m - x * c - y * s, theta_m - psi
 
 
-def _jacobians(shape, x, y, c, s, theta_p, sign, pose_coords: str):
-    """``H_pose`` (``pose_coords``) and ``H_landmark`` of ``(sign rho_p, theta_p)``."""
+def _jacobian_rows(x, y, c, s, theta_p, sign, pose_coords: str) -> tuple[list, list]:
+    """The rows of ``H_pose`` (``pose_coords``) and ``H_landmark`` of ``(sign rho_p, theta_p)``."""
     _check("pose_coords", pose_coords, POSE_COORDS)
     if pose_coords == "local":
         ca, sa = np.cos(theta_p), np.sin(theta_p)
     else:
         ca, sa = c, s
-    H_pose = _pack(shape, [[-sign * ca, -sign * sa, 0.0], [0.0, 0.0, -1.0]])
-    H_landmark = _pack(shape, [[sign, sign * (x * s - y * c)], [0.0, 1.0]])
-    return H_pose, H_landmark
+    return [[-sign * ca, -sign * sa, 0.0], [0.0, 0.0, -1.0]], [[sign, sign * (x * s - y * c)], [0.0, 1.0]]
+
+
+def _jacobians(shape, x, y, c, s, theta_p, sign, pose_coords: str):
+    """``H_pose`` and ``H_landmark`` (:func:`_jacobian_rows`) as arrays of the leading ``shape``."""
+    rows_pose, rows_landmark = _jacobian_rows(x, y, c, s, theta_p, sign, pose_coords)
+    return _pack(shape, rows_pose), _pack(shape, rows_landmark)
 
 
 def _residual(pose, landmark, measured, model: str):
@@ -222,6 +226,15 @@ def linearise(pose, landmark, measured, pose_coords: str = "local", model: str =
     shape = _shape(e_rho, e_theta)
     H_pose, H_landmark = _jacobians(shape, x, y, c, s, theta_p, sign, pose_coords)
     return _pack(shape, [e_rho, e_theta]), H_pose, H_landmark
+
+
+def linearise_rows(pose, landmark, measured, pose_coords: str = "local", model: str = "full"):
+    """:func:`linearise` of one case as Python lists, ``([e_rho, e_theta], H_pose rows,
+    H_landmark rows)``: for a caller that stacks many cases into one array at once (a
+    keyframe's line factor), instead of packing three small arrays per case."""
+    e_rho, e_theta, sign, (x, y, c, s, theta_p) = _residual(pose, landmark, measured, model)
+    rows_pose, rows_landmark = _jacobian_rows(x, y, c, s, theta_p, sign, pose_coords)
+    return [e_rho, e_theta], rows_pose, rows_landmark
 
 
 def to_vehicle(pose, m, canonical: bool = True, pose_coords: str = "world"):

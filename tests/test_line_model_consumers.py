@@ -22,8 +22,8 @@ from linegraph.backends.ukf import UKFSlam
 from linegraph.errors import ConfigError, DataError
 from linegraph.factors import LineFactor, line_noise_model
 from linegraph.geometry import Segment, between, wrap_angle
-from linegraph.line_model import (configuration, cuts_origin_vehicle, expected, linearise, predict, residual,
-                                  to_vehicle, to_world)
+from linegraph.line_model import (configuration, cuts_origin_vehicle, expected, linearise, linearise_rows, predict,
+                                  residual, to_vehicle, to_world)
 from linegraph.mapping._lines import ORIGIN, line_difference, observation_to_world
 from linegraph.mapping.kf import kf_line_update
 from linegraph.marina.navigation import interpolate_track
@@ -160,6 +160,17 @@ def test_vectorised_model_equals_single_cases_row_by_row(model):
                 assert all(np.allclose(a[k], b, rtol=0, atol=1e-12) for a, b in zip(out, one))
     assert list(configuration(poses, lms, zs)) == [configuration(p, m, z) for p, m, z in zip(poses, lms, zs)]
     assert list(cuts_origin_vehicle(poses, zs)) == [cuts_origin_vehicle(p, z) for p, z in zip(poses, zs)]
+
+
+@pytest.mark.parametrize("kind,pose,lm,z", CASES, ids=IDS)
+def test_linearise_rows_are_linearise_unpacked(kind, pose, lm, z):
+    """The keyframe factor stacks linearise_rows itself: the same numbers, bit for bit, from
+    Python floats (its inputs) and from arrays."""
+    for coords in ("local", "world"):
+        ref = linearise(pose, lm, z, pose_coords=coords)
+        for args in ((pose, lm, z), tuple(tuple(map(float, a)) for a in (pose, lm, z))):
+            rows = linearise_rows(*args, pose_coords=coords)
+            assert all(np.array_equal(np.array(r, dtype=float), a) for r, a in zip(rows, ref))
 
 
 def test_bad_arguments_raise_linegraph_errors():

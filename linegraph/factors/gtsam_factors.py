@@ -20,7 +20,7 @@ from linegraph.errors import DataError
 from linegraph.factors.odometry import OdometryPreintegrator
 from linegraph.geometry import wrap_angle
 from linegraph.limits import MAX_ANGLE, MAX_COORDINATE, MAX_RANGE, SIGMA_ANGLE_MAX, SIGMA_MIN
-from linegraph.line_model import from_anchor, linearise
+from linegraph.line_model import from_anchor, linearise, linearise_rows
 from linegraph.robust import ROBUST_K, check_kernel, robust_weight
 from linegraph.stream import check_line_covariance
 
@@ -114,6 +114,16 @@ def _anchored_linearise(p, lm_a, anchor, z):
     return e, Hp, Hm
 
 
+def _anchored_rows(p, lm_a, anchor, z):
+    """:func:`_anchored_linearise` as the Python lists of :func:`linearise_rows` (the keyframe
+    factor stacks all its lines at once): ``H_l = H_m J``, ``J01`` added to the angle column."""
+    if anchor is None:
+        return linearise_rows(p, lm_a, z)
+    m, (j01,) = from_anchor(anchor, lm_a)
+    e, hp, hm = linearise_rows(p, m, z)
+    return e, hp, [[hm[0][0], hm[0][1] + hm[0][0] * j01], [hm[1][0], hm[1][1] + hm[1][0] * j01]]
+
+
 def _anchor(anchor, what: str):
     """``None`` for the origin (no transform), else the anchor as two finite floats."""
     if anchor is None:
@@ -203,11 +213,9 @@ def KeyframeLinesFactor(pose_key: int, landmark_keys: Sequence[int], measured: S
         pose = values.atPose2(pose_key)
         p = (*_pose_xy(pose, "KeyframeLinesFactor"), pose.theta())
         lms = [tuple(values.atVector(k).tolist()) for k in keys]
-        E = np.empty((n, 2))
-        HP = np.empty((n, 2, 3))
-        HL = np.empty((n, 2, 2))
-        for i, (z, c, a) in enumerate(zip(Z, column, A)):
-            E[i], HP[i], HL[i] = _anchored_linearise(p, lms[c], a, z)  # raises on a NaN or absurd residual
+        # raises on a NaN or absurd residual
+        e, hp, hl = zip(*[_anchored_rows(p, lms[c], a, z) for z, c, a in zip(Z, column, A)])
+        E, HP, HL = np.array(e), np.array(hp), np.array(hl)  # (n, 2), (n, 2, 3), (n, 2, 2)
         # whiten and weigh all lines at once: r_i = W_i e_i, then s_i r_i, s_i W_i H_i
         r = (Ws @ E[:, :, None])[:, :, 0]
         s = None if robust is None else np.sqrt(robust_weight((r * r).sum(axis=1), robust))
