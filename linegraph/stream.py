@@ -233,6 +233,8 @@ class Landmark:
 
     ``endpoints`` (2x2) bound the union of every associated observation projected onto the
     line; they travel beside ``(rho, theta)`` and are re-projected when the line moves.
+    ``front`` is the W angle of the normal pointing to the side the face was first seen from
+    (sided association, docs/METHOD.md §3; None: not known).
     """
 
     id: int
@@ -240,6 +242,7 @@ class Landmark:
     cov: np.ndarray
     endpoints: np.ndarray
     n_obs: int = 1
+    front: Optional[float] = None
 
     def __post_init__(self) -> None:
         # at construction only (the backends move lines in place): finite, the right shapes,
@@ -249,6 +252,8 @@ class Landmark:
         _bounded(owner, "line", line, _LINE_BOUNDS, "m, rad; linegraph.limits.MAX_COORDINATE, MAX_ANGLE")
         _variances(owner, "cov", _array(owner, "cov", self.cov, (2, 2)))
         _array(owner, "endpoints", self.endpoints, (2, 2))
+        if self.front is not None and not abs(float(self.front)) <= limits.MAX_ANGLE:
+            raise DataError(f"{owner}: front must be a finite angle within {limits.MAX_ANGLE:g} rad, got {self.front!r}")
 
     def segment(self) -> Segment:
         """The landmark's extent as a canonical :class:`Segment` on its current line."""
@@ -259,7 +264,8 @@ class Landmark:
         return {"id": int(self.id), "rho": float(seg.rho), "theta": float(seg.theta),
                 "length": float(seg.length), "d": float(seg.d),
                 "endpoints": seg.endpoints().round(6).tolist(),
-                "covariance": np.asarray(self.cov).round(12).tolist(), "observations": int(self.n_obs)}
+                "covariance": np.asarray(self.cov).round(12).tolist(), "observations": int(self.n_obs),
+                **({} if self.front is None else {"front": round(float(self.front), 9)})}
 
 
 @dataclass
@@ -313,6 +319,10 @@ class Estimate:
         if not self.landmarks:
             return np.zeros((0, 2, 2))
         return np.stack([lm.segment().endpoints() for lm in self.landmarks])
+
+    def landmark_fronts(self) -> np.ndarray:
+        """``(N,)`` each landmark's front angle (:class:`Landmark`), NaN where not known."""
+        return np.array([np.nan if lm.front is None else float(lm.front) for lm in self.landmarks])
 
 
 def stack_poses(poses: Sequence[np.ndarray]) -> np.ndarray:

@@ -249,3 +249,19 @@ def test_near_singular_line_covariance_is_a_clear_error(name):
     # refused where it enters (the LineObservation's sigma floor), before any factor exists
     with pytest.raises(DataError, match="over-confident|singular"):
         _degenerate_run(name, np.zeros((3, 3)), np.diag([1e-30, 1e-30]))
+
+
+@pytest.mark.parametrize("backend", ["isam2", "batch", "ekf", "ukf"])
+def test_estimates_carry_each_landmarks_front(short_sim, backend):
+    """Every line backend reports the side each face was first seen from (sided association):
+    the front normal points from the face towards the vehicle where it passed the face (the
+    keyframe nearest the segment's middle; the infinite line runs on behind the vehicle), to
+    within the association's sided margin (a short wall passed near its line's extension)."""
+    est = run(make_backend(backend), short_sim.events).estimate
+    fronts = est.landmark_fronts()
+    assert len(fronts) and np.all(np.isfinite(fronts))
+    for lm, phi in zip(est.landmarks, fronts):
+        rho, theta = lm.line
+        nearest = est.poses[np.argmin(np.hypot(*(est.poses[:, :2] - lm.segment().endpoints().mean(0)).T))]
+        offset = np.sign(np.cos(theta - phi)) * (nearest[0] * np.cos(theta) + nearest[1] * np.sin(theta) - rho)
+        assert offset > -AssociationConfig().sided_margin

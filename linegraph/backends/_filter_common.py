@@ -438,7 +438,7 @@ class LineFilterSlam(Backend):
 
     def estimate(self) -> Estimate:
         self._sync_landmarks()
-        lms = [Landmark(lm.id, lm.line.copy(), self.landmark_cov(lm.id), lm.endpoints.copy(), lm.n_obs)
+        lms = [Landmark(lm.id, lm.line.copy(), self.landmark_cov(lm.id), lm.endpoints.copy(), lm.n_obs, self._fronts[lm.id])
                for lm in self.landmarks if lm.n_obs >= self.config.min_observations]
         idx = np.concatenate([np.arange(3)] + [self.slots(lm.id) for lm in lms])
         return Estimate(np.asarray(self._times, dtype=float), stack_poses(self._poses),

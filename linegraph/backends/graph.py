@@ -433,7 +433,7 @@ class _FactorGraphBackend(Backend):
             if lm.n_obs < self.config.min_observations:
                 continue
             line = self._world_line(lm.id, values.atVector(L(lm.id)))
-            lms.append(Landmark(lm.id, line, lm.cov, lm.endpoints, lm.n_obs))
+            lms.append(Landmark(lm.id, line, lm.cov, lm.endpoints, lm.n_obs, float(self._front_buffer[lm.id])))
         times = np.array([t if t is not None else 0.0 for t in self.times], dtype=float)
         scale = None if self.graph_config.odometry_scale_sigma is None else float(self.scale)
         return Estimate(times, poses, local_to_world_cov(poses[-1, 2], pose_cov_local), lms, odometry_scale=scale)

@@ -6,6 +6,9 @@ pair within ``(max_angle, max_distance)`` when the angle between their lines is 
 projected on ``a``'s direction), both ends of that common part on ``b`` lie within
 ``max_distance`` of ``a``'s line. One wall mapped as two landmarks gives such a pair; two
 parallel walls farther apart than ``max_distance``, and collinear walls with a gap, do not.
+With the landmarks' front normals (sided association) a pair is also told apart by facing:
+the same way (one face mapped twice) or opposite ways (the two faces of a thin structure,
+such as a pontoon passed on both sides, which are two faces, not a duplicate).
 
 Support. A segment is sampled every ``step`` m; a sample is supported when some placed echo
 point lies within ``radius`` m of it. The support of a map is the length-weighted share of
@@ -48,6 +51,17 @@ def duplicate_pairs(segments: np.ndarray, max_angle_deg: float = 10.0, max_dista
                for i in range(len(seg)) for j in range(i + 1, len(seg)))
 
 
+def duplicate_pairs_same_face(segments: np.ndarray, fronts: np.ndarray, max_angle_deg: float = 10.0,
+                              max_distance: float = 3.0) -> int:
+    """The pairs of :func:`duplicate_pairs` whose front normals ``fronts`` (N,) (W angles)
+    point the same way, ``cos(front_a - front_b) > 0``; a NaN front counts as the same way."""
+    seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
+    f = np.asarray(fronts, dtype=float)
+    cos_max = float(np.cos(np.deg2rad(max_angle_deg)))
+    return sum(_pair_is_duplicate(seg[i], seg[j], cos_max, max_distance) and not np.cos(f[i] - f[j]) <= 0
+               for i in range(len(seg)) for j in range(i + 1, len(seg)))
+
+
 def echo_support(segments: np.ndarray, points: np.ndarray, radius: float = 1.0, step: float = 0.25) -> float:
     """Length-weighted share of the segments' samples within ``radius`` of a point (module docstring)."""
     seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
@@ -65,13 +79,17 @@ def echo_support(segments: np.ndarray, points: np.ndarray, radius: float = 1.0, 
     return supported / total if total > 0 else float("nan")
 
 
-def map_quality(segments: np.ndarray, points=None) -> dict:
+def map_quality(segments: np.ndarray, points=None, fronts=None) -> dict:
     """The map figures a run reports: landmarks, the duplicate pairs at 10 deg / 3 m and
-    15 deg / 5 m, total segment length, and (with placed echo ``points``) the echo support."""
+    15 deg / 5 m (with ``fronts``, also those facing the same way), total segment length, and
+    (with placed echo ``points``) the echo support."""
     seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
     out = {"map_landmarks": int(len(seg)), "map_length_m": float(np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1).sum()),
            "duplicate_pairs_10deg_3m": duplicate_pairs(seg, 10.0, 3.0),
            "duplicate_pairs_15deg_5m": duplicate_pairs(seg, 15.0, 5.0)}
+    if fronts is not None:
+        out["duplicate_pairs_10deg_3m_same_face"] = duplicate_pairs_same_face(seg, fronts, 10.0, 3.0)
+        out["duplicate_pairs_15deg_5m_same_face"] = duplicate_pairs_same_face(seg, fronts, 15.0, 5.0)
     if points is not None:
         out["echo_support_1m"] = echo_support(seg, points, radius=1.0)
     return out

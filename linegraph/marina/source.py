@@ -123,7 +123,7 @@ def marina_recording(data, cfg: MarinaConfig = MarinaConfig(), stream: Optional[
     def map_metrics(estimate) -> dict:
         return {"map_entropy": trajectory_map_entropy(stream, estimate, cell=0.5),
                 "map_entropy_025m": trajectory_map_entropy(stream, estimate, cell=0.25),
-                **map_quality(estimate.landmark_segments(), place_clouds(stream, estimate))}
+                **map_quality(estimate.landmark_segments(), place_clouds(stream, estimate), estimate.landmark_fronts())}
 
     return Recording("marina", stream.events, (0.0, 0.0, stream.psi0), dgps_truth(data.dgps),
                      Evaluation(cfg.align_window, cfg.split_at), info=navigation_info(stream.nav), extra_metrics=map_metrics,
