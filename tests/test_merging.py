@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from linegraph.backends import AssociationConfig, BackendConfig, GraphConfig, make_backend
-from linegraph.backends.merging import branch_difference, merge_candidates, merge_statistic
+from linegraph.backends.merging import (EQUALITY_SHARE, branch_difference, equality_sigma, merge_candidates,
+                                        merge_statistic)
 from linegraph.sim.line_sensor import LineSensorConfig, observe_lines
 from linegraph.stream import Control, Landmark, LineScan
 
@@ -80,6 +81,15 @@ def test_candidates_respect_the_gap_rule():
     assert merge_candidates([1], lms, [False, True, True], 3.0, 0.5, 1.0) == []  # retired ones never
 
 
+def test_the_equality_is_tight_against_the_evidence_and_never_singular():
+    C = np.diag([0.4 ** 2, 0.03 ** 2, 0.2 ** 2, 0.05 ** 2])
+    # a share of the better-known landmark's sigma, per component
+    assert np.allclose(equality_sigma(C), EQUALITY_SHARE * np.array([0.2, 0.03]))
+    # the wall's own spread wins when it is larger; a degenerate covariance keeps a floor
+    assert np.allclose(equality_sigma(C, (0.5, 0.01)), [0.5, 0.01])
+    assert np.all(equality_sigma(np.zeros((4, 4))) > 0)
+
+
 # -- joint compatibility (association.method = "jcbb") ----------------------------------------
 
 from linegraph.backends.association import associate, chi2_even_quantile, jcbb  # noqa: E402
@@ -127,3 +137,17 @@ def test_jcbb_leaves_a_line_unpaired_rather_than_break_joint_compatibility():
     assert associate(np.zeros(3), P, lms, obs, cfg) == [0, 1]  # individually both pass
     out = jcbb(np.zeros(3), P, lms, obs, cfg)
     assert out.count(None) == 1
+
+
+def test_strict_merging_runs_the_whole_marina_log():
+    """A fixed 1 mm / 1 mrad equality made iSAM2's elimination fail on the marina ("indeterminant
+    linear system" at keyframe 182 once association was sided); sized by the landmarks' own
+    sigmas (equality_sigma) the whole log runs, and merges are made."""
+    from dataclasses import replace
+
+    from linegraph.jobs.marina import MarinaJobConfig, run_marina
+
+    cfg = MarinaJobConfig()
+    cfg = replace(cfg, backend=replace(cfg.backend, graph=replace(cfg.backend.graph, merge_alpha=0.999)))
+    job = run_marina(cfg, plot=False, progress=False)
+    assert job.metrics["keyframes"] == 218 and job.metrics["xy_error_mean"] < 2.5

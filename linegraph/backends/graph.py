@@ -310,7 +310,7 @@ class _FactorGraphBackend(Backend):
         wall = np.diag(np.square(self.graph_config.merge_wall_sigma))
         for keep, retire, flip, d2 in merging.select_merges(pairs, self.landmarks, self._joint_cov, thr, wall):
             kept, gone = self.landmarks[keep], self.landmarks[retire]
-            sigma = np.maximum(self.graph_config.merge_wall_sigma, 1e-3)
+            sigma = merging.equality_sigma(self._joint_cov(keep, retire), self.graph_config.merge_wall_sigma)
             self._new_factors.add(LineEqualityFactor(L(keep), L(retire), flip, sigma,
                                                      anchors=(self._anchors[keep], self._anchors[retire])))
             self._set_extent(keep, merge_extent(kept, gone.endpoints))

@@ -17,7 +17,7 @@ observed is tested against the others:
       D^2 = d^T (J C J^T)^-1 d  <  chi2_2(merge_alpha) = -2 ln(1 - merge_alpha)
 
 A pair that passes is merged: a tight :func:`~linegraph.factors.gtsam_factors.LineEqualityFactor`
-joins the two variables; the younger landmark is retired (association and the map see the
+joins the two variables (:func:`equality_sigma`); the younger landmark is retired (association and the map see the
 older one, whose extent becomes the union and whose observation count the sum). The test is
 the decision's statistic; ``merge_alpha`` is close to 1 so that only walls a second look
 cannot tell apart are merged. Reversal rule: none -- a merge is final. A factor graph keeps
@@ -99,6 +99,22 @@ def select_merges(pairs: Sequence[tuple[int, int]], landmarks: Sequence[Landmark
             out.append((a, b, flip, d2))
             retired.add(b)
     return out
+
+
+#: an equality factor's standard deviation as a share of the better-known landmark's: tight
+#: against the evidence (1e4 times its information) without the condition numbers that make
+#: iSAM2's elimination fail -- a fixed 1 mm / 1 mrad did on the marina ("indeterminant linear
+#: system" at a merged landmark once association was sided; its lines' sigmas are 0.4 m)
+EQUALITY_SHARE = 0.01
+
+
+def equality_sigma(joint_cov: np.ndarray, wall_sigma=(0.0, 0.0)) -> np.ndarray:
+    """The ``(rho, theta)`` standard deviations of the equality factor of a merge:
+    ``max(wall_sigma, EQUALITY_SHARE min(sigma_a, sigma_b), 1e-9)`` per component, with
+    ``sigma_a``, ``sigma_b`` the two landmarks' marginal standard deviations in W (the
+    diagonal of their 4x4 joint covariance)."""
+    d = np.sqrt(np.maximum(np.diag(np.asarray(joint_cov, dtype=float)), 0.0))
+    return np.maximum(np.maximum(np.asarray(wall_sigma, dtype=float), EQUALITY_SHARE * np.minimum(d[:2], d[2:])), 1e-9)
 
 
 def threshold(alpha: Optional[float]) -> float:
