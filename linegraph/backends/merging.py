@@ -37,12 +37,21 @@ from linegraph.geometry import wrap_angle
 from linegraph.stream import Landmark
 
 
+def branch_differences(a: np.ndarray, lines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(d, flip)`` of ``a`` against each of ``lines`` (M, 2) at once: each written in ``a``'s
+    branch and ``d = l_a - F l_b`` (module docstring), (M, 2) and (M,)."""
+    lines = np.asarray(lines, dtype=float).reshape(-1, 2)
+    dth = wrap_angle(a[1] - lines[:, 1])
+    flip = np.abs(dth) > np.pi / 2
+    d = np.column_stack([np.where(flip, a[0] + lines[:, 0], a[0] - lines[:, 0]),
+                         np.where(flip, wrap_angle(dth - np.pi), dth)])
+    return d, flip
+
+
 def branch_difference(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
-    """``(d, flip)``: ``b`` written in ``a``'s branch and ``d = l_a - F l_b`` (module docstring)."""
-    dth = float(wrap_angle(a[1] - b[1]))
-    if abs(dth) <= np.pi / 2:
-        return np.array([a[0] - b[0], dth]), False
-    return np.array([a[0] + b[0], float(wrap_angle(dth - np.pi))]), True
+    """``(d, flip)`` of one pair (:func:`branch_differences`)."""
+    d, flip = branch_differences(a, np.asarray(b, dtype=float)[None])
+    return d[0], bool(flip[0])
 
 
 def merge_statistic(a: np.ndarray, b: np.ndarray, joint_cov: np.ndarray,
@@ -71,15 +80,15 @@ def merge_candidates(touched: Sequence[int], landmarks: Sequence[Landmark], acti
     for t in touched:
         if not active[t]:
             continue
-        for i, line in zip(idx, lines):
+        d, _ = branch_differences(landmarks[t].line, lines)
+        near = (np.abs(d[:, 0]) < coarse_rho) & (np.abs(d[:, 1]) < coarse_theta)
+        for n in np.flatnonzero(near):
+            i = idx[n]
             if i == t:
-                continue
-            d, _ = branch_difference(landmarks[t].line, line)
-            if abs(d[0]) >= coarse_rho or abs(d[1]) >= coarse_theta:
                 continue
             a, b = (i, t) if i < t else (t, i)
             if (a, b) not in pairs and extent_gap(landmarks[a], landmarks[b].endpoints) <= max_gap:
-                pairs[(a, b)] = abs(d[0]) + abs(d[1])
+                pairs[(a, b)] = abs(d[n, 0]) + abs(d[n, 1])
     return sorted(pairs, key=pairs.get)
 
 
