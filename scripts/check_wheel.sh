@@ -13,7 +13,7 @@ tmp="$(mktemp -d "${TMPDIR:-/tmp}/linegraph-wheel.XXXXXX")"
 trap 'rm -rf "$tmp"' EXIT
 
 # The checked run: xy_error_mean of `linegraph marina --backend isam2` (docs/MARINA.md).
-EXPECT_XY=1.89
+EXPECT_XY=1.88
 TOL_XY=0.03
 
 fail() {  # fail LOG MESSAGE: show the end of LOG (if any), then the one verdict line

@@ -41,11 +41,16 @@ class BackendObserver:
     """Receives what a backend decides during a run; every method is a no-op by default.
 
     ``on_line(k, landmark_id, observation, new)`` is called whenever an observation made at
-    keyframe ``k`` starts constraining landmark ``landmark_id`` (``new``: it created it).
+    keyframe ``k`` starts constraining landmark ``landmark_id`` (``new``: it created it);
+    ``on_merge(kept, retired)`` when landmark ``retired`` is merged into ``kept``
+    (:mod:`linegraph.backends.merging`): the estimate then reports ``kept`` only.
     """
 
     def on_line(self, k: int, landmark_id: int, observation: LineObservation, new: bool) -> None:
         """An observation became a constraint on a landmark."""
+
+    def on_merge(self, kept: int, retired: int) -> None:
+        """Two landmarks became one."""
 
 
 class Backend(ABC):
@@ -68,6 +73,10 @@ class Backend(ABC):
     def _notify_line(self, k: int, landmark_id: int, observation: LineObservation, new: bool) -> None:
         for obs in self._observers:
             obs.on_line(k, landmark_id, observation, new)
+
+    def _notify_merge(self, kept: int, retired: int) -> None:
+        for obs in self._observers:
+            obs.on_merge(kept, retired)
 
     @abstractmethod
     def predict(self, control: Control) -> None:

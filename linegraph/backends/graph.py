@@ -317,6 +317,7 @@ class _FactorGraphBackend(Backend):
             kept.n_obs += gone.n_obs
             self._retired.add(retire)
             self.merges.append((keep, retire, d2))
+            self._notify_merge(keep, retire)
 
     def _joint_ready(self) -> bool:
         """Whether joint marginals of the landmarks can be read now."""

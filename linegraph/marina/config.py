@@ -41,7 +41,9 @@ def marina_backend_config() -> BackendConfig:
         # 218 keyframes make a small graph: relinearise every step and iSAM2 converges to the
         # batch solution (0.008 on anchored landmarks gives the errors 0.01 gave on W lines,
         # within 0.01 m); batch re-solves every 2 keyframes so association sees fresh poses.
-        # No DVL scale estimate: chosen by map entropy (python -m linegraph.studies.marina_select)
+        # No DVL scale estimate: chosen by map entropy (python -m linegraph.studies.marina_select).
+        # Strict merging (0.999): map entropy 9.5662 -> 9.5641 (iSAM2), 9.571 -> 9.566 (batch),
+        # near-duplicate pairs 24 / 52 -> 17 / 45 (docs/MARINA.md, "Sided association")
         graph=GraphConfig(batch_every=2, relinearize_threshold=0.008, relinearize_skip=1,
-                          confirm_observations=1, odometry_scale_sigma=None),
+                          confirm_observations=1, odometry_scale_sigma=None, merge_alpha=0.999),
     )

@@ -88,23 +88,35 @@ def _name(min_length: float, sigma: Optional[float]) -> str:
 
 
 class LineFactorRecorder(BackendObserver):
-    """Keeps ``(k, landmark, observation)`` of every line constraint and counts created landmarks."""
+    """Keeps ``(k, landmark, observation)`` of every line constraint, counts created landmarks
+    and remembers merges (a merged landmark's constraints hold on the one it joined)."""
 
     def __init__(self):
         self.factors: list = []
         self.created = 0
+        self.merged_into: dict[int, int] = {}
 
     def on_line(self, k, landmark_id, observation, new) -> None:
         self.factors.append((k, landmark_id, observation))
         self.created += int(new)
 
+    def on_merge(self, kept: int, retired: int) -> None:
+        self.merged_into[retired] = kept
+
+    def _reported(self, j: int) -> int:
+        """The landmark the estimate reports for ``j``: ``j``, or what it was merged into."""
+        while j in self.merged_into:
+            j = self.merged_into[j]
+        return j
+
     def nis(self, estimate) -> np.ndarray:
         """``e^T R^-1 e`` of every recorded constraint at the final poses and landmarks
-        (``estimate`` must report every landmark: ``min_observations = 1``)."""
+        (``estimate`` must report every landmark: ``min_observations = 1``; a merged one's
+        constraints are evaluated on the landmark it joined, in either form of its line)."""
         lines = {lm.id: lm.line for lm in estimate.landmarks}
         out = []
         for k, j, obs in self.factors:
-            e = residual(estimate.poses[k], lines[j], obs.z)
+            e = residual(estimate.poses[k], lines[self._reported(j)], obs.z)
             out.append(float(e @ np.linalg.solve(obs.R, e)))
         return np.asarray(out)
 
