@@ -17,6 +17,8 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+
+from linegraph.bench._keyframes import timed_events
 from linegraph.outdir import atomic_write_text
 
 
@@ -48,22 +50,12 @@ def run_graph_benchmark(checkpoints=(1000, 5000), window: int = 100, seed: int =
     dr = np.zeros(3)
     dr_poses = [dr.copy()]
     targets = sorted(checkpoints)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=targets[-1], desc="iSAM2 keyframes", leave=False, mininterval=0.5)
-    for ev in sim.events:
+    for ev, _, wall in timed_events(backend, sim.events, targets[-1], progress):
         if isinstance(ev, Control):
-            backend.predict(ev)
             dr = motion_model(dr, ev.u, ev.dt)[0]
         elif isinstance(ev, LineScan):
-            t0 = time.perf_counter()
-            backend.update(ev)
-            step_times.append(time.perf_counter() - t0)
+            step_times.append(wall)
             dr_poses.append(dr.copy())
-            if bar is not None:
-                bar.update(1)
             n = backend.k + 1
             if targets and n >= targets[0]:
                 target = targets.pop(0)
@@ -81,8 +73,6 @@ def run_graph_benchmark(checkpoints=(1000, 5000), window: int = 100, seed: int =
                              "batch_resolve_cold_ms": t_cold * 1e3, "batch_resolve_warm_ms": t_warm * 1e3})
                 if not targets:
                     break
-    if bar is not None:
-        bar.close()
     return rows
 
 

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from linegraph.bench._keyframes import timed_events
 from linegraph.outdir import atomic_write_text
 
 #: full-size checkpoints (keyframes) and the survey variants of the benchmark
@@ -139,7 +140,7 @@ def run_scaling(survey=None, checkpoints=CHECKPOINTS, window: int = 200, seed: i
     from linegraph.backends import BackendConfig, make_backend
     from linegraph.sim.scenario import simulate
     from linegraph.sim.survey import SurveyConfig, survey_scenario
-    from linegraph.stream import Control, Heading, LineScan
+    from linegraph.stream import LineScan
 
     targets = sorted(checkpoints)
     cfg = replace(survey or SurveyConfig(), keyframes=targets[-1])
@@ -148,31 +149,17 @@ def run_scaling(survey=None, checkpoints=CHECKPOINTS, window: int = 200, seed: i
     truth = np.vstack([np.asarray(sc.start, float)[None], sim.scan_poses])
     backend = make_backend("isam2", backend_config or BackendConfig(), sc.start)
     backend.isam = _TimedISAM2(backend.isam)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=targets[-1], desc="iSAM2 keyframes", leave=False, mininterval=0.5)
     rows, step_times, wall_times = [], [], []
-    for ev in sim.events:
-        if isinstance(ev, Control):
-            backend.predict(ev)
-        elif isinstance(ev, Heading):
-            backend.heading(ev)
-        elif isinstance(ev, LineScan):
-            c0, t0 = time.process_time(), time.perf_counter()
-            backend.update(ev)
-            step_times.append(time.process_time() - c0)
-            wall_times.append(time.perf_counter() - t0)
-            if bar is not None:
-                bar.update(1)
-            if backend.k >= targets[0]:
-                rows.append(_checkpoint_row(backend, targets.pop(0), step_times, wall_times, window,
-                                            truth[:backend.k + 1], batch))
-                if not targets:
-                    break
-    if bar is not None:
-        bar.close()
+    for ev, cpu, wall in timed_events(backend, sim.events, targets[-1], progress):
+        if not isinstance(ev, LineScan):
+            continue
+        step_times.append(cpu)
+        wall_times.append(wall)
+        if backend.k >= targets[0]:
+            rows.append(_checkpoint_row(backend, targets.pop(0), step_times, wall_times, window,
+                                        truth[:backend.k + 1], batch))
+            if not targets:
+                break
     return rows
 
 
