@@ -222,16 +222,15 @@ def linearise(pose, landmark, measured, pose_coords: str = "local", model: str =
     ``"world"`` (d/d(x, y, psi)). Shapes (2,), (2, 3), (2, 2) for one case, with the
     broadcast leading shape otherwise.
     """
-    e_rho, e_theta, sign, (x, y, c, s, theta_p) = _residual(pose, landmark, measured, model)
-    shape = _shape(e_rho, e_theta)
-    H_pose, H_landmark = _jacobians(shape, x, y, c, s, theta_p, sign, pose_coords)
-    return _pack(shape, [e_rho, e_theta]), H_pose, H_landmark
+    e, rows_pose, rows_landmark = linearise_rows(pose, landmark, measured, pose_coords, model)
+    shape = _shape(*e)
+    return _pack(shape, e), _pack(shape, rows_pose), _pack(shape, rows_landmark)
 
 
 def linearise_rows(pose, landmark, measured, pose_coords: str = "local", model: str = "full"):
-    """:func:`linearise` of one case as Python lists, ``([e_rho, e_theta], H_pose rows,
-    H_landmark rows)``: for a caller that stacks many cases into one array at once (a
-    keyframe's line factor), instead of packing three small arrays per case."""
+    """:func:`linearise` unpacked: ``([e_rho, e_theta], H_pose rows, H_landmark rows)`` as
+    Python lists (of floats for one case): for a caller that stacks many cases into one array
+    at once (a keyframe's line factor), instead of packing three small arrays per case."""
     e_rho, e_theta, sign, (x, y, c, s, theta_p) = _residual(pose, landmark, measured, model)
     rows_pose, rows_landmark = _jacobian_rows(x, y, c, s, theta_p, sign, pose_coords)
     return [e_rho, e_theta], rows_pose, rows_landmark

@@ -31,7 +31,7 @@ import linegraph.backends.merging as merging
 from linegraph.backends.association import associate, front_normal, merge_extent, observation_endpoints_world
 from linegraph.backends.base import (Backend, PoseBelief, check_heading_growth, initial_covariance, reported_as,
                                      step_error)
-from linegraph.backends.config import BackendConfig
+from linegraph.backends.config import BackendConfig, GraphConfig
 from linegraph.factors.gtsam_factors import (
     HeadingFactor, KeyframeLinesFactor, LineEqualityFactor, LineFactor, ScaledOdometryFactor, line_noise_model,
     odometry_factor,
@@ -65,6 +65,15 @@ def S() -> int:
 #: a landmark key L(j) is the character 'l' in the top byte and j below (gtsam.Symbol)
 _LANDMARK_CHR = ord("l")
 _LANDMARK_0 = _LANDMARK_CHR << 56
+
+
+def isam2_params(graph: GraphConfig):
+    """``gtsam.ISAM2Params`` with ``graph``'s relinearisation threshold and skip (the iSAM2
+    backend's, and the scaling benchmark's GTSAM-only chain)."""
+    params = _gtsam().ISAM2Params()
+    params.setRelinearizeThreshold(graph.relinearize_threshold)
+    params.relinearizeSkip = graph.relinearize_skip
+    return params
 
 
 def local_to_world_cov(psi: float, C: np.ndarray) -> np.ndarray:
@@ -308,9 +317,9 @@ class _FactorGraphBackend(Backend):
         touched, self._touched = sorted(set(self._touched)), []
         pairs = merging.merge_candidates(touched, self.landmarks, active, a.coarse_rho, a.coarse_theta, a.max_gap)
         wall = np.diag(np.square(self.graph_config.merge_wall_sigma))
-        for keep, retire, flip, d2 in merging.select_merges(pairs, self.landmarks, self._joint_cov, thr, wall):
+        for keep, retire, flip, d2, joint in merging.select_merges(pairs, self.landmarks, self._joint_cov, thr, wall):
             kept, gone = self.landmarks[keep], self.landmarks[retire]
-            sigma = merging.equality_sigma(self._joint_cov(keep, retire), self.graph_config.merge_wall_sigma)
+            sigma = merging.equality_sigma(joint, self.graph_config.merge_wall_sigma)
             self._new_factors.add(LineEqualityFactor(L(keep), L(retire), flip, sigma,
                                                      anchors=(self._anchors[keep], self._anchors[retire])))
             self._set_extent(keep, merge_extent(kept, gone.endpoints))
@@ -448,12 +457,7 @@ class ISAM2Backend(_FactorGraphBackend):
 
     def __init__(self, config: BackendConfig = BackendConfig(), initial_pose=(0.0, 0.0, 0.0)):
         super().__init__(config, initial_pose)
-        graph = self.graph_config
-        gtsam = _gtsam()
-        params = gtsam.ISAM2Params()
-        params.setRelinearizeThreshold(graph.relinearize_threshold)
-        params.relinearizeSkip = graph.relinearize_skip
-        self.isam = gtsam.ISAM2(params)
+        self.isam = _gtsam().ISAM2(isam2_params(self.graph_config))
         # A Python callback (every line factor) receives iSAM2's linearisation point as a
         # ``const Values&``, which pybind11 copies -- the whole estimate, every call, so each
         # step cost O(map) -- unless a Python object already wraps that very Values: holding

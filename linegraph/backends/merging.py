@@ -94,18 +94,20 @@ def merge_candidates(touched: Sequence[int], landmarks: Sequence[Landmark], acti
 
 def select_merges(pairs: Sequence[tuple[int, int]], landmarks: Sequence[Landmark],
                   joint_cov: Callable[[int, int], np.ndarray], threshold: float,
-                  wall: np.ndarray = np.zeros((2, 2))) -> list[tuple[int, int, bool, float]]:
-    """``(keep, retire, flip, D^2)`` for the pairs that pass the joint test, nearest first; a
-    landmark retires at most once and a retired one keeps nothing (a kept one may absorb
+                  wall: np.ndarray = np.zeros((2, 2))) -> list[tuple[int, int, bool, float, np.ndarray]]:
+    """``(keep, retire, flip, D^2, C)`` for the pairs that pass the joint test, nearest first,
+    ``C`` the joint covariance the test used (what :func:`equality_sigma` sizes the merge by);
+    a landmark retires at most once and a retired one keeps nothing (a kept one may absorb
     several: each is tested against its pre-merge estimate, the looser one)."""
     retired: set[int] = set()
     out = []
     for a, b in pairs:
         if a in retired or b in retired:
             continue
-        d2, flip = merge_statistic(landmarks[a].line, landmarks[b].line, joint_cov(a, b), wall)
+        C = joint_cov(a, b)
+        d2, flip = merge_statistic(landmarks[a].line, landmarks[b].line, C, wall)
         if d2 < threshold:
-            out.append((a, b, flip, d2))
+            out.append((a, b, flip, d2, C))
             retired.add(b)
     return out
 

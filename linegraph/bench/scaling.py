@@ -69,12 +69,9 @@ def gtsam_chain_medians(checkpoints, window: int, graph_config=None) -> dict[int
     import gtsam
 
     from linegraph.backends.config import GraphConfig
+    from linegraph.backends.graph import isam2_params
 
-    graph = graph_config or GraphConfig()
-    params = gtsam.ISAM2Params()
-    params.setRelinearizeThreshold(graph.relinearize_threshold)
-    params.relinearizeSkip = graph.relinearize_skip
-    isam = gtsam.ISAM2(params)
+    isam = gtsam.ISAM2(isam2_params(graph_config or GraphConfig()))
     odometry = gtsam.noiseModel.Diagonal.Sigmas(np.array([0.05, 0.05, 0.01]))
     loose = gtsam.noiseModel.Isotropic.Sigma(3, 1.0)
     factors, values = gtsam.NonlinearFactorGraph(), gtsam.Values()

@@ -102,26 +102,21 @@ def _pose_xy(pose, what: str) -> tuple[float, float]:
     return x, y
 
 
-def _anchored_linearise(p, lm_a, anchor, z):
-    """``(e, H_pose, H_l)`` of :func:`linearise` for a landmark kept relative to ``anchor``:
-    the W line ``m = from_anchor(anchor, l)`` and ``H_l = H_m J`` (``J`` the identity but for
-    ``J01``, so only the angle column changes: ``H_m[:, 0] J01 + H_m[:, 1]``)."""
-    if anchor is None:
-        return linearise(p, lm_a, z)
-    m, (j01,) = from_anchor(anchor, lm_a)
-    e, Hp, Hm = linearise(p, m, z)  # p, m, z tuples of floats: line_model's cheapest path
-    Hm[:, 1] += Hm[:, 0] * j01
-    return e, Hp, Hm
-
-
 def _anchored_rows(p, lm_a, anchor, z):
-    """:func:`_anchored_linearise` as the Python lists of :func:`linearise_rows` (the keyframe
-    factor stacks all its lines at once): ``H_l = H_m J``, ``J01`` added to the angle column."""
+    """``(e, H_pose, H_l)`` of :func:`linearise_rows` (Python lists) for a landmark kept
+    relative to ``anchor``: the W line ``m = from_anchor(anchor, l)`` and ``H_l = H_m J``
+    (``J`` the identity but for ``J01``, so only the angle column changes:
+    ``H_m[:, 0] J01 + H_m[:, 1]``). The keyframe factor stacks these for all its lines."""
     if anchor is None:
         return linearise_rows(p, lm_a, z)
     m, (j01,) = from_anchor(anchor, lm_a)
-    e, hp, hm = linearise_rows(p, m, z)
+    e, hp, hm = linearise_rows(p, m, z)  # p, m, z tuples of floats: line_model's cheapest path
     return e, hp, [[hm[0][0], hm[0][1] + hm[0][0] * j01], [hm[1][0], hm[1][1] + hm[1][0] * j01]]
+
+
+def _anchored_linearise(p, lm_a, anchor, z):
+    """:func:`_anchored_rows` as arrays ``(2,)``, ``(2, 3)``, ``(2, 2)`` (one line's factor)."""
+    return tuple(np.array(rows, dtype=float) for rows in _anchored_rows(p, lm_a, anchor, z))
 
 
 def _anchor(anchor, what: str):

@@ -43,23 +43,25 @@ def _pair_is_duplicate(a: np.ndarray, b: np.ndarray, cos_max: float, max_distanc
     return bool(np.all(np.abs((ends - a[0]) @ na) <= max_distance))
 
 
-def duplicate_pairs(segments: np.ndarray, max_angle_deg: float = 10.0, max_distance: float = 3.0) -> int:
-    """Overlapping near-duplicate pairs among ``segments`` (N, 2, 2) (module docstring)."""
+def _duplicates(segments: np.ndarray, max_angle_deg: float, max_distance: float):
+    """The index pairs ``(i, j)``, ``i < j``, of the overlapping near-duplicates (module docstring)."""
     seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
     cos_max = float(np.cos(np.deg2rad(max_angle_deg)))
-    return sum(_pair_is_duplicate(seg[i], seg[j], cos_max, max_distance)
-               for i in range(len(seg)) for j in range(i + 1, len(seg)))
+    return ((i, j) for i in range(len(seg)) for j in range(i + 1, len(seg))
+            if _pair_is_duplicate(seg[i], seg[j], cos_max, max_distance))
+
+
+def duplicate_pairs(segments: np.ndarray, max_angle_deg: float = 10.0, max_distance: float = 3.0) -> int:
+    """Overlapping near-duplicate pairs among ``segments`` (N, 2, 2) (module docstring)."""
+    return sum(1 for _ in _duplicates(segments, max_angle_deg, max_distance))
 
 
 def duplicate_pairs_same_face(segments: np.ndarray, fronts: np.ndarray, max_angle_deg: float = 10.0,
                               max_distance: float = 3.0) -> int:
     """The pairs of :func:`duplicate_pairs` whose front normals ``fronts`` (N,) (W angles)
     point the same way, ``cos(front_a - front_b) > 0``; a NaN front counts as the same way."""
-    seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
     f = np.asarray(fronts, dtype=float)
-    cos_max = float(np.cos(np.deg2rad(max_angle_deg)))
-    return sum(_pair_is_duplicate(seg[i], seg[j], cos_max, max_distance) and not np.cos(f[i] - f[j]) <= 0
-               for i in range(len(seg)) for j in range(i + 1, len(seg)))
+    return sum(1 for i, j in _duplicates(segments, max_angle_deg, max_distance) if not np.cos(f[i] - f[j]) <= 0)
 
 
 def echo_support(segments: np.ndarray, points: np.ndarray, radius: float = 1.0, step: float = 0.25) -> float:
