@@ -52,3 +52,13 @@ def test_landmark_front_goes_into_the_map_and_the_estimate():
     assert "front" not in Landmark(4, np.array([0.0, np.pi / 2]), np.eye(2) * 1e-2, WALL.copy()).to_dict()
     est = Estimate(np.zeros(1), np.zeros((1, 3)), np.eye(3), [lm, Landmark(4, lm.line, lm.cov, WALL.copy())])
     assert np.array_equal(est.landmark_fronts(), [-np.pi / 2, np.nan], equal_nan=True)
+
+
+def test_a_non_finite_front_is_refused():
+    import pytest
+
+    from linegraph.errors import DataError
+
+    for bad in (np.nan, np.inf, 1e9):
+        with pytest.raises(DataError, match="front"):
+            Landmark(0, np.array([0.0, np.pi / 2]), np.eye(2) * 1e-2, WALL.copy(), front=bad)
