@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Iterable, Sequence
+from typing import Iterable, Optional, Sequence
 
 import numpy as np
 
@@ -293,3 +293,32 @@ def segments_to_array(segments: Sequence[Segment]) -> np.ndarray:
     if len(segments) == 0:
         return np.zeros((0, 2, 2))
     return np.stack([s.endpoints() for s in segments])
+
+
+def _unit_direction(seg: np.ndarray) -> np.ndarray:
+    d = seg[1] - seg[0]
+    n = np.linalg.norm(d)
+    return d / n if n > 0 else np.array([1.0, 0.0])
+
+
+def common_part_offsets(a: np.ndarray, b: np.ndarray, max_angle: float) -> Optional[np.ndarray]:
+    """How far segment ``b`` lies from segment ``a``'s line over their common part, or ``None``.
+
+    ``a``, ``b``: (2, 2) endpoints. ``None`` when the angle between them exceeds ``max_angle``
+    (rad) or ``b``'s endpoints projected on ``a``'s direction ``t_a`` leave no common part
+    ``[lo, hi]`` with ``a``'s extent (collinear walls with a gap). Otherwise the distances
+    ``|(q - a_0) . n_a|`` of ``b``'s two points ``q`` at ``lo`` and ``hi``, shape (2,).
+    """
+    ta, tb = _unit_direction(a), _unit_direction(b)
+    if abs(float(ta @ tb)) < float(np.cos(max_angle)):
+        return None
+    na = np.array([-ta[1], ta[0]])
+    sa = sorted(((a - a[0]) @ ta).tolist())
+    sb = (b - a[0]) @ ta
+    lo, hi = max(sa[0], min(sb)), min(sa[1], max(sb))
+    if hi <= lo:
+        return None
+    u = (np.array([lo, hi]) - sb[0]) / (sb[1] - sb[0]) if sb[1] != sb[0] else np.zeros(2)
+    ends = b[0] + u[:, None] * (b[1] - b[0])
+    return np.abs((ends - a[0]) @ na)
+

@@ -20,35 +20,20 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-
-def _direction(seg: np.ndarray) -> np.ndarray:
-    d = seg[1] - seg[0]
-    n = np.linalg.norm(d)
-    return d / n if n > 0 else np.array([1.0, 0.0])
+from linegraph.geometry import common_part_offsets
 
 
-def _pair_is_duplicate(a: np.ndarray, b: np.ndarray, cos_max: float, max_distance: float) -> bool:
-    ta, tb = _direction(a), _direction(b)
-    if abs(float(ta @ tb)) < cos_max:
-        return False
-    na = np.array([-ta[1], ta[0]])
-    sa = sorted(((a - a[0]) @ ta).tolist())
-    sb = (b - a[0]) @ ta
-    lo, hi = max(sa[0], min(sb)), min(sa[1], max(sb))
-    if hi <= lo:
-        return False  # no common part along the line (collinear walls with a gap stay two)
-    # b's points at the two ends of the common part, and their distance to a's line
-    u = (np.array([lo, hi]) - sb[0]) / (sb[1] - sb[0]) if sb[1] != sb[0] else np.zeros(2)
-    ends = b[0] + u[:, None] * (b[1] - b[0])
-    return bool(np.all(np.abs((ends - a[0]) @ na) <= max_distance))
+def _pair_is_duplicate(a: np.ndarray, b: np.ndarray, max_angle: float, max_distance: float) -> bool:
+    off = common_part_offsets(a, b, max_angle)
+    return off is not None and bool(np.all(off <= max_distance))
 
 
 def _duplicates(segments: np.ndarray, max_angle_deg: float, max_distance: float):
     """The index pairs ``(i, j)``, ``i < j``, of the overlapping near-duplicates (module docstring)."""
     seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
-    cos_max = float(np.cos(np.deg2rad(max_angle_deg)))
+    max_angle = float(np.deg2rad(max_angle_deg))
     return ((i, j) for i in range(len(seg)) for j in range(i + 1, len(seg))
-            if _pair_is_duplicate(seg[i], seg[j], cos_max, max_distance))
+            if _pair_is_duplicate(seg[i], seg[j], max_angle, max_distance))
 
 
 def duplicate_pairs(segments: np.ndarray, max_angle_deg: float = 10.0, max_distance: float = 3.0) -> int:
