@@ -24,13 +24,14 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from linegraph.backends.association import (associate, front_normal, mahalanobis, merge_extent,
+from linegraph.backends.association import (associate, front_normal, mahalanobis, mapped_face, merge_extent,
                                             observation_endpoints_world)
 from linegraph.backends.base import (STEP_ERRORS, Backend, PoseBelief, check_heading_growth, initial_covariance,
                                      reported_as, step_error)
 from linegraph.backends.config import BackendConfig
 from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import wrap_angle
+from linegraph.line_model import to_world
 from linegraph.robust import robust_weight
 from linegraph.stream import Control, Estimate, Heading, Landmark, LineObservation, LineScan, stack_poses
 
@@ -302,6 +303,7 @@ class LineFilterSlam(Backend):
         # pi in configurations 2-4, which is what it is kept to show), so it skips the NIS check
         self._max_nis = config.filter.max_nis if self.observation_model == "full" else np.inf
         self._heading_growth = 0.0   # heading variance the odometry added since the last keyframe
+        self.n_absorbed = 0  # unmatched lines dropped on a mapped face (association.absorb)
 
     # -- layout ---------------------------------------------------------------------------
     @property
@@ -398,6 +400,8 @@ class LineFilterSlam(Backend):
                             fronts=np.asarray(self._fronts))
         matched = [(obs, j) for obs, j in zip(scan.lines, matches) if j is not None]
         new = [obs for obs, j in zip(scan.lines, matches) if j is None]
+        if self.config.association.absorb is not None and new and self.landmarks:
+            new = self._off_mapped_faces(pose, new)
         for obs, j in matched:
             if self.config.robust is not None:
                 obs = self._robust_observation(obs, j)
@@ -419,6 +423,20 @@ class LineFilterSlam(Backend):
                                            observation_endpoints_world(self.x[:3], obs)))
             self._fronts.append(front_normal(self.x[:3], line))
             self._notify_line(len(self._times), j, obs, True)
+
+    def _off_mapped_faces(self, pose, observations) -> list:
+        """The observations that lie on no mapped face (``association.absorb``); the others are
+        dropped and counted in ``n_absorbed``."""
+        extents = np.stack([lm.endpoints for lm in self.landmarks])
+        fronts = np.asarray(self._fronts)
+        kept = []
+        for obs in observations:
+            line, _, _ = to_world(pose, obs.z)
+            if mapped_face(observation_endpoints_world(pose, obs), front_normal(pose, line), extents, fronts,
+                           self.config.association.absorb) is None:
+                kept.append(obs)
+        self.n_absorbed += len(observations) - len(kept)
+        return kept
 
     def _after(self) -> str:
         """Where the stream stands, for an error message: the latest keyframe."""

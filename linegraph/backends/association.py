@@ -34,7 +34,7 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 
 from linegraph.backends.config import AssociationConfig
-from linegraph.geometry import interval_gap, project_interval, transform_points, union_intervals
+from linegraph.geometry import common_part_offsets, interval_gap, project_interval, transform_points, union_intervals
 from linegraph.line_model import linearise, residual
 from linegraph.stream import Landmark, LineObservation
 
@@ -113,6 +113,26 @@ def extent_gaps(lines: np.ndarray, endpoints: np.ndarray, world_endpoints: np.nd
     a = endpoints[:, :, 0] * tx[:, None] + endpoints[:, :, 1] * ty[:, None]                  # (C, 2)
     b = world_endpoints[None, :, 0] * tx[:, None] + world_endpoints[None, :, 1] * ty[:, None]  # (C, 2)
     return np.maximum(a.min(axis=1), b.min(axis=1)) - np.minimum(a.max(axis=1), b.max(axis=1))
+
+
+def mapped_face(world_endpoints: np.ndarray, front: float, extents: np.ndarray, fronts: np.ndarray,
+                absorb: tuple[float, float]) -> Optional[int]:
+    """The stored face an unmatched observed segment lies on (``association.absorb``), or None.
+
+    ``world_endpoints`` (2, 2) and ``front`` (its front normal's W angle) describe the observed
+    line; ``extents`` (M, 2, 2) and ``fronts`` (M,) the faces. A face qualifies when it faces
+    the same way, ``cos(front_i - front) > 0``, and the observed segment lies within
+    ``absorb = (angle deg, distance m)`` of its line over their common part
+    (:func:`~linegraph.geometry.common_part_offsets`); of several, the nearest on average.
+    """
+    same = np.flatnonzero(np.cos(np.asarray(fronts, dtype=float) - front) > 0)
+    max_angle, max_distance = float(np.deg2rad(absorb[0])), float(absorb[1])
+    best, best_offset = None, np.inf
+    for i in same:
+        off = common_part_offsets(extents[i], world_endpoints, max_angle)
+        if off is not None and np.all(off <= max_distance) and off.mean() < best_offset:
+            best, best_offset = int(i), float(off.mean())
+    return best
 
 
 #: metres added to ``max_gap`` in the extent pre-gate on stored lines: a stored line lags the

@@ -54,6 +54,13 @@ class AssociationConfig:
     #: metres an observer may stand behind a face's line and still count as in front: the
     #: pose and line uncertainty at a wall seen edge-on (the test is on the estimated pose)
     sided_margin: float = 0.5
+    #: (deg, m) or None: an unmatched line that lies on a mapped face (same facing, within this
+    #: angle, and within this distance of the face's line over their common part) is dropped
+    #: instead of starting a landmark beside it. Off: on the marina it brings the near-duplicate
+    #: pairs to 3 / 12 but costs map sharpness and 0.2 m of mean error, because those lines are
+    #: fits of the wall rotated 4-10 deg from some viewpoints that a landmark of their own
+    #: absorbs (docs/MARINA.md, "Where the duplicates come from")
+    absorb: Optional[tuple[float, float]] = None
 
     def __post_init__(self) -> None:
         if self.method not in ASSOCIATION_METHODS:
@@ -64,6 +71,10 @@ class AssociationConfig:
             raise ConfigError("association.max_gap must be >= 0 and the coarse gates > 0")
         if not self.sided_margin >= 0:
             raise ConfigError(f"association.sided_margin must be >= 0 m, got {self.sided_margin}")
+        if self.absorb is not None and (len(self.absorb) != 2 or not all(0 < float(v) < np.inf for v in self.absorb)
+                                        or not float(self.absorb[0]) < 90):
+            raise ConfigError(f"association.absorb must be None or (angle in (0, 90) deg, distance > 0 m), "
+                              f"got {self.absorb}")
 
     @property
     def threshold(self) -> float:

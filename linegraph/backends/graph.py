@@ -28,7 +28,8 @@ from typing import Optional
 import numpy as np
 
 import linegraph.backends.merging as merging
-from linegraph.backends.association import associate, front_normal, merge_extent, observation_endpoints_world
+from linegraph.backends.association import (associate, front_normal, mapped_face, merge_extent,
+                                            observation_endpoints_world)
 from linegraph.backends.base import (Backend, PoseBelief, check_heading_growth, initial_covariance, reported_as,
                                      step_error)
 from linegraph.backends.config import BackendConfig, GraphConfig
@@ -120,6 +121,7 @@ class _FactorGraphBackend(Backend):
         self._last_pose = self.initial_pose.copy()
         self._last_cov = initial_covariance(config)
         self.n_line_factors = 0
+        self.n_absorbed = 0  # unmatched lines dropped on a mapped face (association.absorb)
         self._lines_to_add: list[tuple[int, int, object]] = []
         self._line_buffer = np.zeros((64, 2))  # every landmark's line, rows 0..M-1 (association's pre-gates)
         self._extent_buffer = np.zeros((64, 2, 2))  # and its endpoints
@@ -225,9 +227,11 @@ class _FactorGraphBackend(Backend):
                             landmark_cov=self._landmark_cov, lines=lines, extents=extents, fronts=fronts,
                             landmark_line=lambda i: self._landmark_line(active[i].id))
         unmatched = []
+        absorb = self.config.association.absorb
         for obs, i in zip(scan.lines, matches):
             if i is None:
-                unmatched.append(obs)
+                if absorb is None or not self._on_mapped_face(pose, obs, extents, fronts, absorb):
+                    unmatched.append(obs)
                 continue
             j = active[i].id
             lm = self.landmarks[j]
@@ -239,6 +243,14 @@ class _FactorGraphBackend(Backend):
                 self._start_landmark(pose, [(self.k, obs)], observation_endpoints_world(pose, obs))
         else:
             self._handle_tentative(pose, pose_cov, unmatched)
+
+    def _on_mapped_face(self, pose, obs, extents, fronts, absorb) -> bool:
+        """Whether ``obs`` lies on a mapped face (``association.absorb``); such a line is dropped, counted in ``n_absorbed``."""
+        line, _, _ = to_world(pose, obs.z)
+        if mapped_face(observation_endpoints_world(pose, obs), front_normal(pose, line), extents, fronts, absorb) is None:
+            return False
+        self.n_absorbed += 1
+        return True
 
     def _add_line_factor(self, k: int, j: int, obs, new: bool) -> None:
         self._lines_to_add.append((k, j, obs))

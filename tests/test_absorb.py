@@ -1,0 +1,74 @@
+"""``association.absorb``: an unmatched line lying on a mapped face is dropped instead of
+starting a near-duplicate landmark; a parallel wall farther off, the face's back and a
+collinear wall past a gap still start landmarks of their own."""
+
+import numpy as np
+import pytest
+
+from linegraph.backends import AssociationConfig, BackendConfig, make_backend
+from linegraph.backends.association import front_normal, mapped_face
+from linegraph.errors import ConfigError
+from linegraph.geometry import common_part_offsets
+from linegraph.sim.line_sensor import LineSensorConfig, observe_lines
+from linegraph.stream import Control, LineScan
+
+FACE = np.array([[0.0, 4.0], [20.0, 4.0]])               # y = 4, seen from y = 0
+FRONT = front_normal((0.0, 0.0, 0.0), (4.0, np.pi / 2))  # its normal towards the observer
+
+
+def test_common_part_offsets():
+    tilted = np.array([[5.0, 4.3], [12.0, 3.6]])  # 5.7 deg off the face, crossing it
+    assert common_part_offsets(FACE, tilted, np.deg2rad(10)) == pytest.approx([0.3, 0.4])
+    assert common_part_offsets(FACE, tilted, np.deg2rad(5)) is None          # beyond the angle
+    assert common_part_offsets(FACE, np.array([[25.0, 4.0], [30.0, 4.0]]), np.deg2rad(10)) is None  # a gap
+    # only the common part counts: a segment running past the face's end is judged on 15..20
+    long = np.array([[15.0, 4.0], [40.0, 6.5]])
+    assert common_part_offsets(FACE, long, np.deg2rad(10)) == pytest.approx([0.0, 0.5])
+
+
+def test_mapped_face_finds_the_face_a_line_lies_on():
+    extents, fronts = FACE[None], np.array([FRONT])
+    tilted = np.array([[5.0, 4.3], [12.0, 3.6]])
+    assert mapped_face(tilted, FRONT, extents, fronts, (10.0, 3.0)) == 0
+    assert mapped_face(tilted + [0.0, 6.0], FRONT, extents, fronts, (10.0, 3.0)) is None  # a wall 6 m behind
+    assert mapped_face(tilted, FRONT + np.pi, extents, fronts, (10.0, 3.0)) is None      # the face's back
+    # of two faces it lies on, the nearer one
+    two = np.stack([FACE, FACE + [0.0, 1.0]])
+    assert mapped_face(tilted + [0.0, 0.9], FRONT, two, np.array([FRONT, FRONT]), (10.0, 3.0)) == 1
+    assert mapped_face(tilted, FRONT, np.zeros((0, 2, 2)), np.zeros(0), (10.0, 3.0)) is None
+
+
+def _run(walls, absorb, backend, steps=30, seed=0):
+    """Driving along x at 0.5 m/s past ``walls``, a frame a second, with a gate so tight
+    (alpha = 1e-4) that almost every sighting fails it."""
+    rng = np.random.default_rng(seed)
+    be = make_backend(backend, BackendConfig(association=AssociationConfig(alpha=1e-4, absorb=absorb)),
+                      (0.0, 0.0, 0.0))
+    sensor = LineSensorConfig(max_range=15.0, fov=np.deg2rad(170), sigma_rho=0.02, sigma_theta=np.deg2rad(0.5))
+    Q = np.diag([0.01 ** 2, 0.01 ** 2, 0.002 ** 2])
+    for k in range(1, steps + 1):
+        be.predict(Control(float(k), 1.0, np.array([0.5, 0.0, 0.0]), Q))
+        obs, _ = observe_lines((0.5 * k, 0.0, 0.0), np.asarray(walls, float), sensor, rng)
+        be.update(LineScan(float(k), tuple(obs)))
+    return be, be.finish()
+
+
+@pytest.mark.parametrize("backend", ["isam2", "ekf"])
+def test_absorb_keeps_one_landmark_per_face_and_the_wall_behind(backend):
+    # a step in a quay: y = 4 up to x = 12, y = 10 beyond it, 6 m behind (beyond absorb's 3 m)
+    walls = [[[-5.0, 4.0], [12.0, 4.0]], [[8.0, 10.0], [30.0, 10.0]]]
+    _, loose = _run(walls, None, backend)
+    be, est = _run(walls, (10.0, 3.0), backend)
+    ys = lambda e: np.array([lm.line[0] * np.sin(lm.line[1]) for lm in e.landmarks])  # noqa: E731
+    # the tight gate starts a landmark at almost every sighting; absorbed, a face keeps one or
+    # two (a piece seen ahead of the mapped extent has no common part with it, merging's case)
+    assert np.sum(np.abs(ys(loose) - 4) < 0.5) > 5 and np.sum(np.abs(ys(loose) - 10) < 0.5) > 5
+    assert 1 <= np.sum(np.abs(ys(est) - 4) < 0.5) <= 2 and 1 <= np.sum(np.abs(ys(est) - 10) < 0.5) <= 2
+    assert len(est.landmarks) <= 4 and be.n_absorbed > 20
+
+
+def test_absorb_is_validated():
+    for bad in [(0.0, 3.0), (10.0, 0.0), (90.0, 3.0), (10.0, np.inf), (10.0,)]:
+        with pytest.raises(ConfigError):
+            AssociationConfig(absorb=bad)
+
