@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from linegraph.errors import ConfigError
+from linegraph.errors import ConfigError, DataError
 from linegraph.frontend import extract_lines
 from linegraph.frontend.msis_hough import MsisHoughParams, floored_tls_covariance, signed_tls_line
 from linegraph.geometry import angle_diff
@@ -104,3 +104,46 @@ def test_covariance_of_an_exact_line_is_the_floors_and_flips_with_the_canonical_
     (ln,) = extract_lines(*_polar(p), method="msis_hough", xy=p, min_points=40, min_votes=40)
     assert ln.rho == pytest.approx(10.0) and abs(angle_diff(ln.theta, np.pi)) < 1e-9
     np.testing.assert_allclose(ln.cov, R * [[1, -1], [-1, 1]], rtol=1e-9)
+
+
+def _pinged_wall_and_streak(rng):
+    """A wall x = 20 seen by 40 pings (1.8-deg steps, each ping one echo 0.5 m deep at the face)
+    and, at bearing 130 deg, one ping whose echo is a 9 m radial streak (the smear of one beam):
+    ``(points, ping labels)``."""
+    pts, labels = [], []
+    for i, b in enumerate(np.deg2rad(np.arange(-35.0, 35.0, 1.8))):
+        r = 20.0 / np.cos(b) + rng.uniform(0.0, 0.5, 3)
+        pts.append(np.column_stack([r * np.cos(b), r * np.sin(b)]))
+        labels.append(np.full(3, i))
+    b, r = np.deg2rad(130.0), np.linspace(15.0, 24.0, 90)
+    pts.append(np.column_stack([r * np.cos(b), r * np.sin(b)]))
+    labels.append(np.full(90, 999))
+    return np.vstack(pts), np.concatenate(labels)
+
+
+def test_a_single_pings_streak_is_not_a_wall_when_pings_are_counted():
+    q, pings = _pinged_wall_and_streak(np.random.default_rng(3))
+    kw = dict(method="msis_hough", xy=q, min_points=40, min_votes=40, min_length=6.0)
+    every = extract_lines(*_polar(q), **kw)
+    assert len(every) == 2  # the streak passes every point-count rule: 90 echoes over 9 m
+    counted = extract_lines(*_polar(q), pings=pings, **kw)
+    assert sorted(ln.n_beams for ln in counted) == [1, 39]  # n_beams counts pings
+    walls = extract_lines(*_polar(q), pings=pings, min_pings=4, **kw)
+    assert len(walls) == 1 and walls[0].rho == pytest.approx(20.25, abs=0.3) and abs(walls[0].theta) < 0.02
+    # the labels follow their points through the extractor's sort by bearing
+    order = np.random.default_rng(4).permutation(len(q))
+    shuffled = extract_lines(*_polar(q[order]), xy=q[order], pings=pings[order], min_pings=4,
+                             **{k: v for k, v in kw.items() if k != "xy"})
+    assert len(shuffled) == 1 and shuffled[0].rho == pytest.approx(walls[0].rho)
+
+
+def test_ping_labels_are_checked():
+    q, pings = _pinged_wall_and_streak(np.random.default_rng(3))
+    with pytest.raises(DataError, match="one label per point"):
+        extract_lines(*_polar(q), method="msis_hough", xy=q, pings=pings[:-1])
+    with pytest.raises(DataError, match="integer labels"):
+        extract_lines(*_polar(q), method="msis_hough", xy=q, pings=pings + 0.5)
+    with pytest.raises(ConfigError, match="msis_hough"):
+        extract_lines(*_polar(q), method="split_merge", pings=pings)
+    with pytest.raises(ConfigError):
+        MsisHoughParams(min_pings=-1)

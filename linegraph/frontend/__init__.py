@@ -139,7 +139,19 @@ def _validate_xy(xy, b: np.ndarray, r: np.ndarray) -> np.ndarray:
     return xy
 
 
-def _run(method: str, bearings, ranges, intensities, xy, params: dict):
+def _ping_labels(pings, ranges, max_range: float) -> np.ndarray:
+    """``pings`` as a flat integer array, one label per point, checked; the labels of the points
+    ``_validate`` keeps (``ranges <= max_range``)."""
+    r = _flat("ranges", ranges)
+    p = _flat("pings", pings)
+    if p.shape != r.shape:
+        raise DataError(f"extract_lines: pings must have one label per point ({p.size} vs {r.size})")
+    if not (np.all(np.isfinite(p)) and np.all(p == np.round(p))):
+        raise DataError("extract_lines: pings must be integer labels (the ping each echo came from)")
+    return p[r <= max_range].astype(np.int64)
+
+
+def _run(method: str, bearings, ranges, intensities, xy, params: dict, pings=None):
     """Build the method's parameters, check the input against them, build the points and
     call the method."""
     from linegraph.frontend.fitting import LineParams, make_points
@@ -152,7 +164,18 @@ def _run(method: str, bearings, ranges, intensities, xy, params: dict):
         cfg = MsisHoughParams(**params)
         # an MSIS turn's echoes beyond the configured range are left out (documented there)
         b, r, w, xy = _validate(bearings, ranges, None, xy, cfg.max_range, "drop")
-        return [] if len(r) < 2 else msis_hough(make_points(b, r, None, xy), cfg)
+        if len(r) < 2:
+            return []
+        labels = None
+        if pings is not None:
+            labels = _ping_labels(pings, ranges, cfg.max_range)
+            # sorted here as make_points would sort, so the labels stay with their points
+            order = np.argsort(b, kind="stable")
+            b, r, labels = b[order], r[order], labels[order]
+            xy = None if xy is None else xy[order]
+        return msis_hough(make_points(b, r, None, xy), cfg, labels)
+    if pings is not None:
+        raise ConfigError(f"extract_lines: pings are for method='msis_hough', not {method!r}")
     line_params = LineParams(**{k: params.pop(k) for k in list(params) if k in _SHARED})
     b, r, w, xy = _validate(bearings, ranges, intensities, xy, line_params.max_range, "refuse")
     if len(r) < 2:
@@ -166,7 +189,7 @@ def _run(method: str, bearings, ranges, intensities, xy, params: dict):
     return fn(make_points(b, r, w, xy), params=line_params, **params)
 
 
-def extract_lines(bearings, ranges, intensities=None, method: str = "split_merge", *, xy=None,
+def extract_lines(bearings, ranges, intensities=None, method: str = "split_merge", *, xy=None, pings=None,
                   **params) -> list["ExtractedLine"]:
     """Line segments from sonar returns given as flat polar arrays (head frame).
 
@@ -190,7 +213,9 @@ def extract_lines(bearings, ranges, intensities=None, method: str = "split_merge
     defaults tuned for MB2250-like scans (1 cm bins, 0.18 deg beams, <= 10 m). For
     ``"msis_hough"`` the fields of :class:`~linegraph.frontend.msis_hough.MsisHoughParams`
     (its own ``min_points``, ``min_length``, ``max_gap``, covariance floors...; defaults of the
-    marina log's 50-m Miniking), no intensities.
+    marina log's 50-m Miniking), no intensities; ``pings`` (optional, ``(N,)`` integer labels)
+    says which ping each echo came from, so that a line's ``n_beams`` counts pings and
+    ``min_pings`` can require several (motion-compensated echoes no longer share a bearing).
 
     ``max_range`` bounds the data: the multibeam methods refuse returns beyond
     ``LineParams.max_range`` (100 m by default; pass the sensor's), ``"msis_hough"`` leaves out
@@ -210,7 +235,7 @@ def extract_lines(bearings, ranges, intensities=None, method: str = "split_merge
     if method not in METHODS:
         raise ConfigError(f"extract_lines: unknown method {method!r}; use one of {METHODS}")
     try:
-        return _run(method, bearings, ranges, intensities, xy, dict(params))
+        return _run(method, bearings, ranges, intensities, xy, dict(params), pings)
     except TypeError as exc:  # an unknown keyword: say which method rejected it
         if "unexpected keyword" in str(exc):
             raise ConfigError(f"{method}: {exc}") from None

@@ -67,6 +67,11 @@ class MsisHoughParams:
     #: gate, chi2(2) truncated there has 1.90 (docs/MARINA.md item 4)
     sigma_rho_min: float = 0.40
     sigma_theta_min_deg: float = 1.8
+    #: distinct pings a kept segment needs (counted when the caller gives each echo's ping,
+    #: else distinct bearings); 0: any. One ping's echo of a wall is a radial streak metres
+    #: long, which the Hough can take for a wall at some viewpoints (docs/MARINA.md, "Where
+    #: the duplicates come from"); 4 removes those, but costs the marina's second half 0.3 m
+    min_pings: int = 0
 
     def __post_init__(self) -> None:
         positive = dict(max_range=self.max_range, rho_cell=self.rho_cell, theta_cell_deg=self.theta_cell_deg,
@@ -74,7 +79,7 @@ class MsisHoughParams:
         bad = [k for k, v in positive.items() if not 0 < v < np.inf]
         if self.consume is not None and not 0 <= self.consume < np.inf:
             bad.append("consume")
-        bad += [k for k in ("min_length", "sigma_rho_min", "sigma_theta_min_deg", "max_lines", "min_votes")
+        bad += [k for k in ("min_length", "sigma_rho_min", "sigma_theta_min_deg", "max_lines", "min_votes", "min_pings")
                 if not 0 <= getattr(self, k) < np.inf]
         if not self.max_range <= MAX_RANGE:
             bad.append(f"max_range (at most {MAX_RANGE:g} m, linegraph.limits.MAX_RANGE)")
@@ -171,15 +176,18 @@ def _segment_line(p: np.ndarray, beams: np.ndarray, params: MsisHoughParams) -> 
     return ExtractedLine(seg, R, len(p), int(np.unique(beams).size), residual)
 
 
-def msis_hough(points: Points, params: MsisHoughParams = MsisHoughParams()) -> list[ExtractedLine]:
+def msis_hough(points: Points, params: MsisHoughParams = MsisHoughParams(),
+               pings: np.ndarray | None = None) -> list[ExtractedLine]:
     """Wall lines of one MSIS turn (module docstring), in the order found (strongest first).
 
     ``points``: built and validated by ``extract_lines``; unweighted (every echo counts the
-    same). Points beyond ``max_range`` are dropped first.
+    same). Points beyond ``max_range`` are dropped first. ``pings`` (P,): each point's ping
+    label, in ``points``' order; a segment's ``n_beams`` then counts its pings, and one of
+    fewer than ``min_pings`` is not kept.
     """
     keep = points.range <= params.max_range
     pts = np.column_stack([points.x, points.y])[keep]
-    beam = points.beam[keep]
+    beam = (points.beam if pings is None else np.asarray(pings))[keep]
     if len(pts) < params.min_points:
         return []
     flat, acc, thetas, n_rho = _votes(pts, params)
@@ -214,5 +222,7 @@ def msis_hough(points: Points, params: MsisHoughParams = MsisHoughParams()) -> l
             # a run shorter than a micrometre (coincident points) has no direction: no wall
             if len(run) < params.min_points or s[run[-1]] - s[run[0]] < max(params.min_length, 1e-6):
                 continue
-            out.append(_segment_line(pts[run], beam[run], params))
+            line = _segment_line(pts[run], beam[run], params)
+            if line.n_beams >= params.min_pings:
+                out.append(line)
     return out

@@ -33,11 +33,12 @@ from linegraph.stream import LineObservation, LineScan
 from linegraph.vehicle.config import SonarConfig
 
 
-def point_lines(t: float, xy: np.ndarray, params: MsisHoughParams) -> LineScan:
-    """Vehicle-frame points ``xy`` (P, 2) of one sector or cloud as a :class:`LineScan` (point Hough)."""
+def point_lines(t: float, xy: np.ndarray, params: MsisHoughParams, pings: Optional[np.ndarray] = None) -> LineScan:
+    """Vehicle-frame points ``xy`` (P, 2) of one sector or cloud as a :class:`LineScan` (point
+    Hough); ``pings`` (P,): the ping each point came from, when known (``params.min_pings``)."""
     b = np.arctan2(xy[:, 1], xy[:, 0])
     r = np.hypot(xy[:, 0], xy[:, 1])
-    lines = extract_lines(b, r, method="msis_hough", xy=xy, **asdict(params))
+    lines = extract_lines(b, r, method="msis_hough", xy=xy, pings=pings, **asdict(params))
     return LineScan(float(t), tuple(LineObservation.from_segment(ln.segment, ln.cov) for ln in lines))
 
 
@@ -118,7 +119,8 @@ class SonarFrontend:
             return self._count(len(q), LineScan(t_ref))
         poses = self.pose_at(np.append(t, t_ref))  # the pings' poses and the last ping's, at once
         qc = compensate(q, poses[:-1], poses[-1])
-        return self._count(len(qc), point_lines(t_ref, qc, self.msis_params()))
+        labels = np.concatenate([np.full(len(p), i) for i, (_, p) in enumerate(pings)])
+        return self._count(len(qc), point_lines(t_ref, qc, self.msis_params(), labels))
 
     def msis_params(self) -> MsisHoughParams:
         """The point Hough's settings for these pings: with ``auto_thresholds`` the covariance
