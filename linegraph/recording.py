@@ -43,8 +43,9 @@ class Truth:
 class Evaluation:
     """How a run is scored against its truth: the XY error after a rigid 2D fit over the
     first ``align_window`` s of the estimate (None: no fit, both start in the same frame);
-    with ``split_at`` the errors of the estimates from ``split_at`` s after the first one on
-    are reported apart as well (the marina's second half, which no parameter choice looked at)."""
+    with ``split_at`` the errors of the estimates before ``split_at`` s after the first one
+    and from then on are reported apart as well (the marina's first half, which a parameter
+    choice may look at, and its second half, which none did)."""
 
     align_window: Optional[float] = None
     split_at: Optional[float] = None

@@ -411,3 +411,18 @@ def test_a_non_finite_state_never_passes_the_keyframe_check(seed, n_landmarks, w
         P[where % n, where % n] = bad
     with pytest.raises(DataError, match="non-finite"):
         checked_state(x, P)
+
+
+def test_score_splits_into_first_and_second_half():
+    from linegraph.pipeline.evaluate import score
+    from linegraph.recording import Evaluation, Truth
+
+    t = np.arange(10.0)
+    truth = Truth(t, np.zeros((10, 3)))
+    est = np.zeros((10, 3))
+    est[:, 0] = np.where(t < 5, 1.0, 3.0)  # 1 m off before t = 5 s, 3 m from then on
+    stats = score(t, est, truth, Evaluation(split_at=5.0)).stats
+    assert stats["xy_error_first_half_mean"] == pytest.approx(1.0)
+    assert stats["xy_error_second_half_mean"] == pytest.approx(3.0)
+    assert stats["xy_error_mean"] == pytest.approx(2.0)
+    assert "xy_error_first_half_mean" not in score(t, est, truth, Evaluation()).stats

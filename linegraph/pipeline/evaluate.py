@@ -6,7 +6,8 @@ the rotation ``R`` and translation ``t`` minimising ``sum |R p_i + t - g_i|^2`` 
 estimates with ``t_i - t_0 <= W`` (Kabsch, 2D) are applied to the whole trajectory, so drift
 after the window shows in full; with ``None`` the estimate and the truth share their frame
 (the simulator's) and no fit hides anything. Statistics (mean, STD, max, RMSE, final) are over
-all estimates, and with ``split_at`` also over those from ``split_at`` s on (``*_second_half``).
+all estimates, and with ``split_at`` also over those before ``split_at`` s (``*_first_half``) and
+from it on (``*_second_half``).
 """
 
 from __future__ import annotations
@@ -131,4 +132,7 @@ def score(times: np.ndarray, poses: np.ndarray, truth: Truth, evaluation: Evalua
         late = times - times[0] >= evaluation.split_at
         if late.any():
             stats.update(error_stats(err[late], f"{prefix}_second_half"))
+        if (~late).any():
+            # the part a DGPS-guided choice may look at (docs/MARINA.md, the fair protocol)
+            stats.update(error_stats(err[~late], f"{prefix}_first_half"))
     return Score(aligned, g, err, stats, R, t, n_fit)
