@@ -56,10 +56,10 @@ class AssociationConfig:
     sided_margin: float = 0.5
     #: (deg, m) or None: an unmatched line that lies on a mapped face (same facing, within this
     #: angle, and within this distance of the face's line over their common part) is dropped
-    #: instead of starting a landmark beside it. Off: on the marina it brings the near-duplicate
-    #: pairs to 3 / 12 but costs map sharpness and 0.2 m of mean error, because those lines are
-    #: fits of the wall rotated 4-10 deg from some viewpoints that a landmark of their own
-    #: absorbs (docs/MARINA.md, "Where the duplicates come from")
+    #: instead of starting a landmark beside it. Off: on the marina [15, 5] brings the
+    #: near-duplicate pairs from 17 / 45 to 3 / 12 but the map gets less sharp (9.5641 -> 9.5721)
+    #: and the short pieces it drops were constraining the channel's along-track position
+    #: (docs/MARINA.md, "Where the duplicates come from")
     absorb: Optional[tuple[float, float]] = None
 
     def __post_init__(self) -> None:

@@ -69,8 +69,9 @@ class MsisHoughParams:
     sigma_theta_min_deg: float = 1.8
     #: distinct pings a kept segment needs (counted when the caller gives each echo's ping,
     #: else distinct bearings); 0: any. One ping's echo of a wall is a radial streak metres
-    #: long, which the Hough can take for a wall at some viewpoints (docs/MARINA.md, "Where
-    #: the duplicates come from"); 4 removes those, but costs the marina's second half 0.3 m
+    #: long, which the Hough can take for a wall where few pings reach it. On the marina 4
+    #: halves the landmarks at equal iSAM2 map entropy, but the filters' maps get less sharp
+    #: (docs/MARINA.md, "Where the duplicates come from"), so 0
     min_pings: int = 0
 
     def __post_init__(self) -> None:
