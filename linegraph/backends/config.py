@@ -58,8 +58,8 @@ class AssociationConfig:
     #: angle, and within this distance of the face's line over their common part) is dropped
     #: instead of starting a landmark beside it. Off: on the marina [15, 5] brings the
     #: near-duplicate pairs from 17 / 45 to 3 / 12 but the map gets less sharp (9.5641 -> 9.5721)
-    #: and the short pieces it drops were constraining the channel's along-track position
-    #: (docs/MARINA.md, "Where the duplicates come from")
+    #: and the error across the channel grows: the short pieces it drops were holding the
+    #: shape of the channel's map (docs/MARINA.md, "Where the duplicates come from")
     absorb: Optional[tuple[float, float]] = None
 
     def __post_init__(self) -> None:

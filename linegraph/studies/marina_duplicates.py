@@ -16,7 +16,9 @@ and prints, for each overlapping same-face near-duplicate pair of the final map 
 
 Then, for the most-observed landmarks, how straight each face is: the perpendicular offset
 of its lines' midpoints (placed with the estimate) from its line, spread overall and the
-worst mean over eighths of its length (a kinked wall shows a large one). DGPS is not read.
+worst mean over eighths of its length (a kinked wall shows a large one). DGPS is not read,
+except with ``--channel DX,DY``: then, read afterwards, the rms of the XY error (after the
+job's fit) along and across that direction (the channel's, east/north metres), per half.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from linegraph.backends import BackendObserver
-from linegraph.commandline import command_config, command_parser
+from linegraph.commandline import command_config, command_parser, float_list
 from linegraph.geometry import transform_points, wrap_angle
 from linegraph.jobs.marina import MarinaJobConfig, run_marina
 from linegraph.line_model import to_world
@@ -140,9 +142,24 @@ def pair_figure(path, log: ObservationLog, estimate, stream, pairs: Sequence[tup
     plt.close(fig)
 
 
+def channel_rows(score, times: np.ndarray, direction: Sequence[float], split_at: float) -> list[str]:
+    """RMS of the error along and across ``direction`` before and after ``split_at`` s (module docstring)."""
+    d = np.asarray(direction, dtype=float)
+    d = d / np.linalg.norm(d)
+    e = score.aligned[:, :2] - score.truth_at[:, :2]
+    late = np.asarray(times) - times[0] >= split_at
+    rows = []
+    for name, part in (("first half", ~late), ("second half", late)):
+        along, across = e[part] @ d, e[part] @ np.array([-d[1], d[0]])
+        rows.append(f"{name}: rms along {np.sqrt(np.mean(along ** 2)):.2f} m, across {np.sqrt(np.mean(across ** 2)):.2f} m")
+    return rows
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Print the duplicate pairs of a marina run (module docstring); ``--set`` / ``--config`` as ``linegraph marina``."""
     p = command_parser("python -m linegraph.studies.marina_duplicates", __doc__.split("\n\n")[0], MarinaJobConfig)
+    p.add_argument("--channel", default=None, metavar="DX,DY", type=float_list,
+                   help="also print the DGPS error along and across this direction, per half")
     p.add_argument("--figure", default=None, metavar="PNG",
                    help="draw the four most rotated pairs (pair_figure)")
     args = p.parse_args(argv)
@@ -155,6 +172,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print("\n".join(rows))
     print("straightness of the most-observed faces:")
     print("\n".join(straightness_rows(log, res.run.estimate)))
+    if args.channel is not None:
+        print(f"DGPS, read afterwards (channel direction {args.channel}):")
+        print("\n".join(channel_rows(res.score, res.run.estimate.times, args.channel,
+                                      cfg.marina.split_at)))
     if args.figure:
         stream = build_stream(load_data(cfg.data), cfg.marina)
         pair_figure(args.figure, log, res.run.estimate, stream, [(b, s) for b, s, _ in sorted(pair_ids, key=lambda p: -abs(p[2]))[:4]])
