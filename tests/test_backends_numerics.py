@@ -426,3 +426,19 @@ def test_score_splits_into_first_and_second_half():
     assert stats["xy_error_second_half_mean"] == pytest.approx(3.0)
     assert stats["xy_error_mean"] == pytest.approx(2.0)
     assert "xy_error_first_half_mean" not in score(t, est, truth, Evaluation()).stats
+
+
+def test_score_full_fit_removes_the_rotation_a_short_window_leaves():
+    from linegraph.pipeline.evaluate import score
+    from linegraph.recording import Evaluation, Truth
+
+    t = np.arange(50.0)
+    truth = np.column_stack([t, np.zeros(50), np.zeros(50)])  # 1 m/s along x
+    a = np.deg2rad(2.0)
+    est = truth.copy()
+    est[:, 0], est[:, 1] = np.cos(a) * t, np.sin(a) * t      # the same path, turned 2 deg
+    est[:3, 1] += [-0.1, 0.0, 0.1]                             # noise that turns the short window
+    stats = score(t, est, Truth(t, truth), Evaluation(align_window=2.0)).stats
+    assert stats["xy_error_max"] > 1.0                         # the window's fit misses the turn
+    assert stats["xy_error_full_fit_max"] < 0.15               # a fit over everything finds it (0.1: the noise)
+    assert "xy_error_full_fit_mean" not in score(t, est, Truth(t, truth), Evaluation()).stats

@@ -7,7 +7,9 @@ estimates with ``t_i - t_0 <= W`` (Kabsch, 2D) are applied to the whole trajecto
 after the window shows in full; with ``None`` the estimate and the truth share their frame
 (the simulator's) and no fit hides anything. Statistics (mean, STD, max, RMSE, final) are over
 all estimates, and with ``split_at`` also over those before ``split_at`` s (``*_first_half``) and
-from it on (``*_second_half``).
+from it on (``*_second_half``). With a window, the same statistics after a fit over the whole
+trajectory are reported beside them (``*_full_fit``, what ``evo_ape --align`` computes): the
+shape of the trajectory without the rotation that a short first window's fit carries to the far end.
 """
 
 from __future__ import annotations
@@ -128,6 +130,12 @@ def score(times: np.ndarray, poses: np.ndarray, truth: Truth, evaluation: Evalua
     g = interpolate_poses(times, truth.times, truth.poses)
     err = np.hypot(aligned[:, 0] - g[:, 0], aligned[:, 1] - g[:, 1])
     stats = error_stats(err, prefix)
+    if evaluation.align_window is not None and len(times) >= 2:
+        # a fit over the whole trajectory, as evo_ape --align makes it: the trajectory's shape
+        # without the heading error the first window's fit carries to the far end
+        R_all, t_all = align_rigid_2d(poses, g)
+        whole = apply_rigid_2d(R_all, t_all, poses)
+        stats.update(error_stats(np.hypot(whole[:, 0] - g[:, 0], whole[:, 1] - g[:, 1]), f"{prefix}_full_fit"))
     if evaluation.split_at is not None:
         late = times - times[0] >= evaluation.split_at
         if late.any():
