@@ -28,7 +28,7 @@ def _pair_is_duplicate(a: np.ndarray, b: np.ndarray, max_angle: float, max_dista
     return off is not None and bool(np.all(off <= max_distance))
 
 
-def _duplicates(segments: np.ndarray, max_angle_deg: float, max_distance: float):
+def duplicate_index_pairs(segments: np.ndarray, max_angle_deg: float, max_distance: float):
     """The index pairs ``(i, j)``, ``i < j``, of the overlapping near-duplicates (module docstring)."""
     seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
     max_angle = float(np.deg2rad(max_angle_deg))
@@ -38,7 +38,7 @@ def _duplicates(segments: np.ndarray, max_angle_deg: float, max_distance: float)
 
 def duplicate_pairs(segments: np.ndarray, max_angle_deg: float = 10.0, max_distance: float = 3.0) -> int:
     """Overlapping near-duplicate pairs among ``segments`` (N, 2, 2) (module docstring)."""
-    return sum(1 for _ in _duplicates(segments, max_angle_deg, max_distance))
+    return sum(1 for _ in duplicate_index_pairs(segments, max_angle_deg, max_distance))
 
 
 def duplicate_pairs_same_face(segments: np.ndarray, fronts: np.ndarray, max_angle_deg: float = 10.0,
@@ -46,7 +46,7 @@ def duplicate_pairs_same_face(segments: np.ndarray, fronts: np.ndarray, max_angl
     """The pairs of :func:`duplicate_pairs` whose front normals ``fronts`` (N,) (W angles)
     point the same way, ``cos(front_a - front_b) > 0``; a NaN front counts as the same way."""
     f = np.asarray(fronts, dtype=float)
-    return sum(1 for i, j in _duplicates(segments, max_angle_deg, max_distance) if not np.cos(f[i] - f[j]) <= 0)
+    return sum(1 for i, j in duplicate_index_pairs(segments, max_angle_deg, max_distance) if not np.cos(f[i] - f[j]) <= 0)
 
 
 def echo_support(segments: np.ndarray, points: np.ndarray, radius: float = 1.0, step: float = 0.25) -> float:

@@ -32,7 +32,7 @@ from linegraph.commandline import command_config, command_parser, float_list
 from linegraph.geometry import transform_points, wrap_angle
 from linegraph.jobs.marina import MarinaJobConfig, run_marina
 from linegraph.line_model import to_world
-from linegraph.mapping.quality import _duplicates
+from linegraph.mapping.quality import duplicate_index_pairs
 from linegraph.marina.consistency import keyframe_cloud_pairs
 from linegraph.marina.source import build_stream, load_data
 from linegraph.plotting import pyplot
@@ -78,7 +78,7 @@ def pair_rows(log: ObservationLog, estimate) -> tuple[list[str], list[tuple[int,
         by_lm.setdefault(log.root(j), []).append((k, obs))
         by_kf.setdefault(k, []).append((log.root(j), obs))
     rows, pair_ids = [], []
-    for a, b in _duplicates(segs, 10.0, 3.0):
+    for a, b in duplicate_index_pairs(segs, 10.0, 3.0):
         if np.cos(fronts[a] - fronts[b]) <= 0:
             continue
         big, small = sorted((lms[ids[a]], lms[ids[b]]), key=lambda lm: -lm.n_obs)
