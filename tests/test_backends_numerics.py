@@ -442,3 +442,14 @@ def test_score_full_fit_removes_the_rotation_a_short_window_leaves():
     assert stats["xy_error_max"] > 1.0                         # the window's fit misses the turn
     assert stats["xy_error_full_fit_max"] < 0.15               # a fit over everything finds it (0.1: the noise)
     assert "xy_error_full_fit_mean" not in score(t, est, Truth(t, truth), Evaluation()).stats
+
+
+def test_fit_rotation_sd_is_residual_over_spread():
+    from linegraph.pipeline.evaluate import fit_rotation_sd_deg
+
+    g = np.array([[-10.0, 0.0], [10.0, 0.0], [0.0, -10.0], [0.0, 10.0]])
+    e = np.array([[0.5, 0.5], [-0.5, -0.5], [0.5, -0.5], [-0.5, 0.5]])  # 0.5 m per axis
+    sd = fit_rotation_sd_deg(g + e, g, np.ones(4, bool))
+    assert sd == pytest.approx(np.degrees(0.5 / np.sqrt(400.0)))
+    assert fit_rotation_sd_deg(g, g, np.ones(4, bool)) == 0.0
+    assert fit_rotation_sd_deg(g[:1], g[:1], np.ones(1, bool)) == float("inf")

@@ -90,6 +90,18 @@ def fit_mask(times: np.ndarray, window: float) -> np.ndarray:
     return times - times[0] <= window
 
 
+def fit_rotation_sd_deg(aligned: np.ndarray, truth_at: np.ndarray, mask: np.ndarray) -> float:
+    """How well the rigid fit over ``mask`` pins the rotation (deg): with the fit's residuals
+    ``e_i`` (per axis ``s^2 = sum |e_i|^2 / 2n``) and the truth's spread about its centroid ``c``,
+    ``sd(phi) = s / sqrt(sum |g_i - c|^2)``. A lower bound: the residuals of a drifting estimate
+    are correlated along the path. At a distance ``d`` from ``c`` it moves a point by ``d sd(phi)``."""
+    g = truth_at[mask, :2]
+    e = aligned[mask, :2] - g
+    spread = float(np.sum((g - g.mean(0)) ** 2))
+    s = float(np.sqrt(np.sum(e ** 2) / (2 * max(len(g), 1))))
+    return float(np.degrees(s / np.sqrt(spread))) if spread > 0 else float("inf")
+
+
 def align_first_window(times: np.ndarray, poses: np.ndarray, gt_t: np.ndarray, gt: np.ndarray,
                        window: float = 300.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rigid fit of ``poses`` onto truth over ``t - times[0] <= window``; returns
@@ -130,6 +142,8 @@ def score(times: np.ndarray, poses: np.ndarray, truth: Truth, evaluation: Evalua
     g = interpolate_poses(times, truth.times, truth.poses)
     err = np.hypot(aligned[:, 0] - g[:, 0], aligned[:, 1] - g[:, 1])
     stats = error_stats(err, prefix)
+    if evaluation.align_window is not None:
+        stats[f"{prefix}_align_rotation_sd_deg"] = fit_rotation_sd_deg(aligned, g, fit_mask(times, evaluation.align_window))
     if evaluation.align_window is not None and len(times) >= 2:
         # a fit over the whole trajectory, as evo_ape --align makes it: the trajectory's shape
         # without the heading error the first window's fit carries to the far end
