@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from linegraph.attention.information import (InformationPolicy, information_gain, landmark_information,
-                                             pan_candidates, segment_distance, visible_lengths)
+                                             pan_candidates, segment_distance)
+from linegraph.attention.local_map import visible_lengths
 from linegraph.errors import ConfigError, DataError
 from linegraph.stream import Landmark
 

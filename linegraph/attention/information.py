@@ -74,6 +74,7 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 
 from linegraph.attention.coverage import Coverage
+from linegraph.attention.local_map import visible_lengths
 from linegraph.attention.policies import Attentive, Policy, course_angle, reached_pan
 from linegraph.attention.salience import DEFAULT_GRID_SPACING, PAN_LIMITS, PAN_RESOLUTION, quantise_pan
 from linegraph.errors import ConfigError, DataError
@@ -93,36 +94,6 @@ def pan_candidates(resolution: float = PAN_RESOLUTION, limits=PAN_LIMITS) -> np.
     lo = int(np.ceil(limits[0] / resolution - 1e-9))
     hi = int(np.floor(limits[1] / resolution + 1e-9))
     return np.arange(lo, hi + 1) * resolution
-
-
-def visible_lengths(pose, endpoints: np.ndarray, pans: np.ndarray, fov: float, max_range: float,
-                    sample_step: float = 0.05) -> np.ndarray:
-    """``(C, N)`` length (m) of each landmark's extent inside the sonar wedge at each pan.
-
-    ``endpoints`` ``(N, 2, 2)`` in W; the wedge is range ``<= max_range`` and bearing within
-    ``fov/2`` of ``pan`` in the vehicle frame. Each segment is sampled every ``sample_step``
-    (at its sample midpoints, so a count times the step is a length).
-    """
-    pose = np.asarray(pose, dtype=float)
-    E = np.asarray(endpoints, dtype=float).reshape(-1, 2, 2)
-    pans = np.asarray(pans, dtype=float).ravel()
-    if len(E) == 0:
-        return np.zeros((len(pans), 0))
-    lengths = np.linalg.norm(E[:, 1] - E[:, 0], axis=1)
-    k = max(2, int(np.ceil(lengths.max() / sample_step)))
-    # Sample k midpoints per segment; shorter segments get the same count but a smaller step.
-    s = (np.arange(k) + 0.5) / k
-    pts = E[:, None, 0] + s[None, :, None] * (E[:, None, 1] - E[:, None, 0])  # (N, k, 2)
-    d = pts - pose[:2]
-    c, si = np.cos(pose[2]), np.sin(pose[2])
-    lx = c * d[..., 0] + si * d[..., 1]  # vehicle frame: R(psi)^T (p - t)
-    ly = -si * d[..., 0] + c * d[..., 1]
-    r = np.hypot(lx, ly)
-    b = np.arctan2(ly, lx)
-    in_range = r <= max_range  # (N, k)
-    off = np.abs(wrap_angle(b[None] - pans[:, None, None]))  # (C, N, k)
-    vis = (off <= 0.5 * fov) & in_range[None]
-    return vis.sum(axis=2) * (lengths / k)[None, :]
 
 
 def segment_distance(pose, endpoints: np.ndarray) -> np.ndarray:

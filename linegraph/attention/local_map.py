@@ -107,3 +107,33 @@ def local_map(pose, segments, max_range: float, min_length: float = 1e-9) -> Loc
     span = np.abs(db)
     centre = wrap_angle(b0 + 0.5 * db)
     return LocalMap(v_pts, rho, theta, span, centre, dist, idx)
+
+
+def visible_lengths(pose, endpoints: np.ndarray, pans: np.ndarray, fov: float, max_range: float,
+                    sample_step: float = 0.05) -> np.ndarray:
+    """``(C, N)`` length (m) of each landmark's extent inside the sonar wedge at each pan.
+
+    ``endpoints`` ``(N, 2, 2)`` in W; the wedge is range ``<= max_range`` and bearing within
+    ``fov/2`` of ``pan`` in the vehicle frame. Each segment is sampled every ``sample_step``
+    (at its sample midpoints, so a count times the step is a length).
+    """
+    pose = np.asarray(pose, dtype=float)
+    E = np.asarray(endpoints, dtype=float).reshape(-1, 2, 2)
+    pans = np.asarray(pans, dtype=float).ravel()
+    if len(E) == 0:
+        return np.zeros((len(pans), 0))
+    lengths = np.linalg.norm(E[:, 1] - E[:, 0], axis=1)
+    k = max(2, int(np.ceil(lengths.max() / sample_step)))
+    # Sample k midpoints per segment; shorter segments get the same count but a smaller step.
+    s = (np.arange(k) + 0.5) / k
+    pts = E[:, None, 0] + s[None, :, None] * (E[:, None, 1] - E[:, None, 0])  # (N, k, 2)
+    d = pts - pose[:2]
+    c, si = np.cos(pose[2]), np.sin(pose[2])
+    lx = c * d[..., 0] + si * d[..., 1]  # vehicle frame: R(psi)^T (p - t)
+    ly = -si * d[..., 0] + c * d[..., 1]
+    r = np.hypot(lx, ly)
+    b = np.arctan2(ly, lx)
+    in_range = r <= max_range  # (N, k)
+    off = np.abs(wrap_angle(b[None] - pans[:, None, None]))  # (C, N, k)
+    vis = (off <= 0.5 * fov) & in_range[None]
+    return vis.sum(axis=2) * (lengths / k)[None, :]
