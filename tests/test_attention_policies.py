@@ -117,3 +117,25 @@ def test_bench_main_quick(tmp_path, monkeypatch):
     a = bench.random_scene(np.random.default_rng(1))
     b = bench.random_scene(np.random.default_rng(1))
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+
+
+def test_initial_turn_lingers_where_two_walls_pin_the_position():
+    from linegraph.attention.local_map import pins_position
+
+    corner = np.array([[[3.0, -3.0], [3.0, 3.0]], [[0.5, 1.5], [3.0, 1.5]]])  # x = 3 and y = 1.5, ahead
+    parallel = np.array([[[3.0, -3.0], [3.0, 3.0]], [[3.5, -3.0], [3.5, 3.0]]])
+    pose, fov = np.zeros(3), D(90)
+    assert pins_position(pose, corner, 0.0, fov, 5.0)
+    assert not pins_position(pose, parallel, 0.0, fov, 5.0)       # both fix x only
+    assert not pins_position(pose, corner, np.pi, fov, 5.0)        # behind the head
+    assert not pins_position(pose, corner, 0.0, fov, 1.0)          # beyond the range
+    assert not pins_position(pose, corner[:1], 0.0, fov, 5.0)
+    # the turn steps a third of the FoV where the view pins the position, and before anything
+    # is mapped; elsewhere it commands the far limit (the PTU's rate)
+    for segs, first in ((corner, D(30)), (np.zeros((0, 2, 2)), D(30)), (corner[:1], np.pi), (parallel, np.pi)):
+        pol = make_policy("A1", fov=fov, max_range=5.0)
+        assert pol.next_pan(0.0, pose, None, segs, 0.0) == pytest.approx(first)
+    thesis = make_policy("A1", fov=fov, max_range=5.0, linger=None)
+    assert thesis.next_pan(0.0, pose, None, corner, 0.0) == np.pi
+    with pytest.raises(ConfigError):
+        make_policy("A1", linger=0.0)

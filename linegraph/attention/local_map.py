@@ -137,3 +137,22 @@ def visible_lengths(pose, endpoints: np.ndarray, pans: np.ndarray, fov: float, m
     off = np.abs(wrap_angle(b[None] - pans[:, None, None]))  # (C, N, k)
     vis = (off <= 0.5 * fov) & in_range[None]
     return vis.sum(axis=2) * (lengths / k)[None, :]
+
+
+def pins_position(pose, segments, pan: float, fov: float, max_range: float, min_length: float = 0.3,
+                  min_angle: float = np.deg2rad(30.0)) -> bool:
+    """Whether the view at ``pan`` holds two mapped walls at least ``min_angle`` apart.
+
+    A wall in view fixes the position across it only; two walls whose directions differ by
+    ``|sin(a_i - a_j)| >= sin(min_angle)`` fix it in both directions. A wall is in view when at
+    least ``min_length`` m of it lies in the wedge (:func:`visible_lengths`). ``segments``
+    ``(N, 2, 2)`` in W.
+    """
+    segs = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
+    if len(segs) < 2:
+        return False
+    seen = segs[visible_lengths(pose, segs, np.array([pan]), fov, max_range)[0] >= min_length]
+    d = seen[:, 1] - seen[:, 0]
+    a = np.arctan2(d[:, 1], d[:, 0])
+    s = np.abs(np.sin(a[:, None] - a[None, :]))
+    return bool(np.any(s >= np.sin(min_angle) - 1e-12))

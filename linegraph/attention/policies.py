@@ -17,8 +17,9 @@ moves toward it within its rate limit.
   triangle wave of amplitude ``A`` (90 deg), ``pan(t) = tri(rate t + phase)``, starting at 0
   and turning left first;
 * **A1** attentive winner-take-all without IoLR, **A2** with IoLR (``k = 0.9``); both do a
-  full sweep (to one pan limit and on to the other) before attending, and sweep again
-  whenever nothing is known within ``r_max`` (:func:`~linegraph.attention.salience.attend`).
+  full sweep (to one pan limit and on to the other, lingering on views that pin the
+  position: :class:`Attentive`) before attending, and sweep again whenever nothing is known
+  within ``r_max`` (:func:`~linegraph.attention.salience.attend`).
   With ``explore=True`` (beyond the thesis; off by default, docs/ATTENTION.md: it fixes pier C
   and costs pier D) they look along the motion while the vehicle is on new ground
   (:meth:`Attentive.on_new_ground`) and attend when it revisits.
@@ -37,6 +38,7 @@ import numpy as np
 
 from linegraph.attention.ptu import PTUState
 from linegraph.attention.salience import (
+    DEFAULT_FOV,
     DEFAULT_MAX_RANGE,
     PAN_LIMITS,
     PAN_RESOLUTION,
@@ -45,7 +47,7 @@ from linegraph.attention.salience import (
     quantise_pan,
     sweep_target,
 )
-from linegraph.attention.local_map import check_pose
+from linegraph.attention.local_map import check_pose, pins_position
 from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import wrap_angle
 
@@ -168,8 +170,15 @@ class Attentive(Policy):
     """A1 / A2: the salience map's winner (:func:`~linegraph.attention.salience.attend`).
 
     ``initial_sweep``: before the first attentive choice, sweep to one pan limit and on to
-    the other (a full turn), so the map around the start is known. ``smooth``: circular mean
-    of the last ``smooth`` winners (1 = off).
+    the other (a full turn), so the map around the start is known. The turn goes at the PTU's
+    rate, but lingers where the view holds two mapped walls that are not parallel
+    (:func:`~linegraph.attention.local_map.pins_position`), and before anything is mapped:
+    there it steps at most ``linger`` times the FoV a call (a third: each direction stays in
+    view for three frames), so each new wall enters the map in a frame whose pose two known
+    walls fix. Turning limit to limit at full rate maps the walls one by one from a drifting
+    pose, and the map keeps that offset; in the tank that put A1 / A2 21-24 % above the
+    left-right sweep P3 (docs/ATTENTION.md, "The lingering initial turn"). ``linger=None`` is
+    the thesis's turn. ``smooth``: circular mean of the last ``smooth`` winners (1 = off).
 
     ``explore`` (beyond the thesis; default off -- on pier C it brings A2 from 1.79 to 0.84 m
     beside FWD's 0.78 m, but on pier D it takes A2 from 1.60 to 6.78 m, iSAM2, 3 draws,
@@ -190,7 +199,7 @@ class Attentive(Policy):
 
     def __init__(self, name: str = "A2", smooth: int = 1, initial_sweep: bool = True,
                  resolution: float = PAN_RESOLUTION, explore: bool = False, revisit_radius: Optional[float] = None,
-                 **params):
+                 linger: Optional[float] = 1.0 / 3.0, **params):
         super().__init__(resolution)
         if name not in ("A1", "A2"):
             raise ConfigError(f"attentive policy must be 'A1' or 'A2', got {name!r}")
@@ -199,6 +208,9 @@ class Attentive(Policy):
         self.name = name
         self.smooth = int(smooth)
         self.initial_sweep = bool(initial_sweep)
+        if linger is not None and not 0.0 < float(linger) <= 1.0:
+            raise ConfigError(f"linger must be a share of the FoV in (0, 1] (or None: the PTU's rate), got {linger}")
+        self.linger = None if linger is None else float(linger)
         self.explore = bool(explore)
         self.params = params
         r = 0.5 * float(params.get("max_range", DEFAULT_MAX_RANGE)) if revisit_radius is None else float(revisit_radius)
@@ -215,8 +227,19 @@ class Attentive(Policy):
         self.guarded = False
         self._track: list[np.ndarray] = []  # positions (W) handed to earlier calls
 
-    def _sweep(self, pan: float) -> float:
+    def _sweep(self, pan: float, pose: np.ndarray, segments) -> float:
+        """The next command of the initial turn: the far limit, or a step of ``linger`` FoV
+        towards it where the view pins the position or nothing is mapped yet (class docstring)."""
         target, self.sweep_dir = sweep_target(pan, self.sweep_dir, self.resolution)
+        if self.linger is None:
+            return target
+        fov = float(self.params.get("fov", DEFAULT_FOV))
+        mapped = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
+        careful = len(mapped) == 0 or pins_position(pose, mapped, pan, fov,
+                                                     float(self.params.get("max_range", DEFAULT_MAX_RANGE)))
+        step = self.linger * fov
+        if careful and abs(target - pan) > step:
+            return quantise_pan(pan + np.sign(target - pan) * step, self.resolution)
         return target
 
     def on_new_ground(self, pose: np.ndarray, course: float) -> bool:
@@ -248,7 +271,7 @@ class Attentive(Policy):
                 if abs(pan - lim) <= 0.5 * self.resolution:
                     self._limits_seen.add(sign)
             if len(self._limits_seen) < 2:
-                return self._sweep(pan)
+                return self._sweep(pan, p, segments)
             self.sweeping = False
         cmd, world, self.sweep_dir = attend(pose, segments, pan, self.name, history=tuple(self.history),
                                             smooth=self.smooth, sweep_dir=self.sweep_dir,
