@@ -24,14 +24,13 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from linegraph.backends.association import (associate, front_normal, mahalanobis, mapped_face, merge_extent,
-                                            observation_endpoints_world)
+from linegraph.backends.association import (associate, front_normal, mahalanobis, merge_extent,
+                                            observation_endpoints_world, observation_face)
 from linegraph.backends.base import (STEP_ERRORS, Backend, PoseBelief, check_heading_growth, initial_covariance,
                                      reported_as, step_error)
 from linegraph.backends.config import BackendConfig
 from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import wrap_angle
-from linegraph.line_model import to_world
 from linegraph.robust import robust_weight
 from linegraph.stream import Control, Estimate, Heading, Landmark, LineObservation, LineScan, stack_poses
 
@@ -429,12 +428,8 @@ class LineFilterSlam(Backend):
         dropped and counted in ``n_absorbed``."""
         extents = np.stack([lm.endpoints for lm in self.landmarks])
         fronts = np.asarray(self._fronts)
-        kept = []
-        for obs in observations:
-            line, _, _ = to_world(pose, obs.z)
-            if mapped_face(observation_endpoints_world(pose, obs), front_normal(pose, line), extents, fronts,
-                           self.config.association.absorb) is None:
-                kept.append(obs)
+        absorb = self.config.association.absorb
+        kept = [obs for obs in observations if observation_face(pose, obs, extents, fronts, absorb) is None]
         self.n_absorbed += len(observations) - len(kept)
         return kept
 

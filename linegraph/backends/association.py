@@ -35,7 +35,7 @@ import numpy as np
 
 from linegraph.backends.config import AssociationConfig
 from linegraph.geometry import common_part_offsets, interval_gap, project_interval, transform_points, union_intervals
-from linegraph.line_model import linearise, residual
+from linegraph.line_model import linearise, residual, to_world
 from linegraph.stream import Landmark, LineObservation
 
 
@@ -133,6 +133,14 @@ def mapped_face(world_endpoints: np.ndarray, front: float, extents: np.ndarray, 
         if off is not None and np.all(off <= max_distance) and off.mean() < best_offset:
             best, best_offset = int(i), float(off.mean())
     return best
+
+
+def observation_face(pose: Sequence[float], obs: LineObservation, extents: np.ndarray, fronts: np.ndarray,
+                     absorb: tuple[float, float]) -> Optional[int]:
+    """:func:`mapped_face` of an observation seen from ``pose``: its endpoints placed in W and
+    the W normal of its line towards ``pose``."""
+    line, _, _ = to_world(pose, obs.z)
+    return mapped_face(observation_endpoints_world(pose, obs), front_normal(pose, line), extents, fronts, absorb)
 
 
 #: metres added to ``max_gap`` in the extent pre-gate on stored lines: a stored line lags the

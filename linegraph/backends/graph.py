@@ -28,8 +28,8 @@ from typing import Optional
 import numpy as np
 
 import linegraph.backends.merging as merging
-from linegraph.backends.association import (associate, front_normal, mapped_face, merge_extent,
-                                            observation_endpoints_world)
+from linegraph.backends.association import (associate, front_normal, merge_extent, observation_endpoints_world,
+                                            observation_face)
 from linegraph.backends.base import (Backend, PoseBelief, check_heading_growth, initial_covariance, reported_as,
                                      step_error)
 from linegraph.backends.config import BackendConfig, GraphConfig
@@ -246,8 +246,7 @@ class _FactorGraphBackend(Backend):
 
     def _on_mapped_face(self, pose, obs, extents, fronts, absorb) -> bool:
         """Whether ``obs`` lies on a mapped face (``association.absorb``); such a line is dropped, counted in ``n_absorbed``."""
-        line, _, _ = to_world(pose, obs.z)
-        if mapped_face(observation_endpoints_world(pose, obs), front_normal(pose, line), extents, fronts, absorb) is None:
+        if observation_face(pose, obs, extents, fronts, absorb) is None:
             return False
         self.n_absorbed += 1
         return True
