@@ -5,12 +5,11 @@ collinear wall past a gap still start landmarks of their own."""
 import numpy as np
 import pytest
 
-from linegraph.backends import AssociationConfig, BackendConfig, make_backend
+from linegraph.backends import AssociationConfig, BackendConfig
 from linegraph.backends.association import front_normal, mapped_face
 from linegraph.errors import ConfigError
 from linegraph.geometry import common_part_offsets
-from linegraph.sim.line_sensor import LineSensorConfig, observe_lines
-from linegraph.stream import Control, LineScan
+from tests.test_merging import drive_past
 
 FACE = np.array([[0.0, 4.0], [20.0, 4.0]])               # y = 4, seen from y = 0
 FRONT = front_normal((0.0, 0.0, 0.0), (4.0, np.pi / 2))  # its normal towards the observer
@@ -38,19 +37,10 @@ def test_mapped_face_finds_the_face_a_line_lies_on():
     assert mapped_face(tilted, FRONT, np.zeros((0, 2, 2)), np.zeros(0), (10.0, 3.0)) is None
 
 
-def _run(walls, absorb, backend, steps=30, seed=0):
-    """Driving along x at 0.5 m/s past ``walls``, a frame a second, with a gate so tight
-    (alpha = 1e-4) that almost every sighting fails it."""
-    rng = np.random.default_rng(seed)
-    be = make_backend(backend, BackendConfig(association=AssociationConfig(alpha=1e-4, absorb=absorb)),
-                      (0.0, 0.0, 0.0))
-    sensor = LineSensorConfig(max_range=15.0, fov=np.deg2rad(170), sigma_rho=0.02, sigma_theta=np.deg2rad(0.5))
-    Q = np.diag([0.01 ** 2, 0.01 ** 2, 0.002 ** 2])
-    for k in range(1, steps + 1):
-        be.predict(Control(float(k), 1.0, np.array([0.5, 0.0, 0.0]), Q))
-        obs, _ = observe_lines((0.5 * k, 0.0, 0.0), np.asarray(walls, float), sensor, rng)
-        be.update(LineScan(float(k), tuple(obs)))
-    return be, be.finish()
+def _run(walls, absorb, backend):
+    """30 s of :func:`tests.test_merging.drive_past` with a gate so tight (alpha = 1e-4) that
+    almost every sighting fails it."""
+    return drive_past(walls, BackendConfig(association=AssociationConfig(alpha=1e-4, absorb=absorb)), backend, 30)
 
 
 @pytest.mark.parametrize("backend", ["isam2", "ekf"])

@@ -14,12 +14,18 @@ from linegraph.stream import Control, Landmark, LineScan
 
 
 def _run(walls, merge_alpha, backend="isam2", steps=40, seed=0):
-    """A vehicle driving along x at 0.5 m/s past ``walls``, one frame a second; association's gate
-    is made so tight (alpha = 1e-4) that almost every sighting starts a landmark of its own."""
-    rng = np.random.default_rng(seed)
+    """:func:`drive_past` with association's gate made so tight (alpha = 1e-4) that almost
+    every sighting starts a landmark of its own, and merging at ``merge_alpha``."""
     cfg = BackendConfig(association=AssociationConfig(alpha=1e-4),
                         graph=GraphConfig(merge_alpha=merge_alpha, relinearize_skip=1))
-    be = make_backend(backend, cfg, (0.0, 0.0, 0.0))
+    return drive_past(walls, cfg, backend, steps, seed)
+
+
+def drive_past(walls, config: BackendConfig, backend: str = "isam2", steps: int = 40, seed: int = 0):
+    """A vehicle driving along x at 0.5 m/s past ``walls``, one frame a second, estimated by
+    ``backend`` with ``config``: ``(backend, its estimate)``."""
+    rng = np.random.default_rng(seed)
+    be = make_backend(backend, config, (0.0, 0.0, 0.0))
     sensor = LineSensorConfig(max_range=15.0, fov=np.deg2rad(170), sigma_rho=0.02, sigma_theta=np.deg2rad(0.5))
     Q = np.diag([0.01 ** 2, 0.01 ** 2, 0.002 ** 2])
     for k in range(1, steps + 1):
