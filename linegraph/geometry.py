@@ -321,4 +321,3 @@ def common_part_offsets(a: np.ndarray, b: np.ndarray, max_angle: float) -> Optio
     u = (np.array([lo, hi]) - sb[0]) / (sb[1] - sb[0]) if sb[1] != sb[0] else np.zeros(2)
     ends = b[0] + u[:, None] * (b[1] - b[0])
     return np.abs((ends - a[0]) @ na)
-

@@ -134,19 +134,20 @@ def score(times: np.ndarray, poses: np.ndarray, truth: Truth, evaluation: Evalua
     """Score ``poses`` at ``times`` against ``truth`` as ``evaluation`` says (module docstring)."""
     times = np.asarray(times, dtype=float)
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    window = None
     if evaluation.align_window is None:
-        aligned, R, t, n_fit = poses, np.eye(2), np.zeros(2), 0
+        aligned, R, t = poses, np.eye(2), np.zeros(2)
     else:
         aligned, R, t = align_first_window(times, poses, truth.times, truth.poses, evaluation.align_window)
-        n_fit = int(fit_mask(times, evaluation.align_window).sum())
+        window = fit_mask(times, evaluation.align_window)
     g = interpolate_poses(times, truth.times, truth.poses)
     err = np.hypot(aligned[:, 0] - g[:, 0], aligned[:, 1] - g[:, 1])
     stats = error_stats(err, prefix)
-    if evaluation.align_window is not None:
-        stats[f"{prefix}_align_rotation_sd_deg"] = fit_rotation_sd_deg(aligned, g, fit_mask(times, evaluation.align_window))
-    if evaluation.align_window is not None and len(times) >= 2:
+    if window is not None:
+        stats[f"{prefix}_align_rotation_sd_deg"] = fit_rotation_sd_deg(aligned, g, window)
         # a fit over the whole trajectory, as evo_ape --align makes it: the trajectory's shape
-        # without the heading error the first window's fit carries to the far end
+        # without the heading error the first window's fit carries to the far end (the window's
+        # fit has already refused fewer than two estimates)
         R_all, t_all = align_rigid_2d(poses, g)
         whole = apply_rigid_2d(R_all, t_all, poses)
         stats.update(error_stats(np.hypot(whole[:, 0] - g[:, 0], whole[:, 1] - g[:, 1]), f"{prefix}_full_fit"))
@@ -157,4 +158,4 @@ def score(times: np.ndarray, poses: np.ndarray, truth: Truth, evaluation: Evalua
         if (~late).any():
             # the part a DGPS-guided choice may look at (docs/MARINA.md, the fair protocol)
             stats.update(error_stats(err[~late], f"{prefix}_first_half"))
-    return Score(aligned, g, err, stats, R, t, n_fit)
+    return Score(aligned, g, err, stats, R, t, 0 if window is None else int(window.sum()))
