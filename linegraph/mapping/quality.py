@@ -41,12 +41,18 @@ def duplicate_pairs(segments: np.ndarray, max_angle_deg: float = 10.0, max_dista
     return sum(1 for _ in duplicate_index_pairs(segments, max_angle_deg, max_distance))
 
 
-def duplicate_pairs_same_face(segments: np.ndarray, fronts: np.ndarray, max_angle_deg: float = 10.0,
-                              max_distance: float = 3.0) -> int:
-    """The pairs of :func:`duplicate_pairs` whose front normals ``fronts`` (N,) (W angles)
+def same_face_index_pairs(segments: np.ndarray, fronts: np.ndarray, max_angle_deg: float, max_distance: float):
+    """The pairs of :func:`duplicate_index_pairs` whose front normals ``fronts`` (N,) (W angles)
     point the same way, ``cos(front_a - front_b) > 0``; a NaN front counts as the same way."""
     f = np.asarray(fronts, dtype=float)
-    return sum(1 for i, j in duplicate_index_pairs(segments, max_angle_deg, max_distance) if not np.cos(f[i] - f[j]) <= 0)
+    return ((i, j) for i, j in duplicate_index_pairs(segments, max_angle_deg, max_distance)
+            if not np.cos(f[i] - f[j]) <= 0)
+
+
+def duplicate_pairs_same_face(segments: np.ndarray, fronts: np.ndarray, max_angle_deg: float = 10.0,
+                              max_distance: float = 3.0) -> int:
+    """How many pairs :func:`same_face_index_pairs` gives: one face mapped twice."""
+    return sum(1 for _ in same_face_index_pairs(segments, fronts, max_angle_deg, max_distance))
 
 
 def echo_support(segments: np.ndarray, points: np.ndarray, radius: float = 1.0, step: float = 0.25) -> float:

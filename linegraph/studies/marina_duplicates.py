@@ -28,11 +28,12 @@ from typing import Optional, Sequence
 import numpy as np
 
 from linegraph.backends import BackendObserver
+from linegraph.backends.merging import branch_difference
 from linegraph.commandline import command_config, command_parser, float_list
-from linegraph.geometry import transform_points, wrap_angle
+from linegraph.geometry import transform_points
 from linegraph.jobs.marina import MarinaJobConfig, run_marina
 from linegraph.line_model import to_world
-from linegraph.mapping.quality import duplicate_index_pairs
+from linegraph.mapping.quality import same_face_index_pairs
 from linegraph.marina.consistency import keyframe_cloud_pairs
 from linegraph.marina.source import build_stream, load_data
 from linegraph.plotting import pyplot
@@ -58,10 +59,11 @@ class ObservationLog(BackendObserver):
 
 
 def angle_to(line: np.ndarray, pose: np.ndarray, obs) -> float:
-    """Degrees from ``line`` (W) to the observation placed with ``pose``, in ``line``'s branch."""
+    """Degrees from ``line`` (W) to the observation placed with ``pose``, in ``line``'s branch
+    (:func:`~linegraph.backends.merging.branch_difference` gives ``line - observation``)."""
     m, _, _ = to_world(pose, obs.z)
-    d = wrap_angle(m[1] - line[1])
-    return float(np.rad2deg(wrap_angle(d - np.pi) if abs(d) > np.pi / 2 else d))
+    d, _ = branch_difference(np.asarray(line, dtype=float), m)
+    return float(np.rad2deg(-d[1]))
 
 
 def pair_rows(log: ObservationLog, estimate) -> tuple[list[str], list[tuple[int, int, float]]]:
@@ -69,8 +71,6 @@ def pair_rows(log: ObservationLog, estimate) -> tuple[list[str], list[tuple[int,
     ``(big, small, mean angle of small's lines to big's line in deg)``."""
     lms = {lm.id: lm for lm in estimate.landmarks}
     ids = list(lms)
-    segs = np.array([lms[i].segment().endpoints() for i in ids])
-    fronts = np.array([np.nan if lms[i].front is None else lms[i].front for i in ids])
     poses = np.asarray(estimate.poses)
     by_lm: dict[int, list] = {}
     by_kf: dict[int, list] = {}
@@ -78,9 +78,7 @@ def pair_rows(log: ObservationLog, estimate) -> tuple[list[str], list[tuple[int,
         by_lm.setdefault(log.root(j), []).append((k, obs))
         by_kf.setdefault(k, []).append((log.root(j), obs))
     rows, pair_ids = [], []
-    for a, b in duplicate_index_pairs(segs, 10.0, 3.0):
-        if np.cos(fronts[a] - fronts[b]) <= 0:
-            continue
+    for a, b in same_face_index_pairs(estimate.landmark_segments(), estimate.landmark_fronts(), 10.0, 3.0):
         big, small = sorted((lms[ids[a]], lms[ids[b]]), key=lambda lm: -lm.n_obs)
         seen_big = {k for k, _ in by_lm.get(big.id, [])}
         mine = by_lm.get(small.id, [])
