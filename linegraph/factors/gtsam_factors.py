@@ -20,7 +20,7 @@ from linegraph.errors import DataError
 from linegraph.factors.odometry import OdometryPreintegrator
 from linegraph.geometry import wrap_angle
 from linegraph.limits import MAX_ANGLE, MAX_COORDINATE, MAX_RANGE, SIGMA_ANGLE_MAX, SIGMA_MIN
-from linegraph.line_model import from_anchor, linearise, linearise_rows
+from linegraph.line_model import from_anchor, linearise_rows
 from linegraph.robust import ROBUST_K, check_kernel, robust_weight
 from linegraph.stream import check_line_covariance
 
