@@ -23,3 +23,8 @@ class ConfigError(LinegraphError, ValueError):
 
 class DataError(LinegraphError, ValueError):
     """Input data that cannot be used: corrupt, truncated, non-finite, out of order."""
+
+
+class CoverageWarning(UserWarning):
+    """Part of a run has no data behind it: a truth that covers only part of the estimate, a
+    sensor that ends early or stalls. The run goes on and says which part and how much."""

@@ -14,7 +14,7 @@ from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 
-from linegraph.errors import DataError
+from linegraph.errors import ConfigError, DataError
 from linegraph.stream import Estimate, Event
 
 
@@ -42,13 +42,28 @@ class Truth:
 @dataclass(frozen=True)
 class Evaluation:
     """How a run is scored against its truth: the XY error after a rigid 2D fit over the
-    first ``align_window`` s of the estimate (None: no fit, both start in the same frame);
+    first ``align_window`` s of the scored estimates (None: no fit, both start in the same frame);
+    only estimates inside the truth's span, and not inside a gap of it, are scored;
     with ``split_at`` the errors of the estimates before ``split_at`` s after the first one
     and from then on are reported apart as well (the marina's first half, which a parameter
     choice may look at, and its second half, which none did)."""
 
     align_window: Optional[float] = None
     split_at: Optional[float] = None
+    #: an estimate between two truth samples further apart than this is not scored: the truth
+    #: would be interpolated across a dropout (a GNSS fix lost under a pier), s
+    max_truth_gap: float = 10.0
+    #: below this fraction of keyframes scored, the run warns that its figures cover part of it
+    min_coverage: float = 0.9
+
+    def __post_init__(self) -> None:
+        for name in ("align_window", "split_at"):
+            v = getattr(self, name)
+            if v is not None and not 0 < v < float("inf"):
+                raise ConfigError(f"{name} must be a finite number of seconds > 0, got {v}")
+        if not 0 < self.max_truth_gap < float("inf") or not 0 <= self.min_coverage <= 1:
+            raise ConfigError(f"max_truth_gap must be finite and > 0 s and min_coverage in [0, 1], got "
+                              f"{self.max_truth_gap} and {self.min_coverage}")
 
 
 @dataclass

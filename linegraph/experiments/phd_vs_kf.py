@@ -57,7 +57,6 @@ GM-PHD's extracted components (weight > 0.5).
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -69,7 +68,7 @@ from linegraph.errors import ConfigError
 from linegraph.geometry import Segment, line_distance, wrap_angle
 from linegraph.sim.world import LineMap, load_map
 from linegraph.stream import LineObservation
-from linegraph.jsonio import to_jsonable
+from linegraph.jsonio import dumps
 from linegraph.outdir import atomic_write_text, check_output_folder
 
 ARENA = "phd-five-walls"
@@ -563,7 +562,7 @@ def run_experiment(noise: str = "low", seed: int = 1, out: Optional[str | Path] 
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / "metrics.json", json.dumps(to_jsonable({**res.metrics, "series": res.series}), indent=1))
+        atomic_write_text(out / "metrics.json", dumps({**res.metrics, "series": res.series}, indent=1))
         if plot:
             names = [w["name"] for w in m.extra["walls"]]
             plot_landmark_error(out / "landmark_error.png", res)

@@ -1,15 +1,20 @@
 """The one evaluator: XY error of a trajectory against its truth, after an optional rigid fit.
 
-Truth is interpolated at each estimate time (linear in ``x, y``, circular in ``psi``;
-extrapolation is refused). With :class:`~linegraph.recording.Evaluation` ``align_window = W``
-the rotation ``R`` and translation ``t`` minimising ``sum |R p_i + t - g_i|^2`` over the
-estimates with ``t_i - t_0 <= W`` (Kabsch, 2D) are applied to the whole trajectory, so drift
-after the window shows in full; with ``None`` the estimate and the truth share their frame
-(the simulator's) and no fit hides anything. Statistics (mean, STD, max, RMSE, final) are over
-all estimates, and with ``split_at`` also over those before ``split_at`` s (``*_first_half``) and
-from it on (``*_second_half``). With a window, the same statistics after a fit over the whole
-trajectory are reported beside them (``*_full_fit``, what ``evo_ape --align`` computes): the
-shape of the trajectory without the rotation that a short first window's fit carries to the far end.
+Only the part of the trajectory the truth covers is scored: estimates before the truth's first
+sample, after its last, or inside a gap of it longer than
+:class:`~linegraph.recording.Evaluation` ``max_truth_gap`` are left out (a truth source
+often comes up last and stops first), and how much was scored is reported beside the errors
+(``*_coverage``, the fraction of estimates; ``*_scored_span_s``). Truth is interpolated at each
+scored estimate's time (linear in ``x, y``, circular in ``psi``; never extrapolated). With
+``align_window = W`` the rotation ``R`` and translation ``t`` minimising
+``sum |R p_i + t - g_i|^2`` over the scored estimates with ``t_i - t_0 <= W`` (Kabsch, 2D) are
+applied to the whole trajectory, so drift after the window shows in full; with ``None`` the
+estimate and the truth share their frame (the simulator's) and no fit hides anything.
+Statistics (mean, STD, max, RMSE, final) are over the scored estimates, and with ``split_at``
+also over those before ``split_at`` s (``*_first_half``) and from it on (``*_second_half``).
+With a window, the same statistics after a fit over the whole scored trajectory are reported
+beside them (``*_full_fit``, what ``evo_ape --align`` computes): the shape of the trajectory
+without the rotation that a short first window's fit carries to the far end.
 """
 
 from __future__ import annotations
@@ -114,11 +119,25 @@ def align_first_window(times: np.ndarray, poses: np.ndarray, gt_t: np.ndarray, g
     return apply_rigid_2d(R, t, poses), R, t
 
 
+def truth_covers(times: np.ndarray, truth_times: np.ndarray, max_gap: float) -> np.ndarray:
+    """Which of ``times`` the truth covers: ``T_0 <= t <= T_N`` and the two truth samples that
+    bracket ``t`` at most ``max_gap`` apart (a time on a sample is covered by it)."""
+    times = np.asarray(times, dtype=float)
+    tt = np.asarray(truth_times, dtype=float)
+    if times.size == 0 or tt.size < 2:
+        return np.zeros(times.shape, dtype=bool)
+    k = np.clip(np.searchsorted(tt, times, side="right"), 1, len(tt) - 1)
+    lo, hi = tt[k - 1], tt[k]
+    on_sample = (np.abs(times - lo) <= 1e-9) | (np.abs(times - hi) <= 1e-9)
+    return (times >= tt[0] - 1e-9) & (times <= tt[-1] + 1e-9) & (on_sample | (hi - lo <= max_gap))
+
+
 @dataclass
 class Score:
-    """A trajectory scored against its truth: the poses in the truth's frame (``aligned``),
-    the truth at the same times, the XY error of each, its statistics, the fit ``R, t`` and how
-    many (first) estimates the fit used (0: no fit)."""
+    """A trajectory scored against its truth over the part the truth covers: all poses in the
+    truth's frame (``aligned``), which of them are ``scored``, and for those the truth at the
+    same times (``truth_at``), the XY error of each, its statistics, the fit ``R, t`` and how
+    many (first) scored estimates the fit used (0: no fit)."""
 
     aligned: np.ndarray
     truth_at: np.ndarray
@@ -126,36 +145,69 @@ class Score:
     stats: dict[str, float]
     R: np.ndarray
     t: np.ndarray
-    n_fit: int = 0
+    n_fit: int
+    scored: np.ndarray
+
+
+def coverage_stats(times: np.ndarray, scored: np.ndarray, prefix: str) -> dict[str, float]:
+    """How much of the trajectory was scored: the fraction of estimates (``{prefix}_coverage``),
+    their count and the time span from the first to the last scored one."""
+    times = np.asarray(times, dtype=float)
+    span = float(times[scored][-1] - times[scored][0]) if scored.any() else 0.0
+    return {f"{prefix}_coverage": float(scored.mean()) if scored.size else 0.0,
+            f"{prefix}_scored": int(scored.sum()), f"{prefix}_unscored": int((~scored).sum()),
+            f"{prefix}_scored_span_s": span}
 
 
 def score(times: np.ndarray, poses: np.ndarray, truth: Truth, evaluation: Evaluation = Evaluation(),
           prefix: str = "xy_error") -> Score:
-    """Score ``poses`` at ``times`` against ``truth`` as ``evaluation`` says (module docstring)."""
+    """Score ``poses`` at ``times`` against ``truth`` as ``evaluation`` says (module docstring),
+    over the estimates the truth covers (:func:`truth_covers`). Fewer than two of them (or than
+    two in the fit's window) is a :class:`DataError`."""
     times = np.asarray(times, dtype=float)
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    scored = truth_covers(times, truth.times, evaluation.max_truth_gap)
+    if scored.sum() < 2:
+        raise DataError(f"the truth ({truth.label}, {truth.times[0]:.3f}-{truth.times[-1]:.3f} s) covers "
+                        f"{int(scored.sum())} of the {len(times)} estimates, too few to score")
+    ts, ps = times[scored], poses[scored]
+    g = interpolate_poses(ts, truth.times, truth.poses)
     window = None
-    if evaluation.align_window is None:
-        aligned, R, t = poses, np.eye(2), np.zeros(2)
-    else:
-        aligned, R, t = align_first_window(times, poses, truth.times, truth.poses, evaluation.align_window)
-        window = fit_mask(times, evaluation.align_window)
-    g = interpolate_poses(times, truth.times, truth.poses)
-    err = np.hypot(aligned[:, 0] - g[:, 0], aligned[:, 1] - g[:, 1])
-    stats = error_stats(err, prefix)
+    R, t = np.eye(2), np.zeros(2)
+    if evaluation.align_window is not None:
+        window = fit_mask(ts, evaluation.align_window)
+        if window.sum() < 2:
+            raise DataError(f"fewer than two scored estimates in the first {evaluation.align_window} s")
+        R, t = align_rigid_2d(ps, g, window)
+    aligned = apply_rigid_2d(R, t, poses) if window is not None else poses
+    err = np.hypot(aligned[scored, 0] - g[:, 0], aligned[scored, 1] - g[:, 1])
+    stats = {**error_stats(err, prefix), **coverage_stats(times, scored, prefix)}
     if window is not None:
-        stats[f"{prefix}_align_rotation_sd_deg"] = fit_rotation_sd_deg(aligned, g, window)
-        # a fit over the whole trajectory, as evo_ape --align makes it: the trajectory's shape
-        # without the heading error the first window's fit carries to the far end (the window's
-        # fit has already refused fewer than two estimates)
-        R_all, t_all = align_rigid_2d(poses, g)
-        whole = apply_rigid_2d(R_all, t_all, poses)
-        stats.update(error_stats(np.hypot(whole[:, 0] - g[:, 0], whole[:, 1] - g[:, 1]), f"{prefix}_full_fit"))
+        stats.update(_full_fit_stats(aligned[scored], ps, g, window, prefix))
     if evaluation.split_at is not None:
-        late = times - times[0] >= evaluation.split_at
-        if late.any():
-            stats.update(error_stats(err[late], f"{prefix}_second_half"))
-        if (~late).any():
-            # the part a DGPS-guided choice may look at (docs/MARINA.md, the fair protocol)
-            stats.update(error_stats(err[~late], f"{prefix}_first_half"))
-    return Score(aligned, g, err, stats, R, t, 0 if window is None else int(window.sum()))
+        stats.update(_split_stats(ts, err, evaluation.split_at, prefix))
+    return Score(aligned, g, err, stats, R, t, 0 if window is None else int(window.sum()), scored)
+
+
+def _full_fit_stats(aligned: np.ndarray, poses: np.ndarray, g: np.ndarray, window: np.ndarray,
+                    prefix: str) -> dict[str, float]:
+    """How well the window's fit pins the rotation, and the errors after a fit over the whole
+    scored trajectory, as ``evo_ape --align`` makes it: the trajectory's shape without the
+    heading error the first window's fit carries to the far end."""
+    stats = {f"{prefix}_align_rotation_sd_deg": fit_rotation_sd_deg(aligned, g, window)}
+    R_all, t_all = align_rigid_2d(poses, g)
+    whole = apply_rigid_2d(R_all, t_all, poses)
+    stats.update(error_stats(np.hypot(whole[:, 0] - g[:, 0], whole[:, 1] - g[:, 1]), f"{prefix}_full_fit"))
+    return stats
+
+
+def _split_stats(times: np.ndarray, err: np.ndarray, split_at: float, prefix: str) -> dict[str, float]:
+    """The statistics before and from ``split_at`` s after the first scored estimate."""
+    stats: dict[str, float] = {}
+    late = times - times[0] >= split_at
+    if late.any():
+        stats.update(error_stats(err[late], f"{prefix}_second_half"))
+    if (~late).any():
+        # the part a DGPS-guided choice may look at (docs/MARINA.md, the fair protocol)
+        stats.update(error_stats(err[~late], f"{prefix}_first_half"))
+    return stats

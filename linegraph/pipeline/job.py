@@ -8,6 +8,7 @@ outputs (:mod:`linegraph.pipeline.outputs`).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional, Sequence
@@ -16,10 +17,11 @@ import numpy as np
 
 from linegraph.backends import BackendConfig, BackendObserver, make_backend
 from linegraph.config import to_dict
-from linegraph.pipeline.evaluate import Score, score
+from linegraph.errors import CoverageWarning, DataError, one_line
+from linegraph.pipeline.evaluate import Score, coverage_stats, score, truth_covers
 from linegraph.pipeline.loop import RunResult, run
 from linegraph.pipeline.outputs import RunOutputs, check_run_folder, write_outputs
-from linegraph.recording import Recording
+from linegraph.recording import Evaluation, Recording, Truth
 
 
 @dataclass
@@ -87,19 +89,53 @@ def complete_job(recording: Recording, backend_name: str, backend_config: Backen
 
 
 def _score_against_truth(job: JobResult, recording: Recording, backend_name: str, cfg: BackendConfig) -> None:
-    """Score the run and its dead-reckoning baseline; add the errors to ``job.metrics``."""
+    """Score the run and its dead-reckoning baseline; add the errors to ``job.metrics``.
+
+    A truth that covers too little of the run to score it is a warning, not a failure: the
+    estimate is the user's work and is always written."""
     est, truth, ev = job.run.estimate, recording.truth, recording.evaluation
-    job.score = score(est.times, est.poses, truth, ev)
+    job.score = _score_or_warn(job.metrics, est.times, est.poses, truth, ev, "xy_error", recording.name)
+    if job.score is None:
+        return
+    _warn_partial_coverage(job.score, truth, ev, recording.name)
     job.metrics.update(job.score.stats)
     job.metrics["align_window_s"] = ev.align_window
     job.metrics["align_rotation_deg"] = float(np.rad2deg(np.arctan2(job.score.R[1, 0], job.score.R[0, 0])))
-    online = score(job.run.online_times, job.run.online_poses, truth, ev, prefix="online_xy_error")
-    job.metrics.update(online.stats)
+    online = _score_or_warn(job.metrics, job.run.online_times, job.run.online_poses, truth, ev, "online_xy_error",
+                            recording.name)
+    if online is not None:
+        job.metrics.update(online.stats)
     if backend_name == "dr":
         return
     # dead reckoning on the same events costs almost nothing and is the baseline to beat
     job.baseline = run(make_backend("dr", cfg, recording.initial_pose), recording.events)
     b = job.baseline.estimate
-    job.baseline_score = score(b.times, b.poses, truth, ev, prefix="dr_xy_error")
-    job.metrics.update(job.baseline_score.stats)
-    job.metrics["ratio_to_dr_mean"] = job.score.stats["xy_error_mean"] / job.baseline_score.stats["dr_xy_error_mean"]
+    job.baseline_score = _score_or_warn(job.metrics, b.times, b.poses, truth, ev, "dr_xy_error", recording.name)
+    if job.baseline_score is not None:
+        job.metrics.update(job.baseline_score.stats)
+        job.metrics["ratio_to_dr_mean"] = (job.score.stats["xy_error_mean"]
+                                           / job.baseline_score.stats["dr_xy_error_mean"])
+
+
+def _score_or_warn(metrics: dict, times, poses, truth: Truth, ev: Evaluation, prefix: str,
+                   name: str) -> Optional[Score]:
+    """:func:`score`, or None with one :class:`CoverageWarning` (and the reason in
+    ``metrics[prefix + "_unscored_reason"]``) when the truth cannot score the trajectory."""
+    try:
+        return score(times, poses, truth, ev, prefix=prefix)
+    except DataError as err:
+        scored = truth_covers(np.asarray(times, float), truth.times, ev.max_truth_gap)
+        metrics.update(coverage_stats(times, scored, prefix))
+        metrics[f"{prefix}_unscored_reason"] = one_line(err)
+        warnings.warn(f"{name}: {prefix} not scored ({one_line(err)}); the estimate is written unscored",
+                      CoverageWarning, stacklevel=3)
+        return None
+
+
+def _warn_partial_coverage(sc: Score, truth: Truth, ev: Evaluation, name: str) -> None:
+    """One warning when the truth scores less than ``ev.min_coverage`` of the keyframes."""
+    fraction = float(sc.scored.mean())
+    if fraction < ev.min_coverage:
+        warnings.warn(f"{name}: the truth ({truth.label}, {truth.times[0]:.3f}-{truth.times[-1]:.3f} s) covers "
+                      f"{fraction:.1%} of the keyframes ({int(sc.scored.sum())} of {sc.scored.size}); the errors "
+                      f"are over that part only (xy_error_coverage in metrics.json)", CoverageWarning, stacklevel=3)

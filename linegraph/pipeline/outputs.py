@@ -25,7 +25,6 @@ the time base and the ``evo_ape`` command that reproduces metrics.json (:func:`e
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional, Sequence
@@ -34,7 +33,7 @@ import numpy as np
 
 from linegraph.errors import DataError
 from linegraph.geometry import wrap_angle
-from linegraph.jsonio import write_json
+from linegraph.jsonio import dumps, write_json
 from linegraph.outdir import check_output_folder, output_folder
 from linegraph.pipeline.evaluate import Score
 from linegraph.pipeline.loop import RunResult
@@ -146,11 +145,11 @@ def _write_files(out: Path, o: RunOutputs, plot: bool) -> None:
     metrics = o.metrics
     if o.score is not None:
         write_tum(out / TRAJECTORY_ALIGNED, est.times, o.score.aligned, trajectory_comments(o, aligned=True))
-        write_tum(out / GROUND_TRUTH, est.times, o.score.truth_at, truth_comments(o),
+        write_tum(out / GROUND_TRUTH, est.times[o.score.scored], o.score.truth_at, truth_comments(o),
                   orientation=o.recording.truth.heading_known)
         metrics = {**metrics, "evaluation": evaluation_block(o)}
     write_json(out / "metrics.json", metrics)
-    atomic_write_text(out / "map.json", json.dumps(map_document(est, o.score), indent=1))
+    atomic_write_text(out / "map.json", dumps(map_document(est, o.score), indent=1))
     write_json(out / "config.json", o.config)
     if plot:
         write_figures(out, o)
@@ -204,7 +203,7 @@ def truth_comments(o: RunOutputs) -> list[str]:
     """Header of ``ground_truth.tum``."""
     truth = o.recording.truth
     _, frame = _frames(o)
-    return [f"{truth.label} interpolated (linear in x, y) at the keyframe times of {TRAJECTORY}",
+    return [f"{truth.label} interpolated (linear in x, y) at the keyframe times of {TRAJECTORY} it covers",
             f"frame: {frame}; t: message time [s], the same stamps as {TRAJECTORY}; z = 0",
             f"metrics.json xy_error_*: {evo_commands(o)[TRAJECTORY_ALIGNED]}"]
 
@@ -217,7 +216,9 @@ def evaluation_block(o: RunOutputs) -> dict[str, Any]:
                  f"truth over the estimate's first {window:g} s ({sc.n_fit} keyframes), applied to every keyframe")
     return {"truth": truth.label, "truth_heading_measured": bool(truth.heading_known),
             "alignment": alignment, "align_window_s": window, "align_pairs": sc.n_fit,
-            "pairs": len(sc.errors),
+            "pairs": len(sc.errors), "coverage": float(sc.scored.mean()),
+            "unscored": "keyframes outside the truth's span or inside a gap of it longer than "
+                        f"{o.recording.evaluation.max_truth_gap:g} s; {GROUND_TRUTH} has no row for them",
             "error": "XY distance between each keyframe and the truth interpolated at its time",
             "files": {TRAJECTORY: "estimate, own frame", TRAJECTORY_ALIGNED: "estimate, truth's frame",
                       GROUND_TRUTH: "truth at the keyframe times"},
@@ -246,8 +247,8 @@ def write_figures(out: Path, o: RunOutputs) -> None:
                       rec.walls, rec.axis_labels, f"{rec.name}: {name}{mean}", echoes)
     if o.score is None:
         return
-    errors = {name: (est.times, o.score.errors)}
+    errors = {name: (est.times[o.score.scored], o.score.errors)}
     if o.baseline_score is not None:
-        errors["dr"] = (o.baseline.estimate.times, o.baseline_score.errors)
+        errors["dr"] = (o.baseline.estimate.times[o.baseline_score.scored], o.baseline_score.errors)
     error_figure(out / "error.png", errors, float(est.times[0]), rec.evaluation.align_window,
                  f"{rec.name}: XY error against {truth.label}")

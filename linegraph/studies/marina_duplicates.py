@@ -144,8 +144,9 @@ def channel_rows(score, times: np.ndarray, direction: Sequence[float], split_at:
     """RMS of the error along and across ``direction`` before and after ``split_at`` s (module docstring)."""
     d = np.asarray(direction, dtype=float)
     d = d / np.linalg.norm(d)
-    e = score.aligned[:, :2] - score.truth_at[:, :2]
-    late = np.asarray(times) - times[0] >= split_at
+    e = score.aligned[score.scored, :2] - score.truth_at[:, :2]
+    times = np.asarray(times)[score.scored]
+    late = times - times[0] >= split_at
     rows = []
     for name, part in (("first half", ~late), ("second half", late)):
         along, across = e[part] @ d, e[part] @ np.array([-d[1], d[0]])
