@@ -45,6 +45,8 @@ class HarbourBagExperimentConfig:
     seed: int = 0
     #: estimator of the runs
     backend_name: str = "isam2"
+    #: topics silent over stretches of the survey, ``[[role, from_s, to_s], ...]`` (HarbourBagConfig.outages)
+    outages: tuple[tuple[str, float, float], ...] = ()
 
     def __post_init__(self) -> None:
         if self.laps < 1 or self.fmt not in FORMATS or not set(self.sonars) <= set(SONARS) or not self.sonars:
@@ -77,7 +79,8 @@ def run_experiment(cfg: HarbourBagExperimentConfig, out: Path) -> dict:
     atomic_write_text(toml, minimal_config_toml())
     results = {}
     for sonar in cfg.sonars:
-        bag_cfg = replace(HarbourBagConfig(), laps=cfg.laps, sonar=sonar, seed=cfg.seed)
+        bag_cfg = replace(HarbourBagConfig(), laps=cfg.laps, sonar=sonar, seed=cfg.seed,
+                          outages=tuple(tuple(o) for o in cfg.outages))
         target = out / (f"{sonar}.bag" if cfg.fmt == "ros1" else sonar)
         _remove(target)  # a previous run's bag: the writer never overwrites
         bag = write_harbour_bag(target, cfg.fmt, bag_cfg)
@@ -87,6 +90,7 @@ def run_experiment(cfg: HarbourBagExperimentConfig, out: Path) -> dict:
                           "xy_error_max": off["xy_error_max"], "dr_xy_error_mean": off["dr_xy_error_mean"],
                           "ratio_to_dr_mean": off["ratio_to_dr_mean"], "landmarks": off["landmarks"],
                           "keyframes": off["keyframes"], "run_wall_s": off_s, "online_wall_s": on_s,
+                          "xy_error_coverage": off.get("xy_error_coverage"),
                           **{k: v for k, v in on.items() if k.startswith("latency_keyframe_ms")}}
     return results
 

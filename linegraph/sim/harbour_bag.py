@@ -14,18 +14,22 @@ are flown ``laps`` times; the bag holds, with header stamps from ``t0``:
   ``compass_claimed_deg``;
 * ``/gt/pose`` -- the true pose (``PoseStamped``), for evaluation.
 
+``outages`` silence a topic over stretches of the survey (a truth that starts late, a sonar
+that stops before the end), as logs of real vehicles have them.
+
 The sonar sits at ``mount`` in the vehicle frame (the vehicle config's ``[sonar]``). One
 seed gives the same bag.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from linegraph.bags.write import imus, laser_scans, poses, sonar_pings, twists, write_bag
+from linegraph.bags.write import Topic, imus, laser_scans, poses, sonar_pings, twists, write_bag
+from linegraph.errors import ConfigError
 from linegraph.factors.odometry import motion_model
 from linegraph.frontend.simulate import cast_rays
 from linegraph.geometry import compose, interpolate_continuous, wrap_angle
@@ -67,6 +71,16 @@ class HarbourBagConfig:
     compass_noise_deg: float = 0.3
     compass_claimed_deg: float = 1.0
     truth_rate: float = 10.0
+    #: stretches with no messages on a topic, as real logs have them: ``(role, from_s, to_s)``
+    #: in seconds from the first sample (``to_s`` may be inf), e.g. a truth that comes up
+    #: 0.05 s late ``("ground_truth", 0, 0.05)`` or a sonar that dies ``("sonar", 400, inf)``
+    outages: tuple[tuple[str, float, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        for role, lo, hi in self.outages:
+            if role not in TOPICS or not 0 <= lo < hi:
+                raise ConfigError(f"outages: ({role!r}, {lo}, {hi}) needs a role of {', '.join(TOPICS)} "
+                                  "and 0 <= from_s < to_s")
 
 
 class _Track:
@@ -153,7 +167,17 @@ def write_harbour_bag(path, fmt: str = "ros1", cfg: HarbourBagConfig = HarbourBa
     rng_nav = np.random.default_rng([cfg.seed, 2])
     sonar = _multibeam(cfg, track, walls, rng_sonar) if cfg.sonar == "multibeam" else _msis(cfg, track, walls, rng_sonar)
     topics = {TOPICS["sonar"]: sonar, **_navigation(cfg, track, rng_nav)}
+    for role, lo, hi in cfg.outages:
+        topics[TOPICS[role]] = _silence(topics[TOPICS[role]], cfg.t0 + lo, cfg.t0 + hi)
     return write_bag(path, fmt, topics)
+
+
+def _silence(topic: Topic, lo: float, hi: float) -> Topic:
+    """``topic`` without its messages stamped in ``[lo, hi)``."""
+    keep = ~((topic.stamps >= lo) & (topic.stamps < hi))
+    if not keep.any():
+        raise ConfigError(f"outages: {topic.msgtype} would have no message left")
+    return replace(topic, stamps=topic.stamps[keep], records=tuple(r for r, k in zip(topic.records, keep) if k))
 
 
 def minimal_config_toml(mount: tuple[float, float, float] = HarbourBagConfig.mount) -> str:

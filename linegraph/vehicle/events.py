@@ -12,7 +12,8 @@ preceded by a compass heading when one is due.
 
 A stamp that goes back on its own stream, or that arrives behind what has already been
 processed, is a one-line :class:`~linegraph.errors.DataError`; sonar before the first velocity
-sample (no odometry to place it) is counted and left out.
+sample, after the velocity stream's last sample, or more than ``navigation.max_gap`` after the
+latest one (no odometry to place it), is counted and left out. Every stream's span is watched (:class:`~linegraph.vehicle.coverage.StreamCoverage`).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from linegraph.bags.messages import (BodyVelocity, ImuSample, PanSample, Sample,
 from linegraph.errors import DataError
 from linegraph.stream import Event, LineScan
 from linegraph.vehicle.config import VehicleConfig
+from linegraph.vehicle.coverage import StreamCoverage
 from linegraph.vehicle.navigation import Navigator
 from linegraph.vehicle.sonar import SonarFrontend
 
@@ -53,7 +55,10 @@ class VehicleEvents:
         self._done = -math.inf  # stamp of the last sample processed
         self._started = False  # a velocity sample was processed
         self.early_sonar = 0
+        #: sonar samples left out because the velocity stream had stopped or had a gap at their stamp
+        self.unnavigated_sonar = 0
         self.samples = dict.fromkeys(_PRIORITY, 0)
+        self.coverage = StreamCoverage()
 
     def push(self, role: str, sample: Sample) -> list[Event]:
         """Add one sample of ``role``; the events that are now ready, in time order."""
@@ -66,6 +71,7 @@ class VehicleEvents:
         if t < self._done:
             raise DataError(f"{role} sample at {t:.6f} s arrived after events up to {self._done:.6f} s were made")
         self._latest[role] = t
+        self.coverage.observe(role, t)
         heapq.heappush(self._heap, (t, _PRIORITY[role], next(self._seq), role, sample))
         if any(r not in self._latest for r in self.waits):
             return []
@@ -100,6 +106,11 @@ class VehicleEvents:
             return []
         if not self._started:
             self.early_sonar += 1
+            return []
+        if s.t > self._latest["velocity"] or s.t - self.nav.last_velocity_time > self.cfg.navigation.max_gap:
+            # past the velocity stream's end, or inside a gap of it (a DVL that lost lock or
+            # stopped): a keyframe here would take a held, stale pose that no measurement backs
+            self.unnavigated_sonar += 1
             return []
         scan = self._keyframe(s)
         if scan is None:

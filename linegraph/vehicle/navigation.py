@@ -132,6 +132,11 @@ class Navigator:
         self._track.append(motion_model(self._track[-1], u, dt)[0])
         return ctrl
 
+    @property
+    def last_velocity_time(self) -> float:
+        """Stamp of the latest velocity sample, s (-inf before the first)."""
+        return -math.inf if self._t_vel is None else self._t_vel
+
     def pose_at(self, t: np.ndarray) -> np.ndarray:
         """Dead-reckoned poses ``(n, 3)`` at times ``t`` (interpolated; held beyond the ends)."""
         if not self._track:

@@ -10,6 +10,7 @@ first compass yaw.
 
 from __future__ import annotations
 
+import copy
 import warnings
 from contextlib import contextmanager
 from pathlib import Path
@@ -21,10 +22,11 @@ from linegraph.bags import read_samples
 from linegraph.bags.reader import storage_kind
 from linegraph.bags.errors import BagError
 from linegraph.bags.messages import TruthSample
-from linegraph.errors import DataError
+from linegraph.errors import CoverageWarning, DataError
 from linegraph.recording import Evaluation, Recording, Truth
 from linegraph.stream import LineScan
 from linegraph.vehicle.config import VehicleConfig
+from linegraph.vehicle.coverage import StreamCoverage
 from linegraph.vehicle.events import VehicleEvents
 
 
@@ -47,20 +49,49 @@ def frontend_info(ev: VehicleEvents) -> dict[str, Any]:
     sonar = ev.sonar
     info: dict[str, Any] = {"samples": dict(ev.samples), "sonar_keyframes": sonar.frames,
                             "sonar_frames_without_lines": sonar.silent_frames,
-                            "sonar_before_odometry": ev.early_sonar}
+                            "sonar_before_odometry": ev.early_sonar,
+                            "sonar_without_odometry": ev.unnavigated_sonar}
     if sonar.thresholds:
         for key in ("noise", "spacing", "split_threshold", "max_gap"):
             info[f"frame_{key}_median_m"] = float(np.median([getattr(th, key) for th in sonar.thresholds]))
     return info
 
 
-def warn_silent_frames(ev: VehicleEvents, where: str) -> None:
-    """One warning when frames with many returns gave no line (docs/OWN_DATA.md says what to do)."""
+def warn_silent_frames(ev: VehicleEvents, events: list, where: str) -> None:
+    """One warning when no keyframe gave a line at all (no usable return: every range NaN, inf,
+    out of its limits, or empty scans), else one when frames with many returns gave no line
+    (docs/OWN_DATA.md says what to do)."""
     s = ev.sonar
-    if s.silent_frames:
+    scans = [e for e in events if isinstance(e, LineScan)]
+    if scans and not any(e.lines for e in scans):
+        warnings.warn(f"{where}: none of the {len(scans)} sonar keyframes gave a line, so the run is dead "
+                      "reckoning; the sonar's ranges may hold no usable return (NaN, inf, <= 0 or beyond "
+                      "range_min / range_max) -- see docs/OWN_DATA.md, 'When the frontend finds no lines'",
+                      NoLinesWarning, stacklevel=2)
+    elif s.silent_frames:
         warnings.warn(f"{where}: {s.silent_frames} of {s.frames} sonar keyframes had at least "
                       f"{ev.cfg.sonar.warn_returns} returns but no line; see docs/OWN_DATA.md, "
                       "'When the frontend finds no lines'", NoLinesWarning, stacklevel=2)
+
+
+def warn_coverage(ev: VehicleEvents, truth: list[TruthSample], topics: dict[str, str], where: str) -> StreamCoverage:
+    """One :class:`~linegraph.errors.CoverageWarning` per stream that does not cover the run
+    (starts late, ends early, falls silent longer than ``navigation.max_gap``), and one when more
+    than 1 % of the sonar samples were left out because the odometry had stopped; returns the
+    coverage with the truth's."""
+    coverage = copy.deepcopy(ev.coverage)
+    for sample in truth:
+        coverage.observe("ground_truth", float(sample.t))
+    for problem in coverage.problems(ev.cfg.navigation.max_gap, topics):
+        warnings.warn(f"{where}: {problem}", CoverageWarning, stacklevel=3)
+    sonar = max(ev.samples["sonar"], 1)
+    if ev.unnavigated_sonar > 0.01 * sonar:
+        # the last ping or two after the DVL's last sample are every log's end, not a problem
+        warnings.warn(f"{where}: {ev.unnavigated_sonar} of {sonar} sonar messages came after the velocity "
+                      f"stream's last sample or inside a gap of it longer than navigation.max_gap = "
+                      f"{ev.cfg.navigation.max_gap:g} s, and were left out (no odometry to place them)",
+                      CoverageWarning, stacklevel=3)
+    return coverage
 
 
 @contextmanager
@@ -82,9 +113,11 @@ def vehicle_recording(path: Path, cfg: VehicleConfig, ev: VehicleEvents, events:
     in its metrics."""
     if not any(isinstance(e, LineScan) for e in events):
         raise BagError(f"{path}: no sonar keyframe could be made (no sonar message after the first velocity sample)")
-    warn_silent_frames(ev, str(path))
-    info = {"bag": str(path), "storage": storage_kind(path), "topics": cfg.require_topics(), **frontend_info(ev),
-            **info}
+    warn_silent_frames(ev, events, str(path))
+    topics = cfg.require_topics()
+    coverage = warn_coverage(ev, truth, topics, str(path))
+    info = {"bag": str(path), "storage": storage_kind(path), "topics": topics, **frontend_info(ev),
+            "streams": coverage.as_metrics(topics), **info}
     return Recording(path.stem or path.name, events, (0.0, 0.0, ev.initial_yaw), truth_from_samples(truth),
                      Evaluation(cfg.align_window), info=info)
 
