@@ -84,6 +84,12 @@ MAX_ACCUMULATOR_CELLS = 2 ** 24
 #: temporaries: ~1 GB). The MB2250 at 2 cm needs 3.5e5; a long-range sonar needs coarser pixels
 MAX_CARTESIAN_PIXELS = 2 * 10 ** 7
 
+#: beams of one sonar frame that reach the line extractors. Real forward-looking multibeams
+#: have 256-1024 (a dense lidar-like LaserScan a few thousand); the extractors' split steps
+#: grow faster than linearly in the beam count, so a frame with more beams is thinned to every
+#: k-th beam (k = ceil(n / this)) in linear time before it is used, never left to hang the run
+MAX_SCAN_BEAMS = 4096
+
 
 @dataclass(frozen=True)
 class DataLimits:

@@ -302,7 +302,9 @@ def test_a_message_that_does_not_convert_names_topic_and_index(bags):
 # --- converters on hand-made messages ----------------------------------------------------
 
 
-def _scan(ranges, intensities=(), a0=-0.5, a1=0.5, inc=0.25, lo=0.5, hi=20.0):
+def _scan(ranges, intensities=(), a0=-0.5, a1=None, inc=0.25, lo=0.5, hi=20.0):
+    # angle_max as the message defines it: the last beam's bearing
+    a1 = a0 + (len(ranges) - 1) * inc if a1 is None else a1
     return NS(ranges=np.asarray(ranges, np.float32), intensities=np.asarray(intensities, np.float32),
               angle_min=a0, angle_max=a1, angle_increment=inc, range_min=lo, range_max=hi)
 
@@ -324,7 +326,7 @@ def test_laserscan_drops_what_is_not_a_return():
     with pytest.raises(DataError, match="2 intensities for 3 ranges"):
         sonar_from_laserscan(1.0, _scan([1, 2, 3], [1, 2]))
     with pytest.raises(DataError, match="angle_increment 0"):
-        sonar_from_laserscan(1.0, _scan([1, 2, 3], inc=0.0))
+        sonar_from_laserscan(1.0, _scan([1, 2, 3], a1=0.5, inc=0.0))
 
 
 def _twist_msg(cov):

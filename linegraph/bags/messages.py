@@ -41,6 +41,7 @@ import numpy as np
 from linegraph.datasets.geo import latlon_to_local
 from linegraph.errors import DataError
 from linegraph.geometry import wrap_angle
+from linegraph.limits import MAX_SCAN_BEAMS
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
@@ -287,10 +288,29 @@ def sonar_from_laserscan(t: float, msg) -> Union[SonarFrame, SonarPing]:
     _finite("LaserScan angles", a0, a1, inc)
     if a0 == a1:
         return SonarPing(t, wrap_angle(a0), r[keep], intensities, range_max)
-    if r.size > 1 and inc == 0:
-        raise DataError(f"LaserScan of {r.size} beams from {a0} to {a1} rad has angle_increment 0")
+    check_scan_angles(a0, a1, inc, r.size)
     bearings = wrap_angle(a0 + np.arange(r.size) * inc)
+    if r.size > MAX_SCAN_BEAMS:
+        # every k-th beam: a frame of any size costs linear time (limits.MAX_SCAN_BEAMS)
+        k = -(-r.size // MAX_SCAN_BEAMS)
+        thin = np.zeros(r.size, dtype=bool)
+        thin[::k] = True
+        keep, inc = keep & thin, inc * k
+        intensities = inten[keep] if inten.size else None
     return SonarFrame(t, np.atleast_1d(bearings)[keep], r[keep], intensities, inc, range_max)
+
+
+def check_scan_angles(a0: float, a1: float, inc: float, n: int) -> None:
+    """Refuse a ``LaserScan`` whose ``angle_max`` does not follow from ``angle_min``, the beam
+    count and ``angle_increment``: its definition has beam ``i`` at ``angle_min + i inc`` and
+    the last at ``angle_max``, so ``|angle_min + (n - 1) inc - angle_max|`` must be within one
+    increment (drivers that write ``angle_min + n inc`` are off by exactly one). A negated or
+    mis-scaled increment would put every return at a wrong bearing."""
+    if n > 1 and inc == 0:
+        raise DataError(f"LaserScan of {n} beams from {a0} to {a1} rad has angle_increment 0")
+    if n > 1 and abs(a0 + (n - 1) * inc - a1) > abs(inc) * (1 + 1e-6) + 1e-9:
+        raise DataError(f"LaserScan angles disagree: angle_min {a0:.6g} + ({n} - 1) beams x angle_increment "
+                        f"{inc:.6g} = {a0 + (n - 1) * inc:.6g} rad, but angle_max is {a1:.6g} rad")
 
 
 #: PointField datatypes linegraph reads for x, y, z: FLOAT32 = 7, FLOAT64 = 8.
