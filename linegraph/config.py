@@ -584,16 +584,62 @@ def add_config_arguments(parser):
 def resolve(cls, args, base=None, flags=()):
     """The config of one command: ``base`` (default ``cls()``) <- the ``--config`` file <- the
     named ``flags`` (``(overrides dict, where)`` pairs, e.g. ``--seed``) <- the ``--set`` items of
-    the parsed ``args``, in that order."""
+    the parsed ``args``, in that order (:func:`merge_layers`)."""
     cfg = cls() if base is None else base
     if not isinstance(cfg, cls):
         raise TypeError(f"resolve: base is a {type(cfg).__name__}, not a {cls.__name__}")
+    layers = []
     path = getattr(args, "config", None)
     if path:
-        cfg = merge(cfg, load_config_file(path), where=str(path))
-    for overrides, where in flags:
-        cfg = merge(cfg, overrides, where=where)
-    return apply_overrides(cfg, getattr(args, "set", None) or [])
+        layers.append((load_config_file(path), str(path)))
+    layers.extend(flags)
+    items = getattr(args, "set", None) or []
+    if items:
+        layers.append((parse_set(items), "--set"))
+    return merge_layers(cfg, layers)
+
+
+def merge_layers(cfg, layers):
+    """``cfg`` with every ``(overrides, where)`` layer applied, a later layer's key winning over an
+    earlier one's. They are applied in one :func:`merge`, so the config's own checks see only the
+    final settings: ``observation_model = "single"`` passes once ``backend_name = "ekf"`` is in,
+    whichever layer set either. An error is named after the first layer without which it goes."""
+    combined = _combined(overrides for overrides, _ in layers)
+    result, error = _try_merge(cfg, combined)
+    if error is None:
+        return result
+    for i, (_, where) in enumerate(layers):
+        others = _combined(o for j, (o, _) in enumerate(layers) if j != i)
+        if len(layers) == 1 or _try_merge(cfg, others)[1] != error:
+            merge(cfg, combined, where=where)  # raises the error, named after its layer
+    return merge(cfg, combined, where=", ".join(where for _, where in layers))
+
+
+def _try_merge(cfg, overrides):
+    """``(merge(cfg, overrides), None)``, or ``(None, message)`` of the ConfigError it raises."""
+    try:
+        return merge(cfg, overrides, where=""), None
+    except ConfigError as exc:
+        return None, str(exc)
+
+
+def _combined(layers) -> dict:
+    """The nested override dicts merged into one, key by key, a later one winning."""
+    out: dict = {}
+    for overrides in layers:
+        _deep_update(out, overrides)
+    return out
+
+
+def _deep_update(table: dict, overrides) -> None:
+    """``table`` updated in place with a copy of ``overrides``, sections merged key by key."""
+    for key, value in overrides.items():
+        if isinstance(value, Mapping):
+            if not isinstance(table.get(key), dict):
+                table[key] = {}
+            _deep_update(table[key], value)
+        else:
+            table[key] = value
 
 
 # ----------------------------------------------------------------------------- describing
