@@ -10,6 +10,8 @@ defaults live only in the config class.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import contextvars
 from pathlib import Path
 from typing import Any, Optional
 
@@ -68,14 +70,45 @@ def _nested(key: str, value: Any) -> dict:
 
 
 def command_config(config_cls: type, args: argparse.Namespace, base: Any = None):
-    """``base`` (default ``config_cls()``) <- the ``--config`` file <- the named flags given <- ``--set``."""
+    """``base`` (default ``config_cls()``) <- the ``--config`` file <- the named flags given <- ``--set``,
+    applied at once (:func:`linegraph.config.merge_layers`), so no flag is checked before another
+    it depends on is in (``--observation-model single`` before ``--backend ekf``)."""
     names = getattr(args, "_flag_names", None) or {}
     flags = []
     for dest, value in sorted(vars(args).items()):
         if dest.startswith("flag__") and value is not None:
             key = dest[len("flag__"):].replace("__", ".")
             flags.append((_nested(key, value), names.get(dest, f"--{key.split('.')[-1].replace('_', '-')}")))
-    return resolve(config_cls, args, base, flags)
+    cfg = resolve(config_cls, args, base, flags)
+    if _STOP_AFTER_CONFIG.get():
+        raise ConfigBuilt(cfg, args)
+    return cfg
+
+
+class ConfigBuilt(BaseException):
+    """Raised by :func:`command_config` inside :func:`stop_after_config`: the command's config,
+    built and checked, and its parsed arguments (``parsed``). A BaseException, like SystemExit,
+    so that the CLI's error handling lets it through."""
+
+    def __init__(self, config: Any, parsed: argparse.Namespace):
+        super().__init__(type(config).__name__)
+        self.config = config
+        self.parsed = parsed
+
+
+_STOP_AFTER_CONFIG: contextvars.ContextVar[bool] = contextvars.ContextVar("stop_after_config", default=False)
+
+
+@contextlib.contextmanager
+def stop_after_config():
+    """Within it, a command stops as soon as its config is built, raising :class:`ConfigBuilt`:
+    a command line is checked in full (subcommand, flags, choices, ``--config``, ``--set`` keys
+    and values, the config's own checks) without running it. For tests; no flag reaches it."""
+    token = _STOP_AFTER_CONFIG.set(True)
+    try:
+        yield
+    finally:
+        _STOP_AFTER_CONFIG.reset(token)
 
 
 def comma_list(text: str) -> tuple[str, ...]:

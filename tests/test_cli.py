@@ -143,3 +143,73 @@ def test_a_bug_is_one_line_with_exit_1_unless_debugging(monkeypatch, capsys):
     monkeypatch.setenv("LINEGRAPH_DEBUG", "1")
     with pytest.raises(ZeroDivisionError):
         cli.main(["simulate"])
+
+
+def _built(argv):
+    """The config ``linegraph ARGV`` builds, without running the job."""
+    from linegraph.commandline import ConfigBuilt, stop_after_config
+
+    with stop_after_config(), pytest.raises(ConfigBuilt) as built:
+        main(argv)
+    return built.value.config
+
+
+def _short_filter_slam(folder):
+    """The filter-slam arena with its first two legs flown once (10 s, 10 keyframes): a quick run."""
+    from linegraph.data import scenario_dir
+
+    data = json.loads((scenario_dir() / "filter_slam.json").read_text())
+    data["trajectory"].update(legs=data["trajectory"]["legs"][:2], repeat=1)
+    path = folder / "short_filter_slam.json"
+    path.write_text(json.dumps(data))
+    return str(path)
+
+
+@pytest.mark.parametrize("backend", ["ekf", "ukf"])
+@pytest.mark.parametrize("backend_first", [True, False])
+def test_observation_model_flag_applies_after_the_backend_in_either_order(backend, backend_first):
+    pair = [["--backend", backend], ["--observation-model", "single"]]
+    flags = pair[0] + pair[1] if backend_first else pair[1] + pair[0]
+    cfg = _built(["simulate", "--scenario", "filter-slam", *flags, "--out", "unused"])
+    assert (cfg.backend_name, cfg.backend.filter.observation_model) == (backend, "single")
+
+
+@pytest.mark.parametrize("later", [["--set", "backend_name=ekf"], ["--config", "ekf.toml"]])
+def test_a_flag_and_the_backend_from_set_or_a_file_combine(later, tmp_path, monkeypatch):
+    """--set and --config are layers like the flags: only the final settings are checked."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "ekf.toml").write_text('backend_name = "ekf"\n')
+    cfg = _built(["simulate", "--observation-model", "single", *later, "--out", "unused"])
+    assert (cfg.backend_name, cfg.backend.filter.observation_model) == ("ekf", "single")
+
+
+def test_observation_model_single_runs_with_ekf_given_after_it(tmp_path, capsys):
+    scenario = _short_filter_slam(tmp_path)
+    assert main(["simulate", "--scenario", scenario, "--observation-model", "single", "--backend", "ekf",
+                 "--out", str(tmp_path / "run"), "--quiet", "--no-plot"]) == 0
+    saved = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert (saved["backend_name"], saved["backend"]["filter"]["observation_model"]) == ("ekf", "single")
+
+
+@pytest.mark.parametrize("flags", [["--observation-model", "single", "--backend", "isam2"],
+                                   ["--backend", "isam2", "--observation-model", "single"],
+                                   ["--observation-model", "single"]])
+def test_observation_model_single_with_a_graph_backend_is_a_one_line_error(flags, tmp_path, capsys):
+    assert main(["simulate", *flags, "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert err == ("linegraph: error: --observation-model: observation model 'single' applies to the ekf and "
+                   "ukf backends only\n")
+    assert not (tmp_path / "x").exists()
+
+
+def test_an_error_names_the_layer_that_causes_it_among_several(tmp_path, capsys):
+    """With flags, a file and --set, the message still names the one whose key is wrong."""
+    cfg = tmp_path / "run.toml"
+    cfg.write_text("seed = 2\n")
+    argv = ["simulate", "--config", str(cfg), "--backend", "ekf", "--observation-model", "single",
+            "--set", "backend.robus=huber", "--out", str(tmp_path / "x")]
+    assert main(argv) == 2
+    assert capsys.readouterr().err.startswith("linegraph: error: --set: unknown key 'backend.robus'")
+    cfg.write_text("sede = 2\n")
+    assert main(argv[:-4] + argv[-2:]) == 2
+    assert capsys.readouterr().err.startswith(f"linegraph: error: {cfg}: unknown key 'sede'")
