@@ -12,7 +12,7 @@ Lower is sharper. Coarse panel: 2-deg steps, 0.5-m cells, every 4th point; fine 
 
 from __future__ import annotations
 
-import sys
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -107,11 +107,11 @@ def compare_runs_figure(run_dirs: dict, out: Path) -> dict:
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if len(argv) != 1:
-        print("usage: python -m linegraph.studies.marina_figures OUT.png", file=sys.stderr)
-        return 2
-    print(mounting_figure(load_bundled(), Path(argv[0])))
+    """``python -m linegraph.studies.marina_figures OUT.png``: the sonar-mounting figure of docs/MARINA.md."""
+    p = argparse.ArgumentParser(prog="python -m linegraph.studies.marina_figures", description=main.__doc__)
+    p.add_argument("out", metavar="OUT.png", help="the figure to write")  # a parser, so --help is no file name
+    args = p.parse_args(argv)
+    print(mounting_figure(load_bundled(), Path(args.out)))
     return 0
 
 
