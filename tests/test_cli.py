@@ -174,12 +174,14 @@ def test_observation_model_flag_applies_after_the_backend_in_either_order(backen
     assert (cfg.backend_name, cfg.backend.filter.observation_model) == (backend, "single")
 
 
-@pytest.mark.parametrize("later", [["--set", "backend_name=ekf"], ["--config", "ekf.toml"]])
-def test_a_flag_and_the_backend_from_set_or_a_file_combine(later, tmp_path, monkeypatch):
-    """--set and --config are layers like the flags: only the final settings are checked."""
+@pytest.mark.parametrize("argv", [["--observation-model", "single", "--set", "backend_name=ekf"],
+                                  ["--config", "single.toml", "--backend", "ekf"]])
+def test_the_backend_from_a_later_layer_combines_with_the_observation_model(argv, tmp_path, monkeypatch):
+    """--config, the flags and --set are layers applied at once: only the final settings are checked
+    (the file's model was checked against the default isam2, the flag's before --set's backend)."""
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "ekf.toml").write_text('backend_name = "ekf"\n')
-    cfg = _built(["simulate", "--observation-model", "single", *later, "--out", "unused"])
+    (tmp_path / "single.toml").write_text('[backend.filter]\nobservation_model = "single"\n')
+    cfg = _built(["simulate", *argv, "--out", "unused"])
     assert (cfg.backend_name, cfg.backend.filter.observation_model) == ("ekf", "single")
 
 
