@@ -185,3 +185,25 @@ def test_a_huge_scan_is_thinned_to_the_beam_limit():
 
     f = sonar_from_laserscan(0.0, _scan(100_000, 1e-5))
     assert len(f.ranges) <= MAX_SCAN_BEAMS and f.beam_spacing == pytest.approx(1e-5 * 25)
+
+
+# -- a refused sample loses nothing else ---------------------------------------------------
+
+def test_a_refused_velocity_sample_leaves_the_clock_for_its_corrected_copy():
+    from linegraph.bags.messages import BodyVelocity, ImuSample
+    from linegraph.stream import Control
+    from linegraph.vehicle import VehicleConfig, VehicleEvents
+    from linegraph.vehicle.config import TopicsConfig
+
+    ev = VehicleEvents(VehicleConfig(topics=TopicsConfig(sonar="/s", velocity="/v", imu="/i")), roles=("velocity", "imu"))
+    made = []
+    for k in range(6):
+        made += ev.push("imu", ImuSample(0.1 * k, None, None, 0.0, None))
+    made += ev.push("velocity", BodyVelocity(0.0, np.array([0.5, 0.0, 0.0])))
+    made += ev.push("velocity", BodyVelocity(0.2, np.array([0.5, 0.0, 0.0])))
+    with pytest.raises(DataError, match="MAX_SPEED"):
+        ev.push("velocity", BodyVelocity(0.4, np.array([500.0, 0.0, 0.0])))  # beyond any vehicle
+    made += ev.push("velocity", BodyVelocity(0.4, np.array([0.5, 0.0, 0.0])))  # the driver's corrected copy
+    made += ev.finish()
+    controls = [e for e in made if isinstance(e, Control)]
+    assert [round(c.t, 6) for c in controls] == [0.2, 0.4] and all(abs(c.dt - 0.2) < 1e-9 for c in controls)

@@ -53,6 +53,7 @@ class VehicleEvents:
         self._seq = itertools.count()
         self._latest: dict[str, float] = {}
         self._done = -math.inf  # stamp of the last sample processed
+        self._ready: list[Event] = []  # events made before a sample that raised, not yet returned
         self._started = False  # a velocity sample was processed
         self.early_sonar = 0
         #: sonar samples left out because the velocity stream had stopped or had a gap at their stamp
@@ -82,12 +83,18 @@ class VehicleEvents:
         return self._release(math.inf)
 
     def _release(self, until: float) -> list[Event]:
-        out: list[Event] = []
+        out, self._ready = self._ready, []
         while self._heap and self._heap[0][0] <= until:
             t, _, _, role, sample = heapq.heappop(self._heap)
             self._done = t
             self.samples[role] += 1
-            out.extend(self._process(role, sample))
+            try:
+                out.extend(self._process(role, sample))
+            except DataError:
+                # the events made before the refused sample are kept for the next call: a live
+                # caller that reports the error and goes on loses nothing but that sample
+                self._ready = out
+                raise
         return out
 
     def _process(self, role: str, s: Sample) -> list[Event]:

@@ -126,8 +126,10 @@ class Navigator:
             raise DataError(f"velocity at t={s.t:.3f} s: the IMU's yaw rate stopped {s.t - self._t_imu:.1f} s "
                             f"earlier (navigation.max_gap {self.cfg.max_gap:g} s)")
         u = np.array([float(s.v[0]), float(s.v[1]), omega])
-        self._t_vel, self._psi_g_vel = s.t, psi_g
+        # made before the state moves on: a sample the Control refuses (a value off its limits)
+        # must leave the clock where it was, so a corrected copy at the same stamp is still used
         ctrl = Control(s.t, dt, u, self._covariance(s))
+        self._t_vel, self._psi_g_vel = s.t, psi_g
         self._track_t.append(s.t)
         self._track.append(motion_model(self._track[-1], u, dt)[0])
         return ctrl
