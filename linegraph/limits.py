@@ -90,6 +90,12 @@ MAX_CARTESIAN_PIXELS = 2 * 10 ** 7
 #: k-th beam (k = ceil(n / this)) in linear time before it is used, never left to hang the run
 MAX_SCAN_BEAMS = 4096
 
+#: s by which two topics' header clocks may disagree, each measured against the bag's record
+#: time of its first message. Driver latency and a sonar's buffered frames stay well under a
+#: few seconds; beyond this a sensor runs on another clock (an unsynchronised computer, a time
+#: zone, a GPS-week offset) and its samples would be fused at the wrong times
+MAX_CLOCK_SKEW = 30.0
+
 
 @dataclass(frozen=True)
 class DataLimits:

@@ -207,3 +207,20 @@ def test_a_refused_velocity_sample_leaves_the_clock_for_its_corrected_copy():
     made += ev.finish()
     controls = [e for e in made if isinstance(e, Control)]
     assert [round(c.t, 6) for c in controls] == [0.2, 0.4] and all(abs(c.dt - 0.2) < 1e-9 for c in controls)
+
+
+def test_a_sensor_on_another_clock_is_refused_naming_its_topic(tmp_path):
+    from dataclasses import replace
+
+    from linegraph.bags import read_messages, twists, write_bag
+    from linegraph.bags.errors import BagError
+    from linegraph.bags.write import imus
+
+    t = 1_700_000_000.0 + np.arange(0.0, 5.0, 0.2)
+    vel = twists(t, np.tile([0.5, 0.0, 0.0], (len(t), 1)))
+    imu = imus(t, yaw=np.zeros(len(t)), yaw_var=1e-3, yaw_rate=np.zeros(len(t)), yaw_rate_var=1e-6)
+    ok = write_bag(tmp_path / "ok.bag", "ros1", {"/v": replace(vel, receive=t + 0.3), "/i": imu})
+    assert len(list(read_messages(ok, ["/v", "/i"]))) == 2 * len(t)  # a driver's latency is no other clock
+    bad = write_bag(tmp_path / "bad.bag", "ros1", {"/v": vel, "/i": replace(imu, receive=t + 3600.0)})
+    with pytest.raises(BagError, match=r"/i's header stamps are -3600.0 s off those of /v"):
+        list(read_messages(bad, ["/v", "/i"]))

@@ -27,6 +27,7 @@ from linegraph.bags._rosbags import any_reader
 from linegraph.bags.errors import BagError
 from linegraph.bags.messages import ROLE_TYPES, Converter, Sample, ros_type, stamp_seconds
 from linegraph.errors import DataError
+from linegraph.limits import MAX_CLOCK_SKEW
 
 #: ``stamp`` values: the header stamp, or the bag's record time.
 STAMP_SOURCES = ("header", "receive")
@@ -163,6 +164,29 @@ def _message_time(path: Path, topic: str, k: int, msg, record_ns: int, stamp: st
     return t
 
 
+class _ClockCheck:
+    """Refuses a topic whose header clock disagrees with the others'. Each topic's first header
+    stamp is compared with the bag's record time of that message; the offsets (driver latency,
+    or a recorder on another clock) must agree across topics within ``limits.MAX_CLOCK_SKEW``,
+    else one sensor's stamps are on another clock and would be fused at the wrong times."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.reference: Optional[tuple[str, float]] = None
+
+    def check(self, topic: str, t: float, record: float) -> None:
+        offset = t - record
+        if self.reference is None:
+            self.reference = (topic, offset)
+            return
+        ref, ref_offset = self.reference
+        if abs(offset - ref_offset) > MAX_CLOCK_SKEW:
+            raise BagError(f"{self.path}: {topic}'s header stamps are {offset - ref_offset:+.1f} s off those of {ref} "
+                           f"(each against the bag's record times; more than limits.MAX_CLOCK_SKEW = "
+                           f"{MAX_CLOCK_SKEW:g} s): a sensor on another clock; fix its clock, or time every message "
+                           "by its record time (stamp = \"receive\")")
+
+
 def _messages(path, topics: Iterable[str], roles: Optional[Mapping[str, str]],
               stamp: str) -> Iterator[tuple[str, str, int, float, object]]:
     """``(topic, msgtype, index on its topic, time s, message)`` in bag order, checked (see :func:`read_messages`)."""
@@ -176,11 +200,14 @@ def _messages(path, topics: Iterable[str], roles: Optional[Mapping[str, str]],
         conns = [c for c in reader.connections if c.topic in wanted]
         last: dict[str, float] = {}
         seen = dict.fromkeys(wanted, 0)
+        clocks = _ClockCheck(path)
         for conn, record_ns, raw in _raw(reader, path, conns):
             topic, k = conn.topic, seen[conn.topic]
             seen[topic] = k + 1
             msg = _deserialize(reader, path, conn, raw, k)
             t = _message_time(path, topic, k, msg, record_ns, stamp)
+            if stamp == "header" and k == 0:
+                clocks.check(topic, t, record_ns * 1e-9)
             if topic in last and t < last[topic]:
                 raise BagError(f"{path}: {topic} stamps go back: message {k} at {t:.9f} s comes after "
                                f"message {k - 1} at {last[topic]:.9f} s")
