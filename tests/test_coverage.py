@@ -224,3 +224,21 @@ def test_a_sensor_on_another_clock_is_refused_naming_its_topic(tmp_path):
     bad = write_bag(tmp_path / "bad.bag", "ros1", {"/v": vel, "/i": replace(imu, receive=t + 3600.0)})
     with pytest.raises(BagError, match=r"/i's header stamps are -3600.0 s off those of /v"):
         list(read_messages(bad, ["/v", "/i"]))
+
+
+def test_stream_coverage_names_late_early_and_silent_streams():
+    from linegraph.vehicle.coverage import StreamCoverage
+
+    cov = StreamCoverage()
+    for t in np.arange(0.0, 100.0, 0.1):
+        cov.observe("imu", t)
+        if t >= 12.0:
+            cov.observe("velocity", t)
+        if t < 60.0 and not 20.0 <= t < 31.0:
+            cov.observe("sonar", t)
+    said = cov.problems(5.0, {"imu": "/i", "velocity": "/v", "sonar": "/s"})
+    assert len(said) == 3
+    assert any(p.startswith("velocity (/v") and "starts 12.0 s after the run" in p for p in said)
+    assert any(p.startswith("sonar (/s") and "ends 40.0 s before the run" in p for p in said)
+    assert any(p.startswith("sonar (/s") and "silent for 11.1 s from 19.9 s" in p for p in said)
+    assert cov.as_metrics({})["sonar"]["longest_gap_s"] == pytest.approx(11.1)
