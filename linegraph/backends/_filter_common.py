@@ -19,6 +19,7 @@ at 200 landmarks costs a few ``O(n^2)`` matrix operations.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import Optional, Sequence
 
@@ -144,6 +145,16 @@ def kalman_update(x: np.ndarray, P: np.ndarray, cols: np.ndarray, Hc: np.ndarray
     ``O(N^3)``: ``P' = P - U K^T - K U^T + K S K^T``; every term is written in a symmetric
     pair, and the result is symmetrised against round-off. Returns ``(x', P', nu^T S^-1 nu)``.
 
+    Numerically that expansion is ``P - K S K^T``: its round-off is ``~eps ||P||`` absolute,
+    which an update (or a run of them) that shrinks ``P`` by many orders makes large next to
+    ``P'`` -- enough to leave ``lambda_min < -ROUND_OFF lambda_max`` or a later ``S`` that is not
+    positive definite. So ``P'`` gets the bound ``delta`` on that round-off
+    (:func:`round_off_bound`) added to its diagonal: then ``P' >= `` the exact update of ``P``,
+    which is positive semi-definite for a positive semi-definite ``P`` (and monotone in it),
+    so a run of updates stays so; ``delta ~ (m + 4) eps tr P`` is far below any variance that
+    float64 can hold next to ``lambda_max``. docs/METHOD.md §3 compares it with the Joseph
+    product, a square-root form and an eigenvalue floor (``linegraph bench kalman``).
+
     ``S`` must be positive definite: with ``R`` positive definite it can only fail to be when
     ``P`` has lost positive definiteness along ``H``, which is reported (a :class:`DataError`),
     not repaired -- a repaired ``S`` would hide a broken ``P`` and the update would be garbage.
@@ -160,9 +171,27 @@ def kalman_update(x: np.ndarray, P: np.ndarray, cols: np.ndarray, Hc: np.ndarray
     K = Kt.T
     x = x + K @ nu
     KS = K @ S
-    P = P - U @ Kt - K @ U.T + KS @ Kt
+    P_new = symmetrise(P - U @ Kt - K @ U.T + KS @ Kt)
+    P_new.flat[::P_new.shape[0] + 1] += round_off_bound(P, U, Kt, KS)
     d2 = float(nu @ np.linalg.solve(S, nu))
-    return x, symmetrise(P), d2
+    return x, P_new, d2
+
+
+def round_off_bound(P: np.ndarray, U: np.ndarray, Kt: np.ndarray, KS: np.ndarray) -> float:
+    """A bound on the 2-norm of the round-off of :func:`kalman_update`'s ``P'``, ``O(N m)``.
+
+    Each entry of ``P - U K^T - K U^T + (K S) K^T`` is three length-``m`` dot products and three
+    additions, so its error is at most ``gamma (|P| + 2 |U| |K|^T + |K S| |K|^T)`` entrywise,
+    ``gamma = (m + 4) eps``; with ``|| |A| |B| ||_F <= ||A||_F ||B||_F`` and ``||P||_F <= tr P``
+    (``P`` PSD)::
+
+        ||E||_2 <= gamma (tr P + 2 ||U||_F ||K||_F + ||K S||_F ||K||_F)
+    """
+    gamma = (Kt.shape[0] + 4) * np.finfo(float).eps
+    nK = math.sqrt(float(np.vdot(Kt, Kt)))
+    nU = math.sqrt(float(np.vdot(U, U)))
+    nKS = math.sqrt(float(np.vdot(KS, KS)))
+    return gamma * (max(float(P.trace()), 0.0) + (2.0 * nU + nKS) * nK)
 
 
 def check_innovation(d2: float, max_nis: float, what: str) -> None:
