@@ -29,6 +29,7 @@ BENCHMARKS: dict[str, str] = {
     "uncertainty": "linegraph.bench.uncertainty:main",
     "filters": "linegraph.bench.filters:main",
     "attention": "linegraph.bench.attention:main",
+    "kalman": "linegraph.bench.kalman:main",
 }
 
 EXPERIMENTS: dict[str, str] = {
