@@ -22,12 +22,16 @@ from linegraph.sim.scenario import Leg, Scenario, simulate
 from linegraph.sim.world import LineMap
 from linegraph.stream import Control, Heading, LineObservation, LineScan
 
-rng = np.random.default_rng(11)
+
+@pytest.fixture
+def rng():
+    """A fresh generator per test: its inputs do not depend on which tests ran before."""
+    return np.random.default_rng(11)
 
 
 # -- vectorised models against the scalar ones ------------------------------------------------
 
-def test_motion_batch_matches_motion_model():
+def test_motion_batch_matches_motion_model(rng):
     poses = rng.uniform(-5, 5, (40, 3))
     poses[:, 2] = rng.uniform(-np.pi, np.pi, 40)
     u = rng.normal(0, 1, (40, 3)) * [0.5, 0.1, 0.3]
@@ -80,18 +84,18 @@ def _brute_force_ut(x, P, f, angles_in, angles_out, n_aug, L, alpha=None):
     return mean, (Wc * dY.T) @ dY, (Wc * dX.T) @ dY
 
 
-def _random_slam_cov(n_lm, scale=1.0):
+def _random_slam_cov(rng, n_lm, scale=1.0):
     N = 3 + 2 * n_lm
     A = rng.normal(0, 1, (N, N)) * 0.1 * scale
     return A @ A.T + 1e-3 * np.eye(N)
 
 
-def test_ukf_prediction_equals_full_sigma_point_transform():
+def test_ukf_prediction_equals_full_sigma_point_transform(rng):
     """The folded 13-point prediction equals the explicit 2N+1-point transform of [x; u]."""
     n_lm = 4
     ukf = UKFSlam()
     ukf.x = np.r_[1.0, -2.0, 3.1, rng.uniform(1, 5, 2 * n_lm)]   # psi near pi: wrapping matters
-    ukf.P = _random_slam_cov(n_lm)
+    ukf.P = _random_slam_cov(rng, n_lm)
     x0, P0 = ukf.x.copy(), ukf.P.copy()
     Q = np.diag([0.05, 0.02, 0.1]) ** 2
     u, T = np.array([0.5, 0.05, 0.2]), 1.0
@@ -106,11 +110,11 @@ def test_ukf_prediction_equals_full_sigma_point_transform():
     assert np.allclose(ukf.P, cov, atol=1e-10)
 
 
-def test_ukf_update_equals_full_sigma_point_transform():
+def test_ukf_update_equals_full_sigma_point_transform(rng):
     n_lm, j = 3, 1
     ukf = UKFSlam()
     x0 = np.r_[0.5, 0.2, 0.3, 4.0, 0.4, 0.3, 2.9, 6.0, -1.0]      # landmark 1 passes near the origin
-    P0 = _random_slam_cov(n_lm, 0.5)
+    P0 = _random_slam_cov(rng, n_lm, 0.5)
     ukf.x, ukf.P = x0.copy(), P0.copy()
     z = np.array([0.4, 2.5])
     R = np.diag([0.05, 0.02]) ** 2
@@ -150,24 +154,47 @@ def test_ut_moments_circular_mean_across_pi():
 # -- covariance health -------------------------------------------------------------------------
 
 def _assert_psd(P, tol=1e-9):
+    """Symmetric, finite and ``lambda_min >= -tol lambda_max``: relative to ``P``'s own scale,
+    which an ill-conditioned run can shrink far below 1 (an absolute floor would hide it)."""
     assert np.all(np.isfinite(P))
-    assert np.allclose(P, P.T, atol=0, rtol=0) or np.max(np.abs(P - P.T)) < 1e-15 * max(1.0, np.abs(P).max())
+    assert np.max(np.abs(P - P.T)) <= 1e-15 * np.abs(P).max()
     w = np.linalg.eigvalsh(0.5 * (P + P.T))
-    assert w.min() >= -tol * max(1.0, w.max())
+    assert w[-1] > 0 and w[0] >= -tol * w[-1]
 
 
-def test_kalman_update_ill_conditioned_stays_psd():
-    # eigenvalues from 1e-14 to 1e4: a textbook P - K S K^T loses definiteness here
+def _ill_conditioned_updates(rng, check, steps=20):
+    """Eigenvalues from 1e-14 to 1e4 (condition 1e18, beyond float64: the prior's smallest
+    eigenvalues are round-off already), then ``steps`` near-exact updates of 5 of its 9
+    columns: ``lambda_max`` falls to ~1e-6, where the prior's round-off is no longer small."""
     N = 9
     Q, _ = np.linalg.qr(rng.normal(size=(N, N)))
     P = (Q * np.logspace(-14, 4, N)) @ Q.T
     P = 0.5 * (P + P.T)
     x = np.zeros(N)
-    for _ in range(20):
-        cols = np.array([0, 1, 2, 5, 6])
+    cols = np.array([0, 1, 2, 5, 6])
+    for _ in range(steps):
         Hc = rng.normal(size=(2, 5))
         x, P, _ = kalman_update(x, P, cols, Hc, rng.normal(size=2), np.diag([1e-10, 1e-12]))
-        _assert_psd(P)
+        check(P)
+
+
+def test_kalman_update_ill_conditioned_stays_psd(rng):
+    _ill_conditioned_updates(rng, _assert_psd)
+
+
+def test_kalman_update_stays_psd_in_300_ill_conditioned_draws():
+    # the expanded Joseph form alone raised in 31 of these draws and left lambda_min below
+    # -1e-9 lambda_max in 160 more (linegraph bench kalman)
+    worst = np.inf
+
+    def check(P):
+        nonlocal worst
+        w = np.linalg.eigvalsh(P)
+        worst = min(worst, w[0] / w[-1])
+
+    for seed in range(300):
+        _ill_conditioned_updates(np.random.default_rng(seed), check)
+    assert worst >= -1e-9
 
 
 @pytest.mark.parametrize("name", ["ekf", "ukf"])
@@ -301,11 +328,11 @@ def test_make_backend_and_bad_options():
 
 
 @pytest.mark.parametrize("cls", [EKFSlam, UKFSlam])
-def test_step_time_at_200_landmarks(cls):
+def test_step_time_at_200_landmarks(cls, rng):
     f = cls()
     n = 200
     f.x = np.r_[0.0, 0.0, 0.0, np.c_[rng.uniform(1, 30, n), rng.uniform(-np.pi, np.pi, n)].ravel()]
-    f.P = _random_slam_cov(n, 0.3)
+    f.P = _random_slam_cov(rng, n, 0.3)
     from linegraph.stream import Landmark
 
     f.landmarks = [Landmark(i, f.x[3 + 2 * i:5 + 2 * i].copy(), f.landmark_cov(i), np.zeros((2, 2))) for i in range(n)]

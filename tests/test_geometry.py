@@ -6,7 +6,11 @@ from linegraph.geometry import (
     segment_overlap, union_intervals, wrap_angle,
 )
 
-rng = np.random.default_rng(0)
+
+@pytest.fixture
+def rng():
+    """A fresh generator per test: its inputs do not depend on which tests ran before."""
+    return np.random.default_rng(0)
 
 
 def test_wrap_angle_range():
@@ -17,7 +21,7 @@ def test_wrap_angle_range():
     assert wrap_angle(-np.pi) == pytest.approx(np.pi)
 
 
-def test_wrap_angle_float_path_is_bitwise_the_array_path():
+def test_wrap_angle_float_path_is_bitwise_the_array_path(rng):
     a = np.r_[rng.uniform(-20, 20, 5000), np.pi, -np.pi, 0.0, -0.0, 3 * np.pi, 1e-300, np.nextafter(np.pi, 4)]
     w = wrap_angle(a)
     for v, ref in zip(a, w):
@@ -27,7 +31,7 @@ def test_wrap_angle_float_path_is_bitwise_the_array_path():
     assert type(wrap_angle(np.array(0.5))) is float and wrap_angle(np.array([0.5])).shape == (1,)
 
 
-def test_segment_roundtrip_endpoints():
+def test_segment_roundtrip_endpoints(rng):
     for _ in range(200):
         p0, p1 = rng.uniform(-10, 10, (2, 2))
         s = Segment.from_endpoints(p0, p1)
@@ -59,7 +63,7 @@ def test_degenerate_segment_raises():
         Segment(1.0, 0.0, -1.0, 0.0)
 
 
-def test_se2_compose_inverse_between():
+def test_se2_compose_inverse_between(rng):
     for _ in range(50):
         a = rng.uniform(-5, 5, 3)
         b = rng.uniform(-5, 5, 3)

@@ -9,7 +9,11 @@ from linegraph.factors import HeadingFactor, LineFactor, line_noise_model
 from linegraph.geometry import Line, line_distance, wrap_angle
 from linegraph.line_model import configuration, expected, linearise, to_vehicle, to_world
 
-rng = np.random.default_rng(42)
+
+@pytest.fixture
+def rng():
+    """A fresh generator per test: its inputs do not depend on which tests ran before."""
+    return np.random.default_rng(42)
 
 
 def random_case(rng, cut: bool | None = None):
@@ -28,7 +32,7 @@ def random_case(rng, cut: bool | None = None):
 
 @pytest.mark.parametrize("cut", [False, True])
 @pytest.mark.parametrize("flip_landmark", [False, True])
-def test_residual_zero_at_truth(cut, flip_landmark):
+def test_residual_zero_at_truth(cut, flip_landmark, rng):
     for _ in range(200):
         pose, lm, z = random_case(rng, cut)
         if flip_landmark:
@@ -38,7 +42,7 @@ def test_residual_zero_at_truth(cut, flip_landmark):
         assert configuration(pose, lm, z) == (4 if cut else 1)
 
 
-def test_residual_zero_for_the_other_form_of_the_measurement():
+def test_residual_zero_for_the_other_form_of_the_measurement(rng):
     pose, lm, z = random_case(rng)
     e, _, _ = linearise(pose, lm, [-z[0], z[1] + np.pi])
     assert np.max(np.abs(e)) < 1e-9
@@ -63,7 +67,7 @@ def _local_numeric(pose, lm, z, eps=1e-6):
     return Hp, Hl
 
 
-def test_jacobians_match_numerical_on_manifold():
+def test_jacobians_match_numerical_on_manifold(rng):
     for k in range(300):
         pose, lm, z = random_case(rng, cut=bool(k % 2))
         # away from truth too: a perturbed pose and landmark
@@ -75,7 +79,7 @@ def test_jacobians_match_numerical_on_manifold():
         assert np.max(np.abs(Hl - Hl_n)) < 1e-6
 
 
-def test_world_coordinate_jacobian():
+def test_world_coordinate_jacobian(rng):
     pose, lm, z = random_case(rng)
     _, Hp, _ = linearise(pose, lm, z, pose_coords="world")
     eps = 1e-6
@@ -88,7 +92,7 @@ def test_world_coordinate_jacobian():
 
 
 @pytest.mark.parametrize("where", ["vehicle", "origin"])
-def test_no_jump_when_line_passes_near_vehicle_or_origin(where):
+def test_no_jump_when_line_passes_near_vehicle_or_origin(where, rng):
     """Cases 2 and 3: the canonical measured and predicted lines sit on different sides.
     The residual must stay of the order of the error; the single model jumps."""
     worst_full, worst_single = 0.0, 0.0
@@ -119,7 +123,7 @@ def _values(pose, lm):
     return v
 
 
-def test_line_factor_error_equals_residual():
+def test_line_factor_error_equals_residual(rng):
     R = np.diag([0.05 ** 2, np.deg2rad(2) ** 2])
     for _ in range(50):
         pose, lm, z = random_case(rng)
@@ -137,7 +141,7 @@ def test_line_factor_error_equals_residual():
 
 
 @pytest.mark.parametrize("robust", ["huber", "cauchy"])
-def test_robust_noise_models(robust):
+def test_robust_noise_models(robust, rng):
     pose, lm, z = random_case(rng)
     R = np.diag([0.05 ** 2, np.deg2rad(2) ** 2])
     f = LineFactor(0, 1, z, line_noise_model(R, robust=robust))
@@ -194,7 +198,7 @@ def test_optimisation_pulls_perturbed_landmark_back():
     assert np.allclose(est, true_lm, atol=1e-6)
 
 
-def test_g_then_residual_zero():
+def test_g_then_residual_zero(rng):
     """A landmark initialised with g(z) explains the measurement exactly."""
     for _ in range(100):
         pose, lm, z = random_case(rng)
@@ -202,7 +206,7 @@ def test_g_then_residual_zero():
         assert np.max(np.abs(linearise(pose, m, z)[0])) < 1e-9
 
 
-def test_to_world_and_to_vehicle_are_inverse_and_consistent_with_points():
+def test_to_world_and_to_vehicle_are_inverse_and_consistent_with_points(rng):
     for _ in range(100):
         pose = rng.uniform(-5, 5, 3)
         z = np.array([rng.uniform(0.1, 8), rng.uniform(-np.pi, np.pi)])
@@ -229,7 +233,7 @@ def _num_jac(f, x, eps=1e-6):
     return np.stack(cols, axis=1)
 
 
-def test_to_world_jacobians():
+def test_to_world_jacobians(rng):
     for _ in range(50):
         pose = rng.uniform(-5, 5, 3)
         z = np.array([rng.uniform(0.1, 8), rng.uniform(-np.pi, np.pi)])

@@ -6,7 +6,11 @@ from linegraph.errors import DataError
 from linegraph.factors import OdometryPreintegrator, body_increment, motion_model, odometry_factor
 from linegraph.geometry import compose, wrap_angle
 
-rng = np.random.default_rng(3)
+
+@pytest.fixture
+def rng():
+    """A fresh generator per test: its inputs do not depend on which tests ran before."""
+    return np.random.default_rng(3)
 
 
 def euler(pose, u, T, n=20000):
@@ -28,7 +32,7 @@ def test_arc_model_matches_fine_integration(omega):
     assert wrap_angle(new[2] - ref[2]) == pytest.approx(0, abs=1e-9)
 
 
-def test_arc_model_jacobians():
+def test_arc_model_jacobians(rng):
     for _ in range(30):
         pose = rng.uniform(-3, 3, 3)
         u = rng.uniform(-1, 1, 3) * [1, 0.3, 0.5]
@@ -44,7 +48,7 @@ def test_arc_model_jacobians():
             assert np.allclose(num, Fu[:, i], atol=1e-5)
 
 
-def test_preintegration_composes_to_sequential_motion():
+def test_preintegration_composes_to_sequential_motion(rng):
     pre = OdometryPreintegrator()
     pose = np.array([2.0, 1.0, 0.4])
     p = pose.copy()
@@ -58,7 +62,7 @@ def test_preintegration_composes_to_sequential_motion():
     assert np.allclose(C, C.T) and np.all(np.linalg.eigvalsh(C) > 0)
 
 
-def test_preintegrated_covariance_matches_monte_carlo():
+def test_preintegrated_covariance_matches_monte_carlo(rng):
     u = np.array([0.5, 0.0, 0.2])
     Q = np.diag([0.05, 0.02, 0.01]) ** 2
     pre = OdometryPreintegrator()
