@@ -151,8 +151,8 @@ def kalman_update(x: np.ndarray, P: np.ndarray, cols: np.ndarray, Hc: np.ndarray
     positive definite. So ``P'`` gets the bound ``delta`` on that round-off
     (:func:`round_off_bound`) added to its diagonal: then ``P' >= `` the exact update of ``P``,
     which is positive semi-definite for a positive semi-definite ``P`` (and monotone in it),
-    so a run of updates stays so; ``delta ~ (m + 4) eps tr P`` is far below any variance that
-    float64 can hold next to ``lambda_max``. docs/METHOD.md §3 compares it with the Joseph
+    so a run of updates stays so; ``delta ~ (m + 4) u ||P||_F`` is below any variance that
+    float64 can resolve next to ``lambda_max``. docs/METHOD.md §3 compares it with the Joseph
     product, a square-root form and an eigenvalue floor (``linegraph bench kalman``).
 
     ``S`` must be positive definite: with ``R`` positive definite it can only fail to be when
@@ -178,20 +178,23 @@ def kalman_update(x: np.ndarray, P: np.ndarray, cols: np.ndarray, Hc: np.ndarray
 
 
 def round_off_bound(P: np.ndarray, U: np.ndarray, Kt: np.ndarray, KS: np.ndarray) -> float:
-    """A bound on the 2-norm of the round-off of :func:`kalman_update`'s ``P'``, ``O(N m)``.
+    """A bound on the 2-norm of the round-off of :func:`kalman_update`'s ``P'``.
 
-    Each entry of ``P - U K^T - K U^T + (K S) K^T`` is three length-``m`` dot products and three
-    additions, so its error is at most ``gamma (|P| + 2 |U| |K|^T + |K S| |K|^T)`` entrywise,
-    ``gamma = (m + 4) eps``; with ``|| |A| |B| ||_F <= ||A||_F ||B||_F`` and ``||P||_F <= tr P``
-    (``P`` PSD)::
+    Each entry of ``(P - U K^T - K U^T + (K S) K^T)`` symmetrised is three length-``m`` dot
+    products and four additions, so its error is at most ``gamma (|P| + 2 |U| |K|^T + |K S| |K|^T)``
+    entrywise with ``gamma = (m + 4) u`` (``u = eps / 2``, Higham's ``gamma_n``); with
+    ``||E||_2 <= ||E||_F`` and ``|| |A| |B| ||_F <= ||A||_F ||B||_F``::
 
-        ||E||_2 <= gamma (tr P + 2 ||U||_F ||K||_F + ||K S||_F ||K||_F)
+        ||E||_2 <= gamma (||P||_F + 2 ||U||_F ||K||_F + ||K S||_F ||K||_F)
+
+    ``||P||_F`` is one ``O(N^2)`` pass, the rest ``O(N m)``.
     """
-    gamma = (Kt.shape[0] + 4) * np.finfo(float).eps
-    nK = math.sqrt(float(np.vdot(Kt, Kt)))
-    nU = math.sqrt(float(np.vdot(U, U)))
-    nKS = math.sqrt(float(np.vdot(KS, KS)))
-    return gamma * (max(float(P.trace()), 0.0) + (2.0 * nU + nKS) * nK)
+    gamma = (Kt.shape[0] + 4) * 0.5 * np.finfo(float).eps
+    return gamma * (_frobenius(P) + (2.0 * _frobenius(U) + _frobenius(KS)) * _frobenius(Kt))
+
+
+def _frobenius(A: np.ndarray) -> float:
+    return math.sqrt(float(np.vdot(A, A)))            # np.linalg.norm's checks cost more at N = 9
 
 
 def check_innovation(d2: float, max_nis: float, what: str) -> None:
