@@ -15,7 +15,7 @@ raised, draws where some step left ``lambda_min < -1e-9 lambda_max`` (the filter
 The forms:
 
 * ``expanded``: ``P - U K^T - K U^T + K S K^T`` with ``U = P H^T`` -- algebraically Joseph,
-  numerically ``P - K S K^T``: ``O(N^2 m)`` (the library's form before the guard);
+  numerically ``P - K S K^T``: ``O(N^2 m)`` (the library's form before the inflation);
 * ``joseph``: ``(I - K H) P (I - K H)^T + K R K^T`` as two sparse products, ``O(N^2 m)``;
 * ``sqrt-qr``: array square root -- ``P = L L^T`` (``eigh``, negative eigenvalues clipped to 0),
   QR of ``[[R^1/2, H L], [0, L]]``, ``P' = L' L'^T``: ``O(N^3)``;
@@ -44,7 +44,9 @@ from linegraph.outdir import atomic_write_text
 COLS = np.array([0, 1, 2, 5, 6])
 
 
-def _gain(P, cols, Hc, R):
+def _gain(P, cols, Hc, nu, R):
+    """``U = P H^T``, ``S``, ``K`` as :func:`kalman_update` forms them; the NIS ``nu^T S^-1 nu``
+    it also returns is computed (and dropped) so every form does the same work besides ``P'``."""
     U = P[:, cols] @ Hc.T
     S = symmetrise(Hc @ U[cols] + R)
     try:
@@ -52,16 +54,17 @@ def _gain(P, cols, Hc, R):
     except np.linalg.LinAlgError:
         raise DataError("the innovation covariance S = H P H^T + R is not positive definite") from None
     K = np.linalg.solve(cf.T, np.linalg.solve(cf, U.T)).T
+    np.linalg.solve(S, nu)
     return U, S, K
 
 
 def expanded(x, P, cols, Hc, nu, R):
-    U, S, K = _gain(P, cols, Hc, R)
+    U, S, K = _gain(P, cols, Hc, nu, R)
     return x + K @ nu, symmetrise(P - U @ K.T - K @ U.T + (K @ S) @ K.T)
 
 
 def joseph(x, P, cols, Hc, nu, R):
-    U, _, K = _gain(P, cols, Hc, R)
+    U, _, K = _gain(P, cols, Hc, nu, R)
     W = P - K @ U.T                                     # (I - K H) P
     return x + K @ nu, symmetrise(W - (W[:, cols] @ Hc.T) @ K.T + K @ R @ K.T)
 
@@ -76,6 +79,7 @@ def sqrt_qr(x, P, cols, Hc, nu, R):
     pre[m:, m:] = L
     post = np.linalg.qr(pre.T, mode="r").T              # [[S^1/2, 0], [K S^1/2, L']]
     K = np.linalg.solve(post[:m, :m].T, post[m:, :m].T).T
+    np.linalg.solve(post[:m, :m] @ post[:m, :m].T, nu)                 # the NIS, as everywhere
     Ln = post[m:, m:]
     return x + K @ nu, Ln @ Ln.T
 
