@@ -205,6 +205,8 @@ def bench_main(argv: Sequence[str]) -> int:
     args = p.parse_args(argv)
     cfg = command_config(BenchConfig, args)
     if args.out:
+        from linegraph.outdir import check_output_folder
+        check_output_folder(args.out)
         write_config(cfg, args.out)
     # the benchmark modules read quick / seed / out as attributes
     run_args = argparse.Namespace(quick=cfg.quick, seed=cfg.seed, out=args.out)

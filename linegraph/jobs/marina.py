@@ -23,6 +23,7 @@ from linegraph.errors import ConfigError
 from linegraph.marina.config import MarinaConfig, marina_backend_config
 from linegraph.marina.source import build_stream, load_data, marina_recording
 from linegraph.pipeline import JobResult, run_job
+from linegraph.pipeline.outputs import check_run_folder
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,8 @@ def run_marina(cfg: MarinaJobConfig = MarinaJobConfig(), data=None, out: Optiona
 
     ``scan_indices`` / ``t_end`` restrict the run to some scans (tests, notebooks).
     """
+    if out is not None:
+        check_run_folder(out)  # before the log is read, not after it
     data = load_data(cfg.data) if data is None else data
     stream = build_stream(data, cfg.marina, scan_indices, t_end)
     rec = marina_recording(data, cfg.marina, stream)

@@ -14,6 +14,7 @@ from linegraph.backends import BACKEND_NAMES, BackendConfig
 from linegraph.config import to_dict
 from linegraph.errors import ConfigError
 from linegraph.pipeline import JobResult, run_job
+from linegraph.pipeline.outputs import check_run_folder
 from linegraph.sim.multibeam import simulate_multibeam
 from linegraph.sim.scenario import Simulation, load_scenario, simulate
 
@@ -55,6 +56,8 @@ def simulate_stream(scenario, seed: int, sensor: str = "lines") -> Simulation:
 def run_simulation(cfg: SimulateConfig = SimulateConfig(), out: Optional[str | Path] = None, plot: bool = True,
                    progress: bool = False) -> JobResult:
     """Simulate ``cfg.scenario`` with ``cfg.seed``, run ``cfg.backend_name``, score it, write ``out``."""
+    if out is not None:
+        check_run_folder(out)  # before the simulation, not after it
     sim = simulate_stream(load_scenario(cfg.scenario), cfg.seed, cfg.sensor)
     info = {"scenario": cfg.scenario, "seed": cfg.seed, "sensor": cfg.sensor,
             "observation_model": cfg.backend.filter.observation_model, "sim_duration_s": float(sim.gt_times[-1])}
