@@ -126,7 +126,8 @@ COMMANDS = [
 ]
 
 
-@pytest.mark.parametrize("argv, target, heavy", COMMANDS, ids=[" ".join(c[0][:2]) + str(i) for i, c in enumerate(COMMANDS)])
+@pytest.mark.parametrize("argv, target, heavy", COMMANDS, ids=[f"{argv[0]}-{heavy}-{i}" for i, (argv, _, heavy) in
+                                                               enumerate(COMMANDS)])
 def test_an_out_below_a_file_is_refused_before_any_work(tmp_path, monkeypatch, capsys, argv, target, heavy):
     (tmp_path / "file").write_text("a file")
     _forbid(monkeypatch, target, heavy)
@@ -253,8 +254,7 @@ def test_a_killed_first_run_leaves_no_folder_or_its_complete_one(tmp_path, step)
     was marked complete leaves nothing; one killed after is complete and is promoted."""
     out = tmp_path / "run"
     _killed_run(out, "new", step)
-    output_folder_check = check_output_folder(out, {"a.txt", "b.txt"})
-    assert output_folder_check == out
+    assert check_output_folder(out, {"a.txt", "b.txt"}) == out
     if step == "replace-1":
         assert not out.exists()
     else:

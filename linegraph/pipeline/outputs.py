@@ -16,7 +16,8 @@ Files (``out/``):
 * ``trajectory.png`` (trajectories over the map) and ``error.png`` (XY error over time).
 
 The folder is written whole or not at all (:func:`linegraph.outdir.output_folder`): a rerun
-replaces every file, an interrupted run leaves the previous folder as it was.
+replaces every file, an interrupted run leaves the previous folder as it was, and a killed one
+is recovered by the next run into the same folder.
 
 TUM format: one pose per line, ``t x y z qx qy qz qw`` (t: message time in s; z = 0, rotation
 about z by psi), which ``evo`` reads; the ``#`` header lines (which evo skips) state the frame,
