@@ -10,9 +10,13 @@ its own odometry. Processing is :class:`~linegraph.vehicle.navigation.Navigator`
 headings) and :class:`~linegraph.vehicle.sonar.SonarFrontend` (keyframes); a keyframe is
 preceded by a compass heading when one is due.
 
-A stamp that goes back on its own stream, or that arrives behind what has already been
-processed, is a one-line :class:`~linegraph.errors.DataError`; sonar before the first velocity
-sample (no odometry to place it) is counted and left out.
+A stamp that goes back on its own stream, or a sample whose type is not one its role takes,
+is a one-line :class:`~linegraph.errors.DataError`. A sample that arrives behind what has
+already been processed (only a stream the watermark does not wait for, the pan, can: its topic
+ran behind the others) is one too, or with ``late="drop"`` (a live node, whose topics arrive on
+threads of their own) is left out, counted in :attr:`VehicleEvents.late` and reported in one
+:class:`LateSampleWarning` per role. Sonar before the first velocity sample (no odometry to
+place it) is counted and left out.
 """
 
 from __future__ import annotations
@@ -20,10 +24,11 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
+import warnings
 from typing import Optional, Sequence
 
 from linegraph.bags.messages import (BodyVelocity, ImuSample, PanSample, Sample, SonarFrame, SonarPing,
-                                     SonarPoints)
+                                     SonarPoints, TruthSample)
 from linegraph.errors import DataError
 from linegraph.stream import Event, LineScan
 from linegraph.vehicle.config import VehicleConfig
@@ -33,20 +38,46 @@ from linegraph.vehicle.sonar import SonarFrontend
 #: processing order of samples with equal stamps
 _PRIORITY = {"imu": 0, "velocity": 1, "pan": 2, "sonar": 3}
 
+#: the sample types each role takes (ground truth never becomes an event, but is checked alike)
+SAMPLE_TYPES: dict[str, tuple[type, ...]] = {
+    "imu": (ImuSample,), "velocity": (BodyVelocity,), "pan": (PanSample,),
+    "sonar": (SonarFrame, SonarPing, SonarPoints), "ground_truth": (TruthSample,)}
+
+
+class LateSampleWarning(UserWarning):
+    """Samples of a stream arrived after later events had been made from the others, and were left out."""
+
+
+def check_sample(role: str, sample) -> None:
+    """A one-line DataError unless ``sample`` is one of the types ``role`` takes."""
+    kinds = SAMPLE_TYPES.get(role)
+    if kinds is None:
+        raise DataError(f"no events come from role {role!r}; roles: {', '.join(SAMPLE_TYPES)}")
+    if not isinstance(sample, kinds):
+        raise DataError(f"a {role} sample must be a {' or '.join(k.__name__ for k in kinds)}, "
+                        f"got {type(sample).__name__}")
+
 
 class VehicleEvents:
     """``push(role, sample)`` returns the events that became ready; ``finish()`` the rest.
 
     ``roles`` are the streams to wait for (default: those the config's topics name, except
-    ground truth, which never becomes an event).
+    ground truth, which never becomes an event). ``late``: ``"error"`` (a bag: its order is
+    the recorded one) or ``"drop"`` (a live node) for a sample behind what was processed.
     """
 
-    def __init__(self, cfg: VehicleConfig = VehicleConfig(), roles: Optional[Sequence[str]] = None):
+    def __init__(self, cfg: VehicleConfig = VehicleConfig(), roles: Optional[Sequence[str]] = None,
+                 late: str = "error"):
+        if late not in ("error", "drop"):
+            raise ValueError(f"late must be 'error' or 'drop', got {late!r}")
         self.cfg = cfg
+        self.late_policy = late
+        #: samples left out per role because they arrived behind what was processed (late="drop")
+        self.late: dict[str, int] = {}
         roles = cfg.topics.roles() if roles is None else {r: r for r in roles}
         self.waits = [r for r in ("velocity", "imu", "sonar") if r in roles]
         self.nav = Navigator(cfg.navigation)
-        self.sonar = SonarFrontend(cfg.sonar, self.nav.pose_at)
+        self.sonar = SonarFrontend(cfg.sonar, self.nav.pose_at, f"sonar topic {cfg.topics.sonar!r}")
         self._heap: list = []
         self._seq = itertools.count()
         self._latest: dict[str, float] = {}
@@ -59,17 +90,30 @@ class VehicleEvents:
         """Add one sample of ``role``; the events that are now ready, in time order."""
         if role not in _PRIORITY:
             raise DataError(f"no events come from role {role!r}; roles: {', '.join(_PRIORITY)}")
+        check_sample(role, sample)
         t = float(sample.t)
         last = self._latest.get(role)
         if last is not None and t < last:
             raise DataError(f"{role} stamps go back: {t:.6f} s after {last:.6f} s")
         if t < self._done:
-            raise DataError(f"{role} sample at {t:.6f} s arrived after events up to {self._done:.6f} s were made")
+            return self._late(role, t)
         self._latest[role] = t
         heapq.heappush(self._heap, (t, _PRIORITY[role], next(self._seq), role, sample))
         if any(r not in self._latest for r in self.waits):
             return []
         return self._release(min(self._latest[r] for r in self.waits))
+
+    def _late(self, role: str, t: float) -> list[Event]:
+        """A sample behind what was processed: refused, or left out and counted (module docstring)."""
+        what = f"{role} sample at {t:.6f} s arrived after events up to {self._done:.6f} s were made"
+        if self.late_policy == "error":
+            raise DataError(what)
+        if role not in self.late:
+            warnings.warn(f"{what} (its topic {self.cfg.topics.roles().get(role, '')!r} runs behind the others); "
+                          f"it and any later ones are left out, counted in late_samples_dropped",
+                          LateSampleWarning, stacklevel=3)
+        self.late[role] = self.late.get(role, 0) + 1
+        return []
 
     def finish(self) -> list[Event]:
         """Process every sample still waiting (the end of a bag)."""
@@ -84,18 +128,16 @@ class VehicleEvents:
             out.extend(self._process(role, sample))
         return out
 
-    def _process(self, role: str, s: Sample) -> list[Event]:
+    def _process(self, role: str, s) -> list[Event]:
+        """One sample, in stamp order (its type was checked by :meth:`push`)."""
         if role == "imu":
-            assert isinstance(s, ImuSample)
             self.nav.imu(s)
             return []
         if role == "velocity":
-            assert isinstance(s, BodyVelocity)
             self._started = True
             ctrl = self.nav.velocity(s)
             return [] if ctrl is None else [ctrl]
         if role == "pan":
-            assert isinstance(s, PanSample)
             self.sonar.pan = float(s.pan)
             return []
         if not self._started:

@@ -15,10 +15,19 @@
 
 A frame with at least ``warn_returns`` returns that yields no line is counted
 (:attr:`SonarFrontend.silent_frames`): the sign of settings that do not fit the sonar.
+
+Pings wait for their sector in bounded memory: at most ``STALLED_SECTORS`` sectors' worth at
+the head's measured step (:data:`linegraph.limits.MAX_SECTOR_PINGS` while the step is unknown,
+or zero). Beyond that the head has stalled -- pings arrive but the bearing does not sweep, so
+no sector closes and no keyframe is made -- and the oldest pings are dropped
+(:attr:`SonarFrontend.pings_dropped`), with one :class:`StalledHeadWarning`.
 """
 
 from __future__ import annotations
 
+import math
+import warnings
+from collections import deque
 from dataclasses import asdict, replace
 from typing import Callable, Optional
 
@@ -29,6 +38,7 @@ from linegraph.frontend import extract_lines
 from linegraph.frontend.msis_hough import MsisHoughParams
 from linegraph.frontend.scan import frame_thresholds, frame_to_scan
 from linegraph.geometry import compensate, compose, transform_points, wrap_angle
+from linegraph.limits import MAX_SECTOR_PINGS, STALLED_SECTORS
 from linegraph.stream import LineObservation, LineScan
 from linegraph.vehicle.config import SonarConfig
 
@@ -42,18 +52,26 @@ def point_lines(t: float, xy: np.ndarray, params: MsisHoughParams, pings: Option
     return LineScan(float(t), tuple(LineObservation.from_segment(ln.segment, ln.cov) for ln in lines))
 
 
-class SonarFrontend:
-    """Sonar samples in, keyframes out (module docstring); ``pose_at(t)`` gives dead-reckoned poses."""
+class StalledHeadWarning(UserWarning):
+    """MSIS pings keep arriving but the head does not turn: no keyframe is made from them."""
 
-    def __init__(self, cfg: SonarConfig, pose_at: Callable[[np.ndarray], np.ndarray]):
+
+class SonarFrontend:
+    """Sonar samples in, keyframes out (module docstring); ``pose_at(t)`` gives dead-reckoned
+    poses; ``name`` (the sonar topic) is what the stalled-head warning names."""
+
+    def __init__(self, cfg: SonarConfig, pose_at: Callable[[np.ndarray], np.ndarray], name: str = "sonar"):
         self.cfg = cfg
         self.pose_at = pose_at
+        self.name = name
         self.pan = 0.0
         self.frames = 0
         self.silent_frames = 0
+        self.pings_dropped = 0  # pings dropped unused while the head stalled
         self.thresholds: list = []  # FrameThresholds of the frames used
         self._last_frame = -np.inf
-        self._pings: list[tuple[float, np.ndarray]] = []  # (t, (k, 2) points in V)
+        self._pings: deque[tuple[float, np.ndarray, float]] = deque()  # (t, (k, 2) points in V, head step)
+        self._cap: Optional[int] = None  # pings a sector may hold, once the head's step is measured
         self._turned = 0.0
         self._last_bearing: Optional[float] = None
         self._steps: list[float] = []  # head steps between pings, rad
@@ -96,6 +114,7 @@ class SonarFrontend:
 
     def ping(self, s: SonarPing) -> Optional[LineScan]:
         """Add one MSIS ping; a keyframe when the head has turned ``sector_deg`` since the sector began."""
+        step = 0.0
         if self._last_bearing is not None:
             step = abs(float(wrap_angle(s.bearing - self._last_bearing)))
             self._turned += step
@@ -105,21 +124,49 @@ class SonarFrontend:
         if np.isnan(self._bin) and s.intensities is not None and len(s.ranges) > 1:
             self._bin = float(np.median(np.diff(np.sort(s.ranges))))
         self._range_max = min(self._range_max, float(s.range_max))
-        self._pings.append((s.t, self._ping_points(s)))
+        self._pings.append((s.t, self._ping_points(s), step))
         if self._turned < np.deg2rad(self.cfg.sector_deg):
+            self._bound_pings()
             return None
         return self._close_sector()
 
+    def ping_cap(self) -> int:
+        """The most pings a sector may hold (module docstring)."""
+        if self._cap is not None:
+            return self._cap
+        step = float(np.median(self._steps)) if self._steps else 0.0
+        cap = MAX_SECTOR_PINGS
+        if step > 0:
+            cap = min(cap, STALLED_SECTORS * math.ceil(math.radians(self.cfg.sector_deg) / step))
+        if len(self._steps) == 100:  # the step is measured on the first 100 and kept
+            self._cap = cap
+        return cap
+
+    def _bound_pings(self) -> None:
+        """Drop the oldest pings beyond :meth:`ping_cap` (the head stalled): one warning."""
+        cap = self.ping_cap()
+        if len(self._pings) <= cap:
+            return
+        if not self.pings_dropped:
+            warnings.warn(f"{self.name}: {len(self._pings)} MSIS pings and the head has turned only "
+                          f"{math.degrees(self._turned):.1f} of the sector's {self.cfg.sector_deg:g} deg: it "
+                          "appears to have stalled (pings arrive but the bearing does not sweep), so no "
+                          f"keyframe is made; the oldest pings beyond {cap} are dropped (sonar_pings_dropped)",
+                          StalledHeadWarning, stacklevel=4)
+        while len(self._pings) > cap:
+            self._turned -= self._pings.popleft()[2]
+            self.pings_dropped += 1
+
     def _close_sector(self) -> LineScan:
-        pings, self._pings, self._turned = self._pings, [], 0.0
-        t = np.concatenate([np.full(len(q), tp) for tp, q in pings])
-        q = np.concatenate([q for _, q in pings]) if pings else np.zeros((0, 2))
+        pings, self._pings, self._turned = self._pings, deque(), 0.0
+        t = np.concatenate([np.full(len(q), tp) for tp, q, _ in pings])
+        q = np.concatenate([q for _, q, _ in pings]) if pings else np.zeros((0, 2))
         t_ref = pings[-1][0]
         if len(q) < 2:
             return self._count(len(q), LineScan(t_ref))
         poses = self.pose_at(np.append(t, t_ref))  # the pings' poses and the last ping's, at once
         qc = compensate(q, poses[:-1], poses[-1])
-        labels = np.concatenate([np.full(len(p), i) for i, (_, p) in enumerate(pings)])
+        labels = np.concatenate([np.full(len(p), i) for i, (_, p, _) in enumerate(pings)])
         return self._count(len(qc), point_lines(t_ref, qc, self.msis_params(), labels))
 
     def msis_params(self) -> MsisHoughParams:

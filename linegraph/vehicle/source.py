@@ -47,7 +47,9 @@ def frontend_info(ev: VehicleEvents) -> dict[str, Any]:
     sonar = ev.sonar
     info: dict[str, Any] = {"samples": dict(ev.samples), "sonar_keyframes": sonar.frames,
                             "sonar_frames_without_lines": sonar.silent_frames,
-                            "sonar_before_odometry": ev.early_sonar}
+                            "sonar_before_odometry": ev.early_sonar, "sonar_pings_dropped": sonar.pings_dropped}
+    if ev.late:  # only a live node's streams (VehicleEvents late="drop") leave samples out
+        info["late_samples_dropped"] = dict(ev.late)
     if sonar.thresholds:
         for key in ("noise", "spacing", "split_threshold", "max_gap"):
             info[f"frame_{key}_median_m"] = float(np.median([getattr(th, key) for th in sonar.thresholds]))
