@@ -137,7 +137,7 @@ class OnlineSlam:
             raise DataError(f"topic {topic!r}: a {type(msg).__name__} without a header stamp "
                             "(header.stamp sec/nanosec or secs/nsecs) is not a ROS message linegraph reads") from None
         mt = ros_type(msgtype) if msgtype else message_type(msg)
-        first = self._types.setdefault(topic, mt)
+        first = self._types.get(topic, mt)
         if mt != first:
             raise DataError(f"topic {topic!r} changed type from {first} to {mt}")
         return mt, t
@@ -148,6 +148,7 @@ class OnlineSlam:
             if conv is None:
                 conv = self._converters[(topic, role)] = Converter(
                     role, mt, joint=self.vehicle.sonar.pan_joint or None, origin=self.vehicle.origin)
+                self._types[topic] = mt  # a type the role takes: the topic's from here on
             return conv(t, msg)
         except DataError as err:
             raise DataError(f"topic {topic!r}: {err}") from None
