@@ -137,7 +137,8 @@ class SonarFrontend:
         step = float(np.median(self._steps)) if self._steps else 0.0
         cap = MAX_SECTOR_PINGS
         if step > 0:
-            cap = min(cap, STALLED_SECTORS * math.ceil(math.radians(self.cfg.sector_deg) / step))
+            per_sector = math.ceil(math.radians(self.cfg.sector_deg) / step - 1e-6)  # 200.0000001 is 200
+            cap = min(cap, STALLED_SECTORS * per_sector)
         if len(self._steps) == 100:  # the step is measured on the first 100 and kept
             self._cap = cap
         return cap
