@@ -2,6 +2,7 @@
 a count, the latency is summarised in fixed-size histograms (quantiles to 1.2 %, the max exact),
 and ``keep_history=False`` keeps no per-message record."""
 
+import itertools
 import warnings
 
 import numpy as np
@@ -10,9 +11,12 @@ import pytest
 from linegraph.bags.messages import BodyVelocity, SonarPing, TruthSample
 from linegraph.online import OnlineSlam
 from linegraph.online.latency import LatencyHistogram, LatencyRecord
+from linegraph.sim.harbour_bag import HarbourBagConfig, write_harbour_bag
 from linegraph.vehicle import SonarConfig, TopicsConfig, VehicleConfig, VehicleEvents
-from linegraph.vehicle.source import frontend_info
+from linegraph.vehicle.source import frontend_info, read_bag_samples
 from linegraph.vehicle.sonar import SonarFrontend, StalledHeadWarning
+from tests.test_online_threads import _assert_same, _slam, run_config  # noqa: F401 (fixture)
+from tests.test_run_bag import vehicle_toml  # noqa: F401 (fixture)
 
 STEP = np.deg2rad(1.8)
 
@@ -101,3 +105,18 @@ def test_without_history_no_event_or_truth_is_kept():
         slam.finish()
     assert len(kept.events) == 49 and len(kept.truth) == 50
     assert bounded.events == [] and bounded.truth == []
+
+
+def test_a_bounded_msis_run_keeps_a_short_track_and_estimates_the_same(tmp_path, run_config):  # noqa: F811
+    """Without history the navigation keeps the track only from the oldest waiting ping (and the
+    compass spread as running sums): the MSIS sectors' motion compensation is the same."""
+    bag = write_harbour_bag(tmp_path / "msis.bag", "ros1", HarbourBagConfig(sonar="msis", seed=3))
+    samples = list(itertools.takewhile(lambda rs: rs[1].t < 1_700_000_090.0, read_bag_samples(bag, run_config.vehicle)))
+    kept, bounded = _slam(run_config), _slam(run_config, keep_history=False)
+    longest = 0
+    for role, sample in samples:
+        kept.add_sample(role, sample)
+        bounded.add_sample(role, sample)
+        longest = max(longest, len(bounded.source.nav._track))
+    assert len(kept.source.nav._track) > 400 and longest < 150  # 5 Hz DVL over 90 s; a sector is 10 s
+    _assert_same(bounded.finish().estimate, kept.finish().estimate, landmarks=3)

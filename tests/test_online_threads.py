@@ -77,10 +77,11 @@ def _play_on_threads(slam: OnlineSlam, messages) -> list[BaseException]:
     return errors
 
 
-def _assert_same(a, b):
+def _assert_same(a, b, landmarks=5):
+    """Poses at every keyframe and landmark lines within 1e-9 (and at least ``landmarks`` of them)."""
     np.testing.assert_array_equal(a.times, b.times)
     np.testing.assert_allclose(a.poses, b.poses, atol=1e-9, rtol=0)
-    assert len(a.landmarks) == len(b.landmarks) >= 5
+    assert len(a.landmarks) == len(b.landmarks) >= landmarks
     np.testing.assert_allclose([lm.line for lm in a.landmarks], [lm.line for lm in b.landmarks], atol=1e-9, rtol=0)
 
 

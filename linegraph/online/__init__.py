@@ -61,7 +61,8 @@ class OnlineSlam:
             ground-truth sample (:attr:`truth`), as a replay needs for its dead-reckoning
             baseline and its scoring (``linegraph run --online``). A live node that runs for
             hours passes False: then memory grows with the keyframes (the backend's graph) and
-            not with the messages.
+            not with the messages (the navigation keeps only the track the waiting MSIS pings
+            need, and the compass spread as running sums: the same estimate to rounding).
 
     Threads: every call takes one lock (a :class:`threading.RLock`), so the callbacks of
     rospy, which runs each subscriber in a thread of its own, or of a multi-threaded rclpy
@@ -89,7 +90,7 @@ class OnlineSlam:
             self._topics.setdefault(topic, []).append(role)
         self._types: dict[str, str] = {}  # the first message type seen on each topic
         self._converters: dict[tuple[str, str], Converter] = {}
-        self.source = VehicleEvents(vehicle, late="drop")
+        self.source = VehicleEvents(vehicle, late="drop", bounded=not keep_history)
         self.backend = None
         #: every event fed to the backend, in order (a replay's recording; empty without keep_history)
         self.events: list[Event] = []

@@ -64,10 +64,12 @@ class VehicleEvents:
     ``roles`` are the streams to wait for (default: those the config's topics name, except
     ground truth, which never becomes an event). ``late``: ``"error"`` (a bag: its order is
     the recorded one) or ``"drop"`` (a live node) for a sample behind what was processed.
+    ``bounded``: the navigation keeps only the track the waiting pings need
+    (:class:`~linegraph.vehicle.navigation.Navigator`), so memory does not grow with the messages.
     """
 
     def __init__(self, cfg: VehicleConfig = VehicleConfig(), roles: Optional[Sequence[str]] = None,
-                 late: str = "error"):
+                 late: str = "error", bounded: bool = False):
         if late not in ("error", "drop"):
             raise ValueError(f"late must be 'error' or 'drop', got {late!r}")
         self.cfg = cfg
@@ -76,7 +78,7 @@ class VehicleEvents:
         self.late: dict[str, int] = {}
         roles = cfg.topics.roles() if roles is None else {r: r for r in roles}
         self.waits = [r for r in ("velocity", "imu", "sonar") if r in roles]
-        self.nav = Navigator(cfg.navigation)
+        self.nav = Navigator(cfg.navigation, bounded=bounded)
         self.sonar = SonarFrontend(cfg.sonar, self.nav.pose_at, f"sonar topic {cfg.topics.sonar!r}")
         self._heap: list = []
         self._seq = itertools.count()
@@ -126,6 +128,8 @@ class VehicleEvents:
             self._done = t
             self.samples[role] += 1
             out.extend(self._process(role, sample))
+        if self.nav.bounded:  # later pings come after _done; the waiting ones from their first
+            self.nav.forget_before(min(self._done, self.sonar.oldest_ping()))
         return out
 
     def _process(self, role: str, s) -> list[Event]:

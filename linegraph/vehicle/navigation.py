@@ -18,11 +18,18 @@ message claims. The same headings reach every backend, so each fuses the compass
 
 The dead-reckoned track (the controls integrated from the start, :meth:`Navigator.pose_at`)
 serves the MSIS motion compensation of :mod:`linegraph.vehicle.sonar`.
+
+Memory. By default the whole track and every compass disagreement are kept (a bag replay).
+``bounded=True`` (a live node that runs for hours) keeps the track only from the time
+:meth:`Navigator.forget_before` names (the oldest ping still waiting for its sector) and the
+disagreement's spread as running sums (Welford): the same figures to rounding, in memory that
+does not grow with the messages.
 """
 
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from typing import Optional
 
 import numpy as np
@@ -38,14 +45,17 @@ from linegraph.vehicle.config import NavigationConfig
 class Navigator:
     """Turns time-ordered velocity and IMU samples into controls and headings (module docstring)."""
 
-    def __init__(self, cfg: NavigationConfig = NavigationConfig()):
+    def __init__(self, cfg: NavigationConfig = NavigationConfig(), bounded: bool = False):
         self.cfg = cfg
+        self.bounded = bounded
         self._t_imu: Optional[float] = None  # last gyro sample
         self._rate = 0.0
         self._rate_sigma: Optional[float] = None  # the gyro's stated standard deviation
         self._psi_g = 0.0  # integrated gyro heading at _t_imu
         self._compass: Optional[tuple[float, float, float]] = None  # (t, yaw, stated sigma)
-        self._disagreement: list[float] = []  # psi_c - psi_g at every compass sample, unwrapped
+        self._disagreement: list[float] = []  # psi_c - psi_g at every compass sample, unwrapped (not bounded)
+        self._last_disagreement: Optional[float] = None
+        self._spread = (0, 0.0, 0.0)  # count, mean and sum of squared deviations of the disagreement
         self._last_heading = -math.inf
         self._t_vel: Optional[float] = None
         self._psi_g_vel = 0.0  # gyro heading at the last velocity sample
@@ -71,18 +81,30 @@ class Navigator:
             sigma = math.sqrt(s.yaw_var) if s.yaw_var is not None else math.radians(self.cfg.compass_sigma_deg)
             self._compass = (s.t, float(s.yaw), sigma)
             d = wrap_angle(s.yaw - self.gyro_heading(s.t))
-            if self._disagreement:  # unwrap against the previous one
-                d = self._disagreement[-1] + wrap_angle(d - self._disagreement[-1])
-            self._disagreement.append(float(d))
+            if self._last_disagreement is not None:  # unwrap against the previous one
+                d = self._last_disagreement + wrap_angle(d - self._last_disagreement)
+            self._add_disagreement(float(d))
         if s.yaw is not None and self.first_yaw is None:
             self.first_yaw = float(s.yaw)
+
+    def _add_disagreement(self, d: float) -> None:
+        self._last_disagreement = d
+        if not self.bounded:
+            self._disagreement.append(d)
+            return
+        n, mean, m2 = self._spread
+        n += 1
+        delta = d - mean
+        mean += delta / n
+        self._spread = (n, mean, m2 + delta * (d - mean))
 
     def bias_sigma(self) -> float:
         """``max(compass_bias_deg, std(psi_c - psi_g))``, rad (the spread once 10 samples are in)."""
         floor = math.radians(self.cfg.compass_bias_deg)
-        if len(self._disagreement) < 10:
-            return floor
-        return max(floor, float(np.std(self._disagreement)))
+        if not self.bounded:
+            return floor if len(self._disagreement) < 10 else max(floor, float(np.std(self._disagreement)))
+        n, _, m2 = self._spread
+        return floor if n < 10 else max(floor, math.sqrt(m2 / n))
 
     def heading(self, t: float) -> Optional[Heading]:
         """A compass heading at ``t`` (module docstring), or None: none due yet, or no compass."""
@@ -131,6 +153,13 @@ class Navigator:
         self._track_t.append(s.t)
         self._track.append(motion_model(self._track[-1], u, dt)[0])
         return ctrl
+
+    def forget_before(self, t: float) -> None:
+        """With ``bounded``, drop the track before its last sample at or before ``t``: no pose
+        before ``t`` will be asked for (a few dozen samples are dropped at a time)."""
+        k = bisect_right(self._track_t, t) - 1
+        if self.bounded and k >= 64:
+            del self._track_t[:k], self._track[:k]
 
     def pose_at(self, t: np.ndarray) -> np.ndarray:
         """Dead-reckoned poses ``(n, 3)`` at times ``t`` (interpolated; held beyond the ends)."""

@@ -130,6 +130,10 @@ class SonarFrontend:
             return None
         return self._close_sector()
 
+    def oldest_ping(self) -> float:
+        """The stamp of the oldest ping waiting for its sector (inf when none waits)."""
+        return self._pings[0][0] if self._pings else math.inf
+
     def ping_cap(self) -> int:
         """The most pings a sector may hold (module docstring)."""
         if self._cap is not None:
