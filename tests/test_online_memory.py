@@ -32,7 +32,8 @@ def test_pings_of_a_stalled_head_are_capped_with_one_warning_and_a_count():
         assert front.ping(_ping(0.05 * k, k * STEP)) is None
     cap = front.ping_cap()
     assert cap == 3 * 200  # three sectors' worth of 1.8-deg steps
-    with pytest.warns(StalledHeadWarning, match=rf"sonar topic '/msis': {cap + 1} MSIS pings .* appears to have stalled"):
+    stalled = rf"sonar topic '/msis': {cap + 1} MSIS pings .* appears to have stalled"
+    with pytest.warns(StalledHeadWarning, match=stalled):
         for k in range(101, 1101):
             assert front.ping(_ping(0.05 * k, 100 * STEP)) is None
     assert len(front._pings) == cap and front.pings_dropped == 1101 - cap

@@ -127,7 +127,8 @@ def test_after_finish_every_feeding_call_is_refused_and_the_final_results_stay(r
         slam.add_message(topic, msg)
     result = slam.finish()
     topic, _, msg = messages[-1]
-    for call in (lambda: slam.add_message(topic, msg), lambda: slam.add_sample("velocity", BodyVelocity(1e10, np.zeros(3))),
+    for call in (lambda: slam.add_message(topic, msg),
+                 lambda: slam.add_sample("velocity", BodyVelocity(1e10, np.zeros(3))),
                  lambda: slam.add_event(Control(1e9, 0.2, np.zeros(3), np.eye(3) * 1e-4)), slam.finish):
         with pytest.raises(DataError) as err:
             call()
@@ -187,7 +188,8 @@ def test_a_late_pan_sample_is_left_out_counted_and_warned_about_once():
     for t in (0.0, 1.0, 2.0):
         slam.add_sample("velocity", BodyVelocity(t, np.array([0.5, 0.0, 0.0])))
         slam.add_sample("sonar", SonarFrame(t, b, 5.0 / np.cos(b)))
-    with pytest.warns(LateSampleWarning, match=r"pan sample at 0.500000 s arrived after events up to 2.000000 s.*'/ptu'"):
+    late = r"pan sample at 0.500000 s arrived after events up to 2.000000 s.*'/ptu'"
+    with pytest.warns(LateSampleWarning, match=late):
         slam.add_sample("pan", PanSample(0.5, 0.1))
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # one warning, not one per sample
