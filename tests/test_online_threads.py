@@ -4,6 +4,7 @@ Polling the estimate from another thread while feeding never raises. After ``fin
 feeding call is one clear DataError, and so is what is no ROS message or changes type."""
 
 import itertools
+import sys
 import threading
 import time
 import warnings
@@ -41,6 +42,17 @@ def messages(multibeam_bag):  # noqa: F811
     stream = read_messages(multibeam_bag, list(TOPICS.values()))
     first = next(stream)
     return [first, *itertools.takewhile(lambda m: m[1] - first[1] <= SPAN, stream)]
+
+
+@pytest.fixture
+def fast_switching():
+    """Threads handed the interpreter every 10 us instead of 5 ms: without the lock the calls
+    then interleave inside each other often enough to fail (a singular graph, an IndexError from
+    GTSAM, a different estimate); with it they never do."""
+    before = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)
+    yield
+    sys.setswitchinterval(before)
 
 
 def _slam(cfg, **kw) -> OnlineSlam:
@@ -85,7 +97,8 @@ def _assert_same(a, b, landmarks=5):
     np.testing.assert_allclose([lm.line for lm in a.landmarks], [lm.line for lm in b.landmarks], atol=1e-9, rtol=0)
 
 
-def test_one_thread_per_topic_gives_the_single_threaded_estimate(run_config, messages, single_threaded):
+def test_one_thread_per_topic_gives_the_single_threaded_estimate(run_config, messages, single_threaded,
+                                                                  fast_switching):
     slam = _slam(run_config)
     assert _play_on_threads(slam, messages) == []
     est = slam.finish().estimate
@@ -94,7 +107,7 @@ def test_one_thread_per_topic_gives_the_single_threaded_estimate(run_config, mes
     assert slam.source.late == {}  # the watermark waits for velocity, imu and sonar: none is late
 
 
-def test_polling_the_estimate_while_feeding_never_raises(run_config, messages, single_threaded):
+def test_polling_the_estimate_while_feeding_never_raises(run_config, messages, single_threaded, fast_switching):
     slam, stop, polls, errors = _slam(run_config, keep_history=False), threading.Event(), [], []
 
     def poll():

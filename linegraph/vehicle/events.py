@@ -111,8 +111,8 @@ class VehicleEvents:
         if self.late_policy == "error":
             raise DataError(what)
         if role not in self.late:
-            warnings.warn(f"{what} (its topic {self.cfg.topics.roles().get(role, '')!r} runs behind the others); "
-                          f"it and any later ones are left out, counted in late_samples_dropped",
+            warnings.warn(f"{what} (its topic {self.cfg.topics.roles().get(role, '')!r} runs behind the others): "
+                          "left out, as any later late one will be, counted in late_samples_dropped",
                           LateSampleWarning, stacklevel=3)
         self.late[role] = self.late.get(role, 0) + 1
         return []
