@@ -137,7 +137,7 @@ LIMITS = DataLimits()
 #: MSIS pings waiting for their sector to close (the head to turn ``sonar.sector_deg``). A
 #: sector is at most two turns (720 deg), 14,400 pings at the finest head step of
 #: :class:`DataLimits` (0.05 deg); three turns' worth at that step is room to spare. A head that
-#: stops turning would otherwise gather pings for ever (about 300 bytes each: 6.5 MB here). The
+#: stops turning would otherwise gather pings for ever (about 500 bytes each: 11 MB here). The
 #: frontend holds fewer when the head's own step is known (three sectors' worth of it)
 MAX_SECTOR_PINGS = 3 * LIMITS.max_pings_per_turn
 
