@@ -49,6 +49,7 @@ from typing import Any, Literal, NamedTuple, Union
 import numpy as np
 
 from linegraph.errors import ConfigError
+from linegraph.limits import FieldRangeError
 
 try:
     import tomllib
@@ -296,13 +297,16 @@ def _build(cls, base, data, ctx: _Ctx, path: tuple):
 
 def _construct(cls, base, values: dict, fields: dict, ctx: _Ctx, path: tuple):
     """``cls(**values)`` or ``replace(base, **values)``; the class's own range checks
-    (``__post_init__``) reported with the section's key."""
+    (``__post_init__``) reported with the section's key, a field's range
+    (:func:`linegraph.limits.check_fields`) with the field's full dotted key."""
     if base is None:
         missing = [name for name, f in fields.items() if name not in values and not _has_default(f)]
         if missing:
             raise ConfigError(f"{ctx.where}: missing key {_dotted(path + (missing[0],))!r} (it has no default)")
     try:
         return cls(**values) if base is None else dataclasses.replace(base, **values)
+    except FieldRangeError as exc:  # named by its dotted key in the file: sonar.yaw_deg
+        raise ConfigError(f"{ctx.where}: {_dotted(path + (exc.field,))}{exc.detail}") from exc
     except ValueError as exc:  # ConfigError is a ValueError
         raise ConfigError(f"{ctx.where}: {_dotted(path) + ': ' if path else ''}{exc}") from exc
 

@@ -12,6 +12,8 @@ sensors and vehicles linegraph models (the marina log's largest values are quote
 import math
 from dataclasses import dataclass
 
+from linegraph.errors import ConfigError
+
 #: |t| (s). Times are seconds: from 0 in a simulation, Unix or day time in a log (the marina
 #: log: 1.09e9). 1e10 s is 317 years: beyond it a value is a timestamp in ms / us / ns, or garbage
 MAX_ABS_TIME = 1e10
@@ -133,3 +135,132 @@ class DataLimits:
 
 #: The limits every loader and the marina navigation check against.
 LIMITS = DataLimits()
+
+
+# ----------------------------------------------------------------------------- config ranges
+#
+# The physical ranges of configuration values (linegraph.config reads them from files and
+# --set; each config dataclass checks its fields in __post_init__ with check_fields). Like
+# the limits above they are loose: they refuse a wrong unit, a typo and garbage, never a
+# setting of a real vehicle.
+
+#: |x|, |y| of a sensor's mounting in the vehicle frame (m): the largest survey ship is about
+#: 100 m long, so a lever arm beyond it is a wrong unit (mm) or a typo
+MAX_MOUNT_OFFSET = 100.0
+
+#: |angle| (deg) of a mounting yaw or a head's zero: one turn either way (a value beyond it
+#: is in a wrong unit, e.g. rad x 1000, or garbage)
+MAX_MOUNT_ANGLE_DEG = 360.0
+
+#: an interval, period or tolerated gap of a sensor stream (s): beyond an hour a survey has no
+#: keyframe, heading or bridged gap left in it (the same hour as MAX_CONTROL_DT)
+MAX_INTERVAL = 3600.0
+
+#: a duration of a run (s), e.g. an evaluation window: the time limit above
+MAX_DURATION = MAX_ABS_TIME
+
+
+class FieldRangeError(ConfigError):
+    """A config field outside its range: ``field`` (its name in its dataclass, ``[i]`` for an
+    item) and ``detail`` (the text after the key) let :mod:`linegraph.config` name the field by
+    its full dotted key in the file."""
+
+    def __init__(self, section: str, field: str, detail: str) -> None:
+        self.field, self.detail = field, detail
+        super().__init__(f"{section + '.' if section else ''}{field}{detail}")
+
+
+@dataclass(frozen=True)
+class Range:
+    """An interval ``lo .. hi`` (each end closed unless ``*_open``) in ``unit``, with the reason
+    for it. An infinite end is allowed as a value only when that end is closed (``Range(0,
+    math.inf)`` takes ``inf``: "disabled"); every other value must be finite."""
+
+    lo: float
+    hi: float
+    unit: str = ""
+    reason: str = ""
+    lo_open: bool = False
+    hi_open: bool = False
+
+    def __contains__(self, v: float) -> bool:
+        if math.isnan(v):
+            return False
+        above = v > self.lo if self.lo_open else v >= self.lo
+        below = v < self.hi if self.hi_open else v <= self.hi
+        return above and below
+
+    def __str__(self) -> str:
+        text = f"{'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+        return text + (f" {self.unit}" if self.unit else "")
+
+
+def positive(hi: float = math.inf, unit: str = "", reason: str = "") -> Range:
+    """``(0, hi)``, finite: a sigma, a cell size, a rate (``hi`` is closed when finite)."""
+    return Range(0.0, hi, unit, reason, lo_open=True, hi_open=math.isinf(hi))
+
+
+def non_negative(hi: float = math.inf, unit: str = "", reason: str = "") -> Range:
+    """``[0, hi)``, finite (``hi`` is closed when finite)."""
+    return Range(0.0, hi, unit, reason, hi_open=math.isinf(hi))
+
+
+def symmetric(bound: float, unit: str = "", reason: str = "") -> Range:
+    """``[-bound, bound]``."""
+    return Range(-bound, bound, unit, reason)
+
+
+#: any finite value: a field whose range is all reals (its finiteness is still checked)
+FINITE = Range(-math.inf, math.inf, lo_open=True, hi_open=True)
+
+
+def _float_items(name: str, value):
+    """``(key, float)`` of a float field, of each float of a tuple field (``name[i]``); ints,
+    bools, text, None and sections give nothing."""
+    if isinstance(value, bool) or value is None:
+        return
+    if isinstance(value, float):  # np.float64 is a float too
+        yield name, float(value)
+    elif isinstance(value, (tuple, list)):
+        for i, v in enumerate(value):
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                yield f"{name}[{i}]", float(v)
+
+
+def _show(v) -> str:
+    return repr(float(v)) if isinstance(v, float) else repr(v)
+
+
+def check_fields(cfg, section: str, ranges: dict) -> None:
+    """Every float of the dataclass ``cfg`` (tuple items too) finite unless its range has an
+    infinite closed end, and each field named in ``ranges`` (field -> :class:`Range`, which a
+    tuple field's every item must meet, or a tuple of them, one per item) inside its range;
+    int fields are checked the same way.
+
+    Raises:
+        FieldRangeError: one line, ``section.field = value is outside RANGE (reason)``.
+    """
+    from dataclasses import fields as dc_fields
+
+    for f in dc_fields(cfg):
+        value = getattr(cfg, f.name)
+        spec = ranges.get(f.name)
+        for i, (key, v) in enumerate(_float_items(f.name, value)):
+            rng = spec[i] if isinstance(spec, tuple) else spec
+            if rng is None and not math.isfinite(v):
+                raise FieldRangeError(section, key, f" = {_show(v)} is not a finite number")
+            if rng is not None and v not in rng:
+                raise _outside(section, key, v, rng)
+        if isinstance(spec, Range) and isinstance(value, int) and not isinstance(value, bool) and value not in spec:
+            raise _outside(section, f.name, value, spec)
+
+
+def _outside(section: str, key: str, v, rng: Range) -> FieldRangeError:
+    why = f" ({rng.reason})" if rng.reason else ""
+    return FieldRangeError(section, key, f" = {_show(v)} is outside {rng}{why}")
+
+
+def check_choice(section: str, field: str, value, choices) -> None:
+    """``value`` one of ``choices`` (a FieldRangeError naming them)."""
+    if value not in choices:
+        raise FieldRangeError(section, field, f" = {value!r} is not one of {', '.join(map(repr, choices))}")

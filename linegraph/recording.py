@@ -15,6 +15,7 @@ from typing import Any, Callable, Optional, Sequence
 import numpy as np
 
 from linegraph.errors import DataError
+from linegraph.limits import MAX_DURATION, check_fields, non_negative, positive
 from linegraph.stream import Estimate, Event
 
 
@@ -49,6 +50,12 @@ class Evaluation:
 
     align_window: Optional[float] = None
     split_at: Optional[float] = None
+
+    def __post_init__(self) -> None:
+        check_fields(self, "evaluation", {
+            "align_window": positive(MAX_DURATION, "s", "a window of the run's time; None: no fit"),
+            "split_at": non_negative(MAX_DURATION, "s", "a time after the first estimate; None: no split"),
+        })
 
 
 @dataclass

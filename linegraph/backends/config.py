@@ -17,6 +17,11 @@ from typing import Optional
 import numpy as np
 
 from linegraph.errors import ConfigError
+from linegraph.limits import (MAX_COORDINATE, MAX_RANGE, SIGMA_ANGLE_MAX, Range, check_choice, check_fields,
+                              non_negative, positive)
+
+#: a probability strictly inside (0, 1): a gate or merge test at 0 or 1 accepts nothing or everything
+PROBABILITY = Range(0.0, 1.0, "", "a probability", lo_open=True, hi_open=True)
 
 ROBUST_KERNELS = ("huber", "cauchy")
 OBSERVATION_MODELS = ("full", "single")
@@ -63,18 +68,18 @@ class AssociationConfig:
     absorb: Optional[tuple[float, float]] = None
 
     def __post_init__(self) -> None:
-        if self.method not in ASSOCIATION_METHODS:
-            raise ConfigError(f"association.method must be one of {', '.join(ASSOCIATION_METHODS)}, got {self.method!r}")
-        if not 0.0 < self.alpha < 1.0:
-            raise ConfigError(f"association.alpha must be in (0, 1), got {self.alpha}")
-        if self.max_gap < 0 or self.coarse_rho <= 0 or self.coarse_theta <= 0:
-            raise ConfigError("association.max_gap must be >= 0 and the coarse gates > 0")
-        if not self.sided_margin >= 0:
-            raise ConfigError(f"association.sided_margin must be >= 0 m, got {self.sided_margin}")
-        if self.absorb is not None and (len(self.absorb) != 2 or not all(0 < float(v) < np.inf for v in self.absorb)
-                                        or not float(self.absorb[0]) < 90):
-            raise ConfigError(f"association.absorb must be None or (angle in (0, 90) deg, distance > 0 m), "
-                              f"got {self.absorb}")
+        check_choice("association", "method", self.method, ASSOCIATION_METHODS)
+        if self.absorb is not None and len(self.absorb) != 2:
+            raise ConfigError(f"association.absorb must be None or [angle deg, distance m], got {list(self.absorb)}")
+        check_fields(self, "association", {
+            "alpha": PROBABILITY,
+            "max_gap": Range(0.0, np.inf, "m", "a gap along a wall; inf: any gap is the same wall"),
+            "coarse_rho": positive(MAX_COORDINATE, "m", "a distance in the map frame"),
+            "coarse_theta": positive(np.pi, "rad", "an angle between two lines"),
+            "sided_margin": non_negative(MAX_COORDINATE, "m", "a distance in the map frame"),
+            "absorb": (Range(0.0, 90.0, "deg", "an angle between two lines' directions", lo_open=True, hi_open=True),
+                       positive(MAX_COORDINATE, "m", "a distance in the map frame")),
+        })
 
     @property
     def threshold(self) -> float:
@@ -112,16 +117,18 @@ class GraphConfig:
     merge_wall_sigma: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
-        if self.merge_alpha is not None and not 0.0 < self.merge_alpha < 1.0:
-            raise ConfigError(f"graph.merge_alpha must be in (0, 1) or None, got {self.merge_alpha}")
-        if self.relinearize_threshold <= 0 or self.relinearize_skip < 1:
-            raise ConfigError("graph.relinearize_threshold must be > 0 and relinearize_skip >= 1")
-        if self.batch_every < 1 or self.lm_max_iterations < 1:
-            raise ConfigError("graph.batch_every and graph.lm_max_iterations must be >= 1")
-        if self.confirm_observations < 1 or self.tentative_lifetime < 0:
-            raise ConfigError("graph.confirm_observations must be >= 1 and tentative_lifetime >= 0")
-        if self.odometry_scale_sigma is not None and not self.odometry_scale_sigma > 0:
-            raise ConfigError(f"graph.odometry_scale_sigma must be > 0 or None, got {self.odometry_scale_sigma}")
+        check_fields(self, "graph", {
+            "relinearize_threshold": positive(reason="a step size in the tangent space"),
+            "relinearize_skip": Range(1, 10 ** 9, "updates"),
+            "batch_every": Range(1, 10 ** 9, "keyframes"),
+            "lm_max_iterations": Range(1, 10 ** 9, "iterations"),
+            "confirm_observations": Range(1, 10 ** 9, "observations"),
+            "tentative_lifetime": Range(0, 10 ** 9, "keyframes"),
+            "odometry_scale_sigma": positive(1e3, "", "a standard deviation of a scale factor near 1"),
+            "merge_alpha": PROBABILITY,
+            "merge_wall_sigma": (non_negative(MAX_RANGE, "m", "a rho difference within the sonar's range"),
+                                 non_negative(SIGMA_ANGLE_MAX, "rad", "an angle's sigma beyond half a turn says nothing")),
+        })
 
 
 @dataclass(frozen=True)
@@ -146,13 +153,11 @@ class FilterConfig:
     max_nis: float = 1e4
 
     def __post_init__(self) -> None:
-        if self.observation_model not in OBSERVATION_MODELS:
-            raise ConfigError(f"filter.observation_model must be one of {OBSERVATION_MODELS}, "
-                              f"not {self.observation_model!r}")
-        if self.ukf_alpha is not None and not self.ukf_alpha > 0:
-            raise ConfigError(f"filter.ukf_alpha must be > 0 or None, got {self.ukf_alpha}")
-        if not self.max_nis > 0:
-            raise ConfigError(f"filter.max_nis must be > 0 (inf disables the check), got {self.max_nis}")
+        check_choice("filter", "observation_model", self.observation_model, OBSERVATION_MODELS)
+        check_fields(self, "filter", {
+            "ukf_alpha": positive(reason="a sigma-point spread"),
+            "max_nis": Range(0.0, np.inf, "", "a normalised innovation squared; inf disables the check", lo_open=True),
+        })
 
 
 @dataclass(frozen=True)
@@ -173,10 +178,11 @@ class BackendConfig:
     filter: FilterConfig = field(default_factory=FilterConfig)
 
     def __post_init__(self) -> None:
-        sig = np.asarray(self.initial_sigma, dtype=float)
-        if sig.shape != (3,) or not np.all(np.isfinite(sig)) or np.any(sig <= 0):
-            raise ConfigError(f"initial_sigma must be three finite values > 0, got {list(self.initial_sigma)}")
+        if len(self.initial_sigma) != 3:
+            raise ConfigError(f"initial_sigma must be three values (x m, y m, psi rad), got {list(self.initial_sigma)}")
+        check_fields(self, "", {
+            "initial_sigma": positive(MAX_COORDINATE, "", "a standard deviation of the first pose (m, m, rad)"),
+            "min_observations": Range(1, 10 ** 9, "observations"),
+        })
         if self.robust is not None and self.robust not in ROBUST_KERNELS:
             raise ConfigError(f"unknown robust kernel {self.robust!r} (use one of {ROBUST_KERNELS} or None)")
-        if self.min_observations < 1:
-            raise ConfigError(f"min_observations must be >= 1, got {self.min_observations}")

@@ -29,7 +29,7 @@ from linegraph.errors import ConfigError
 from linegraph.frontend.fitting import ExtractedLine, Points
 from linegraph.frontend.hough import split_at_gaps
 from linegraph.geometry import Segment
-from linegraph.limits import MAX_ACCUMULATOR_CELLS, MAX_RANGE
+from linegraph.limits import MAX_ACCUMULATOR_CELLS, MAX_RANGE, Range, check_fields, non_negative, positive
 
 
 @dataclass(frozen=True)
@@ -75,21 +75,19 @@ class MsisHoughParams:
     min_pings: int = 0
 
     def __post_init__(self) -> None:
-        positive = dict(max_range=self.max_range, rho_cell=self.rho_cell, theta_cell_deg=self.theta_cell_deg,
-                        inlier=self.inlier, max_gap=self.max_gap, cov_inflation=self.cov_inflation)
-        bad = [k for k, v in positive.items() if not 0 < v < np.inf]
-        if self.consume is not None and not 0 <= self.consume < np.inf:
-            bad.append("consume")
-        bad += [k for k in ("min_length", "sigma_rho_min", "sigma_theta_min_deg", "max_lines", "min_votes", "min_pings")
-                if not 0 <= getattr(self, k) < np.inf]
-        if not self.max_range <= MAX_RANGE:
-            bad.append(f"max_range (at most {MAX_RANGE:g} m, linegraph.limits.MAX_RANGE)")
-        if not self.theta_cell_deg <= 180.0:
-            bad.append("theta_cell_deg (at most 180)")
-        if bad:
-            raise ConfigError(f"MsisHoughParams: {', '.join(bad)} out of range (see the field comments)")
-        if self.min_points < 2:
-            raise ConfigError(f"MsisHoughParams: min_points must be >= 2 (a line needs two points), got {self.min_points}")
+        metres = positive(MAX_RANGE, "m", "within the sonar's range: linegraph.limits.MAX_RANGE")
+        count = Range(0, 10 ** 9, "")
+        check_fields(self, "msis_hough", {
+            "max_range": metres, "rho_cell": metres, "inlier": metres, "max_gap": metres,
+            "consume": non_negative(MAX_RANGE, "m", "within the sonar's range: linegraph.limits.MAX_RANGE"),
+            "min_length": non_negative(MAX_RANGE, "m", "within the sonar's range: linegraph.limits.MAX_RANGE"),
+            "theta_cell_deg": Range(0.0, 180.0, "deg", "the accumulator spans 180 deg", lo_open=True),
+            "min_votes": count, "max_lines": count, "min_pings": count,
+            "min_points": Range(2, 10 ** 9, "", "a line needs two points"),
+            "cov_inflation": positive(1e6, "", "a factor on the fit's covariance"),
+            "sigma_rho_min": non_negative(MAX_RANGE, "m", "a floor within the sonar's range"),
+            "sigma_theta_min_deg": non_negative(180.0, "deg", "beyond half a turn an angle says nothing"),
+        })
         cells = len(_thetas(self)) * _n_rho(self)
         if cells > MAX_ACCUMULATOR_CELLS:
             raise ConfigError(f"MsisHoughParams: the accumulator (max_range {self.max_range:g} m at rho_cell "

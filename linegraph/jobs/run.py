@@ -24,6 +24,7 @@ from linegraph.pipeline import JobResult, RunResult, complete_job, run_job
 from linegraph.pipeline.outputs import check_run_folder
 from linegraph.recording import Recording
 from linegraph.vehicle import VehicleConfig, bag_recording
+from linegraph.vehicle.config import SonarConfig
 from linegraph.vehicle.source import bag_errors, read_bag_samples, vehicle_recording
 
 
@@ -32,6 +33,9 @@ class RunConfig(VehicleConfig):
     """What ``linegraph run`` runs: the vehicle (its fields at the top level, so the minimal
     vehicle.toml is ``[topics]`` and ``[sonar]``), the estimator and the backend's settings."""
 
+    #: where the sonar sits must be stated in the file ([sonar] x, y, yaw_deg): here they
+    #: default to None, "not stated", which run and --dry-run refuse (require_mounting)
+    sonar: SonarConfig = field(default_factory=lambda: SonarConfig(x=None, y=None, yaw_deg=None))
     #: which estimator runs (dr, isam2, batch, ekf, ukf)
     backend_name: str = "isam2"
     #: defaults for a vehicle nobody tuned them for (linegraph.online.vehicle_backend_config)
@@ -63,6 +67,7 @@ def dry_run(cfg: RunConfig, bag) -> str:
         lines.append(f"  {role:<13} {topic} ({t.msgtype}, {t.count} messages)"
                      + ("" if ok else f"  <- not a type {role} takes"))
     cfg.vehicle.require_topics()
+    cfg.sonar.require_mounting()
     return "\n".join(lines)
 
 
@@ -86,6 +91,8 @@ def _online(cfg: RunConfig, bag: Path, progress: bool) -> tuple[Recording, RunRe
 def run_bag(cfg: RunConfig, bag, out: Optional[str | Path] = None, plot: bool = True, progress: bool = True,
             online: bool = False) -> JobResult:
     """Run ``cfg`` on the bag at ``bag``; write ``out`` when given (module docstring)."""
+    cfg.require_topics()
+    cfg.sonar.require_mounting()
     if out is not None:
         check_run_folder(out)
     if not online:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from linegraph.limits import MAX_DURATION, check_fields, non_negative, positive
 from linegraph.backends.config import AssociationConfig, BackendConfig, GraphConfig
 from linegraph.marina.navigation import NavConfig
 from linegraph.marina.scans import ScanConfig
@@ -27,6 +28,17 @@ class MarinaConfig:
     #: log is usually a truncated copy and would leave scans unestimated without a word
     #: (linegraph.marina.coverage)
     allow_partial_navigation: bool = False
+    #: check every file of a bundle folder against its SHA256SUMS when it is loaded (10 ms):
+    #: a file that differs is refused, since a run on an edited copy would look like the
+    #: shipped log's. False runs on a deliberately edited copy, with one warning naming the
+    #: files that differ (linegraph.datasets.marina_bundle.verify_bundle)
+    verify_checksums: bool = True
+
+    def __post_init__(self) -> None:
+        check_fields(self, "marina", {
+            "align_window": positive(MAX_DURATION, "s", "a window of the run's time"),
+            "split_at": non_negative(MAX_DURATION, "s", "a time within the run"),
+        })
 
 
 def marina_backend_config() -> BackendConfig:

@@ -39,7 +39,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from linegraph.limits import LIMITS
+from linegraph.limits import (LIMITS, MAX_DURATION, MAX_INTERVAL, SIGMA_ANGLE_MAX, SIGMA_SPEED_MAX,
+                              SIGMA_YAW_RATE_MAX, Range, check_choice, check_fields, positive, symmetric)
 from linegraph.errors import DataError
 from linegraph.geometry import wrap_angle
 from linegraph.stream import Control, Heading
@@ -79,6 +80,22 @@ class NavConfig:
     #: refuse a log where the DVL gives no valid velocity for more than this fraction of the
     #: MTi time span (a truncated or corrupt DVL file; the real log has 0.04 %)
     max_invalid_fraction: float = 0.05
+
+    def __post_init__(self) -> None:
+        check_choice("nav", "heading_source", self.heading_source, ("mti", "dvl"))
+        check_choice("nav", "compensation_heading", self.compensation_heading, ("gyro", "compass"))
+        check_choice("nav", "dvl_y_sign", self.dvl_y_sign, (1.0, -1.0))
+        check_fields(self, "nav", {
+            "sigma_v": positive(SIGMA_SPEED_MAX, "m/s", "a noise above the fastest speed carries no information"),
+            "sigma_omega": positive(SIGMA_YAW_RATE_MAX, "rad/s", "a noise above the fastest turn carries no information"),
+            "sigma_heading": positive(SIGMA_ANGLE_MAX, "rad", "beyond half a turn a heading says nothing"),
+            "heading_every": Range(0, 10 ** 9, "samples"),
+            "max_velocity_gap": positive(MAX_INTERVAL, "s", "a gap of over an hour is a break in the log"),
+            "deviation_harmonics": Range(0, 36, "", "a compass deviation curve has a few harmonics; 36 is every 10 deg"),
+            "compass_lags": symmetric(MAX_INTERVAL, "s", "a lag between two clocks of one vehicle"),
+            "drift_knot": positive(MAX_DURATION, "s", "a knot spacing within the run's time"),
+            "max_invalid_fraction": Range(0.0, 1.0, "", "a fraction of the log"),
+        })
 
 
 @dataclass(frozen=True)

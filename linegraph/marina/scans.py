@@ -29,6 +29,7 @@ import numpy as np
 from linegraph.frontend import extract_lines
 from linegraph.frontend.msis_hough import MsisHoughParams
 from linegraph.geometry import compensate
+from linegraph.limits import MAX_MOUNT_ANGLE_DEG, Range, check_choice, check_fields, non_negative, symmetric
 from linegraph.stream import LineObservation, LineScan
 
 
@@ -36,7 +37,9 @@ from linegraph.stream import LineObservation, LineScan
 class ScanConfig:
     """Mounting, line-set timing and extraction parameters (reasons in docs/MARINA.md)."""
 
+    #: +1/-1, the rotation sense of the head's angle in the vehicle frame
     sense: float = -1.0
+    #: deg, the vehicle-frame bearing of head angle 0
     zero_deg: float = 244.0
     #: line sets per 360-deg turn: 1 (a whole 13.8-s turn) or 2 (half turns, ~6.9 s each, as
     #: the thesis's ~6 s line sets); the sectors do not overlap, so no echo is used twice
@@ -47,6 +50,14 @@ class ScanConfig:
     confirm_gate: float = 0.0
     #: the wall-line extractor (frontend ``msis_hough``); defaults and their reasons are there
     lines: MsisHoughParams = field(default_factory=MsisHoughParams)
+
+    def __post_init__(self) -> None:
+        check_choice("scan", "sense", self.sense, (1.0, -1.0))
+        check_fields(self, "scan", {
+            "zero_deg": symmetric(MAX_MOUNT_ANGLE_DEG, "deg", "one turn either way"),
+            "sectors_per_turn": Range(1, 200, "", "a sector needs one of the turn's 200 pings"),
+            "confirm_gate": non_negative(reason="a NIS gate; 0 disables"),
+        })
 
 
 def head_to_vehicle(head_angle: np.ndarray, r: np.ndarray, cfg: ScanConfig) -> np.ndarray:

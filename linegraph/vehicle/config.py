@@ -17,6 +17,9 @@ import numpy as np
 from linegraph.errors import ConfigError
 from linegraph.frontend import MULTIBEAM_METHODS
 from linegraph.frontend.msis_hough import MsisHoughParams
+from linegraph.limits import (MAX_DURATION, MAX_INTERVAL, MAX_MOUNT_ANGLE_DEG, MAX_MOUNT_OFFSET, MAX_RANGE,
+                              SIGMA_SPEED_MAX, SIGMA_YAW_RATE_MAX, Range, check_choice, check_fields, non_negative,
+                              positive, symmetric)
 
 #: the roles a topic can fill, in the order a bag is described (linegraph.bags.messages.ROLE_TYPES)
 ROLES = ("sonar", "velocity", "imu", "pan", "ground_truth")
@@ -46,11 +49,13 @@ class TopicsConfig:
 class SonarConfig:
     """The sonar's mounting and how its messages become keyframes."""
 
-    #: mounting in the vehicle frame (REP-103: x forward, y left), m
-    x: float = 0.0
-    y: float = 0.0
-    #: the sonar's x axis against the vehicle's, counter-clockwise, deg
-    yaw_deg: float = 0.0
+    #: mounting in the vehicle frame (REP-103: x forward, y left), m. None: not stated, which
+    #: a user's vehicle config may not be (``linegraph run`` refuses it: the mounting moves
+    #: every wall, and no default fits another vehicle); 0 for the simulators and tests
+    x: Optional[float] = 0.0
+    y: Optional[float] = 0.0
+    #: the sonar's x axis against the vehicle's, counter-clockwise, deg (None: not stated)
+    yaw_deg: Optional[float] = 0.0
     #: multibeam: at most one keyframe per this many seconds (a frame in between adds little
     #: the next one does not, and the graph grows with keyframes); 0 uses every frame
     keyframe_interval: float = 1.0
@@ -79,18 +84,31 @@ class SonarConfig:
     pan_joint: str = ""
 
     def __post_init__(self) -> None:
-        if self.method not in MULTIBEAM_METHODS:
-            raise ConfigError(f"sonar.method must be one of {', '.join(MULTIBEAM_METHODS)}, got {self.method!r}")
-        if not self.keyframe_interval >= 0 or not 0 < self.sector_deg <= 720:
-            raise ConfigError("sonar.keyframe_interval must be >= 0 and sonar.sector_deg in (0, 720]")
-        if not 0 < self.ping_threshold <= 1 or not self.min_range >= 0 or self.warn_returns < 1:
-            raise ConfigError("sonar.ping_threshold must be in (0, 1], min_range >= 0, warn_returns >= 1")
-        if not self.ping_snr >= 0:
-            raise ConfigError(f"sonar.ping_snr must be >= 0, got {self.ping_snr}")
+        check_choice("sonar", "method", self.method, MULTIBEAM_METHODS)
+        check_fields(self, "sonar", {
+            "x": symmetric(MAX_MOUNT_OFFSET, "m", "a lever arm beyond the largest vehicle: linegraph.limits.MAX_MOUNT_OFFSET"),
+            "y": symmetric(MAX_MOUNT_OFFSET, "m", "a lever arm beyond the largest vehicle: linegraph.limits.MAX_MOUNT_OFFSET"),
+            "yaw_deg": symmetric(MAX_MOUNT_ANGLE_DEG, "deg", "one turn either way"),
+            "keyframe_interval": non_negative(MAX_INTERVAL, "s", "0 uses every frame; an hour leaves no keyframes"),
+            "warn_returns": Range(1, 10 ** 9, "returns", "a count of returns per frame"),
+            "sector_deg": Range(0.0, 720.0, "deg", "at most two head turns per line set", lo_open=True),
+            "ping_threshold": Range(0.0, 1.0, "", "a fraction of the ping's strongest bin", lo_open=True),
+            "ping_snr": non_negative(reason="a ratio of intensities"),
+            "min_range": non_negative(MAX_RANGE, "m", "within the sonar's range: linegraph.limits.MAX_RANGE"),
+        })
+
+    def require_mounting(self) -> None:
+        """Refuse a mounting that was not stated (a None of x, y, yaw_deg) with the line to write."""
+        missing = [k for k in ("x", "y", "yaw_deg") if getattr(self, k) is None]
+        if missing:
+            raise ConfigError(f"the vehicle config does not state the sonar's mounting ({', '.join('sonar.' + k for k in missing)}): "
+                              "write it in the [sonar] table, e.g. [sonar] x = 0.5, y = 0.0, yaw_deg = 0.0 "
+                              "(m forward, m left, deg counter-clockwise; docs/OWN_DATA.md)")
 
     @property
     def mount(self) -> tuple[float, float, float]:
-        """``(x, y, yaw rad)`` of the sonar in the vehicle frame."""
+        """``(x, y, yaw rad)`` of the sonar in the vehicle frame (a ConfigError when not stated)."""
+        self.require_mounting()
         return (float(self.x), float(self.y), float(np.deg2rad(self.yaw_deg)))
 
 
@@ -123,12 +141,16 @@ class NavigationConfig:
     use_compass: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("velocity_sigma", "velocity_sigma_floor", "yaw_rate_sigma", "yaw_rate_sigma_floor",
-                     "compass_sigma_deg", "heading_interval", "max_gap"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"navigation.{name} must be > 0, got {getattr(self, name)}")
-        if not self.compass_bias_deg >= 0:
-            raise ConfigError(f"navigation.compass_bias_deg must be >= 0, got {self.compass_bias_deg}")
+        speed = positive(SIGMA_SPEED_MAX, "m/s", "a noise above the fastest speed carries no information")
+        rate = positive(SIGMA_YAW_RATE_MAX, "rad/s", "a noise above the fastest turn carries no information")
+        check_fields(self, "navigation", {
+            "velocity_sigma": speed, "velocity_sigma_floor": speed,
+            "yaw_rate_sigma": rate, "yaw_rate_sigma_floor": rate,
+            "compass_sigma_deg": positive(180.0, "deg", "beyond half a turn a heading says nothing"),
+            "compass_bias_deg": non_negative(180.0, "deg", "beyond half a turn a heading says nothing"),
+            "heading_interval": positive(MAX_INTERVAL, "s", "an hour leaves no heading in a survey"),
+            "max_gap": positive(MAX_INTERVAL, "s", "a gap of over an hour is a break in the log"),
+        })
 
 
 @dataclass(frozen=True)
@@ -149,10 +171,13 @@ class VehicleConfig:
     origin: Optional[tuple[float, float]] = None
 
     def __post_init__(self) -> None:
-        if self.stamp not in ("header", "receive"):
-            raise ConfigError(f"stamp must be 'header' or 'receive', got {self.stamp!r}")
-        if not self.align_window > 0:
-            raise ConfigError(f"align_window must be > 0 s, got {self.align_window}")
+        check_choice("", "stamp", self.stamp, ("header", "receive"))
+        if self.origin is not None and len(self.origin) != 2:
+            raise ConfigError(f"origin must be [latitude, longitude] deg, got {list(self.origin)}")
+        check_fields(self, "", {
+            "align_window": positive(MAX_DURATION, "s", "a window of the run's time"),
+            "origin": (Range(-90.0, 90.0, "deg", "WGS84 latitude"), Range(-180.0, 180.0, "deg", "WGS84 longitude")),
+        })
 
     def require_topics(self) -> dict[str, str]:
         """Role -> topic, refusing a config without a sonar or a velocity topic."""
