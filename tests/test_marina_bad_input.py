@@ -34,7 +34,8 @@ def test_cli_refuses_a_truncated_bundle(tmp_path, capsys):
     with gzip.open(f, "wb") as g:
         g.write(data[: len(data) // 2])
     with pytest.warns(Warning, match="truncated"):
-        rc = main(["marina", "--backend", "dr", "--data", str(bad), "--out", str(tmp_path / "out"), "--quiet"])
+        rc = main(["marina", "--backend", "dr", "--data", str(bad), "--set", "marina.verify_checksums=false",
+                   "--out", str(tmp_path / "out"), "--quiet"])
     assert rc == 2
     assert "the DVL log (velocity) ends 1320.4 s early" in capsys.readouterr().err
     assert not (tmp_path / "out" / "trajectory.tum").exists()

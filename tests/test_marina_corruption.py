@@ -28,7 +28,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from linegraph.cli import main
-from linegraph.datasets import (LIMITS, KeyframeScans, KeyframeTimes, MarinaFormatWarning, default_bundle_dir,
+from linegraph.datasets import (LIMITS, KeyframeScans, KeyframeTimes, MarinaChecksumWarning, MarinaFormatWarning,
+                                default_bundle_dir,
                                 format_keyframe_times, format_pcd, load_bundled, load_dgps, load_dvl,
                                 load_keyframe_scans, load_mti, load_original, load_pcd, load_pid, load_ping_times,
                                 load_raw_sonar, load_setup, point_times, read_scan_bundle, write_scan_bundle)
@@ -532,8 +533,6 @@ def data():
                    r"1093455407\.0-1093456407\.0 s, DGPS .*; the 217 scans inside the navigation need "
                    r"1093455414\.1-1093458408\.8 s; set marina\.allow_partial_navigation = true"),
     ("dvl", "end", r"the DVL log \(velocity\) ends 200\d\.\d s early"),
-    ("dgps", "end", r"the DGPS log \(truth\) ends 200\d\.\d s early"),
-    ("dgps", "start", r"the DGPS log \(truth\) starts 99\d\.\d s late"),
 ])
 def test_a_navigation_log_that_does_not_cover_the_scans_is_refused(data, source, cut, message):
     t0 = float(data.mti.time[0])
@@ -544,6 +543,44 @@ def test_a_navigation_log_that_does_not_cover_the_scans_is_refused(data, source,
     _assert_one_line(err.value)
 
 
+@pytest.mark.parametrize("cut, kept, covered", [("end", 71, r"1093455407\.9-1093456406\.9 s"),
+                                                 ("start", 145, r"1093456407\.9-1093458748\.9 s")])
+def test_a_truth_that_misses_part_of_the_run_is_one_warning_naming_its_span(data, cut, kept, covered):
+    """The DGPS scores the run and estimates nothing: cut short, it keeps the run to the scans
+    it covers (the navigation is not clipped) and says so once."""
+    t0 = float(data.mti.time[0])
+    span = (-np.inf, t0 + 1000.0) if cut == "end" else (t0 + 1000.0, np.inf)
+    short = replace(data, dgps=clip_log(data.dgps, *span))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        stream = build_stream(short)
+    assert len(caught) == 1, [str(w.message) for w in caught]
+    text = str(caught[0].message)
+    assert re.match(rf"the DGPS log \(truth\) _040825_1735_DGPS\.log\.gz covers {covered}, {kept} of the run's 217 "
+                    r"scans \(1093455427\.9-1093458408\.8 s, ", text), text
+    assert "the run is scored on those scans only" in text and "\n" not in text
+    assert stream.n_scans == kept and stream.nav.t[-1] == data.mti.time[-1]
+
+
+def test_a_dgps_cut_just_before_the_last_scan_is_reported(data):
+    """Within the navigation's 2-s slack a short truth used to drop the last scan unscored without a word."""
+    tp = point_times(data.scans, data.pings)
+    last = float(tp[data.scans.scan(len(data.scans) - 1)].max())
+    last_in_nav = max(float(tp[data.scans.scan(i)].max()) for i in range(len(data.scans))
+                      if tp[data.scans.scan(i)].max() <= data.mti.time[-1])
+    short = replace(data, dgps=clip_log(data.dgps, -np.inf, last_in_nav - 1.0))
+    with pytest.warns(UserWarning, match=r"216 of the run's 217 scans"):
+        stream = build_stream(short)
+    assert stream.n_scans == 216 and last >= last_in_nav
+
+
+def test_a_truth_that_covers_no_scan_is_refused(data):
+    t0 = float(data.mti.time[0])
+    short = replace(data, dgps=clip_log(data.dgps, t0 - 10.0, t0 + 3.0))
+    with pytest.raises(DataError, match=r"^the DGPS log \(truth\) covers none of the run's 217 scans"):
+        build_stream(short)
+
+
 def test_allow_partial_navigation_runs_on_the_covered_part_with_one_warning(data):
     cut = float(data.mti.time[0]) + 1000.0
     short = replace(data, mti=clip_log(data.mti, -np.inf, cut))
@@ -551,7 +588,7 @@ def test_allow_partial_navigation_runs_on_the_covered_part_with_one_warning(data
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         stream = build_stream(short, cfg, scan_indices=range(80, 90))  # scans 80-83 end before the cut
-    assert len(caught) == 1 and "running on the 4 scans inside 1093455407.9-1093456407.0 s" in str(caught[0].message)
+    assert len(caught) == 1 and "running on the 4 scans inside 1093455407.1-1093456407.0 s" in str(caught[0].message)
     scans = [e for e in stream.events if isinstance(e, LineScan)]
     assert len(scans) == stream.n_scans == 4 and scans[-1].t <= cut and stream.nav.t[-1] <= cut
     # they are scans 80-83, each at its last ping
@@ -619,7 +656,8 @@ def _cli(args) -> subprocess.CompletedProcess:
 def test_cli_on_a_corrupted_bundle_exits_2_with_one_line(tmp_path, corrupt, message):
     bad = _bundle_copy(tmp_path)
     corrupt(bad)
-    r = _cli(["marina", "--backend", "dr", "--data", str(bad), "--out", str(tmp_path / "out"), "--quiet", "--no-plot"])
+    r = _cli(["marina", "--backend", "dr", "--data", str(bad), "--set", "marina.verify_checksums=false",
+              "--out", str(tmp_path / "out"), "--quiet", "--no-plot"])
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
     assert r.stderr.startswith("linegraph: error: ") and r.stdout == ""
@@ -646,7 +684,9 @@ def test_cli_refuses_a_heading_log_that_ends_early(tmp_path, capsys):
     _edit_log(bad, "MTi", lambda ls: ls[: len(ls) // 3] + [""])  # cut at a line: no truncated-row warning
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        rc = main(["marina", "--backend", "dr", "--data", str(bad), "--out", str(tmp_path / "out"), "--quiet"])
+        warnings.simplefilter("ignore", MarinaChecksumWarning)  # the edit is deliberate
+        rc = main(["marina", "--backend", "dr", "--data", str(bad), "--set", "marina.verify_checksums=false",
+                   "--out", str(tmp_path / "out"), "--quiet"])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1
     assert "navigation does not cover the scans: the MTi log (heading, yaw rate) ends" in err

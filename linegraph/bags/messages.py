@@ -41,6 +41,7 @@ import numpy as np
 from linegraph.datasets.geo import latlon_to_local
 from linegraph.errors import DataError
 from linegraph.geometry import wrap_angle
+from linegraph.limits import LIMITS
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
@@ -417,10 +418,20 @@ NAV_SAT_STATUS_FIX = 0
 
 
 def fix_latlon(msg) -> Optional[tuple[float, float]]:
-    """``(latitude, longitude)`` deg of a ``NavSatFix``, or None when it is no fix (status < 0 or NaN)."""
+    """``(latitude, longitude)`` deg of a ``NavSatFix``, or None when the message flags itself as
+    no fix: ``status.status`` STATUS_NO_FIX (-1) or a NaN coordinate (the receiver's "no value").
+
+    Raises:
+        DataError: a latitude outside [-90, 90] or a longitude outside [-180, 180] deg (an
+            infinity included) in a message that claims a fix: a corrupt or mis-scaled value
+            (radians x 1e7, say), which as truth would be kilometres of error.
+    """
     lat, lon = float(msg.latitude), float(msg.longitude)
-    if int(msg.status.status) < NAV_SAT_STATUS_FIX or not (np.isfinite(lat) and np.isfinite(lon)):
+    if int(msg.status.status) < NAV_SAT_STATUS_FIX or math.isnan(lat) or math.isnan(lon):
         return None
+    for name, value, (lo, hi) in (("latitude", lat, LIMITS.latitude_deg), ("longitude", lon, LIMITS.longitude_deg)):
+        if not lo <= value <= hi:
+            raise DataError(f"NavSatFix {name} {value!r} deg outside [{lo:g}, {hi:g}] (WGS84)")
     return lat, lon
 
 
@@ -448,7 +459,7 @@ class Converter:
             first fix converted.
 
     Calling it with ``(t, msg)`` returns a sample, or None for a message that carries none
-    (a ``NavSatFix`` without a fix). An unknown role or a type the role does not take is a
+    (a ``NavSatFix`` without a fix, counted in ``no_fix``). An unknown role or a type the role does not take is a
     :class:`~linegraph.errors.DataError` naming the types it takes.
     """
 
@@ -460,6 +471,8 @@ class Converter:
         if self.msgtype not in ROLE_TYPES[role]:
             raise DataError(f"{role} cannot be a {self.msgtype}; {role} takes {', '.join(ROLE_TYPES[role])}")
         self.joint, self.origin = joint, origin
+        #: NavSatFix messages dropped as no fix (STATUS_NO_FIX or NaN)
+        self.no_fix = 0
 
     def __call__(self, t: float, msg) -> Optional[Sample]:
         role, mt = self.role, self.msgtype
@@ -473,8 +486,10 @@ class Converter:
             return pan_sample(t, msg, self.joint)
         if mt != NAV_SAT_FIX:
             return truth_from_pose(t, msg, mt)
+        fix = fix_latlon(msg)
+        if fix is None:
+            self.no_fix += 1
+            return None
         if self.origin is None:
-            self.origin = fix_latlon(msg)
-            if self.origin is None:
-                return None
+            self.origin = fix
         return truth_from_fix(t, msg, self.origin)

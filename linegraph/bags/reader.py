@@ -18,6 +18,8 @@ the bag's path.
 
 from __future__ import annotations
 
+import warnings
+
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -239,6 +241,10 @@ def read_samples(path, roles: Mapping[str, str], *, joint: Optional[str] = None,
                 raise BagError(f"{Path(path)}: {topic} message {k} at {t:.9f} s: {err}") from None
             if sample is not None:
                 yield role, sample
+    for role, conv in converters.items():
+        if conv.no_fix:
+            warnings.warn(f"{Path(path)}: {roles[role]}: {conv.no_fix} NavSatFix messages without a fix "
+                          "(status NO_FIX or a NaN coordinate) dropped from the truth", stacklevel=2)
 
 
 @dataclass(frozen=True)

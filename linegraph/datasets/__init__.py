@@ -19,8 +19,9 @@ limits. Nothing is read at import time.
 from linegraph.datasets._text import MarinaFileMissing, MarinaFormatError, MarinaFormatWarning
 from linegraph.datasets.geo import latlon_to_local, local_to_latlon
 from linegraph.limits import LIMITS, DataLimits
-from linegraph.datasets.marina_bundle import (MarinaDataset, default_bundle_dir, find_log, load_bundled,
-                                              load_original, read_scan_bundle, write_scan_bundle)
+from linegraph.datasets.marina_bundle import (MarinaChecksumError, MarinaChecksumWarning, MarinaDataset,
+                                              default_bundle_dir, find_log, load_bundled, load_original,
+                                              read_scan_bundle, verify_bundle, write_scan_bundle)
 from linegraph.datasets.marina_nav import (DgpsLog, DvlLog, MtiLog, PidLog, PingTimes, SonarSetup,
                                            load_dgps, load_dvl, load_mti, load_pid, load_ping_times,
                                            load_setup, nmea_to_degrees, valid_fixes)
@@ -35,7 +36,7 @@ __all__ = [
     "MarinaFileMissing", "MarinaFormatError", "MarinaFormatWarning", "latlon_to_local", "local_to_latlon",
     "LIMITS", "DataLimits",
     "MarinaDataset", "default_bundle_dir", "find_log", "load_bundled", "load_original",
-    "read_scan_bundle", "write_scan_bundle",
+    "read_scan_bundle", "write_scan_bundle", "MarinaChecksumError", "MarinaChecksumWarning", "verify_bundle",
     "DgpsLog", "DvlLog", "MtiLog", "PidLog", "PingTimes", "SonarSetup", "load_dgps", "load_dvl",
     "load_mti", "load_pid", "load_ping_times", "load_setup", "nmea_to_degrees", "valid_fixes",
     "KeyframeScans", "KeyframeTimes", "PointCloud", "RawSonarLog", "beam_to_ping", "cloud_to_grid",

@@ -19,14 +19,17 @@ Reading checks every field before it is used (:data:`BUNDLE_FIELDS`): present, o
 and shape, indices inside the grid (so no index wraps around or runs off a table), tables
 equal to the generating ones, offsets, scan numbers and times in order; any failure is a
 :class:`MarinaFormatError` naming the file and the field. A value changed *within* its domain
-(one beam index for another) cannot be told from data; ``SHA256SUMS`` catches that.
+(one beam index for another) cannot be told from data; ``SHA256SUMS`` catches that, and
+:func:`load_bundled` checks it before reading (:func:`verify_bundle`).
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import math
 import os
+import warnings
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -298,27 +301,107 @@ class MarinaDataset:
     scans: KeyframeScans
 
 
-def _load_nav(folder: Path, scans: KeyframeScans, on_disorder: str) -> MarinaDataset:
+def _find_logs(folder: Path) -> dict[str, Path]:
+    """Sensor -> its log file in ``folder`` (:func:`find_log` for each of :data:`NAV_SENSORS`)."""
+    return {sensor: find_log(folder, sensor) for sensor in NAV_SENSORS}
+
+
+def _load_nav(logs: dict[str, Path], scans: KeyframeScans, on_disorder: str) -> MarinaDataset:
     return MarinaDataset(
-        dvl=load_dvl(find_log(folder, "DVL"), on_disorder=on_disorder),
-        mti=load_mti(find_log(folder, "MTi"), on_disorder=on_disorder),
-        dgps=load_dgps(find_log(folder, "DGPS"), on_disorder=on_disorder),
-        pid=load_pid(find_log(folder, "PID"), on_disorder=on_disorder),
-        setup=load_setup(find_log(folder, "SETUP")),
-        pings=load_ping_times(find_log(folder, "IS_timestamps")),
+        dvl=load_dvl(logs["DVL"], on_disorder=on_disorder),
+        mti=load_mti(logs["MTi"], on_disorder=on_disorder),
+        dgps=load_dgps(logs["DGPS"], on_disorder=on_disorder),
+        pid=load_pid(logs["PID"], on_disorder=on_disorder),
+        setup=load_setup(logs["SETUP"]),
+        pings=load_ping_times(logs["IS_timestamps"]),
         scans=scans,
     )
 
 
-def load_bundled(root: str | os.PathLike | None = None, *, on_disorder: str = "sort") -> MarinaDataset:
-    """Load the bundled copy (default :func:`default_bundle_dir`); about a second."""
+def load_bundled(root: str | os.PathLike | None = None, *, on_disorder: str = "sort",
+                 verify_checksums: bool = True) -> MarinaDataset:
+    """Load the bundled copy (default :func:`default_bundle_dir`); about a second. Its files are
+    checked against ``SHA256SUMS`` first (:func:`verify_bundle`; ``verify_checksums=False``:
+    a deliberately edited copy, with one warning)."""
     folder = Path(root) if root is not None else default_bundle_dir()
     if not (folder / SCANS_FILE).exists():
         raise MarinaFileMissing(f"no bundled marina data at {folder} (set ${DATA_ENV} or pass root)")
-    return _load_nav(folder, read_scan_bundle(folder / SCANS_FILE), on_disorder)
+    logs = _find_logs(folder)
+    verify_bundle(folder, strict=verify_checksums)
+    return _load_nav(logs, read_scan_bundle(folder / SCANS_FILE), on_disorder)
 
 
 def load_original(nav_dir: str | os.PathLike, pcd_dir: str | os.PathLike, *,
                   on_disorder: str = "sort") -> MarinaDataset:
     """Load the original files: ``st_pere_pescador/`` and ``st_pere_pescador_keyframe_pcd/``."""
-    return _load_nav(Path(nav_dir), load_keyframe_scans(pcd_dir), on_disorder)
+    return _load_nav(_find_logs(Path(nav_dir)), load_keyframe_scans(pcd_dir), on_disorder)
+
+
+# --------------------------------------------------------------------------- checksums
+
+#: The checksum list of a bundle folder (``sha256sum -c`` format), written by scripts/convert_marina.py.
+SUMS_FILE = "SHA256SUMS"
+#: How a run takes a deliberately edited copy, for the messages.
+CHECKSUM_OVERRIDE = "set marina.verify_checksums = false (--set marina.verify_checksums=false) to run on a deliberately edited copy"
+
+
+class MarinaChecksumError(MarinaFormatError):
+    """A bundle file that is not the one its ``SHA256SUMS`` lists (edited, damaged, stale)."""
+
+
+class MarinaChecksumWarning(UserWarning):
+    """A bundle whose files differ from its ``SHA256SUMS`` was loaded anyway (the override)."""
+
+
+def read_sums(path: Path) -> dict[str, str]:
+    """File name -> SHA256 hex digest of a ``sha256sum`` list (``<hex>  <name>``, ``*`` binary mark allowed)."""
+    sums = {}
+    for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+        parts = line.split(None, 1)
+        if not line.strip():
+            continue
+        if len(parts) != 2 or len(parts[0]) != 64 or any(c not in "0123456789abcdefABCDEF" for c in parts[0]):
+            raise MarinaChecksumError(f"{path}:{i}: not a sha256sum line ('<64 hex digits>  <file>'): {line[:80]!r}")
+        sums[parts[1].strip().lstrip("*")] = parts[0].lower()
+    return sums
+
+
+def bundle_mismatches(folder: Path) -> list[str]:
+    """What in ``folder`` disagrees with its ``SHA256SUMS``: ``"NAME differs"`` / ``"NAME is
+    missing"`` per listed file, or one item for a missing list. Hashing the 2 MB bundle takes
+    about 10 ms."""
+    sums_path = folder / SUMS_FILE
+    if not sums_path.is_file():
+        return [f"{sums_path} is missing (the bundle's checksums; scripts/convert_marina.py writes it)"]
+    out = []
+    for name, digest in read_sums(sums_path).items():
+        f = folder / name
+        if not f.is_file():
+            out.append(f"{f} is listed in {SUMS_FILE} but missing")
+        elif hashlib.sha256(f.read_bytes()).hexdigest() != digest:
+            out.append(f"{f} differs from its SHA256 in {SUMS_FILE} (edited or damaged)")
+    return out
+
+
+def verify_bundle(folder: str | os.PathLike, *, strict: bool = True) -> list[str]:
+    """Check every file of the bundle ``folder`` against its ``SHA256SUMS``.
+
+    A value changed within its domain (one beam index for another, a velocity 0.1 -> 0.2 m/s)
+    passes every format check; only the checksum tells the copy from the shipped log.
+
+    Returns:
+        The mismatches (:func:`bundle_mismatches`), empty for an intact bundle.
+
+    Raises:
+        MarinaChecksumError: (``strict``) the first mismatch, one line naming the file and the
+            override; with ``strict=False`` one :class:`MarinaChecksumWarning` lists them instead.
+    """
+    bad = bundle_mismatches(Path(folder))
+    if bad and strict:
+        more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
+        raise MarinaChecksumError(f"{bad[0]}{more}; {CHECKSUM_OVERRIDE}")
+    if bad:
+        warnings.warn(f"running on a marina bundle that is not as its {SUMS_FILE} lists "
+                      f"(marina.verify_checksums = false): {'; '.join(bad)}", MarinaChecksumWarning, stacklevel=3)
+    return bad
+

@@ -48,7 +48,7 @@ def run_marina(cfg: MarinaJobConfig = MarinaJobConfig(), data=None, out: Optiona
 
     ``scan_indices`` / ``t_end`` restrict the run to some scans (tests, notebooks).
     """
-    data = load_data(cfg.data) if data is None else data
+    data = load_data(cfg.data, cfg.marina.verify_checksums) if data is None else data
     stream = build_stream(data, cfg.marina, scan_indices, t_end)
     rec = marina_recording(data, cfg.marina, stream)
     return run_job(rec, cfg.backend_name, cfg.backend, out, to_dict(cfg), plot, progress, observers)

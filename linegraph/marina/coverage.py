@@ -1,10 +1,11 @@
 """Do the navigation logs cover the scans? One check for every source a marina run needs.
 
-Sources: the DVL (velocity), the MTi (heading, yaw rate, and the clock of the Control events)
-and the DGPS (the truth the run is scored against). The sonar of the real log starts 3 min
-before the navigation and stops 6 min before it, so the scans a run can use are those whose
-pings all lie inside the span of *some* navigation log (their union); that is the span every
-source must cover, give or take ``LIMITS.coverage_slack`` at each end::
+Sources: the DVL (velocity) and the MTi (heading, yaw rate, and the clock of the Control
+events); the DGPS is the truth the run is scored against, checked apart
+(:func:`check_truth_coverage`). The sonar of the real log starts 3 min before the navigation
+and stops 6 min before it, so the scans a run can use are those whose pings all lie inside the
+span of *some* navigation log (their union); that is the span every navigation source must
+cover, give or take ``LIMITS.coverage_slack`` at each end::
 
     need = [first ping of the first such scan, last ping of the last such scan]
     source ok  <=>  start <= need_0 + slack  and  end >= need_1 - slack
@@ -13,6 +14,10 @@ A source that does not (a truncated copy, a log of another run) would leave scan
 unestimated or unscored without a word, so it is refused with one line saying which log
 covers what; with ``MarinaConfig.allow_partial_navigation`` the run instead keeps only the
 span every source covers (``[max start, min end]``) and says so in one warning.
+
+The truth estimates nothing, so a DGPS log that misses part of the run neither refuses it nor
+shortens the navigation: the run is scored on the scans the DGPS covers, and one warning names
+the span it covers and how many scans that leaves (no slack: every unscored scan is reported).
 """
 
 from __future__ import annotations
@@ -27,8 +32,10 @@ import numpy as np
 from linegraph.limits import LIMITS
 from linegraph.errors import DataError
 
-#: The navigation sources of a run: field of the dataset, name, what it gives.
+#: The logs of a run: field of the dataset, name, what it gives.
 SOURCES = (("dvl", "DVL", "velocity"), ("mti", "MTi", "heading, yaw rate"), ("dgps", "DGPS", "truth"))
+#: The logs the estimate needs (the truth only scores it).
+NAVIGATION = ("dvl", "mti")
 
 
 @dataclass(frozen=True)
@@ -81,10 +88,11 @@ def check_coverage(data, point_t: np.ndarray, allow_partial: bool = False, scan_
             scan lies inside any navigation log.
     """
     spans = [log_span(label, role, getattr(data, key)) for key, label, role in SOURCES]
+    logs = "logs span " + ", ".join(s.describe() for s in spans)
+    spans = [s for s, (key, *_) in zip(spans, SOURCES) if key in NAVIGATION]
     scan = scan_ping_spans(data.scans, point_t, scan_indices, t_end)
     union = (min(s.start for s in spans), max(s.end for s in spans))
     inside = scan[(scan[:, 0] >= union[0]) & (scan[:, 1] <= union[1])]
-    logs = "logs span " + ", ".join(s.describe() for s in spans)
     if inside.shape[0] == 0:
         raise DataError(f"no scan lies inside the navigation logs ({logs}; the scans run {_span(scan)})")
     need = (float(inside[0, 0]), float(inside[-1, 1]))
@@ -104,6 +112,31 @@ def check_coverage(data, point_t: np.ndarray, allow_partial: bool = False, scan_
     warnings.warn(f"{what}: running on the {n_kept} scans inside {common[0]:.1f}-{common[1]:.1f} s, the part every "
                   "log covers (MarinaConfig.allow_partial_navigation)", stacklevel=3)
     return common
+
+
+def check_truth_coverage(dgps, scan_times) -> tuple[float, float]:
+    """The span ``(t0, t1)`` of the DGPS (the truth) and, when it does not cover every scan of
+    the run (times ``scan_times``, s), one warning naming the span it covers and the scans
+    inside it, which are the ones the run keeps and scores.
+
+    Raises:
+        DataError: no scan of the run lies inside the DGPS span (nothing could be scored).
+    """
+    span = log_span("DGPS", "truth", dgps)
+    t = np.asarray(scan_times, dtype=np.float64)
+    inside = (t >= span.start) & (t <= span.end)
+    if t.size and not inside.any():
+        raise DataError(f"the DGPS log (truth) covers none of the run's {t.size} scans: {span.describe()}, "
+                        f"the scans {t.min():.1f}-{t.max():.1f} s")
+    if t.size and not inside.all():
+        run = t.max() - t.min()
+        covered = (min(t.max(), span.end) - max(t.min(), span.start)) / run if run > 0 else 1.0
+        name = f" {Path(span.source).name}" if span.source else ""
+        warnings.warn(f"the DGPS log (truth){name} covers {span.start:.1f}-{span.end:.1f} s, "
+                      f"{int(inside.sum())} of the run's {t.size} scans ({t.min():.1f}-{t.max():.1f} s, "
+                      f"{100 * covered:.1f} % of its span; truncated?): the run is scored on those scans only",
+                      stacklevel=3)
+    return span.start, span.end
 
 
 def _shortfall(span: LogSpan, need: tuple[float, float], slack: float) -> str:

@@ -24,7 +24,7 @@ from linegraph.errors import DataError
 from linegraph.marina.config import MarinaConfig
 from linegraph.mapping.quality import map_quality
 from linegraph.marina.consistency import place_clouds, trajectory_map_entropy
-from linegraph.marina.coverage import check_coverage, clip_log
+from linegraph.marina.coverage import check_coverage, check_truth_coverage, clip_log
 from linegraph.marina.navigation import dead_reckon, navigation_events, navigation_series
 from linegraph.marina.scans import scan_events
 from linegraph.recording import Evaluation, Recording, Truth
@@ -46,21 +46,23 @@ class MarinaStream:
     cloud_times: dict = field(default_factory=dict)
 
 
-def load_data(path: Optional[str | Path] = None):
+def load_data(path: Optional[str | Path] = None, verify_checksums: bool = True):
     """The bundled copy (default), another bundle folder, or the original distribution: a
-    folder holding ``st_pere_pescador/`` and ``st_pere_pescador_keyframe_pcd/`` as shipped."""
+    folder holding ``st_pere_pescador/`` and ``st_pere_pescador_keyframe_pcd/`` as shipped.
+    A bundle is checked against its ``SHA256SUMS`` (``verify_checksums``, the config's
+    ``marina.verify_checksums``: False warns instead of refusing an edited copy)."""
     if path is None:
-        return load_bundled()
+        return load_bundled(verify_checksums=verify_checksums)
     root = Path(path)
     nav, pcd = root / "st_pere_pescador", root / "st_pere_pescador_keyframe_pcd"
     if nav.is_dir() and pcd.is_dir():
         return load_original(nav, pcd)
-    return load_bundled(root)
+    return load_bundled(root, verify_checksums=verify_checksums)
 
 
 def _scans_inside_dgps(scans: list, data, t0: float) -> tuple[list, float]:
-    """The scans inside the DGPS span (the run is evaluated against it; that the DGPS covers
-    the scans is checked before, :func:`~linegraph.marina.coverage.check_coverage`)."""
+    """The scans inside the DGPS span (the run is evaluated against it; a DGPS that misses some
+    scans is reported before, :func:`~linegraph.marina.coverage.check_truth_coverage`)."""
     t1 = min(scans[-1].t, float(data.dgps.time[-1]))
     return [s for s in scans if t0 <= s.t <= t1], t1
 
@@ -71,7 +73,8 @@ def build_stream(data, cfg: MarinaConfig = MarinaConfig(), scan_indices=None,
 
     The navigation logs must cover the scans (:func:`~linegraph.marina.coverage.check_coverage`);
     with ``cfg.allow_partial_navigation`` a short log makes the run keep the part every log
-    covers instead (the DVL and MTi logs are clipped to it, with a warning).
+    covers instead (the DVL and MTi logs are clipped to it, with a warning). A DGPS (truth)
+    that misses some scans keeps the run to the scans it covers, with one warning naming its span.
     """
     tp = point_times(data.scans, data.pings)
     common = check_coverage(data, tp, cfg.allow_partial_navigation, scan_indices, t_end)
@@ -84,6 +87,7 @@ def build_stream(data, cfg: MarinaConfig = MarinaConfig(), scan_indices=None,
     scans = [s for s in scans if s.t <= t_end]
     if not scans:
         raise DataError("no scan lies inside the navigation log")
+    check_truth_coverage(data.dgps, [s.t for s in scans])
     t0 = max(float(nav.t[0]), float(data.dgps.time[0]))
     scans, t1 = _scans_inside_dgps(scans, data, t0)
     nav_ev = navigation_events(nav, cfg.nav, t0, t1, heading_times=[s.t for s in scans])

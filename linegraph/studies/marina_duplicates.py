@@ -175,7 +175,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print("\n".join(channel_rows(res.score, res.run.estimate.times, args.channel,
                                       cfg.marina.split_at)))
     if args.figure:
-        stream = build_stream(load_data(cfg.data), cfg.marina)
+        stream = build_stream(load_data(cfg.data, cfg.marina.verify_checksums), cfg.marina)
         pair_figure(args.figure, log, res.run.estimate, stream, [(b, s) for b, s, _ in sorted(pair_ids, key=lambda p: -abs(p[2]))[:4]])
         print(f"wrote {args.figure}")
     return 0

@@ -326,7 +326,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     check_output_folder(args.out)  # before the work, not after it
     out = Path(args.out)
     write_config(cfg, out)
-    data = load_data(cfg.data)
+    data = load_data(cfg.data, cfg.marina.verify_checksums)
     rows, estimates = run_candidates(cfg, data, out, progress=not args.quiet)
     report = selection_report(cfg, data, rows, estimates)
     write_json(out / "selection.json", report)
