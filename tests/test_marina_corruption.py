@@ -12,6 +12,7 @@ corrupted copy of the bundle (exit 2, one line on stderr, no traceback).
 from __future__ import annotations
 
 import gzip
+import hashlib
 import math
 import os
 import re
@@ -624,6 +625,13 @@ def _bundle_copy(tmp_path) -> Path:
     return copy
 
 
+def _reseal(folder: Path) -> None:
+    """``SHA256SUMS`` rewritten for the files as they are now (an edited copy passed off as intact)."""
+    names = [ln.split(None, 1)[1] for ln in (folder / "SHA256SUMS").read_text().splitlines() if ln.strip()]
+    (folder / "SHA256SUMS").write_text("".join(f"{hashlib.sha256((folder / n).read_bytes()).hexdigest()}  {n}\n"
+                                               for n in names))
+
+
 def _edit_log(folder: Path, sensor: str, edit) -> None:
     f = folder / f"_040825_1735_{sensor}.log.gz"
     lines = gzip.decompress(f.read_bytes()).decode("latin-1").split("\n")
@@ -656,8 +664,8 @@ def _cli(args) -> subprocess.CompletedProcess:
 def test_cli_on_a_corrupted_bundle_exits_2_with_one_line(tmp_path, corrupt, message):
     bad = _bundle_copy(tmp_path)
     corrupt(bad)
-    r = _cli(["marina", "--backend", "dr", "--data", str(bad), "--set", "marina.verify_checksums=false",
-              "--out", str(tmp_path / "out"), "--quiet", "--no-plot"])
+    _reseal(bad)  # new checksums: the format checks, not SHA256SUMS, must find the damage
+    r = _cli(["marina", "--backend", "dr", "--data", str(bad), "--out", str(tmp_path / "out"), "--quiet", "--no-plot"])
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
     assert r.stderr.startswith("linegraph: error: ") and r.stdout == ""

@@ -334,7 +334,8 @@ def load_bundled(root: str | os.PathLike | None = None, *, on_disorder: str = "s
 def load_original(nav_dir: str | os.PathLike, pcd_dir: str | os.PathLike, *,
                   on_disorder: str = "sort") -> MarinaDataset:
     """Load the original files: ``st_pere_pescador/`` and ``st_pere_pescador_keyframe_pcd/``."""
-    return _load_nav(_find_logs(Path(nav_dir)), load_keyframe_scans(pcd_dir), on_disorder)
+    scans = load_keyframe_scans(pcd_dir)
+    return _load_nav(_find_logs(Path(nav_dir)), scans, on_disorder)
 
 
 # --------------------------------------------------------------------------- checksums
