@@ -12,17 +12,20 @@ from __future__ import annotations
 import gzip
 import hashlib
 import re
+import shutil
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from linegraph.datasets import (DgpsLog, DvlLog, KeyframeScans, MtiLog, PingTimes, default_bundle_dir, find_log,
+from linegraph.datasets import (DgpsLog, MarinaChecksumError, MarinaChecksumWarning, verify_bundle, DvlLog, KeyframeScans, MtiLog, PingTimes, default_bundle_dir, find_log,
                                 format_keyframe_times, format_pcd, load_bundled, load_dgps, load_dvl,
                                 load_keyframe_scans, load_mti,
                                 load_original, load_pcd, point_ping_rows, point_times, read_scan_bundle,
                                 scan_ping_rows, scan_ping_span)
 from linegraph.datasets.marina_bundle import SCANS_FILE
+from linegraph.errors import DataError
 
 BUNDLE = default_bundle_dir()
 # Optional external cross-check (tests skip without it): the original distribution beside
@@ -200,3 +203,75 @@ def test_cross_check_against_the_originals(data):
         for key, value in vars(a).items():
             if isinstance(value, np.ndarray):
                 np.testing.assert_array_equal(value, getattr(b, key), err_msg=f"raw {part}.{key}")
+
+
+# ------------------------------------------------------------------ SHA256SUMS checked on load
+
+
+def _bundle_copy(tmp_path) -> Path:
+    copy = tmp_path / "bundle"
+    shutil.copytree(BUNDLE, copy)
+    return copy
+
+
+def _edit_dvl_value(folder: Path) -> None:
+    """One DVL velocity changed within its legal range (0.1 -> 0.2 m/s in spirit): every format
+    check passes, only the checksum can tell."""
+    f = folder / "_040825_1735_DVL.log.gz"
+    text = gzip.decompress(f.read_bytes()).decode("latin-1")
+    i = text.index("\n", text.index("\n") + 1) + 1  # the second line's start
+    line = text[i:text.index("\n", i)]
+    digit = next(k for k in range(len(line) - 1, -1, -1) if line[k].isdigit())
+    edited = line[:digit] + ("1" if line[digit] != "1" else "2") + line[digit + 1:]
+    f.write_bytes(gzip.compress((text[:i] + edited + text[i + len(line):]).encode("latin-1")))
+
+
+def test_an_edited_bundle_file_is_refused_naming_it_and_the_override(tmp_path):
+    bad = _bundle_copy(tmp_path)
+    _edit_dvl_value(bad)
+    with pytest.raises(MarinaChecksumError, match=r"^\S+/bundle/_040825_1735_DVL\.log\.gz differs from its SHA256 in "
+                                                  r"SHA256SUMS \(edited or damaged\); set marina\.verify_checksums = "
+                                                  r"false") as err:
+        load_bundled(bad)
+    assert "\n" not in str(err.value) and isinstance(err.value, DataError)
+
+
+def test_a_bundle_without_its_sha256sums_is_refused_naming_the_file(tmp_path):
+    bad = _bundle_copy(tmp_path)
+    (bad / "SHA256SUMS").unlink()
+    with pytest.raises(MarinaChecksumError, match=r"^\S+/bundle/SHA256SUMS is missing") as err:
+        load_bundled(bad)
+    assert "\n" not in str(err.value)
+    (bad / "SHA256SUMS").write_text((BUNDLE / "SHA256SUMS").read_text())
+    (bad / "SOURCE_keyframe_pcd.txt").unlink()
+    with pytest.raises(MarinaChecksumError, match=r"SOURCE_keyframe_pcd\.txt is listed in SHA256SUMS but missing"):
+        load_bundled(bad)
+
+
+def test_the_override_loads_an_edited_copy_with_one_warning(tmp_path):
+    bad = _bundle_copy(tmp_path)
+    _edit_dvl_value(bad)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        edited = load_bundled(bad, verify_checksums=False)
+    assert len(caught) == 1 and caught[0].category is MarinaChecksumWarning
+    assert "_040825_1735_DVL.log.gz differs" in str(caught[0].message)
+    assert len(edited.dvl.time) == 5045
+
+
+def test_the_marina_config_carries_the_override(tmp_path):
+    """marina.verify_checksums reaches the loader, so a run's config.json replays it."""
+    from linegraph.config import from_dict
+    from linegraph.jobs.marina import MarinaJobConfig, run_marina
+
+    bad = _bundle_copy(tmp_path)
+    _edit_dvl_value(bad)
+    with pytest.raises(MarinaChecksumError):
+        run_marina(MarinaJobConfig(backend_name="dr", data=str(bad)), plot=False, progress=False, t_end=0.0)
+    cfg = from_dict(MarinaJobConfig, {"backend_name": "dr", "data": str(bad), "marina": {"verify_checksums": False}})
+    with pytest.warns(MarinaChecksumWarning), pytest.raises(DataError, match="no scan"):
+        run_marina(cfg, plot=False, progress=False, t_end=0.0)  # past the checksums: t_end leaves no scan
+
+
+def test_verifying_the_shipped_bundle_is_fast_and_clean():
+    assert verify_bundle(BUNDLE) == []
