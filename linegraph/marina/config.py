@@ -23,10 +23,11 @@ class MarinaConfig:
     #: the errors from this many seconds after the first keyframe on are reported apart: the
     #: second half of the log, which no DGPS-looking choice may use (docs/MARINA.md, protocol)
     split_at: float = 1500.0
-    #: when a navigation log (DVL, MTi, DGPS) starts late or ends early against the scans, run
+    #: when a navigation log (DVL, MTi) starts late or ends early against the scans, run
     #: on the part every log covers, with a warning; False refuses such a log, since a short
     #: log is usually a truncated copy and would leave scans unestimated without a word
-    #: (linegraph.marina.coverage)
+    #: (linegraph.marina.coverage). A short DGPS (the truth) is never refused: one warning
+    #: names the span it covers, and the run keeps the scans inside it
     allow_partial_navigation: bool = False
     #: check every file of a bundle folder against its SHA256SUMS when it is loaded (10 ms):
     #: a file that differs is refused, since a run on an edited copy would look like the
