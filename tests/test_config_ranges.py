@@ -187,3 +187,16 @@ def test_a_stated_mounting_zeros_included_passes_and_programmatic_defaults_stay(
     cfg = from_dict(RunConfig, {"sonar": {"x": 0.0, "y": 0.0, "yaw_deg": 0.0}})
     assert cfg.sonar.mount == (0.0, 0.0, 0.0)
     assert VehicleConfig().sonar.mount == (0.0, 0.0, 0.0)  # the simulators' and tests' default
+
+
+def test_linegraph_run_without_a_sonar_section_is_one_line_exit_2(tmp_path, capsys):
+    from linegraph.cli import main
+
+    toml = tmp_path / "vehicle.toml"
+    toml.write_text('[topics]\nsonar = "/sonar/scan"\nvelocity = "/dvl/twist"\n')
+    rc = main(["run", "--bag", str(tmp_path / "survey.bag"), "--config", str(toml), "--out", str(tmp_path / "o"),
+               "--quiet", "--no-plot"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err
+    assert "does not state the sonar's mounting (sonar.x, sonar.y, sonar.yaw_deg)" in err
+    assert not (tmp_path / "o").exists()
