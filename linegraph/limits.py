@@ -10,7 +10,7 @@ sensors and vehicles linegraph models (the marina log's largest values are quote
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from linegraph.errors import ConfigError
 
@@ -210,10 +210,6 @@ def symmetric(bound: float, unit: str = "", reason: str = "") -> Range:
     return Range(-bound, bound, unit, reason)
 
 
-#: any finite value: a field whose range is all reals (its finiteness is still checked)
-FINITE = Range(-math.inf, math.inf, lo_open=True, hi_open=True)
-
-
 def _float_items(name: str, value):
     """``(key, float)`` of a float field, of each float of a tuple field (``name[i]``); ints,
     bools, text, None and sections give nothing."""
@@ -240,9 +236,7 @@ def check_fields(cfg, section: str, ranges: dict) -> None:
     Raises:
         FieldRangeError: one line, ``section.field = value is outside RANGE (reason)``.
     """
-    from dataclasses import fields as dc_fields
-
-    for f in dc_fields(cfg):
+    for f in fields(cfg):
         value = getattr(cfg, f.name)
         spec = ranges.get(f.name)
         for i, (key, v) in enumerate(_float_items(f.name, value)):
