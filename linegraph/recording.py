@@ -14,7 +14,8 @@ from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 
-from linegraph.errors import ConfigError, DataError
+from linegraph.errors import DataError
+from linegraph.limits import MAX_DURATION, Range, check_fields, non_negative, positive
 from linegraph.stream import Estimate, Event
 
 
@@ -57,13 +58,12 @@ class Evaluation:
     min_coverage: float = 0.9
 
     def __post_init__(self) -> None:
-        for name in ("align_window", "split_at"):
-            v = getattr(self, name)
-            if v is not None and not 0 < v < float("inf"):
-                raise ConfigError(f"{name} must be a finite number of seconds > 0, got {v}")
-        if not 0 < self.max_truth_gap < float("inf") or not 0 <= self.min_coverage <= 1:
-            raise ConfigError(f"max_truth_gap must be finite and > 0 s and min_coverage in [0, 1], got "
-                              f"{self.max_truth_gap} and {self.min_coverage}")
+        check_fields(self, "evaluation", {
+            "align_window": positive(MAX_DURATION, "s", "a window of the run's time; None: no fit"),
+            "split_at": non_negative(MAX_DURATION, "s", "a time after the first estimate; None: no split"),
+            "max_truth_gap": positive(MAX_DURATION, "s", "a gap of the truth's samples"),
+            "min_coverage": Range(0.0, 1.0, "", "a fraction of the keyframes"),
+        })
 
 
 @dataclass

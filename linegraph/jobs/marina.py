@@ -51,7 +51,7 @@ def run_marina(cfg: MarinaJobConfig = MarinaJobConfig(), data=None, out: Optiona
     """
     if out is not None:
         check_run_folder(out)  # before the log is read, not after it
-    data = load_data(cfg.data) if data is None else data
+    data = load_data(cfg.data, cfg.marina.verify_checksums) if data is None else data
     stream = build_stream(data, cfg.marina, scan_indices, t_end)
     rec = marina_recording(data, cfg.marina, stream)
     return run_job(rec, cfg.backend_name, cfg.backend, out, to_dict(cfg), plot, progress, observers)
