@@ -95,6 +95,7 @@ import textwrap
 from pathlib import Path
 
 import linegraph.outdir as outdir
+from linegraph.sim.harbour_bag import minimal_config_toml
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -114,8 +115,8 @@ COMMANDS = [
     (SIM, "linegraph.jobs.simulate", "simulate_stream"),
     (["simulate", "--sensor", "multibeam", "--quiet"], "linegraph.jobs.simulate", "simulate_stream"),
     (["marina", "--backend", "dr", "--quiet"], "linegraph.jobs.marina", "load_data"),
-    (["run", "--bag", "any.bag"], "linegraph.jobs.run", "bag_recording"),
-    (["run", "--bag", "any.bag", "--online"], "linegraph.jobs.run", "_online"),
+    (["run", "--bag", "any.bag", "--config", "VEHICLE"], "linegraph.jobs.run", "bag_recording"),
+    (["run", "--bag", "any.bag", "--config", "VEHICLE", "--online"], "linegraph.jobs.run", "_online"),
     (["bench", "graph", "--quick"], "linegraph.commandline", "write_config"),
     (["experiment", "tank", "--quiet"], "linegraph.experiments.tank", "run_tank"),
     (["experiment", "compare", "--quiet"], "linegraph.experiments.compare", "compare_backends"),
@@ -130,6 +131,8 @@ COMMANDS = [
                                                                enumerate(COMMANDS)])
 def test_an_out_below_a_file_is_refused_before_any_work(tmp_path, monkeypatch, capsys, argv, target, heavy):
     (tmp_path / "file").write_text("a file")
+    (tmp_path / "vehicle.toml").write_text(minimal_config_toml())  # a valid config: only --out is wrong
+    argv = [str(tmp_path / "vehicle.toml") if a == "VEHICLE" else a for a in argv]
     _forbid(monkeypatch, target, heavy)
     assert main(argv + ["--out", str(tmp_path / "file" / "sub")]) == 2
     err = capsys.readouterr().err
