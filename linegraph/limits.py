@@ -98,6 +98,18 @@ MAX_SCAN_BEAMS = 4096
 #: zone, a GPS-week offset) and its samples would be fused at the wrong times
 MAX_CLOCK_SKEW = 30.0
 
+#: s by which a waited-for stream (velocity, IMU, sonar) may lag the newest sample before it is
+#: taken as silent and no longer waited for. Bags reorder topics by a few seconds (a sonar's
+#: frames are recorded after the DVL samples that follow their stamps); a minute is far beyond
+#: that
+MAX_STREAM_LAG = 60.0
+
+#: samples that may wait for a lagging stream before it is taken as silent: about 10 MB (some
+#: 500 bytes each), several minutes of a vehicle's topics. A replay at many times real time can
+#: run one topic's thread a minute of stamps ahead for a moment; only a buffer this full is a
+#: topic that stopped
+MAX_WAITING_SAMPLES = 20_000
+
 
 @dataclass(frozen=True)
 class DataLimits:

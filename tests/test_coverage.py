@@ -242,3 +242,22 @@ def test_stream_coverage_names_late_early_and_silent_streams():
     assert any(p.startswith("sonar (/s") and "ends 40.0 s before the run" in p for p in said)
     assert any(p.startswith("sonar (/s") and "silent for 11.1 s from 19.9 s" in p for p in said)
     assert cov.as_metrics({})["sonar"]["longest_gap_s"] == pytest.approx(11.1)
+
+
+def test_a_silent_waited_for_topic_keeps_the_buffer_bounded_with_one_warning():
+    from linegraph.bags.messages import BodyVelocity
+    from linegraph.limits import MAX_STREAM_LAG, MAX_WAITING_SAMPLES
+    from linegraph.stream import Control
+    from linegraph.vehicle import VehicleConfig, VehicleEvents
+    from linegraph.vehicle.config import TopicsConfig
+
+    ev = VehicleEvents(VehicleConfig(topics=TopicsConfig(sonar="/s", velocity="/v")), roles=("velocity", "sonar"))
+    made, waiting = [], []
+    with pytest.warns(CoverageWarning, match="sonar topic '/s' has sent nothing while the others went on") as caught:
+        for t in np.arange(0.0, 1.2 * MAX_WAITING_SAMPLES * 0.2, 0.2):  # the sonar never reports
+            made += ev.push("velocity", BodyVelocity(float(t), np.array([0.5, 0.0, 0.0])))
+            waiting.append(len(ev._heap))
+    assert len(caught) == 1
+    assert max(waiting) <= MAX_WAITING_SAMPLES + 1
+    controls = [e for e in made if isinstance(e, Control)]
+    assert controls[-1].t >= 1.2 * MAX_WAITING_SAMPLES * 0.2 - MAX_STREAM_LAG - 0.5  # released as they come

@@ -31,7 +31,8 @@ from typing import Optional, Sequence
 
 from linegraph.bags.messages import (BodyVelocity, ImuSample, PanSample, Sample, SonarFrame, SonarPing,
                                      SonarPoints, TruthSample)
-from linegraph.errors import DataError
+from linegraph.errors import CoverageWarning, DataError
+from linegraph.limits import MAX_STREAM_LAG, MAX_WAITING_SAMPLES
 from linegraph.stream import Event, LineScan
 from linegraph.vehicle.config import VehicleConfig
 from linegraph.vehicle.coverage import StreamCoverage
@@ -94,6 +95,9 @@ class VehicleEvents:
         self.unnavigated_sonar = 0
         self.samples = dict.fromkeys(_PRIORITY, 0)
         self.coverage = StreamCoverage()
+        #: waited-for roles found silent (more than limits.MAX_STREAM_LAG behind the newest sample)
+        self.silent: set[str] = set()
+        self.warned_silent: set[str] = set()
 
     def push(self, role: str, sample: Sample) -> list[Event]:
         """Add one sample of ``role``; the events that are now ready, in time order."""
@@ -107,11 +111,38 @@ class VehicleEvents:
         if t < self._done:
             return self._late(role, t)
         self._latest[role] = t
+        self.silent.discard(role)
         self.coverage.observe(role, t)
         heapq.heappush(self._heap, (t, _PRIORITY[role], next(self._seq), role, sample))
-        if any(r not in self._latest for r in self.waits):
-            return []
-        return self._release(min(self._latest[r] for r in self.waits))
+        return self._release(self._watermark())
+
+    def _watermark(self) -> float:
+        """The stamp up to which every waited-for stream has reported. When more than
+        ``limits.MAX_WAITING_SAMPLES`` wait, a stream more than ``limits.MAX_STREAM_LAG`` behind
+        the newest sample is taken as silent (one warning) and no longer waited for until it
+        reports again; meanwhile samples are released up to ``MAX_STREAM_LAG`` behind the newest,
+        so the buffer stays bounded when a topic stops or never starts."""
+        newest = max(self._latest.values())
+        active = [r for r in self.waits if r not in self.silent]
+        mark = min((self._latest.get(r, -math.inf) for r in active), default=newest)
+        if newest - mark > MAX_STREAM_LAG and len(self._heap) > MAX_WAITING_SAMPLES:
+            for r in active:
+                if newest - self._latest.get(r, -math.inf) > MAX_STREAM_LAG:
+                    self._declare_silent(r, newest)
+            active = [r for r in self.waits if r not in self.silent]
+            mark = min((self._latest.get(r, -math.inf) for r in active), default=newest)
+        return min(mark, newest - MAX_STREAM_LAG) if self.silent else mark
+
+    def _declare_silent(self, role: str, newest: float) -> None:
+        self.silent.add(role)
+        if role in self.warned_silent:
+            return
+        self.warned_silent.add(role)
+        since = "has sent nothing" if role not in self._latest else \
+            f"is {newest - self._latest[role]:.1f} s behind"
+        warnings.warn(f"{role} topic {self.cfg.topics.roles().get(role, '')!r} {since} while the others went on: "
+                      f"samples older than {MAX_STREAM_LAG:g} s are processed without it until it reports "
+                      "again (limits.MAX_STREAM_LAG)", CoverageWarning, stacklevel=5)
 
     def _late(self, role: str, t: float) -> list[Event]:
         """A sample behind what was processed: refused, or left out and counted (module docstring)."""
