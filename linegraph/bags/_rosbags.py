@@ -8,14 +8,19 @@ from __future__ import annotations
 
 import functools
 
+from linegraph.bags.msgdefs import register
+
 
 @functools.lru_cache(maxsize=None)
 def typestore(ros1: bool):
     """The message types linegraph writes with, and reads bags without definitions with:
-    ROS 1 Noetic, or ROS 2 Humble (the types linegraph reads are the same in every ROS 2 release)."""
+    ROS 1 Noetic, or ROS 2 Humble (the types linegraph reads are the same in every ROS 2 release),
+    each with the sonar image messages of :mod:`linegraph.bags.msgdefs` added."""
     from rosbags.typesys import Stores, get_typestore
 
-    return get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    register(store)
+    return store
 
 
 def any_reader(path):

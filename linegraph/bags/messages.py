@@ -16,7 +16,11 @@ Roles and the message types each takes (:data:`ROLE_TYPES`):
 
 * ``sonar`` -- ``sensor_msgs/msg/LaserScan`` gives a :class:`SonarFrame` (a multibeam frame)
   or, when ``angle_min == angle_max``, a :class:`SonarPing` (one MSIS ping, see there);
-  ``sensor_msgs/msg/PointCloud2`` gives :class:`SonarPoints`.
+  ``sensor_msgs/msg/PointCloud2`` gives :class:`SonarPoints`; a polar sonar image
+  (``marine_acoustic_msgs/msg/ProjectedSonarImage``, its older name ``acoustic_msgs``, or
+  ``sensor_msgs/msg/Image`` / ``CompressedImage`` with the geometry from the vehicle config;
+  :mod:`linegraph.bags.images`) gives a :class:`SonarImage`, or a :class:`SonarPing` when it
+  has one beam (a scanning sonar's ping).
 * ``velocity`` -- ``geometry_msgs/msg/TwistWithCovarianceStamped``, ``TwistStamped`` or the
   twist of ``nav_msgs/msg/Odometry`` (expressed in its ``child_frame_id``, the body) give a
   :class:`BodyVelocity`.
@@ -38,6 +42,8 @@ from typing import Optional, Union
 
 import numpy as np
 
+from linegraph.bags.images import (FRAMES, SonarImageGeometry, compressed_arrays, detect_frame, image_arrays,
+                                   projected_arrays)
 from linegraph.datasets.geo import latlon_to_local
 from linegraph.errors import DataError
 from linegraph.geometry import wrap_angle
@@ -52,10 +58,17 @@ IMU = "sensor_msgs/msg/Imu"
 JOINT_STATE = "sensor_msgs/msg/JointState"
 POSE = "geometry_msgs/msg/PoseStamped"
 NAV_SAT_FIX = "sensor_msgs/msg/NavSatFix"
+PROJECTED_SONAR_IMAGE = "marine_acoustic_msgs/msg/ProjectedSonarImage"
+#: the same message under the package's name before its 2.0 rename
+ACOUSTIC_SONAR_IMAGE = "acoustic_msgs/msg/ProjectedSonarImage"
+IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
+#: the sonar image types; the last two carry no geometry (the vehicle config's [sonar.image])
+SONAR_IMAGE_TYPES = (PROJECTED_SONAR_IMAGE, ACOUSTIC_SONAR_IMAGE, IMAGE, COMPRESSED_IMAGE)
 
 #: role -> the message types it takes, in the order the docs list them.
 ROLE_TYPES: dict[str, tuple[str, ...]] = {
-    "sonar": (LASER_SCAN, POINT_CLOUD2),
+    "sonar": (LASER_SCAN, POINT_CLOUD2, *SONAR_IMAGE_TYPES),
     "velocity": (TWIST_COV, TWIST, ODOMETRY),
     "imu": (IMU,),
     "pan": (JOINT_STATE,),
@@ -156,6 +169,58 @@ class SonarPing:
             raise DataError(f"SonarPing at t={self.t}: ranges must be > 0")
 
 
+@dataclass(frozen=True, eq=False)
+class SonarImage:
+    """One polar sonar image (a forward-looking multibeam's frame), as the sensor gave it.
+
+    Attributes:
+        t: header stamp, s.
+        intensity: (bins, beams) float64, one ROW PER RANGE BIN, one column per beam: the
+            sensor's values (uint8 counts, uint16, float dB, ...) as floats, not normalised.
+        ranges: (bins,) m, the bins' centres: finite, > 0, strictly increasing (not
+            necessarily equally spaced, nor starting at 0).
+        bearings: (beams,) rad, REP-103 (x forward, counter-clockwise to port): finite and
+            strictly monotonic, either way (``runs_to_port`` says which).
+    """
+
+    t: float
+    intensity: np.ndarray
+    ranges: np.ndarray
+    bearings: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("intensity", "ranges", "bearings"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=np.float64))
+        _finite("SonarImage", self.t, self.ranges, self.bearings)
+        if self.intensity.ndim != 2 or self.intensity.size == 0:
+            raise DataError(f"SonarImage at t={self.t}: intensity must be (bins, beams), got shape {self.intensity.shape}")
+        bins, beams = self.intensity.shape
+        _vector("SonarImage ranges", self.ranges, bins)
+        _vector("SonarImage bearings", self.bearings, beams)
+        if not np.all(np.isfinite(self.intensity)):
+            k = int(np.flatnonzero(~np.isfinite(self.intensity.ravel()))[0])
+            raise DataError(f"SonarImage at t={self.t}: non-finite intensity {self.intensity.ravel()[k]!r} "
+                            f"at bin {k // beams}, beam {k % beams}")
+        if self.ranges[0] <= 0 or np.any(np.diff(self.ranges) <= 0):
+            raise DataError(f"SonarImage at t={self.t}: ranges must be > 0 and strictly increasing")
+        d = np.diff(self.bearings)
+        if not (np.all(d > 0) or np.all(d < 0)):
+            raise DataError(f"SonarImage at t={self.t}: bearings must be strictly monotonic")
+
+    @property
+    def bins(self) -> int:
+        return int(self.intensity.shape[0])
+
+    @property
+    def beams(self) -> int:
+        return int(self.intensity.shape[1])
+
+    @property
+    def runs_to_port(self) -> bool:
+        """True when the columns run from starboard to port (bearings increasing)."""
+        return self.beams > 1 and bool(self.bearings[-1] > self.bearings[0])
+
+
 @dataclass(frozen=True)
 class SonarPoints:
     """Sonar returns as points: ``xyz`` (n, 3), m, in the cloud's frame; non-finite points dropped."""
@@ -240,7 +305,7 @@ class TruthSample:
         _finite("TruthSample", self.t, self.x, self.y, self.psi)
 
 
-Sample = Union[SonarFrame, SonarPing, SonarPoints, BodyVelocity, ImuSample, PanSample, TruthSample]
+Sample = Union[SonarFrame, SonarPing, SonarImage, SonarPoints, BodyVelocity, ImuSample, PanSample, TruthSample]
 
 
 # --- converters: deserialized message -> sample ------------------------------------------
@@ -467,6 +532,69 @@ def truth_from_fix(t: float, msg, origin: tuple[float, float]) -> Optional[Truth
     return TruthSample(t, float(east), float(north), None)
 
 
+#: how far two messages' bin ranges (m, relative) or bearings (rad) may differ and still be one geometry:
+#: float32 rounding of the same values, not a change of the sonar's settings
+GEOMETRY_TOLERANCE = 1e-6
+
+
+class SonarImageConverter:
+    """A polar sonar image topic's messages as :class:`SonarImage` (or :class:`SonarPing` for a
+    one-beam message), every one of the first message's geometry.
+
+    Args:
+        msgtype: one of :data:`SONAR_IMAGE_TYPES` (ROS 2 spelling).
+        geometry: the vehicle config's ``[sonar.image]``; an ``Image`` / ``CompressedImage``
+            without a field of view or range is a :class:`~linegraph.errors.ConfigError`.
+
+    A message whose beam count, bin count, bin ranges or (for more than one beam) bearings
+    differ from the first's is a :class:`~linegraph.errors.DataError`: the frontend's
+    thresholds and the image chain are set up for one geometry.
+    """
+
+    def __init__(self, msgtype: str, geometry: Optional[SonarImageGeometry] = None) -> None:
+        self.msgtype, self.geometry = msgtype, geometry or SonarImageGeometry()
+        if msgtype in (IMAGE, COMPRESSED_IMAGE):
+            self.geometry.require(msgtype)
+        #: the frame of the beam directions, decided on the first message when "auto"
+        self.frame: Optional[str] = None if self.geometry.frame == FRAMES[0] else self.geometry.frame
+        self._first: Optional[tuple[np.ndarray, np.ndarray]] = None  # (ranges, bearings)
+
+    def arrays(self, msg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(intensity (bins, beams), ranges, bearings)`` of one message, not yet checked against the first."""
+        if self.msgtype == IMAGE:
+            return image_arrays(msg, self.geometry)
+        if self.msgtype == COMPRESSED_IMAGE:
+            return compressed_arrays(msg, self.geometry)
+        if self.frame is None:
+            dirs = np.array([[d.x, d.y, d.z] for d in msg.beam_directions], dtype=float).reshape(-1, 3)
+            self.frame = detect_frame(dirs)
+        return projected_arrays(msg, self.geometry, self.frame)
+
+    def _check_geometry(self, ranges: np.ndarray, bearings: np.ndarray) -> None:
+        if self._first is None:
+            self._first = (ranges, bearings)
+            return
+        r0, b0 = self._first
+        if bearings.size != b0.size or ranges.size != r0.size:
+            raise DataError(f"the sonar's geometry changed: {bearings.size} beams x {ranges.size} bins where the "
+                            f"first message had {b0.size} x {r0.size} (linegraph reads one geometry per topic)")
+        dr = float(np.max(np.abs(ranges - r0) / r0))
+        if dr > GEOMETRY_TOLERANCE:
+            raise DataError(f"the sonar's geometry changed: bin ranges {ranges[0]:.6g} .. {ranges[-1]:.6g} m where the "
+                            f"first message had {r0[0]:.6g} .. {r0[-1]:.6g} m (linegraph reads one geometry per topic)")
+        if b0.size > 1 and float(np.max(np.abs(bearings - b0))) > GEOMETRY_TOLERANCE:
+            raise DataError(f"the sonar's geometry changed: beam bearings {np.rad2deg(bearings[0]):.6g} .. "
+                            f"{np.rad2deg(bearings[-1]):.6g} deg where the first message had "
+                            f"{np.rad2deg(b0[0]):.6g} .. {np.rad2deg(b0[-1]):.6g} deg (linegraph reads one geometry per topic)")
+
+    def __call__(self, t: float, msg) -> Union[SonarImage, SonarPing]:
+        intensity, ranges, bearings = self.arrays(msg)
+        self._check_geometry(ranges, bearings)
+        if bearings.size == 1:  # a scanning sonar's ping: gathered into sectors as LaserScan pings are
+            return SonarPing(t, wrap_angle(float(bearings[0])), ranges, intensity[:, 0], float(ranges[-1]))
+        return SonarImage(t, intensity, ranges, bearings)
+
+
 class Converter:
     """Turns one role's messages of one type into samples; holds a ``NavSatFix`` origin.
 
@@ -476,6 +604,8 @@ class Converter:
         joint: for ``pan``, the ``JointState`` joint to read (default: the first).
         origin: for ``NavSatFix`` truth, the local plane's origin (lat, lon deg); by default the
             first fix converted.
+        image: for a sonar image topic, the vehicle config's ``[sonar.image]`` (default: none
+            stated, which a ``ProjectedSonarImage`` needs not and an ``Image`` refuses).
 
     Calling it with ``(t, msg)`` returns a sample, or None for a message that carries none
     (a ``NavSatFix`` without a fix, counted in ``no_fix``). An unknown role or a type the role does not take is a
@@ -483,18 +613,22 @@ class Converter:
     """
 
     def __init__(self, role: str, msgtype: str, *, joint: Optional[str] = None,
-                 origin: Optional[tuple[float, float]] = None) -> None:
+                 origin: Optional[tuple[float, float]] = None,
+                 image: Optional[SonarImageGeometry] = None) -> None:
         if role not in ROLE_TYPES:
             raise DataError(f"unknown role {role!r}; roles are {', '.join(ROLE_TYPES)}")
         self.role, self.msgtype = role, ros_type(msgtype)
         if self.msgtype not in ROLE_TYPES[role]:
             raise DataError(f"{role} cannot be a {self.msgtype}; {role} takes {', '.join(ROLE_TYPES[role])}")
         self.joint, self.origin = joint, origin
+        self.images = SonarImageConverter(self.msgtype, image) if self.msgtype in SONAR_IMAGE_TYPES else None
         #: NavSatFix messages dropped as no fix (STATUS_NO_FIX or NaN)
         self.no_fix = 0
 
     def __call__(self, t: float, msg) -> Optional[Sample]:
         role, mt = self.role, self.msgtype
+        if role == "sonar" and self.images is not None:
+            return self.images(t, msg)
         if role == "sonar":
             return sonar_from_laserscan(t, msg) if mt == LASER_SCAN else points_from_pointcloud2(t, msg)
         if role == "velocity":

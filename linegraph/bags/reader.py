@@ -25,10 +25,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator, Mapping, Optional
 
+import numpy as np
+
 from linegraph.bags._rosbags import any_reader
 from linegraph.bags.errors import BagError
-from linegraph.bags.messages import ROLE_TYPES, Converter, Sample, ros_type, stamp_seconds
-from linegraph.errors import DataError
+from linegraph.bags.images import DTYPE_NAMES, SonarImageGeometry
+from linegraph.bags.messages import (COMPRESSED_IMAGE, IMAGE, ROLE_TYPES, SONAR_IMAGE_TYPES, Converter, Sample,
+                                     SonarImageConverter, ros_type, stamp_seconds)
+from linegraph.errors import ConfigError, DataError
 from linegraph.limits import MAX_CLOCK_SKEW
 
 #: ``stamp`` values: the header stamp, or the bag's record time.
@@ -245,13 +249,15 @@ def read_topic(path, topic: str, *, role: Optional[str] = None, stamp: str = "he
 
 
 def read_samples(path, roles: Mapping[str, str], *, joint: Optional[str] = None,
-                 origin: Optional[tuple[float, float]] = None, stamp: str = "header") -> Iterator[tuple[str, Sample]]:
+                 origin: Optional[tuple[float, float]] = None, stamp: str = "header",
+                 image: Optional[SonarImageGeometry] = None) -> Iterator[tuple[str, Sample]]:
     """``(role, sample)`` for the topics of ``roles`` (role -> topic), in bag order.
 
     Each message becomes the typed sample of its role and type
     (:class:`~linegraph.bags.messages.Converter`); one topic may serve two roles (an
     ``Odometry`` as velocity and as ground truth). ``joint`` picks the pan joint, ``origin``
-    (lat, lon deg) the local plane of ``NavSatFix`` truth (default: its first fix). A message
+    (lat, lon deg) the local plane of ``NavSatFix`` truth (default: its first fix), ``image``
+    the geometry of a sonar image topic (the vehicle config's ``[sonar.image]``). A message
     that does not convert is a :class:`BagError` naming topic, index and time.
     """
     by_topic: dict[str, list[str]] = {}
@@ -261,7 +267,10 @@ def read_samples(path, roles: Mapping[str, str], *, joint: Optional[str] = None,
     for topic, msgtype, k, t, msg in _messages(path, by_topic, roles, stamp):
         for role in by_topic[topic]:
             if role not in converters:
-                converters[role] = Converter(role, msgtype, joint=joint, origin=origin)
+                try:
+                    converters[role] = Converter(role, msgtype, joint=joint, origin=origin, image=image)
+                except ConfigError as err:  # an Image sonar without the geometry it does not carry
+                    raise ConfigError(f"{Path(path)}: {topic}: {err}") from None
             try:
                 sample = converters[role](t, msg)
             except DataError as err:
@@ -285,6 +294,8 @@ class TopicSummary:
             when the type has no header (or a message does not decode).
         first_record, last_record: the bag's record times of those messages, s.
         frame_id: the first message's ``header.frame_id`` ("" when none).
+        image: for a sonar image topic, what its first message holds (beams, field of view
+            and which way it runs, bins, range span, sample type); "" for other topics.
     """
 
     name: str
@@ -295,6 +306,7 @@ class TopicSummary:
     first_record: float
     last_record: float
     frame_id: str = ""
+    image: str = ""
 
     @property
     def rate_hz(self) -> Optional[float]:
@@ -349,6 +361,10 @@ class BagInfo:
         for r in rows:
             lines.append("  " + "  ".join(c.rjust(w) if i in right else c.ljust(w)
                                           for i, (c, w) in enumerate(zip(r, widths, strict=True))).rstrip())
+        for t in self.topics:
+            if t.image:
+                rate = "" if t.rate_hz is None else f"; {t.rate_hz:.2f} Hz"
+                lines.append(f"  sonar image {t.name}: {t.image}{rate}")
         return "\n".join(lines)
 
 
@@ -366,10 +382,46 @@ def _header_of(reader, path: Path, conn, raw: bytes, index: int) -> tuple[Option
     return stamp_seconds(header.stamp), str(header.frame_id)
 
 
-def bag_info(path) -> BagInfo:
+def _sample_type(msgtype: str, msg) -> str:
+    if msgtype == IMAGE:
+        return str(msg.encoding) + (" big-endian" if msg.is_bigendian else "")
+    if msgtype == COMPRESSED_IMAGE:
+        return f"compressed {str(msg.format) or '(format not given)'}"
+    names = {code: name for name, code in DTYPE_NAMES.items()}
+    order = " big-endian" if msg.image.is_bigendian else ""
+    return names.get(int(msg.image.dtype), f"dtype {int(msg.image.dtype)}") + order
+
+
+def image_summary(msgtype: str, msg, geometry: Optional[SonarImageGeometry] = None) -> str:
+    """One line on a sonar image message: beams, field of view and which way the columns run,
+    bins and their range span, sample type; or why it cannot be read as one."""
+    kind = _sample_type(msgtype, msg)
+    try:
+        intensity, ranges, bearings = SonarImageConverter(msgtype, geometry).arrays(msg)
+    except ConfigError:
+        return (f"{int(msg.width)} columns x {int(msg.height)} rows, {kind}; its field of view and ranges come "
+                "from the vehicle config (sonar.image.fov_deg, sonar.image.range_max)") if msgtype == IMAGE else \
+            f"{kind}; its field of view and ranges come from the vehicle config (sonar.image.fov_deg, sonar.image.range_max)"
+    except DataError as err:
+        return f"{kind}, not readable as a sonar image: {err}"
+    bins, beams = intensity.shape
+    d = np.diff(ranges)
+    spacing = f", every {d[0]:.4g} m" if d.size and np.allclose(d, d[0], rtol=1e-4) else (", unequally spaced" if d.size else "")
+    span = f"{bins} bins {ranges[0]:.3f} .. {ranges[-1]:.3f} m{spacing}"
+    if beams == 1:
+        return f"1 beam (a scanning sonar's ping) at bearing {np.rad2deg(bearings[0]):.1f} deg; {span}; {kind}"
+    way = "port to starboard" if bearings[-1] < bearings[0] else "starboard to port"
+    fov = np.rad2deg(abs(bearings[-1] - bearings[0]))
+    return (f"{beams} beams over {fov:.1f} deg ({np.rad2deg(bearings[0]):+.1f} .. {np.rad2deg(bearings[-1]):+.1f} deg, "
+            f"{way}); {span}; {kind}")
+
+
+def bag_info(path, image: Optional[SonarImageGeometry] = None) -> BagInfo:
     """Summarise the bag at ``path``: every topic's type, count, mean rate, first / last header
-    stamp and frame, and the span of record times. Reads every message's bytes once (so a
-    damaged bag is found here) and decodes only each topic's first and last message."""
+    stamp and frame, and the span of record times; for a sonar image topic what its first
+    message holds (:func:`image_summary`, ``image`` the vehicle config's ``[sonar.image]``).
+    Reads every message's bytes once (so a damaged bag is found here) and decodes only each
+    topic's first and last message."""
     path = Path(path)
     kind = storage_kind(path)
     with open_bag(path) as reader:
@@ -388,7 +440,8 @@ def bag_info(path) -> BagInfo:
             n, (c0, ns0, raw0), (c1, ns1, raw1) = ends[name]
             first, frame = _header_of(reader, path, c0, raw0, 0)
             last, _ = _header_of(reader, path, c1, raw1, n - 1)
-            summaries.append(TopicSummary(name, mt, n, first, last, ns0 / 1e9, ns1 / 1e9, frame))
+            text = image_summary(mt, _deserialize(reader, path, c0, raw0, 0), image) if mt in SONAR_IMAGE_TYPES else ""
+            summaries.append(TopicSummary(name, mt, n, first, last, ns0 / 1e9, ns1 / 1e9, frame, text))
     records = [s.first_record for s in summaries if s.count] + [s.last_record for s in summaries if s.count]
     return BagInfo(str(path), kind, tuple(summaries), min(records) if records else None,
                    max(records) if records else None)
