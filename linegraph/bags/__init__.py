@@ -4,26 +4,31 @@
   :func:`read_messages` / :func:`read_topic` (deserialized messages, header-stamped, in bag
   order) and :func:`read_samples` (the same as typed samples, by role).
 * :mod:`.messages` -- the typed, self-validating samples (:class:`SonarFrame`,
-  :class:`SonarPing`, :class:`SonarPoints`, :class:`BodyVelocity`, :class:`ImuSample`,
+  :class:`SonarPing`, :class:`SonarImage`, :class:`SonarPoints`, :class:`BodyVelocity`, :class:`ImuSample`,
   :class:`PanSample`, :class:`TruthSample`) and their converters, REP-103 conventions.
 * :mod:`.write` -- :func:`write_bag` and one array constructor per message type, for tests and
   simulated vehicles.
+* :mod:`.images` / :mod:`.msgdefs` -- polar sonar images out of ``ProjectedSonarImage``,
+  ``Image`` and ``CompressedImage``, and the ``.msg`` definitions registered with rosbags.
 * :mod:`.errors` -- :class:`BagError`, the one-line error naming the bag.
 
 rosbags is imported only when a bag is read or written.
 """
 
 from linegraph.bags.errors import BagError
+from linegraph.bags.images import SonarImageGeometry
 from linegraph.bags.messages import (ROLE_TYPES, BodyVelocity, Converter, ImuSample, PanSample, Sample, SonarFrame,
-                                     SonarPing, SonarPoints, TruthSample)
+                                     SonarImage, SonarPing, SonarPoints, TruthSample)
 from linegraph.bags.reader import (BagInfo, TopicSummary, bag_info, open_bag, read_messages, read_samples,
                                    read_topic)
 from linegraph.bags.write import (FORMATS, Topic, imus, joint_states, laser_scans, nav_sat_fixes, odometry,
-                                  point_clouds, poses, sonar_pings, twists, write_bag)
+                                  point_clouds, poses, projected_sonar_images, sonar_image_msgs, sonar_pings, twists,
+                                  write_bag)
 
 __all__ = [
     "BagError", "ROLE_TYPES", "BodyVelocity", "Converter", "ImuSample", "PanSample", "Sample", "SonarFrame",
     "SonarPing", "SonarPoints", "TruthSample", "BagInfo", "TopicSummary", "bag_info", "open_bag",
     "read_messages", "read_samples", "read_topic", "FORMATS", "Topic", "imus", "joint_states", "laser_scans",
     "nav_sat_fixes", "odometry", "point_clouds", "poses", "sonar_pings", "twists", "write_bag",
+    "SonarImage", "SonarImageGeometry", "projected_sonar_images", "sonar_image_msgs",
 ]

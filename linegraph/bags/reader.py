@@ -386,7 +386,7 @@ def _sample_type(msgtype: str, msg) -> str:
     if msgtype == IMAGE:
         return str(msg.encoding) + (" big-endian" if msg.is_bigendian else "")
     if msgtype == COMPRESSED_IMAGE:
-        return f"compressed {str(msg.format) or '(format not given)'}"
+        return f"CompressedImage format {str(msg.format)!r}"
     names = {code: name for name, code in DTYPE_NAMES.items()}
     order = " big-endian" if msg.image.is_bigendian else ""
     return names.get(int(msg.image.dtype), f"dtype {int(msg.image.dtype)}") + order

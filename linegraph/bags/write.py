@@ -31,8 +31,9 @@ import numpy as np
 
 from linegraph.bags._rosbags import typestore, writer
 from linegraph.bags.errors import BagError
-from linegraph.bags.messages import (IMU, JOINT_STATE, LASER_SCAN, NAV_SAT_FIX, ODOMETRY, POINT_CLOUD2, POSE,
-                                     TWIST, TWIST_COV)
+from linegraph.bags.images import DTYPE_NAMES, IMAGE_ENCODINGS, SONAR_DTYPES
+from linegraph.bags.messages import (ACOUSTIC_SONAR_IMAGE, COMPRESSED_IMAGE, IMAGE, IMU, JOINT_STATE, LASER_SCAN,
+                                     NAV_SAT_FIX, ODOMETRY, POINT_CLOUD2, POSE, PROJECTED_SONAR_IMAGE, TWIST, TWIST_COV)
 
 #: ``fmt`` values of :func:`write_bag`.
 FORMATS = ("ros1", "sqlite3", "mcap")
@@ -143,6 +144,100 @@ def point_clouds(t, clouds: Sequence, *, point_step: int = 16, big_endian: bool 
         recs.append(dict(width=len(xyz), point_step=point_step, is_bigendian=big_endian,
                          is_dense=bool(np.all(np.isfinite(xyz))), data=buf.ravel()))
     return Topic(POINT_CLOUD2, t, tuple(recs), frame_id)
+
+
+def _rows(name: str, value, n: int, ndim: int) -> list:
+    """``value`` as ``n`` per-message arrays: one array of ``ndim`` dimensions for all, or ``n`` of them."""
+    if np.ndim(value) == ndim and not (isinstance(value, (list, tuple)) and len(value) == n and np.ndim(value[0]) == ndim):
+        return [np.asarray(value, dtype=float)] * n
+    if len(value) != n:
+        raise BagError(f"{name}: {len(value)} rows for {n} stamps")
+    return [np.asarray(v, dtype=float) for v in value]
+
+
+def _samples(name: str, values: np.ndarray, dt: np.dtype) -> np.ndarray:
+    """``values`` as ``dt``; an integer type must hold them exactly (no silent rounding or wrap-around)."""
+    cast = values.astype(dt)
+    if dt.kind in "iu" and not np.array_equal(cast.astype(float), values):
+        raise BagError(f"{name}: values from {values.min():g} to {values.max():g} are not all {dt.name} integers")
+    return cast
+
+
+def _beam_directions(bearings: np.ndarray, frame: str) -> np.ndarray:
+    """Unit beam vectors (n, 3) of REP-103 bearings: azimuth = -bearing (positive to starboard),
+    ``(cos az, sin az, 0)`` with x forward, z down, or ``(0, -sin az, cos az)`` with z forward."""
+    az = -bearings
+    zero = np.zeros_like(az)
+    if frame == "x_forward":
+        return np.stack([np.cos(az), np.sin(az), zero], axis=1)
+    if frame == "z_forward":
+        return np.stack([zero, -np.sin(az), np.cos(az)], axis=1)
+    raise BagError(f"beam direction frame {frame!r}; use x_forward or z_forward")
+
+
+def projected_sonar_images(t, intensities, ranges, bearings, *, dtype: str = "uint8", big_endian: bool = False,
+                           package: str = "marine_acoustic_msgs", frame: str = "x_forward",
+                           frame_id: str = "sonar") -> Topic:
+    """Polar sonar images as ``ProjectedSonarImage`` of ``package`` (``marine_acoustic_msgs`` or
+    ``acoustic_msgs``).
+
+    ``intensities[i]`` is image ``i``, (bins, beams), one row per range bin (the message's
+    layout), written as ``dtype`` (a name of :data:`~linegraph.bags.images.DTYPE_NAMES`) in
+    the byte order ``big_endian`` says; ``ranges`` the bins' centres, m, and ``bearings`` the
+    beams' REP-103 bearings, rad (each one array for all images, or one per image), written as
+    unit ``beam_directions`` in ``frame`` (:func:`_beam_directions`). One beam: an MSIS ping.
+    """
+    t = np.asarray(t, dtype=float)
+    n = len(t)
+    if dtype not in DTYPE_NAMES or package not in ("marine_acoustic_msgs", "acoustic_msgs"):
+        raise BagError(f"projected_sonar_images: dtype {dtype!r} (one of {', '.join(DTYPE_NAMES)}), "
+                       f"package {package!r} (marine_acoustic_msgs or acoustic_msgs)")
+    code = DTYPE_NAMES[dtype]
+    dt = np.dtype(SONAR_DTYPES[code]).newbyteorder(">" if big_endian else "<")
+    if len(intensities) != n:
+        raise BagError(f"projected_sonar_images: {len(intensities)} images for {n} stamps")
+    r_rows, b_rows = _rows("ranges", ranges, n, 1), _rows("bearings", bearings, n, 1)
+    recs = []
+    for i in range(n):
+        img = np.asarray(intensities[i], dtype=float)
+        if img.ndim != 2 or img.shape != (r_rows[i].size, b_rows[i].size):
+            raise BagError(f"projected_sonar_images: image {i} has shape {img.shape}, its ranges and bearings "
+                           f"say ({r_rows[i].size}, {b_rows[i].size})")
+        data = _samples(f"projected_sonar_images image {i}", img, dt).view(np.uint8).ravel()
+        recs.append(dict(package=package, directions=_beam_directions(b_rows[i], frame), ranges=r_rows[i],
+                         dtype=code, is_bigendian=big_endian, beam_count=img.shape[1], data=data))
+    msgtype = PROJECTED_SONAR_IMAGE if package == "marine_acoustic_msgs" else ACOUSTIC_SONAR_IMAGE
+    return Topic(msgtype, t, tuple(recs), frame_id)
+
+
+#: ``sonar_image_msgs`` encodings a PNG holds (8 or 16 bit grey)
+_PNG_ENCODINGS = ("mono8", "8UC1", "mono16", "16UC1")
+
+
+def sonar_image_msgs(t, intensities, *, encoding: str = "mono8", compressed: bool = False,
+                     big_endian: bool = False, frame_id: str = "sonar") -> Topic:
+    """Polar sonar images (each (bins, beams), one row per range bin) as ``sensor_msgs/Image``
+    with ``encoding`` (mono8, mono16, 8UC1, 16UC1, 32FC1; ``big_endian`` for the 16 / 32-bit
+    ones), or, ``compressed``, as PNG ``sensor_msgs/CompressedImage`` (8 or 16 bit)."""
+    import cv2  # 0.1 s, paid only when compressed images are written
+
+    t = np.asarray(t, dtype=float)
+    if encoding not in IMAGE_ENCODINGS or (compressed and encoding not in _PNG_ENCODINGS) or len(intensities) != len(t):
+        raise BagError(f"sonar_image_msgs: encoding {encoding!r} ({', '.join(_PNG_ENCODINGS if compressed else IMAGE_ENCODINGS)}"
+                       f"{' for PNG' if compressed else ''}), {len(intensities)} images for {len(t)} stamps")
+    dt = np.dtype(IMAGE_ENCODINGS[encoding]).newbyteorder(">" if big_endian and not compressed else "<")
+    recs = []
+    for i, img in enumerate(intensities):
+        grid = _samples(f"sonar_image_msgs image {i}", np.asarray(img, dtype=float), dt)
+        if grid.ndim != 2:
+            raise BagError(f"sonar_image_msgs: image {i} has shape {grid.shape}, not (bins, beams)")
+        if compressed:
+            ok, png = cv2.imencode(".png", grid.astype(grid.dtype.newbyteorder("=")))
+            recs.append(dict(format=f"{encoding}; png compressed", data=png.ravel()))
+        else:
+            recs.append(dict(height=grid.shape[0], width=grid.shape[1], encoding=encoding, is_bigendian=big_endian,
+                             step=grid.shape[1] * dt.itemsize, data=grid.view(np.uint8).ravel()))
+    return Topic(COMPRESSED_IMAGE if compressed else IMAGE, t, tuple(recs), frame_id)
 
 
 def _cov_rows(name: str, cov, n: int, dim: int) -> list:
@@ -308,9 +403,32 @@ def _build_nav_sat_fix(T, header, rec):
                           altitude=float(alt), position_covariance=np.zeros(9), position_covariance_type=0)
 
 
+def _build_projected_sonar_image(T, header, rec):
+    pkg = rec["package"]
+    vec = T["geometry_msgs/msg/Vector3"]
+    info = T[f"{pkg}/msg/PingInfo"](frequency=0.0, sound_speed=0.0, tx_beamwidths=np.zeros(0, np.float32),
+                                    rx_beamwidths=np.zeros(0, np.float32))
+    image = T[f"{pkg}/msg/SonarImageData"](is_bigendian=bool(rec["is_bigendian"]), dtype=int(rec["dtype"]),
+                                           beam_count=int(rec["beam_count"]),
+                                           data=np.asarray(rec["data"], dtype=np.uint8))
+    dirs = [vec(x=float(d[0]), y=float(d[1]), z=float(d[2])) for d in rec["directions"]]
+    return T[f"{pkg}/msg/ProjectedSonarImage"](header=header, ping_info=info, beam_directions=dirs,
+                                               ranges=np.asarray(rec["ranges"], dtype=np.float32), image=image)
+
+
+def _build_image(T, header, rec):
+    return T[IMAGE](header=header, **rec)
+
+
+def _build_compressed_image(T, header, rec):
+    return T[COMPRESSED_IMAGE](header=header, format=rec["format"], data=np.asarray(rec["data"], dtype=np.uint8))
+
+
 _BUILDERS = {LASER_SCAN: _build_laserscan, POINT_CLOUD2: _build_pointcloud2, TWIST: _build_twist,
              TWIST_COV: _build_twist_cov, ODOMETRY: _build_odometry, IMU: _build_imu,
-             JOINT_STATE: _build_joint_state, POSE: _build_pose, NAV_SAT_FIX: _build_nav_sat_fix}
+             JOINT_STATE: _build_joint_state, POSE: _build_pose, NAV_SAT_FIX: _build_nav_sat_fix,
+             PROJECTED_SONAR_IMAGE: _build_projected_sonar_image, ACOUSTIC_SONAR_IMAGE: _build_projected_sonar_image,
+             IMAGE: _build_image, COMPRESSED_IMAGE: _build_compressed_image}
 
 
 def _header(T, stamp: float, frame_id: str, seq: int):

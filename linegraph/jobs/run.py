@@ -17,6 +17,7 @@ from typing import Optional
 
 from linegraph.backends import BACKEND_NAMES, BackendConfig
 from linegraph.bags import bag_info
+from linegraph.bags.messages import COMPRESSED_IMAGE, IMAGE
 from linegraph.config import to_dict
 from linegraph.errors import ConfigError
 from linegraph.online import OnlineSlam, vehicle_backend_config
@@ -54,7 +55,7 @@ class RunConfig(VehicleConfig):
 
 def dry_run(cfg: RunConfig, bag) -> str:
     """What the bag holds and which topic fills each role of the config (``run --dry-run``)."""
-    info = bag_info(bag)
+    info = bag_info(bag, image=cfg.sonar.image)
     lines = [info.format(), "", "the vehicle config would use:"]
     roles = cfg.vehicle.topics.roles()
     for role in ("sonar", "velocity", "imu", "pan", "ground_truth"):
@@ -66,6 +67,10 @@ def dry_run(cfg: RunConfig, bag) -> str:
         ok = role in t.roles
         lines.append(f"  {role:<13} {topic} ({t.msgtype}, {t.count} messages)"
                      + ("" if ok else f"  <- not a type {role} takes"))
+        if role == "sonar" and t.image:
+            lines.append(f"  {'':<13} {t.image}")
+            if t.msgtype in (IMAGE, COMPRESSED_IMAGE):
+                cfg.sonar.image.require(t.msgtype)  # the geometry an Image does not carry
     cfg.vehicle.require_topics()
     cfg.sonar.require_mounting()
     return "\n".join(lines)

@@ -14,6 +14,7 @@ from typing import Optional
 
 import numpy as np
 
+from linegraph.bags.images import SonarImageGeometry
 from linegraph.errors import ConfigError
 from linegraph.frontend import MULTIBEAM_METHODS
 from linegraph.frontend.msis_hough import MsisHoughParams
@@ -29,7 +30,9 @@ ROLES = ("sonar", "velocity", "imu", "pan", "ground_truth")
 class TopicsConfig:
     """Topic names by role; "" leaves a role out (sonar and velocity are required)."""
 
-    #: sensor_msgs/LaserScan (a multibeam frame, or one MSIS ping) or sensor_msgs/PointCloud2
+    #: sensor_msgs/LaserScan (a multibeam frame, or one MSIS ping), sensor_msgs/PointCloud2, or a
+    #: polar image: marine_acoustic_msgs/ProjectedSonarImage (or acoustic_msgs/), sensor_msgs/Image
+    #: or CompressedImage (with [sonar.image])
     sonar: str = ""
     #: body-frame velocity: geometry_msgs/TwistWithCovarianceStamped, TwistStamped or nav_msgs/Odometry
     velocity: str = ""
@@ -82,6 +85,10 @@ class SonarConfig:
     lines: MsisHoughParams = field(default_factory=MsisHoughParams)
     #: name of the pan joint in the JointState messages; "" takes the first joint
     pan_joint: str = ""
+    #: a polar sonar image's geometry ([sonar.image]): what a sensor_msgs/Image does not carry
+    #: (field of view, range), and the layout / azimuth sign / frame of a driver that differs
+    #: from ProjectedSonarImage's definition (linegraph.bags.images.SonarImageGeometry)
+    image: SonarImageGeometry = field(default_factory=SonarImageGeometry)
 
     def __post_init__(self) -> None:
         check_choice("sonar", "method", self.method, MULTIBEAM_METHODS)
