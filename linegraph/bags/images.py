@@ -178,7 +178,7 @@ def check_ranges(ranges: np.ndarray, what: str) -> np.ndarray:
     """Bin ranges finite, > 0 and strictly increasing, else a DataError naming the first bad bin."""
     bad = np.flatnonzero(~np.isfinite(ranges) | (ranges <= 0))
     if bad.size:
-        raise DataError(f"{what}: range of bin {int(bad[0])} is {ranges[bad[0]]!r} (bin ranges are finite and > 0 m)")
+        raise DataError(f"{what}: range of bin {int(bad[0])} is {float(ranges[bad[0]])!r} (bin ranges are finite and > 0 m)")
     back = np.flatnonzero(np.diff(ranges) <= 0)
     if back.size:
         k = int(back[0])
