@@ -41,11 +41,13 @@ from linegraph.limits import Range, check_choice, check_fields, non_negative, po
 #: the scales an image can be written in, and the full-scale value each maps 1.0 to by default
 SCALES = {"uint8": 255.0, "uint16": 65535.0, "float32": 1.0, "db": 1.0}
 
-#: the walls' returns without the background and salt-and-pepper of the MB2250 model (this
-#: module draws its own background and speckle over the whole image) and with fewer dropouts
-#: (the MB2250 default, one patch of up to 24 beams a frame, would black out a tenth of a
-#: 256-beam fan every frame)
-RETURNS = replace(ImageNoise(), background=0.0, speckle=0.0, dropout_rate=0.3)
+#: the walls' returns: the MB2250 model's jitter, dropouts and ghosts, without its background
+#: and salt-and-pepper (this module draws its own background and speckle over the whole
+#: image), the patches as wide in angle as the MB2250's (4-24 and 10-80 of its 0.18-deg beams)
+#: on a fan of 0.5-deg beams, or an MSIS's 1.8-deg pings (1-2 and 1-8 pings) -- the patch
+#: rates are per frame, or per turn of the head
+RETURNS = replace(ImageNoise(), background=0.0, speckle=0.0, dropout_beams=(2, 9), ghost_beams=(4, 28))
+MSIS_RETURNS = replace(RETURNS, dropout_beams=(1, 2), ghost_beams=(1, 8))
 
 
 @dataclass(frozen=True)
@@ -70,9 +72,10 @@ class ImageArtefacts:
     altitude: float = 3.0
     #: depression of the boresight below horizontal (deg); FLS heads are tilted 5-15 deg down
     tilt_deg: float = 10.0
-    #: seabed backscatter at the vertical beam's peak: 10x the background, 15 dB below a wall
-    #: seen square on -- a mud bottom is a dull band next to a quay wall
-    seabed_level: float = 0.02
+    #: seabed backscatter at the vertical beam's peak: 5x the background (7 dB above it, 18 dB
+    #: below a wall seen square on) -- a mud bottom is a dull band next to a quay wall; at 0.02
+    #: the band's speckle outshines a tenth of the walls' returns
+    seabed_level: float = 0.01
     #: the band's level at the fan's edge relative to its centre (the horizontal beam pattern
     #: of the array falls off towards the edges)
     seabed_edge_gain: float = 0.5
@@ -177,8 +180,9 @@ class MsisImageConfig:
     #: ... widened by the pulse (m, added to its sigma): a 2-cm echo on 10-cm bins would fall
     #: between bin centres; the Miniking's pulse smears a wall over about a bin
     pulse_sigma: float = 0.1
-    #: per-ping artefacts of the returns (dropout and ghost patches span consecutive pings)
-    returns: ImageNoise = RETURNS
+    #: per-ping artefacts of the returns (dropout and ghost patches span consecutive pings,
+    #: their rates per turn of the head), :data:`MSIS_RETURNS`
+    returns: ImageNoise = MSIS_RETURNS
     #: the artefacts over the pings; no side lobes (one beam a ping: a wall's leak into the
     #: neighbouring bearings is the next ping's own echo)
     artefacts: ImageArtefacts = field(default_factory=lambda: ImageArtefacts(side_lobe_beams=0, fish_rate=0.01,
@@ -331,6 +335,7 @@ def add_fish(acoustic: np.ndarray, ranges: np.ndarray, spacing: float, clear: np
         along = (ranges[k] - r0) / a
         across = (j - c) * r0 * spacing / a
         blob = level * np.exp(-0.5 * (along[:, None] ** 2 + across[None, :] ** 2))
+        blob *= ranges[k][:, None] < clear[j][None, :]  # a neighbouring beam's wall hides the fish's edge
         acoustic[k[0]:k[-1] + 1, j[0]:j[-1] + 1] += blob.astype(acoustic.dtype)
 
 
@@ -346,17 +351,16 @@ def speckle(mean: np.ndarray, looks: float, rng: np.random.Generator) -> np.ndar
 
 
 def to_scale(intensity: np.ndarray, scale: str, full_scale: float | None = None, db_floor: float = -60.0) -> np.ndarray:
-    """Intensity in fractions of full scale written in a sensor's scale: ``uint8`` (0-255,
-    saturating), ``uint16`` (0-65535), ``float32`` (linear) or ``db`` (float32,
-    ``10 log10(I full_scale)`` floored at ``db_floor``). ``full_scale`` is the value 1.0 maps to
-    (None: 255, 65535, 1, 1)."""
+    """Intensity in fractions of full scale written in a sensor's scale: ``uint8``, ``uint16``
+    (saturating at full scale), ``float32`` (linear) or ``db`` (float32, ``10 log10(I
+    full_scale)`` floored at ``db_floor``). ``full_scale`` is the value 1.0 maps to (None: 255,
+    65535, 1, 1; a 12-bit sonar in uint16 is 4095)."""
     check_choice("sonar_image", "scale", scale, tuple(SCALES))
     fs = np.float32(SCALES[scale] if full_scale is None else full_scale)
     x = np.asarray(intensity, dtype=np.float32) * fs
-    if scale == "uint8":
-        return np.rint(np.clip(x, 0, 255, out=x), out=x).astype(np.uint8)
-    if scale == "uint16":
-        return np.rint(np.clip(x, 0, 65535, out=x), out=x).astype(np.uint16)
+    if scale in ("uint8", "uint16"):
+        top = min(fs, SCALES[scale])
+        return np.rint(np.clip(x, 0, top, out=x), out=x).astype(np.uint8 if scale == "uint8" else np.uint16)
     if scale == "db":
         floor = np.float32(10.0 ** (db_floor / 10.0))
         return (np.float32(10.0) * np.log10(np.maximum(x, floor, out=x), out=x)).astype(np.float32, copy=False)
@@ -466,7 +470,11 @@ def msis_beams(times, poses, head_bearings, mount, walls, cfg: MsisImageConfig =
     ranges = cfg.ranges()
     r_hit, beta = _msis_hits(heads, hb, w, sonar)
     pings = np.zeros((len(heads), len(ranges)), dtype=np.float32)
-    render_returns(pings, ranges, np.flatnonzero(np.isfinite(r_hit)), r_hit, beta, sonar, rng, cfg.returns)
+    turn = max(int(round(360.0 / cfg.head_step_deg)), 1)
+    for lo in range(0, len(heads), turn):  # the returns' patch rates are per turn of the head
+        sel = slice(lo, lo + turn)
+        rows = np.flatnonzero(np.isfinite(r_hit[sel]))
+        render_returns(pings[sel], ranges, rows, r_hit[sel], beta[sel], sonar, rng, cfg.returns)
     art = cfg.artefacts
     static = np.repeat(seabed_profile(ranges, art, cfg.vertical_beam_deg).astype(np.float32)[:, None], len(heads), 1)
     clear = np.where(np.isfinite(r_hit), r_hit, np.inf)
