@@ -131,8 +131,11 @@ class FlsImageConfig:
     range_min: float = 0.3
     #: vertical beam width (deg, full width at half maximum): 20 deg of a typical FLS
     vertical_beam_deg: float = 20.0
-    #: the walls' echo profile: the project's MB2250 image model
+    #: the walls' echo profile: the project's MB2250 image model ...
     profile: BeamProfile = MB2250_PROFILE
+    #: ... widened by the pulse (m, added to its sigma): the MB2250's 2-cm echo spans four of
+    #: its 1-cm bins but falls within one 3-cm bin; a 30-m FLS's range resolution is about a bin
+    pulse_sigma: float = 0.03
     #: the walls' per-beam artefacts (jitter, dropouts, ghosts), :data:`RETURNS`
     returns: ImageNoise = RETURNS
     #: the artefacts over the whole image
@@ -148,7 +151,8 @@ class FlsImageConfig:
         check_fields(self, "fls_image", {"beams": Range(2, 4096, reason="a fan of at least 2 beams"),
                                          "fov_deg": Range(0.0, 360.0, "deg", lo_open=True), "bins": Range(2, 100_000),
                                          "range_max": positive(1e3, "m"), "range_min": non_negative(1e3, "m"),
-                                         "vertical_beam_deg": positive(180.0, "deg"), "db_floor": Range(-300.0, 0.0, "dB")})
+                                         "vertical_beam_deg": positive(180.0, "deg"), "pulse_sigma": non_negative(10.0, "m"),
+                                         "db_floor": Range(-300.0, 0.0, "dB")})
         _check_scale("fls_image", self.scale, self.full_scale)
         if self.range_min >= self.range_max:
             raise ConfigError(f"fls_image.range_min = {self.range_min} must be below range_max = {self.range_max}")
@@ -158,7 +162,7 @@ class FlsImageConfig:
         spacing = self.fov_deg / (self.beams - 1)
         return SonarModel("simulated FLS", self.fov_deg, self.vertical_beam_deg, self.range_max, spacing,
                           self.vertical_beam_deg, self.beams, spacing, self.range_max / self.bins, 15.0,
-                          self.profile, min_range=self.range_min)
+                          _widened(self.profile, self.pulse_sigma), min_range=self.range_min)
 
 
 @dataclass(frozen=True)
@@ -210,10 +214,13 @@ class MsisImageConfig:
         return self.bin_size * np.arange(1, n + 1)
 
     def sonar(self) -> SonarModel:
-        p = self.profile
         return replace(MSIS_MINIKING, max_range=self.range_max, range_resolution=self.bin_size, min_range=self.range_min,
-                       beam_width_v_deg=self.vertical_beam_deg,
-                       profile=BeamProfile(p.m_A, p.b_A, p.m_s, p.b_s + 100.0 * self.pulse_sigma))
+                       beam_width_v_deg=self.vertical_beam_deg, profile=_widened(self.profile, self.pulse_sigma))
+
+
+def _widened(profile: BeamProfile, pulse_sigma: float) -> BeamProfile:
+    """``profile`` with ``pulse_sigma`` (m) added to its sigma (published in centimetres)."""
+    return replace(profile, b_s=profile.b_s + 100.0 * pulse_sigma)
 
 
 # --------------------------------------------------------------------------- inputs
