@@ -10,6 +10,7 @@ from linegraph.errors import ConfigError, DataError
 from linegraph.frontend.simulate import NO_NOISE, cast_rays
 from linegraph.sim.sonar_images import (FlsImageConfig, ImageArtefacts, MsisImageConfig, fls_frame, fls_geometry,
                                         fls_images, iter_fls_images, msis_beams, seabed_profile)
+from linegraph.sim.sonar_images import _decaying_max
 
 #: a quay wall 10 m ahead across the fan and a pier along the port side
 WALLS = np.array([[[10.0, -20.0], [10.0, 20.0]], [[-5.0, 8.0], [30.0, 8.0]]])
@@ -213,3 +214,13 @@ def test_bad_inputs_are_one_line_errors():
         ImageArtefacts(side_lobe_db=(5.0, -30.0))
     with pytest.raises(ConfigError, match="beams"):
         FlsImageConfig(beams=1)
+
+
+def test_side_lobe_doubling_matches_the_beam_by_beam_maximum():
+    rng = np.random.default_rng(14)
+    for n in (1, 2, 3, 7, 8, 13, 32, 49):
+        x = (rng.random((4, 50)) * (rng.random((4, 50)) < 0.2)).astype(np.float32)
+        want = np.zeros_like(x)
+        for d in range(1, n + 1):
+            want[:, d:] = np.maximum(want[:, d:], 0.01 * 0.9 ** (d - 1) * x[:, :-d])
+        assert np.allclose(_decaying_max(x, n, 0.01, 0.9), want, rtol=1e-5, atol=0.0)

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import Iterator
 
 import numpy as np
@@ -294,28 +295,53 @@ def tvg_gain(ranges: np.ndarray, art: ImageArtefacts) -> np.ndarray:
     return 10.0 ** (-art.tvg_falloff_db / 10.0 * (r - r[0]) / span)
 
 
-def side_lobes(returns: np.ndarray, art: ImageArtefacts) -> np.ndarray:
-    """The leak of each return into the beams beside it at its range: the strongest of
-    ``returns[k, j -+ d] 10^(L(d)/10)`` over ``d = 1 .. side_lobe_beams``, ``L`` linear in dB
-    from ``side_lobe_db[0]`` next to the beam to ``side_lobe_db[1]`` at the last one.
+def side_lobes(returns: np.ndarray, art: ImageArtefacts) -> None:
+    """Add to ``returns`` ``(bins, beams)``, in place, the leak of each return into the beams
+    beside it at its range: the strongest of ``returns[k, j -+ d] 10^(L(d)/10)`` over ``d = 1 ..
+    side_lobe_beams``, ``L`` linear in dB from ``side_lobe_db[0]`` next to the beam to
+    ``side_lobe_db[1]`` at the last one.
 
-    ``returns`` is ``(bins, beams)``; only the rows holding a return are worked on.
+    Only the rows whose leak can reach a hundredth of the background are worked on (the tails
+    of the echo profiles fill many rows with returns far below it).
     """
-    out = np.zeros_like(returns)
     n = min(int(art.side_lobe_beams), returns.shape[1] - 1)
     if n <= 0:
-        return out
-    rows = np.flatnonzero(returns.max(axis=1) > 0.0)
-    if not len(rows):
-        return out
-    src = returns[rows]
-    leak = np.zeros_like(src)
+        return
     near, far = art.side_lobe_db
-    for d in range(1, n + 1):
-        g = np.float32(10.0 ** ((near + (far - near) * (d - 1) / max(n - 1, 1)) / 10.0))
-        np.maximum(leak[:, d:], g * src[:, :-d], out=leak[:, d:])
-        np.maximum(leak[:, :-d], g * src[:, d:], out=leak[:, :-d])
-    out[rows] = leak
+    cutoff = 0.01 * art.background / 10.0 ** (max(near, far) / 10.0)
+    rows = np.flatnonzero(returns.max(axis=1) > cutoff)
+    if not len(rows):
+        return
+    src = returns[rows]
+    a = 10.0 ** (near / 10.0)
+    q = 10.0 ** ((far - near) / 10.0 / max(n - 1, 1))
+    left = _decaying_max(src, n, a, q)
+    right = _decaying_max(src[:, ::-1], n, a, q)[:, ::-1]
+    returns[rows] = src + np.maximum(left, right)
+
+
+def _decaying_max(x: np.ndarray, n: int, a: float, q: float) -> np.ndarray:
+    """``M[:, j] = max_{d = 1..n} a q^(d-1) x[:, j - d]`` (0 where no ``j - d >= 0``), by doubling:
+    a block ``B_s`` holding the maximum over ``d = 1..s`` gives ``B_2s[j] = max(B_s[j], q^s
+    B_s[j - s])``, and the blocks of ``n``'s binary digits combine the same way -- ``O(log n)``
+    passes over the image instead of ``n``."""
+    block = np.zeros_like(x)
+    block[:, 1:] = np.float32(a) * x[:, :-1]
+    out, covered, size = None, 0, 1
+    while size <= n:
+        if n & size:
+            if out is None:
+                out, covered = block.copy(), size
+            else:
+                if covered < x.shape[1]:
+                    np.maximum(out[:, covered:], np.float32(q ** covered) * block[:, :-covered], out=out[:, covered:])
+                covered += size
+        if 2 * size > n:
+            break
+        wider = block.copy()
+        if size < x.shape[1]:
+            np.maximum(wider[:, size:], np.float32(q ** size) * block[:, :-size], out=wider[:, size:])
+        block, size = wider, 2 * size
     return out
 
 
@@ -400,22 +426,26 @@ def fls_geometry(cfg: FlsImageConfig = FlsImageConfig()) -> tuple[np.ndarray, np
 def fls_frame(head, walls, cfg: FlsImageConfig, rng: np.random.Generator) -> np.ndarray:
     """One FLS frame ``(bins, beams)`` in ``cfg.scale`` seen from the sonar head pose ``head``
     (x, y, yaw in the world) among ``walls`` (W, 2, 2)."""
+    return _fls_frame(np.asarray(head, dtype=float), np.asarray(walls, dtype=float), cfg, cfg.sonar(),
+                      _fls_static(cfg), rng)
+
+
+@lru_cache(maxsize=8)
+def _fls_static(cfg: FlsImageConfig) -> np.ndarray:
+    """The seabed band over the fan before shadowing ``(bins, beams)``, float32, read-only
+    (one per config: frame after frame of a survey share it)."""
     sonar = cfg.sonar()
-    return _fls_frame(np.asarray(head, dtype=float), np.asarray(walls, dtype=float), cfg, sonar,
-                      _fls_static(cfg, sonar), rng)
-
-
-def _fls_static(cfg: FlsImageConfig, sonar: SonarModel) -> np.ndarray:
-    """The seabed band over the fan before shadowing ``(bins, beams)``, float32."""
     band = seabed_profile(sonar.ranges(), cfg.artefacts, cfg.vertical_beam_deg)
-    return np.outer(band, fan_taper(sonar.bearings(), cfg.artefacts.seabed_edge_gain)).astype(np.float32)
+    out = np.outer(band, fan_taper(sonar.bearings(), cfg.artefacts.seabed_edge_gain)).astype(np.float32)
+    out.setflags(write=False)
+    return out
 
 
 def _fls_frame(head, walls, cfg: FlsImageConfig, sonar: SonarModel, static: np.ndarray, rng) -> np.ndarray:
     image = simulate_image(walls, head, sonar, rng=rng, noise=cfg.returns)
     returns = np.ascontiguousarray(image.intensity.T)  # the model's (beams, bins) -> (bins, beams)
     art = cfg.artefacts
-    returns += side_lobes(returns, art)
+    side_lobes(returns, art)
     clear = np.where(np.isfinite(image.hit_range), image.hit_range, np.inf)
     fish = int(rng.poisson(art.fish_rate)) if art.fish_rate > 0 else 0
     spacing = np.deg2rad(cfg.fov_deg) / (cfg.beams - 1)
@@ -437,7 +467,7 @@ def iter_fls_images(times, poses, mount, walls, cfg: FlsImageConfig = FlsImageCo
     _check_rng(rng)
     _, heads, w = _track(times, poses, mount, walls)
     sonar = cfg.sonar()
-    static = _fls_static(cfg, sonar)
+    static = _fls_static(cfg)
     for head in heads:
         yield _fls_frame(head, w, cfg, sonar, static, rng)
 
