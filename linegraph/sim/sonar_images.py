@@ -235,8 +235,10 @@ def _track(times, poses, mount, walls) -> tuple[np.ndarray, np.ndarray, np.ndarr
     w = np.asarray(walls, dtype=float)
     if t.ndim != 1 or p.shape != (len(t), 3):
         raise DataError(f"sonar images: poses of shape {p.shape} need (N, 3) for N = {t.shape} times")
-    if m.shape != (3,) or w.ndim != 3 or w.shape[1:] != (2, 2):
-        raise DataError(f"sonar images: mount {m.shape} needs (x, y, yaw) and walls {w.shape} need (W, 2, 2)")
+    if m.shape != (3,):
+        raise DataError(f"sonar images: mount of shape {m.shape} needs (x, y, yaw)")
+    if w.ndim != 3 or w.shape[1:] != (2, 2):
+        raise DataError(f"sonar images: walls of shape {w.shape} need (W, 2, 2) endpoints")
     for name, a in (("times", t), ("poses", p), ("mount", m), ("walls", w)):
         if not np.all(np.isfinite(a)):
             raise DataError(f"sonar images: {name} have a non-finite value")
