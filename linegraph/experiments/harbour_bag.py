@@ -26,9 +26,11 @@ from linegraph.bags import FORMATS
 from linegraph.commandline import add_flag, command_config, command_parser, comma_list, write_config
 from linegraph.errors import ConfigError
 from linegraph.outdir import atomic_write_text, check_output_folder
+from linegraph.sim.harbour_bag import SONARS as SIM_SONARS
 from linegraph.sim.harbour_bag import HarbourBagConfig, minimal_config_toml, write_harbour_bag
 
-SONARS = ("multibeam", "msis")
+#: the sonars a run may use; the default pair is the LaserScan ones
+SONARS = SIM_SONARS
 
 
 @dataclass(frozen=True)
@@ -38,7 +40,7 @@ class HarbourBagExperimentConfig:
     #: laps of the harbour (one is 447 s of survey; two about 15 minutes)
     laps: int = 2
     #: which simulated sonars get a bag and a run
-    sonars: tuple[str, ...] = SONARS
+    sonars: tuple[str, ...] = ("multibeam", "msis")
     #: bag storage: ros1, sqlite3 or mcap
     fmt: str = "ros1"
     #: seed of every noise draw of the bag

@@ -7,6 +7,10 @@ are flown ``laps`` times; the bag holds, with header stamps from ``t0``:
   ``fov_deg``, first returns ray-cast to ``range_max``, Gaussian range noise, dropouts as
   ``inf``), or an MSIS (one single-beam ``LaserScan`` per ping, the head stepping
   ``step_deg``, each bin's echo a Gaussian about the wall's range plus background noise);
+  or the same two as images, as real drivers publish them (``sonar = "fls_image"``: uint8
+  ``ProjectedSonarImage`` frames of ``image_bins`` bins at ``image_rate``; ``"msis_image"``:
+  one beam a message), drawn by :mod:`linegraph.sim.sonar_images` with speckle, side lobes, a
+  seabed band, near-field ringing, a falling gain and fish;
 * ``/dvl/twist`` -- body velocity with a scale error ``dvl_scale`` and white noise, its message
   claiming ``dvl_sigma``;
 * ``/imu/data`` -- the yaw rate with a small bias and noise, and a compass whose bias wanders
@@ -28,12 +32,17 @@ from pathlib import Path
 
 import numpy as np
 
-from linegraph.bags.write import Topic, imus, laser_scans, poses, sonar_pings, twists, write_bag
+from linegraph.bags.write import (Topic, imus, laser_scans, poses, projected_sonar_images, sonar_pings, twists,
+                                  write_bag)
 from linegraph.errors import ConfigError
 from linegraph.factors.odometry import motion_model
 from linegraph.frontend.simulate import cast_rays
 from linegraph.geometry import compose, interpolate_continuous, wrap_angle
 from linegraph.sim.scenario import load_scenario, true_controls
+from linegraph.sim.sonar_images import FlsImageConfig, MsisImageConfig, fls_geometry, iter_fls_images, msis_beams
+
+#: the simulated sonars
+SONARS = ("multibeam", "msis", "fls_image", "msis_image")
 
 #: the topics of a simulated bag, as a vehicle config's [topics] names them
 TOPICS = {"sonar": "/sonar/scan", "velocity": "/dvl/twist", "imu": "/imu/data", "ground_truth": "/gt/pose"}
@@ -45,7 +54,8 @@ class HarbourBagConfig:
 
     scenario: str = "harbour"
     laps: int = 1
-    #: "multibeam" or "msis"
+    #: "multibeam" / "msis" (LaserScan), or image sonars as real drivers publish them:
+    #: "fls_image" (ProjectedSonarImage frames) and "msis_image" (one beam a message)
     sonar: str = "multibeam"
     seed: int = 0
     t0: float = 1_700_000_000.0
@@ -71,12 +81,18 @@ class HarbourBagConfig:
     compass_noise_deg: float = 0.3
     compass_claimed_deg: float = 1.0
     truth_rate: float = 10.0
+    #: image sonars: range bins of an FLS frame (1000 bins to 30 m: 3-cm bins, as an MB2250)
+    image_bins: int = 1000
+    #: image sonars: frames per second of the FLS (the lead's keyframes take one a second)
+    image_rate: float = 2.0
     #: stretches with no messages on a topic, as real logs have them: ``(role, from_s, to_s)``
     #: in seconds from the first sample (``to_s`` may be inf), e.g. a truth that comes up
     #: 0.05 s late ``("ground_truth", 0, 0.05)`` or a sonar that dies ``("sonar", 400, inf)``
     outages: tuple[tuple[str, float, float], ...] = ()
 
     def __post_init__(self) -> None:
+        if self.sonar not in SONARS:
+            raise ConfigError(f"sonar must be one of {', '.join(SONARS)}, got {self.sonar!r}")
         for role, lo, hi in self.outages:
             if role not in TOPICS or not 0 <= lo < hi:
                 raise ConfigError(f"outages: ({role!r}, {lo}, {hi}) needs a role of {', '.join(TOPICS)} "
@@ -138,6 +154,25 @@ def _msis(cfg: HarbourBagConfig, track: _Track, walls: np.ndarray, rng):
     return sonar_pings(cfg.t0 + t, bearing, bins, echo, range_min=cfg.bin_size, range_max=cfg.range_max)
 
 
+def _fls_image(cfg: HarbourBagConfig, track: _Track, walls: np.ndarray, rng):
+    """FLS frames as ``ProjectedSonarImage`` (uint8), drawn by :mod:`linegraph.sim.sonar_images`."""
+    t = _times(cfg.image_rate, track.duration)
+    fcfg = FlsImageConfig(beams=cfg.beams, fov_deg=cfg.fov_deg, bins=cfg.image_bins, range_max=cfg.range_max)
+    ranges, bearings = fls_geometry(fcfg)
+    frames = list(iter_fls_images(t, track.pose(t), cfg.mount, walls, fcfg, rng))
+    return projected_sonar_images(cfg.t0 + t, frames, ranges, bearings, dtype="uint8")
+
+
+def _msis_image(cfg: HarbourBagConfig, track: _Track, walls: np.ndarray, rng):
+    """MSIS pings, one beam a ``ProjectedSonarImage``, the head stepping ``step_deg``."""
+    t = _times(cfg.ping_rate, track.duration)
+    bearing = wrap_angle(np.arange(len(t)) * np.deg2rad(cfg.step_deg))
+    mcfg = MsisImageConfig(bin_size=cfg.bin_size, range_max=cfg.range_max, head_step_deg=cfg.step_deg)
+    pings, ranges = msis_beams(t, track.pose(t), bearing, cfg.mount, walls, mcfg, rng)
+    return projected_sonar_images(cfg.t0 + t, [p[:, None] for p in pings], ranges, [[b] for b in bearing],
+                                  dtype="uint8")
+
+
 def _navigation(cfg: HarbourBagConfig, track: _Track, rng) -> dict:
     tv = _times(cfg.dvl_rate, track.duration)[1:]
     u = track.control(tv)
@@ -165,7 +200,8 @@ def write_harbour_bag(path, fmt: str = "ros1", cfg: HarbourBagConfig = HarbourBa
     walls = sc.map.segments
     rng_sonar = np.random.default_rng([cfg.seed, 1])
     rng_nav = np.random.default_rng([cfg.seed, 2])
-    sonar = _multibeam(cfg, track, walls, rng_sonar) if cfg.sonar == "multibeam" else _msis(cfg, track, walls, rng_sonar)
+    make = {"multibeam": _multibeam, "msis": _msis, "fls_image": _fls_image, "msis_image": _msis_image}[cfg.sonar]
+    sonar = make(cfg, track, walls, rng_sonar)
     topics = {TOPICS["sonar"]: sonar, **_navigation(cfg, track, rng_nav)}
     for role, lo, hi in cfg.outages:
         topics[TOPICS[role]] = _silence(topics[TOPICS[role]], cfg.t0 + lo, cfg.t0 + hi)
