@@ -1,0 +1,438 @@
+"""A real sonar image -> weighted first-return points, with thresholds the image sets itself.
+
+Input is the polar layout of every sonar-image message (``intensity`` of shape
+``(bins, beams)``: one row per range bin, values as the sensor gave them: 8- or 16-bit
+counts, linear floats or dB), ``ranges`` (m, increasing) and ``bearings`` (rad). Nothing
+assumes a full scale: every threshold comes from the image's own statistics, so scaling the
+image by any ``c > 0`` (or, for dB images, adding any offset) gives the same points.
+
+Detectors (:attr:`ImageChainParams.detector`):
+
+* ``"adaptive"`` (default), on the 3x3 median + 3x3 Gaussian smoothed image ``s``: per range
+  row ``r`` a robust background ``m_r = median_b s[r, b]`` and spread
+  ``sigma_r = 1.4826 median_b |s[r, b] - m_r|`` (rows, because the gain varies with range),
+  and a detection where ``s > m_r + k sigma_r`` (and above ``sidelobe`` times the strongest
+  pixel of the row within ``sidelobe_deg``: the side lobes of a strong wall lie along its row);
+* ``"ca_cfar"``: cell-averaging CFAR along range per beam on the raw power ``x``: ``N`` training
+  cells (``train`` each side, beyond ``guard`` guard cells), detection where
+  ``x > alpha mean(training)``, ``alpha = N (Pfa^(-1/N) - 1)`` (exponential, square-law noise);
+* ``"os_cfar"``: ordered-statistic CFAR: the ``k``-th smallest of the ``N`` training cells
+  ``x_(k)`` instead of the mean, ``alpha`` solving (Rohling 1983)
+  ``Pfa = prod_{i=0}^{k-1} (N - i) / (N - i + alpha)``; ``k = 3N/4`` by default (a quarter of
+  the training cells may hold other targets without masking the cell under test);
+* ``"thesis"``: today's chain (:func:`linegraph.frontend.image.extract_points`: a fixed
+  threshold at a fraction of full scale), kept for comparison; it assumes a 0..1 image.
+
+Shared by the first three, after detection:
+
+* near-field ringing: the leading run of *band rows* (below) from the first bin is masked;
+* seabed band: band rows past it keep only pixels above their own row's ``m_r + k sigma_r``
+  (the band's median is its own background, so the seabed drops out and a brighter wall
+  standing in it stays); a band row is one whose median lies ``band_k`` noise spreads above
+  the image's noise floor, a robust fit over range (the median beam is bright: a band with
+  no bearing structure);
+* fish and other blobs: 8-connected components narrower across bearing than ``blob_size``
+  (m) or, up to ``blob_max_width``, deeper in range per beam than ``blob_depth`` (m) are
+  removed (a wall is thin in range per beam and long across bearing);
+* then, per beam, the first region (:func:`linegraph.frontend.image.first_region_mask`),
+  regions of fewer than ``min_region_bins`` or longer than ``max_region`` dropped, and the
+  points of categories a/b/c with weight ``w = s - m_r`` (intensity above the background).
+
+All of it is vectorised numpy/OpenCV: no Python loop over pixels or beams.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from linegraph.errors import ConfigError, DataError
+from linegraph.frontend.image import ScanPoints, extract_points, first_region_mask
+from linegraph.frontend.fitting import check_param
+from linegraph.limits import MAX_ANGLE, MAX_INTENSITY, MAX_RANGE
+
+DETECTORS = ("adaptive", "ca_cfar", "os_cfar", "thesis")
+SCALES = ("linear", "db")
+_MAD = 1.4826          # Gaussian consistency of the median absolute deviation
+_BAND_ROWS = 4         # rows of one range band for its median and MAD (4 cm at 1 cm bins)
+_STAT_SAMPLES = 128    # pixels sampled per band (a 1000 x 512 frame: 0.2 ms)
+
+
+_RANGES = {"k": (0.0, 1e3), "pfa": (1e-12, 0.5), "train": (1, 1e4), "guard": (0, 1e4), "os_rank": (0.0, 1.0),
+           "os_stride": (1, 1e4), "band_k": (0.0, 1e6), "sidelobe": (0.0, 1.0), "sidelobe_deg": (0.0, 360.0),
+           "blob_size": (0.0, MAX_RANGE), "blob_max_width": (0.0, MAX_RANGE), "blob_depth": (0.0, MAX_RANGE),
+           "min_region_bins": (0, 1e9), "max_region": (0.0, MAX_RANGE), "min_range": (0.0, MAX_RANGE),
+           "thesis_threshold": (-MAX_INTENSITY, MAX_INTENSITY)}
+_INTEGERS = ("train", "guard", "os_stride", "min_region_bins")
+
+
+@dataclass(frozen=True)
+class ImageChainParams:
+    """Settings of :func:`image_points`; every threshold is relative to the image's statistics."""
+
+    #: "adaptive" (robust per-row background), "ca_cfar", "os_cfar", or "thesis" (fixed fraction)
+    detector: str = "adaptive"
+    #: "linear" (power / intensity, any unit) or "db" (10 log10 of power): CFAR needs power
+    scale: str = "linear"
+    #: detection at background + k spreads. The smoothed noise is near-Gaussian with a heavier
+    #: right tail; a 512 x 1000 frame has 5e5 pixels, so a Gaussian 1e-6 per pixel (k = 4.75)
+    #: is under one false pixel a frame; 6 leaves room for the tail (measured: bench image)
+    k: float = 6.0
+    #: CFAR false-alarm probability per cell: 5e5 cells give ~50 raw crossings a frame, nearly
+    #: all single cells the blob filter removes
+    pfa: float = 1e-4
+    #: CFAR training cells on each side of the cell under test (N = 2 train = 32 noise samples)
+    train: int = 16
+    #: CFAR guard cells on each side: a wall's return is +-2 sigma ~ +-5 cm = +-5 bins wide
+    guard: int = 5
+    #: OS-CFAR order statistic as a fraction of N (Rohling: 3/4)
+    os_rank: float = 0.75
+    #: OS-CFAR computes the order statistic every this many bins (< guard, so the cell under test
+    #: never enters its own training cells); 1 = exact, 4x slower
+    os_stride: int = 4
+    #: a row is a band row (ringing, seabed) when its median is this many spreads above the floor
+    band_k: float = 4.0
+    #: side lobes: a pixel must exceed this fraction of the row's strongest pixel nearby
+    #: (a uniform array's first side lobe is -13 dB in amplitude, -26 dB = 0.0025 in power;
+    #: 0.03 leaves 11 dB for the near lobes of shaded arrays)
+    sidelobe: float = 0.03
+    #: ... within this many degrees of bearing (the lobes of a 1-deg beam decay within ~10 deg)
+    sidelobe_deg: float = 10.0
+    #: blobs narrower across bearing than this (m) are no wall (fish, speckle clusters): no line
+    #: is shorter (LineParams.min_length)
+    blob_size: float = 0.10
+    #: blobs up to this width (m) whose mean range depth per beam exceeds ``blob_depth`` are removed
+    blob_max_width: float = 1.0
+    #: mean range depth per beam (m) above which a compact component is a blob: a wall's first
+    #: region is ~10 cm even at grazing incidence (METHOD §4.3)
+    blob_depth: float = 0.15
+    #: first regions shorter than this many bins are left-over speckle (as image.extract_points)
+    min_region_bins: int = 2
+    #: first regions longer than this (m) are no surface return (saturation, ringing)
+    max_region: float = 0.5
+    #: ranges below this (m) are ignored (the sensor's minimum range; 0: trust the ringing mask)
+    min_range: float = 0.0
+    #: the thesis detector's threshold, a fraction of full scale (only for detector="thesis")
+    thesis_threshold: float = 0.01
+
+    def __post_init__(self) -> None:
+        if self.detector not in DETECTORS:
+            raise ConfigError(f"ImageChainParams: detector {self.detector!r} is not one of {DETECTORS}")
+        if self.scale not in SCALES:
+            raise ConfigError(f"ImageChainParams: scale {self.scale!r} is not one of {SCALES}")
+        for name, (lo, hi) in _RANGES.items():
+            check_param("ImageChainParams", name, getattr(self, name), lo, hi, integer=name in _INTEGERS)
+        if self.detector == "os_cfar" and self.os_stride > 1 and self.os_stride // 2 >= self.guard:
+            raise ConfigError(f"ImageChainParams: os_stride {self.os_stride} needs guard > {self.os_stride // 2} "
+                              "(the cell under test would enter its own training cells)")
+
+
+@dataclass(frozen=True)
+class ImageStats:
+    """What the chain measured on one image (per range row) and which rows it masked."""
+
+    background: np.ndarray    #: ``m_r`` per row (bins,)
+    spread: np.ndarray        #: ``sigma_r`` per row (bins,)
+    ringing: np.ndarray       #: bool per row: near-field ringing, masked
+    seabed: np.ndarray        #: bool per row: a band bright across most beams past the ringing
+
+
+def checked_image(intensity, ranges, bearings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(intensity float32 (bins, beams), ranges, bearings)``, else a one-line :class:`DataError`."""
+    try:
+        img = np.asarray(intensity, dtype=float)
+        ranges = np.asarray(ranges, dtype=float)
+        bearings = np.asarray(bearings, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError("image_points: intensity, ranges and bearings must be numeric arrays") from None
+    if img.ndim != 2 or ranges.ndim != 1 or bearings.ndim != 1 or img.shape != (ranges.size, bearings.size):
+        raise DataError(f"image_points: intensity shape {img.shape} must be (bins, beams) = "
+                        f"({ranges.size}, {bearings.size}) for the ranges and bearings given")
+    if not (np.isfinite(ranges).all() and np.isfinite(bearings).all()):
+        raise DataError("image_points: ranges and bearings must be finite")
+    if ranges.size and (ranges[0] <= 0 or ranges[-1] > MAX_RANGE or np.any(np.diff(ranges) <= 0)):
+        raise DataError(f"image_points: ranges must increase strictly from > 0 to <= {MAX_RANGE:g} m "
+                        "(bin centres; linegraph.limits.MAX_RANGE)")
+    db = np.diff(bearings)
+    if bearings.size > 1 and not (np.all(db > 0) or np.all(db < 0)):
+        raise DataError("image_points: bearings must be strictly monotonic")
+    if np.abs(bearings).max(initial=0.0) > MAX_ANGLE:
+        raise DataError(f"image_points: bearings beyond +-{MAX_ANGLE:g} rad (linegraph.limits.MAX_ANGLE)")
+    lo, hi = (float(img.min()), float(img.max())) if img.size else (0.0, 0.0)   # NaN propagates
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        bad = int(np.count_nonzero(~np.isfinite(img)))
+        raise DataError(f"image_points: intensity has {bad} non-finite pixels (NaN or inf)")
+    if max(-lo, hi) > MAX_INTENSITY:
+        raise DataError(f"image_points: intensity up to {max(-lo, hi):.3g}, beyond {MAX_INTENSITY:g} "
+                        "(linegraph.limits.MAX_INTENSITY)")
+    return np.ascontiguousarray(img, dtype=np.float32), ranges, bearings
+
+
+def smooth(img: np.ndarray) -> np.ndarray:
+    """3x3 median (salt-and-pepper speckle) then 3x3 Gaussian, as the thesis chain."""
+    import cv2
+
+    return cv2.GaussianBlur(cv2.medianBlur(img, 3), (3, 3), 0)
+
+
+def quantum(img: np.ndarray) -> float:
+    """1 when the image holds whole numbers (8- or 16-bit counts: checked on a strided sample),
+    else 0: the step below which a quantised image cannot resolve its noise."""
+    sample = img[:: max(1, img.shape[0] // 64), :: max(1, img.shape[1] // 64)]
+    return 1.0 if sample.size and np.array_equal(sample, np.round(sample)) else 0.0
+
+
+def row_statistics(sm: np.ndarray, band: int = _BAND_ROWS, quantum_step: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Per row: ``m_r = median s``, ``sigma_r = 1.4826 median |s - m_r|`` over the pixels of
+    the row's range band (``band`` rows, at most 128 evenly strided samples: the median of 128
+    is within ~0.1 sigma of the band's), interpolated between band centres.
+
+    The spread is never below the rounding noise
+    of a quantised image after the 3x3 Gaussian, ``0.375 q / sqrt(12)`` (``q`` its
+    :func:`quantum`; 0.375 = the root of the kernel's summed squared weights), nor 1e-6 of the
+    image's largest magnitude, so thresholds stay above the background.
+    """
+    bins, beams = sm.shape
+    band = max(1, min(band, bins))
+    step = max(1, (beams * band) // _STAT_SAMPLES)
+    nb = bins // band
+    head = sm[: nb * band, ::step].reshape(nb, -1) if nb else np.zeros((0, 1), np.float32)
+    parts = [head] + ([sm[nb * band:, ::step].reshape(1, -1)] if bins > nb * band else [])
+    med, spread, centre = [], [], []
+    for k, block in enumerate(parts):     # at most two blocks of rows: the full bands and the rest
+        n = block.shape[1]
+        m = np.partition(block, n // 2, axis=1)[:, n // 2]
+        mad = np.partition(np.abs(block - m[:, None]), n // 2, axis=1)[:, n // 2]
+        sp = _MAD * mad.astype(float)
+        med.append(m.astype(float))
+        spread.append(sp)
+        centre.append(np.arange(len(m)) * band + (band - 1) / 2 if k == 0 else [(nb * band + bins - 1) / 2])
+    med, spread, centre = np.concatenate(med), np.concatenate(spread), np.concatenate(centre)
+    floor = max(1e-6 * max(float(np.abs(sm).max(initial=0.0)), 1e-30), 0.375 * quantum_step / math.sqrt(12.0))
+    rows = np.arange(bins)
+    return np.interp(rows, centre, med), np.interp(rows, centre, np.maximum(spread, floor))
+
+
+def _robust_trend(y: np.ndarray, x: np.ndarray, log: bool) -> np.ndarray:
+    """A quadratic in ``x`` fitted to ``y`` (to ``log y`` when ``log``) by least squares, three
+    rounds, each on the rows below 3 MADs above the previous fit (one-sided: band rows only
+    ever lie above the floor): the noise floor's smooth change with range."""
+    v = np.log(y) if log else y
+    A = np.stack([np.ones_like(x), x, x * x], axis=1)
+    keep = np.ones(len(v), dtype=bool)
+    fit = np.full(len(v), np.median(v))
+    for _ in range(3):
+        if keep.sum() < 4:
+            break
+        Ak = A[keep]
+        coef = np.linalg.solve(Ak.T @ Ak + 1e-12 * np.eye(3), Ak.T @ v[keep])
+        fit = A @ coef
+        res = v - fit
+        keep = res < 3.0 * (_MAD * np.median(np.abs(res[keep])) + 1e-12)
+    return np.exp(fit) if log else fit
+
+
+def band_rows(med: np.ndarray, spread: np.ndarray, band_k: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(ringing, seabed)`` bool per row. A band row has ``m_r - L_r > band_k S_r``, ``L`` and
+    ``S`` the robust trends of ``m`` and ``sigma`` over range (:func:`_robust_trend`, fitted on
+    every band's centre row; in log for positive values: a gain falling exponentially with
+    range is a straight line there). Ringing is the leading run of band rows from the first
+    bin, the seabed every later band row."""
+    n = len(med)
+    if n < 8:
+        z = np.zeros(n, dtype=bool)
+        return z, z
+    x = np.linspace(0.0, 1.0, n)
+    sub = slice(_BAND_ROWS // 2, None, _BAND_ROWS)
+    level = np.interp(x, x[sub], _robust_trend(med[sub], x[sub], log=bool(med.min() > 0)))
+    noise = np.interp(x, x[sub], _robust_trend(spread[sub], x[sub], log=True))
+    band = (med - level) > band_k * noise
+    lead = int(np.argmin(band)) if not band.all() else n   # first non-band row
+    ringing = np.zeros(n, dtype=bool)
+    ringing[:lead] = True
+    return ringing, band & ~ringing
+
+
+def _box_along_range(x: np.ndarray, half: int) -> np.ndarray:
+    """``sum_{j=-half}^{half} x[i + j, b]`` (reflected at the ends), a running sum along range."""
+    import cv2
+
+    return cv2.boxFilter(x, -1, (1, 2 * half + 1), normalize=False, borderType=cv2.BORDER_REFLECT_101)
+
+
+def ca_cfar_alpha(n: int, pfa: float) -> float:
+    """``alpha = N (Pfa^(-1/N) - 1)``: ``P(x > alpha mean)`` for ``N`` exponential training cells."""
+    return n * (pfa ** (-1.0 / n) - 1.0)
+
+
+@lru_cache(maxsize=32)
+def os_cfar_alpha(n: int, k: int, pfa: float) -> float:
+    """``alpha`` with ``prod_{i=0}^{k-1} (N - i) / (N - i + alpha) = Pfa`` (decreasing in alpha;
+    bisection in log alpha)."""
+    i = np.arange(k)
+
+    def log_pfa(a):
+        return float(np.sum(np.log(n - i) - np.log(n - i + a)))
+
+    lo, hi = 1e-6, 1e6
+    for _ in range(200):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if log_pfa(mid) > math.log(pfa) else (lo, mid)
+    return math.sqrt(lo * hi)
+
+
+def ca_cfar(power: np.ndarray, train: int, guard: int, pfa: float) -> np.ndarray:
+    """Cell-averaging CFAR along range (axis 0): ``x > alpha (sum_window - sum_guard) / N``."""
+    n = 2 * train
+    total = _box_along_range(power, train + guard)
+    inner = _box_along_range(power, guard)
+    return power * n > ca_cfar_alpha(n, pfa) * (total - inner)
+
+
+def os_cfar(power: np.ndarray, train: int, guard: int, pfa: float, rank: float, stride: int = 1) -> np.ndarray:
+    """Ordered-statistic CFAR along range: ``x > alpha x_(k)`` of the ``N = 2 train`` training
+    cells; the order statistic is taken every ``stride`` bins (block centres) and repeated."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    n = 2 * train
+    k = min(n, max(1, int(round(rank * n))))
+    half = train + guard
+    pad = np.pad(power, ((half, half), (0, 0)), mode="reflect")
+    win = sliding_window_view(pad, 2 * half + 1, axis=0)            # (bins, beams, 2 half + 1)
+    centres = np.arange(0, power.shape[0], stride) + min(stride // 2, power.shape[0] - 1)
+    centres = np.minimum(centres, power.shape[0] - 1)
+    cells = np.r_[0:train, train + 2 * guard + 1:2 * half + 1]
+    tr = win[centres][:, :, cells]                                  # (blocks, beams, N)
+    est = np.partition(tr, k - 1, axis=2)[:, :, k - 1]
+    est = np.repeat(est, stride, axis=0)[: power.shape[0]]
+    return power > os_cfar_alpha(n, k, pfa) * est
+
+
+def remove_blobs(det: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: ImageChainParams) -> np.ndarray:
+    """``det`` without its blob components (module doc), in place: across-bearing width ``w``
+    (m, at the component's nearest range) below ``blob_size``, or below ``blob_max_width`` with
+    a mean range depth per beam ``area dr / beams`` above ``blob_depth``. 8-connected
+    components (``cv2.connectedComponentsWithStats``); each blob is cleared inside its bounding
+    box (a loop over blobs, a few dozen a frame, never over pixels)."""
+    import cv2
+
+    n, labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
+        det.view(np.uint8), 8, cv2.CV_32S, cv2.CCL_GRANA)
+    if n <= 1:
+        return det
+    left, top, beams, bins, area = (stats[1:, i] for i in range(5))
+    dbear = abs(float(bearings[-1] - bearings[0])) / max(len(bearings) - 1, 1) if len(bearings) > 1 else 1.0
+    dr = float(ranges[-1] - ranges[0]) / max(len(ranges) - 1, 1) if len(ranges) > 1 else 1.0
+    width = beams * dbear * ranges[top]
+    depth = area * dr / beams
+    blob = (width < p.blob_size) | ((width < p.blob_max_width) & (depth > p.blob_depth))
+    for i in np.flatnonzero(blob):
+        box = (slice(top[i], top[i] + bins[i]), slice(left[i], left[i] + beams[i]))
+        det[box] &= labels[box] != i + 1
+    return det
+
+
+def _sidelobe_floor(sm: np.ndarray, bearings: np.ndarray, p: ImageChainParams) -> np.ndarray | None:
+    """``sidelobe`` times the row's strongest pixel nearby (an offset in dB); ``None`` when off.
+
+    "Nearby": blocks of ``h`` beams spanning ``sidelobe_deg``, each pixel taking the maximum
+    of its block and the two neighbouring ones (a window of ``h`` to ``3h`` beams: a block
+    maximum costs one pass, a sliding maximum over ~100 beams ten).
+    """
+    if p.sidelobe <= 0 or len(bearings) < 2:
+        return None
+    bins, beams = sm.shape
+    dbear = abs(float(bearings[-1] - bearings[0])) / (beams - 1)
+    h = int(round(np.deg2rad(p.sidelobe_deg) / max(dbear, 1e-12)))
+    if h < 1:
+        return None
+    nb = -(-beams // h)
+    pad = np.pad(sm, ((0, 0), (0, nb * h - beams)), mode="edge") if nb * h != beams else sm
+    block = pad.reshape(bins, nb, h).max(axis=2)
+    near = block.copy()
+    near[:, 1:] = np.maximum(near[:, 1:], block[:, :-1])
+    near[:, :-1] = np.maximum(near[:, :-1], block[:, 1:])
+    peak = np.repeat(near, h, axis=1)[:, :beams]
+    return peak + np.float32(10.0 * math.log10(p.sidelobe)) if p.scale == "db" else peak * np.float32(p.sidelobe)
+
+
+def detect(img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: ImageChainParams):
+    """``(detections bool (bins, beams), smoothed image, ImageStats)`` before the first-region rule."""
+    sm = smooth(img)
+    med, spread = row_statistics(sm, quantum_step=quantum(img))
+    ringing, seabed = band_rows(med, spread, p.band_k)
+    own = sm > (med + p.k * spread).astype(np.float32)[:, None]
+    if p.detector == "adaptive":
+        det = own
+    else:
+        power = np.power(np.float32(10.0), img / np.float32(10.0)) if p.scale == "db" else img
+        power = power - min(0.0, float(power.min()))   # CFAR needs power >= 0
+        if p.detector == "ca_cfar":
+            det = ca_cfar(power, p.train, p.guard, p.pfa)
+        else:
+            det = os_cfar(power, p.train, p.guard, p.pfa, p.os_rank, p.os_stride)
+        det[seabed] &= own[seabed]
+    floor = _sidelobe_floor(sm, bearings, p)
+    if floor is not None:
+        det &= sm > floor
+    det[ringing] = False
+    det[: int(np.searchsorted(ranges, p.min_range))] = False
+    det = remove_blobs(det, ranges, bearings, p)
+    return det, sm, ImageStats(med, spread, ringing, seabed)
+
+
+def image_points(intensity, ranges, bearings, params: ImageChainParams = ImageChainParams()) -> ScanPoints:
+    """Weighted first-return points of a polar sonar image (layout ``(bins, beams)``; module doc).
+
+    Returns :class:`~linegraph.frontend.image.ScanPoints` (``category("a"|"b"|"c")`` for
+    :func:`~linegraph.frontend.extract_lines`); its ``intensity`` is the weight ``s - m_r``
+    (the smoothed intensity above the row's background) for every detector but ``"thesis"``,
+    whose weight is today's smoothed intensity. An image without returns gives no points.
+    """
+    img, ranges, bearings = checked_image(intensity, ranges, bearings)
+    if params.detector == "thesis":
+        return extract_points(img.T, bearings, ranges, params.thesis_threshold, params.min_range,
+                              min_region_bins=params.min_region_bins, max_region=params.max_region)
+    if img.size == 0:
+        return _empty()
+    import cv2
+
+    det, sm, stats = detect(img, ranges, bearings, params)
+    # beams x bins for the first-region rule (cv2.transpose: 10x numpy's strided copy)
+    start, stop, has = first_region_mask(cv2.transpose(det.view(np.uint8)), 0)
+    has &= (stop - start) >= params.min_region_bins
+    length = ranges[np.minimum(stop, len(ranges)) - 1] - ranges[start]
+    has &= length <= params.max_region
+    beam, k, w, peak = _weighted_points(sm, stats.background, start, stop, has)
+    return ScanPoints(bearings[beam], ranges[k], w, beam, k, peak)
+
+
+def _weighted_points(sm: np.ndarray, background: np.ndarray, start, stop, has):
+    """Flat ``(beam, bin)`` of the first regions, weights ``w = s - m_r`` (> 0) and each beam's
+    peak (largest weight, first on ties) as indices into them; only the points are read."""
+    rows = np.flatnonzero(has)
+    lengths = (stop - start)[rows]
+    offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
+    beam = np.repeat(rows, lengths)
+    k = np.repeat(start[rows] - offsets, lengths) + np.arange(int(lengths.sum()))
+    w = np.maximum(sm[k, beam].astype(float) - background[k], 0.0)
+    if len(rows) == 0:
+        return beam, k, w, np.zeros(0, dtype=int)
+    is_max = np.flatnonzero(w == np.repeat(np.maximum.reduceat(w, offsets), lengths))
+    _, first = np.unique(beam[is_max], return_index=True)
+    return beam, k, w, is_max[first].astype(int)
+
+
+def image_stats(intensity, ranges, bearings, params: ImageChainParams = ImageChainParams()) -> ImageStats:
+    """The per-row background, spread and masked rows :func:`image_points` uses (for figures, tests)."""
+    img, ranges, bearings = checked_image(intensity, ranges, bearings)
+    return detect(img, ranges, bearings, params)[2]
+
+
+def _empty() -> ScanPoints:
+    z = np.zeros(0)
+    zi = np.zeros(0, dtype=int)
+    return ScanPoints(z, z, z, zi, zi, zi)
