@@ -30,6 +30,7 @@ BENCHMARKS: dict[str, str] = {
     "filters": "linegraph.bench.filters:main",
     "attention": "linegraph.bench.attention:main",
     "kalman": "linegraph.bench.kalman:main",
+    "image": "linegraph.bench.image:main",
 }
 
 EXPERIMENTS: dict[str, str] = {

@@ -61,7 +61,7 @@ _BAND_ROWS = 4         # rows of one range band for its median and MAD (4 cm at 
 _STAT_SAMPLES = 128    # pixels sampled per band (a 1000 x 512 frame: 0.2 ms)
 
 
-_RANGES = {"k": (0.0, 1e3), "pfa": (1e-12, 0.5), "train": (1, 1e4), "guard": (0, 1e4), "os_rank": (0.0, 1.0),
+_RANGES = {"k": (0.0, 1e3), "smooth_across_deg": (0.0, 360.0), "pfa": (1e-12, 0.5), "train": (1, 1e4), "guard": (0, 1e4), "os_rank": (0.0, 1.0),
            "os_stride": (1, 1e4), "band_k": (0.0, 1e6), "sidelobe": (0.0, 1.0), "sidelobe_deg": (0.0, 360.0),
            "blob_size": (0.0, MAX_RANGE), "blob_max_width": (0.0, MAX_RANGE), "blob_depth": (0.0, MAX_RANGE),
            "min_region_bins": (0, 1e9), "max_region": (0.0, MAX_RANGE), "min_range": (0.0, MAX_RANGE),
@@ -77,6 +77,10 @@ class ImageChainParams:
     detector: str = "adaptive"
     #: "linear" (power / intensity, any unit) or "db" (10 log10 of power): CFAR needs power
     scale: str = "linear"
+    #: beams closer than this (deg) are smoothed across too (they oversample a ~1-deg beam: an
+    #: MB2250's 0.18 deg); coarser ones along range only (a 3x3 median across 0.7-deg beams moves
+    #: an oblique wall's peak by several bins: its range changes r tan(beta) dtheta per beam)
+    smooth_across_deg: float = 0.25
     #: detection at background + k spreads. The smoothed noise is near-Gaussian with a heavier
     #: right tail; a 512 x 1000 frame has 5e5 pixels, so a Gaussian 1e-6 per pixel (k = 4.75)
     #: is under one false pixel a frame; 6 leaves room for the tail (measured: bench image)
@@ -143,7 +147,7 @@ class ImageStats:
 def checked_image(intensity, ranges, bearings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(intensity float32 (bins, beams), ranges, bearings)``, else a one-line :class:`DataError`."""
     try:
-        img = np.asarray(intensity, dtype=float)
+        img = np.asarray(intensity, dtype=np.float32)   # values beyond float32 become inf: refused below
         ranges = np.asarray(ranges, dtype=float)
         bearings = np.asarray(bearings, dtype=float)
     except (TypeError, ValueError):
@@ -162,20 +166,41 @@ def checked_image(intensity, ranges, bearings) -> tuple[np.ndarray, np.ndarray, 
     if np.abs(bearings).max(initial=0.0) > MAX_ANGLE:
         raise DataError(f"image_points: bearings beyond +-{MAX_ANGLE:g} rad (linegraph.limits.MAX_ANGLE)")
     lo, hi = (float(img.min()), float(img.max())) if img.size else (0.0, 0.0)   # NaN propagates
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        bad = int(np.count_nonzero(~np.isfinite(img)))
-        raise DataError(f"image_points: intensity has {bad} non-finite pixels (NaN or inf)")
-    if max(-lo, hi) > MAX_INTENSITY:
-        raise DataError(f"image_points: intensity up to {max(-lo, hi):.3g}, beyond {MAX_INTENSITY:g} "
+    if not (math.isfinite(lo) and math.isfinite(hi)) and np.isnan(np.asarray(intensity, dtype=float)).any():
+        bad = int(np.count_nonzero(np.isnan(np.asarray(intensity, dtype=float))))
+        raise DataError(f"image_points: intensity has {bad} NaN pixels")
+    if not max(-lo, hi) <= MAX_INTENSITY:
+        big = float(np.abs(np.asarray(intensity, dtype=float)).max())
+        raise DataError(f"image_points: intensity up to {big:.3g}, beyond {MAX_INTENSITY:g} "
                         "(linegraph.limits.MAX_INTENSITY)")
-    return np.ascontiguousarray(img, dtype=np.float32), ranges, bearings
+    return np.ascontiguousarray(img), ranges, bearings
 
 
-def smooth(img: np.ndarray) -> np.ndarray:
-    """3x3 median (salt-and-pepper speckle) then 3x3 Gaussian, as the thesis chain."""
+def _median3_along_range(img: np.ndarray) -> np.ndarray:
+    """3-bin median along range, ``median(a, b, c) = max(min(a, b), min(max(a, b), c))``
+    (the ends kept): removes single-pixel salt as the 3x3 median does, without mixing beams."""
+    out = img.copy()
+    a, b, c = img[:-2], img[1:-1], img[2:]
+    out[1:-1] = np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c))
+    return out
+
+
+def smooth(img: np.ndarray, across: bool = True) -> np.ndarray:
+    """3x3 median (salt-and-pepper speckle) then 3x3 Gaussian, as the thesis chain; with
+    ``across=False`` 3x1 along range only (beams too coarse to share a return)."""
     import cv2
 
-    return cv2.GaussianBlur(cv2.medianBlur(img, 3), (3, 3), 0)
+    if across:
+        return cv2.GaussianBlur(cv2.medianBlur(img, 3), (3, 3), 0)
+    return cv2.GaussianBlur(_median3_along_range(img), (1, 3), 0)
+
+
+def smooths_across(bearings: np.ndarray, p: "ImageChainParams") -> bool:
+    """Whether the beams are fine enough (spacing <= ``smooth_across_deg``) to smooth across."""
+    if len(bearings) < 2:
+        return False
+    spacing = abs(float(bearings[-1] - bearings[0])) / (len(bearings) - 1)
+    return bool(np.rad2deg(spacing) <= p.smooth_across_deg)
 
 
 def quantum(img: np.ndarray) -> float:
@@ -336,12 +361,15 @@ def remove_blobs(det: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: I
 
 
 def _sidelobe_floor(sm: np.ndarray, bearings: np.ndarray, p: ImageChainParams) -> np.ndarray | None:
-    """``sidelobe`` times the row's strongest pixel nearby (an offset in dB); ``None`` when off.
+    """``sidelobe`` times the row's strongest pixel nearby; ``None`` when off.
 
-    "Nearby": blocks of ``h`` beams spanning ``sidelobe_deg``, each pixel taking the maximum
-    of its block and the two neighbouring ones (a window of ``h`` to ``3h`` beams: a block
-    maximum costs one pass, a sliding maximum over ~100 beams ten).
+    "Nearby": ``nb`` blocks of about ``h`` beams (``h`` spanning ``sidelobe_deg``), each pixel
+    taking the maximum of its block and the two neighbouring ones (a window of ``h`` to ``3h``
+    beams): one ``maximum.reduceat`` pass and a nearest-neighbour resize instead of a sliding
+    maximum over ~100 beams.
     """
+    import cv2
+
     if p.sidelobe <= 0 or len(bearings) < 2:
         return None
     bins, beams = sm.shape
@@ -349,27 +377,27 @@ def _sidelobe_floor(sm: np.ndarray, bearings: np.ndarray, p: ImageChainParams) -
     h = int(round(np.deg2rad(p.sidelobe_deg) / max(dbear, 1e-12)))
     if h < 1:
         return None
-    nb = -(-beams // h)
-    pad = np.pad(sm, ((0, 0), (0, nb * h - beams)), mode="edge") if nb * h != beams else sm
-    block = pad.reshape(bins, nb, h).max(axis=2)
+    nb = max(1, beams // h)
+    block = np.maximum.reduceat(sm, -(-np.arange(nb) * beams // nb), axis=1)
     near = block.copy()
     near[:, 1:] = np.maximum(near[:, 1:], block[:, :-1])
     near[:, :-1] = np.maximum(near[:, :-1], block[:, 1:])
-    peak = np.repeat(near, h, axis=1)[:, :beams]
-    return peak + np.float32(10.0 * math.log10(p.sidelobe)) if p.scale == "db" else peak * np.float32(p.sidelobe)
+    near *= np.float32(p.sidelobe)
+    return cv2.resize(near, (beams, bins), interpolation=cv2.INTER_NEAREST)
 
 
 def detect(img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: ImageChainParams):
     """``(detections bool (bins, beams), smoothed image, ImageStats)`` before the first-region rule."""
-    sm = smooth(img)
+    if p.scale == "db":   # to power, relative to the peak (an offset in dB is a gain: no effect)
+        img = np.power(np.float32(10.0), (img - img.max(initial=0.0)) / np.float32(10.0))
+    sm = smooth(img, smooths_across(bearings, p))
     med, spread = row_statistics(sm, quantum_step=quantum(img))
     ringing, seabed = band_rows(med, spread, p.band_k)
     own = sm > (med + p.k * spread).astype(np.float32)[:, None]
     if p.detector == "adaptive":
         det = own
     else:
-        power = np.power(np.float32(10.0), img / np.float32(10.0)) if p.scale == "db" else img
-        power = power - min(0.0, float(power.min()))   # CFAR needs power >= 0
+        power = img - min(0.0, float(img.min()))   # CFAR needs power >= 0
         if p.detector == "ca_cfar":
             det = ca_cfar(power, p.train, p.guard, p.pfa)
         else:
@@ -393,11 +421,11 @@ def image_points(intensity, ranges, bearings, params: ImageChainParams = ImageCh
     whose weight is today's smoothed intensity. An image without returns gives no points.
     """
     img, ranges, bearings = checked_image(intensity, ranges, bearings)
+    if img.size == 0:
+        return _empty()
     if params.detector == "thesis":
         return extract_points(img.T, bearings, ranges, params.thesis_threshold, params.min_range,
                               min_region_bins=params.min_region_bins, max_region=params.max_region)
-    if img.size == 0:
-        return _empty()
     import cv2
 
     det, sm, stats = detect(img, ranges, bearings, params)

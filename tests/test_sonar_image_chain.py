@@ -1,0 +1,178 @@
+"""The adaptive sonar-image chain and its CFAR options on simulated MB2250 frames with real
+images' artefacts (speckle, falling gain, seabed, ringing, fish, side lobes), at several
+intensity scales, and on bad input."""
+
+import numpy as np
+import pytest
+
+from linegraph.bench.arenas import load_arena
+from linegraph.errors import ConfigError, DataError
+from linegraph.frontend.simulate_artefacts import Artefacts, sonar_frame, to_scale
+from linegraph.frontend.sonar_image import (ImageChainParams, ca_cfar, ca_cfar_alpha, image_points, image_stats,
+                                            os_cfar, os_cfar_alpha)
+
+
+@pytest.fixture(scope="module")
+def arena():
+    return load_arena("extraction_arena_1")
+
+
+def frame(arena, seed=0, pose=0, **art):
+    segments, poses = arena
+    return sonar_frame(segments, poses[pose], np.random.default_rng(seed), 512, art=Artefacts(**art))
+
+
+def scores(fr, pts):
+    """(share of true wall beams with their point within 2 bins of the hit, false points)."""
+    im = fr.image
+    amp = 0.65 - 0.01 * np.rad2deg(np.nan_to_num(im.incidence, nan=90.0))
+    true = (im.hit_segment >= 0) & (amp > 0.02)
+    hit_bin = np.round((np.nan_to_num(im.hit_range, nan=-1e9) - fr.ranges[0]) / 0.01)
+    beam, k = pts.beam[pts.peak], pts.bin[pts.peak]
+    near = np.abs(k - hit_bin[beam]) <= 2
+    got = np.zeros(len(true), dtype=bool)
+    got[beam[near]] = True
+    return (true & got).sum() / true.sum(), int((~near).sum())
+
+
+@pytest.mark.parametrize("scale", ["x1", "x255", "x65535", "dB"])
+def test_adaptive_chain_finds_wall_points_at_every_scale(arena, scale):
+    fr = frame(arena, seed=1)
+    p = ImageChainParams(scale="db" if scale == "dB" else "linear")
+    pts = image_points(to_scale(fr.intensity, scale), fr.ranges, fr.bearings, p)
+    share, false = scores(fr, pts)
+    assert share >= 0.90
+    assert false <= 15          # of 512 beams
+
+
+def test_thesis_chain_fails_off_its_scale(arena):
+    """The fixed 0.01 threshold assumes a 0..1 image: 8-bit counts put noise above it everywhere."""
+    fr = frame(arena, seed=1)
+    p = ImageChainParams(detector="thesis", min_range=0.3)
+    share, _ = scores(fr, image_points(to_scale(fr.intensity, "x255"), fr.ranges, fr.bearings, p))
+    assert share < 0.1
+
+
+def test_same_points_at_every_gain(arena):
+    fr = frame(arena, seed=2)
+    ref = image_points(fr.intensity, fr.ranges, fr.bearings)
+    for c in (255.0, 65535.0, 1e-3):
+        pts = image_points(fr.intensity * c, fr.ranges, fr.bearings)
+        np.testing.assert_array_equal(pts.beam, ref.beam)
+        np.testing.assert_array_equal(pts.bin, ref.bin)
+        np.testing.assert_allclose(pts.intensity, ref.intensity * c, rtol=1e-4, atol=1e-6 * c)
+    db = to_scale(fr.intensity, "dB")
+    p = ImageChainParams(scale="db")
+    a, b = image_points(db, fr.ranges, fr.bearings, p), image_points(db + 40.0, fr.ranges, fr.bearings, p)
+    np.testing.assert_array_equal(a.bin, b.bin)
+
+
+def test_ringing_rows_and_seabed_band_are_found_and_give_no_points(arena):
+    fr = frame(arena, seed=3, seabed_level=0.05)
+    st = image_stats(fr.intensity, fr.ranges, fr.bearings)
+    pts = image_points(fr.intensity, fr.ranges, fr.bearings)
+    assert st.ringing[fr.ringing].all() and st.ringing.sum() <= fr.ringing.sum() + 5
+    assert st.seabed[fr.seabed].mean() >= 0.7
+    near_band = np.convolve(fr.seabed, np.ones(11), mode="same") > 0    # the band +- 5 bins (smoothing, 4-bin bands)
+    assert not st.seabed[~near_band].any()
+    band = fr.ringing | fr.seabed
+    hit_bin = np.round((np.nan_to_num(fr.image.hit_range, nan=-1e9) - fr.ranges[0]) / 0.01)
+    stray = band[pts.bin] & (np.abs(pts.bin - hit_bin[pts.beam]) > 10)    # band points that are no wall
+    assert stray.sum() <= 10
+    thesis = image_points(fr.intensity, fr.ranges, fr.bearings, ImageChainParams(detector="thesis"))
+    assert (fr.ringing[thesis.bin]).sum() > 100     # the fixed threshold takes the ringing as returns
+
+
+def test_fish_in_front_of_a_wall_is_removed():
+    rng = np.random.default_rng(4)
+    ranges = (np.arange(600) + 0.5) * 0.01
+    bearings = np.linspace(-0.8, 0.8, 512)
+    img = rng.standard_exponential((600, 512)) * 1e-3
+    wall = np.round((3.2 / np.cos(bearings) - 0.005) / 0.01).astype(int)   # a straight wall 3.2 m ahead
+    rows = wall[None, :] + np.arange(-3, 4)[:, None]
+    img[rows, np.arange(512)[None, :]] += 0.2 * np.exp(-((np.arange(-3, 4) / 2.0) ** 2))[:, None]
+    R, B = np.meshgrid(ranges, bearings, indexing="ij")
+    fish = ((R - 2.5) / 0.12) ** 2 + (R * (B - 0.1) / 0.1) ** 2 <= 1.0   # 0.24 m deep, 0.2 m across
+    img[fish] += 0.1
+    pts = image_points(img, ranges, bearings)
+    a = pts.peak
+    in_fish = fish.any(axis=0)
+    assert in_fish.sum() >= 10
+    assert np.all(np.abs(pts.bin[a] - wall[pts.beam[a]]) <= 2)          # no point on the fish, the wall behind it kept
+    assert np.isin(np.flatnonzero(in_fish), pts.beam[a]).all()
+
+
+def test_side_lobes_along_a_strong_walls_row_give_no_points():
+    rng = np.random.default_rng(5)
+    ranges = (np.arange(500) + 0.5) * 0.01
+    bearings = np.linspace(-0.8, 0.8, 512)
+    img = rng.standard_exponential((500, 512)) * 1e-3
+    profile = np.exp(-((np.arange(-3, 4) / 2.0) ** 2))[:, None]
+    img[297:304, 250:262] += 1.0 * profile                # a strong wall piece at 3 m
+    img[297:304, 205:250] += 0.02 * profile               # its side lobes (2 %) along its row, 8 deg
+    pts = image_points(img, ranges, bearings)
+    assert not np.isin(np.arange(205, 245), pts.beam).any()
+    assert np.isin(np.arange(251, 261), pts.beam).all()
+
+
+@pytest.mark.parametrize("detector", ["ca_cfar", "os_cfar"])
+def test_cfar_false_alarm_rate_on_exponential_noise(detector):
+    pfa = 1e-3
+    noise = np.random.default_rng(6).standard_exponential((1000, 512)).astype(np.float32)
+    det = ca_cfar(noise, 16, 4, pfa) if detector == "ca_cfar" else os_cfar(noise, 16, 4, pfa, 0.75, 4)
+    rate = det.mean()
+    assert pfa / 2 <= rate <= 2 * pfa
+
+
+def test_cfar_alphas():
+    assert ca_cfar_alpha(32, 1e-4) == pytest.approx(32 * (1e-4 ** (-1 / 32) - 1))
+    a = os_cfar_alpha(32, 24, 1e-4)
+    i = np.arange(24)
+    assert np.prod((32 - i) / (32 - i + a)) == pytest.approx(1e-4, rel=1e-6)
+
+
+@pytest.mark.parametrize("detector", ["ca_cfar", "os_cfar"])
+def test_cfar_detects_a_wall_in_exponential_noise(detector):
+    rng = np.random.default_rng(7)
+    ranges = (np.arange(800) + 0.5) * 0.01
+    bearings = np.linspace(-0.8, 0.8, 256)
+    hit = (400 + 100 * np.sin(np.linspace(0, 3, 256))).astype(int)   # a curved wall, 3-5 m
+    img = rng.standard_exponential((800, 256))
+    rows = hit[None, :] + np.arange(-3, 4)[:, None]
+    img[rows, np.arange(256)[None, :]] += 40.0 * np.exp(-((np.arange(-3, 4) / 2.0) ** 2))[:, None]
+    pts = image_points(img, ranges, bearings, ImageChainParams(detector=detector))
+    a = pts.peak
+    near = np.abs(pts.bin[a] - hit[pts.beam[a]]) <= 2
+    assert near.sum() >= 0.9 * 256 and (~near).sum() <= 5
+
+
+@pytest.mark.parametrize("bad, match", [
+    (dict(intensity=np.zeros((10, 4))), "shape"),
+    (dict(intensity=np.where(np.eye(20, 8) > 0, np.nan, 0.0)), "NaN"),
+    (dict(ranges=np.r_[1.0, 0.5, np.arange(2, 20)]), "increase"),
+    (dict(ranges=np.arange(20.0)), "increase"),
+    (dict(bearings=np.r_[0.0, 0.1, 0.05, np.arange(5) + 1.0]), "monotonic"),
+    (dict(intensity=np.full((20, 8), 1e30)), "beyond"),
+])
+def test_bad_input_is_a_one_line_data_error(bad, match):
+    args = dict(intensity=np.zeros((20, 8)), ranges=np.arange(20) * 0.1 + 0.1, bearings=np.linspace(-0.5, 0.5, 8))
+    args.update(bad)
+    with pytest.raises(DataError, match=match) as e:
+        image_points(args["intensity"], args["ranges"], args["bearings"])
+    assert "\n" not in str(e.value)
+
+
+def test_bad_settings_are_config_errors():
+    with pytest.raises(ConfigError, match="detector"):
+        ImageChainParams(detector="median")
+    with pytest.raises(ConfigError, match="pfa"):
+        ImageChainParams(pfa=0.0)
+
+
+@pytest.mark.parametrize("detector", ["adaptive", "ca_cfar", "os_cfar", "thesis"])
+def test_an_image_without_returns_gives_no_points(detector):
+    ranges, bearings = np.arange(300) * 0.01 + 0.1, np.linspace(-0.7, 0.7, 64)
+    p = ImageChainParams(detector=detector)
+    assert len(image_points(np.zeros((300, 64)), ranges, bearings, p)) == 0
+    assert len(image_points(np.full((300, 64), 7.0), ranges, bearings, p)) == 0
+    assert len(image_points(np.zeros((300, 0)), ranges, np.zeros(0), p)) == 0
