@@ -21,7 +21,7 @@ settings), the others get no minimum range (the ringing mask finds the near fiel
   ``linegraph bench extraction`` counts them (its :func:`~linegraph.bench.extraction.match`);
 * **speed**: one 512-beam x 1000-bin frame, every chain and an OpenCV-only chain (medianBlur,
   GaussianBlur, a fixed threshold, the first detection per beam) timed in turn, 50 rounds,
-  median ms each, on one core (``cv2.setNumThreads(1)``, ``OMP_NUM_THREADS=1``); the ratio
+  median ms each (and the fastest round), on one core (``cv2.setNumThreads(1)``, ``OMP_NUM_THREADS=1``); the ratio
   to the OpenCV-only chain holds on a busy machine where the milliseconds do not.
 """
 
@@ -157,9 +157,11 @@ def run_speed(seed: int) -> dict:
             f()
             times[k].append(time.perf_counter() - t0)
     ms = {k: 1e3 * float(np.median(v)) for k, v in times.items()}
+    best = {k: 1e3 * float(np.min(v)) for k, v in times.items()}
     base = ms["OpenCV-only chain"]
     return {"shape": list(img.shape), "rounds": ROUNDS,
-            "rows": {k: {"ms_per_frame": v, "x_opencv": v / base, "meets_5ms": v <= TARGET_MS} for k, v in ms.items()}}
+            "rows": {k: {"ms_per_frame": v, "best_ms": best[k], "x_opencv": v / base, "meets_5ms": v <= TARGET_MS}
+                     for k, v in ms.items()}}
 
 
 def run_image(quick: bool = False, seed: int = 0) -> dict:
@@ -195,11 +197,13 @@ def format_image(res: dict) -> str:
              f"{res['config']['tolerance_bins']} bins of the hit; lines: split & merge c, found = d_h < 0.3 m", ""]
     lines += ["by intensity scale (all beam counts pooled):"] + _table(res["accuracy"], "detector, scale") + [""]
     lines += ["by beam count (all scales pooled):"] + _table(res["by_beams"], "detector, beams") + [""]
-    head = f"{'chain':<22}{'ms/frame':>9}{'x OpenCV':>9}{'<= 5 ms':>8}"
+    head = f"{'chain':<22}{'ms/frame':>9}{'best ms':>9}{'x OpenCV':>9}{'<= 5 ms':>8}"
     lines += [f"speed: {sp['shape'][1]} beams x {sp['shape'][0]} bins, one core, median of {sp['rounds']} "
-              "interleaved rounds; x OpenCV = ms / the OpenCV-only chain's ms", head, "-" * len(head)]
+              "interleaved rounds (best: the fastest round, the least disturbed by other jobs); x OpenCV = "
+              "ms / the OpenCV-only chain's ms; <= 5 ms judged on the median", head, "-" * len(head)]
     for k, r in sp["rows"].items():
-        lines.append(f"{k:<22}{r['ms_per_frame']:>9.2f}{r['x_opencv']:>9.2f}{'yes' if r['meets_5ms'] else 'no':>8}")
+        lines.append(f"{k:<22}{r['ms_per_frame']:>9.2f}{r['best_ms']:>9.2f}{r['x_opencv']:>9.2f}"
+                     f"{'yes' if r['meets_5ms'] else 'no':>8}")
     return "\n".join(lines)
 
 

@@ -11,7 +11,11 @@ Modules (imported lazily; nothing heavy happens when this package is imported):
 * :mod:`.sensors` -- MB2250, P900-2250 (900 kHz, 2.25 MHz), MSIS models as data
 * :mod:`.simulate` -- 2D ray-cast polar images with artefacts, line-space simulation
 * :mod:`.simulate3d` -- the same over a 3D triangle mesh with Open3D (pan and tilt)
-* :mod:`.image` -- polar image -> points, categories a / b / c
+* :mod:`.image` -- polar image -> points, categories a / b / c (the thesis's fixed threshold)
+* :mod:`.sonar_image` -- a real sonar image (bins x beams, any scale) -> points, thresholds from
+  the image's own statistics (robust background, ringing, seabed, blobs, side lobes) or CFAR
+* :mod:`.simulate_artefacts` -- speckle, falling gain, seabed, ringing, fish, side lobes and
+  intensity scales on top of :mod:`.simulate`'s images
 * :mod:`.split_merge`, :mod:`.incremental`, :mod:`.hough` -- the three multibeam extractors
 * :mod:`.msis_hough` -- Hough on the points of a 360-deg MSIS turn (:class:`MsisHoughParams`)
 * :mod:`.fitting` -- :class:`ExtractedLine`, weighted TLS, merge, covariance

@@ -6,13 +6,16 @@ counts, linear floats or dB), ``ranges`` (m, increasing) and ``bearings`` (rad).
 assumes a full scale: every threshold comes from the image's own statistics, so scaling the
 image by any ``c > 0`` (or, for dB images, adding any offset) gives the same points.
 
+A dB image (``scale="db"``) is first turned into power relative to its peak,
+``x = 10^((I - max I) / 10)``, so every detector works on power (an offset in dB is a gain).
+
 Detectors (:attr:`ImageChainParams.detector`):
 
-* ``"adaptive"`` (default), on the 3x3 median + 3x3 Gaussian smoothed image ``s``: per range
-  row ``r`` a robust background ``m_r = median_b s[r, b]`` and spread
-  ``sigma_r = 1.4826 median_b |s[r, b] - m_r|`` (rows, because the gain varies with range),
-  and a detection where ``s > m_r + k sigma_r`` (and above ``sidelobe`` times the strongest
-  pixel of the row within ``sidelobe_deg``: the side lobes of a strong wall lie along its row);
+* ``"adaptive"`` (default), on the smoothed image ``s`` (3x3 median + 3x3 Gaussian; 3x1 along
+  range for beams coarser than ``smooth_across_deg``, which share no return): per range
+  row ``r`` a robust background ``m_r = median s`` and spread ``sigma_r = 1.4826 median |s - m_r|``
+  over the pixels of its 4-bin range band (rows, because the gain varies with range),
+  and a detection where ``s > m_r + k sigma_r``;
 * ``"ca_cfar"``: cell-averaging CFAR along range per beam on the raw power ``x``: ``N`` training
   cells (``train`` each side, beyond ``guard`` guard cells), detection where
   ``x > alpha mean(training)``, ``alpha = N (Pfa^(-1/N) - 1)`` (exponential, square-law noise);
@@ -31,6 +34,10 @@ Shared by the first three, after detection:
   standing in it stays); a band row is one whose median lies ``band_k`` noise spreads above
   the image's noise floor, a robust fit over range (the median beam is bright: a band with
   no bearing structure);
+* side lobes: a detection must also exceed ``sidelobe`` times the row's strongest pixel within
+  ``sidelobe_deg`` (for every detector: CFAR along range cannot see structure along a row);
+* quantised images (8- or 16-bit counts, found by :func:`quantum`): the spread is never below
+  the rounding noise, else a dark 8-bit image (median and MAD 0) would detect every count;
 * fish and other blobs: 8-connected components narrower across bearing than ``blob_size``
   (m) or, up to ``blob_max_width``, deeper in range per beam than ``blob_depth`` (m) are
   removed (a wall is thin in range per beam and long across bearing);
@@ -75,7 +82,8 @@ class ImageChainParams:
 
     #: "adaptive" (robust per-row background), "ca_cfar", "os_cfar", or "thesis" (fixed fraction)
     detector: str = "adaptive"
-    #: "linear" (power / intensity, any unit) or "db" (10 log10 of power): CFAR needs power
+    #: "linear" (power / intensity, any unit) or "db" (10 log10 of power, turned into power first:
+    #: CFAR's alpha holds for power, and weights in dB would flatten the intensity weighting)
     scale: str = "linear"
     #: beams closer than this (deg) are smoothed across too (they oversample a ~1-deg beam: an
     #: MB2250's 0.18 deg); coarser ones along range only (a 3x3 median across 0.7-deg beams moves
@@ -241,39 +249,37 @@ def row_statistics(sm: np.ndarray, band: int = _BAND_ROWS, quantum_step: float =
     return np.interp(rows, centre, med), np.interp(rows, centre, np.maximum(spread, floor))
 
 
-def _robust_trend(y: np.ndarray, x: np.ndarray, log: bool) -> np.ndarray:
-    """A quadratic in ``x`` fitted to ``y`` (to ``log y`` when ``log``) by least squares, three
-    rounds, each on the rows below 3 MADs above the previous fit (one-sided: band rows only
-    ever lie above the floor): the noise floor's smooth change with range."""
-    v = np.log(y) if log else y
+def _robust_trends(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Quadratics in ``x`` fitted to each column of ``y`` by least squares, twice: the second
+    time on the rows no column puts 3 MADs above its first fit (one-sided: band rows only ever
+    lie above the floor). The noise floor's smooth change with range."""
     A = np.stack([np.ones_like(x), x, x * x], axis=1)
-    keep = np.ones(len(v), dtype=bool)
-    fit = np.full(len(v), np.median(v))
-    for _ in range(3):
-        if keep.sum() < 4:
-            break
-        Ak = A[keep]
-        coef = np.linalg.solve(Ak.T @ Ak + 1e-12 * np.eye(3), Ak.T @ v[keep])
-        fit = A @ coef
-        res = v - fit
-        keep = res < 3.0 * (_MAD * np.median(np.abs(res[keep])) + 1e-12)
-    return np.exp(fit) if log else fit
+    coef = np.linalg.lstsq(A, y, rcond=None)[0]
+    res = y - A @ coef
+    mad = _MAD * np.median(np.abs(res), axis=0) + 1e-12
+    keep = np.all(res < 3.0 * mad, axis=1)
+    if keep.sum() >= 4:
+        coef = np.linalg.lstsq(A[keep], y[keep], rcond=None)[0]
+    return A @ coef
 
 
 def band_rows(med: np.ndarray, spread: np.ndarray, band_k: float) -> tuple[np.ndarray, np.ndarray]:
     """``(ringing, seabed)`` bool per row. A band row has ``m_r - L_r > band_k S_r``, ``L`` and
-    ``S`` the robust trends of ``m`` and ``sigma`` over range (:func:`_robust_trend`, fitted on
-    every band's centre row; in log for positive values: a gain falling exponentially with
-    range is a straight line there). Ringing is the leading run of band rows from the first
-    bin, the seabed every later band row."""
+    ``S`` the robust trends of ``m`` and ``sigma`` over range (:func:`_robust_trends`, on every
+    band's centre row, in log where positive: a gain falling exponentially with range is a
+    straight line there). Ringing is the leading run of band rows from the first bin, the
+    seabed every later band row."""
     n = len(med)
     if n < 8:
         z = np.zeros(n, dtype=bool)
         return z, z
     x = np.linspace(0.0, 1.0, n)
     sub = slice(_BAND_ROWS // 2, None, _BAND_ROWS)
-    level = np.interp(x, x[sub], _robust_trend(med[sub], x[sub], log=bool(med.min() > 0)))
-    noise = np.interp(x, x[sub], _robust_trend(spread[sub], x[sub], log=True))
+    log_level = bool(med.min() > 0)
+    y = np.stack([np.log(med[sub]) if log_level else med[sub], np.log(spread[sub])], axis=1)
+    fit = _robust_trends(y, x[sub])
+    level = np.interp(x, x[sub], np.exp(fit[:, 0]) if log_level else fit[:, 0])
+    noise = np.interp(x, x[sub], np.exp(fit[:, 1]))
     band = (med - level) > band_k * noise
     lead = int(np.argmin(band)) if not band.all() else n   # first non-band row
     ringing = np.zeros(n, dtype=bool)
@@ -313,8 +319,9 @@ def ca_cfar(power: np.ndarray, train: int, guard: int, pfa: float) -> np.ndarray
     """Cell-averaging CFAR along range (axis 0): ``x > alpha (sum_window - sum_guard) / N``."""
     n = 2 * train
     total = _box_along_range(power, train + guard)
-    inner = _box_along_range(power, guard)
-    return power * n > ca_cfar_alpha(n, pfa) * (total - inner)
+    total -= _box_along_range(power, guard)
+    total *= np.float32(ca_cfar_alpha(n, pfa) / n)
+    return power > total
 
 
 def os_cfar(power: np.ndarray, train: int, guard: int, pfa: float, rank: float, stride: int = 1) -> np.ndarray:
@@ -393,19 +400,21 @@ def detect(img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: ImageCh
     sm = smooth(img, smooths_across(bearings, p))
     med, spread = row_statistics(sm, quantum_step=quantum(img))
     ringing, seabed = band_rows(med, spread, p.band_k)
-    own = sm > (med + p.k * spread).astype(np.float32)[:, None]
-    if p.detector == "adaptive":
-        det = own
+    row_threshold = (med + p.k * spread).astype(np.float32)
+    floor = _sidelobe_floor(sm, bearings, p)
+    if p.detector == "adaptive":   # one comparison against the larger of the two thresholds
+        det = sm > (row_threshold[:, None] if floor is None else np.maximum(floor, row_threshold[:, None]))
     else:
-        power = img - min(0.0, float(img.min()))   # CFAR needs power >= 0
+        lo = float(img.min())
+        power = img - np.float32(lo) if lo < 0 else img   # CFAR needs power >= 0
         if p.detector == "ca_cfar":
             det = ca_cfar(power, p.train, p.guard, p.pfa)
         else:
             det = os_cfar(power, p.train, p.guard, p.pfa, p.os_rank, p.os_stride)
-        det[seabed] &= own[seabed]
-    floor = _sidelobe_floor(sm, bearings, p)
-    if floor is not None:
-        det &= sm > floor
+        if seabed.any():
+            det[seabed] &= sm[seabed] > row_threshold[seabed, None]
+        if floor is not None:
+            det &= sm > floor
     det[ringing] = False
     det[: int(np.searchsorted(ranges, p.min_range))] = False
     det = remove_blobs(det, ranges, bearings, p)
