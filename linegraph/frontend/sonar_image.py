@@ -68,8 +68,9 @@ _BAND_ROWS = 4         # rows of one range band for its median and MAD (4 cm at 
 _STAT_SAMPLES = 128    # pixels sampled per band (a 1000 x 512 frame: 0.2 ms)
 
 
-_RANGES = {"k": (0.0, 1e3), "smooth_across_deg": (0.0, 360.0), "pfa": (1e-12, 0.5), "train": (1, 1e4), "guard": (0, 1e4), "os_rank": (0.0, 1.0),
-           "os_stride": (1, 1e4), "band_k": (0.0, 1e6), "sidelobe": (0.0, 1.0), "sidelobe_deg": (0.0, 360.0),
+#: bounds of ImageChainParams' numbers (a wrong unit or a typo, beyond them)
+_RANGES = {"k": (0.0, 1e3), "smooth_across_deg": (0.0, 360.0), "pfa": (1e-12, 0.5), "train": (1, 1e4),
+           "guard": (0, 1e4), "os_rank": (0.0, 1.0), "os_stride": (1, 1e4), "band_k": (0.0, 1e6), "sidelobe": (0.0, 1.0), "sidelobe_deg": (0.0, 360.0),
            "blob_size": (0.0, MAX_RANGE), "blob_max_width": (0.0, MAX_RANGE), "blob_depth": (0.0, MAX_RANGE),
            "min_region_bins": (0, 1e9), "max_region": (0.0, MAX_RANGE), "min_range": (0.0, MAX_RANGE),
            "thesis_threshold": (-MAX_INTENSITY, MAX_INTENSITY)}
