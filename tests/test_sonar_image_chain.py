@@ -176,3 +176,17 @@ def test_an_image_without_returns_gives_no_points(detector):
     assert len(image_points(np.zeros((300, 64)), ranges, bearings, p)) == 0
     assert len(image_points(np.full((300, 64), 7.0), ranges, bearings, p)) == 0
     assert len(image_points(np.zeros((300, 0)), ranges, np.zeros(0), p)) == 0
+
+
+@pytest.mark.parametrize("n_beams", [1, 4, 16])
+@pytest.mark.parametrize("detector", ["adaptive", "ca_cfar"])
+def test_a_wall_filling_a_narrow_fan_is_no_seabed_band(n_beams, detector):
+    """With few beams a wall fills whole rows: it must not pass for a band bright across the fan."""
+    rng = np.random.default_rng(8)
+    ranges = (np.arange(1000) + 0.5) * 0.01
+    img = rng.standard_exponential((1000, n_beams)) * 1e-3
+    img[495:506] += 0.2 * np.exp(-((np.arange(-5, 6) / 2.5) ** 2))[:, None]
+    bearings = np.linspace(-0.1, 0.1, n_beams) if n_beams > 1 else np.zeros(1)
+    pts = image_points(img, ranges, bearings, ImageChainParams(detector=detector))
+    np.testing.assert_array_equal(pts.beam[pts.peak], np.arange(n_beams))
+    assert np.all(np.abs(pts.bin[pts.peak] - 500) <= 2)

@@ -66,11 +66,13 @@ SCALES = ("linear", "db")
 _MAD = 1.4826          # Gaussian consistency of the median absolute deviation
 _BAND_ROWS = 4         # rows of one range band for its median and MAD (4 cm at 1 cm bins)
 _STAT_SAMPLES = 128    # pixels sampled per band (a 1000 x 512 frame: 0.2 ms)
+_BAND_PIXELS = 1024    # pixels of a band at least (16 beams: 64 rows, over 4 times a wall's return)
 
 
 #: bounds of ImageChainParams' numbers (a wrong unit or a typo, beyond them)
 _RANGES = {"k": (0.0, 1e3), "smooth_across_deg": (0.0, 360.0), "pfa": (1e-12, 0.5), "train": (1, 1e4),
-           "guard": (0, 1e4), "os_rank": (0.0, 1.0), "os_stride": (1, 1e4), "band_k": (0.0, 1e6), "sidelobe": (0.0, 1.0), "sidelobe_deg": (0.0, 360.0),
+           "guard": (0, 1e4), "os_rank": (0.0, 1.0), "os_stride": (1, 1e4), "band_k": (0.0, 1e6),
+           "seabed_min_width": (0.0, MAX_RANGE), "sidelobe": (0.0, 1.0), "sidelobe_deg": (0.0, 360.0),
            "blob_size": (0.0, MAX_RANGE), "blob_max_width": (0.0, MAX_RANGE), "blob_depth": (0.0, MAX_RANGE),
            "min_region_bins": (0, 1e9), "max_region": (0.0, MAX_RANGE), "min_range": (0.0, MAX_RANGE),
            "thesis_threshold": (-MAX_INTENSITY, MAX_INTENSITY)}
@@ -90,9 +92,10 @@ class ImageChainParams:
     #: MB2250's 0.18 deg); coarser ones along range only (a 3x3 median across 0.7-deg beams moves
     #: an oblique wall's peak by several bins: its range changes r tan(beta) dtheta per beam)
     smooth_across_deg: float = 0.25
-    #: detection at background + k spreads. The smoothed noise is near-Gaussian with a heavier
-    #: right tail; a 512 x 1000 frame has 5e5 pixels, so a Gaussian 1e-6 per pixel (k = 4.75)
-    #: is under one false pixel a frame; 6 leaves room for the tail (measured: bench image)
+    #: detection at background + k spreads. Gaussian noise would give 1e-6 a pixel at k = 4.75
+    #: (under one false pixel in a 512 x 1000 frame), but smoothed exponential noise has a heavier
+    #: tail: measured on it, 8e-4 at 4.75 and 1e-4 at 6 (~50 pixels a frame, single pixels and
+    #: pairs the blob filter and the 2-bin region rule remove)
     k: float = 6.0
     #: CFAR false-alarm probability per cell: 5e5 cells give ~50 raw crossings a frame, nearly
     #: all single cells the blob filter removes
@@ -108,6 +111,9 @@ class ImageChainParams:
     os_stride: int = 4
     #: a row is a band row (ringing, seabed) when its median is this many spreads above the floor
     band_k: float = 4.0
+    #: band rows past the ringing are a seabed only in runs at least this long (m): a wall across
+    #: a narrow fan is also bright in most beams, but its return is ~10 cm deep
+    seabed_min_width: float = 0.3
     #: side lobes: a pixel must exceed this fraction of the row's strongest pixel nearby
     #: (a uniform array's first side lobe is -13 dB in amplitude, -26 dB = 0.0025 in power;
     #: 0.03 leaves 11 dB for the near lobes of shaded arrays)
@@ -219,9 +225,11 @@ def quantum(img: np.ndarray) -> float:
     return 1.0 if sample.size and np.array_equal(sample, np.round(sample)) else 0.0
 
 
-def row_statistics(sm: np.ndarray, band: int = _BAND_ROWS, quantum_step: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def row_statistics(sm: np.ndarray, band: int = _BAND_ROWS,
+                   quantum_step: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Per row: ``m_r = median s``, ``sigma_r = 1.4826 median |s - m_r|`` over the pixels of
-    the row's range band (``band`` rows, at most 128 evenly strided samples: the median of 128
+    the row's range band (``band`` rows, more when ``band x beams < 1024``: with few beams a wall
+    may fill whole rows, and must stay under half its band; at most 128 evenly strided samples: the median of 128
     is within ~0.1 sigma of the band's), interpolated between band centres.
 
     The spread is never below the rounding noise
@@ -230,7 +238,7 @@ def row_statistics(sm: np.ndarray, band: int = _BAND_ROWS, quantum_step: float =
     image's largest magnitude, so thresholds stay above the background.
     """
     bins, beams = sm.shape
-    band = max(1, min(band, bins))
+    band = max(1, min(max(band, -(-_BAND_PIXELS // max(beams, 1))), bins))   # few beams: taller bands
     step = max(1, (beams * band) // _STAT_SAMPLES)
     nb = bins // band
     head = sm[: nb * band, ::step].reshape(nb, -1) if nb else np.zeros((0, 1), np.float32)
@@ -264,12 +272,14 @@ def _robust_trends(y: np.ndarray, x: np.ndarray) -> np.ndarray:
     return A @ coef
 
 
-def band_rows(med: np.ndarray, spread: np.ndarray, band_k: float) -> tuple[np.ndarray, np.ndarray]:
+def band_rows(med: np.ndarray, spread: np.ndarray, band_k: float,
+              min_rows: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """``(ringing, seabed)`` bool per row. A band row has ``m_r - L_r > band_k S_r``, ``L`` and
     ``S`` the robust trends of ``m`` and ``sigma`` over range (:func:`_robust_trends`, on every
     band's centre row, in log where positive: a gain falling exponentially with range is a
     straight line there). Ringing is the leading run of band rows from the first bin, the
-    seabed every later band row."""
+    seabed every later run of at least ``min_rows`` band rows (a shorter one is a wall across
+    a narrow fan: its return is ~10 cm, a seabed band metres)."""
     n = len(med)
     if n < 8:
         z = np.zeros(n, dtype=bool)
@@ -285,7 +295,13 @@ def band_rows(med: np.ndarray, spread: np.ndarray, band_k: float) -> tuple[np.nd
     lead = int(np.argmin(band)) if not band.all() else n   # first non-band row
     ringing = np.zeros(n, dtype=bool)
     ringing[:lead] = True
-    return ringing, band & ~ringing
+    seabed = band & ~ringing
+    if min_rows > 1 and seabed.any():
+        edges = np.flatnonzero(np.diff(np.r_[0, seabed.astype(np.int8), 0]))
+        starts, stops = edges[::2], edges[1::2]
+        for a, b in zip(starts[stops - starts < min_rows], stops[stops - starts < min_rows]):
+            seabed[a:b] = False     # a loop over short runs (a few a frame), not over rows
+    return ringing, seabed
 
 
 def _box_along_range(x: np.ndarray, half: int) -> np.ndarray:
@@ -400,7 +416,8 @@ def detect(img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: ImageCh
         img = np.power(np.float32(10.0), (img - img.max(initial=0.0)) / np.float32(10.0))
     sm = smooth(img, smooths_across(bearings, p))
     med, spread = row_statistics(sm, quantum_step=quantum(img))
-    ringing, seabed = band_rows(med, spread, p.band_k)
+    dr = float(ranges[-1] - ranges[0]) / max(len(ranges) - 1, 1)
+    ringing, seabed = band_rows(med, spread, p.band_k, int(np.ceil(p.seabed_min_width / max(dr, 1e-12))))
     row_threshold = (med + p.k * spread).astype(np.float32)
     floor = _sidelobe_floor(sm, bearings, p)
     if p.detector == "adaptive":   # one comparison against the larger of the two thresholds
