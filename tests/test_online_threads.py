@@ -187,7 +187,7 @@ def test_a_sample_of_the_wrong_type_is_a_one_line_error_naming_role_and_type(run
     slam = _slam(run_config)
     with pytest.raises(DataError, match="a velocity sample must be a BodyVelocity, got ImuSample"):
         slam.add_sample("velocity", ImuSample(0.0, 0.1, None, None, None))
-    with pytest.raises(DataError, match="a sonar sample must be a SonarFrame or SonarPing or SonarPoints, got dict"):
+    with pytest.raises(DataError, match="a sonar sample must be a SonarFrame or SonarImage or SonarPing or SonarPoints, got dict"):
         slam.add_sample("sonar", {"t": 0.0})
     with pytest.raises(DataError, match="a ground_truth sample must be a TruthSample, got PanSample"):
         slam.add_sample("ground_truth", PanSample(0.0, 0.0))

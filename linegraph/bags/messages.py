@@ -159,6 +159,10 @@ class SonarPing:
     ranges: np.ndarray
     intensities: Optional[np.ndarray] = None
     range_max: float = float("inf")
+    #: the ping came from a sonar image message: every bin of the beam, in the sensor's own
+    #: intensity scale, with its artefacts (ringing, seabed, speckle), so its returns are found
+    #: by the image chain over the sector, not by a fixed fraction of the ping's strongest bin
+    image: bool = False
 
     def __post_init__(self) -> None:
         _finite("SonarPing", self.t, self.bearing, self.ranges, self.intensities)
@@ -591,7 +595,7 @@ class SonarImageConverter:
         intensity, ranges, bearings = self.arrays(msg)
         self._check_geometry(ranges, bearings)
         if bearings.size == 1:  # a scanning sonar's ping: gathered into sectors as LaserScan pings are
-            return SonarPing(t, wrap_angle(float(bearings[0])), ranges, intensity[:, 0], float(ranges[-1]))
+            return SonarPing(t, wrap_angle(float(bearings[0])), ranges, intensity[:, 0], float(ranges[-1]), image=True)
         return SonarImage(t, intensity, ranges, bearings)
 
 

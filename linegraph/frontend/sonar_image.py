@@ -59,7 +59,7 @@ import numpy as np
 from linegraph.errors import ConfigError, DataError
 from linegraph.frontend.image import ScanPoints, extract_points, first_region_mask
 from linegraph.frontend.fitting import check_param
-from linegraph.limits import MAX_ANGLE, MAX_INTENSITY, MAX_RANGE
+from linegraph.limits import MAX_ANGLE, MAX_INTENSITY, MAX_RANGE, check_fields
 
 DETECTORS = ("adaptive", "ca_cfar", "os_cfar", "thesis")
 SCALES = ("linear", "db")
@@ -138,6 +138,7 @@ class ImageChainParams:
     thesis_threshold: float = 0.01
 
     def __post_init__(self) -> None:
+        check_fields(self, "image_chain", {})  # every float finite, named by its key in a config file
         if self.detector not in DETECTORS:
             raise ConfigError(f"ImageChainParams: detector {self.detector!r} is not one of {DETECTORS}")
         if self.scale not in SCALES:

@@ -15,6 +15,7 @@ from typing import Optional
 import numpy as np
 
 from linegraph.bags.images import SonarImageGeometry
+from linegraph.frontend.sonar_image import ImageChainParams
 from linegraph.errors import ConfigError
 from linegraph.frontend import MULTIBEAM_METHODS
 from linegraph.frontend.msis_hough import MsisHoughParams
@@ -89,6 +90,10 @@ class SonarConfig:
     #: (field of view, range), and the layout / azimuth sign / frame of a driver that differs
     #: from ProjectedSonarImage's definition (linegraph.bags.images.SonarImageGeometry)
     image: SonarImageGeometry = field(default_factory=SonarImageGeometry)
+    #: how a sonar image becomes points ([sonar.image_chain]): by default thresholds from the
+    #: image's own statistics (noise floor per range, ringing, seabed band, blobs, side lobes),
+    #: since a driver's intensity scale and gain are not known (linegraph.frontend.sonar_image)
+    image_chain: ImageChainParams = field(default_factory=ImageChainParams)
 
     def __post_init__(self) -> None:
         check_choice("sonar", "method", self.method, MULTIBEAM_METHODS)

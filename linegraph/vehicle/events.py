@@ -29,7 +29,7 @@ import math
 import warnings
 from typing import Optional, Sequence
 
-from linegraph.bags.messages import (BodyVelocity, ImuSample, PanSample, Sample, SonarFrame, SonarPing,
+from linegraph.bags.messages import (BodyVelocity, ImuSample, PanSample, Sample, SonarFrame, SonarImage, SonarPing,
                                      SonarPoints, TruthSample)
 from linegraph.errors import CoverageWarning, DataError
 from linegraph.limits import MAX_STREAM_LAG, MAX_WAITING_SAMPLES
@@ -45,7 +45,7 @@ _PRIORITY = {"imu": 0, "velocity": 1, "pan": 2, "sonar": 3}
 #: the sample types each role takes (ground truth never becomes an event, but is checked alike)
 SAMPLE_TYPES: dict[str, tuple[type, ...]] = {
     "imu": (ImuSample,), "velocity": (BodyVelocity,), "pan": (PanSample,),
-    "sonar": (SonarFrame, SonarPing, SonarPoints), "ground_truth": (TruthSample,)}
+    "sonar": (SonarFrame, SonarImage, SonarPing, SonarPoints), "ground_truth": (TruthSample,)}
 
 
 class LateSampleWarning(UserWarning):
@@ -210,7 +210,9 @@ class VehicleEvents:
             return self.sonar.ping(s)
         if isinstance(s, SonarPoints):
             return self.sonar.points(s)
-        raise DataError(f"a sonar sample must be a frame, a ping or points, got {type(s).__name__}")
+        if isinstance(s, SonarImage):
+            return self.sonar.image(s)
+        raise DataError(f"a sonar sample must be a frame, an image, a ping or points, got {type(s).__name__}")
 
     @property
     def initial_yaw(self) -> float:

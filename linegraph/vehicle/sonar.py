@@ -28,15 +28,16 @@ from __future__ import annotations
 import math
 import warnings
 from collections import deque
-from dataclasses import asdict, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Callable, Optional
 
 import numpy as np
 
-from linegraph.bags.messages import SonarFrame, SonarPing, SonarPoints
+from linegraph.bags.messages import SonarFrame, SonarImage, SonarPing, SonarPoints
 from linegraph.frontend import extract_lines
 from linegraph.frontend.msis_hough import MsisHoughParams
 from linegraph.frontend.scan import frame_thresholds, frame_to_scan
+from linegraph.frontend.sonar_image import image_points
 from linegraph.geometry import compensate, compose, transform_points, wrap_angle
 from linegraph.limits import MAX_SECTOR_PINGS, STALLED_SECTORS
 from linegraph.stream import LineObservation, LineScan
@@ -56,6 +57,17 @@ class StalledHeadWarning(UserWarning):
     """MSIS pings keep arriving but the head does not turn: no keyframe is made from them."""
 
 
+@dataclass(frozen=True)
+class _RawPing:
+    """An image ping waiting for its sector: its bearing, bins, intensities and the mounting
+    (with the pan) at its time; its returns are found when the sector closes."""
+
+    bearing: float
+    ranges: np.ndarray
+    intensities: np.ndarray
+    mount: tuple[float, float, float]
+
+
 class SonarFrontend:
     """Sonar samples in, keyframes out (module docstring); ``pose_at(t)`` gives dead-reckoned
     poses; ``name`` (the sonar topic) is what the stalled-head warning names."""
@@ -70,7 +82,8 @@ class SonarFrontend:
         self.pings_dropped = 0  # pings dropped unused while the head stalled
         self.thresholds: list = []  # FrameThresholds of the frames used
         self._last_frame = -np.inf
-        self._pings: deque[tuple[float, np.ndarray, float]] = deque()  # (t, (k, 2) points in V, head step)
+        # (t, (k, 2) points in V or an image ping to find them in, head step)
+        self._pings: deque[tuple[float, object, float]] = deque()
         self._cap: Optional[int] = None  # pings a sector may hold, once the head's step is measured
         self._turned = 0.0
         self._last_bearing: Optional[float] = None
@@ -100,6 +113,25 @@ class SonarFrontend:
         scan = frame_to_scan(s.t, s.bearings, s.ranges, s.intensities, self._mount(), self.cfg.method, **params)
         return self._count(len(s.ranges), scan)
 
+    def image(self, s: SonarImage) -> Optional[LineScan]:
+        """One polar sonar image as a keyframe (at most one per ``keyframe_interval``): the
+        image chain's first-return points (``sonar.image_chain``), weighted by their intensity
+        above the background, then as a multibeam frame whose thresholds come from its beams'
+        strongest points."""
+        if s.t - self._last_frame < self.cfg.keyframe_interval:
+            return None
+        self._last_frame = s.t
+        pts = image_points(s.intensity, s.ranges, s.bearings, self.cfg.image_chain)
+        bearings, ranges, weights = pts.category("c")
+        params: dict = {"max_range": float(s.ranges[-1])}
+        if self.cfg.auto_thresholds and self.cfg.method == "split_merge" and len(pts):
+            peak_b, peak_r, _ = pts.category("a")
+            th = frame_thresholds(peak_b, peak_r)
+            self.thresholds.append(th)
+            params.update(th.params())
+        scan = frame_to_scan(s.t, bearings, ranges, weights, self._mount(), self.cfg.method, **params)
+        return self._count(int(len(pts.peak)), scan)
+
     def _ping_points(self, s: SonarPing) -> np.ndarray:
         """The ping's returns in V at its own time, (k, 2)."""
         r = np.asarray(s.ranges, float)
@@ -124,7 +156,8 @@ class SonarFrontend:
         if np.isnan(self._bin) and s.intensities is not None and len(s.ranges) > 1:
             self._bin = float(np.median(np.diff(np.sort(s.ranges))))
         self._range_max = min(self._range_max, float(s.range_max))
-        self._pings.append((s.t, self._ping_points(s), step))
+        entry = _RawPing(s.bearing, s.ranges, s.intensities, self._mount()) if s.image else self._ping_points(s)
+        self._pings.append((s.t, entry, step))
         if self._turned < np.deg2rad(self.cfg.sector_deg):
             self._bound_pings()
             return None
@@ -163,7 +196,7 @@ class SonarFrontend:
             self.pings_dropped += 1
 
     def _close_sector(self) -> LineScan:
-        pings, self._pings, self._turned = self._pings, deque(), 0.0
+        pings, self._pings, self._turned = self._image_ping_points(list(self._pings)), deque(), 0.0
         t = np.concatenate([np.full(len(q), tp) for tp, q, _ in pings])
         q = np.concatenate([q for _, q, _ in pings]) if pings else np.zeros((0, 2))
         t_ref = pings[-1][0]
@@ -173,6 +206,27 @@ class SonarFrontend:
         qc = compensate(q, poses[:-1], poses[-1])
         labels = np.concatenate([np.full(len(p), i) for i, (_, p, _) in enumerate(pings)])
         return self._count(len(qc), point_lines(t_ref, qc, self.msis_params(), labels))
+
+    def _image_ping_points(self, pings: list) -> list:
+        """The sector's image pings (:class:`_RawPing`) as points in V: their beams side by side
+        are one polar image (bins x pings, the head's mean step apart), whose returns the image
+        chain finds (``sonar.image_chain``); bins closer than ``min_range`` are left out."""
+        raw = [k for k, (_, q, _) in enumerate(pings) if isinstance(q, _RawPing)]
+        if not raw:
+            return pings
+        beams = [pings[k][1] for k in raw]
+        ranges = beams[0].ranges
+        step = float(np.median(self._steps)) if self._steps else np.deg2rad(1.0)
+        img = np.column_stack([b.intensities for b in beams])
+        pts = image_points(img, ranges, np.arange(len(beams)) * max(step, 1e-6), self.cfg.image_chain)
+        keep = pts.range >= self.cfg.min_range
+        out = list(pings)
+        for i, k in enumerate(raw):
+            r = pts.range[keep & (pts.beam == i)]
+            b = beams[i]
+            q = np.column_stack([r * np.cos(b.bearing), r * np.sin(b.bearing)])
+            out[k] = (pings[k][0], transform_points(b.mount, q) if len(q) else np.zeros((0, 2)), pings[k][2])
+        return out
 
     def msis_params(self) -> MsisHoughParams:
         """The point Hough's settings for these pings: with ``auto_thresholds`` the covariance
