@@ -47,6 +47,8 @@ class HarbourBagExperimentConfig:
     backend_name: str = "isam2"
     #: topics silent over stretches of the survey, ``[[role, from_s, to_s], ...]`` (HarbourBagConfig.outages)
     outages: tuple[tuple[str, float, float], ...] = ()
+    #: beams of the simulated multibeam (real FLS heads have 256 to 1024; HarbourBagConfig.beams)
+    beams: int = 256
 
     def __post_init__(self) -> None:
         if self.laps < 1 or self.fmt not in FORMATS or not set(self.sonars) <= set(SONARS) or not self.sonars:
@@ -79,7 +81,7 @@ def run_experiment(cfg: HarbourBagExperimentConfig, out: Path) -> dict:
     atomic_write_text(toml, minimal_config_toml())
     results = {}
     for sonar in cfg.sonars:
-        bag_cfg = replace(HarbourBagConfig(), laps=cfg.laps, sonar=sonar, seed=cfg.seed,
+        bag_cfg = replace(HarbourBagConfig(), laps=cfg.laps, sonar=sonar, seed=cfg.seed, beams=cfg.beams,
                           outages=tuple(tuple(o) for o in cfg.outages))
         target = out / (f"{sonar}.bag" if cfg.fmt == "ros1" else sonar)
         _remove(target)  # a previous run's bag: the writer never overwrites
