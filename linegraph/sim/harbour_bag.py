@@ -81,10 +81,11 @@ class HarbourBagConfig:
     compass_noise_deg: float = 0.3
     compass_claimed_deg: float = 1.0
     truth_rate: float = 10.0
-    #: image sonars: range bins of an FLS frame (1000 bins to 30 m: 3-cm bins, as an MB2250)
-    image_bins: int = 1000
-    #: image sonars: frames per second of the FLS (the lead's keyframes take one a second)
-    image_rate: float = 2.0
+    #: image sonars: range bins of an FLS frame (500 to 30 m: 6-cm bins, about the range
+    #: resolution of a 30-m FLS; the bag grows with them, 60 MB a lap at 256 beams)
+    image_bins: int = 500
+    #: image sonars: frames per second of the FLS (the vehicle config's keyframes take one a second)
+    image_rate: float = 1.0
     #: stretches with no messages on a topic, as real logs have them: ``(role, from_s, to_s)``
     #: in seconds from the first sample (``to_s`` may be inf), e.g. a truth that comes up
     #: 0.05 s late ``("ground_truth", 0, 0.05)`` or a sonar that dies ``("sonar", 400, inf)``
