@@ -11,14 +11,14 @@ import pytest
 
 from linegraph.bags.messages import sonar_from_laserscan
 from linegraph.bags.write import _scan_record
-from linegraph.cli import main
 from linegraph.errors import CoverageWarning, DataError
 from linegraph.jsonio import dumps
 from linegraph.pipeline import run_job
 from linegraph.pipeline.evaluate import score, truth_covers
-from linegraph.recording import Evaluation, Recording, Truth
-from linegraph.sim.harbour_bag import HarbourBagConfig, minimal_config_toml, write_harbour_bag
+from linegraph.recording import Evaluation, Truth
+from linegraph.sim.harbour_bag import HarbourBagConfig, write_harbour_bag
 from linegraph.sim.scenario import load_scenario, simulate
+from tests.test_run_bag import _run, vehicle_toml  # noqa: F401 (vehicle_toml: a fixture)
 
 WALLS = 15
 
@@ -92,18 +92,6 @@ def test_dumps_writes_null_for_non_finite_numbers():
 
 
 # -- bags whose streams do not cover the survey ----------------------------------------------
-
-@pytest.fixture(scope="module")
-def vehicle_toml(tmp_path_factory):
-    p = tmp_path_factory.mktemp("cfg") / "vehicle.toml"
-    p.write_text(minimal_config_toml())
-    return p
-
-
-def _run(bag, toml, out):
-    assert main(["run", "--bag", str(bag), "--config", str(toml), "--out", str(out), "--quiet", "--no-plot"]) == 0
-    return json.loads((out / "metrics.json").read_text())
-
 
 def test_truth_late_and_early_sonar_end_scores_the_overlap(vehicle_toml, tmp_path):
     cfg = HarbourBagConfig(seed=6, outages=(("ground_truth", 0.0, 20.0), ("ground_truth", 400.0, np.inf),

@@ -4,27 +4,14 @@ message (ROS 1), both drawn with speckle, side lobes, a seabed band, near-field 
 falling gain and fish. iSAM2 at most half of dead reckoning's error (and at most 0.4 / 0.5 m),
 about one landmark per wall, the whole survey estimated."""
 
-import json
 
 import pytest
 
-from linegraph.cli import main
-from linegraph.sim.harbour_bag import HarbourBagConfig, minimal_config_toml, write_harbour_bag
+from linegraph.sim.harbour_bag import HarbourBagConfig, write_harbour_bag
+from tests.test_run_bag import _run, vehicle_toml  # noqa: F401 (vehicle_toml: a fixture)
 
 WALLS = 15  # the harbour scenario's
 SURVEY_S = 447.0  # one lap
-
-
-@pytest.fixture(scope="module")
-def vehicle_toml(tmp_path_factory):
-    p = tmp_path_factory.mktemp("cfg") / "vehicle.toml"
-    p.write_text(minimal_config_toml())
-    return p
-
-
-def _run(bag, toml, out):
-    assert main(["run", "--bag", str(bag), "--config", str(toml), "--out", str(out), "--quiet", "--no-plot"]) == 0
-    return json.loads((out / "metrics.json").read_text())
 
 
 @pytest.mark.parametrize("sonar, fmt, limit", [("fls_image", "mcap", 0.4), ("msis_image", "ros1", 0.5)])
