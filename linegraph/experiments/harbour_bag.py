@@ -47,6 +47,8 @@ class HarbourBagExperimentConfig:
     seed: int = 0
     #: estimator of the runs
     backend_name: str = "isam2"
+    #: beams of the multibeam and of the FLS (real heads: 256-1024)
+    beams: int = 256
     #: topics silent over stretches of the survey, ``[[role, from_s, to_s], ...]`` (HarbourBagConfig.outages)
     outages: tuple[tuple[str, float, float], ...] = ()
 
@@ -81,7 +83,7 @@ def run_experiment(cfg: HarbourBagExperimentConfig, out: Path) -> dict:
     atomic_write_text(toml, minimal_config_toml())
     results = {}
     for sonar in cfg.sonars:
-        bag_cfg = replace(HarbourBagConfig(), laps=cfg.laps, sonar=sonar, seed=cfg.seed,
+        bag_cfg = replace(HarbourBagConfig(), laps=cfg.laps, sonar=sonar, seed=cfg.seed, beams=cfg.beams,
                           outages=tuple(tuple(o) for o in cfg.outages))
         target = out / (f"{sonar}.bag" if cfg.fmt == "ros1" else sonar)
         _remove(target)  # a previous run's bag: the writer never overwrites
