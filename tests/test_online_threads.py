@@ -118,6 +118,8 @@ def test_polling_the_estimate_while_feeding_never_raises(run_config, messages, s
         except BaseException as err:  # noqa: BLE001
             errors.append(err)
 
+    # before the first keyframe: an empty estimate and no pose
+    assert len(slam.estimate().times) == 0 and slam.pose() is None
     poller = threading.Thread(target=poll)
     poller.start()
     for topic, _, msg in messages:
@@ -128,9 +130,6 @@ def test_polling_the_estimate_while_feeding_never_raises(run_config, messages, s
     assert errors == []
     keyframes = [k for k, _ in polls]
     assert keyframes == sorted(keyframes)  # the estimate only grows
-    # before the first keyframe: an empty estimate and no pose (the two are read one after the
-    # other, so a keyframe may come between them: (0, False) is a consistent poll too)
-    assert polls[0][0] == 0 and (0, True) in polls
     assert max(keyframes) > 0 and all(k == 0 for k, none in polls if none)
     _assert_same(est, single_threaded)  # keep_history=False estimates the same
     assert slam.events == [] and slam.truth == []
