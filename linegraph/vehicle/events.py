@@ -210,9 +210,7 @@ class VehicleEvents:
             return self.sonar.ping(s)
         if isinstance(s, SonarPoints):
             return self.sonar.points(s)
-        if isinstance(s, SonarImage):
-            return self.sonar.image(s)
-        raise DataError(f"a sonar sample must be a frame, an image, a ping or points, got {type(s).__name__}")
+        return self.sonar.image(s)  # the last type check_sample admits for the sonar
 
     @property
     def initial_yaw(self) -> float:

@@ -102,15 +102,10 @@ class SonarFrontend:
 
     def frame(self, s: SonarFrame) -> Optional[LineScan]:
         """One multibeam frame as a keyframe, or None within ``keyframe_interval`` of the last."""
-        if s.t - self._last_frame < self.cfg.keyframe_interval:
+        if not self._keyframe_due(s.t):
             return None
-        self._last_frame = s.t
-        params: dict = {"max_range": float(s.range_max)} if np.isfinite(s.range_max) else {}
-        if self.cfg.auto_thresholds and self.cfg.method == "split_merge":
-            th = frame_thresholds(s.bearings, s.ranges)
-            self.thresholds.append(th)
-            params.update(th.params())
-        scan = frame_to_scan(s.t, s.bearings, s.ranges, s.intensities, self._mount(), self.cfg.method, **params)
+        range_max = float(s.range_max) if np.isfinite(s.range_max) else None
+        scan = self._frame_scan(s.t, (s.bearings, s.ranges, s.intensities), (s.bearings, s.ranges), range_max)
         return self._count(len(s.ranges), scan)
 
     def image(self, s: SonarImage) -> Optional[LineScan]:
@@ -118,19 +113,29 @@ class SonarFrontend:
         image chain's first-return points (``sonar.image_chain``), weighted by their intensity
         above the background, then as a multibeam frame whose thresholds come from its beams'
         strongest points."""
-        if s.t - self._last_frame < self.cfg.keyframe_interval:
+        if not self._keyframe_due(s.t):
             return None
-        self._last_frame = s.t
         pts = image_points(s.intensity, s.ranges, s.bearings, self.cfg.image_chain)
-        bearings, ranges, weights = pts.category("c")
-        params: dict = {"max_range": float(s.ranges[-1])}
-        if self.cfg.auto_thresholds and self.cfg.method == "split_merge" and len(pts):
-            peak_b, peak_r, _ = pts.category("a")
-            th = frame_thresholds(peak_b, peak_r)
+        peaks = pts.category("a")[:2] if len(pts) else None
+        scan = self._frame_scan(s.t, pts.category("c"), peaks, float(s.ranges[-1]))
+        return self._count(int(len(pts.peak)), scan)
+
+    def _keyframe_due(self, t: float) -> bool:
+        """True (and ``t`` taken as the last keyframe) unless within ``keyframe_interval`` of it."""
+        if t - self._last_frame < self.cfg.keyframe_interval:
+            return False
+        self._last_frame = t
+        return True
+
+    def _frame_scan(self, t: float, points: tuple, peaks: Optional[tuple], range_max: Optional[float]) -> LineScan:
+        """``points`` (bearings, ranges, weights or None) through the multibeam extractor, with
+        ``auto_thresholds`` measured on ``peaks`` (bearings, ranges; one return a beam)."""
+        params: dict = {} if range_max is None else {"max_range": range_max}
+        if self.cfg.auto_thresholds and self.cfg.method == "split_merge" and peaks is not None:
+            th = frame_thresholds(*peaks)
             self.thresholds.append(th)
             params.update(th.params())
-        scan = frame_to_scan(s.t, bearings, ranges, weights, self._mount(), self.cfg.method, **params)
-        return self._count(int(len(pts.peak)), scan)
+        return frame_to_scan(t, *points, self._mount(), self.cfg.method, **params)
 
     def _ping_points(self, s: SonarPing) -> np.ndarray:
         """The ping's returns in V at its own time, (k, 2)."""
