@@ -111,12 +111,20 @@ def align_first_window(times: np.ndarray, poses: np.ndarray, gt_t: np.ndarray, g
                        window: float = 300.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rigid fit of ``poses`` onto truth over ``t - times[0] <= window``; returns
     ``(aligned poses, R, t)``. Estimates outside the truth's time span are refused."""
-    g = interpolate_poses(times, gt_t, gt)
+    _, R, t = fit_first_window(times, poses, interpolate_poses(times, gt_t, gt), window)
+    return apply_rigid_2d(R, t, poses), R, t
+
+
+def fit_first_window(times: np.ndarray, poses: np.ndarray, truth_at: np.ndarray,
+                     window: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rigid fit of ``poses`` onto ``truth_at`` (the truth at the same ``times``) over
+    ``t - times[0] <= window``: ``(the fit's mask, R, t)``; fewer than two estimates in the
+    window is a :class:`DataError`."""
     mask = fit_mask(times, window)
     if mask.sum() < 2:
         raise DataError(f"fewer than two estimates in the first {window} s")
-    R, t = align_rigid_2d(poses, g, mask)
-    return apply_rigid_2d(R, t, poses), R, t
+    R, t = align_rigid_2d(poses, truth_at, mask)
+    return mask, R, t
 
 
 def truth_covers(times: np.ndarray, truth_times: np.ndarray, max_gap: float) -> np.ndarray:
@@ -175,10 +183,7 @@ def score(times: np.ndarray, poses: np.ndarray, truth: Truth, evaluation: Evalua
     window = None
     R, t = np.eye(2), np.zeros(2)
     if evaluation.align_window is not None:
-        window = fit_mask(ts, evaluation.align_window)
-        if window.sum() < 2:
-            raise DataError(f"fewer than two scored estimates in the first {evaluation.align_window} s")
-        R, t = align_rigid_2d(ps, g, window)
+        window, R, t = fit_first_window(ts, ps, g, evaluation.align_window)
     aligned = apply_rigid_2d(R, t, poses) if window is not None else poses
     err = np.hypot(aligned[scored, 0] - g[:, 0], aligned[scored, 1] - g[:, 1])
     stats = {**error_stats(err, prefix), **coverage_stats(times, scored, prefix)}
