@@ -126,6 +126,12 @@ def _times(rate: float, duration: float) -> np.ndarray:
     return np.arange(0.0, duration, 1.0 / rate)
 
 
+def _pings(cfg: HarbourBagConfig, track: _Track) -> tuple[np.ndarray, np.ndarray]:
+    """The MSIS ping times (s from the start) and head bearings (rad, stepping ``step_deg``)."""
+    t = _times(cfg.ping_rate, track.duration)
+    return t, wrap_angle(np.arange(len(t)) * np.deg2rad(cfg.step_deg))
+
+
 def _multibeam(cfg: HarbourBagConfig, track: _Track, walls: np.ndarray, rng):
     t = _times(cfg.frame_rate, track.duration)
     half = np.deg2rad(cfg.fov_deg) / 2
@@ -142,8 +148,7 @@ def _multibeam(cfg: HarbourBagConfig, track: _Track, walls: np.ndarray, rng):
 
 
 def _msis(cfg: HarbourBagConfig, track: _Track, walls: np.ndarray, rng):
-    t = _times(cfg.ping_rate, track.duration)
-    bearing = wrap_angle(np.arange(len(t)) * np.deg2rad(cfg.step_deg))
+    t, bearing = _pings(cfg, track)
     bins = np.arange(cfg.bin_size, cfg.range_max, cfg.bin_size)
     echo = rng.uniform(0.0, 0.2, (len(t), len(bins)))
     for i, p in enumerate(track.pose(t)):
@@ -166,8 +171,7 @@ def _fls_image(cfg: HarbourBagConfig, track: _Track, walls: np.ndarray, rng):
 
 def _msis_image(cfg: HarbourBagConfig, track: _Track, walls: np.ndarray, rng):
     """MSIS pings, one beam a ``ProjectedSonarImage``, the head stepping ``step_deg``."""
-    t = _times(cfg.ping_rate, track.duration)
-    bearing = wrap_angle(np.arange(len(t)) * np.deg2rad(cfg.step_deg))
+    t, bearing = _pings(cfg, track)
     mcfg = MsisImageConfig(bin_size=cfg.bin_size, range_max=cfg.range_max, head_step_deg=cfg.step_deg)
     pings, ranges = msis_beams(t, track.pose(t), bearing, cfg.mount, walls, mcfg, rng)
     return projected_sonar_images(cfg.t0 + t, [p[:, None] for p in pings], ranges, [[b] for b in bearing],
