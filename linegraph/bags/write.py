@@ -449,6 +449,18 @@ def _check_target(path: Path, fmt: str) -> None:
         raise BagError(f"{path}: no folder {path.parent}")
 
 
+def joint_state_message(t: float, names: Sequence[str], position, velocity=(), effort=(), *, ros1: bool = False,
+                        frame_id: str = ""):
+    """One rosbags ``sensor_msgs/msg/JointState`` (ROS 2 Humble's type, or ROS 1 Noetic's),
+    stamped ``t``: what a live node publishes (a PTU command), built as :func:`write_bag` builds
+    its messages."""
+    T = typestore(ros1).types
+    return T[JOINT_STATE](header=_header(T, float(t), frame_id, 0), name=[str(n) for n in names],
+                          position=np.asarray(position, dtype=float).ravel(),
+                          velocity=np.asarray(velocity, dtype=float).ravel(),
+                          effort=np.asarray(effort, dtype=float).ravel())
+
+
 def write_bag(path, fmt: str, topics: Mapping[str, Topic]) -> Path:
     """Write ``topics`` (name -> :class:`Topic`) to a new bag at ``path`` and return the path.
 

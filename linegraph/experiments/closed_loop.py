@@ -35,8 +35,8 @@ from typing import Optional
 
 import numpy as np
 
-from linegraph.attention.information import InformationPolicy
-from linegraph.attention.policies import Forward, Policy, Sweep, make_policy
+from linegraph.attention.director import make_pointing_policy
+from linegraph.attention.policies import Forward, Policy, Sweep
 from linegraph.attention.ptu import PanTiltUnit
 from linegraph.backends import AssociationConfig, BackendConfig, make_backend
 from linegraph.errors import ConfigError
@@ -99,24 +99,22 @@ class LoopResult:
 
 
 def make_config_policy(config: str, asc: ActiveScenario, **overrides) -> Optional[Policy]:
-    """The policy object of a configuration name (``None`` for ``DR``)."""
+    """The policy object of a configuration name (``None`` for ``DR``): the library's
+    :func:`~linegraph.attention.director.make_pointing_policy` with the scenario's sonar, PTU
+    and attention parameters."""
     if config == "DR":
         return None
-    if config in ("FWD", "OMNI"):
+    if config == "OMNI":
         return Forward()
+    if config not in ALL_CONFIGS:
+        raise ConfigError(f"unknown configuration {config!r}; choose from {', '.join(ALL_CONFIGS)}")
     params = asc.attention_params()
     params.update(overrides)
-    if config in ("A1", "A2"):
-        return make_policy(config, **params)
-    if config == "IG":
-        sensor = asc.base.sensor
-        extra = {k: v for k, v in params.items() if k not in ("fov", "max_range")}
-        return InformationPolicy(fov=params["fov"], max_range=params["max_range"], R=sensor.R,
-                                 min_length=sensor.min_length, period=asc.base.sensor_period,
-                                 pan_rate=asc.ptu.pan_rate, resolution=asc.ptu.resolution, **extra)
-    if config in ("P1", "P2", "P3"):
-        return make_policy(config)
-    raise ConfigError(f"unknown configuration {config!r}; choose from {', '.join(ALL_CONFIGS)}")
+    if config not in ("A1", "A2", "IG"):
+        params = {"fov": params["fov"], "max_range": params["max_range"]}
+    sensor = asc.base.sensor
+    return make_pointing_policy(config, period=asc.base.sensor_period, pan_rate=asc.ptu.pan_rate,
+                                resolution=asc.ptu.resolution, R=sensor.R, min_length=sensor.min_length, **params)
 
 
 def _loop_backend(asc: ActiveScenario, config: str, backend: str, backend_config: Optional[BackendConfig]):
