@@ -195,6 +195,10 @@ MAX_INTERVAL = 3600.0
 MAX_DURATION = MAX_ABS_TIME
 
 
+#: deg/s: a pan-tilt unit turning faster than a full turn a second is no PTU (a config error)
+MAX_PTU_RATE_DEG = 360.0
+
+
 class FieldRangeError(ConfigError):
     """A config field outside its range: ``field`` (its name in its dataclass, ``[i]`` for an
     item) and ``detail`` (the text after the key) let :mod:`linegraph.config` name the field by

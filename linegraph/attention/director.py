@@ -21,7 +21,7 @@ velocity estimate held over the interval (:meth:`Motion.held`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import numpy as np
@@ -33,9 +33,7 @@ from linegraph.backends import Backend
 from linegraph.errors import ConfigError, DataError
 from linegraph.factors.odometry import motion_model
 from linegraph.geometry import wrap_angle
-
-#: the pointing policies a vehicle config may name (IG first: the default)
-POINTING_POLICIES = ("IG", "A1", "A2", "P1", "P2", "P3", "FWD")
+from linegraph.vehicle.config import PTU_POLICIES as POINTING_POLICIES  # the names a [ptu] section takes
 
 
 @dataclass(frozen=True)
@@ -45,10 +43,15 @@ class Motion:
     the control whose direction of travel is the course the policy reads (None: the last of
     ``controls``)."""
 
-    controls: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    dt: float = 1.0
-    Q: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
+    controls: np.ndarray
+    dt: float
+    Q: np.ndarray
     heading: Optional[np.ndarray] = None
+
+    @staticmethod
+    def none() -> "Motion":
+        """No motion known: no lookahead, no course."""
+        return Motion(np.zeros((0, 3)), 1.0, np.zeros((3, 3)))
 
     @staticmethod
     def held(v: Sequence[float], cov, interval: float) -> "Motion":

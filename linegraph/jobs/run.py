@@ -57,7 +57,7 @@ def dry_run(cfg: RunConfig, bag) -> str:
     """What the bag holds and which topic fills each role of the config (``run --dry-run``)."""
     info = bag_info(bag, image=cfg.sonar.image)
     lines = [info.format(), "", "the vehicle config would use:"]
-    roles = cfg.vehicle.topics.roles()
+    roles = cfg.vehicle.topic_roles()
     for role in ("sonar", "velocity", "imu", "pan", "ground_truth"):
         topic = roles.get(role)
         if topic is None:

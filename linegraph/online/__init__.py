@@ -148,7 +148,7 @@ class OnlineSlam:
         try:
             if conv is None:
                 conv = self._converters[(topic, role)] = Converter(
-                    role, mt, joint=self.vehicle.sonar.pan_joint or None, origin=self.vehicle.origin,
+                    role, mt, joint=self.vehicle.pan_joint, origin=self.vehicle.origin,
                     image=self.vehicle.sonar.image)
                 self._types[topic] = mt  # a type the role takes: the topic's from here on
             return conv(t, msg)

@@ -9,7 +9,7 @@ set any field, e.g. ``[sonar] keyframe_interval = 0.5``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Optional
 
 import numpy as np
@@ -19,12 +19,14 @@ from linegraph.frontend.sonar_image import ImageChainParams
 from linegraph.errors import ConfigError
 from linegraph.frontend import MULTIBEAM_METHODS
 from linegraph.frontend.msis_hough import MsisHoughParams
-from linegraph.limits import (MAX_DURATION, MAX_INTERVAL, MAX_MOUNT_ANGLE_DEG, MAX_MOUNT_OFFSET, MAX_RANGE,
-                              SIGMA_SPEED_MAX, SIGMA_YAW_RATE_MAX, Range, check_choice, check_fields, non_negative,
-                              positive, symmetric)
+from linegraph.limits import (MAX_DURATION, MAX_INTERVAL, MAX_MOUNT_ANGLE_DEG, MAX_MOUNT_OFFSET, MAX_PTU_RATE_DEG,
+                              MAX_RANGE, SIGMA_SPEED_MAX, SIGMA_YAW_RATE_MAX, FieldRangeError, Range, check_choice,
+                              check_fields, non_negative, positive, symmetric)
 
 #: the roles a topic can fill, in the order a bag is described (linegraph.bags.messages.ROLE_TYPES)
 ROLES = ("sonar", "velocity", "imu", "pan", "ground_truth")
+#: the pointing policies a [ptu] section may name (linegraph.attention.director), the default first
+PTU_POLICIES = ("IG", "A1", "A2", "P1", "P2", "P3", "FWD")
 
 
 @dataclass(frozen=True)
@@ -166,6 +168,57 @@ class NavigationConfig:
 
 
 @dataclass(frozen=True)
+class PanTiltConfig:
+    """A pan-tilt unit that turns the sonar and that linegraph commands (``[ptu]``; docs/OWN_DATA.md).
+
+    No ``topic`` (the default, and what a config without a ``[ptu]`` section has): no PTU is
+    commanded, everything runs as without one (a recorded pan still comes from ``[topics] pan``).
+    """
+
+    #: the PTU's sensor_msgs/JointState topic: the pan it reached, which turns the sonar about
+    #: its mounting (the pan role of [topics], which may name the same topic or none); "": no PTU
+    topic: str = ""
+    #: the pan joint's name in the JointState messages, and the joint a command names
+    joint: str = "pan"
+    #: mechanical pan limits (lo, hi), deg: a command never leaves them; +-180 is a head that
+    #: turns all round but cannot wrap (linegraph.attention.ptu)
+    pan_limits_deg: tuple[float, float] = (-180.0, 180.0)
+    #: the PTU's slew rate, deg/s, sent with every command: 30 deg/s is typical of small subsea
+    #: PTUs and three times P3's 10 deg/s sweep (linegraph.attention.ptu.PTUConfig)
+    rate_deg: float = 30.0
+    #: the PTU's step, deg: the policies choose pans on this grid (2 deg, the simulated PTU's)
+    resolution_deg: float = 2.0
+    #: s: a command at least this often between keyframes (P3's sweep runs on its own clock,
+    #: and the head should not wait on a sonar that gives no keyframe); 1 s: the keyframe interval
+    command_period: float = 1.0
+    #: where to look (IG, A1, A2, P1, P2, P3, FWD): IG, the one at most the forward-looking
+    #: head's error on piers A, B and D with one setting (docs/ATTENTION.md)
+    policy: str = "IG"
+
+    def __post_init__(self) -> None:
+        check_choice("ptu", "policy", self.policy, PTU_POLICIES)
+        check_fields(self, "ptu", {
+            "pan_limits_deg": symmetric(180.0, "deg", "a pan axis that cannot wrap turns at most half a turn each way"),
+            "rate_deg": positive(MAX_PTU_RATE_DEG, "deg/s", "linegraph.limits.MAX_PTU_RATE_DEG"),
+            "resolution_deg": positive(90.0, "deg", "a step of a quarter turn points nowhere in particular"),
+            "command_period": positive(MAX_INTERVAL, "s", "a command an hour apart points at nothing"),
+        })
+        lo, hi = self.pan_limits_deg
+        if not lo < hi:
+            raise FieldRangeError("ptu", "pan_limits_deg", f" = [{lo:g}, {hi:g}] must be [lo, hi] with lo < hi")
+        if not self.topic and any(getattr(self, f.name) != f.default for f in fields(self) if f.name != "topic"):
+            raise ConfigError("the [ptu] section names no topic (ptu.topic: the PTU's sensor_msgs/JointState); "
+                              "without one no PTU is commanded")
+        if self.topic and not self.joint:
+            raise FieldRangeError("ptu", "joint", ' = "" names no joint: a command must name the pan joint')
+
+    @property
+    def present(self) -> bool:
+        """Whether a PTU is configured (and commanded)."""
+        return bool(self.topic)
+
+
+@dataclass(frozen=True)
 class VehicleConfig:
     """Everything about the vehicle and its bag; ``[topics]`` and ``[sonar]`` x / y / yaw_deg are
     what a user must say, the rest has defaults."""
@@ -173,6 +226,7 @@ class VehicleConfig:
     topics: TopicsConfig = field(default_factory=TopicsConfig)
     sonar: SonarConfig = field(default_factory=SonarConfig)
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
+    ptu: PanTiltConfig = field(default_factory=PanTiltConfig)
     #: seconds at the start of the estimate used for the rigid fit onto the ground truth
     #: (the truth's frame is not the estimate's; the error after it is not hidden by any fit)
     align_window: float = 60.0
@@ -190,10 +244,34 @@ class VehicleConfig:
             "align_window": positive(MAX_DURATION, "s", "a window of the run's time"),
             "origin": (Range(-90.0, 90.0, "deg", "WGS84 latitude"), Range(-180.0, 180.0, "deg", "WGS84 longitude")),
         })
+        self._check_ptu()
+
+    def _check_ptu(self) -> None:
+        """The [ptu] section agrees with [topics] pan and [sonar] pan_joint where both are set."""
+        if not self.ptu.present:
+            return
+        if self.topics.pan and self.topics.pan != self.ptu.topic:
+            raise ConfigError(f"topics.pan = {self.topics.pan!r} and ptu.topic = {self.ptu.topic!r} name two "
+                              "pan topics: the PTU's JointState is one topic (set one, or the same in both)")
+        if self.sonar.pan_joint and self.sonar.pan_joint != self.ptu.joint:
+            raise ConfigError(f"sonar.pan_joint = {self.sonar.pan_joint!r} and ptu.joint = {self.ptu.joint!r} "
+                              "name two pan joints (set one, or the same in both)")
+
+    @property
+    def pan_joint(self) -> Optional[str]:
+        """The JointState joint the pan is read from: the PTU's, else sonar.pan_joint (None: the first)."""
+        return self.ptu.joint if self.ptu.present else (self.sonar.pan_joint or None)
+
+    def topic_roles(self) -> dict[str, str]:
+        """Role -> topic for the roles that are set, the PTU's JointState topic filling ``pan``."""
+        roles = self.topics.roles()
+        if self.ptu.present:
+            roles["pan"] = self.ptu.topic
+        return {r: roles[r] for r in ROLES if r in roles}
 
     def require_topics(self) -> dict[str, str]:
         """Role -> topic, refusing a config without a sonar or a velocity topic."""
-        roles = self.topics.roles()
+        roles = self.topic_roles()
         missing = [r for r in ("sonar", "velocity") if r not in roles]
         if missing:
             raise ConfigError(f"the vehicle config names no {' and no '.join(missing)} topic; set "

@@ -80,7 +80,7 @@ class VehicleEvents:
         self.late_policy = late
         #: samples left out per role because they arrived behind what was processed (late="drop")
         self.late: dict[str, int] = {}
-        roles = cfg.topics.roles() if roles is None else {r: r for r in roles}
+        roles = cfg.topic_roles() if roles is None else {r: r for r in roles}
         self.waits = [r for r in ("velocity", "imu", "sonar") if r in roles]
         self.nav = Navigator(cfg.navigation, bounded=bounded)
         self.sonar = SonarFrontend(cfg.sonar, self.nav.pose_at, f"sonar topic {cfg.topics.sonar!r}")
@@ -140,7 +140,7 @@ class VehicleEvents:
         self.warned_silent.add(role)
         since = "has sent nothing" if role not in self._latest else \
             f"is {newest - self._latest[role]:.1f} s behind"
-        warnings.warn(f"{role} topic {self.cfg.topics.roles().get(role, '')!r} {since} while the others went on: "
+        warnings.warn(f"{role} topic {self.cfg.topic_roles().get(role, '')!r} {since} while the others went on: "
                       f"samples older than {MAX_STREAM_LAG:g} s are processed without it until it reports "
                       "again (limits.MAX_STREAM_LAG)", CoverageWarning, stacklevel=5)
 
@@ -150,7 +150,7 @@ class VehicleEvents:
         if self.late_policy == "error":
             raise DataError(what)
         if role not in self.late:
-            warnings.warn(f"{what} (its topic {self.cfg.topics.roles().get(role, '')!r} runs behind the others): "
+            warnings.warn(f"{what} (its topic {self.cfg.topic_roles().get(role, '')!r} runs behind the others): "
                           "left out, as any later late one will be, counted in late_samples_dropped",
                           LateSampleWarning, stacklevel=3)
         self.late[role] = self.late.get(role, 0) + 1

@@ -126,7 +126,7 @@ def vehicle_recording(path: Path, cfg: VehicleConfig, ev: VehicleEvents, events:
 
 def read_bag_samples(path: Path, cfg: VehicleConfig):
     """``(role, sample)`` of the config's topics in bag order (:func:`linegraph.bags.read_samples`)."""
-    return read_samples(path, cfg.require_topics(), joint=cfg.sonar.pan_joint or None, origin=cfg.origin,
+    return read_samples(path, cfg.require_topics(), joint=cfg.pan_joint, origin=cfg.origin,
                         stamp=cfg.stamp, image=cfg.sonar.image)
 
 
