@@ -8,7 +8,10 @@ returns the current pose belief. Messages become events through the same
 bag give the same estimate. Every call's wall time is summarised per role, in constant
 memory (:attr:`OnlineSlam.latency`, :mod:`linegraph.online.latency`), and
 :meth:`~OnlineSlam.latency_stats` reports it. It is safe to call from several threads at once
-(:class:`OnlineSlam`). ``docs/OWN_DATA.md`` has a ROS 2 node that wraps it.
+(:class:`OnlineSlam`). With a ``[ptu]`` in the vehicle config it also says where to point the
+sonar: the PTU's ``sensor_msgs/JointState`` comes in like any message (its pan turns the
+sonar's mounting), and :meth:`~OnlineSlam.ptu_command` gives the policy's command
+(:mod:`linegraph.online.ptu`). ``docs/OWN_DATA.md`` has a ROS 2 node that wraps it.
 """
 
 from __future__ import annotations
@@ -24,7 +27,9 @@ from linegraph.backends.base import PoseBelief
 from linegraph.backends.config import GraphConfig
 from linegraph.bags.messages import Converter, Sample, TruthSample, ros_type
 from linegraph.errors import DataError, one_line
+from linegraph.attention.director import PtuCommand
 from linegraph.online.latency import LatencyRecord
+from linegraph.online.ptu import OnlinePtu
 from linegraph.pipeline.loop import KeyframeRecord, RunResult
 from linegraph.stream import Estimate, Event
 from linegraph.vehicle import VehicleConfig, VehicleEvents
@@ -106,6 +111,8 @@ class OnlineSlam:
         self._result: Optional[RunResult] = None
         self._final_pose: Optional[PoseBelief] = None
         self._t0 = time.perf_counter()
+        #: the PTU's commands ([ptu] in the vehicle config; None: no PTU, no commands)
+        self.ptu = OnlinePtu(vehicle) if vehicle.ptu.present else None
 
     def _check_open(self) -> None:
         if self._finished:
@@ -168,8 +175,12 @@ class OnlineSlam:
                 if self.keep_history:
                     self.truth.append(sample)
             else:
+                if self.ptu is not None:
+                    self.ptu.observe(role, sample)
                 for ev in self.source.push(role, sample):
                     self._feed(ev)
+                if self.ptu is not None and self.backend is not None and self.ptu.due(sample.t):
+                    self.ptu.decide(self.backend, sample.t, sampled=False)
             self.latency.add(role, time.perf_counter() - start, len(self.record.times) - keyframes)
             return self.pose()
 
@@ -184,7 +195,14 @@ class OnlineSlam:
             self.backend = make_backend(self.backend_name, self.backend_config, (0.0, 0.0, self.source.initial_yaw))
         if self.keep_history:
             self.events.append(event)
-        self.record.step(self.backend, event)
+        if self.record.step(self.backend, event) is not None and self.ptu is not None:
+            self.ptu.decide(self.backend, event.t, sampled=True)  # after each keyframe
+
+    def ptu_command(self) -> Optional[PtuCommand]:
+        """The newest PTU command not yet taken (``PtuCommand.to_joint_state()`` is the message
+        to publish); None if none is pending or no PTU is configured ([ptu] topic)."""
+        with self._lock:
+            return None if self.ptu is None else self.ptu.take()
 
     def pose(self) -> Optional[PoseBelief]:
         """The latest keyframe's pose belief, or None before the first keyframe."""

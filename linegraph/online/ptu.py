@@ -1,0 +1,111 @@
+"""The online side of attention: :class:`OnlinePtu` turns what :class:`~linegraph.online.OnlineSlam`
+sees (the PTU's reached pan, the latest velocity, the sonar's first sample) into
+:class:`~linegraph.attention.director.PtuCommand` s, through the same
+:class:`~linegraph.attention.director.AttentionDirector` as the simulated closed loop.
+
+* **The sonar** gives the policy its field of view and range: the span of the first frame's (or
+  image's) bearings and its largest range; an MSIS ping gives ``[sonar] sector_deg``, a point
+  cloud the span of its points' bearings.
+* **The motion** over the next interval is unknown online (no autopilot plan): the latest
+  velocity sample held over the interval (:meth:`~linegraph.attention.director.Motion.held`),
+  with its covariance, else the navigation's default sigma.
+* **When**: after every keyframe, and at least every ``[ptu] command_period`` s of message time
+  between them (P3 runs on its own clock; a sonar that gives no keyframe does not stall the
+  head); the first command when the first sonar sample has been seen. A command is the
+  policy's pan clipped to the limits, at the configured rate.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from linegraph.attention.director import AttentionDirector, Motion, PtuCommand, make_pointing_policy
+from linegraph.attention.ptu import PTUState
+from linegraph.bags.messages import BodyVelocity, PanSample, SonarFrame, SonarImage, SonarPing, SonarPoints
+from linegraph.vehicle import VehicleConfig
+
+
+def sonar_view(sample, sector_deg: float) -> Optional[tuple[float, float]]:
+    """``(fov rad, max range m)`` of a sonar sample (module docstring), None if it tells neither."""
+    if isinstance(sample, SonarPing):
+        rng = float(np.max(sample.ranges)) if np.size(sample.ranges) else np.nan
+        return float(np.deg2rad(min(sector_deg, 360.0))), rng
+    if isinstance(sample, SonarPoints):
+        xy = np.asarray(sample.xyz, dtype=float)[:, :2]
+        if len(xy) < 2:
+            return None
+        b = np.arctan2(xy[:, 1], xy[:, 0])
+        return float(np.ptp(b)), float(np.max(np.hypot(*xy.T)))
+    if isinstance(sample, (SonarFrame, SonarImage)):
+        b = np.asarray(sample.bearings, dtype=float)
+        rmax = getattr(sample, "range_max", np.nan)
+        rng = float(rmax) if np.isfinite(rmax) else float(np.max(sample.ranges))
+        return (float(np.ptp(b)) if b.size > 1 else np.nan), rng
+    return None
+
+
+class OnlinePtu:
+    """Commands for the PTU of ``vehicle.ptu`` (module docstring); ``start``: the map pose the
+    policy reads before the first keyframe."""
+
+    def __init__(self, vehicle: VehicleConfig):
+        self.cfg = vehicle.ptu
+        self.vehicle = vehicle
+        lo, hi = np.deg2rad(self.cfg.pan_limits_deg)
+        self.limits, self.rate = (float(lo), float(hi)), float(np.deg2rad(self.cfg.rate_deg))
+        self.director: Optional[AttentionDirector] = None
+        self.reached = 0.0  # the newest pan the PTU reported
+        self.target: Optional[float] = None  # the last pan commanded
+        self.velocity: Optional[BodyVelocity] = None
+        self.last_command_t = -np.inf
+        self.pending: Optional[PtuCommand] = None
+        self.commands = 0
+
+    def observe(self, role: str, sample) -> None:
+        """Note what a sample says about the PTU, the motion or the sonar's view."""
+        if role == "pan" and isinstance(sample, PanSample):
+            self.reached = float(sample.pan)
+        elif role == "velocity" and isinstance(sample, BodyVelocity):
+            self.velocity = sample
+        elif role == "sonar" and self.director is None:
+            view = sonar_view(sample, self.vehicle.sonar.sector_deg)
+            if view is not None and np.all(np.isfinite(view)) and view[0] > 0 and view[1] > 0:
+                self.director = AttentionDirector(self._policy(*view), lookahead=True)
+
+    def _policy(self, fov: float, max_range: float):
+        period = self.vehicle.sonar.keyframe_interval or self.cfg.command_period
+        return make_pointing_policy(self.cfg.policy, fov=fov, max_range=max_range, period=period,
+                                    pan_rate=self.rate, resolution=float(np.deg2rad(self.cfg.resolution_deg)))
+
+    def _motion(self, interval: float) -> Motion:
+        if self.velocity is None:
+            return Motion.none()
+        nav = self.vehicle.navigation
+        cov = self.velocity.cov
+        if cov is None:
+            cov = np.diag([nav.velocity_sigma ** 2, nav.velocity_sigma ** 2, nav.yaw_rate_sigma ** 2])
+        return Motion.held(self.velocity.v, cov, interval)
+
+    def decide(self, backend, t: float, sampled: bool) -> Optional[PtuCommand]:
+        """The command at ``t`` from ``backend``'s estimate (None before the sonar's view is known)."""
+        if self.director is None or backend is None:
+            return None
+        state = PTUState(self.reached, 0.0, self.reached if self.target is None else self.target, 0.0)
+        interval = self.vehicle.sonar.keyframe_interval or self.cfg.command_period
+        pan = self.director.next_pan(backend, t, state, self._motion(interval), sampled)
+        pan = float(np.clip(pan, *self.limits))
+        self.target, self.last_command_t = pan, float(t)
+        self.pending = PtuCommand(float(t), self.cfg.joint, pan, self.rate)
+        self.commands += 1
+        return self.pending
+
+    def due(self, t: float) -> bool:
+        """Whether a command period has passed since the last command (message time)."""
+        return self.director is not None and t - self.last_command_t >= self.cfg.command_period
+
+    def take(self) -> Optional[PtuCommand]:
+        """The newest command not yet taken (None if none)."""
+        cmd, self.pending = self.pending, None
+        return cmd

@@ -1,0 +1,133 @@
+"""OnlineSlam with a [ptu]: the PTU's JointState comes in like any message, and ptu_command()
+gives the policy's command within the limits and rate; no [ptu], no command."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from linegraph.attention.director import PtuCommand
+from linegraph.bags.messages import BodyVelocity, SonarFrame
+from linegraph.bags.write import joint_state_message
+from linegraph.errors import DataError
+from linegraph.geometry import compose
+from linegraph.online import OnlineSlam, message_time
+from linegraph.vehicle import TopicsConfig, VehicleConfig
+from linegraph.vehicle.config import PanTiltConfig
+
+TOPICS = TopicsConfig(sonar="/sonar", velocity="/dvl")
+#: a corridor: walls at y = +-6 m and an end wall at x = 40 m
+WALLS = np.array([[[-10.0, 6.0], [50.0, 6.0]], [[-10.0, -6.0], [50.0, -6.0]], [[40.0, -6.0], [40.0, 6.0]]])
+
+
+def _vehicle(**ptu) -> VehicleConfig:
+    return VehicleConfig(topics=TOPICS, ptu=PanTiltConfig(**ptu))
+
+
+def _scan(pose, pan, rng) -> SonarFrame:
+    """A 120-deg, 20-m multibeam frame of WALLS from the sonar at ``pose`` turned by ``pan``."""
+    x, y, psi = compose(pose, (0.0, 0.0, pan))
+    bearings = np.deg2rad(np.arange(-60.0, 60.01, 1.0))
+    ranges = np.full(bearings.size, np.inf)
+    for (a, b) in WALLS:
+        d = np.stack([np.cos(psi + bearings), np.sin(psi + bearings)], axis=1)
+        e = b - a
+        den = d[:, 0] * e[1] - d[:, 1] * e[0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = ((a[0] - x) * e[1] - (a[1] - y) * e[0]) / den
+            s = ((a[0] - x) * d[:, 1] - (a[1] - y) * d[:, 0]) / den
+        ok = (r > 0) & (s >= 0) & (s <= 1)
+        ranges = np.where(ok & (r < ranges), r, ranges)
+    keep = ranges < 20.0
+    ranges = ranges[keep] + rng.normal(0.0, 0.01, keep.sum())
+    return SonarFrame(float(pose[3]) if len(pose) > 3 else 0.0, bearings[keep], ranges, None,
+                      float(np.deg2rad(1.0)), 20.0)
+
+
+def _drive(slam: OnlineSlam, seconds: float = 30.0, pan_topic: str = "/ptu", joint: str = "pan", seed: int = 0):
+    """Drive along the corridor at 0.5 m/s, a frame every second at the pan the simulated PTU
+    reached (it obeys each command at once within its rate); the commands taken."""
+    rng = np.random.default_rng(seed)
+    pan, commands = 0.0, []
+    for k in range(1, int(seconds * 10) + 1):
+        t = k * 0.1
+        slam.add_sample("velocity", BodyVelocity(t, np.array([0.5, 0.0, 0.0]), np.diag([1e-4, 1e-4, 1e-6])))
+        if k % 10 == 0:
+            if slam.ptu is not None:
+                slam.add_message(pan_topic, joint_state_message(t, [joint], [pan]))
+            frame = _scan((0.5 * t, 0.0, 0.0), pan, rng)
+            slam.add_sample("sonar", SonarFrame(t, frame.bearings, frame.ranges, None, frame.beam_spacing, 20.0))
+        cmd = slam.ptu_command()
+        if cmd is not None:
+            commands.append(cmd)
+            rate = cmd.rate * 0.1
+            pan = float(pan + np.clip(cmd.pan - pan, -rate, rate))
+    return commands
+
+
+def test_no_ptu_configured_gives_no_command():
+    slam = OnlineSlam(VehicleConfig(topics=TOPICS), "dr")
+    assert slam.ptu is None
+    assert _drive(slam, 5.0) == []
+    assert slam.ptu_command() is None
+
+
+@pytest.mark.parametrize("policy", ["FWD", "P2", "P3", "A2", "IG"])
+def test_commands_stay_within_the_limits_and_the_rate(policy):
+    limits, rate = (-90.0, 60.0), 20.0
+    slam = OnlineSlam(_vehicle(topic="/ptu", joint="pan", policy=policy, pan_limits_deg=limits, rate_deg=rate,
+                               command_period=0.5), "isam2")
+    commands = _drive(slam, 20.0)
+    assert len(commands) >= 20  # one a keyframe at least, more at the command period
+    pans = np.array([c.pan for c in commands])
+    assert np.all(pans >= np.deg2rad(limits[0]) - 1e-12) and np.all(pans <= np.deg2rad(limits[1]) + 1e-12)
+    assert all(c.rate <= np.deg2rad(rate) + 1e-12 and c.joint == "pan" for c in commands)
+    assert all(b.t >= a.t for a, b in zip(commands, commands[1:]))
+    if policy in ("FWD", "P2"):  # straight ahead along the corridor
+        assert np.allclose(pans, 0.0)
+    if policy == "P3":
+        assert np.ptp(pans) > np.deg2rad(60.0)  # it sweeps
+
+
+def test_the_newest_command_is_taken_once():
+    slam = OnlineSlam(_vehicle(topic="/ptu", policy="P3", command_period=0.1), "dr")
+    _drive(slam, 3.0)
+    slam.add_sample("velocity", BodyVelocity(3.1, np.array([0.5, 0.0, 0.0])))
+    slam.add_sample("velocity", BodyVelocity(3.2, np.array([0.5, 0.0, 0.0])))
+    cmd = slam.ptu_command()
+    assert cmd is not None and cmd.t == pytest.approx(3.2)
+    assert slam.ptu_command() is None
+
+
+def test_a_joint_state_without_the_pan_joint_names_the_topic():
+    slam = OnlineSlam(_vehicle(topic="/ptu", joint="ptu_pan"), "dr")
+    with pytest.raises(DataError) as err:
+        slam.add_message("/ptu", joint_state_message(0.1, ["tilt"], [0.2]))
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith("topic '/ptu':") and "ptu_pan" in msg and "tilt" in msg
+
+
+def test_the_reached_pan_turns_the_sonar_mounting():
+    """A frame at pan 90 deg looks along +y: its lines lie where the walls are in the map."""
+    slam = OnlineSlam(_vehicle(topic="/ptu", policy="FWD"), "dr")
+    rng = np.random.default_rng(1)
+    for k in range(1, 11):
+        slam.add_sample("velocity", BodyVelocity(k * 0.1, np.zeros(3)))
+    slam.add_message("/ptu", joint_state_message(1.0, ["pan"], [np.pi / 2]))
+    f = _scan((0.0, 0.0, 0.0), np.pi / 2, rng)
+    slam.add_sample("sonar", SonarFrame(1.0, f.bearings, f.ranges, None, f.beam_spacing, 20.0))
+    slam.add_sample("velocity", BodyVelocity(1.1, np.zeros(3)))
+    scan = [e for e in slam.events if hasattr(e, "lines")][-1]
+    assert slam.source.sonar.pan == pytest.approx(np.pi / 2)
+    # the wall at y = +6 m, seen by a sonar turned left, is the vehicle-frame line y = 6
+    # (rho 6, theta 90 deg), not x = 6 as an unturned mounting would put it
+    z = np.array([o.z for o in scan.lines])
+    assert np.any((np.abs(z[:, 0] - 6.0) < 0.2) & (np.abs(z[:, 1] - np.pi / 2) < 0.05)), z
+
+
+def test_a_command_is_a_joint_state_message():
+    m = PtuCommand(12.25, "pan", 0.5, 0.3).to_joint_state()
+    assert m.__msgtype__ == "sensor_msgs/msg/JointState" and message_time(m) == 12.25
+    assert list(m.name) == ["pan"] and list(m.position) == [0.5] and list(m.velocity) == [0.3] and len(m.effort) == 0
+    with pytest.raises(DataError):
+        PtuCommand(0.0, "", 0.0, 0.1)
