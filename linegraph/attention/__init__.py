@@ -5,8 +5,12 @@
 * :class:`PanTiltUnit` -- the PTU model (mechanical limits, 2-degree steps, rate limit);
 * :func:`make_policy` -- the sensor configurations P1, P2, P3, A1, A2 behind one interface.
 
-Layers: this package uses only :mod:`linegraph.geometry` (and the error types); it never
-imports a backend or the simulator. Importing it does no work.
+* :mod:`.director` -- :class:`~.director.AttentionDirector`: the next pan from a backend's
+  estimate (the simulated closed loop's and the online API's one path), and
+  :class:`~.director.PtuCommand`.
+
+Layers: the policies use only :mod:`linegraph.geometry` (and the error types); the director
+reads a backend's estimate, never the simulator. Importing it does no work.
 """
 
 from linegraph.attention.grid import Grid, make_grid, spiral_grid, square_grid
