@@ -100,11 +100,31 @@ class HarbourBagConfig:
                                   "and 0 <= from_s < to_s")
 
 
+TURN_RATE = 0.2  # rad/s, the in-place turn between laps (a hovering vehicle's gentle yaw)
+
+
+def _realign(sc, lap: np.ndarray) -> np.ndarray:
+    """Controls of an in-place turn from the heading ``lap`` ends at back to the start's.
+
+    The scenario's lap returns to its start position, not its heading (it ends 162 deg off),
+    so flying the same body-frame controls again would turn the whole next lap about the
+    start and through the quay walls. The turn takes the shorter way, at ``TURN_RATE``, its
+    last step adjusted so the heading matches to round-off."""
+    p = np.array(sc.start, dtype=float)
+    for u in lap:
+        p = motion_model(p, u, sc.dt)[0]
+    turn = float(wrap_angle(sc.start[2] - p[2]))
+    n = max(int(np.ceil(abs(turn) / (TURN_RATE * sc.dt))), 1)
+    return np.tile([0.0, 0.0, turn / (n * sc.dt)], (n, 1))
+
+
 class _Track:
-    """The true trajectory at the scenario's control steps, interpolated to any time (s from start)."""
+    """The true trajectory at the scenario's control steps, interpolated to any time (s from
+    start): ``laps`` laps, each after the first preceded by the turn back to the start heading."""
 
     def __init__(self, sc, laps: int):
-        U = np.vstack([true_controls(sc)] * laps)
+        lap = true_controls(sc)
+        U = np.vstack([lap] + [np.vstack([_realign(sc, lap), lap])] * (laps - 1))
         P = [np.array(sc.start, dtype=float)]
         for u in U:
             P.append(motion_model(P[-1], u, sc.dt)[0])
