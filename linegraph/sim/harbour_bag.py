@@ -44,6 +44,9 @@ from linegraph.sim.sonar_images import FlsImageConfig, MsisImageConfig, fls_geom
 #: the simulated sonars
 SONARS = ("multibeam", "msis", "fls_image", "msis_image")
 
+#: the message dtype each image scale is written as
+_DTYPES = {"uint8": "uint8", "uint16": "uint16", "float32": "float32", "db": "float32"}
+
 #: the topics of a simulated bag, as a vehicle config's [topics] names them
 TOPICS = {"sonar": "/sonar/scan", "velocity": "/dvl/twist", "imu": "/imu/data", "ground_truth": "/gt/pose"}
 
@@ -90,10 +93,36 @@ class HarbourBagConfig:
     #: in seconds from the first sample (``to_s`` may be inf), e.g. a truth that comes up
     #: 0.05 s late ``("ground_truth", 0, 0.05)`` or a sonar that dies ``("sonar", 400, inf)``
     outages: tuple[tuple[str, float, float], ...] = ()
+    #: image sonars: the scale the driver writes (``sonar_images.SCALES``: uint8, uint16,
+    #: float32 linear, db as float32)
+    image_scale: str = "uint8"
+    #: image sonars: the value full scale is written as (None: the scale's own; a 12-bit head
+    #: in uint16 writes 4095, a driver's gain another)
+    image_full_scale: float | None = None
+    #: image sonars: bins nearer than this (m) are not published (drivers that start the image
+    #: at their blanking range); 0 publishes all
+    image_range_min: float = 0.0
+    #: image sonars: speckle looks (``ImageArtefacts.speckle_looks``: 1 fully developed, 0 none)
+    speckle_looks: float = 1.0
+    #: image sonars: the noise floor (``ImageArtefacts.background``; None: the renderer's)
+    image_background: float | None = None
+    #: image sonars: factor on the rates and levels of the artefacts -- fish, seabed band,
+    #: ringing, the returns' dropout and ghost patches (0: a clean image, 2: twice as many)
+    artefact_scale: float = 1.0
+    #: MSIS: the head's sweep (deg); 360 turns continuously, less sweeps back and forth about
+    #: the bow (a sector scan, the head reversing at each end)
+    msis_sweep_deg: float = 360.0
 
     def __post_init__(self) -> None:
         if self.sonar not in SONARS:
             raise ConfigError(f"sonar must be one of {', '.join(SONARS)}, got {self.sonar!r}")
+        if self.image_scale not in _DTYPES:
+            raise ConfigError(f"image_scale must be one of {', '.join(_DTYPES)}, got {self.image_scale!r}")
+        if not 0.0 <= self.image_range_min < self.range_max:
+            raise ConfigError(f"image_range_min = {self.image_range_min} must be in [0, range_max = {self.range_max})")
+        if not 0.0 < self.msis_sweep_deg <= 360.0 or self.artefact_scale < 0:
+            raise ConfigError(f"msis_sweep_deg = {self.msis_sweep_deg} needs (0, 360], artefact_scale = "
+                              f"{self.artefact_scale} >= 0")
         for role, lo, hi in self.outages:
             if role not in TOPICS or not 0 <= lo < hi:
                 raise ConfigError(f"outages: ({role!r}, {lo}, {hi}) needs a role of {', '.join(TOPICS)} "
@@ -127,9 +156,15 @@ def _times(rate: float, duration: float) -> np.ndarray:
 
 
 def _pings(cfg: HarbourBagConfig, track: _Track) -> tuple[np.ndarray, np.ndarray]:
-    """The MSIS ping times (s from the start) and head bearings (rad, stepping ``step_deg``)."""
+    """The MSIS ping times (s from the start) and head bearings (rad, stepping ``step_deg``;
+    a sweep under 360 deg reverses at its ends, a triangle wave about the bow)."""
     t = _times(cfg.ping_rate, track.duration)
-    return t, wrap_angle(np.arange(len(t)) * np.deg2rad(cfg.step_deg))
+    swept = np.arange(len(t)) * np.deg2rad(cfg.step_deg)
+    if cfg.msis_sweep_deg >= 360.0:
+        return t, wrap_angle(swept)
+    width = np.deg2rad(cfg.msis_sweep_deg)
+    phase = np.mod(swept, 2 * width)
+    return t, np.where(phase < width, phase, 2 * width - phase) - width / 2
 
 
 def _multibeam(cfg: HarbourBagConfig, track: _Track, walls: np.ndarray, rng):
@@ -164,18 +199,36 @@ def _fls_image(cfg: HarbourBagConfig, track: _Track, walls: np.ndarray, rng):
     """FLS frames as ``ProjectedSonarImage`` (uint8), drawn by :mod:`linegraph.sim.sonar_images`."""
     t = _times(cfg.image_rate, track.duration)
     fcfg = FlsImageConfig(beams=cfg.beams, fov_deg=cfg.fov_deg, bins=cfg.image_bins, range_max=cfg.range_max)
+    fcfg = _image_variant(fcfg, cfg)
     ranges, bearings = fls_geometry(fcfg)
-    frames = list(iter_fls_images(t, track.pose(t), cfg.mount, walls, fcfg, rng))
-    return projected_sonar_images(cfg.t0 + t, frames, ranges, bearings, dtype="uint8")
+    near = int(np.searchsorted(ranges, cfg.image_range_min))
+    frames = [f[near:] for f in iter_fls_images(t, track.pose(t), cfg.mount, walls, fcfg, rng)]
+    return projected_sonar_images(cfg.t0 + t, frames, ranges[near:], bearings, dtype=_DTYPES[cfg.image_scale])
 
 
 def _msis_image(cfg: HarbourBagConfig, track: _Track, walls: np.ndarray, rng):
     """MSIS pings, one beam a ``ProjectedSonarImage``, the head stepping ``step_deg``."""
     t, bearing = _pings(cfg, track)
     mcfg = MsisImageConfig(bin_size=cfg.bin_size, range_max=cfg.range_max, head_step_deg=cfg.step_deg)
-    pings, ranges = msis_beams(t, track.pose(t), bearing, cfg.mount, walls, mcfg, rng)
-    return projected_sonar_images(cfg.t0 + t, [p[:, None] for p in pings], ranges, [[b] for b in bearing],
-                                  dtype="uint8")
+    pings, ranges = msis_beams(t, track.pose(t), bearing, cfg.mount, walls, _image_variant(mcfg, cfg), rng)
+    near = int(np.searchsorted(ranges, cfg.image_range_min))
+    return projected_sonar_images(cfg.t0 + t, [p[near:, None] for p in pings], ranges[near:], [[b] for b in bearing],
+                                  dtype=_DTYPES[cfg.image_scale])
+
+
+def _image_variant(icfg, cfg: HarbourBagConfig):
+    """The renderer's config ``icfg`` with the bag's scale, speckle, floor and artefact level
+    (the defaults leave it as it is: the same images)."""
+    art = icfg.artefacts
+    a = cfg.artefact_scale
+    if a != 1.0:
+        art = replace(art, fish_rate=art.fish_rate * a, seabed_level=art.seabed_level * a,
+                      ringing_level=art.ringing_level * a)
+        icfg = replace(icfg, returns=replace(icfg.returns, dropout_rate=icfg.returns.dropout_rate * a,
+                                             ghost_rate=icfg.returns.ghost_rate * a))
+    art = replace(art, speckle_looks=cfg.speckle_looks,
+                  background=art.background if cfg.image_background is None else cfg.image_background)
+    return replace(icfg, artefacts=art, scale=cfg.image_scale, full_scale=cfg.image_full_scale)
 
 
 def _navigation(cfg: HarbourBagConfig, track: _Track, rng) -> dict:
