@@ -53,6 +53,20 @@ def point_lines(t: float, xy: np.ndarray, params: MsisHoughParams, pings: Option
     return LineScan(float(t), tuple(LineObservation.from_segment(ln.segment, ln.cov) for ln in lines))
 
 
+def ping_support(p: MsisHoughParams, range_max: float, step: float, points_per_ping: float) -> dict:
+    """The point Hough's support counted in pings: a wall of ``min_length`` seen at the sonar's
+    range, at 60 deg incidence, spans ``K = max(3, ceil(min_length cos 60 / (range_max step)))``
+    pings (``step`` rad), each with the sector's median ``points_per_ping`` returns; a line
+    needs ``K`` distinct pings and ``min_points = min_votes = max(K, ceil(K points_per_ping))``
+    points, never more than ``p`` asks. ``p``'s counts (the marina's 40) suit an echo band
+    metres thick; a sonar image's first returns are a few bins a ping, where 40 points would
+    drop every wall that fewer than ~15 pings reach (most walls of a turn at 30 m)."""
+    pings = max(3, math.ceil(0.5 * p.min_length / (range_max * step) - 1e-9))
+    points = max(pings, math.ceil(pings * points_per_ping))
+    return {"min_points": max(2, min(p.min_points, points)), "min_votes": min(p.min_votes, points),
+            "min_pings": max(p.min_pings, pings)}
+
+
 class StalledHeadWarning(UserWarning):
     """MSIS pings keep arriving but the head does not turn: no keyframe is made from them."""
 
@@ -115,10 +129,19 @@ class SonarFrontend:
         strongest points."""
         if not self._keyframe_due(s.t):
             return None
-        pts = image_points(s.intensity, s.ranges, s.bearings, self.cfg.image_chain)
+        pts = image_points(s.intensity, s.ranges, s.bearings, self._chain(s.intensity))
         peaks = pts.category("a")[:2] if len(pts) else None
         scan = self._frame_scan(s.t, pts.category("c"), peaks, float(s.ranges[-1]))
         return self._count(int(len(pts.peak)), scan)
+
+    def _chain(self, intensity: np.ndarray):
+        """The image chain's settings for this image: a "linear" image with a negative value is
+        in dB (power or intensity is never negative; drivers that publish float32 dB write
+        their levels relative to full scale, below 0), so it is read as dB."""
+        chain = self.cfg.image_chain
+        if chain.scale == "linear" and intensity.size and float(np.min(intensity)) < 0:
+            return replace(chain, scale="db")
+        return chain
 
     def _keyframe_due(self, t: float) -> bool:
         """True (and ``t`` taken as the last keyframe) unless within ``keyframe_interval`` of it."""
@@ -210,7 +233,9 @@ class SonarFrontend:
         poses = self.pose_at(np.append(t, t_ref))  # the pings' poses and the last ping's, at once
         qc = compensate(q, poses[:-1], poses[-1])
         labels = np.concatenate([np.full(len(p), i) for i, (_, p, _) in enumerate(pings)])
-        return self._count(len(qc), point_lines(t_ref, qc, self.msis_params(), labels))
+        per_ping = [len(p) for _, p, _ in pings if len(p)]
+        params = self.msis_params(float(np.median(per_ping)) if per_ping else None)
+        return self._count(len(qc), point_lines(t_ref, qc, params, labels))
 
     def _image_ping_points(self, pings: list) -> list:
         """The sector's image pings (:class:`_RawPing`) as points in V: their beams side by side
@@ -223,7 +248,11 @@ class SonarFrontend:
         ranges = beams[0].ranges
         step = float(np.median(self._steps)) if self._steps else np.deg2rad(1.0)
         img = np.column_stack([b.intensities for b in beams])
-        pts = image_points(img, ranges, np.arange(len(beams)) * max(step, 1e-6), self.cfg.image_chain)
+        # bins inside min_range are left out before the first return is chosen: a ping's first
+        # region in the ringing's tail would otherwise hide the wall behind it
+        chain = self._chain(img)
+        chain = replace(chain, min_range=max(chain.min_range, self.cfg.min_range))
+        pts = image_points(img, ranges, np.arange(len(beams)) * max(step, 1e-6), chain)
         keep = pts.range >= self.cfg.min_range
         out = list(pings)
         for i, k in enumerate(raw):
@@ -233,11 +262,12 @@ class SonarFrontend:
             out[k] = (pings[k][0], transform_points(b.mount, q) if len(q) else np.zeros((0, 2)), pings[k][2])
         return out
 
-    def msis_params(self) -> MsisHoughParams:
+    def msis_params(self, points_per_ping: Optional[float] = None) -> MsisHoughParams:
         """The point Hough's settings for these pings: with ``auto_thresholds`` the covariance
         floors are one range bin (``sigma_rho_min``) and one head step (``sigma_theta_min_deg``),
         the resolution of the data, instead of the marina's echo-band widths, and the range is
-        the pings' ``range_max``."""
+        the pings' ``range_max``; given the sector's median returns per ping, the support a
+        line needs is counted in pings too (:func:`ping_support`)."""
         p = self.cfg.lines
         if not self.cfg.auto_thresholds:
             return p
@@ -247,7 +277,10 @@ class SonarFrontend:
         if np.isfinite(self._bin) and self._bin > 0:
             changes["sigma_rho_min"] = self._bin
         if self._steps:
-            changes["sigma_theta_min_deg"] = float(np.rad2deg(np.median(self._steps)))
+            step = float(np.median(self._steps))
+            changes["sigma_theta_min_deg"] = float(np.rad2deg(step))
+            if points_per_ping and step > 0:
+                changes.update(ping_support(p, changes.get("max_range", p.max_range), step, points_per_ping))
         return replace(p, **changes)
 
     def points(self, s: SonarPoints) -> LineScan:
