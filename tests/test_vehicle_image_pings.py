@@ -1,0 +1,65 @@
+"""MSIS image pings (one beam a message) gathered into a sector: a wall that few pings reach,
+a dB image, and a bright return inside the minimum range before the wall."""
+
+import numpy as np
+import pytest
+
+from linegraph.bags.messages import SonarPing
+from linegraph.frontend.msis_hough import MsisHoughParams
+from linegraph.vehicle import SonarConfig
+from linegraph.vehicle.sonar import SonarFrontend, ping_support
+
+STEP = np.deg2rad(1.8)
+BINS = np.arange(1, 301) * 0.1  # 0.1 .. 30 m
+
+
+def _sector(seed, near_blob=False, db=False):
+    """One turn of 200 image pings, the vehicle still: a wall x = 20 m reached by the 12 pings
+    within +-10.8 deg (7.6 m of wall, about 30 returns: under the marina's 40), speckled
+    background elsewhere; ``near_blob``: those pings also have a bright return at 0.7 m."""
+    rng = np.random.default_rng(seed)
+    pings = []
+    for k in range(202):  # 201 steps: a turn and a rounding
+        b = float(np.angle(np.exp(1j * (k * STEP - np.pi))))
+        mean = np.full(BINS.size, 0.02)
+        if abs(b) < np.deg2rad(10.9):
+            mean += 0.6 * np.exp(-0.5 * ((BINS - 20.0 / np.cos(b)) / 0.12) ** 2)
+            if near_blob:
+                mean += 0.8 * np.exp(-0.5 * ((BINS - 0.7) / 0.1) ** 2)
+        x = mean * rng.standard_exponential(BINS.size)
+        x = 10 * np.log10(np.maximum(x, 1e-6)) if db else np.round(255 * np.minimum(x, 1.0))
+        pings.append(SonarPing(0.05 * k, b, BINS, x, 30.0, image=True))
+    return pings
+
+
+def _lines(pings, **cfg):
+    frontend = SonarFrontend(SonarConfig(**cfg), lambda t: np.zeros((len(t), 3)))
+    scans = [s for s in (frontend.ping(p) for p in pings) if s is not None]
+    assert len(scans) == 1
+    return scans[0].lines
+
+
+def test_the_support_a_line_needs_is_counted_in_pings_and_never_above_the_configured():
+    p = MsisHoughParams()
+    got = ping_support(p, 30.0, STEP, 3.0)
+    # a 6-m wall at 60 deg incidence at 30 m spans 3.2 pings: 4 pings of 3 returns
+    assert got == {"min_points": 12, "min_votes": 12, "min_pings": 4}
+    assert ping_support(p, 30.0, STEP / 2, 3.0)["min_pings"] == 7  # finer steps: more pings
+    assert ping_support(p, 30.0, STEP, 50.0)["min_points"] == p.min_points  # thick echoes: as configured
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_wall_that_few_pings_reach_gives_its_line(seed):
+    lines = _lines(_sector(seed))
+    assert len(lines) == 1
+    assert lines[0].z == pytest.approx([20.0, 0.0], abs=0.1)
+
+
+def test_a_db_image_is_read_as_db():
+    (line,) = _lines(_sector(0, db=True))
+    assert line.z == pytest.approx([20.0, 0.0], abs=0.1)
+
+
+def test_a_return_inside_min_range_does_not_hide_the_wall_behind_it():
+    (line,) = _lines(_sector(0, near_blob=True))
+    assert line.z == pytest.approx([20.0, 0.0], abs=0.1)
