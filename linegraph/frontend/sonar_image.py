@@ -365,36 +365,52 @@ def remove_blobs(det: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: I
     """``det`` without its blob components (module doc), in place: across-bearing width ``w``
     (m, at the component's nearest range) below ``blob_size``, or below ``blob_max_width`` with
     a mean range depth per beam ``area dr / beams`` above ``blob_depth``. 8-connected
-    components (``cv2.connectedComponentsWithStats``); each blob is cleared inside its bounding
-    box (a loop over blobs, a few dozen a frame, never over pixels)."""
+    components (``cv2.connectedComponentsWithAlgorithm``); their bounding boxes and areas are
+    measured on the detected pixels only (:func:`_component_stats`) and a blob's pixels cleared
+    among them: OpenCV's own statistics visit every pixel, background too (twice the labelling)."""
     import cv2
 
-    n, labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
-        det.view(np.uint8), 8, cv2.CV_32S, cv2.CCL_GRANA)
+    n, labels = cv2.connectedComponentsWithAlgorithm(det.view(np.uint8), 8, cv2.CV_32S, cv2.CCL_GRANA)
     if n <= 1:
         return det
-    left, top, beams, bins, area = (stats[1:, i] for i in range(5))
+    row, col = np.divmod(np.flatnonzero(det), det.shape[1])   # 2-D np.nonzero: 8x slower here
+    label = labels[row, col] - 1
+    left, top, beams, bins, area = _component_stats(label, row, col, n - 1)
     dbear = abs(float(bearings[-1] - bearings[0])) / max(len(bearings) - 1, 1) if len(bearings) > 1 else 1.0
     dr = float(ranges[-1] - ranges[0]) / max(len(ranges) - 1, 1) if len(ranges) > 1 else 1.0
     width = beams * dbear * ranges[top]
     depth = area * dr / beams
     blob = (width < p.blob_size) | ((width < p.blob_max_width) & (depth > p.blob_depth))
-    for i in np.flatnonzero(blob):
-        box = (slice(top[i], top[i] + bins[i]), slice(left[i], left[i] + beams[i]))
-        det[box] &= labels[box] != i + 1
+    gone = blob[label]
+    det[row[gone], col[gone]] = False
     return det
 
 
-def _sidelobe_floor(sm: np.ndarray, bearings: np.ndarray, p: ImageChainParams) -> np.ndarray | None:
-    """``sidelobe`` times the row's strongest pixel nearby; ``None`` when off.
+def _component_stats(label: np.ndarray, row: np.ndarray, col: np.ndarray, n: int):
+    """``(left, top, beams, bins, area)`` of components ``0 .. n-1`` (as
+    ``cv2.CC_STAT_*``: bounding box and pixel count) from their pixels' labels and positions."""
+    area = np.bincount(label, minlength=n)
+    top = np.full(n, row.max(initial=0), dtype=row.dtype)
+    left = np.full(n, col.max(initial=0), dtype=col.dtype)
+    bottom, right = np.zeros_like(top), np.zeros_like(left)
+    np.minimum.at(top, label, row)
+    np.maximum.at(bottom, label, row)
+    np.minimum.at(left, label, col)
+    np.maximum.at(right, label, col)
+    return left, top, right - left + 1, bottom - top + 1, area
+
+
+def _sidelobe_floor(sm: np.ndarray, bearings: np.ndarray, p: ImageChainParams):
+    """``(near, cuts)``: ``sidelobe`` times the row's strongest pixel nearby, per row and block
+    of beams ``(bins, nb)``, block ``j`` holding columns ``cuts[j] <= c < cuts[j + 1]``;
+    ``None`` when off.
 
     "Nearby": ``nb`` blocks of about ``h`` beams (``h`` spanning ``sidelobe_deg``), each pixel
     taking the maximum of its block and the two neighbouring ones (a window of ``h`` to ``3h``
-    beams): one ``maximum.reduceat`` pass and a nearest-neighbour resize instead of a sliding
-    maximum over ~100 beams.
+    beams): one ``maximum.reduceat`` pass instead of a sliding maximum over ~100 beams, and the
+    blocks handed out to columns as a nearest-neighbour resize would (:func:`_block_cuts`)
+    without writing the floor out over the whole image (:func:`_above`).
     """
-    import cv2
-
     if p.sidelobe <= 0 or len(bearings) < 2:
         return None
     bins, beams = sm.shape
@@ -408,7 +424,27 @@ def _sidelobe_floor(sm: np.ndarray, bearings: np.ndarray, p: ImageChainParams) -
     near[:, 1:] = np.maximum(near[:, 1:], block[:, :-1])
     near[:, :-1] = np.maximum(near[:, :-1], block[:, 1:])
     near *= np.float32(p.sidelobe)
-    return cv2.resize(near, (beams, bins), interpolation=cv2.INTER_NEAREST)
+    return near, _block_cuts(nb, beams)
+
+
+@lru_cache(maxsize=64)
+def _block_cuts(nb: int, beams: int) -> tuple[int, ...]:
+    """First column of each of ``nb`` blocks, and ``beams``, in ``cv2.resize``'s nearest-neighbour
+    stretch of ``nb`` columns to ``beams`` (its own rounding: the floor the chain has always used)."""
+    import cv2
+
+    src = cv2.resize(np.arange(nb, dtype=np.float32)[None, :], (beams, 1), interpolation=cv2.INTER_NEAREST)[0]
+    return tuple(int(c) for c in np.searchsorted(src, np.arange(nb + 1), side="left"))
+
+
+def _above(sm: np.ndarray, threshold: np.ndarray, cuts: tuple[int, ...]) -> np.ndarray:
+    """``sm > threshold[:, j]`` over block ``j``'s columns ``cuts[j] .. cuts[j + 1] - 1`` (bool
+    like ``sm``): a threshold constant across each block, compared without its full image."""
+    out = np.empty(sm.shape, dtype=bool)
+    for j in range(threshold.shape[1]):     # a loop over ~10 blocks of beams, never over pixels
+        cols = slice(cuts[j], cuts[j + 1])
+        np.greater(sm[:, cols], threshold[:, j, None], out=out[:, cols])
+    return out
 
 
 def detect(img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: ImageChainParams):
@@ -421,8 +457,10 @@ def detect(img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: ImageCh
     ringing, seabed = band_rows(med, spread, p.band_k, int(np.ceil(p.seabed_min_width / max(dr, 1e-12))))
     row_threshold = (med + p.k * spread).astype(np.float32)
     floor = _sidelobe_floor(sm, bearings, p)
-    if p.detector == "adaptive":   # one comparison against the larger of the two thresholds
-        det = sm > (row_threshold[:, None] if floor is None else np.maximum(floor, row_threshold[:, None]))
+    if p.detector == "adaptive" and floor is None:
+        det = sm > row_threshold[:, None]
+    elif p.detector == "adaptive":   # one comparison against the larger of the two thresholds
+        det = _above(sm, np.maximum(floor[0], row_threshold[:, None]), floor[1])
     else:
         lo = float(img.min())
         power = img - np.float32(lo) if lo < 0 else img   # CFAR needs power >= 0
@@ -433,7 +471,7 @@ def detect(img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: ImageCh
         if seabed.any():
             det[seabed] &= sm[seabed] > row_threshold[seabed, None]
         if floor is not None:
-            det &= sm > floor
+            det &= _above(sm, *floor)
     det[ringing] = False
     det[: int(np.searchsorted(ranges, p.min_range))] = False
     det = remove_blobs(det, ranges, bearings, p)
