@@ -190,3 +190,54 @@ def test_a_wall_filling_a_narrow_fan_is_no_seabed_band(n_beams, detector):
     pts = image_points(img, ranges, bearings, ImageChainParams(detector=detector))
     np.testing.assert_array_equal(pts.beam[pts.peak], np.arange(n_beams))
     assert np.all(np.abs(pts.bin[pts.peak] - 500) <= 2)
+
+
+def _blobs_on_the_whole_image(det, ranges, bearings, p):
+    """The plain blob filter: OpenCV's component statistics over the whole image."""
+    import cv2
+
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(det.view(np.uint8), connectivity=8)
+    left, top, beams, bins, area = (stats[1:, i] for i in range(5))
+    dbear = abs(bearings[-1] - bearings[0]) / (len(bearings) - 1)
+    width = beams * dbear * ranges[top]
+    dr = (ranges[-1] - ranges[0]) / (len(ranges) - 1)
+    depth = area * dr / beams
+    blob = (width < p.blob_size) | ((width < p.blob_max_width) & (depth > p.blob_depth))
+    return det & ~np.isin(labels, 1 + np.flatnonzero(blob))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_blob_removal_on_the_rows_with_detections_equals_the_whole_image(seed):
+    from linegraph.frontend.sonar_image import remove_blobs
+
+    rng = np.random.default_rng(seed)
+    bins, beams = 300, 128
+    det = rng.random((bins, beams)) < 0.01                         # speckle: single pixels and pairs
+    for _ in range(12):                                            # walls (long, thin) and fish (compact, deep)
+        r, b = rng.integers(0, bins - 20), rng.integers(0, beams - 40)
+        if rng.random() < 0.5:
+            det[r:r + 2, b:b + rng.integers(5, 40)] = True
+        else:
+            det[r:r + rng.integers(5, 20), b:b + rng.integers(2, 8)] = True
+    det[rng.integers(0, bins, 40)] = False                         # empty rows, some single, parting runs
+    det[0, :30] = det[-1, -30:] = True                             # components on the first and last rows
+    ranges, bearings = 0.3 + 0.01 * np.arange(bins), np.linspace(-0.8, 0.8, beams)
+    p = ImageChainParams(blob_size=0.05, blob_depth=0.045)           # off the depths of whole rows
+    plain = _blobs_on_the_whole_image(det.copy(), ranges, bearings, p)
+    fast = remove_blobs(det.copy(), ranges, bearings, p)
+    assert 0 < fast.sum() < det.sum()                              # some pixels kept, some blobs removed
+    np.testing.assert_array_equal(fast, plain)
+
+
+@pytest.mark.parametrize("beams", [64, 100, 128, 257, 512, 1000, 1024])
+def test_sidelobe_floor_per_block_equals_its_nearest_neighbour_stretch(beams):
+    import cv2
+
+    from linegraph.frontend.sonar_image import _sidelobe_floor
+
+    rng = np.random.default_rng(beams)
+    sm = rng.exponential(size=(50, beams)).astype(np.float32)
+    near, widths = _sidelobe_floor(sm, np.linspace(-0.8, 0.8, beams), ImageChainParams(sidelobe_deg=3.0))
+    assert widths.sum() == beams and near.shape[1] == len(widths) > 1
+    stretched = cv2.resize(near, (beams, sm.shape[0]), interpolation=cv2.INTER_NEAREST)
+    np.testing.assert_array_equal(np.repeat(near, widths, axis=1), stretched)

@@ -206,9 +206,8 @@ def smooth(img: np.ndarray, across: bool = True) -> np.ndarray:
     ``across=False`` 3x1 along range only (beams too coarse to share a return)."""
     import cv2
 
-    if across:
-        return cv2.GaussianBlur(cv2.medianBlur(img, 3), (3, 3), 0)
-    return cv2.GaussianBlur(_median3_along_range(img), (1, 3), 0)
+    med = cv2.medianBlur(img, 3) if across else _median3_along_range(img)
+    return cv2.GaussianBlur(med, (3, 3) if across else (1, 3), 0, dst=med)   # in place: one image less
 
 
 def smooths_across(bearings: np.ndarray, p: "ImageChainParams") -> bool:
@@ -238,6 +237,8 @@ def row_statistics(sm: np.ndarray, band: int = _BAND_ROWS,
     :func:`quantum`; 0.375 = the root of the kernel's summed squared weights), nor 1e-6 of the
     image's largest magnitude, so thresholds stay above the background.
     """
+    import cv2
+
     bins, beams = sm.shape
     band = max(1, min(max(band, -(-_BAND_PIXELS // max(beams, 1))), bins))   # few beams: taller bands
     step = max(1, (beams * band) // _STAT_SAMPLES)
@@ -254,7 +255,9 @@ def row_statistics(sm: np.ndarray, band: int = _BAND_ROWS,
         spread.append(sp)
         centre.append(np.arange(len(m)) * band + (band - 1) / 2 if k == 0 else [(nb * band + bins - 1) / 2])
     med, spread, centre = np.concatenate(med), np.concatenate(spread), np.concatenate(centre)
-    floor = max(1e-6 * max(float(np.abs(sm).max(initial=0.0)), 1e-30), 0.375 * quantum_step / math.sqrt(12.0))
+    lo, hi = cv2.minMaxLoc(sm)[:2] if sm.size else (0.0, 0.0)   # max |s| in one pass, no copy
+    peak = max(-lo, hi)
+    floor = max(1e-6 * max(peak, 1e-30), 0.375 * quantum_step / math.sqrt(12.0))
     rows = np.arange(bins)
     return np.interp(rows, centre, med), np.interp(rows, centre, np.maximum(spread, floor))
 
@@ -365,17 +368,13 @@ def remove_blobs(det: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: I
     """``det`` without its blob components (module doc), in place: across-bearing width ``w``
     (m, at the component's nearest range) below ``blob_size``, or below ``blob_max_width`` with
     a mean range depth per beam ``area dr / beams`` above ``blob_depth``. 8-connected
-    components (``cv2.connectedComponentsWithAlgorithm``); their bounding boxes and areas are
-    measured on the detected pixels only (:func:`_component_stats`) and a blob's pixels cleared
-    among them: OpenCV's own statistics visit every pixel, background too (twice the labelling)."""
-    import cv2
-
-    n, labels = cv2.connectedComponentsWithAlgorithm(det.view(np.uint8), 8, cv2.CV_32S, cv2.CCL_GRANA)
-    if n <= 1:
+    components (:func:`_components`); their bounding boxes and areas are measured on the
+    detected pixels only (:func:`_component_stats`) and a blob's pixels cleared among them:
+    OpenCV's own statistics visit every pixel, background too (as long as the labelling)."""
+    n, label, row, col = _components(det)
+    if n == 0:
         return det
-    row, col = np.divmod(np.flatnonzero(det), det.shape[1])   # 2-D np.nonzero: 8x slower here
-    label = labels[row, col] - 1
-    left, top, beams, bins, area = _component_stats(label, row, col, n - 1)
+    left, top, beams, bins, area = _component_stats(label, row, col, n)
     dbear = abs(float(bearings[-1] - bearings[0])) / max(len(bearings) - 1, 1) if len(bearings) > 1 else 1.0
     dr = float(ranges[-1] - ranges[0]) / max(len(ranges) - 1, 1) if len(ranges) > 1 else 1.0
     width = beams * dbear * ranges[top]
@@ -384,6 +383,25 @@ def remove_blobs(det: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: I
     gone = blob[label]
     det[row[gone], col[gone]] = False
     return det
+
+
+def _components(det: np.ndarray):
+    """``(n, label, row, col)``: the ``n`` 8-connected components of ``det`` and, per detected
+    pixel, its component (0 .. n-1) and position. Labelled (``cv2.connectedComponents``) on the
+    rows holding detections and one empty row after each run of them, which keeps the runs
+    apart: the same components as on the whole image, on the third of a frame's rows that
+    hold any."""
+    import cv2
+
+    occupied = det.any(axis=1)
+    if not occupied.any():
+        none = np.zeros(0, dtype=int)
+        return 0, none, none, none
+    rows = np.flatnonzero(occupied | np.r_[False, occupied[:-1]])
+    packed = np.ascontiguousarray(det[rows])
+    n, labels = cv2.connectedComponentsWithAlgorithm(packed.view(np.uint8), 8, cv2.CV_32S, cv2.CCL_GRANA)
+    at, col = np.divmod(np.flatnonzero(packed), det.shape[1])   # 2-D np.nonzero: 8x slower here
+    return n - 1, labels[at, col] - 1, rows[at], col
 
 
 def _component_stats(label: np.ndarray, row: np.ndarray, col: np.ndarray, n: int):
@@ -401,15 +419,14 @@ def _component_stats(label: np.ndarray, row: np.ndarray, col: np.ndarray, n: int
 
 
 def _sidelobe_floor(sm: np.ndarray, bearings: np.ndarray, p: ImageChainParams):
-    """``(near, cuts)``: ``sidelobe`` times the row's strongest pixel nearby, per row and block
-    of beams ``(bins, nb)``, block ``j`` holding columns ``cuts[j] <= c < cuts[j + 1]``;
-    ``None`` when off.
+    """``(near, widths)``: ``sidelobe`` times the row's strongest pixel nearby, per row and block
+    of beams ``(bins, nb)``, and the columns each block holds (``np.repeat(near, widths, axis=1)``
+    is the floor per pixel); ``None`` when off.
 
     "Nearby": ``nb`` blocks of about ``h`` beams (``h`` spanning ``sidelobe_deg``), each pixel
     taking the maximum of its block and the two neighbouring ones (a window of ``h`` to ``3h``
-    beams): one ``maximum.reduceat`` pass instead of a sliding maximum over ~100 beams, and the
-    blocks handed out to columns as a nearest-neighbour resize would (:func:`_block_cuts`)
-    without writing the floor out over the whole image (:func:`_above`).
+    beams): one ``maximum.reduceat`` pass instead of a sliding maximum over ~100 beams, the
+    blocks handed out to columns as a nearest-neighbour resize would (:func:`_block_widths`).
     """
     if p.sidelobe <= 0 or len(bearings) < 2:
         return None
@@ -424,27 +441,19 @@ def _sidelobe_floor(sm: np.ndarray, bearings: np.ndarray, p: ImageChainParams):
     near[:, 1:] = np.maximum(near[:, 1:], block[:, :-1])
     near[:, :-1] = np.maximum(near[:, :-1], block[:, 1:])
     near *= np.float32(p.sidelobe)
-    return near, _block_cuts(nb, beams)
+    return near, _block_widths(nb, beams)
 
 
 @lru_cache(maxsize=64)
-def _block_cuts(nb: int, beams: int) -> tuple[int, ...]:
-    """First column of each of ``nb`` blocks, and ``beams``, in ``cv2.resize``'s nearest-neighbour
-    stretch of ``nb`` columns to ``beams`` (its own rounding: the floor the chain has always used)."""
+def _block_widths(nb: int, beams: int) -> np.ndarray:
+    """Columns of each of ``nb`` blocks in ``cv2.resize``'s nearest-neighbour stretch of ``nb``
+    columns to ``beams`` (its own rounding: the floor the chain has always used), read-only."""
     import cv2
 
     src = cv2.resize(np.arange(nb, dtype=np.float32)[None, :], (beams, 1), interpolation=cv2.INTER_NEAREST)[0]
-    return tuple(int(c) for c in np.searchsorted(src, np.arange(nb + 1), side="left"))
-
-
-def _above(sm: np.ndarray, threshold: np.ndarray, cuts: tuple[int, ...]) -> np.ndarray:
-    """``sm > threshold[:, j]`` over block ``j``'s columns ``cuts[j] .. cuts[j + 1] - 1`` (bool
-    like ``sm``): a threshold constant across each block, compared without its full image."""
-    out = np.empty(sm.shape, dtype=bool)
-    for j in range(threshold.shape[1]):     # a loop over ~10 blocks of beams, never over pixels
-        cols = slice(cuts[j], cuts[j + 1])
-        np.greater(sm[:, cols], threshold[:, j, None], out=out[:, cols])
-    return out
+    widths = np.bincount(src.astype(np.intp), minlength=nb)
+    widths.setflags(write=False)
+    return widths
 
 
 def detect(img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: ImageChainParams):
@@ -460,7 +469,8 @@ def detect(img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: ImageCh
     if p.detector == "adaptive" and floor is None:
         det = sm > row_threshold[:, None]
     elif p.detector == "adaptive":   # one comparison against the larger of the two thresholds
-        det = _above(sm, np.maximum(floor[0], row_threshold[:, None]), floor[1])
+        near, widths = floor
+        det = sm > np.repeat(np.maximum(near, row_threshold[:, None]), widths, axis=1)
     else:
         lo = float(img.min())
         power = img - np.float32(lo) if lo < 0 else img   # CFAR needs power >= 0
@@ -471,7 +481,7 @@ def detect(img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: ImageCh
         if seabed.any():
             det[seabed] &= sm[seabed] > row_threshold[seabed, None]
         if floor is not None:
-            det &= _above(sm, *floor)
+            det &= sm > np.repeat(floor[0], floor[1], axis=1)
     det[ringing] = False
     det[: int(np.searchsorted(ranges, p.min_range))] = False
     det = remove_blobs(det, ranges, bearings, p)
