@@ -85,7 +85,8 @@ def first_region_mask(smoothed: np.ndarray, threshold: float, min_bin: int = 0, 
     rows = np.arange(n_beams)
     has = above[rows, start]
     cols = start[:, None] + np.arange(window)[None, :]
-    sub = ~above[rows[:, None], np.minimum(cols, n_bins - 1)] | (cols >= n_bins)
+    flat = rows[:, None] * n_bins + np.minimum(cols, n_bins - 1)   # one flat index: 2x a 2-D gather
+    sub = ~above.ravel()[flat] | (cols >= n_bins)
     found = sub.any(axis=1)
     stop = np.where(found, start + np.argmax(sub, axis=1), n_bins)
     for i in np.flatnonzero(~found & has):  # rare: a region longer than the window
