@@ -204,14 +204,18 @@ def bench_main(argv: Sequence[str]) -> int:
     add_flag(p, "--quick", BenchConfig, "quick", "reduced sizes (smoke run)", action="store_const", const=True)
     add_flag(p, "--seed", BenchConfig, "seed", "seed of the benchmark's random problems", type=int)
     p.add_argument("--out", default=None, help="optional folder for a JSON of the figures and config.json")
+    p.add_argument("--speed-only", action="store_true", help="bench image only: just its timing section")
     args = p.parse_args(argv)
+    if args.speed_only and args.name != "image":
+        from linegraph.errors import ConfigError
+        raise ConfigError(f"--speed-only applies to 'bench image' only, not {args.name!r}")
     cfg = command_config(BenchConfig, args)
     if args.out:
         from linegraph.outdir import check_output_folder
         check_output_folder(args.out)
         write_config(cfg, args.out)
-    # the benchmark modules read quick / seed / out as attributes
-    run_args = argparse.Namespace(quick=cfg.quick, seed=cfg.seed, out=args.out)
+    # the benchmark modules read quick / seed / out (and bench image speed_only) as attributes
+    run_args = argparse.Namespace(quick=cfg.quick, seed=cfg.seed, out=args.out, speed_only=args.speed_only)
     return int(_resolve(BENCHMARKS[args.name])(run_args) or 0)
 
 

@@ -164,12 +164,18 @@ def run_speed(seed: int) -> dict:
                      for k, v in ms.items()}}
 
 
-def run_image(quick: bool = False, seed: int = 0) -> dict:
-    """The image-chain benchmark: ``{"accuracy": ..., "by_beams": ..., "cells": ..., "speed": ...}``."""
+def _one_core() -> str:
+    """Pin OpenCV (and OpenMP, where not yet started) to one core; OpenCV's version."""
     import cv2
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     cv2.setNumThreads(1)
+    return cv2.__version__
+
+
+def run_image(quick: bool = False, seed: int = 0) -> dict:
+    """The image-chain benchmark: ``{"accuracy": ..., "by_beams": ..., "cells": ..., "speed": ...}``."""
+    opencv = _one_core()
     cells = run_accuracy(quick, seed)
     by_scale = {f"{d} {s}": _summary(cells, lambda k, d=d, s=s: k[0] == d and k[1] == s)
                 for d in DETECTORS for s in SCALES}
@@ -178,7 +184,7 @@ def run_image(quick: bool = False, seed: int = 0) -> dict:
     flat = {f"{k[0]} {k[1]} {k[2]}": _summary(cells, lambda q, k=k: q == k) for k in cells}
     return {"accuracy": by_scale, "by_beams": by_beams, "cells": flat, "speed": run_speed(seed),
             "config": {"quick": quick, "seed": seed, "beams": list(BEAMS), "scales": list(SCALES),
-                       "tolerance_bins": TOLERANCE_BINS, "opencv": cv2.__version__}}
+                       "tolerance_bins": TOLERANCE_BINS, "opencv": opencv}}
 
 
 def _table(rows: dict, first: str) -> list[str]:
@@ -191,26 +197,37 @@ def _table(rows: dict, first: str) -> list[str]:
 
 
 def format_image(res: dict) -> str:
-    sp = res["speed"]
     lines = [f"image chain: simulated MB2250 frames with speckle, falling gain, seabed, ringing, fish, side lobes "
              f"(seed {res['config']['seed']}); wall pts = true beams whose first point lies within "
              f"{res['config']['tolerance_bins']} bins of the hit; lines: split & merge c, found = d_h < 0.3 m", ""]
     lines += ["by intensity scale (all beam counts pooled):"] + _table(res["accuracy"], "detector, scale") + [""]
     lines += ["by beam count (all scales pooled):"] + _table(res["by_beams"], "detector, beams") + [""]
+    return "\n".join(lines + format_speed(res["speed"]))
+
+
+def format_speed(sp: dict) -> list[str]:
+    """The speed section's table."""
     head = f"{'chain':<22}{'ms/frame':>9}{'best ms':>9}{'x OpenCV':>9}{'<= 5 ms':>8}"
-    lines += [f"speed: {sp['shape'][1]} beams x {sp['shape'][0]} bins, one core, median of {sp['rounds']} "
+    lines = [f"speed: {sp['shape'][1]} beams x {sp['shape'][0]} bins, one core, median of {sp['rounds']} "
               "interleaved rounds (best: the fastest round, the least disturbed by other jobs); x OpenCV = "
               "ms / the OpenCV-only chain's ms; <= 5 ms judged on the median", head, "-" * len(head)]
     for k, r in sp["rows"].items():
         lines.append(f"{k:<22}{r['ms_per_frame']:>9.2f}{r['best_ms']:>9.2f}{r['x_opencv']:>9.2f}"
                      f"{'yes' if r['meets_5ms'] else 'no':>8}")
-    return "\n".join(lines)
+    return lines
 
 
 def main(args) -> int:
-    """``linegraph bench image [--quick] [--seed N] [--out DIR]``."""
-    res = run_image(quick=bool(getattr(args, "quick", False)), seed=int(getattr(args, "seed", 0) or 0))
-    print(format_image(res))
+    """``linegraph bench image [--quick] [--seed N] [--out DIR] [--speed-only]`` (``--speed-only``:
+    the timing section alone, seconds instead of minutes)."""
+    seed = int(getattr(args, "seed", 0) or 0)
+    if getattr(args, "speed_only", False):
+        opencv = _one_core()
+        res = {"speed": run_speed(seed), "config": {"seed": seed, "speed_only": True, "opencv": opencv}}
+        print("\n".join(format_speed(res["speed"])))
+    else:
+        res = run_image(quick=bool(getattr(args, "quick", False)), seed=seed)
+        print(format_image(res))
     out = getattr(args, "out", None)
     if out:
         Path(out).mkdir(parents=True, exist_ok=True)
