@@ -526,8 +526,8 @@ def _weighted_points(sm: np.ndarray, background: np.ndarray, start, stop, has):
     if len(rows) == 0:
         return beam, k, w, np.zeros(0, dtype=int)
     is_max = np.flatnonzero(w == np.repeat(np.maximum.reduceat(w, offsets), lengths))
-    _, first = np.unique(beam[is_max], return_index=True)
-    return beam, k, w, is_max[first].astype(int)
+    b = beam[is_max]                                  # ascending: the first of each beam, no sort
+    return beam, k, w, is_max[np.r_[True, b[1:] != b[:-1]]].astype(int)
 
 
 def image_stats(intensity, ranges, bearings, params: ImageChainParams = ImageChainParams()) -> ImageStats:
