@@ -196,8 +196,8 @@ def _blobs_on_the_whole_image(det, ranges, bearings, p):
     """The plain blob filter: OpenCV's component statistics over the whole image."""
     import cv2
 
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(det.view(np.uint8), connectivity=8)
-    left, top, beams, bins, area = (stats[1:, i] for i in range(5))
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(det.view(np.uint8), connectivity=8)
+    top, beams, area = stats[1:, cv2.CC_STAT_TOP], stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_AREA]
     dbear = abs(bearings[-1] - bearings[0]) / (len(bearings) - 1)
     width = beams * dbear * ranges[top]
     dr = (ranges[-1] - ranges[0]) / (len(ranges) - 1)

@@ -370,11 +370,11 @@ def remove_blobs(det: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: I
     a mean range depth per beam ``area dr / beams`` above ``blob_depth``. 8-connected
     components (:func:`_components`); their bounding boxes and areas are measured on the
     detected pixels only (:func:`_component_stats`) and a blob's pixels cleared among them:
-    OpenCV's own statistics visit every pixel, background too (as long as the labelling)."""
+    OpenCV's own statistics visit every pixel, background too, and cost as much as the labelling."""
     n, label, row, col = _components(det)
     if n == 0:
         return det
-    left, top, beams, bins, area = _component_stats(label, row, col, n)
+    top, beams, area = _component_stats(label, row, col, n)
     dbear = abs(float(bearings[-1] - bearings[0])) / max(len(bearings) - 1, 1) if len(bearings) > 1 else 1.0
     dr = float(ranges[-1] - ranges[0]) / max(len(ranges) - 1, 1) if len(ranges) > 1 else 1.0
     width = beams * dbear * ranges[top]
@@ -389,8 +389,8 @@ def _components(det: np.ndarray):
     """``(n, label, row, col)``: the ``n`` 8-connected components of ``det`` and, per detected
     pixel, its component (0 .. n-1) and position. Labelled (``cv2.connectedComponents``) on the
     rows holding detections and one empty row after each run of them, which keeps the runs
-    apart: the same components as on the whole image, on the third of a frame's rows that
-    hold any."""
+    apart: the same components as on the whole image, on fewer rows (a third of the bench's
+    512-beam frame)."""
     import cv2
 
     occupied = det.any(axis=1)
@@ -405,20 +405,20 @@ def _components(det: np.ndarray):
 
 
 def _component_stats(label: np.ndarray, row: np.ndarray, col: np.ndarray, n: int):
-    """``(left, top, beams, bins, area)`` of components ``0 .. n-1`` (as
-    ``cv2.CC_STAT_*``: bounding box and pixel count) from their pixels' labels and positions."""
+    """``(top, beams, area)`` of components ``0 .. n-1`` (``cv2.CC_STAT_TOP``, ``_WIDTH``,
+    ``_AREA``: nearest row, columns spanned, pixels) from their pixels' labels and positions."""
     area = np.bincount(label, minlength=n)
     top = np.full(n, row.max(initial=0), dtype=row.dtype)
     left = np.full(n, col.max(initial=0), dtype=col.dtype)
-    bottom, right = np.zeros_like(top), np.zeros_like(left)
+    right = np.zeros_like(left)
     np.minimum.at(top, label, row)
-    np.maximum.at(bottom, label, row)
     np.minimum.at(left, label, col)
     np.maximum.at(right, label, col)
-    return left, top, right - left + 1, bottom - top + 1, area
+    return top, right - left + 1, area
 
 
-def _sidelobe_floor(sm: np.ndarray, bearings: np.ndarray, p: ImageChainParams):
+def _sidelobe_floor(sm: np.ndarray, bearings: np.ndarray,
+                    p: ImageChainParams) -> tuple[np.ndarray, np.ndarray] | None:
     """``(near, widths)``: ``sidelobe`` times the row's strongest pixel nearby, per row and block
     of beams ``(bins, nb)``, and the columns each block holds (``np.repeat(near, widths, axis=1)``
     is the floor per pixel); ``None`` when off.
@@ -430,7 +430,7 @@ def _sidelobe_floor(sm: np.ndarray, bearings: np.ndarray, p: ImageChainParams):
     """
     if p.sidelobe <= 0 or len(bearings) < 2:
         return None
-    bins, beams = sm.shape
+    beams = sm.shape[1]
     dbear = abs(float(bearings[-1] - bearings[0])) / (beams - 1)
     h = int(round(np.deg2rad(p.sidelobe_deg) / max(dbear, 1e-12)))
     if h < 1:
