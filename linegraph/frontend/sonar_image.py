@@ -206,9 +206,8 @@ def smooth(img: np.ndarray, across: bool = True) -> np.ndarray:
     ``across=False`` 3x1 along range only (beams too coarse to share a return)."""
     import cv2
 
-    if across:
-        return cv2.GaussianBlur(cv2.medianBlur(img, 3), (3, 3), 0)
-    return cv2.GaussianBlur(_median3_along_range(img), (1, 3), 0)
+    med = cv2.medianBlur(img, 3) if across else _median3_along_range(img)
+    return cv2.GaussianBlur(med, (3, 3) if across else (1, 3), 0, dst=med)   # in place: one image less
 
 
 def smooths_across(bearings: np.ndarray, p: "ImageChainParams") -> bool:
@@ -238,6 +237,8 @@ def row_statistics(sm: np.ndarray, band: int = _BAND_ROWS,
     :func:`quantum`; 0.375 = the root of the kernel's summed squared weights), nor 1e-6 of the
     image's largest magnitude, so thresholds stay above the background.
     """
+    import cv2
+
     bins, beams = sm.shape
     band = max(1, min(max(band, -(-_BAND_PIXELS // max(beams, 1))), bins))   # few beams: taller bands
     step = max(1, (beams * band) // _STAT_SAMPLES)
@@ -254,7 +255,9 @@ def row_statistics(sm: np.ndarray, band: int = _BAND_ROWS,
         spread.append(sp)
         centre.append(np.arange(len(m)) * band + (band - 1) / 2 if k == 0 else [(nb * band + bins - 1) / 2])
     med, spread, centre = np.concatenate(med), np.concatenate(spread), np.concatenate(centre)
-    floor = max(1e-6 * max(float(np.abs(sm).max(initial=0.0)), 1e-30), 0.375 * quantum_step / math.sqrt(12.0))
+    lo, hi = cv2.minMaxLoc(sm)[:2] if sm.size else (0.0, 0.0)   # max |s| in one pass, no copy
+    peak = max(-lo, hi)
+    floor = max(1e-6 * max(peak, 1e-30), 0.375 * quantum_step / math.sqrt(12.0))
     rows = np.arange(bins)
     return np.interp(rows, centre, med), np.interp(rows, centre, np.maximum(spread, floor))
 
@@ -365,39 +368,69 @@ def remove_blobs(det: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: I
     """``det`` without its blob components (module doc), in place: across-bearing width ``w``
     (m, at the component's nearest range) below ``blob_size``, or below ``blob_max_width`` with
     a mean range depth per beam ``area dr / beams`` above ``blob_depth``. 8-connected
-    components (``cv2.connectedComponentsWithStats``); each blob is cleared inside its bounding
-    box (a loop over blobs, a few dozen a frame, never over pixels)."""
-    import cv2
-
-    n, labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
-        det.view(np.uint8), 8, cv2.CV_32S, cv2.CCL_GRANA)
-    if n <= 1:
+    components (:func:`_components`); their bounding boxes and areas are measured on the
+    detected pixels only (:func:`_component_stats`) and a blob's pixels cleared among them:
+    OpenCV's own statistics visit every pixel, background too, and cost as much as the labelling."""
+    n, label, row, col = _components(det)
+    if n == 0:
         return det
-    left, top, beams, bins, area = (stats[1:, i] for i in range(5))
+    top, beams, area = _component_stats(label, row, col, n)
     dbear = abs(float(bearings[-1] - bearings[0])) / max(len(bearings) - 1, 1) if len(bearings) > 1 else 1.0
     dr = float(ranges[-1] - ranges[0]) / max(len(ranges) - 1, 1) if len(ranges) > 1 else 1.0
     width = beams * dbear * ranges[top]
     depth = area * dr / beams
     blob = (width < p.blob_size) | ((width < p.blob_max_width) & (depth > p.blob_depth))
-    for i in np.flatnonzero(blob):
-        box = (slice(top[i], top[i] + bins[i]), slice(left[i], left[i] + beams[i]))
-        det[box] &= labels[box] != i + 1
+    gone = blob[label]
+    det[row[gone], col[gone]] = False
     return det
 
 
-def _sidelobe_floor(sm: np.ndarray, bearings: np.ndarray, p: ImageChainParams) -> np.ndarray | None:
-    """``sidelobe`` times the row's strongest pixel nearby; ``None`` when off.
+def _components(det: np.ndarray):
+    """``(n, label, row, col)``: the ``n`` 8-connected components of ``det`` and, per detected
+    pixel, its component (0 .. n-1) and position. Labelled (``cv2.connectedComponents``) on the
+    rows holding detections and one empty row after each run of them, which keeps the runs
+    apart: the same components as on the whole image, on fewer rows (a third of the bench's
+    512-beam frame)."""
+    import cv2
+
+    occupied = det.any(axis=1)
+    if not occupied.any():
+        none = np.zeros(0, dtype=int)
+        return 0, none, none, none
+    rows = np.flatnonzero(occupied | np.r_[False, occupied[:-1]])
+    packed = np.ascontiguousarray(det[rows])
+    n, labels = cv2.connectedComponentsWithAlgorithm(packed.view(np.uint8), 8, cv2.CV_32S, cv2.CCL_GRANA)
+    at, col = np.divmod(np.flatnonzero(packed), det.shape[1])   # 2-D np.nonzero: 8x slower here
+    return n - 1, labels[at, col] - 1, rows[at], col
+
+
+def _component_stats(label: np.ndarray, row: np.ndarray, col: np.ndarray, n: int):
+    """``(top, beams, area)`` of components ``0 .. n-1`` (``cv2.CC_STAT_TOP``, ``_WIDTH``,
+    ``_AREA``: nearest row, columns spanned, pixels) from their pixels' labels and positions."""
+    area = np.bincount(label, minlength=n)
+    top = np.full(n, row.max(initial=0), dtype=row.dtype)
+    left = np.full(n, col.max(initial=0), dtype=col.dtype)
+    right = np.zeros_like(left)
+    np.minimum.at(top, label, row)
+    np.minimum.at(left, label, col)
+    np.maximum.at(right, label, col)
+    return top, right - left + 1, area
+
+
+def _sidelobe_floor(sm: np.ndarray, bearings: np.ndarray,
+                    p: ImageChainParams) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(near, widths)``: ``sidelobe`` times the row's strongest pixel nearby, per row and block
+    of beams ``(bins, nb)``, and the columns each block holds (``np.repeat(near, widths, axis=1)``
+    is the floor per pixel); ``None`` when off.
 
     "Nearby": ``nb`` blocks of about ``h`` beams (``h`` spanning ``sidelobe_deg``), each pixel
     taking the maximum of its block and the two neighbouring ones (a window of ``h`` to ``3h``
-    beams): one ``maximum.reduceat`` pass and a nearest-neighbour resize instead of a sliding
-    maximum over ~100 beams.
+    beams): one ``maximum.reduceat`` pass instead of a sliding maximum over ~100 beams, the
+    blocks handed out to columns as a nearest-neighbour resize would (:func:`_block_widths`).
     """
-    import cv2
-
     if p.sidelobe <= 0 or len(bearings) < 2:
         return None
-    bins, beams = sm.shape
+    beams = sm.shape[1]
     dbear = abs(float(bearings[-1] - bearings[0])) / (beams - 1)
     h = int(round(np.deg2rad(p.sidelobe_deg) / max(dbear, 1e-12)))
     if h < 1:
@@ -408,7 +441,19 @@ def _sidelobe_floor(sm: np.ndarray, bearings: np.ndarray, p: ImageChainParams) -
     near[:, 1:] = np.maximum(near[:, 1:], block[:, :-1])
     near[:, :-1] = np.maximum(near[:, :-1], block[:, 1:])
     near *= np.float32(p.sidelobe)
-    return cv2.resize(near, (beams, bins), interpolation=cv2.INTER_NEAREST)
+    return near, _block_widths(nb, beams)
+
+
+@lru_cache(maxsize=64)
+def _block_widths(nb: int, beams: int) -> np.ndarray:
+    """Columns of each of ``nb`` blocks in ``cv2.resize``'s nearest-neighbour stretch of ``nb``
+    columns to ``beams`` (its own rounding: the floor the chain has always used), read-only."""
+    import cv2
+
+    src = cv2.resize(np.arange(nb, dtype=np.float32)[None, :], (beams, 1), interpolation=cv2.INTER_NEAREST)[0]
+    widths = np.bincount(src.astype(np.intp), minlength=nb)
+    widths.setflags(write=False)
+    return widths
 
 
 def detect(img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: ImageChainParams):
@@ -421,8 +466,11 @@ def detect(img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: ImageCh
     ringing, seabed = band_rows(med, spread, p.band_k, int(np.ceil(p.seabed_min_width / max(dr, 1e-12))))
     row_threshold = (med + p.k * spread).astype(np.float32)
     floor = _sidelobe_floor(sm, bearings, p)
-    if p.detector == "adaptive":   # one comparison against the larger of the two thresholds
-        det = sm > (row_threshold[:, None] if floor is None else np.maximum(floor, row_threshold[:, None]))
+    if p.detector == "adaptive" and floor is None:
+        det = sm > row_threshold[:, None]
+    elif p.detector == "adaptive":   # one comparison against the larger of the two thresholds
+        near, widths = floor
+        det = sm > np.repeat(np.maximum(near, row_threshold[:, None]), widths, axis=1)
     else:
         lo = float(img.min())
         power = img - np.float32(lo) if lo < 0 else img   # CFAR needs power >= 0
@@ -433,7 +481,7 @@ def detect(img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, p: ImageCh
         if seabed.any():
             det[seabed] &= sm[seabed] > row_threshold[seabed, None]
         if floor is not None:
-            det &= sm > floor
+            det &= sm > np.repeat(floor[0], floor[1], axis=1)
     det[ringing] = False
     det[: int(np.searchsorted(ranges, p.min_range))] = False
     det = remove_blobs(det, ranges, bearings, p)
@@ -478,8 +526,8 @@ def _weighted_points(sm: np.ndarray, background: np.ndarray, start, stop, has):
     if len(rows) == 0:
         return beam, k, w, np.zeros(0, dtype=int)
     is_max = np.flatnonzero(w == np.repeat(np.maximum.reduceat(w, offsets), lengths))
-    _, first = np.unique(beam[is_max], return_index=True)
-    return beam, k, w, is_max[first].astype(int)
+    b = beam[is_max]                                  # ascending: the first of each beam, no sort
+    return beam, k, w, is_max[np.r_[True, b[1:] != b[:-1]]].astype(int)
 
 
 def image_stats(intensity, ranges, bearings, params: ImageChainParams = ImageChainParams()) -> ImageStats:
