@@ -23,7 +23,6 @@ from linegraph.errors import ConfigError
 from linegraph.online import OnlineSlam, vehicle_backend_config
 from linegraph.pipeline import JobResult, RunResult, complete_job, run_job
 from linegraph.pipeline.outputs import check_run_folder
-from linegraph.recording import Recording
 from linegraph.vehicle import VehicleConfig, bag_recording
 from linegraph.vehicle.config import SonarConfig
 from linegraph.vehicle.source import bag_errors, read_bag_samples, vehicle_recording
@@ -76,8 +75,8 @@ def dry_run(cfg: RunConfig, bag) -> str:
     return "\n".join(lines)
 
 
-def _online(cfg: RunConfig, bag: Path, progress: bool) -> tuple[Recording, RunResult, dict]:
-    """Replay ``bag`` message by message through :class:`OnlineSlam`: its recording, run and latency."""
+def _online(cfg: RunConfig, bag: Path, progress: bool) -> tuple[OnlineSlam, RunResult]:
+    """Replay ``bag`` message by message through :class:`OnlineSlam`: the finished OnlineSlam and its run."""
     from tqdm import tqdm  # a second of import only when a bag is replayed
 
     slam = OnlineSlam(cfg.vehicle, cfg.backend_name, cfg.backend)
@@ -89,8 +88,18 @@ def _online(cfg: RunConfig, bag: Path, progress: bool) -> tuple[Recording, RunRe
             bar.update(1)
         bar.close()
         result = slam.finish()
-    rec = vehicle_recording(bag, cfg.vehicle, slam.source, slam.events, slam.truth, online=True)
-    return rec, result, slam.latency_stats()
+    return slam, result
+
+
+def write_online_run(cfg: RunConfig, slam: OnlineSlam, result: RunResult, source: Path, out: Optional[str | Path],
+                     plot: bool = True, storage: Optional[str] = None, metrics: Optional[dict] = None) -> JobResult:
+    """Score and write the finished ``slam`` (``result = slam.finish()``, made with
+    ``keep_history``) as ``linegraph run --online`` does: the one writer of an online run's
+    folder, for a bag replayed here or a live node's stream (``storage`` names it then, e.g.
+    ``"ROS 1 live"``, and ``source`` labels the run instead of a bag path); ``metrics`` are added."""
+    rec = vehicle_recording(source, cfg.vehicle, slam.source, slam.events, slam.truth, storage=storage, online=True)
+    return complete_job(rec, cfg.backend_name, cfg.backend, result, out, to_dict(cfg), plot,
+                        {**slam.latency_stats(), **(metrics or {})})
 
 
 def run_bag(cfg: RunConfig, bag, out: Optional[str | Path] = None, plot: bool = True, progress: bool = True,
@@ -103,5 +112,5 @@ def run_bag(cfg: RunConfig, bag, out: Optional[str | Path] = None, plot: bool = 
     if not online:
         rec = bag_recording(bag, cfg.vehicle)
         return run_job(rec, cfg.backend_name, cfg.backend, out, to_dict(cfg), plot, progress)
-    rec, result, latency = _online(cfg, Path(bag), progress)
-    return complete_job(rec, cfg.backend_name, cfg.backend, result, out, to_dict(cfg), plot, latency)
+    slam, result = _online(cfg, Path(bag), progress)
+    return write_online_run(cfg, slam, result, Path(bag), out, plot)

@@ -109,17 +109,19 @@ def bag_errors(path: Path) -> Iterator[None]:
 
 
 def vehicle_recording(path: Path, cfg: VehicleConfig, ev: VehicleEvents, events: list,
-                      truth: list[TruthSample], **info: Any) -> Recording:
+                      truth: list[TruthSample], storage: Optional[str] = None, **info: Any) -> Recording:
     """The recording of a bag whose samples ``ev`` turned into ``events``: refused without a
     keyframe, with one warning for frames that gave no lines, the frontend's figures and ``info``
-    in its metrics."""
+    in its metrics. A live stream has no bag: its ``storage`` (e.g. ``"ROS 1 live"``) is given,
+    and ``path`` only names the run (``source`` in the metrics instead of ``bag``)."""
     if not any(isinstance(e, LineScan) for e in events):
         raise BagError(f"{path}: no sonar keyframe could be made (no sonar message after the first velocity sample)")
     warn_silent_frames(ev, events, str(path))
     topics = cfg.require_topics()
     coverage = warn_coverage(ev, truth, topics, str(path))
-    info = {"bag": str(path), "storage": storage_kind(path), "topics": topics, **frontend_info(ev),
-            "streams": coverage.as_metrics(topics), **info}
+    where = {"bag": str(path), "storage": storage_kind(path)} if storage is None else \
+        {"source": str(path), "storage": storage}
+    info = {**where, "topics": topics, **frontend_info(ev), "streams": coverage.as_metrics(topics), **info}
     return Recording(path.stem or path.name, events, (0.0, 0.0, ev.initial_yaw), truth_from_samples(truth),
                      Evaluation(cfg.align_window), info=info)
 
