@@ -47,6 +47,7 @@ COMMANDS: dict[str, str] = {
     "marina": "SLAM on the St. Pere Pescador marina log (linegraph marina --help)",
     "scenarios": "list the simulated scenarios shipped with the package",
     "run": "SLAM on a ROS 1 / ROS 2 bag of your own vehicle (linegraph run --bag PATH --config vehicle.toml)",
+    "ros": "the SLAM as a ROS 1 node, live on the vehicle (linegraph ros --config vehicle.toml --out DIR)",
     "bag-info": "the topics, message types, rates and time span of a ROS 1 / ROS 2 bag (linegraph bag-info PATH)",
     "bench": f"benchmarks, each against a baseline measured in the same run: {', '.join(BENCHMARKS)}",
     "experiment": f"experiments of the thesis and studies: {', '.join(EXPERIMENTS)}",
@@ -158,6 +159,29 @@ def run_main(argv: Sequence[str]) -> int:
     return 0
 
 
+def ros_main(argv: Sequence[str]) -> int:
+    """``linegraph ros``: the SLAM as a ROS 1 node until SIGINT, then the run folder."""
+    from linegraph.backends import BACKEND_NAMES
+    from linegraph.commandline import add_flag, command_config, command_parser
+    from linegraph.ros.config import RosConfig
+    from linegraph.ros.rospy_node import run_node
+
+    p = command_parser("linegraph ros", "The SLAM as a ROS 1 node (rospy from Debian's packages): subscribes to the "
+                       "vehicle config's topics, publishes pose, path, walls and diagnostics under /linegraph/, and "
+                       "on SIGINT writes the run folder of 'linegraph run --online' to --out.", RosConfig)
+    add_flag(p, "--backend", RosConfig, "backend_name", "estimator", choices=BACKEND_NAMES)
+    p.add_argument("--out", required=True, help="run folder written on shutdown")
+    p.add_argument("--no-plot", action="store_true", help="skip the PNGs")
+    args = p.parse_args(argv)
+    cfg = command_config(RosConfig, args)
+    m = run_node(cfg, args.out, plot=not args.no_plot).metrics
+    keys = ["xy_error_mean", "dr_xy_error_mean", "keyframes", "landmarks", "sonar_frames_dropped",
+            "latency_keyframe_ms_median", "latency_keyframe_ms_p95", "latency_keyframe_ms_max"]
+    print(" ".join(f"{k}={m[k]:.3g}" for k in keys if k in m))
+    print(f"results written to {args.out}")
+    return 0
+
+
 def scenarios_main(argv: Sequence[str]) -> int:
     """``linegraph scenarios``: every shipped scenario with its description."""
     from linegraph.commandline import command_parser
@@ -217,7 +241,7 @@ def bench_main(argv: Sequence[str]) -> int:
 
 def _run(command: str, rest: Sequence[str]) -> int:
     mains = {"simulate": simulate_main, "marina": marina_main, "scenarios": scenarios_main, "run": run_main,
-             "bag-info": bag_info_main, "bench": bench_main}
+             "ros": ros_main, "bag-info": bag_info_main, "bench": bench_main}
     if command in mains:
         return mains[command](rest)
     return _registered(EXPERIMENTS, "experiment", rest)

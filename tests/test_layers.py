@@ -14,7 +14,7 @@ PACKAGE = Path(linegraph.__file__).parent
 #: estimation or applications.
 LAYERS = ("<root>", "errors", "limits", "outdir", "geometry", "config", "commandline", "jsonio", "data", "plotting",
           "line_model", "robust", "stream", "recording", "factors", "frontend", "datasets", "bags", "vehicle", "sim", "backends",
-          "mapping", "attention", "marina", "pipeline", "online", "jobs", "experiments", "bench", "studies", "cli")
+          "mapping", "attention", "marina", "pipeline", "online", "jobs", "ros", "experiments", "bench", "studies", "cli")
 
 
 def module_name(path: Path) -> str:
