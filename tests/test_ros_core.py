@@ -18,7 +18,7 @@ from linegraph.errors import ConfigError
 from linegraph.jobs.run import RunConfig, run_bag
 from linegraph.ros import rospy_node
 from linegraph.ros.config import RosConfig
-from linegraph.ros.core import NodeCore, RejectedMessageWarning
+from linegraph.ros.core import NodeCore, RejectedMessageWarning, SilentTopicWarning
 from linegraph.ros.intake import Intake, SonarDropWarning
 from linegraph.ros.messages import WallMarkers, make, pose_message
 from linegraph.sim.harbour_bag import TOPICS, HarbourBagConfig, minimal_config_toml, write_harbour_bag
@@ -140,6 +140,28 @@ def test_core_counts_dropped_frames_and_survives_a_repeated_message(short_bag, t
     assert m["sonar_frames_dropped"] == sonar - 20 and m["messages_rejected"] == {TOPICS["imu"]: 2}
     assert m["messages_received"][TOPICS["imu"]] == len(imu) + 2  # no navigation message dropped
     assert job.metrics["keyframes"] >= 1
+
+
+def test_a_topic_that_falls_silent_is_warned_once_and_listed_in_diagnostics(short_bag, tmp_path):
+    out = []
+    core = _core(out)
+    t_stop = 1_700_000_010.0  # the DVL dies 10 s in; IMU, sonar and truth go on
+    msgs = [(topic, raw) for topic, raw in _raw_messages(short_bag)
+            if not (topic == TOPICS["velocity"] and _stamp(raw) >= t_stop)]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for topic, raw in msgs:
+            core.step(topic, raw)
+    silent = [str(w.message) for w in caught if isinstance(w.message, SilentTopicWarning)]
+    assert len(silent) == 1 and TOPICS["velocity"] in silent[0]
+    last = [m for name, m in out if name == "diagnostics"][-1]
+    values = {kv.key: kv.value for kv in last.status[0].values}
+    assert values["silent_topics"] == TOPICS["velocity"] and last.status[0].level == 1
+
+
+def _stamp(raw) -> float:
+    msg = typestore(True).deserialize_ros1(raw[1], raw[0])
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
 def test_ros_settings_are_checked():

@@ -8,7 +8,8 @@ returns the current pose belief. Messages become events through the same
 bag give the same estimate. Every call's wall time is summarised per role, in constant
 memory (:attr:`OnlineSlam.latency`, :mod:`linegraph.online.latency`), and
 :meth:`~OnlineSlam.latency_stats` reports it. It is safe to call from several threads at once
-(:class:`OnlineSlam`). ``docs/OWN_DATA.md`` has a ROS 2 node that wraps it.
+(:class:`OnlineSlam`). ``linegraph ros`` wraps it in a ROS 1 node (``linegraph/ros``);
+``docs/OWN_DATA.md`` shows the ROS 2 adapter around the same core.
 """
 
 from __future__ import annotations

@@ -10,10 +10,13 @@ after it:
 
 * ``pose`` at each keyframe, stamped with the keyframe's time (the header stamps of the
   messages, never the wall clock, so a bag played at any rate gives the same stamps);
-* ``path``, ``walls`` and ``diagnostics`` each ``ros.map_period`` s of keyframe time.
+* ``path`` and ``walls`` each ``ros.map_period`` s of keyframe time, ``diagnostics`` each
+  ``ros.map_period`` s of message time (so also while no keyframe is made).
 
 A message OnlineSlam refuses (out of order, repeated, unreadable, of another type) is warned
 about once per topic, then counted (``messages_rejected`` in metrics.json); the node goes on.
+A topic that falls silent for ``navigation.max_gap`` s of message time while others go on is
+warned about once and listed in the diagnostics while it stays silent.
 :meth:`NodeCore.finish` drains the queue, ends the run and writes the folder of
 ``linegraph run --online`` (:func:`linegraph.jobs.run.write_online_run`).
 """
@@ -29,7 +32,7 @@ from typing import Any, Callable, Optional
 from linegraph.backends.base import PoseBelief
 from linegraph.errors import DataError, one_line
 from linegraph.jobs.run import write_online_run
-from linegraph.online import OnlineSlam
+from linegraph.online import OnlineSlam, message_time
 from linegraph.pipeline import JobResult
 from linegraph.ros.config import RosConfig
 from linegraph.ros.intake import Intake
@@ -47,6 +50,10 @@ OUTPUTS = {
 
 class RejectedMessageWarning(UserWarning):
     """A live topic's message OnlineSlam refused; warned once per topic, then counted."""
+
+
+class SilentTopicWarning(UserWarning):
+    """A live topic stopped while the others go on; warned once per topic."""
 
 
 class NodeCore:
@@ -76,7 +83,11 @@ class NodeCore:
         #: an unexpected exception that stopped the worker (re-raised by finish)
         self.failure: Optional[BaseException] = None
         self._published_keyframes = 0
+        self._last_stamp: dict[str, float] = {}  # the newest header stamp taken, by topic
+        self._warned_silent: set[str] = set()
+        self._first_stamp = math.inf
         self._last_map = -math.inf
+        self._last_diagnostics = -math.inf
         self._thread: Optional[threading.Thread] = None
 
     def put(self, topic: str, raw: Any) -> None:
@@ -105,8 +116,33 @@ class NodeCore:
         except DataError as err:
             self._reject(topic, err)
             return
+        self._last_stamp[topic] = t = message_time(msg)
+        self._first_stamp = min(self._first_stamp, t)
         self._publish_keyframes()
         self.publish_ptu_command()
+        now = max(self._last_stamp.values())
+        if now - self._last_diagnostics >= self.cfg.ros.map_period:  # by message time: also while no keyframe comes
+            self._last_diagnostics = now
+            self.publish("diagnostics", self._diagnostics(now))
+
+    def silent_topics(self) -> dict[str, float]:
+        """Topics whose last message is older than ``navigation.max_gap`` s behind the newest
+        message of any topic (in message time): ``{topic: seconds silent}``; each is warned about
+        once (a stream that stops while the others go on)."""
+        if not self._last_stamp:
+            return {}
+        now = max(self._last_stamp.values())
+        silent = {}
+        for topic in self.topics:
+            gap = now - self._last_stamp.get(topic, self._first_stamp)  # never heard: since the first message
+            if gap > self.cfg.navigation.max_gap:
+                silent[topic] = gap
+                if topic not in self._warned_silent:
+                    self._warned_silent.add(topic)
+                    warnings.warn(f"topic {topic!r}: no message for {gap:.1f} s of message time while other "
+                                  f"topics go on (navigation.max_gap = {self.cfg.navigation.max_gap:g} s); "
+                                  "diagnostics list it while it stays silent", SilentTopicWarning, stacklevel=2)
+        return silent
 
     def _reject(self, topic: str, err: DataError) -> None:
         if topic not in self.rejected:
@@ -130,24 +166,25 @@ class NodeCore:
         publishes nothing."""
 
     def publish_map(self) -> None:
-        """``path``, ``walls`` and ``diagnostics`` of the current estimate (none before the first keyframe)."""
+        """``path`` and ``walls`` of the current estimate (none before the first keyframe)."""
         est = self.slam.estimate()
         if not len(est.times):
             return
-        t = float(est.times[-1])
         self.publish("path", path_message(self.store, est))
-        self.publish("walls", self.walls.message(est, t))
-        self.publish("diagnostics", self._diagnostics(t, len(est.landmarks)))
+        self.publish("walls", self.walls.message(est, float(est.times[-1])))
 
-    def _diagnostics(self, t: float, landmarks: int):
+    def _diagnostics(self, t: float):
         stats = self.slam.latency_stats()
         keys = [f"latency_keyframe_ms_{q}" for q in ("median", "p95", "max")]
         values: dict[str, Any] = {k: stats.get(k, math.nan) for k in keys}
+        silent = self.silent_topics()
         values.update(sonar_frames_dropped=self.intake.dropped_total, messages_rejected=sum(self.rejected.values()),
-                      messages_waiting=self.intake.waiting, keyframes=len(self.slam.record.times), landmarks=landmarks)
-        bad = values["sonar_frames_dropped"] or values["messages_rejected"]
+                      messages_waiting=self.intake.waiting, keyframes=len(self.slam.record.times),
+                      landmarks=len(self.walls.shown),
+                      silent_topics=" ".join(sorted(silent)) or "none")
+        bad = values["sonar_frames_dropped"] or values["messages_rejected"] or silent
         return diagnostics_message(self.store, t, values, level=1 if bad else 0,
-                                   message="dropping or refusing messages" if bad else "ok",
+                                   message="dropping or refusing messages, or a topic is silent" if bad else "ok",
                                    name=f"{self.cfg.ros.node_name}: slam")
 
     def metrics(self) -> dict[str, Any]:
@@ -166,6 +203,8 @@ class NodeCore:
             raise self.failure
         result = self.slam.finish()
         self.publish_map()
+        if self._last_stamp:
+            self.publish("diagnostics", self._diagnostics(max(self._last_stamp.values())))
         return write_online_run(self.cfg, self.slam, result, Path(self.cfg.ros.node_name), out, plot,
                                 storage=storage, metrics=self.metrics())
 

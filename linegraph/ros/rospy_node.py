@@ -30,7 +30,7 @@ from typing import Any
 
 from linegraph.bags._rosbags import typestore
 from linegraph.bags.messages import ros_type
-from linegraph.errors import ConfigError, DataError
+from linegraph.errors import ConfigError, DataError, one_line
 from linegraph.pipeline import JobResult
 from linegraph.pipeline.outputs import check_run_folder
 from linegraph.ros.config import RosConfig
@@ -93,14 +93,22 @@ class RospyAdapter:
         name = ros_type(header.get("type", ""))
         if name not in self.store.types:
             self._learn(topic, name, header.get("message_definition", ""))
-        return self.store.deserialize_ros1(bytes(raw._buff), name), name
+        try:
+            return self.store.deserialize_ros1(bytes(raw._buff), name), name
+        except Exception as err:  # rosbags raises its own (struct, index, value) errors on bad bytes
+            raise DataError(f"topic {topic!r}: a {name} that does not deserialise ({type(err).__name__}: "
+                            f"{one_line(err)})") from None
 
     def _learn(self, topic: str, name: str, definition: str) -> None:
         from rosbags.typesys import get_types_from_msg
 
         if not definition:
             raise DataError(f"topic {topic!r}: type {name or '(none)'} is unknown and came without its definition")
-        self.store.register(get_types_from_msg(definition, name))
+        try:
+            self.store.register(get_types_from_msg(definition, name))
+        except Exception as err:  # a definition rosbags cannot parse
+            raise DataError(f"topic {topic!r}: type {name} is unknown and its definition does not parse "
+                            f"({one_line(err)})") from None
 
     def publish(self, name: str, msg) -> None:
         """A rosbags output as the rospy class of its type (through its ROS 1 wire bytes)."""
