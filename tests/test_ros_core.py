@@ -3,9 +3,11 @@ fed a bag's raw ROS 1 messages as the rospy adapter feeds them, and the one-line
 
 import json
 import math
+import subprocess
 import sys
 import tomllib
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -179,3 +181,10 @@ def test_without_rospy_one_line_says_what_to_install(tmp_path, monkeypatch, caps
     assert main(["ros", "--config", str(toml), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "apt-get install ros-core python3-rospy" in err
+
+
+def test_rospy_is_imported_only_by_the_ros_command():
+    code = ("import sys, linegraph.cli, linegraph.ros.core, linegraph.ros.rospy_node, linegraph.jobs.run\n"
+            "assert 'rospy' not in sys.modules and '/usr/lib/python3/dist-packages' not in sys.path")
+    env = {"PYTHONPATH": str(Path(__file__).resolve().parents[1]), "PATH": "/usr/bin:/bin"}
+    assert subprocess.run([sys.executable, "-c", code], env=env).returncode == 0
