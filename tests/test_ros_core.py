@@ -187,4 +187,4 @@ def test_rospy_is_imported_only_by_the_ros_command():
     code = ("import sys, linegraph.cli, linegraph.ros.core, linegraph.ros.rospy_node, linegraph.jobs.run\n"
             "assert 'rospy' not in sys.modules and '/usr/lib/python3/dist-packages' not in sys.path")
     env = {"PYTHONPATH": str(Path(__file__).resolve().parents[1]), "PATH": "/usr/bin:/bin"}
-    assert subprocess.run([sys.executable, "-c", code], env=env).returncode == 0
+    assert subprocess.run([sys.executable, "-c", code], env=env, check=False).returncode == 0

@@ -42,7 +42,7 @@ def _ros_missing() -> str:
             return f"{tool} not on PATH (bash scripts/install_ros.sh installs ROS 1)"
     if not os.path.exists(DEBIAN_PYTHON) or subprocess.run(
             [DEBIAN_PYTHON, "-c", "import rospy, visualization_msgs.msg, nav_msgs.msg"],
-            capture_output=True, env={"PATH": os.environ.get("PATH", "")}).returncode:
+            check=False, capture_output=True, env={"PATH": os.environ.get("PATH", "")}).returncode:
         return "Debian's rospy / message packages missing (bash scripts/install_ros.sh)"
     return ""
 

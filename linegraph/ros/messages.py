@@ -68,7 +68,7 @@ def stamp(t: float) -> dict:
     """A builtin_interfaces Time from seconds (both stores spell it sec / nanosec)."""
     sec = math.floor(t)
     nsec = min(int(round((t - sec) * 1e9)), 999_999_999)
-    return {"sec": int(sec), "nanosec": nsec}
+    return {"sec": sec, "nanosec": nsec}
 
 
 def header(t: float, frame: str = FRAME) -> dict:

@@ -52,12 +52,12 @@ def import_rospy():
     """rospy, from the environment or else Debian's dist-packages (module docstring); a
     ConfigError saying what to install when neither has it."""
     try:
-        import rospy  # noqa: F401  -- a ROS environment sourced by hand comes first
+        import rospy  # a ROS environment sourced by hand comes first
     except ImportError:
         if os.path.isdir(DIST_PACKAGES) and DIST_PACKAGES not in sys.path:
             sys.path.append(DIST_PACKAGES)
         try:
-            import rospy  # noqa: F811
+            import rospy
         except ImportError:
             raise ConfigError(f"linegraph ros needs ROS 1's rospy, which is not installed: {INSTALL}") from None
     return rospy
