@@ -29,6 +29,8 @@ import warnings
 from pathlib import Path
 from typing import Any, Callable, Optional
 
+import numpy as np
+
 from linegraph.backends.base import PoseBelief
 from linegraph.errors import DataError, one_line
 from linegraph.jobs.run import write_online_run
@@ -93,6 +95,15 @@ class NodeCore:
     def put(self, topic: str, raw: Any) -> None:
         """A subscription's callback: queue and return (never blocks on the SLAM)."""
         self.intake.put(topic, raw)
+
+    def warm_up(self) -> None:
+        """Run the line extractor once on a made-up wall before any message comes: its first call
+        loads numba's compiled kernels (2.4 s measured on the first keyframe, 0.2 s after this),
+        which would otherwise hold the worker while the first sonar frames pile up."""
+        from linegraph.frontend import extract_lines
+
+        bearings = np.linspace(-1.0, 1.0, 256)
+        extract_lines(bearings, 10.0 / np.cos(bearings))
 
     def start(self) -> None:
         """Start the worker thread that feeds the SLAM."""

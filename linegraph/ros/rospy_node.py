@@ -123,6 +123,7 @@ class RospyAdapter:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: self.stop.set())
         self.rospy.on_shutdown(self.stop.set)
+        self.core.warm_up()
         self.core.start()
         self.subscribe()
         while not self.stop.wait(0.2):
