@@ -11,7 +11,8 @@ memory (:attr:`OnlineSlam.latency`, :mod:`linegraph.online.latency`), and
 (:class:`OnlineSlam`). With a ``[ptu]`` in the vehicle config it also says where to point the
 sonar: the PTU's ``sensor_msgs/JointState`` comes in like any message (its pan turns the
 sonar's mounting), and :meth:`~OnlineSlam.ptu_command` gives the policy's command
-(:mod:`linegraph.online.ptu`). ``docs/OWN_DATA.md`` has a ROS 2 node that wraps it.
+(:mod:`linegraph.online.ptu`). ``linegraph ros`` wraps it in a ROS 1 node (``linegraph/ros``);
+``docs/OWN_DATA.md`` shows the ROS 2 adapter around the same core.
 """
 
 from __future__ import annotations
