@@ -43,9 +43,9 @@ def _raw_messages(bag):
         return [(c.topic, (c.msgtype, bytes(raw))) for c, _, raw in r.messages()]
 
 
-def _core(out: list, **ros):
+def _core(out: list, ptu: dict | None = None, **ros):
     store = typestore(True)
-    cfg = from_dict(RosConfig, {**tomllib.loads(minimal_config_toml()), "ros": ros})
+    cfg = from_dict(RosConfig, {**tomllib.loads(minimal_config_toml()), "ros": ros, **({"ptu": ptu} if ptu else {})})
     return NodeCore(cfg, store, lambda topic, raw: (store.deserialize_ros1(raw[1], raw[0]), raw[0]),
                     lambda name, msg: out.append((name, msg)))
 
@@ -120,6 +120,31 @@ def test_core_gives_run_online_trajectory_and_publishes_each_keyframe(short_bag,
     assert walls and len(walls[-1].markers) == len(job.run.estimate.landmarks) > 0
     m = json.loads((tmp_path / "node" / "metrics.json").read_text())
     assert m["sonar_frames_dropped"] == 0 and m["storage"] == "ROS live" and m["messages_rejected"] == {}
+
+
+def test_a_configured_ptu_gets_joint_state_commands_within_its_limits(short_bag, tmp_path):
+    out = []
+    core = _core(out, ptu={"topic": "/ptu/joint_states", "joint": "pan", "pan_limits_deg": [-60.0, 60.0],
+                           "rate_deg": 20.0, "policy": "IG"})
+    with pytest.warns(SilentTopicWarning, match="/ptu/joint_states"):  # the bag has no joint states
+        for topic, raw in _raw_messages(short_bag):
+            core.step(topic, raw)
+    core.finish(tmp_path / "node", plot=False)
+    cmds = [m for name, m in out if name == "ptu_command"]
+    assert len(cmds) >= 5  # after keyframes and every command period
+    for m in cmds:
+        assert list(m.name) == ["pan"] and len(m.position) == 1 and len(m.velocity) == 1 and len(m.effort) == 0
+        assert abs(m.position[0]) <= math.radians(60.0) + 1e-12 and m.velocity[0] == pytest.approx(math.radians(20.0))
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in cmds]
+    assert stamps == sorted(stamps) and not any(name == "ptu_command" for name, _ in _no_ptu_run(short_bag))
+
+
+def _no_ptu_run(bag) -> list:
+    out = []
+    core = _core(out)
+    for topic, raw in _raw_messages(bag)[:400]:
+        core.step(topic, raw)
+    return out
 
 
 def test_core_counts_dropped_frames_and_survives_a_repeated_message(short_bag, tmp_path):

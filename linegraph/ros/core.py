@@ -38,15 +38,16 @@ from linegraph.online import OnlineSlam, message_time
 from linegraph.pipeline import JobResult
 from linegraph.ros.config import RosConfig
 from linegraph.ros.intake import Intake
-from linegraph.ros.messages import WallMarkers, diagnostics_message, path_message, pose_message
+from linegraph.ros.messages import WallMarkers, diagnostics_message, path_message, pose_message, ptu_command_message
 
-#: what the node publishes under ``ros.namespace``, with its type. A PTU command
-#: (``"ptu_command": "sensor_msgs/msg/JointState"``) joins them with :meth:`NodeCore.publish_ptu_command`.
+#: what the node publishes under ``ros.namespace``, with its type (``ptu_command`` only when
+#: the vehicle config has a ``[ptu]``: :meth:`NodeCore.publish_ptu_command`)
 OUTPUTS = {
     "pose": "geometry_msgs/msg/PoseWithCovarianceStamped",
     "path": "nav_msgs/msg/Path",
     "walls": "visualization_msgs/msg/MarkerArray",
     "diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "ptu_command": "sensor_msgs/msg/JointState",
 }
 
 
@@ -171,10 +172,11 @@ class NodeCore:
             self.publish_map()
 
     def publish_ptu_command(self) -> None:
-        """Where the PTU command goes out, once OnlineSlam makes one (not on this branch yet):
-        ``cmd = self.slam.ptu_command()``; when not None, ``self.publish("ptu_command",
-        cmd.to_joint_state())``, with ``"ptu_command"`` added to :data:`OUTPUTS`. Until then it
-        publishes nothing."""
+        """The newest PTU command, when the vehicle config has a ``[ptu]`` and OnlineSlam made
+        one since the last call (target pan and rate as a ``JointState``)."""
+        cmd = self.slam.ptu_command()
+        if cmd is not None:
+            self.publish("ptu_command", ptu_command_message(self.store, cmd))
 
     def publish_map(self) -> None:
         """``path`` and ``walls`` of the current estimate (none before the first keyframe)."""

@@ -95,6 +95,15 @@ def pose_message(store, t: float, belief: PoseBelief):
                 pose={"pose": _pose(x, y, yaw), "covariance": pose_covariance(belief.cov)})
 
 
+def ptu_command_message(store, cmd):
+    """``sensor_msgs/JointState`` of a :class:`~linegraph.attention.director.PtuCommand`:
+    stamped with the command's time, ``name = [joint]``, ``position = [target pan]`` (rad),
+    ``velocity = [rate]`` (rad/s, the speed to move at), no effort."""
+    return make(store, "sensor_msgs/msg/JointState", header=header(cmd.t), name=[cmd.joint],
+                position=np.array([cmd.pan], dtype=float), velocity=np.array([cmd.rate], dtype=float),
+                effort=np.zeros(0))
+
+
 def path_message(store, est: Estimate):
     """``nav_msgs/Path`` of every keyframe pose of ``est``, stamped with the latest keyframe."""
     poses = [make(store, "geometry_msgs/msg/PoseStamped", header=header(float(t)), pose=_pose(*p))
