@@ -3,6 +3,7 @@ fed a bag's raw ROS 1 messages as the rospy adapter feeds them, and the one-line
 
 import json
 import math
+import os
 import subprocess
 import sys
 import tomllib
@@ -213,3 +214,13 @@ def test_rospy_is_imported_only_by_the_ros_command():
             "assert 'rospy' not in sys.modules and '/usr/lib/python3/dist-packages' not in sys.path")
     env = {"PYTHONPATH": str(Path(__file__).resolve().parents[1]), "PATH": "/usr/bin:/bin"}
     assert subprocess.run([sys.executable, "-c", code], env=env, check=False).returncode == 0
+
+
+def test_ros_is_installed_where_ci_requires_it():
+    """.ci/run installs ROS 1 and sets LINEGRAPH_REQUIRE_ROS=1, so the real-roscore test cannot
+    pass there by being skipped."""
+    if os.environ.get("LINEGRAPH_REQUIRE_ROS") != "1":
+        pytest.skip("LINEGRAPH_REQUIRE_ROS is not 1 (set by .ci/run after scripts/install_ros.sh)")
+    from tests.test_ros_node import _ros_missing
+
+    assert _ros_missing() == ""
