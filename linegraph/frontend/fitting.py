@@ -130,7 +130,10 @@ class LineParams:
     there, so such "lines" are radial streaks of noise. ``max_range`` (m): the sensor's range;
     ``extract_lines`` refuses returns beyond it and the Hough accumulator covers
     ``rho in [0, max_range)`` whatever the data (default: the longest-range multibeam modelled,
-    the P900 at 900 kHz, 100 m; the MB2250 needs 10). Out-of-range values raise
+    the P900 at 900 kHz, 100 m; the MB2250 needs 10). ``merge_sigma`` (m, 0: off): neighbours
+    within ``merge_gap`` also merge when their union's residual standard deviation is at most
+    this (a noise-based collinearity test; ``frame_thresholds`` sets it from the measured
+    range noise). Out-of-range values raise
     :class:`~linegraph.errors.ConfigError` naming the field.
     """
 
@@ -141,6 +144,7 @@ class LineParams:
     merge_angle: float = float(np.deg2rad(3.0))
     merge_distance: float = 0.05
     merge_gap: float = 0.30
+    merge_sigma: float = 0.0
     covariance: str = "constant"
     sigma_rho: float = 0.03
     sigma_theta: float = float(np.deg2rad(1.0))
@@ -151,7 +155,7 @@ class LineParams:
         if self.covariance not in ("constant", "fit"):
             raise ConfigError(f"LineParams: covariance must be 'constant' or 'fit', got {str(self.covariance)!r}")
         check_param("LineParams", "min_points", self.min_points, 2, 1e9, integer=True)
-        for name in ("min_length", "merge_distance", "merge_gap"):
+        for name in ("min_length", "merge_distance", "merge_gap", "merge_sigma"):
             check_param("LineParams", name, getattr(self, name), 0.0, MAX_RANGE)
         for name in ("max_gap", "assign_distance", "max_range"):
             check_param("LineParams", name, getattr(self, name), 0.0, MAX_RANGE, open_lo=True)
@@ -171,9 +175,10 @@ class LineParams:
     def kernel_params(self) -> tuple[float, ...]:
         """The fields the compiled steps read (:mod:`linegraph.frontend.kernels`), in their
         order: ``min_points, min_length, max_gap, assign_distance, merge_angle, merge_distance,
-        merge_gap, max_incidence``."""
+        merge_gap, max_incidence, merge_sigma``."""
         return tuple(float(v) for v in (self.min_points, self.min_length, self.max_gap, self.assign_distance,
-                                        self.merge_angle, self.merge_distance, self.merge_gap, self.max_incidence))
+                                        self.merge_angle, self.merge_distance, self.merge_gap, self.max_incidence,
+                                        self.merge_sigma))
 
 
 def check_param(owner: str, name: str, value, lo: float, hi: float, *, open_lo: bool = False,
@@ -305,6 +310,15 @@ def beam_atoms(p: Points) -> Atoms:
     return Atoms(M, x, y, p.bearing[p.starts], p.counts)
 
 
+def beam_representatives(p: Points, atoms: Atoms) -> tuple[np.ndarray, np.ndarray]:
+    """Each beam's representative point ``(x, y)`` for the candidate steps: the strongest point
+    when weighted, else the atom centroid (:func:`linegraph.frontend.kernels.beam_peaks`)."""
+    import linegraph.frontend.kernels as kernels
+
+    return kernels.beam_peaks(p.range, NO_ARRAY if p.weight is None else p.weight, p.starts, *p.beam_cos_sin,
+                              atoms.x, atoms.y)
+
+
 def point_atoms(p: Points) -> Atoms:
     return Atoms(point_moments(p.x, p.y, p.weight), p.x, p.y, p.bearing, np.ones(len(p.x), dtype=np.int64), p.beam)
 
@@ -341,13 +355,14 @@ def emit_lines(rows: np.ndarray, params: LineParams) -> list[ExtractedLine]:
     return out
 
 
-def lines_from_runs(atoms: Atoms, lo: np.ndarray, hi: np.ndarray, params: LineParams) -> list[ExtractedLine]:
-    """Steps 4-8 shared by the run-based extractors: a weighted TLS line per run of beam
-    atoms, every beam assigned to its nearest run line
+def lines_from_runs(atoms: Atoms, lo: np.ndarray, hi: np.ndarray, params: LineParams,
+                    rep: tuple[np.ndarray, np.ndarray]) -> list[ExtractedLine]:
+    """Steps 4-8 shared by the run-based extractors: a TLS line per run of the beams'
+    representatives ``rep`` (one vote a beam), every beam assigned to its nearest run line
     (:func:`linegraph.frontend.kernels.run_labels`), then :func:`finish_lines`."""
     import linegraph.frontend.kernels as kernels
 
     if len(lo) == 0:
         return []
-    labels = kernels.run_labels(atoms.M, atoms.x, atoms.y, lo, hi, params.assign_distance)
+    labels = kernels.run_labels(kernels.unit_moments(*rep), atoms.x, atoms.y, lo, hi, params.assign_distance)
     return finish_lines(atoms, labels, len(lo), params)

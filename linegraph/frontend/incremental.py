@@ -16,7 +16,9 @@ import math
 
 import numpy as np
 
-from linegraph.frontend.fitting import ExtractedLine, LineParams, Points, beam_atoms, check_param, lines_from_runs
+from linegraph.frontend.fitting import (
+    ExtractedLine, LineParams, Points, beam_atoms, beam_representatives, check_param, lines_from_runs,
+)
 from linegraph.limits import MAX_RANGE
 
 
@@ -71,6 +73,7 @@ def incremental(points: Points, *, line_threshold: float = 0.04, max_outliers: i
     if points.n_beams < params.min_points:
         return []
     atoms = beam_atoms(points)
-    runs = _track(atoms.x.tolist(), atoms.y.tolist(), params.max_gap, line_threshold, max_outliers, params.min_points)
+    xr, yr = beam_representatives(points, atoms)
+    runs = _track(xr.tolist(), yr.tolist(), params.max_gap, line_threshold, max_outliers, params.min_points)
     runs = np.array(runs, dtype=np.intp).reshape(-1, 2)
-    return lines_from_runs(atoms, runs[:, 0], runs[:, 1], params)
+    return lines_from_runs(atoms, runs[:, 0], runs[:, 1], params, (xr, yr))

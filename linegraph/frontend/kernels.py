@@ -122,6 +122,38 @@ def beam_atoms(rng, weight, starts, cos_b, sin_b):
 
 
 @njit(cache=True)
+def beam_peaks(rng, weight, starts, cos_b, sin_b, x, y):
+    """Each beam's representative for the candidate steps (docs/METHOD.md §4.4 step 1): its
+    strongest point (the first of equal weights) when weighted, else the atom centroid
+    ``(x, y)`` (the mean range). The peak, not the weighted centroid: a beam of a speckled
+    image has points off the wall too, and their centroid lies between the wall and them."""
+    if len(weight) == 0:
+        return x, y
+    B, N = len(starts), len(rng)
+    xr, yr = np.empty(B), np.empty(B)
+    for k in range(B):
+        lo, hi = starts[k], starts[k + 1] if k + 1 < B else N
+        best = lo
+        for i in range(lo + 1, hi):
+            if weight[i] > weight[best]:
+                best = i
+        xr[k], yr[k] = cos_b[k] * rng[best], sin_b[k] * rng[best]
+    return xr, yr
+
+
+@njit(cache=True)
+def unit_moments(x, y):
+    """``(B, 7)`` moments of points of weight 1 each: the candidate lines fit the beams'
+    representatives, one vote a beam, whatever the beam's point count or intensity."""
+    B = len(x)
+    M = np.empty((B, 7))
+    for k in range(B):
+        M[k, 0], M[k, 1], M[k, 2] = 1.0, x[k], y[k]
+        M[k, 3], M[k, 4], M[k, 5], M[k, 6] = x[k] * x[k], x[k] * y[k], y[k] * y[k], 1.0
+    return M
+
+
+@njit(cache=True)
 def gap_runs(xr, yr, max_gap, smooth_window):
     """Inclusive index runs ``lo[k] .. hi[k]`` of the bearing-ordered points between gaps.
 
@@ -210,8 +242,8 @@ def endpoint_fit(xr, yr, lo, hi, split_threshold, min_points):
 
 @njit(cache=True)
 def run_labels(M, x, y, lo, hi, max_distance):
-    """Step 4 for beam atoms: a weighted TLS line per inclusive run ``[lo, hi]`` (differences
-    of cumulative moments), then each beam to the nearer (perpendicular distance of its
+    """Step 4 for beam atoms: a TLS line per inclusive run ``[lo, hi]`` of the moments ``M``
+    (differences of cumulative moments; the representatives' :func:`unit_moments`), then each beam to the nearer (perpendicular distance of its
     centroid) of the lines of the first and last run containing it -- two at a split point
     shared by adjacent runs -- if closer than ``max_distance``; beams in no run get -1."""
     B, R = M.shape[0], len(lo)
@@ -347,11 +379,16 @@ def group_fits(M, x, y, bearing, n, beam, labels, half_gate):
 
 
 @njit(cache=True)
-def merge_neighbours(M, rho, theta, s0, s1, n, nb, merge_angle, merge_distance, merge_gap):
+def merge_neighbours(M, rho, theta, s0, s1, n, nb, merge_angle, merge_distance, merge_gap, merge_sigma=0.0):
     """Step 7 in one pass over groups in bearing order: neighbours ``i, i + 1`` join when
     collinear -- normals agree (mod pi) within ``merge_angle``, each one's end points lie
     within ``merge_distance`` of the other's line, and the gap between them along ``i``'s line
-    is at most ``merge_gap``; runs of joined neighbours become one segment, fitted once from
+    is at most ``merge_gap`` -- or, with ``merge_sigma > 0``, when within ``merge_gap`` their
+    union fits one line as well as the range noise allows: the union's residual standard
+    deviation ``sqrt(sigma2)`` (:func:`moment_stats` of the summed moments) at most
+    ``merge_sigma``. The second test holds however short the parts are (the end points and
+    angle of a short noisy part scatter by more than the first test's thresholds, so that a
+    wall sampled by more beams came out as more parts); runs of joined neighbours become one segment, fitted once from
     the summed moments, its extent spanning its parts' end points projected on the new line.
     End points: ``rho n + s0 t`` and ``rho n + s1 t``. Returns ``(M, rho, theta, s0, s1, n, nb)``."""
     G = len(rho)
@@ -368,8 +405,15 @@ def merge_neighbours(M, rho, theta, s0, s1, n, nb, merge_angle, merge_distance, 
                    max(abs(ex1[b] * c[a] + ey1[b] * s[a] - rho[a]), abs(ex1[a] * c[b] + ey1[a] * s[b] - rho[b])))
         sb0, sb1 = -ex0[b] * s[a] + ey0[b] * c[a], -ex1[b] * s[a] + ey1[b] * c[a]
         gap = max(s0[a], min(sb0, sb1)) - min(s1[a], max(sb0, sb1))
-        if not (abs(wrap(2.0 * (theta[a] - theta[b]))) / 2.0 <= merge_angle and near <= merge_distance
-                and gap <= merge_gap):
+        joined = (abs(wrap(2.0 * (theta[a] - theta[b]))) / 2.0 <= merge_angle and near <= merge_distance
+                  and gap <= merge_gap)
+        if not joined and merge_sigma > 0.0 and gap <= merge_gap:
+            U = np.empty((1, 7))
+            for k in range(7):
+                U[0, k] = M[a, k] + M[b, k]
+            _, th_u = moment_line(U, 0)
+            joined = moment_stats(U, 0, th_u)[0] <= merge_sigma * merge_sigma
+        if not joined:
             starts[C], C = b, C + 1
     if C == G:
         return M, rho, theta, s0, s1, n, nb
@@ -416,25 +460,26 @@ def emit(M, rho, theta, s0, s1, n, nb, min_points, min_length, max_incidence):
 def finish_lines(M, x, y, bearing, n, beam, labels, params):
     """Steps 5-8 (docs/METHOD.md §4.4) for atoms labelled by group: :func:`group_fits`,
     :func:`merge_neighbours`, :func:`emit`. ``params``: ``LineParams.kernel_params``."""
-    min_points, min_length, _, assign_distance, merge_angle, merge_distance, merge_gap, max_incidence = params
+    min_points, min_length, _, assign_distance, merge_angle, merge_distance, merge_gap, max_incidence, merge_sigma = params
     g = group_fits(M, x, y, bearing, n, beam, labels, 0.5 * assign_distance)
-    Mg, rho, theta, s0, s1, ng, nb = merge_neighbours(*g, merge_angle, merge_distance, merge_gap)
+    Mg, rho, theta, s0, s1, ng, nb = merge_neighbours(*g, merge_angle, merge_distance, merge_gap, merge_sigma)
     return emit(Mg, rho, theta, s0, s1, ng, nb, min_points, min_length, max_incidence)
 
 
 @njit(cache=True)
 def split_merge(bearing, rng, weight, starts, cos_b, sin_b, split_threshold, smooth_window, params):
     """Split and merge from bearing-sorted points grouped by beam (``starts``; ``cos_b, sin_b``
-    of every beam's bearing): beam atoms,
-    :func:`gap_runs`, :func:`endpoint_fit`, :func:`run_labels`, :func:`finish_lines`; the
-    rows of :func:`emit`."""
-    min_points, _, max_gap, assign_distance, _, _, _, _ = params
+    of every beam's bearing): beam atoms and representatives (:func:`beam_peaks`),
+    :func:`gap_runs` and :func:`endpoint_fit` on the representatives, candidate lines of
+    their unit moments with :func:`run_labels`, :func:`finish_lines`; the rows of :func:`emit`."""
+    min_points, _, max_gap, assign_distance, _, _, _, _, _ = params
     M, x, y = beam_atoms(rng, weight, starts, cos_b, sin_b)
-    lo, hi = gap_runs(x, y, max_gap, smooth_window)
-    lo, hi = endpoint_fit(x, y, lo, hi, split_threshold, min_points)
+    xr, yr = beam_peaks(rng, weight, starts, cos_b, sin_b, x, y)
+    lo, hi = gap_runs(xr, yr, max_gap, smooth_window)
+    lo, hi = endpoint_fit(xr, yr, lo, hi, split_threshold, min_points)
     if len(lo) == 0:
         return np.empty((0, 12))
-    labels = run_labels(M, x, y, lo, hi, assign_distance)
+    labels = run_labels(unit_moments(xr, yr), x, y, lo, hi, assign_distance)
     B = len(starts)
     head, count = np.empty(B), np.empty(B, np.int64)   # each beam's bearing and points
     for k in range(B):

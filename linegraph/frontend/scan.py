@@ -57,12 +57,20 @@ class FrameThresholds:
     merge_distance: float
     merge_gap: float
     sigma_rho: float
+    merge_sigma: float = 0.0
 
-    def params(self) -> dict:
-        """The settings as :func:`~linegraph.frontend.extract_lines` keywords (``split_merge``)."""
+    def params(self, method: str = "split_merge") -> dict:
+        """The settings as :func:`~linegraph.frontend.extract_lines` keywords of ``method``:
+        the shared ones for every multibeam method, ``split_threshold`` as split and merge's,
+        as incremental's ``line_threshold``."""
         d = asdict(self)
         for k in ("noise", "spacing", "samples"):
             d.pop(k)
+        split = d.pop("split_threshold")
+        if method == "split_merge":
+            d["split_threshold"] = split
+        elif method == "incremental":
+            d["line_threshold"] = split
         return d
 
 
@@ -91,6 +99,15 @@ def frame_thresholds(bearings, ranges, floor: Optional[dict] = None) -> FrameThr
         split_threshold = 4 sigma          max_gap = 3 s + 4 sigma
         assign_distance = 3 sigma          merge_distance = 2 sigma
         merge_gap = 2 max_gap              sigma_rho = sigma (the line's constant covariance)
+        merge_sigma = 1.5 sigma (0 when unmeasured)
+
+    ``merge_sigma`` makes the thresholds hold across beam counts: the end-point fit splits a
+    wall wherever one of its returns lies ``4 sigma`` off the chord, which happens more often
+    the more returns a wall has, and the geometric merge test (end points within
+    ``merge_distance``, normals within ``merge_angle``) fails for the short, noisy parts that
+    result. Neighbours whose union fits one line with a residual of at most ``1.5 sigma`` are
+    one wall whatever their length, so the same walls give the same lines at 128 and at 1024
+    beams (tests/test_frontend_beam_counts.py).
     """
     from linegraph.frontend.fitting import LineParams
 
@@ -116,7 +133,8 @@ def frame_thresholds(bearings, ranges, floor: Optional[dict] = None) -> FrameThr
         noise, spacing, n, split_threshold=max(floor["split_threshold"], 4.0 * noise), max_gap=max_gap,
         assign_distance=max(floor["assign_distance"], 3.0 * noise),
         merge_distance=max(floor["merge_distance"], 2.0 * noise),
-        merge_gap=max(floor["merge_gap"], 2.0 * max_gap), sigma_rho=max(floor["sigma_rho"], noise))
+        merge_gap=max(floor["merge_gap"], 2.0 * max_gap), sigma_rho=max(floor["sigma_rho"], noise),
+        merge_sigma=1.5 * noise)
 
 
 def frame_to_scan(t: float, bearings, ranges, intensities=None, mount: Sequence[float] = (0.0, 0.0, 0.0),
