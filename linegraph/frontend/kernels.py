@@ -383,10 +383,11 @@ def merge_neighbours(M, rho, theta, s0, s1, n, nb, merge_angle, merge_distance, 
     """Step 7 in one pass over groups in bearing order: neighbours ``i, i + 1`` join when
     collinear -- normals agree (mod pi) within ``merge_angle``, each one's end points lie
     within ``merge_distance`` of the other's line, and the gap between them along ``i``'s line
-    is at most ``merge_gap`` -- or, with ``merge_sigma > 0``, when within ``merge_gap`` their
-    union fits one line as well as the range noise allows: the union's residual standard
-    deviation ``sqrt(sigma2)`` (:func:`moment_stats` of the summed moments) at most
-    ``merge_sigma``. The second test holds however short the parts are (the end points and
+    is at most ``merge_gap`` -- or, with ``merge_sigma > 0``, when within ``merge_gap`` the
+    union of ``i + 1`` and the run of neighbours joined so far fits one line as well as the
+    range noise allows: its residual standard deviation ``sqrt(sigma2)`` (:func:`moment_stats`
+    of the summed moments) at most ``merge_sigma`` (the run, not the pair: a short part at a
+    corner would otherwise join both walls). The second test holds however short the parts are (the end points and
     angle of a short noisy part scatter by more than the first test's thresholds, so that a
     wall sampled by more beams came out as more parts); runs of joined neighbours become one segment, fitted once from
     the summed moments, its extent spanning its parts' end points projected on the new line.
@@ -399,6 +400,8 @@ def merge_neighbours(M, rho, theta, s0, s1, n, nb, merge_angle, merge_distance, 
     ex0, ey0, ex1, ey1 = fx - s0 * s, fy + s0 * c, fx - s1 * s, fy + s1 * c
     starts, C = np.empty(G + 1, np.int64), 1
     starts[0] = 0
+    U = np.zeros((2, 7))                               # the current chain's moments; chain + b
+    U[0] = M[0]
     for a in range(G - 1):
         b = a + 1
         near = max(max(abs(ex0[b] * c[a] + ey0[b] * s[a] - rho[a]), abs(ex0[a] * c[b] + ey0[a] * s[b] - rho[b])),
@@ -408,13 +411,15 @@ def merge_neighbours(M, rho, theta, s0, s1, n, nb, merge_angle, merge_distance, 
         joined = (abs(wrap(2.0 * (theta[a] - theta[b]))) / 2.0 <= merge_angle and near <= merge_distance
                   and gap <= merge_gap)
         if not joined and merge_sigma > 0.0 and gap <= merge_gap:
-            U = np.empty((1, 7))
-            for k in range(7):
-                U[0, k] = M[a, k] + M[b, k]
-            _, th_u = moment_line(U, 0)
-            joined = moment_stats(U, 0, th_u)[0] <= merge_sigma * merge_sigma
-        if not joined:
+            for k in range(7):                         # the chain so far and b
+                U[1, k] = U[0, k] + M[b, k]
+            _, th_u = moment_line(U, 1)
+            joined = moment_stats(U, 1, th_u)[0] <= merge_sigma * merge_sigma
+        if joined:
+            _add_row(U, 0, M, b)
+        else:
             starts[C], C = b, C + 1
+            U[0] = M[b]
     if C == G:
         return M, rho, theta, s0, s1, n, nb
     starts[C] = G

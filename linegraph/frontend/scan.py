@@ -88,11 +88,13 @@ def frame_thresholds(bearings, ranges, floor: Optional[dict] = None) -> FrameThr
     """Split-and-merge thresholds measured on one frame (one return per beam, sorted by bearing).
 
     The spacing ``s`` is the median neighbour distance where the bearing step is one beam's
-    (``r * db``, larger at oblique incidence). The noise: for three consecutive returns on one
-    surface the middle one's distance ``d`` from the outer two's chord is, for independent
-    errors of standard deviation ``sigma`` across the surface, ``N(0, 1.5 sigma^2)``, so
-    ``sigma = 1.4826 median(|d|) / sqrt(1.5)`` over the triples whose chord is at most ``4 s``
-    (the same surface; a corner or a jump to another wall is an outlier the median ignores).
+    (``r * db``, larger at oblique incidence). The noise: for three consecutive beams on one
+    smooth surface the second difference of range ``d = r_{i-1} - 2 r_i + r_{i+1}`` is, for
+    independent range errors of standard deviation ``sigma``, ``N(0, 6 sigma^2)`` (the
+    surface's own curvature term ``r'' db^2`` is millimetres), so
+    ``sigma = 1.4826 median(|d|) / sqrt(6)`` over the triples one beam step apart (a corner or
+    a jump to another wall is an outlier the median ignores). It does not depend on the beam
+    spacing, so neither do the thresholds below.
     Then (each no lower than the :class:`~linegraph.frontend.fitting.LineParams` default,
     ``floor``)::
 
@@ -123,11 +125,17 @@ def frame_thresholds(bearings, ranges, floor: Optional[dict] = None) -> FrameThr
     spacing = float(np.median(step)) if step.size else 0.0
     noise, n = 0.0, 0
     if b.size >= 3:
-        d, chord = _chord_distances(x, y)
-        same = np.isfinite(d) & (chord <= 4.0 * max(spacing, 1e-9))
+        # second differences of range over consecutive beams: r_{i-1} - 2 r_i + r_{i+1} is
+        # N(0, 6 sigma^2) on a smooth surface whatever the beam spacing (the distance from a
+        # chord is not once the chord is shorter than the noise: it underestimated 5-cm noise
+        # as 2.5 cm at 1024 beams, and the thresholds shrank with it)
+        d2 = r[2:] - 2.0 * r[1:-1] + r[:-2]
+        db = np.diff(b)
+        one = np.median(db) if db.size else 0.0
+        same = (db[1:] <= 1.5 * one) & (db[:-1] <= 1.5 * one)
         n = int(same.sum())
         if n >= 5:
-            noise = float(_MAD * np.median(d[same]) / np.sqrt(1.5))
+            noise = float(_MAD * np.median(np.abs(d2[same])) / np.sqrt(6.0))
     max_gap = max(floor["max_gap"], 3.0 * spacing + 4.0 * noise)
     return FrameThresholds(
         noise, spacing, n, split_threshold=max(floor["split_threshold"], 4.0 * noise), max_gap=max_gap,
