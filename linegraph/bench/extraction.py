@@ -304,6 +304,14 @@ def main(args) -> int:
     res = run_extraction(quick=bool(getattr(args, "quick", False)), seed=int(getattr(args, "seed", 0) or 0),
                          progress=not getattr(args, "quick", False))
     print(format_extraction(res))
+    from linegraph.bench.scan_kinds import FRAMES, QUICK_FRAMES, format_kinds, run_kinds
+
+    quick = bool(getattr(args, "quick", False))
+    n = QUICK_FRAMES if quick else FRAMES
+    res["kinds"] = run_kinds(n, seed=int(getattr(args, "seed", 0) or 0))
+    print(f"\nkinds of scans (linegraph.bench.scan_kinds), {n} frames each; 'auto': thresholds measured on "
+          "each frame (frame_thresholds)")
+    print(format_kinds(res["kinds"]))
     out = getattr(args, "out", None)
     if out:
         Path(out).mkdir(parents=True, exist_ok=True)
