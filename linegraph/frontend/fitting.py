@@ -118,6 +118,10 @@ def fit_covariance(fit: Fit, sigma_floor: float = 0.002) -> np.ndarray:
                      [fit.s_mean * var_t, var_t]])
 
 
+#: the choices of ``LineParams.representative``
+REPRESENTATIVES = ("centroid", "peak")
+
+
 @dataclass(frozen=True)
 class LineParams:
     """Parameters shared by every extractor (thesis benchmark values as defaults).
@@ -133,7 +137,16 @@ class LineParams:
     the P900 at 900 kHz, 100 m; the MB2250 needs 10). ``merge_sigma`` (m, 0: off): neighbours
     within ``merge_gap`` also merge when their union's residual standard deviation is at most
     this (a noise-based collinearity test; ``frame_thresholds`` sets it from the measured
-    range noise). Out-of-range values raise
+    range noise). ``representative``: each beam's point in the candidate steps (gap cut,
+    end-point fit, candidate lines; docs/METHOD.md §4.4 step 1) of split and merge and
+    incremental -- ``"centroid"`` (the default), the beam atom's weighted centroid, or
+    ``"peak"``, its strongest point when the points are weighted (one vote a beam), the
+    centroid when not. Why both: a beam of a speckled image has points off the wall too,
+    and their weighted centroid lies between the wall and them, so the candidate steps see a
+    rough wall that they split; the peak stays on the wall. The default keeps the
+    documented simulator figures (the multibeam loop, tank, pier, closed loop) as they were
+    measured; ``frame_thresholds`` (data nobody tuned: bags) sets ``"peak"``. The final fits
+    (steps 5-8) use the atoms' weighted moments either way. Out-of-range values raise
     :class:`~linegraph.errors.ConfigError` naming the field.
     """
 
@@ -144,7 +157,10 @@ class LineParams:
     merge_angle: float = float(np.deg2rad(3.0))
     merge_distance: float = 0.05
     merge_gap: float = 0.30
+    #: m, 0 = off: the noise-based merge (off by default: the documented figures predate it)
     merge_sigma: float = 0.0
+    #: "centroid" or "peak": each beam's point in the candidate steps (see above)
+    representative: str = "centroid"
     covariance: str = "constant"
     sigma_rho: float = 0.03
     sigma_theta: float = float(np.deg2rad(1.0))
@@ -154,6 +170,9 @@ class LineParams:
     def __post_init__(self) -> None:
         if self.covariance not in ("constant", "fit"):
             raise ConfigError(f"LineParams: covariance must be 'constant' or 'fit', got {str(self.covariance)!r}")
+        if self.representative not in REPRESENTATIVES:
+            raise ConfigError(f"LineParams: representative must be 'centroid' or 'peak', "
+                              f"got {str(self.representative)!r}")
         check_param("LineParams", "min_points", self.min_points, 2, 1e9, integer=True)
         for name in ("min_length", "merge_distance", "merge_gap", "merge_sigma"):
             check_param("LineParams", name, getattr(self, name), 0.0, MAX_RANGE)
@@ -175,10 +194,11 @@ class LineParams:
     def kernel_params(self) -> tuple[float, ...]:
         """The fields the compiled steps read (:mod:`linegraph.frontend.kernels`), in their
         order: ``min_points, min_length, max_gap, assign_distance, merge_angle, merge_distance,
-        merge_gap, max_incidence, merge_sigma``."""
+        merge_gap, max_incidence, merge_sigma, peak`` (``peak``: 1.0 when ``representative`` is
+        ``"peak"``, else 0.0)."""
         return tuple(float(v) for v in (self.min_points, self.min_length, self.max_gap, self.assign_distance,
                                         self.merge_angle, self.merge_distance, self.merge_gap, self.max_incidence,
-                                        self.merge_sigma))
+                                        self.merge_sigma, self.representative == "peak"))
 
 
 def check_param(owner: str, name: str, value, lo: float, hi: float, *, open_lo: bool = False,
@@ -310,13 +330,18 @@ def beam_atoms(p: Points) -> Atoms:
     return Atoms(M, x, y, p.bearing[p.starts], p.counts)
 
 
-def beam_representatives(p: Points, atoms: Atoms) -> tuple[np.ndarray, np.ndarray]:
-    """Each beam's representative point ``(x, y)`` for the candidate steps: the strongest point
-    when weighted, else the atom centroid (:func:`linegraph.frontend.kernels.beam_peaks`)."""
+def beam_representatives(p: Points, atoms: Atoms, representative: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each beam's representative point ``(x, y)`` for the candidate steps and the moments the
+    candidate lines fit, ``(x, y, M)``: with ``"centroid"`` the atoms' own (weighted centroid,
+    weighted moments); with ``"peak"`` the strongest point when weighted, else the centroid
+    (:func:`linegraph.frontend.kernels.beam_peaks`), with unit moments (one vote a beam)."""
     import linegraph.frontend.kernels as kernels
 
-    return kernels.beam_peaks(p.range, NO_ARRAY if p.weight is None else p.weight, p.starts, *p.beam_cos_sin,
+    if representative == "centroid":
+        return atoms.x, atoms.y, atoms.M
+    x, y = kernels.beam_peaks(p.range, NO_ARRAY if p.weight is None else p.weight, p.starts, *p.beam_cos_sin,
                               atoms.x, atoms.y)
+    return x, y, kernels.unit_moments(x, y)
 
 
 def point_atoms(p: Points) -> Atoms:
@@ -356,13 +381,14 @@ def emit_lines(rows: np.ndarray, params: LineParams) -> list[ExtractedLine]:
 
 
 def lines_from_runs(atoms: Atoms, lo: np.ndarray, hi: np.ndarray, params: LineParams,
-                    rep: tuple[np.ndarray, np.ndarray]) -> list[ExtractedLine]:
+                    rep_moments: np.ndarray) -> list[ExtractedLine]:
     """Steps 4-8 shared by the run-based extractors: a TLS line per run of the beams'
-    representatives ``rep`` (one vote a beam), every beam assigned to its nearest run line
+    representatives' moments ``rep_moments`` (:func:`beam_representatives`), every beam
+    assigned to its nearest run line
     (:func:`linegraph.frontend.kernels.run_labels`), then :func:`finish_lines`."""
     import linegraph.frontend.kernels as kernels
 
     if len(lo) == 0:
         return []
-    labels = kernels.run_labels(kernels.unit_moments(*rep), atoms.x, atoms.y, lo, hi, params.assign_distance)
+    labels = kernels.run_labels(rep_moments, atoms.x, atoms.y, lo, hi, params.assign_distance)
     return finish_lines(atoms, labels, len(lo), params)

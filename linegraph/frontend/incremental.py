@@ -73,7 +73,7 @@ def incremental(points: Points, *, line_threshold: float = 0.04, max_outliers: i
     if points.n_beams < params.min_points:
         return []
     atoms = beam_atoms(points)
-    xr, yr = beam_representatives(points, atoms)
+    xr, yr, Mr = beam_representatives(points, atoms, params.representative)
     runs = _track(xr.tolist(), yr.tolist(), params.max_gap, line_threshold, max_outliers, params.min_points)
     runs = np.array(runs, dtype=np.intp).reshape(-1, 2)
-    return lines_from_runs(atoms, runs[:, 0], runs[:, 1], params, (xr, yr))
+    return lines_from_runs(atoms, runs[:, 0], runs[:, 1], params, Mr)

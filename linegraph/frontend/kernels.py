@@ -125,7 +125,7 @@ def beam_atoms(rng, weight, starts, cos_b, sin_b):
 def beam_peaks(rng, weight, starts, cos_b, sin_b, x, y):
     """Each beam's representative for the candidate steps (docs/METHOD.md §4.4 step 1): its
     strongest point (the first of equal weights) when weighted, else the atom centroid
-    ``(x, y)`` (the mean range). The peak, not the weighted centroid: a beam of a speckled
+    ``(x, y)`` (the mean range); used with ``LineParams.representative = "peak"``. The peak, not the weighted centroid: a beam of a speckled
     image has points off the wall too, and their centroid lies between the wall and them."""
     if len(weight) == 0:
         return x, y
@@ -243,7 +243,8 @@ def endpoint_fit(xr, yr, lo, hi, split_threshold, min_points):
 @njit(cache=True)
 def run_labels(M, x, y, lo, hi, max_distance):
     """Step 4 for beam atoms: a TLS line per inclusive run ``[lo, hi]`` of the moments ``M``
-    (differences of cumulative moments; the representatives' :func:`unit_moments`), then each beam to the nearer (perpendicular distance of its
+    (differences of cumulative moments; the atoms' weighted moments, or the representatives'
+    :func:`unit_moments`), then each beam to the nearer (perpendicular distance of its
     centroid) of the lines of the first and last run containing it -- two at a split point
     shared by adjacent runs -- if closer than ``max_distance``; beams in no run get -1."""
     B, R = M.shape[0], len(lo)
@@ -465,7 +466,8 @@ def emit(M, rho, theta, s0, s1, n, nb, min_points, min_length, max_incidence):
 def finish_lines(M, x, y, bearing, n, beam, labels, params):
     """Steps 5-8 (docs/METHOD.md §4.4) for atoms labelled by group: :func:`group_fits`,
     :func:`merge_neighbours`, :func:`emit`. ``params``: ``LineParams.kernel_params``."""
-    min_points, min_length, _, assign_distance, merge_angle, merge_distance, merge_gap, max_incidence, merge_sigma = params
+    (min_points, min_length, _, assign_distance, merge_angle, merge_distance, merge_gap, max_incidence,
+     merge_sigma, _) = params
     g = group_fits(M, x, y, bearing, n, beam, labels, 0.5 * assign_distance)
     Mg, rho, theta, s0, s1, ng, nb = merge_neighbours(*g, merge_angle, merge_distance, merge_gap, merge_sigma)
     return emit(Mg, rho, theta, s0, s1, ng, nb, min_points, min_length, max_incidence)
@@ -474,17 +476,22 @@ def finish_lines(M, x, y, bearing, n, beam, labels, params):
 @njit(cache=True)
 def split_merge(bearing, rng, weight, starts, cos_b, sin_b, split_threshold, smooth_window, params):
     """Split and merge from bearing-sorted points grouped by beam (``starts``; ``cos_b, sin_b``
-    of every beam's bearing): beam atoms and representatives (:func:`beam_peaks`),
-    :func:`gap_runs` and :func:`endpoint_fit` on the representatives, candidate lines of
-    their unit moments with :func:`run_labels`, :func:`finish_lines`; the rows of :func:`emit`."""
-    min_points, _, max_gap, assign_distance, _, _, _, _, _ = params
+    of every beam's bearing): beam atoms and their representatives (the atoms' centroids and
+    weighted moments, or with ``peak`` in ``params`` -- ``LineParams.representative`` "peak" --
+    :func:`beam_peaks` and their unit moments), :func:`gap_runs` and :func:`endpoint_fit` on the
+    representatives, candidate lines with :func:`run_labels`, :func:`finish_lines`; the rows
+    of :func:`emit`."""
+    min_points, _, max_gap, assign_distance, _, _, _, _, _, peak = params
     M, x, y = beam_atoms(rng, weight, starts, cos_b, sin_b)
-    xr, yr = beam_peaks(rng, weight, starts, cos_b, sin_b, x, y)
+    xr, yr, Mr = x, y, M                               # LineParams.representative "centroid"
+    if peak > 0.0:
+        xr, yr = beam_peaks(rng, weight, starts, cos_b, sin_b, x, y)
+        Mr = unit_moments(xr, yr)
     lo, hi = gap_runs(xr, yr, max_gap, smooth_window)
     lo, hi = endpoint_fit(xr, yr, lo, hi, split_threshold, min_points)
     if len(lo) == 0:
         return np.empty((0, 12))
-    labels = run_labels(unit_moments(xr, yr), x, y, lo, hi, assign_distance)
+    labels = run_labels(Mr, x, y, lo, hi, assign_distance)
     B = len(starts)
     head, count = np.empty(B), np.empty(B, np.int64)   # each beam's bearing and points
     for k in range(B):

@@ -46,6 +46,10 @@ class FrameThresholds:
     ``noise`` (m): the returns' scatter about the surface they lie on; ``spacing`` (m): the
     median distance between neighbouring returns on one surface; ``samples``: the point
     triples the noise was measured on (0: too few, the floors below were used).
+    ``merge_sigma`` and ``representative`` go with them (``LineParams``): the measured path
+    is for data nobody tuned the extractors for, so it takes their robust settings, the
+    noise merge and each beam's strongest point; the fixed defaults keep the documented
+    simulator figures.
     """
 
     noise: float
@@ -57,7 +61,10 @@ class FrameThresholds:
     merge_distance: float
     merge_gap: float
     sigma_rho: float
+    #: the noise merge's bound (m; 1.5 x noise, 0 when the noise was unmeasured)
     merge_sigma: float = 0.0
+    #: each beam's point in the candidate steps: its strongest (robust to speckle off the wall)
+    representative: str = "peak"
 
     def params(self, method: str = "split_merge") -> dict:
         """The settings as :func:`~linegraph.frontend.extract_lines` keywords of ``method``:

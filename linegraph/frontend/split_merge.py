@@ -3,7 +3,8 @@
 Steps, head frame throughout, everything per beam (a beam's points are summed into one atom
 first, :func:`kernels.beam_atoms`):
 
-1. one representative point per beam, the atom's centroid, in bearing order;
+1. one representative point per beam in bearing order: the atom's centroid, or its strongest
+   point (``LineParams.representative``);
 2. neighbour distances, smoothed by a moving average of ``smooth_window``; cut the sequence
    where the smoothed distance exceeds ``max_gap`` (at the largest raw gap of each such run);
 3. iterative end-point fit: split a run at its point farthest from the chord while that
