@@ -192,7 +192,7 @@ def _auto_params(method: str, b: np.ndarray, r: np.ndarray) -> dict | None:
 def run_kinds(n_frames: int = FRAMES, seed: int = 0, kinds=None, methods=None, auto: bool = True) -> dict:
     """Every multibeam extractor (defaults, and with the thresholds measured on each frame
     when ``auto``) on ``n_frames`` frames of every kind: ``{kind: {row: Tally.row}}``."""
-    from linegraph.bench.extraction import Tally, match
+    from linegraph.bench.matching import Tally, match
     from linegraph.frontend import MULTIBEAM_METHODS, extract_lines
 
     methods = tuple(methods or MULTIBEAM_METHODS)
