@@ -56,7 +56,8 @@ def test_merge_sigma_joins_noisy_parts_of_one_wall():
     th = frame_thresholds(b, r)
     assert abs(th.noise - 0.05) < 0.01          # measured alike at any beam spacing
     tight = {**th.params(), "split_threshold": 2.0 * th.noise}   # a wall cut into many parts
-    without = extract_lines(b, r, **{**tight, "merge_sigma": 0.0})
+    assert tight["line_points"] == 75 > tight.get("min_points", 10)  # ten independent beams of 0.067 deg
+    without = extract_lines(b, r, **{**tight, "merge_sigma": 0.0, "line_points": 0})  # its parts
     with_ = extract_lines(b, r, **tight)
     assert len(with_) == 1 < len(without)
 

@@ -55,4 +55,4 @@ def test_frame_thresholds_choose_peak_and_the_noise_merge():
     assert abs(th.noise - 0.05) < 0.01
     for method in ("split_merge", "incremental"):
         p = th.params(method)
-        assert p["representative"] == "peak" and p["merge_sigma"] == pytest.approx(1.5 * th.noise)
+        assert p["representative"] == "peak" and p["merge_sigma"] == pytest.approx(th.noise)

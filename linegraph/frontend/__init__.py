@@ -44,7 +44,7 @@ METHODS = MULTIBEAM_METHODS + ("msis_hough",)
 
 # LineParams fields may be passed straight to extract_lines; anything else goes to the method.
 _SHARED = ("min_points", "min_length", "max_gap", "assign_distance", "merge_angle", "merge_distance",
-           "merge_gap", "merge_sigma", "representative", "covariance", "sigma_rho", "sigma_theta",
+           "merge_gap", "merge_sigma", "representative", "line_points", "covariance", "sigma_rho", "sigma_theta",
            "max_incidence", "max_range")
 
 

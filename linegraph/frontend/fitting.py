@@ -161,6 +161,9 @@ class LineParams:
     merge_sigma: float = 0.0
     #: "centroid" or "peak": each beam's point in the candidate steps (see above)
     representative: str = "centroid"
+    #: beams a final line needs, after merging (0: ``min_points``; the parts before the merge
+    #: keep ``min_points``, so a wall cut into short parts can still be joined)
+    line_points: int = 0
     covariance: str = "constant"
     sigma_rho: float = 0.03
     sigma_theta: float = float(np.deg2rad(1.0))
@@ -174,6 +177,7 @@ class LineParams:
             raise ConfigError(f"LineParams: representative must be 'centroid' or 'peak', "
                               f"got {str(self.representative)!r}")
         check_param("LineParams", "min_points", self.min_points, 2, 1e9, integer=True)
+        check_param("LineParams", "line_points", self.line_points, 0, 1e9, integer=True)
         for name in ("min_length", "merge_distance", "merge_gap", "merge_sigma"):
             check_param("LineParams", name, getattr(self, name), 0.0, MAX_RANGE)
         for name in ("max_gap", "assign_distance", "max_range"):
@@ -194,11 +198,12 @@ class LineParams:
     def kernel_params(self) -> tuple[float, ...]:
         """The fields the compiled steps read (:mod:`linegraph.frontend.kernels`), in their
         order: ``min_points, min_length, max_gap, assign_distance, merge_angle, merge_distance,
-        merge_gap, max_incidence, merge_sigma, peak`` (``peak``: 1.0 when ``representative`` is
-        ``"peak"``, else 0.0)."""
+        merge_gap, max_incidence, merge_sigma, peak, line_points`` (``peak``: 1.0 when
+        ``representative`` is ``"peak"``, else 0.0; ``line_points``: ``min_points`` when 0)."""
         return tuple(float(v) for v in (self.min_points, self.min_length, self.max_gap, self.assign_distance,
                                         self.merge_angle, self.merge_distance, self.merge_gap, self.max_incidence,
-                                        self.merge_sigma, self.representative == "peak"))
+                                        self.merge_sigma, self.representative == "peak",
+                                        max(self.line_points, self.min_points)))
 
 
 def check_param(owner: str, name: str, value, lo: float, hi: float, *, open_lo: bool = False,

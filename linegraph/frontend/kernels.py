@@ -59,6 +59,35 @@ def moment_lines(M):
 
 
 @njit(cache=True)
+def mean_square_residual(M, g, rho, theta):
+    """Weighted mean squared distance of moment row ``g``'s points from the line ``(rho, theta)``::
+
+        e = (c^2 Sxx + 2 c s Sxy + s^2 Syy - 2 rho (c Sx + s Sy) + rho^2 W) / W
+
+    with ``c, s = cos theta, sin theta`` and the row's sums ``W, Sx, Sy, Sxx, Sxy, Syy``."""
+    W = max(M[g, 0], 1e-300)
+    c, s = math.cos(theta), math.sin(theta)
+    e = (c * c * M[g, 3] + 2.0 * c * s * M[g, 4] + s * s * M[g, 5]
+         - 2.0 * rho * (c * M[g, 1] + s * M[g, 2]) + rho * rho * M[g, 0]) / W
+    return max(e, 0.0)
+
+
+@njit(cache=True)
+def effective_count(M, g):
+    """``n_eff = W^2 / W2`` of moment row ``g`` (its atoms, weighted)."""
+    return M[g, 0] ** 2 / max(M[g, 6], 1e-300)
+
+
+@njit(cache=True)
+def noise_bound(sigma, n):
+    """The largest mean squared residual ``n`` points of noise ``sigma`` give, short of a
+    3-sigma chance: ``sigma^2 (1 + 3 sqrt(2 / n))`` (a sample variance's spread is
+    ``sigma^2 sqrt(2 / n)``), so a true wall of any length passes and a bias is caught as
+    soon as the points are enough to see it."""
+    return sigma * sigma * (1.0 + 3.0 * math.sqrt(2.0 / max(n, 1.0)))
+
+
+@njit(cache=True)
 def moment_stats(M, g, theta):
     """``sigma2, n_eff, var_s, s_mean`` of moment row ``g`` fitted by the line of normal ``theta``.
 
@@ -386,9 +415,10 @@ def merge_neighbours(M, rho, theta, s0, s1, n, nb, merge_angle, merge_distance, 
     within ``merge_distance`` of the other's line, and the gap between them along ``i``'s line
     is at most ``merge_gap`` -- or, with ``merge_sigma > 0``, when within ``merge_gap`` the
     union of ``i + 1`` and the run of neighbours joined so far fits one line as well as the
-    range noise allows: its residual standard deviation ``sqrt(sigma2)`` (:func:`moment_stats`
-    of the summed moments) at most ``merge_sigma`` (the run, not the pair: a short part at a
-    corner would otherwise join both walls). The second test holds however short the parts are (the end points and
+    range noise allows: its residual variance (:func:`moment_stats` of the summed moments), and
+    each part's mean squared distance from the union's line, within :func:`noise_bound` of
+    ``merge_sigma`` (the run, not the pair: a short part at a corner would otherwise join both
+    walls; each part, since a long part dilutes the union's residual). The second test holds however short the parts are (the end points and
     angle of a short noisy part scatter by more than the first test's thresholds, so that a
     wall sampled by more beams came out as more parts); runs of joined neighbours become one segment, fitted once from
     the summed moments, its extent spanning its parts' end points projected on the new line.
@@ -414,8 +444,13 @@ def merge_neighbours(M, rho, theta, s0, s1, n, nb, merge_angle, merge_distance, 
         if not joined and merge_sigma > 0.0 and gap <= merge_gap:
             for k in range(7):                         # the chain so far and b
                 U[1, k] = U[0, k] + M[b, k]
-            _, th_u = moment_line(U, 1)
-            joined = moment_stats(U, 1, th_u)[0] <= merge_sigma * merge_sigma
+            rho_u, th_u = moment_line(U, 1)
+            s2_u, n_u, _, _ = moment_stats(U, 1, th_u)
+            # each part must lie on the union's line too: the union's residual alone is
+            # diluted by a long part, so a short piece of another wall would join it
+            joined = (s2_u <= noise_bound(merge_sigma, n_u)
+                      and mean_square_residual(U, 0, rho_u, th_u) <= noise_bound(merge_sigma, effective_count(U, 0))
+                      and mean_square_residual(M, b, rho_u, th_u) <= noise_bound(merge_sigma, effective_count(M, b)))
         if joined:
             _add_row(U, 0, M, b)
         else:
@@ -466,11 +501,11 @@ def emit(M, rho, theta, s0, s1, n, nb, min_points, min_length, max_incidence):
 def finish_lines(M, x, y, bearing, n, beam, labels, params):
     """Steps 5-8 (docs/METHOD.md §4.4) for atoms labelled by group: :func:`group_fits`,
     :func:`merge_neighbours`, :func:`emit`. ``params``: ``LineParams.kernel_params``."""
-    (min_points, min_length, _, assign_distance, merge_angle, merge_distance, merge_gap, max_incidence,
-     merge_sigma, _) = params
+    (_, min_length, _, assign_distance, merge_angle, merge_distance, merge_gap, max_incidence,
+     merge_sigma, _, line_points) = params
     g = group_fits(M, x, y, bearing, n, beam, labels, 0.5 * assign_distance)
     Mg, rho, theta, s0, s1, ng, nb = merge_neighbours(*g, merge_angle, merge_distance, merge_gap, merge_sigma)
-    return emit(Mg, rho, theta, s0, s1, ng, nb, min_points, min_length, max_incidence)
+    return emit(Mg, rho, theta, s0, s1, ng, nb, line_points, min_length, max_incidence)
 
 
 @njit(cache=True)
@@ -481,7 +516,7 @@ def split_merge(bearing, rng, weight, starts, cos_b, sin_b, split_threshold, smo
     :func:`beam_peaks` and their unit moments), :func:`gap_runs` and :func:`endpoint_fit` on the
     representatives, candidate lines with :func:`run_labels`, :func:`finish_lines`; the rows
     of :func:`emit`."""
-    min_points, _, max_gap, assign_distance, _, _, _, _, _, peak = params
+    min_points, _, max_gap, assign_distance, _, _, _, _, _, peak, _ = params
     M, x, y = beam_atoms(rng, weight, starts, cos_b, sin_b)
     xr, yr, Mr = x, y, M                               # LineParams.representative "centroid"
     if peak > 0.0:

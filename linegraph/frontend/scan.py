@@ -61,8 +61,11 @@ class FrameThresholds:
     merge_distance: float
     merge_gap: float
     sigma_rho: float
-    #: the noise merge's bound (m; 1.5 x noise, 0 when the noise was unmeasured)
+    #: the noise merge's bound (m; the measured noise, 0 when it was unmeasured)
     merge_sigma: float = 0.0
+    #: beams a final line needs: the default's count of *independent* beams (beams closer than
+    #: DECORRELATION_DEG count as one), so a dense fan asks the same angular support as a sparse one
+    line_points: int = 10
     #: each beam's point in the candidate steps: its strongest (robust to speckle off the wall)
     representative: str = "peak"
 
@@ -91,32 +94,84 @@ def _chord_distances(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return d, chord
 
 
+#: deg: beams closer than this are taken to share their errors (an image's beams oversample
+#: its acoustic beam, about a degree wide, so neighbours' ranges err alike and their second
+#: differences see only part of the noise); the noise is measured up to this lag
+DECORRELATION_DEG = 0.5
+
+
+def second_difference_noise(b: np.ndarray, r: np.ndarray) -> tuple[float, int]:
+    """``(sigma, triples)``: the range noise from second differences at lags of ``L`` beams,
+    ``d = r_{i-L} - 2 r_i + r_{i+L}`` ~ ``N(0, 6 sigma^2)`` on a smooth surface (its own
+    curvature ``r'' (L db)^2`` is millimetres at these lags), ``sigma = 1.4826 median|d| /
+    sqrt(6)`` over the triples exactly ``L`` beam steps apart (a corner or a jump to another
+    wall is an outlier the median ignores), the largest over ``L = 1 ..`` the lag of
+    :data:`DECORRELATION_DEG` (correlated neighbours give too small a figure at ``L = 1``).
+    ``(0, 0)`` with fewer than 5 triples at every lag."""
+    db = np.diff(b)
+    one = float(np.median(db)) if db.size else 0.0
+    if one <= 0:
+        return 0.0, 0
+    noise, n = 0.0, 0
+    for lag in range(1, max(1, int(np.deg2rad(DECORRELATION_DEG) / one)) + 1):
+        i = np.arange(lag, len(b) - lag)
+        same = (np.abs(b[i + lag] - b[i] - lag * one) < 0.5 * one) & (np.abs(b[i] - b[i - lag] - lag * one) < 0.5 * one)
+        if same.sum() < 5:
+            continue
+        i = i[same]
+        d = r[i + lag] - 2.0 * r[i] + r[i - lag]
+        noise, n = max(noise, float(_MAD * np.median(np.abs(d)) / np.sqrt(6.0))), max(n, len(i))
+    return noise, n
+
+
+def independent_beams(b: np.ndarray, count: int) -> int:
+    """Beams of the fan ``b`` (sorted, rad) that span ``count`` independent beams: ``count``
+    where a beam step is at least :data:`DECORRELATION_DEG`, ``count * 0.5 deg / step`` where
+    the fan is denser (1024 beams over 130 deg: 40 beams, the angle that 10 of 256 span)."""
+    db = np.diff(b)
+    one = float(np.median(db)) if db.size else 0.0
+    if one <= 0:
+        return count
+    return max(count, int(np.ceil(count * np.deg2rad(DECORRELATION_DEG) / one - 1e-9)))
+
+
+def range_quantum(ranges) -> float:
+    """The step of the grid the ranges lie on (m; 0 when they lie on none): the smallest gap
+    between distinct ranges, when every range is a whole number of such steps from the
+    nearest (a sonar image's range bins, a driver that rounds to centimetres)."""
+    u = np.unique(np.asarray(ranges, float))
+    if u.size < 3:
+        return 0.0
+    q = float(np.min(np.diff(u)))
+    k = (u - u[0]) / q
+    return q if q > 0 and np.all(np.abs(k - np.round(k)) <= 1e-3) else 0.0
+
+
 def frame_thresholds(bearings, ranges, floor: Optional[dict] = None) -> FrameThresholds:
     """Split-and-merge thresholds measured on one frame (one return per beam, sorted by bearing).
 
     The spacing ``s`` is the median neighbour distance where the bearing step is one beam's
-    (``r * db``, larger at oblique incidence). The noise: for three consecutive beams on one
-    smooth surface the second difference of range ``d = r_{i-1} - 2 r_i + r_{i+1}`` is, for
-    independent range errors of standard deviation ``sigma``, ``N(0, 6 sigma^2)`` (the
-    surface's own curvature term ``r'' db^2`` is millimetres), so
-    ``sigma = 1.4826 median(|d|) / sqrt(6)`` over the triples one beam step apart (a corner or
-    a jump to another wall is an outlier the median ignores). It does not depend on the beam
-    spacing, so neither do the thresholds below.
-    Then (each no lower than the :class:`~linegraph.frontend.fitting.LineParams` default,
-    ``floor``)::
+    (``r * db``, larger at oblique incidence). The noise ``sigma``:
+    :func:`second_difference_noise` (it does not depend on the beam spacing, so neither do the
+    thresholds below), no lower than the rounding of ranges on a grid, ``q / sqrt(12)``
+    (:func:`range_quantum`). Then (each no lower than the
+    :class:`~linegraph.frontend.fitting.LineParams` default, ``floor``)::
 
         split_threshold = 4 sigma          max_gap = 3 s + 4 sigma
         assign_distance = 3 sigma          merge_distance = 2 sigma
         merge_gap = 2 max_gap              sigma_rho = sigma (the line's constant covariance)
-        merge_sigma = 1.5 sigma (0 when unmeasured)
+        merge_sigma = sigma (0 when unmeasured)
+        line_points = the default min_points in independent beams (:func:`independent_beams`)
 
-    ``merge_sigma`` makes the thresholds hold across beam counts: the end-point fit splits a
-    wall wherever one of its returns lies ``4 sigma`` off the chord, which happens more often
-    the more returns a wall has, and the geometric merge test (end points within
+    ``merge_sigma`` and ``line_points`` make the lines hold across beam counts. The end-point
+    fit splits a wall wherever one of its returns lies ``4 sigma`` off the chord, which happens
+    more often the more returns a wall has, and the geometric merge test (end points within
     ``merge_distance``, normals within ``merge_angle``) fails for the short, noisy parts that
-    result. Neighbours whose union fits one line with a residual of at most ``1.5 sigma`` are
-    one wall whatever their length, so the same walls give the same lines at 128 and at 1024
-    beams (tests/test_frontend_beam_counts.py).
+    result; neighbours whose union, and each of them, fit one line within the noise are one
+    wall whatever their length. A line of ten beams spans 5 deg of a 256-beam fan but 1.3 deg
+    of a 1024-beam one, whose neighbours share their errors: ten *independent* beams ask the
+    same angle of both, so a dense fan does not pass short fragments whose angle it does not
+    know (tests/test_frontend_beam_counts.py).
     """
     from linegraph.frontend.fitting import LineParams
 
@@ -132,24 +187,19 @@ def frame_thresholds(bearings, ranges, floor: Optional[dict] = None) -> FrameThr
     spacing = float(np.median(step)) if step.size else 0.0
     noise, n = 0.0, 0
     if b.size >= 3:
-        # second differences of range over consecutive beams: r_{i-1} - 2 r_i + r_{i+1} is
-        # N(0, 6 sigma^2) on a smooth surface whatever the beam spacing (the distance from a
-        # chord is not once the chord is shorter than the noise: it underestimated 5-cm noise
-        # as 2.5 cm at 1024 beams, and the thresholds shrank with it)
-        d2 = r[2:] - 2.0 * r[1:-1] + r[:-2]
-        db = np.diff(b)
-        one = np.median(db) if db.size else 0.0
-        same = (db[1:] <= 1.5 * one) & (db[:-1] <= 1.5 * one)
-        n = int(same.sum())
-        if n >= 5:
-            noise = float(_MAD * np.median(np.abs(d2[same])) / np.sqrt(6.0))
+        noise, n = second_difference_noise(b, r)
+        # ranges on a grid (image bins) change by whole steps: where the wall moves less
+        # than a step a beam, most second differences are 0 and the median says no noise,
+        # though every return is off by up to half a step (rounding: q / sqrt(12) RMS)
+        if n:
+            noise = max(noise, range_quantum(r) / np.sqrt(12.0))
     max_gap = max(floor["max_gap"], 3.0 * spacing + 4.0 * noise)
     return FrameThresholds(
         noise, spacing, n, split_threshold=max(floor["split_threshold"], 4.0 * noise), max_gap=max_gap,
         assign_distance=max(floor["assign_distance"], 3.0 * noise),
         merge_distance=max(floor["merge_distance"], 2.0 * noise),
         merge_gap=max(floor["merge_gap"], 2.0 * max_gap), sigma_rho=max(floor["sigma_rho"], noise),
-        merge_sigma=1.5 * noise)
+        merge_sigma=noise, line_points=independent_beams(b, base.min_points))
 
 
 def frame_to_scan(t: float, bearings, ranges, intensities=None, mount: Sequence[float] = (0.0, 0.0, 0.0),
