@@ -59,6 +59,35 @@ def moment_lines(M):
 
 
 @njit(cache=True)
+def mean_square_residual(M, g, rho, theta):
+    """Weighted mean squared distance of moment row ``g``'s points from the line ``(rho, theta)``::
+
+        e = (c^2 Sxx + 2 c s Sxy + s^2 Syy - 2 rho (c Sx + s Sy) + rho^2 W) / W
+
+    with ``c, s = cos theta, sin theta`` and the row's sums ``W, Sx, Sy, Sxx, Sxy, Syy``."""
+    W = max(M[g, 0], 1e-300)
+    c, s = math.cos(theta), math.sin(theta)
+    e = (c * c * M[g, 3] + 2.0 * c * s * M[g, 4] + s * s * M[g, 5]
+         - 2.0 * rho * (c * M[g, 1] + s * M[g, 2]) + rho * rho * M[g, 0]) / W
+    return max(e, 0.0)
+
+
+@njit(cache=True)
+def effective_count(M, g):
+    """``n_eff = W^2 / W2`` of moment row ``g`` (its atoms, weighted)."""
+    return M[g, 0] ** 2 / max(M[g, 6], 1e-300)
+
+
+@njit(cache=True)
+def noise_bound(sigma, n):
+    """The largest mean squared residual ``n`` points of noise ``sigma`` give, short of a
+    3-sigma chance: ``sigma^2 (1 + 3 sqrt(2 / n))`` (a sample variance's spread is
+    ``sigma^2 sqrt(2 / n)``), so a true wall of any length passes and a bias is caught as
+    soon as the points are enough to see it."""
+    return sigma * sigma * (1.0 + 3.0 * math.sqrt(2.0 / max(n, 1.0)))
+
+
+@njit(cache=True)
 def moment_stats(M, g, theta):
     """``sigma2, n_eff, var_s, s_mean`` of moment row ``g`` fitted by the line of normal ``theta``.
 
@@ -119,6 +148,38 @@ def beam_atoms(rng, weight, starts, cos_b, sin_b):
         M[k, 3], M[k, 4], M[k, 5], M[k, 6] = (c * c) * R2, (c * s) * R2, (s * s) * R2, W2
         x[k], y[k] = c * r_bar, s * r_bar
     return M, x, y
+
+
+@njit(cache=True)
+def beam_peaks(rng, weight, starts, cos_b, sin_b, x, y):
+    """Each beam's representative for the candidate steps (docs/METHOD.md §4.4 step 1): its
+    strongest point (the first of equal weights) when weighted, else the atom centroid
+    ``(x, y)`` (the mean range); used with ``LineParams.representative = "peak"``. The peak, not the weighted centroid: a beam of a speckled
+    image has points off the wall too, and their centroid lies between the wall and them."""
+    if len(weight) == 0:
+        return x, y
+    B, N = len(starts), len(rng)
+    xr, yr = np.empty(B), np.empty(B)
+    for k in range(B):
+        lo, hi = starts[k], starts[k + 1] if k + 1 < B else N
+        best = lo
+        for i in range(lo + 1, hi):
+            if weight[i] > weight[best]:
+                best = i
+        xr[k], yr[k] = cos_b[k] * rng[best], sin_b[k] * rng[best]
+    return xr, yr
+
+
+@njit(cache=True)
+def unit_moments(x, y):
+    """``(B, 7)`` moments of points of weight 1 each: the candidate lines fit the beams'
+    representatives, one vote a beam, whatever the beam's point count or intensity."""
+    B = len(x)
+    M = np.empty((B, 7))
+    for k in range(B):
+        M[k, 0], M[k, 1], M[k, 2] = 1.0, x[k], y[k]
+        M[k, 3], M[k, 4], M[k, 5], M[k, 6] = x[k] * x[k], x[k] * y[k], y[k] * y[k], 1.0
+    return M
 
 
 @njit(cache=True)
@@ -210,8 +271,9 @@ def endpoint_fit(xr, yr, lo, hi, split_threshold, min_points):
 
 @njit(cache=True)
 def run_labels(M, x, y, lo, hi, max_distance):
-    """Step 4 for beam atoms: a weighted TLS line per inclusive run ``[lo, hi]`` (differences
-    of cumulative moments), then each beam to the nearer (perpendicular distance of its
+    """Step 4 for beam atoms: a TLS line per inclusive run ``[lo, hi]`` of the moments ``M``
+    (differences of cumulative moments; the atoms' weighted moments, or the representatives'
+    :func:`unit_moments`), then each beam to the nearer (perpendicular distance of its
     centroid) of the lines of the first and last run containing it -- two at a split point
     shared by adjacent runs -- if closer than ``max_distance``; beams in no run get -1."""
     B, R = M.shape[0], len(lo)
@@ -347,11 +409,18 @@ def group_fits(M, x, y, bearing, n, beam, labels, half_gate):
 
 
 @njit(cache=True)
-def merge_neighbours(M, rho, theta, s0, s1, n, nb, merge_angle, merge_distance, merge_gap):
+def merge_neighbours(M, rho, theta, s0, s1, n, nb, merge_angle, merge_distance, merge_gap, merge_sigma=0.0):
     """Step 7 in one pass over groups in bearing order: neighbours ``i, i + 1`` join when
     collinear -- normals agree (mod pi) within ``merge_angle``, each one's end points lie
     within ``merge_distance`` of the other's line, and the gap between them along ``i``'s line
-    is at most ``merge_gap``; runs of joined neighbours become one segment, fitted once from
+    is at most ``merge_gap`` -- or, with ``merge_sigma > 0``, when within ``merge_gap`` the
+    union of ``i + 1`` and the run of neighbours joined so far fits one line as well as the
+    range noise allows: its residual variance (:func:`moment_stats` of the summed moments), and
+    each part's mean squared distance from the union's line, within :func:`noise_bound` of
+    ``merge_sigma`` (the run, not the pair: a short part at a corner would otherwise join both
+    walls; each part, since a long part dilutes the union's residual). The second test holds however short the parts are (the end points and
+    angle of a short noisy part scatter by more than the first test's thresholds, so that a
+    wall sampled by more beams came out as more parts); runs of joined neighbours become one segment, fitted once from
     the summed moments, its extent spanning its parts' end points projected on the new line.
     End points: ``rho n + s0 t`` and ``rho n + s1 t``. Returns ``(M, rho, theta, s0, s1, n, nb)``."""
     G = len(rho)
@@ -362,15 +431,31 @@ def merge_neighbours(M, rho, theta, s0, s1, n, nb, merge_angle, merge_distance, 
     ex0, ey0, ex1, ey1 = fx - s0 * s, fy + s0 * c, fx - s1 * s, fy + s1 * c
     starts, C = np.empty(G + 1, np.int64), 1
     starts[0] = 0
+    U = np.zeros((2, 7))                               # the current chain's moments; chain + b
+    U[0] = M[0]
     for a in range(G - 1):
         b = a + 1
         near = max(max(abs(ex0[b] * c[a] + ey0[b] * s[a] - rho[a]), abs(ex0[a] * c[b] + ey0[a] * s[b] - rho[b])),
                    max(abs(ex1[b] * c[a] + ey1[b] * s[a] - rho[a]), abs(ex1[a] * c[b] + ey1[a] * s[b] - rho[b])))
         sb0, sb1 = -ex0[b] * s[a] + ey0[b] * c[a], -ex1[b] * s[a] + ey1[b] * c[a]
         gap = max(s0[a], min(sb0, sb1)) - min(s1[a], max(sb0, sb1))
-        if not (abs(wrap(2.0 * (theta[a] - theta[b]))) / 2.0 <= merge_angle and near <= merge_distance
-                and gap <= merge_gap):
+        joined = (abs(wrap(2.0 * (theta[a] - theta[b]))) / 2.0 <= merge_angle and near <= merge_distance
+                  and gap <= merge_gap)
+        if not joined and merge_sigma > 0.0 and gap <= merge_gap:
+            for k in range(7):                         # the chain so far and b
+                U[1, k] = U[0, k] + M[b, k]
+            rho_u, th_u = moment_line(U, 1)
+            s2_u, n_u, _, _ = moment_stats(U, 1, th_u)
+            # each part must lie on the union's line too: the union's residual alone is
+            # diluted by a long part, so a short piece of another wall would join it
+            joined = (s2_u <= noise_bound(merge_sigma, n_u)
+                      and mean_square_residual(U, 0, rho_u, th_u) <= noise_bound(merge_sigma, effective_count(U, 0))
+                      and mean_square_residual(M, b, rho_u, th_u) <= noise_bound(merge_sigma, effective_count(M, b)))
+        if joined:
+            _add_row(U, 0, M, b)
+        else:
             starts[C], C = b, C + 1
+            U[0] = M[b]
     if C == G:
         return M, rho, theta, s0, s1, n, nb
     starts[C] = G
@@ -416,25 +501,32 @@ def emit(M, rho, theta, s0, s1, n, nb, min_points, min_length, max_incidence):
 def finish_lines(M, x, y, bearing, n, beam, labels, params):
     """Steps 5-8 (docs/METHOD.md §4.4) for atoms labelled by group: :func:`group_fits`,
     :func:`merge_neighbours`, :func:`emit`. ``params``: ``LineParams.kernel_params``."""
-    min_points, min_length, _, assign_distance, merge_angle, merge_distance, merge_gap, max_incidence = params
+    (_, min_length, _, assign_distance, merge_angle, merge_distance, merge_gap, max_incidence,
+     merge_sigma, _, line_points) = params
     g = group_fits(M, x, y, bearing, n, beam, labels, 0.5 * assign_distance)
-    Mg, rho, theta, s0, s1, ng, nb = merge_neighbours(*g, merge_angle, merge_distance, merge_gap)
-    return emit(Mg, rho, theta, s0, s1, ng, nb, min_points, min_length, max_incidence)
+    Mg, rho, theta, s0, s1, ng, nb = merge_neighbours(*g, merge_angle, merge_distance, merge_gap, merge_sigma)
+    return emit(Mg, rho, theta, s0, s1, ng, nb, line_points, min_length, max_incidence)
 
 
 @njit(cache=True)
 def split_merge(bearing, rng, weight, starts, cos_b, sin_b, split_threshold, smooth_window, params):
     """Split and merge from bearing-sorted points grouped by beam (``starts``; ``cos_b, sin_b``
-    of every beam's bearing): beam atoms,
-    :func:`gap_runs`, :func:`endpoint_fit`, :func:`run_labels`, :func:`finish_lines`; the
-    rows of :func:`emit`."""
-    min_points, _, max_gap, assign_distance, _, _, _, _ = params
+    of every beam's bearing): beam atoms and their representatives (the atoms' centroids and
+    weighted moments, or with ``peak`` in ``params`` -- ``LineParams.representative`` "peak" --
+    :func:`beam_peaks` and their unit moments), :func:`gap_runs` and :func:`endpoint_fit` on the
+    representatives, candidate lines with :func:`run_labels`, :func:`finish_lines`; the rows
+    of :func:`emit`."""
+    min_points, _, max_gap, assign_distance, _, _, _, _, _, peak, _ = params
     M, x, y = beam_atoms(rng, weight, starts, cos_b, sin_b)
-    lo, hi = gap_runs(x, y, max_gap, smooth_window)
-    lo, hi = endpoint_fit(x, y, lo, hi, split_threshold, min_points)
+    xr, yr, Mr = x, y, M                               # LineParams.representative "centroid"
+    if peak > 0.0:
+        xr, yr = beam_peaks(rng, weight, starts, cos_b, sin_b, x, y)
+        Mr = unit_moments(xr, yr)
+    lo, hi = gap_runs(xr, yr, max_gap, smooth_window)
+    lo, hi = endpoint_fit(xr, yr, lo, hi, split_threshold, min_points)
     if len(lo) == 0:
         return np.empty((0, 12))
-    labels = run_labels(M, x, y, lo, hi, assign_distance)
+    labels = run_labels(Mr, x, y, lo, hi, assign_distance)
     B = len(starts)
     head, count = np.empty(B), np.empty(B, np.int64)   # each beam's bearing and points
     for k in range(B):

@@ -46,6 +46,10 @@ class FrameThresholds:
     ``noise`` (m): the returns' scatter about the surface they lie on; ``spacing`` (m): the
     median distance between neighbouring returns on one surface; ``samples``: the point
     triples the noise was measured on (0: too few, the floors below were used).
+    ``merge_sigma`` and ``representative`` go with them (``LineParams``): the measured path
+    is for data nobody tuned the extractors for, so it takes their robust settings, the
+    noise merge and each beam's strongest point; the fixed defaults keep the documented
+    simulator figures.
     """
 
     noise: float
@@ -57,12 +61,26 @@ class FrameThresholds:
     merge_distance: float
     merge_gap: float
     sigma_rho: float
+    #: the noise merge's bound (m; the measured noise, 0 when it was unmeasured)
+    merge_sigma: float = 0.0
+    #: beams a final line needs: the default's count of *independent* beams (beams closer than
+    #: DECORRELATION_DEG count as one), so a dense fan asks the same angular support as a sparse one
+    line_points: int = 10
+    #: each beam's point in the candidate steps: its strongest (robust to speckle off the wall)
+    representative: str = "peak"
 
-    def params(self) -> dict:
-        """The settings as :func:`~linegraph.frontend.extract_lines` keywords (``split_merge``)."""
+    def params(self, method: str = "split_merge") -> dict:
+        """The settings as :func:`~linegraph.frontend.extract_lines` keywords of ``method``:
+        the shared ones for every multibeam method, ``split_threshold`` as split and merge's,
+        as incremental's ``line_threshold``."""
         d = asdict(self)
         for k in ("noise", "spacing", "samples"):
             d.pop(k)
+        split = d.pop("split_threshold")
+        if method == "split_merge":
+            d["split_threshold"] = split
+        elif method == "incremental":
+            d["line_threshold"] = split
         return d
 
 
@@ -76,21 +94,84 @@ def _chord_distances(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return d, chord
 
 
+#: deg: beams closer than this are taken to share their errors (an image's beams oversample
+#: its acoustic beam, about a degree wide, so neighbours' ranges err alike and their second
+#: differences see only part of the noise); the noise is measured up to this lag
+DECORRELATION_DEG = 0.5
+
+
+def second_difference_noise(b: np.ndarray, r: np.ndarray) -> tuple[float, int]:
+    """``(sigma, triples)``: the range noise from second differences at lags of ``L`` beams,
+    ``d = r_{i-L} - 2 r_i + r_{i+L}`` ~ ``N(0, 6 sigma^2)`` on a smooth surface (its own
+    curvature ``r'' (L db)^2`` is millimetres at these lags), ``sigma = 1.4826 median|d| /
+    sqrt(6)`` over the triples exactly ``L`` beam steps apart (a corner or a jump to another
+    wall is an outlier the median ignores), the largest over ``L = 1 ..`` the lag of
+    :data:`DECORRELATION_DEG` (correlated neighbours give too small a figure at ``L = 1``).
+    ``(0, 0)`` with fewer than 5 triples at every lag."""
+    db = np.diff(b)
+    one = float(np.median(db)) if db.size else 0.0
+    if one <= 0:
+        return 0.0, 0
+    noise, n = 0.0, 0
+    for lag in range(1, max(1, int(np.deg2rad(DECORRELATION_DEG) / one)) + 1):
+        i = np.arange(lag, len(b) - lag)
+        same = (np.abs(b[i + lag] - b[i] - lag * one) < 0.5 * one) & (np.abs(b[i] - b[i - lag] - lag * one) < 0.5 * one)
+        if same.sum() < 5:
+            continue
+        i = i[same]
+        d = r[i + lag] - 2.0 * r[i] + r[i - lag]
+        noise, n = max(noise, float(_MAD * np.median(np.abs(d)) / np.sqrt(6.0))), max(n, len(i))
+    return noise, n
+
+
+def independent_beams(b: np.ndarray, count: int) -> int:
+    """Beams of the fan ``b`` (sorted, rad) that span ``count`` independent beams: ``count``
+    where a beam step is at least :data:`DECORRELATION_DEG`, ``count * 0.5 deg / step`` where
+    the fan is denser (1024 beams over 130 deg: 40 beams, the angle that 10 of 256 span)."""
+    db = np.diff(b)
+    one = float(np.median(db)) if db.size else 0.0
+    if one <= 0:
+        return count
+    return max(count, int(np.ceil(count * np.deg2rad(DECORRELATION_DEG) / one - 1e-9)))
+
+
+def range_quantum(ranges) -> float:
+    """The step of the grid the ranges lie on (m; 0 when they lie on none): the smallest gap
+    between distinct ranges, when every range is a whole number of such steps from the
+    nearest (a sonar image's range bins, a driver that rounds to centimetres)."""
+    u = np.unique(np.asarray(ranges, float))
+    if u.size < 3:
+        return 0.0
+    q = float(np.min(np.diff(u)))
+    k = (u - u[0]) / q
+    return q if q > 0 and np.all(np.abs(k - np.round(k)) <= 1e-3) else 0.0
+
+
 def frame_thresholds(bearings, ranges, floor: Optional[dict] = None) -> FrameThresholds:
     """Split-and-merge thresholds measured on one frame (one return per beam, sorted by bearing).
 
     The spacing ``s`` is the median neighbour distance where the bearing step is one beam's
-    (``r * db``, larger at oblique incidence). The noise: for three consecutive returns on one
-    surface the middle one's distance ``d`` from the outer two's chord is, for independent
-    errors of standard deviation ``sigma`` across the surface, ``N(0, 1.5 sigma^2)``, so
-    ``sigma = 1.4826 median(|d|) / sqrt(1.5)`` over the triples whose chord is at most ``4 s``
-    (the same surface; a corner or a jump to another wall is an outlier the median ignores).
-    Then (each no lower than the :class:`~linegraph.frontend.fitting.LineParams` default,
-    ``floor``)::
+    (``r * db``, larger at oblique incidence). The noise ``sigma``:
+    :func:`second_difference_noise` (it does not depend on the beam spacing, so neither do the
+    thresholds below), no lower than the rounding of ranges on a grid, ``q / sqrt(12)``
+    (:func:`range_quantum`). Then (each no lower than the
+    :class:`~linegraph.frontend.fitting.LineParams` default, ``floor``)::
 
         split_threshold = 4 sigma          max_gap = 3 s + 4 sigma
         assign_distance = 3 sigma          merge_distance = 2 sigma
         merge_gap = 2 max_gap              sigma_rho = sigma (the line's constant covariance)
+        merge_sigma = sigma (0 when unmeasured)
+        line_points = the default min_points in independent beams (:func:`independent_beams`)
+
+    ``merge_sigma`` and ``line_points`` make the lines hold across beam counts. The end-point
+    fit splits a wall wherever one of its returns lies ``4 sigma`` off the chord, which happens
+    more often the more returns a wall has, and the geometric merge test (end points within
+    ``merge_distance``, normals within ``merge_angle``) fails for the short, noisy parts that
+    result; neighbours whose union, and each of them, fit one line within the noise are one
+    wall whatever their length. A line of ten beams spans 5 deg of a 256-beam fan but 1.3 deg
+    of a 1024-beam one, whose neighbours share their errors: ten *independent* beams ask the
+    same angle of both, so a dense fan does not pass short fragments whose angle it does not
+    know (tests/test_frontend_beam_counts.py).
     """
     from linegraph.frontend.fitting import LineParams
 
@@ -106,17 +187,19 @@ def frame_thresholds(bearings, ranges, floor: Optional[dict] = None) -> FrameThr
     spacing = float(np.median(step)) if step.size else 0.0
     noise, n = 0.0, 0
     if b.size >= 3:
-        d, chord = _chord_distances(x, y)
-        same = np.isfinite(d) & (chord <= 4.0 * max(spacing, 1e-9))
-        n = int(same.sum())
-        if n >= 5:
-            noise = float(_MAD * np.median(d[same]) / np.sqrt(1.5))
+        noise, n = second_difference_noise(b, r)
+        # ranges on a grid (image bins) change by whole steps: where the wall moves less
+        # than a step a beam, most second differences are 0 and the median says no noise,
+        # though every return is off by up to half a step (rounding: q / sqrt(12) RMS)
+        if n:
+            noise = max(noise, range_quantum(r) / np.sqrt(12.0))
     max_gap = max(floor["max_gap"], 3.0 * spacing + 4.0 * noise)
     return FrameThresholds(
         noise, spacing, n, split_threshold=max(floor["split_threshold"], 4.0 * noise), max_gap=max_gap,
         assign_distance=max(floor["assign_distance"], 3.0 * noise),
         merge_distance=max(floor["merge_distance"], 2.0 * noise),
-        merge_gap=max(floor["merge_gap"], 2.0 * max_gap), sigma_rho=max(floor["sigma_rho"], noise))
+        merge_gap=max(floor["merge_gap"], 2.0 * max_gap), sigma_rho=max(floor["sigma_rho"], noise),
+        merge_sigma=noise, line_points=independent_beams(b, base.min_points))
 
 
 def frame_to_scan(t: float, bearings, ranges, intensities=None, mount: Sequence[float] = (0.0, 0.0, 0.0),
