@@ -461,6 +461,16 @@ def joint_state_message(t: float, names: Sequence[str], position, velocity=(), e
                           effort=np.asarray(effort, dtype=float).ravel())
 
 
+def messages(topic: Topic, *, ros1: bool = False) -> list:
+    """``topic``'s messages as rosbags message objects (ROS 2 Humble's types, or ROS 1 Noetic's),
+    built as :func:`write_bag` builds them: what a simulated vehicle hands a live node message
+    by message (``OnlineSlam.add_message``) instead of writing a bag."""
+    T = typestore(ros1).types
+    build = _BUILDERS[topic.msgtype]
+    return [build(T, _header(T, stamp, topic.frame_id, i), rec)
+            for i, (stamp, rec) in enumerate(zip(np.asarray(topic.stamps, dtype=float), topic.records, strict=True))]
+
+
 def write_bag(path, fmt: str, topics: Mapping[str, Topic]) -> Path:
     """Write ``topics`` (name -> :class:`Topic`) to a new bag at ``path`` and return the path.
 

@@ -117,10 +117,15 @@ def make_config_policy(config: str, asc: ActiveScenario, **overrides) -> Optiona
                                 resolution=asc.ptu.resolution, R=sensor.R, min_length=sensor.min_length, **params)
 
 
+def loop_backend_config(asc: ActiveScenario, backend_config: Optional[BackendConfig] = None) -> BackendConfig:
+    """``backend_config`` (default :class:`BackendConfig`) with the scenario's prior and association gate."""
+    base = backend_config or BackendConfig()
+    return replace(base, initial_sigma=asc.initial_sigma, association=AssociationConfig(**asc.association))
+
+
 def _loop_backend(asc: ActiveScenario, config: str, backend: str, backend_config: Optional[BackendConfig]):
     """The run's backend: dead reckoning for ``DR``; the scenario's prior and association gate."""
-    base = backend_config or BackendConfig()
-    cfg = replace(base, initial_sigma=asc.initial_sigma, association=AssociationConfig(**asc.association))
+    cfg = loop_backend_config(asc, backend_config)
     return make_backend("dr" if config == "DR" else backend, cfg, tuple(asc.base.start))
 
 
