@@ -116,6 +116,8 @@ class SonarFrame:
         intensities: (n,) echo strengths, or None when the message has none.
         beam_spacing: ``angle_increment``, rad (the spacing before any beam was dropped).
         range_max: the scan's ``range_max``, m (inf when the driver gives none).
+        fan: ``angle_max - angle_min``, rad: the field of view, beams without a return
+            included (NaN when not known); the kept bearings may span far less.
     """
 
     t: float
@@ -124,6 +126,7 @@ class SonarFrame:
     intensities: Optional[np.ndarray] = None
     beam_spacing: float = float("nan")
     range_max: float = float("inf")
+    fan: float = float("nan")
 
     def __post_init__(self) -> None:
         _finite("SonarFrame", self.t, self.bearings, self.ranges, self.intensities)
@@ -366,7 +369,7 @@ def sonar_from_laserscan(t: float, msg) -> Union[SonarFrame, SonarPing]:
         thin[::k] = True
         keep, inc = keep & thin, inc * k
         intensities = inten[keep] if inten.size else None
-    return SonarFrame(t, np.atleast_1d(bearings)[keep], r[keep], intensities, inc, range_max)
+    return SonarFrame(t, np.atleast_1d(bearings)[keep], r[keep], intensities, inc, range_max, abs(a1 - a0))
 
 
 def check_scan_angles(a0: float, a1: float, inc: float, n: int) -> None:

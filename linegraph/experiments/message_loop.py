@@ -45,7 +45,7 @@ from linegraph.attention.ptu import PanTiltUnit
 from linegraph.bags.write import imus, joint_states, laser_scans, messages, twists
 from linegraph.backends import BackendConfig
 from linegraph.errors import ConfigError
-from linegraph.experiments.active_scenario import ActiveScenario, odometry_draws
+from linegraph.experiments.active_scenario import ActiveScenario, load_active, odometry_draws
 from linegraph.experiments.closed_loop import LoopResult, loop_backend_config
 from linegraph.factors.odometry import motion_model
 from linegraph.frontend.simulate import cast_rays
@@ -229,3 +229,16 @@ def run_message_loop(asc: ActiveScenario, config: str, backend: str = "isam2", s
     if config == "DR":
         return MessageVehicle(asc, "dr", seed, policy=None, **kwargs).run()
     return MessageVehicle(asc, backend, seed, policy=config, **kwargs).run()
+
+
+def message_task(scenario: str, config: str, backend: str, seed: int, overrides: Optional[dict] = None) -> dict:
+    """One run through messages as a picklable task (:func:`~.closed_loop.loop_task`'s arguments
+    and result); ``overrides`` of the policy's parameters are not taken (a ``[ptu]`` names a
+    policy, not its parameters)."""
+    if overrides:
+        raise ConfigError(f"the message path takes no policy overrides (got {sorted(overrides)}): "
+                          "a [ptu] section names a policy only")
+    r = run_message_loop(load_active(scenario), config, backend, int(seed))
+    out = r.summary()
+    out["errors"] = np.round(r.xy_errors, 6).tolist()
+    return out

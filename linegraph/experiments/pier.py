@@ -44,6 +44,7 @@ from linegraph.backends import BACKEND_NAMES
 from linegraph.errors import ConfigError
 from linegraph.experiments._parallel import run_tasks
 from linegraph.experiments.closed_loop import ALL_CONFIGS, aggregate, loop_task
+from linegraph.experiments.message_loop import message_task
 from linegraph.outdir import atomic_write_text, check_output_folder
 
 #: The thesis's Fort William pier table (docs/METHOD.md §6): sensor -> backend -> (mean, std, max).
@@ -55,6 +56,9 @@ THESIS_PIER = {
 
 #: attentive configurations the pier table compares against the passive one
 ATTENTIVE = ("A1", "A2", "IG")
+#: how a run reaches the backend: the direct loop (closed_loop), or a simulated vehicle that
+#: speaks only messages to the online API and obeys its PTU commands (message_loop)
+PATHS = ("direct", "messages")
 
 
 @dataclass(frozen=True)
@@ -106,6 +110,9 @@ class PierConfig:
     seed0: int = 0
     #: run the passive / attentive table (false: only the sweeps and the --flow figure)
     table: bool = True
+    #: "direct" (the closed loop hands the backend lines) or "messages" (the same draws through
+    #: OnlineSlam's messages and PTU commands: whether the online path is the experiment's)
+    path: str = "direct"
     sweep: PierSweepConfig = field(default_factory=PierSweepConfig)
 
     def __post_init__(self) -> None:
@@ -121,8 +128,16 @@ class PierConfig:
         bad = [c for c in self.compare if c not in ATTENTIVE]
         if bad:
             raise ConfigError(f"compare: unknown attentive configuration(s) {bad}; choose from {', '.join(ATTENTIVE)}")
+        if self.path not in PATHS:
+            raise ConfigError(f"path must be one of {', '.join(PATHS)}, got {self.path!r}")
         if self.passive not in ALL_CONFIGS:
             raise ConfigError(f"unknown passive configuration {self.passive!r}; choose from {', '.join(ALL_CONFIGS)}")
+
+
+#: the sonar of each path, as results.json's meta states it
+SONAR_MODELS = {"direct": "line sensor (linegraph.sim.line_sensor) sampled at the PTU's reached pan",
+                "messages": "ray-cast multibeam LaserScan at the PTU's reached pan, lines by the online "
+                            "frontend (linegraph.experiments.message_loop)"}
 
 
 def run_pier(cfg: PierConfig = PierConfig(), jobs: int = 1, scheduler: Optional[str] = None, client: Any = None,
@@ -138,7 +153,8 @@ def run_pier(cfg: PierConfig = PierConfig(), jobs: int = 1, scheduler: Optional[
     tasks = [(scenario, "DR", "dr", s, None) for s in seeds]
     configs = list(dict.fromkeys((passive, attentive) + tuple(cfg.compare)))
     tasks += [(scenario, c, be, s, None) for c in configs for be in backends for s in seeds]
-    out = run_tasks(loop_task, tasks, jobs=jobs, scheduler=scheduler, client=client, progress=progress,
+    task = message_task if cfg.path == "messages" else loop_task
+    out = run_tasks(task, tasks, jobs=jobs, scheduler=scheduler, client=client, progress=progress,
                     desc="pier runs")
     by: dict[tuple, list] = {}
     for (_, c, be, _, _), r in zip(tasks, out):
@@ -153,7 +169,7 @@ def run_pier(cfg: PierConfig = PierConfig(), jobs: int = 1, scheduler: Optional[
                      for c in configs if c != passive}
     res["meta"] = {"experiment": "pier", "scenario": scenario, "runs": cfg.runs, "seeds": seeds,
                    "backends": list(backends), "passive": passive, "attentive": attentive, "compare": configs,
-                   "sonar_model": "line sensor (linegraph.sim.line_sensor) sampled at the PTU's reached pan",
+                   "path": cfg.path, "sonar_model": SONAR_MODELS[cfg.path],
                    "wall_time_s": round(time.perf_counter() - t0, 2)}
     return res
 
@@ -179,7 +195,12 @@ def format_pier_table(res: dict) -> str:
             lines.append(f"| thesis {key} | " + " | ".join(tcells) + " |  |")
     m = res["meta"]
     note = " The thesis's row has DR, EKF and UKF only." if thesis else ""
-    return f"Pier ({m['scenario']}), {m['runs']} draws, XY error (m).{note}\n\n" + "\n".join(lines) + "\n"
+    return f"Pier ({m['scenario']}), {m['runs']} draws{_path_note(m)}, XY error (m).{note}\n\n" + "\n".join(lines) + "\n"
+
+
+def _path_note(meta: dict) -> str:
+    """`` through messages`` for a table of the message path (the direct one's title is as before)."""
+    return " through messages" if meta.get("path") == "messages" else ""
 
 
 def paired(runs: list[dict], reference: list[dict]) -> dict:
@@ -211,7 +232,7 @@ def format_paired_table(res: dict) -> str:
                 p = res["paired"][c][b]
                 cells.append(f"{r['mean']:.2f} | {p['diff']:+.2f} +- {p['se2']:.2f} (x{p['ratio']:.2f}) | {100 * p['lower']:.0f} %")
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
-    return (f"Pier ({m['scenario']}), {m['runs']} draws, paired against {m['passive']} (XY error, m)\n\n"
+    return (f"Pier ({m['scenario']}), {m['runs']} draws{_path_note(m)}, paired against {m['passive']} (XY error, m)\n\n"
             + "\n".join(lines) + "\n")
 
 
@@ -312,6 +333,8 @@ def _parser():
     add_flag(p, "--backends", PierConfig, "backends", "comma-separated backends", type=comma_list)
     add_flag(p, "--attentive", PierConfig, "attentive", "the attentive configuration", choices=ATTENTIVE)
     add_flag(p, "--compare", PierConfig, "compare", "attentive configurations of the paired table", type=comma_list)
+    add_flag(p, "--path", PierConfig, "path", "direct closed loop, or through the online API's messages",
+             choices=PATHS)
     add_flag(p, "--skip-table", PierConfig, "table", "only the sweeps / flow diagram", action="store_const",
              const=False)
     add_flag(p, "--sweep-grid", PierConfig, "sweep.grid", "grid spacings (m) to sweep, e.g. 0.1,0.6,1.2,2.4,3.6",

@@ -3,9 +3,11 @@ sees (the PTU's reached pan, the latest velocity, the sonar's first sample) into
 :class:`~linegraph.attention.director.PtuCommand` s, through the same
 :class:`~linegraph.attention.director.AttentionDirector` as the simulated closed loop.
 
-* **The sonar** gives the policy its field of view and range: the span of the first frame's (or
-  image's) bearings and its largest range; an MSIS ping gives ``[sonar] sector_deg``, a point
-  cloud the span of its points' bearings.
+* **The sonar** gives the policy its field of view and range: a multibeam frame its fan
+  (``angle_max - angle_min``, beams without a return included: the returns of the first frame
+  may span a few degrees of a 90-deg head, or none) and ``range_max``, an image the span of its
+  bearings; an MSIS ping gives ``[sonar] sector_deg``, a point cloud the span of its points'
+  bearings.
 * **The motion** over the next interval is unknown online (no autopilot plan): the latest
   velocity sample held over the interval (:meth:`~linegraph.attention.director.Motion.held`),
   with its covariance, else the navigation's default sigma.
@@ -38,6 +40,8 @@ def sonar_view(sample, sector_deg: float) -> Optional[tuple[float, float]]:
             return None
         b = np.arctan2(xy[:, 1], xy[:, 0])
         return float(np.ptp(b)), float(np.max(np.hypot(*xy.T)))
+    if isinstance(sample, SonarFrame) and np.isfinite(sample.fan) and np.isfinite(sample.range_max):
+        return float(sample.fan), float(sample.range_max)
     if isinstance(sample, (SonarFrame, SonarImage)):
         b = np.asarray(sample.bearings, dtype=float)
         rmax = getattr(sample, "range_max", np.nan)
