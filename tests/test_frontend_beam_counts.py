@@ -47,6 +47,18 @@ def test_line_counts_agree_across_beam_counts():
     assert max(counts) - min(counts) <= len(WALLS), counts
 
 
+def test_errors_shared_by_neighbouring_beams_are_measured_and_ask_more_beams():
+    rng = np.random.default_rng(4)
+    b = np.linspace(-0.6, 0.6, 1024)   # 0.067 deg a beam: the 0.5-deg lag is 8 beams
+    r, _, _ = cast_rays(WALLS[:1], np.zeros(2), b, 0.0, 30.0)
+    ok = np.isfinite(r)
+    shared = np.repeat(rng.normal(0.0, 0.05, 1024 // 4 + 1), 4)[:1024]  # one error per 4 beams
+    b, r = b[ok], r[ok] + shared[ok]
+    th = frame_thresholds(b, r)
+    assert abs(th.noise - 0.05) < 0.015                 # lag 1 alone sees mostly zeros
+    assert 30 <= th.line_points <= 80                   # about ten independent beams of four
+
+
 def test_merge_sigma_joins_noisy_parts_of_one_wall():
     rng = np.random.default_rng(3)
     b = np.linspace(-0.6, 0.6, 1024)
@@ -56,7 +68,7 @@ def test_merge_sigma_joins_noisy_parts_of_one_wall():
     th = frame_thresholds(b, r)
     assert abs(th.noise - 0.05) < 0.01          # measured alike at any beam spacing
     tight = {**th.params(), "split_threshold": 2.0 * th.noise}   # a wall cut into many parts
-    assert tight["line_points"] == 75 > tight.get("min_points", 10)  # ten independent beams of 0.067 deg
+    assert tight["line_points"] == 10  # independent errors: ten beams are ten independent ones
     without = extract_lines(b, r, **{**tight, "merge_sigma": 0.0, "line_points": 0})  # its parts
     with_ = extract_lines(b, r, **tight)
     assert len(with_) == 1 < len(without)

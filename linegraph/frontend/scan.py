@@ -63,8 +63,8 @@ class FrameThresholds:
     sigma_rho: float
     #: the noise merge's bound (m; the measured noise, 0 when it was unmeasured)
     merge_sigma: float = 0.0
-    #: beams a final line needs: the default's count of *independent* beams (beams closer than
-    #: DECORRELATION_DEG count as one), so a dense fan asks the same angular support as a sparse one
+    #: beams a final line needs: the default's count of *independent* beams (the beams over which
+    #: the errors are shared count as one), so a dense image fan asks the angle a sparse one does
     line_points: int = 10
     #: each beam's point in the candidate steps: its strongest (robust to speckle off the wall)
     representative: str = "peak"
@@ -100,39 +100,41 @@ def _chord_distances(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarr
 DECORRELATION_DEG = 0.5
 
 
-def second_difference_noise(b: np.ndarray, r: np.ndarray) -> tuple[float, int]:
-    """``(sigma, triples)``: the range noise from second differences at lags of ``L`` beams,
-    ``d = r_{i-L} - 2 r_i + r_{i+L}`` ~ ``N(0, 6 sigma^2)`` on a smooth surface (its own
+def second_difference_noise(b: np.ndarray, r: np.ndarray) -> tuple[float, int, int]:
+    """``(sigma, triples, lag)``: the range noise from second differences at lags of ``L``
+    beams, ``d = r_{i-L} - 2 r_i + r_{i+L}`` ~ ``N(0, 6 sigma^2)`` on a smooth surface (its own
     curvature ``r'' (L db)^2`` is millimetres at these lags), ``sigma = 1.4826 median|d| /
     sqrt(6)`` over the triples exactly ``L`` beam steps apart (a corner or a jump to another
     wall is an outlier the median ignores), the largest over ``L = 1 ..`` the lag of
-    :data:`DECORRELATION_DEG` (correlated neighbours give too small a figure at ``L = 1``).
-    ``(0, 0)`` with fewer than 5 triples at every lag."""
+    :data:`DECORRELATION_DEG` (neighbours that share their errors give too small a figure at
+    ``L = 1``). ``lag``: the first ``L`` whose figure reaches 0.9 of that largest, the beams
+    over which the errors are shared (1: independent). ``(0, 0, 1)`` with fewer than 5 triples
+    at every lag."""
     db = np.diff(b)
     one = float(np.median(db)) if db.size else 0.0
     if one <= 0:
-        return 0.0, 0
-    noise, n = 0.0, 0
-    for lag in range(1, max(1, int(np.deg2rad(DECORRELATION_DEG) / one)) + 1):
+        return 0.0, 0, 1
+    figures, n = [], 0
+    for lag in range(1, max(1, int(np.ceil(np.deg2rad(DECORRELATION_DEG) / one - 1e-9))) + 1):
         i = np.arange(lag, len(b) - lag)
         same = (np.abs(b[i + lag] - b[i] - lag * one) < 0.5 * one) & (np.abs(b[i] - b[i - lag] - lag * one) < 0.5 * one)
         if same.sum() < 5:
+            figures.append(0.0)
             continue
         i = i[same]
         d = r[i + lag] - 2.0 * r[i] + r[i - lag]
-        noise, n = max(noise, float(_MAD * np.median(np.abs(d)) / np.sqrt(6.0))), max(n, len(i))
-    return noise, n
+        figures.append(float(_MAD * np.median(np.abs(d)) / np.sqrt(6.0)))
+        n = max(n, len(i))
+    noise = max(figures) if figures else 0.0
+    lag = next((k + 1 for k, f in enumerate(figures) if f >= 0.9 * noise), 1) if noise > 0 else 1
+    return noise, n, lag
 
 
-def independent_beams(b: np.ndarray, count: int) -> int:
-    """Beams of the fan ``b`` (sorted, rad) that span ``count`` independent beams: ``count``
-    where a beam step is at least :data:`DECORRELATION_DEG`, ``count * 0.5 deg / step`` where
-    the fan is denser (1024 beams over 130 deg: 40 beams, the angle that 10 of 256 span)."""
-    db = np.diff(b)
-    one = float(np.median(db)) if db.size else 0.0
-    if one <= 0:
-        return count
-    return max(count, int(np.ceil(count * np.deg2rad(DECORRELATION_DEG) / one - 1e-9)))
+def independent_beams(count: int, lag: int) -> int:
+    """Beams that hold ``count`` independent ones when errors are shared over ``lag`` beams
+    (:func:`second_difference_noise`): ``count * lag`` (1024 image beams over 130 deg that
+    share their errors over 4: 40, the angle 10 of 256 span)."""
+    return int(count * max(lag, 1))
 
 
 def range_quantum(ranges) -> float:
@@ -169,9 +171,10 @@ def frame_thresholds(bearings, ranges, floor: Optional[dict] = None) -> FrameThr
     ``merge_distance``, normals within ``merge_angle``) fails for the short, noisy parts that
     result; neighbours whose union, and each of them, fit one line within the noise are one
     wall whatever their length. A line of ten beams spans 5 deg of a 256-beam fan but 1.3 deg
-    of a 1024-beam one, whose neighbours share their errors: ten *independent* beams ask the
-    same angle of both, so a dense fan does not pass short fragments whose angle it does not
-    know (tests/test_frontend_beam_counts.py).
+    of a 1024-beam image, whose neighbours share their errors: ten *independent* beams (the
+    lag at which the measured noise levels off) ask about the same angle of both, so a dense
+    fan does not pass short fragments whose angle it does not know; a LaserScan's independent
+    ranges keep ten (tests/test_frontend_beam_counts.py).
     """
     from linegraph.frontend.fitting import LineParams
 
@@ -185,9 +188,9 @@ def frame_thresholds(bearings, ranges, floor: Optional[dict] = None) -> FrameThr
     x, y = r * np.cos(b), r * np.sin(b)
     step = np.hypot(np.diff(x), np.diff(y))
     spacing = float(np.median(step)) if step.size else 0.0
-    noise, n = 0.0, 0
+    noise, n, lag = 0.0, 0, 1
     if b.size >= 3:
-        noise, n = second_difference_noise(b, r)
+        noise, n, lag = second_difference_noise(b, r)
         # ranges on a grid (image bins) change by whole steps: where the wall moves less
         # than a step a beam, most second differences are 0 and the median says no noise,
         # though every return is off by up to half a step (rounding: q / sqrt(12) RMS)
@@ -199,7 +202,7 @@ def frame_thresholds(bearings, ranges, floor: Optional[dict] = None) -> FrameThr
         assign_distance=max(floor["assign_distance"], 3.0 * noise),
         merge_distance=max(floor["merge_distance"], 2.0 * noise),
         merge_gap=max(floor["merge_gap"], 2.0 * max_gap), sigma_rho=max(floor["sigma_rho"], noise),
-        merge_sigma=noise, line_points=independent_beams(b, base.min_points))
+        merge_sigma=noise, line_points=independent_beams(base.min_points, lag))
 
 
 def frame_to_scan(t: float, bearings, ranges, intensities=None, mount: Sequence[float] = (0.0, 0.0, 0.0),
