@@ -63,3 +63,33 @@ def test_a_db_image_is_read_as_db():
 def test_a_return_inside_min_range_does_not_hide_the_wall_behind_it():
     (line,) = _lines(_sector(0, near_blob=True))
     assert line.z == pytest.approx([20.0, 0.0], abs=0.1)
+
+
+def _dark_sector(seed):
+    """One turn of 8-bit pings whose background is a fraction of a count (0 almost everywhere,
+    now and then 1 or 2), a wall x = 20 m in the 13 pings within +-10.8 deg, open water elsewhere."""
+    rng = np.random.default_rng(seed)
+    pings = []
+    for k in range(202):
+        b = float(np.angle(np.exp(1j * (k * STEP - np.pi))))
+        x = 0.3 * rng.standard_exponential(BINS.size)
+        if abs(b) < np.deg2rad(10.9):
+            x += 60.0 * np.exp(-0.5 * ((BINS - 20.0 / np.cos(b)) / 0.08) ** 2)
+        x = np.round(np.minimum(x, 255.0))
+        pings.append(SonarPing(0.05 * k, b, BINS, x, 30.0, image=True))
+    return pings
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_pings_into_open_water_of_a_dark_8_bit_image_give_no_returns(seed, monkeypatch):
+    import linegraph.vehicle.sonar as sonar
+
+    seen = []
+    real = sonar.point_lines
+    monkeypatch.setattr(sonar, "point_lines", lambda t, xy, *a: seen.append(xy) or real(t, xy, *a))
+    for line in _lines(_dark_sector(seed)):
+        assert line.z == pytest.approx([20.0, 0.0], abs=0.1)  # no line through blips
+    (xy,) = seen
+    assert len(xy) >= 20  # the wall's returns stay
+    assert np.all(np.abs(xy[:, 0] - 20.0) < 0.5)  # and nothing else: count blips are no return
+

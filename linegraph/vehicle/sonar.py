@@ -37,7 +37,7 @@ from linegraph.bags.messages import SonarFrame, SonarImage, SonarPing, SonarPoin
 from linegraph.frontend import extract_lines
 from linegraph.frontend.msis_hough import MsisHoughParams
 from linegraph.frontend.scan import frame_thresholds, frame_to_scan
-from linegraph.frontend.sonar_image import image_points
+from linegraph.frontend.sonar_image import image_points, quantum
 from linegraph.geometry import compensate, compose, transform_points, wrap_angle
 from linegraph.limits import MAX_SECTOR_PINGS, STALLED_SECTORS
 from linegraph.stream import LineObservation, LineScan
@@ -65,6 +65,18 @@ def ping_support(p: MsisHoughParams, range_max: float, step: float, points_per_p
     points = max(pings, math.ceil(pings * points_per_ping))
     return {"min_points": max(2, min(p.min_points, points)), "min_votes": min(p.min_votes, points),
             "min_pings": max(p.min_pings, pings)}
+
+
+#: times a sector's quiet first returns are cleared and the chain run again (each pass uncovers
+#: the return behind; a ping with more blips than this in front of its wall gives no return)
+_QUIET_PASSES = 3
+
+
+def _quiet_points(pts, power: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """Per point of ``pts``: its ping's first return peaks under the ping's ``floor`` (power)."""
+    peak = np.zeros(power.shape[1])
+    np.maximum.at(peak, pts.beam, power[pts.bin, pts.beam])
+    return peak[pts.beam] < floor[pts.beam]
 
 
 class StalledHeadWarning(UserWarning):
@@ -252,7 +264,7 @@ class SonarFrontend:
         # region in the ringing's tail would otherwise hide the wall behind it
         chain = self._chain(img)
         chain = replace(chain, min_range=max(chain.min_range, self.cfg.min_range))
-        pts = image_points(img, ranges, np.arange(len(beams)) * max(step, 1e-6), chain)
+        pts = self._loud_points(img, ranges, np.arange(len(beams)) * max(step, 1e-6), chain)
         keep = pts.range >= self.cfg.min_range
         out = list(pings)
         for i, k in enumerate(raw):
@@ -261,6 +273,35 @@ class SonarFrontend:
             q = np.column_stack([r * np.cos(b.bearing), r * np.sin(b.bearing)])
             out[k] = (pings[k][0], transform_points(b.mount, q) if len(q) else np.zeros((0, 2)), pings[k][2])
         return out
+
+    def _loud_points(self, img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, chain):
+        """The image chain's points of a sector, each ping's first return loud as a LaserScan
+        ping's must be: its strongest bin at least ``ping_snr`` times the ping's median beyond
+        ``min_range``, the median floored at the image's count step (:func:`quantum`). A dark
+        8-bit ping reads 0 almost everywhere and the chain's spread floor is the rounding noise,
+        so 1- and 2-count blips pass its threshold: a ping into open water gets a noise return,
+        and a blip in front of a wall, the ping's first region, hides the wall. A quiet first
+        region is cleared and the chain runs again (a few pixels: its row statistics, taken
+        over the sector, do not move), at most ``_QUIET_PASSES`` times; a ping still quiet
+        gives no return."""
+        pts = image_points(img, ranges, bearings, chain)
+        if self.cfg.ping_snr <= 0:
+            return pts
+        power = np.power(10.0, (img - img.max(initial=0.0)) / 10.0) if chain.scale == "db" else img.astype(float)
+        far = power[np.searchsorted(ranges, self.cfg.min_range):]
+        floor = self.cfg.ping_snr * np.maximum(np.median(far, axis=0) if len(far) else 0.0, quantum(img))
+        cleared = img
+        for _ in range(_QUIET_PASSES):
+            quiet = _quiet_points(pts, power, floor)
+            if not quiet.any():
+                return pts
+            cleared = cleared.copy() if cleared is img else cleared
+            cleared[pts.bin[quiet], pts.beam[quiet]] = img.min()
+            pts = image_points(cleared, ranges, bearings, chain)
+        keep = ~_quiet_points(pts, power, floor)
+        index = np.cumsum(keep) - 1  # a kept point's place among the kept
+        return replace(pts, bearing=pts.bearing[keep], range=pts.range[keep], intensity=pts.intensity[keep],
+                       beam=pts.beam[keep], bin=pts.bin[keep], peak=index[pts.peak[keep[pts.peak]]])
 
     def msis_params(self, points_per_ping: Optional[float] = None) -> MsisHoughParams:
         """The point Hough's settings for these pings: with ``auto_thresholds`` the covariance
