@@ -93,3 +93,14 @@ def test_pings_into_open_water_of_a_dark_8_bit_image_give_no_returns(seed, monke
     assert len(xy) >= 20  # the wall's returns stay
     assert np.all(np.abs(xy[:, 0] - 20.0) < 0.5)  # and nothing else: count blips are no return
 
+
+def test_the_shortest_line_follows_the_sonars_range():
+    def params(range_max):
+        frontend = SonarFrontend(SonarConfig(), lambda t: np.zeros((len(t), 3)))
+        frontend.ping(SonarPing(0.0, 0.0, BINS, np.ones(BINS.size), range_max, image=True))
+        return frontend.msis_params()
+
+    p = MsisHoughParams()
+    assert params(30.0).min_length == pytest.approx(p.min_length * 30.0 / p.max_range)
+    assert params(p.max_range).min_length == p.min_length
+    assert params(2 * p.max_range).min_length == p.min_length  # never longer than configured

@@ -306,15 +306,20 @@ class SonarFrontend:
     def msis_params(self, points_per_ping: Optional[float] = None) -> MsisHoughParams:
         """The point Hough's settings for these pings: with ``auto_thresholds`` the covariance
         floors are one range bin (``sigma_rho_min``) and one head step (``sigma_theta_min_deg``),
-        the resolution of the data, instead of the marina's echo-band widths, and the range is
-        the pings' ``range_max``; given the sector's median returns per ping, the support a
-        line needs is counted in pings too (:func:`ping_support`)."""
+        the resolution of the data, instead of the marina's echo-band widths, the range is the
+        pings' ``range_max`` and ``min_length`` shrinks with it (``min_length R / max_range`` below
+        the configured range: the chord of a wall inside the range scales with it); given the
+        sector's median returns per ping, the support a line needs is counted in pings too
+        (:func:`ping_support`, from the configured length)."""
         p = self.cfg.lines
         if not self.cfg.auto_thresholds:
             return p
         changes: dict = {}
         if np.isfinite(self._range_max):
             changes["max_range"] = self._range_max
+            # the piece of a wall inside the range (a chord, 2 sqrt(R^2 - d^2) at distance d) shrinks
+            # with the range R: the configured length holds at the configured range, scaled below it
+            changes["min_length"] = p.min_length * min(1.0, self._range_max / p.max_range)
         if np.isfinite(self._bin) and self._bin > 0:
             changes["sigma_rho_min"] = self._bin
         if self._steps:
