@@ -104,3 +104,25 @@ def test_the_shortest_line_follows_the_sonars_range():
     assert params(30.0).min_length == pytest.approx(p.min_length * 30.0 / p.max_range)
     assert params(p.max_range).min_length == p.min_length
     assert params(2 * p.max_range).min_length == p.min_length  # never longer than configured
+
+
+def test_a_sector_scan_gives_one_line_set_a_sweep():
+    """A head sweeping +-45 deg and back, 50 pings a sweep, four sweeps: each sweep (a bearing
+    once) is a line set; 360 deg of turning would have put all four, folded, into one."""
+    rng = np.random.default_rng(3)
+    k = np.arange(201)
+    phase = np.mod(k * STEP, np.pi)  # 90 deg out, 90 deg back
+    bearings = np.where(phase < np.pi / 2, phase, np.pi - phase) - np.pi / 4
+    pings = []
+    for i, b in enumerate(bearings):
+        x = 0.02 * rng.standard_exponential(BINS.size)
+        if abs(b) < np.deg2rad(10.9):
+            x += 0.6 * np.exp(-0.5 * ((BINS - 20.0 / np.cos(b)) / 0.12) ** 2)
+        pings.append(SonarPing(0.05 * i, float(b), BINS, np.round(255 * np.minimum(x, 1.0)), 30.0, image=True))
+    frontend = SonarFrontend(SonarConfig(), lambda t: np.zeros((len(t), 3)))
+    scans = [s for s in (frontend.ping(p) for p in pings) if s is not None]
+    assert len(scans) == 3  # three reversals; the fourth sweep waits for its end
+    lines = [line for scan in scans for line in scan.lines]
+    assert len(lines) >= 2
+    for line in lines:
+        assert line.z == pytest.approx([20.0, 0.0], abs=0.1)

@@ -67,6 +67,9 @@ def ping_support(p: MsisHoughParams, range_max: float, step: float, points_per_p
             "min_pings": max(p.min_pings, pings)}
 
 
+#: head steps a sector must have turned before the head turning back closes it
+REVERSAL_STEPS = 10
+
 #: times a sector's quiet first returns are cleared and the chain run again (each pass uncovers
 #: the return behind; a ping with more blips than this in front of its wall gives no return)
 _QUIET_PASSES = 3
@@ -113,6 +116,7 @@ class SonarFrontend:
         self._cap: Optional[int] = None  # pings a sector may hold, once the head's step is measured
         self._turned = 0.0
         self._last_bearing: Optional[float] = None
+        self._direction = 0  # the head's sense of turning (+1, -1; 0 before it has moved)
         self._steps: list[float] = []  # head steps between pings, rad
         self._bin = np.nan  # range-bin spacing of the pings, m
         self._range_max = np.inf
@@ -185,12 +189,19 @@ class SonarFrontend:
         return transform_points(self._mount(), q) if len(q) else np.zeros((0, 2))
 
     def ping(self, s: SonarPing) -> Optional[LineScan]:
-        """Add one MSIS ping; a keyframe when the head has turned ``sector_deg`` since the sector began."""
-        step = 0.0
+        """Add one MSIS ping; a keyframe when the head has turned ``sector_deg`` since the sector
+        began, or when it reverses (a sector scan's sweep ends: the pings so far are its line
+        set, each bearing once, and the ping that turns back begins the next)."""
+        step, reversed_scan = 0.0, None
         if self._last_bearing is not None:
-            step = abs(float(wrap_angle(s.bearing - self._last_bearing)))
+            signed = float(wrap_angle(s.bearing - self._last_bearing))
+            step = abs(signed)
+            direction = int(np.sign(signed))
+            if direction and self._direction and direction != self._direction and self._swept():
+                reversed_scan, step = self._close_sector(), 0.0
+            self._direction = direction or self._direction
             self._turned += step
-            if len(self._steps) < 100:
+            if len(self._steps) < 100 and step > 0:
                 self._steps.append(step)
         self._last_bearing = float(s.bearing)
         if np.isnan(self._bin) and s.intensities is not None and len(s.ranges) > 1:
@@ -200,8 +211,14 @@ class SonarFrontend:
         self._pings.append((s.t, entry, step))
         if self._turned < np.deg2rad(self.cfg.sector_deg):
             self._bound_pings()
-            return None
-        return self._close_sector()
+            return reversed_scan
+        return self._close_sector() if reversed_scan is None else reversed_scan
+
+    def _swept(self) -> bool:
+        """The sector has turned ``REVERSAL_STEPS`` head steps: a reversal before that is the
+        head's jitter, not the end of a sweep, and leaves the sector open."""
+        step = float(np.median(self._steps)) if self._steps else 0.0
+        return step > 0 and self._turned >= REVERSAL_STEPS * step
 
     def oldest_ping(self) -> float:
         """The stamp of the oldest ping waiting for its sector (inf when none waits)."""
