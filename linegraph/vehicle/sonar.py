@@ -5,9 +5,10 @@
   :func:`linegraph.frontend.scan.frame_to_scan` with thresholds measured on the frame.
 * MSIS pings (:class:`~linegraph.bags.messages.SonarPing`) each give their returns (bins at
   least ``ping_threshold`` of the ping's strongest and ``ping_snr`` times its median, beyond
-  ``min_range``), placed in the
-  vehicle frame at the ping's time. When the head has turned ``sector_deg`` the sector's
-  points are motion-compensated to its last ping, ``q_ref = T(t_ref)^-1 T(t_p) q`` with the
+  ``min_range``; image pings: the sector's image chain, first returns under ``ping_snr`` times
+  the ping's median left out), placed in the vehicle frame at the ping's time. When the head
+  has turned ``sector_deg``, or turns back (a sector scan's sweep ends), the sector's points
+  are motion-compensated to its last ping, ``q_ref = T(t_ref)^-1 T(t_p) q`` with the
   dead-reckoned poses ``T`` (:mod:`linegraph.vehicle.navigation`; only the relative motion
   over one sector enters), and go to the point Hough (``msis_hough``), as the marina log does.
 * A point cloud (:class:`~linegraph.bags.messages.SonarPoints`) is projected on the sonar's
