@@ -74,7 +74,8 @@ class SonarConfig:
     #: a frame with at least this many returns but no line is counted and reported (the
     #: extractor settings likely do not fit the sonar; docs/OWN_DATA.md)
     warn_returns: int = 50
-    #: MSIS: head rotation that completes one line set, deg (360: one full turn, as the marina)
+    #: MSIS: head rotation that completes one line set, deg (360: one full turn, as the marina);
+    #: a head that turns back (a sector scan) completes one at each reversal too
     sector_deg: float = 360.0
     #: MSIS: a bin is a return when its intensity is at least this fraction of the ping's
     #: strongest (the strongest bin is the first echo of a wall in open water)
