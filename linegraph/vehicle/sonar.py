@@ -5,9 +5,10 @@
   :func:`linegraph.frontend.scan.frame_to_scan` with thresholds measured on the frame.
 * MSIS pings (:class:`~linegraph.bags.messages.SonarPing`) each give their returns (bins at
   least ``ping_threshold`` of the ping's strongest and ``ping_snr`` times its median, beyond
-  ``min_range``), placed in the
-  vehicle frame at the ping's time. When the head has turned ``sector_deg`` the sector's
-  points are motion-compensated to its last ping, ``q_ref = T(t_ref)^-1 T(t_p) q`` with the
+  ``min_range``; image pings: the sector's image chain, first returns under ``ping_snr`` times
+  the ping's median left out), placed in the vehicle frame at the ping's time. When the head
+  has turned ``sector_deg``, or turns back (a sector scan's sweep ends), the sector's points
+  are motion-compensated to its last ping, ``q_ref = T(t_ref)^-1 T(t_p) q`` with the
   dead-reckoned poses ``T`` (:mod:`linegraph.vehicle.navigation`; only the relative motion
   over one sector enters), and go to the point Hough (``msis_hough``), as the marina log does.
 * A point cloud (:class:`~linegraph.bags.messages.SonarPoints`) is projected on the sonar's
@@ -37,7 +38,7 @@ from linegraph.bags.messages import SonarFrame, SonarImage, SonarPing, SonarPoin
 from linegraph.frontend import extract_lines
 from linegraph.frontend.msis_hough import MsisHoughParams
 from linegraph.frontend.scan import frame_thresholds, frame_to_scan
-from linegraph.frontend.sonar_image import image_points
+from linegraph.frontend.sonar_image import image_points, quantum
 from linegraph.geometry import compensate, compose, transform_points, wrap_angle
 from linegraph.limits import MAX_SECTOR_PINGS, STALLED_SECTORS
 from linegraph.stream import LineObservation, LineScan
@@ -65,6 +66,21 @@ def ping_support(p: MsisHoughParams, range_max: float, step: float, points_per_p
     points = max(pings, math.ceil(pings * points_per_ping))
     return {"min_points": max(2, min(p.min_points, points)), "min_votes": min(p.min_votes, points),
             "min_pings": max(p.min_pings, pings)}
+
+
+#: head steps a sector must have turned before the head turning back closes it
+REVERSAL_STEPS = 10
+
+#: times a sector's quiet first returns are cleared and the chain run again (each pass uncovers
+#: the return behind; a ping with more blips than this in front of its wall gives no return)
+_QUIET_PASSES = 3
+
+
+def _quiet_points(pts, power: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """Per point of ``pts``: its ping's first return peaks under the ping's ``floor`` (power)."""
+    peak = np.zeros(power.shape[1])
+    np.maximum.at(peak, pts.beam, power[pts.bin, pts.beam])
+    return peak[pts.beam] < floor[pts.beam]
 
 
 class StalledHeadWarning(UserWarning):
@@ -101,6 +117,7 @@ class SonarFrontend:
         self._cap: Optional[int] = None  # pings a sector may hold, once the head's step is measured
         self._turned = 0.0
         self._last_bearing: Optional[float] = None
+        self._direction = 0  # the head's sense of turning (+1, -1; 0 before it has moved)
         self._steps: list[float] = []  # head steps between pings, rad
         self._bin = np.nan  # range-bin spacing of the pings, m
         self._range_max = np.inf
@@ -173,12 +190,19 @@ class SonarFrontend:
         return transform_points(self._mount(), q) if len(q) else np.zeros((0, 2))
 
     def ping(self, s: SonarPing) -> Optional[LineScan]:
-        """Add one MSIS ping; a keyframe when the head has turned ``sector_deg`` since the sector began."""
-        step = 0.0
+        """Add one MSIS ping; a keyframe when the head has turned ``sector_deg`` since the sector
+        began, or when it reverses (a sector scan's sweep ends: the pings so far are its line
+        set, each bearing once, and the ping that turns back begins the next)."""
+        step, reversed_scan = 0.0, None
         if self._last_bearing is not None:
-            step = abs(float(wrap_angle(s.bearing - self._last_bearing)))
+            signed = float(wrap_angle(s.bearing - self._last_bearing))
+            step = abs(signed)
+            direction = int(np.sign(signed))
+            if direction and self._direction and direction != self._direction and self._swept():
+                reversed_scan, step = self._close_sector(), 0.0
+            self._direction = direction or self._direction
             self._turned += step
-            if len(self._steps) < 100:
+            if len(self._steps) < 100 and step > 0:
                 self._steps.append(step)
         self._last_bearing = float(s.bearing)
         if np.isnan(self._bin) and s.intensities is not None and len(s.ranges) > 1:
@@ -188,8 +212,14 @@ class SonarFrontend:
         self._pings.append((s.t, entry, step))
         if self._turned < np.deg2rad(self.cfg.sector_deg):
             self._bound_pings()
-            return None
-        return self._close_sector()
+            return reversed_scan
+        return self._close_sector() if reversed_scan is None else reversed_scan
+
+    def _swept(self) -> bool:
+        """The sector has turned ``REVERSAL_STEPS`` head steps: a reversal before that is the
+        head's jitter, not the end of a sweep, and leaves the sector open."""
+        step = float(np.median(self._steps)) if self._steps else 0.0
+        return step > 0 and self._turned >= REVERSAL_STEPS * step
 
     def oldest_ping(self) -> float:
         """The stamp of the oldest ping waiting for its sector (inf when none waits)."""
@@ -252,7 +282,7 @@ class SonarFrontend:
         # region in the ringing's tail would otherwise hide the wall behind it
         chain = self._chain(img)
         chain = replace(chain, min_range=max(chain.min_range, self.cfg.min_range))
-        pts = image_points(img, ranges, np.arange(len(beams)) * max(step, 1e-6), chain)
+        pts = self._loud_points(img, ranges, np.arange(len(beams)) * max(step, 1e-6), chain)
         keep = pts.range >= self.cfg.min_range
         out = list(pings)
         for i, k in enumerate(raw):
@@ -262,18 +292,52 @@ class SonarFrontend:
             out[k] = (pings[k][0], transform_points(b.mount, q) if len(q) else np.zeros((0, 2)), pings[k][2])
         return out
 
+    def _loud_points(self, img: np.ndarray, ranges: np.ndarray, bearings: np.ndarray, chain):
+        """The image chain's points of a sector, each ping's first return loud as a LaserScan
+        ping's must be: its strongest bin at least ``ping_snr`` times the ping's median beyond
+        ``min_range``, the median floored at the image's count step (:func:`quantum`). A dark
+        8-bit ping reads 0 almost everywhere and the chain's spread floor is the rounding noise,
+        so 1- and 2-count blips pass its threshold: a ping into open water gets a noise return,
+        and a blip in front of a wall, the ping's first region, hides the wall. A quiet first
+        region is cleared and the chain runs again (a few pixels: its row statistics, taken
+        over the sector, do not move), at most ``_QUIET_PASSES`` times; a ping still quiet
+        gives no return."""
+        pts = image_points(img, ranges, bearings, chain)
+        if self.cfg.ping_snr <= 0:
+            return pts
+        power = np.power(10.0, (img - img.max(initial=0.0)) / 10.0) if chain.scale == "db" else img.astype(float)
+        far = power[np.searchsorted(ranges, self.cfg.min_range):]
+        floor = self.cfg.ping_snr * np.maximum(np.median(far, axis=0) if len(far) else 0.0, quantum(img))
+        cleared = img
+        for _ in range(_QUIET_PASSES):
+            quiet = _quiet_points(pts, power, floor)
+            if not quiet.any():
+                return pts
+            cleared = cleared.copy() if cleared is img else cleared
+            cleared[pts.bin[quiet], pts.beam[quiet]] = img.min()
+            pts = image_points(cleared, ranges, bearings, chain)
+        keep = ~_quiet_points(pts, power, floor)
+        index = np.cumsum(keep) - 1  # a kept point's place among the kept
+        return replace(pts, bearing=pts.bearing[keep], range=pts.range[keep], intensity=pts.intensity[keep],
+                       beam=pts.beam[keep], bin=pts.bin[keep], peak=index[pts.peak[keep[pts.peak]]])
+
     def msis_params(self, points_per_ping: Optional[float] = None) -> MsisHoughParams:
         """The point Hough's settings for these pings: with ``auto_thresholds`` the covariance
         floors are one range bin (``sigma_rho_min``) and one head step (``sigma_theta_min_deg``),
-        the resolution of the data, instead of the marina's echo-band widths, and the range is
-        the pings' ``range_max``; given the sector's median returns per ping, the support a
-        line needs is counted in pings too (:func:`ping_support`)."""
+        the resolution of the data, instead of the marina's echo-band widths, the range is the
+        pings' ``range_max`` and ``min_length`` shrinks with it (``min_length R / max_range`` below
+        the configured range: the chord of a wall inside the range scales with it); given the
+        sector's median returns per ping, the support a line needs is counted in pings too
+        (:func:`ping_support`, from the configured length)."""
         p = self.cfg.lines
         if not self.cfg.auto_thresholds:
             return p
         changes: dict = {}
         if np.isfinite(self._range_max):
             changes["max_range"] = self._range_max
+            # the piece of a wall inside the range (a chord, 2 sqrt(R^2 - d^2) at distance d) shrinks
+            # with the range R: the configured length holds at the configured range, scaled below it
+            changes["min_length"] = p.min_length * min(1.0, self._range_max / p.max_range)
         if np.isfinite(self._bin) and self._bin > 0:
             changes["sigma_rho_min"] = self._bin
         if self._steps:
