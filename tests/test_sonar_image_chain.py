@@ -241,3 +241,45 @@ def test_sidelobe_floor_per_block_equals_its_nearest_neighbour_stretch(beams):
     assert widths.sum() == beams and near.shape[1] == len(widths) > 1
     stretched = cv2.resize(near, (beams, sm.shape[0]), interpolation=cv2.INTER_NEAREST)
     np.testing.assert_array_equal(np.repeat(near, widths, axis=1), stretched)
+
+
+def test_multilook_averages_fine_bins_in_power_and_leaves_coarse_ones():
+    from linegraph.frontend.sonar_image import multilook
+
+    rng = np.random.default_rng(5)
+    ranges = np.arange(1, 1501) * 0.02                  # 2-cm bins: groups of 2 make 4 cm
+    img = rng.exponential(1.0, (1500, 8))
+    out, rr = multilook(img, ranges)
+    assert out.shape == (750, 8) and np.allclose(out, img.reshape(750, 2, 8).mean(axis=1))
+    assert np.allclose(rr, ranges.reshape(750, 2).mean(axis=1))
+    db = 10 * np.log10(img) - 40.0                      # the same image in dB below full scale
+    out_db, _ = multilook(db, ranges, ImageChainParams(scale="db"))
+    rel = 10 ** ((out_db - out_db.max()) / 10)
+    assert np.allclose(rel, out / out.max())            # a power average in its own unit
+    coarse = np.arange(1, 501) * 0.06
+    same, rr6 = multilook(img[:500], coarse)
+    assert same is img[:500] or np.array_equal(same, img[:500])
+    assert np.array_equal(rr6, coarse)
+    off, _ = multilook(img, ranges, ImageChainParams(range_cell=0.0))
+    assert off.shape == img.shape
+
+
+def test_a_finely_binned_frame_keeps_its_peaks_on_the_walls_after_multilook():
+    from linegraph.frontend.simulate import cast_rays
+    from linegraph.frontend.sonar_image import multilook
+    from linegraph.sim.sonar_images import FlsImageConfig, fls_frame, fls_geometry
+
+    walls = np.array([[[8.0, -12.0], [8.0, 12.0]], [[2.0, 6.0], [14.0, 6.0]]])
+    cfg = FlsImageConfig(beams=256, fov_deg=130.0, bins=1500, range_max=30.0)
+    ranges, bearings = fls_geometry(cfg)
+    rng = np.random.default_rng(0)
+    head = np.array([0.0, 0.0, 0.0])
+    hit, _, _ = cast_rays(walls.reshape(-1, 4), head[:2], bearings, 0.0, 30.0)
+
+    def off_wall(img, rr):
+        pts = image_points(img, rr, bearings)
+        b, r = pts.beam[pts.peak], rr[pts.bin[pts.peak]]
+        return np.mean(~(np.abs(r - hit[b]) < 0.3))
+
+    img = fls_frame(head, walls, cfg, rng).astype(float)
+    assert off_wall(*multilook(img, ranges)) < 0.2 < off_wall(img, ranges)

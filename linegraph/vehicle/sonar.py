@@ -38,7 +38,7 @@ from linegraph.bags.messages import SonarFrame, SonarImage, SonarPing, SonarPoin
 from linegraph.frontend import extract_lines
 from linegraph.frontend.msis_hough import MsisHoughParams
 from linegraph.frontend.scan import frame_thresholds, frame_to_scan
-from linegraph.frontend.sonar_image import image_points, quantum
+from linegraph.frontend.sonar_image import image_points, multilook, quantum
 from linegraph.geometry import compensate, compose, transform_points, wrap_angle
 from linegraph.limits import MAX_SECTOR_PINGS, STALLED_SECTORS
 from linegraph.stream import LineObservation, LineScan
@@ -146,7 +146,9 @@ class SonarFrontend:
         strongest points."""
         if not self._keyframe_due(s.t):
             return None
-        pts = image_points(s.intensity, s.ranges, s.bearings, self._chain(s.intensity))
+        chain = self._chain(s.intensity)
+        intensity, ranges = multilook(s.intensity, s.ranges, chain)
+        pts = image_points(intensity, ranges, s.bearings, chain)
         peaks = pts.category("a")[:2] if len(pts) else None
         scan = self._frame_scan(s.t, pts.category("c"), peaks, float(s.ranges[-1]))
         return self._count(int(len(pts.peak)), scan)
