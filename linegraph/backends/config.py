@@ -96,6 +96,15 @@ class GraphConfig:
     relinearize_threshold: float = 0.05
     #: iSAM2 relinearises every this many updates (same reason as the threshold)
     relinearize_skip: int = 5
+    #: iSAM2 relinearisation threshold of the lengths (m): a pose's x and y and a landmark's
+    #: offset rho; relinearize_threshold holds the angles and the odometry scale. Both lengths
+    #: enter the factors linearly but for a rotation's lever arm, so being off the
+    #: linearisation point by dt changes a Jacobian only by dt times a rotation step: second
+    #: order. At 0.05 the trajectory's slow shift as the map firms up (5-30 cm) made 250-600
+    #: variables relinearise at once every 10th keyframe of the harbour bag (150 ms steps);
+    #: 0.5 brings its p95 step from 92 to 8 ms at the same errors (0.0726 / 0.151 m -> 0.0719 /
+    #: 0.152 m; 1.0 and no relinearisation of lengths at all gave 0.0730 / 0.150)
+    relinearize_threshold_length: float = 0.5
     #: keyframes between two batch re-solves, so association sees a fresh estimate
     batch_every: int = 20
     #: Levenberg-Marquardt iteration cap of each batch solve
@@ -120,6 +129,7 @@ class GraphConfig:
         check_fields(self, "graph", {
             "relinearize_threshold": positive(reason="a step size in the tangent space"),
             "relinearize_skip": Range(1, 10 ** 9, "updates"),
+            "relinearize_threshold_length": positive(MAX_COORDINATE, "m", "a step of a position or a line's offset"),
             "batch_every": Range(1, 10 ** 9, "keyframes"),
             "lm_max_iterations": Range(1, 10 ** 9, "iterations"),
             "confirm_observations": Range(1, 10 ** 9, "observations"),

@@ -68,11 +68,21 @@ _LANDMARK_CHR = ord("l")
 _LANDMARK_0 = _LANDMARK_CHR << 56
 
 
-def isam2_params(graph: GraphConfig):
-    """``gtsam.ISAM2Params`` with ``graph``'s relinearisation threshold and skip (the iSAM2
-    backend's, and the scaling benchmark's GTSAM-only chain)."""
-    params = _gtsam().ISAM2Params()
-    params.setRelinearizeThreshold(graph.relinearize_threshold)
+def isam2_params(graph: GraphConfig, robust: bool = False):
+    """``gtsam.ISAM2Params`` with ``graph``'s relinearisation thresholds and skip (the iSAM2
+    backend's, and the scaling benchmark's GTSAM-only chain): ``relinearize_threshold`` for
+    the angles and the scale, ``relinearize_threshold_length`` for a pose's x, y and a line's rho
+    -- unless a ``robust`` kernel reweights the lines: its weights follow the rho residuals, so
+    the lengths no longer enter linearly and keep the angles' threshold."""
+    gtsam = _gtsam()
+    params = gtsam.ISAM2Params()
+    thresholds = gtsam.ISAM2ThresholdMap()  # by key character; GTSAM needs one for every kind of key
+    angle = graph.relinearize_threshold
+    length = angle if robust else graph.relinearize_threshold_length
+    thresholds.insert(("x", np.array([length, length, angle])))  # Pose2 local coordinates (x, y, psi)
+    thresholds.insert(("l", np.array([length, angle])))  # an anchored line (rho, theta)
+    thresholds.insert(("s", np.full(1, graph.relinearize_threshold)))
+    params.setRelinearizeThreshold(thresholds)
     params.relinearizeSkip = graph.relinearize_skip
     return params
 
@@ -132,6 +142,10 @@ class _FactorGraphBackend(Backend):
             self._new_values.insert(S(), np.array([1.0]))
             self._new_factors.add(gtsam.PriorFactorVector(
                 S(), np.array([1.0]), gtsam.noiseModel.Isotropic.Sigma(1, config.graph.odometry_scale_sigma)))
+
+    @classmethod
+    def load_solver(cls) -> None:
+        _gtsam()
 
     # -- stream ---------------------------------------------------------------------------
     def predict(self, control: Control) -> None:
@@ -468,19 +482,25 @@ class ISAM2Backend(_FactorGraphBackend):
 
     def __init__(self, config: BackendConfig = BackendConfig(), initial_pose=(0.0, 0.0, 0.0)):
         super().__init__(config, initial_pose)
-        self.isam = _gtsam().ISAM2(isam2_params(self.graph_config))
+        self.isam = _gtsam().ISAM2(isam2_params(self.graph_config, robust=config.robust is not None))
         # A Python callback (every line factor) receives iSAM2's linearisation point as a
         # ``const Values&``, which pybind11 copies -- the whole estimate, every call, so each
         # step cost O(map) -- unless a Python object already wraps that very Values: holding
         # this reference makes every callback see it without a copy (a per-step callback costs
         # 0.03 ms at 1000 variables and 0.3 ms at 5000 instead of 0.15 and 2.5 ms). Read-only.
         self._theta = self.isam.getLinearizationPoint()
+        #: the most variables one update relinearised and re-eliminated (a step's work, which
+        #: its latency follows on any machine)
+        self.max_relinearized = 0
+        self.max_reeliminated = 0
         self._solve_step()
 
     def _solve_step(self) -> None:
         # kept until the next step: what to diagnose if reading the result fails (_step)
         self._added = (self._new_factors, self._new_values)
         result = self.isam.update(self._new_factors, self._new_values)
+        self.max_relinearized = max(self.max_relinearized, result.getVariablesRelinearized())
+        self.max_reeliminated = max(self.max_reeliminated, result.getVariablesReeliminated())
         gtsam = _gtsam()
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()

@@ -57,6 +57,8 @@ def marina_backend_config() -> BackendConfig:
         # No DVL scale estimate: chosen by map entropy (python -m linegraph.studies.marina_select).
         # Strict merging (0.999): map entropy 9.5662 -> 9.5641 (iSAM2), 9.571 -> 9.566 (batch),
         # near-duplicate pairs 24 / 52 -> 17 / 45 (docs/MARINA.md, "Sided association")
-        graph=GraphConfig(batch_every=2, relinearize_threshold=0.008, relinearize_skip=1,
+        # (0.008 on lengths too: the marina's results were chosen with it)
+        graph=GraphConfig(batch_every=2, relinearize_threshold=0.008, relinearize_threshold_length=0.008,
+                          relinearize_skip=1,
                           confirm_observations=1, odometry_scale_sigma=None, merge_alpha=0.999),
     )
