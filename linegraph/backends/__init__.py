@@ -6,7 +6,7 @@ settings in :class:`BackendConfig` (shared fields plus a ``graph`` and a ``filte
 
 from linegraph.backends.base import Backend, BackendObserver, PoseBelief
 from linegraph.backends.config import AssociationConfig, BackendConfig, FilterConfig, GraphConfig
-from linegraph.backends.registry import BACKEND_NAMES, make_backend
+from linegraph.backends.registry import BACKEND_NAMES, backend_class, make_backend
 
 __all__ = ["AssociationConfig", "BACKEND_NAMES", "Backend", "BackendConfig", "BackendObserver", "FilterConfig",
-           "GraphConfig", "PoseBelief", "make_backend"]
+           "GraphConfig", "PoseBelief", "backend_class", "make_backend"]

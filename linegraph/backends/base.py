@@ -66,6 +66,12 @@ class Backend(ABC):
         self.initial_pose = pose
         self._observers: list[BackendObserver] = []
 
+    @classmethod
+    def load_solver(cls) -> None:
+        """Import what the backend solves with, ahead of the run (default: nothing to load). An
+        online caller does it at start-up, so the first keyframe does not pay it (GTSAM's import
+        is 0.7 s, seven frames of a 10-Hz sonar)."""
+
     def add_observer(self, observer: BackendObserver) -> None:
         """Register ``observer`` for the rest of the run."""
         self._observers.append(observer)

@@ -17,11 +17,17 @@ BACKENDS: dict[str, type[Backend]] = {"dr": DeadReckoning, "isam2": ISAM2Backend
 BACKEND_NAMES: Sequence[str] = tuple(BACKENDS)
 
 
+def backend_class(name: str) -> type[Backend]:
+    """The backend class called ``name`` (a :class:`ConfigError` naming the choices otherwise)."""
+    if name not in BACKENDS:
+        raise ConfigError(f"unknown backend {name!r}; choose from {', '.join(BACKENDS)}")
+    return BACKENDS[name]
+
+
 def make_backend(name: str, config: BackendConfig = BackendConfig(),
                  initial_pose: Sequence[float] = (0.0, 0.0, 0.0)) -> Backend:
     """Backend ``name`` with ``config``, its first keyframe at ``initial_pose`` ``(x, y, psi)`` in W."""
-    if name not in BACKENDS:
-        raise ConfigError(f"unknown backend {name!r}; choose from {', '.join(BACKENDS)}")
+    cls = backend_class(name)
     if not isinstance(config, BackendConfig):
         raise ConfigError(f"make_backend takes a BackendConfig, not {type(config).__name__}")
-    return BACKENDS[name](config, initial_pose)
+    return cls(config, initial_pose)

@@ -23,7 +23,7 @@ from typing import Optional
 
 import numpy as np
 
-from linegraph.backends import BackendConfig, make_backend
+from linegraph.backends import BackendConfig, backend_class, make_backend
 from linegraph.backends.base import PoseBelief
 from linegraph.backends.config import GraphConfig
 from linegraph.bags.messages import Converter, Sample, TruthSample, ros_type
@@ -89,6 +89,8 @@ class OnlineSlam:
                  backend: Optional[BackendConfig] = None, keep_history: bool = True):
         self.vehicle = vehicle
         self.backend_name = backend_name
+        # the solver's import belongs to start-up, not to the first keyframe's latency
+        backend_class(backend_name).load_solver()
         self.backend_config = backend if backend is not None else vehicle_backend_config()
         self.keep_history = keep_history
         self._topics: dict[str, list[str]] = {}
