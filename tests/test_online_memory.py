@@ -121,3 +121,18 @@ def test_a_bounded_msis_run_keeps_a_short_track_and_estimates_the_same(tmp_path,
         longest = max(longest, len(bounded.source.nav._track))
     assert len(kept.source.nav._track) > 400 and longest < 150  # 5 Hz DVL over 90 s; a sector is 10 s
     _assert_same(bounded.finish().estimate, kept.finish().estimate, landmarks=3)
+
+
+def test_warm_up_loads_the_extractors_before_the_first_keyframe():
+    """In a fresh process (another test may have compiled them in this one): no split-and-merge
+    kernel before warm_up, one after it."""
+    import subprocess
+    import sys
+
+    code = ("from linegraph.frontend import kernels; from linegraph.online import OnlineSlam; "
+            "from linegraph.vehicle import TopicsConfig, VehicleConfig; "
+            "s = OnlineSlam(VehicleConfig(topics=TopicsConfig(sonar='/s', velocity='/v'))); "
+            "n0 = len(kernels.split_merge.signatures); s.warm_up(); "
+            "print(n0, len(kernels.split_merge.signatures))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["0", "1"]

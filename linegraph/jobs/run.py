@@ -80,6 +80,7 @@ def _online(cfg: RunConfig, bag: Path, progress: bool) -> tuple[OnlineSlam, RunR
     from tqdm import tqdm  # a second of import only when a bag is replayed
 
     slam = OnlineSlam(cfg.vehicle, cfg.backend_name, cfg.backend)
+    slam.warm_up()  # as a live node does before it subscribes: the latency is the keyframes'
     bar = tqdm(desc=f"{bag.name} {cfg.backend_name} online", unit="msg", mininterval=0.5, leave=False,
                disable=not progress)
     with bag_errors(bag):

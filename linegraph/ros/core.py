@@ -98,13 +98,10 @@ class NodeCore:
         self.intake.put(topic, raw)
 
     def warm_up(self) -> None:
-        """Run the line extractor once on a made-up wall before any message comes: its first call
-        loads numba's compiled kernels (2.4 s measured on the first keyframe, 0.2 s after this),
-        which would otherwise hold the worker while the first sonar frames pile up."""
-        from linegraph.frontend import extract_lines
-
-        bearings = np.linspace(-1.0, 1.0, 256)
-        extract_lines(bearings, 10.0 / np.cos(bearings))
+        """Load what the first keyframe would otherwise load (:meth:`OnlineSlam.warm_up`: 2.4 s
+        measured on the first keyframe, 0.2 s after it), before any message comes, so the first
+        sonar frames do not pile up behind it."""
+        self.slam.warm_up()
 
     def start(self) -> None:
         """Start the worker thread that feeds the SLAM."""
