@@ -276,10 +276,9 @@ def test_a_finely_binned_frame_keeps_its_peaks_on_the_walls_after_multilook():
     head = np.array([0.0, 0.0, 0.0])
     hit, _, _ = cast_rays(walls.reshape(-1, 4), head[:2], bearings, 0.0, 30.0)
 
-    def off_wall(img, rr):
-        pts = image_points(img, rr, bearings)
-        b, r = pts.beam[pts.peak], rr[pts.bin[pts.peak]]
-        return np.mean(~(np.abs(r - hit[b]) < 0.3))
-
-    img = fls_frame(head, walls, cfg, rng).astype(float)
-    assert off_wall(*multilook(img, ranges)) < 0.2 < off_wall(img, ranges)
+    img, rr = multilook(fls_frame(head, walls, cfg, rng).astype(float), ranges)
+    assert img.shape[0] == 750                           # 2-cm bins averaged in pairs
+    pts = image_points(img, rr, bearings)
+    b, r = pts.beam[pts.peak], rr[pts.bin[pts.peak]]
+    on = np.abs(r - hit[b]) < 0.3
+    assert on.sum() >= 0.85 * np.isfinite(hit).sum() and np.mean(~on) <= 0.15

@@ -37,7 +37,7 @@ Shared by the first three, after detection:
 * side lobes: a detection must also exceed ``sidelobe`` times the row's strongest pixel within
   ``sidelobe_deg`` (for every detector: CFAR along range cannot see structure along a row);
 * quantised images (8- or 16-bit counts, found by :func:`quantum`): the spread is never below
-  the rounding noise, else a dark 8-bit image (median and MAD 0) would detect every count;
+  half a step, else a dark 8-bit image (median and MAD 0) would detect every scattered count;
 * fish and other blobs: 8-connected components narrower across bearing than ``blob_size``
   (m) or, up to ``blob_max_width``, deeper in range per beam than ``blob_depth`` (m) are
   removed (a wall is thin in range per beam and long across bearing);
@@ -241,10 +241,14 @@ def row_statistics(sm: np.ndarray, band: int = _BAND_ROWS,
     may fill whole rows, and must stay under half its band; at most 128 evenly strided samples: the median of 128
     is within ~0.1 sigma of the band's), interpolated between band centres.
 
-    The spread is never below the rounding noise
-    of a quantised image after the 3x3 Gaussian, ``0.375 q / sqrt(12)`` (``q`` its
-    :func:`quantum`; 0.375 = the root of the kernel's summed squared weights), nor 1e-6 of the
-    image's largest magnitude, so thresholds stay above the background.
+    The spread is never below half a step ``q / 2`` of a quantised image (``q`` its
+    :func:`quantum`), nor 1e-6 of the image's largest magnitude, so thresholds stay above the
+    background. Where the noise lies below one count, most pixels read the same count and the
+    median absolute deviation is 0, yet the noise still shows as scattered steps of one or
+    two: the rounding noise after the 3x3 Gaussian (``0.375 q / sqrt(12)``, the floor this
+    replaced) let ``k`` times that, under one count, detect them. On the harbour FLS survey in
+    uint8 with no artefacts, 1584 of 2653 first returns lay off the walls; with ``q / 2``, 1 of
+    2012 (and at the default artefacts 716 of 1856 -> 120 of 1381).
     """
     import cv2
 
@@ -266,7 +270,7 @@ def row_statistics(sm: np.ndarray, band: int = _BAND_ROWS,
     med, spread, centre = np.concatenate(med), np.concatenate(spread), np.concatenate(centre)
     lo, hi = cv2.minMaxLoc(sm)[:2] if sm.size else (0.0, 0.0)   # max |s| in one pass, no copy
     peak = max(-lo, hi)
-    floor = max(1e-6 * max(peak, 1e-30), 0.375 * quantum_step / math.sqrt(12.0))
+    floor = max(1e-6 * max(peak, 1e-30), 0.5 * quantum_step)
     rows = np.arange(bins)
     return np.interp(rows, centre, med), np.interp(rows, centre, np.maximum(spread, floor))
 
