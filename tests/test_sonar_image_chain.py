@@ -282,3 +282,13 @@ def test_a_finely_binned_frame_keeps_its_peaks_on_the_walls_after_multilook():
     b, r = pts.beam[pts.peak], rr[pts.bin[pts.peak]]
     on = np.abs(r - hit[b]) < 0.3
     assert on.sum() >= 0.85 * np.isfinite(hit).sum() and np.mean(~on) <= 0.15
+
+
+def test_region_sizes_follow_coarse_range_bins_and_leave_fine_ones():
+    from linegraph.frontend.sonar_image import for_bins
+
+    p = ImageChainParams()
+    assert for_bins(p, np.arange(1, 501) * 0.06) is p              # the bins the sizes were set for
+    assert for_bins(p, np.arange(1, 1001) * 0.03) is p             # finer: unchanged
+    coarse = for_bins(p, np.arange(1, 301) * 0.10)                 # 10-cm bins: a wall's echo is a bin or two
+    assert coarse.blob_depth == pytest.approx(0.25) and coarse.min_region_bins == 1

@@ -55,7 +55,7 @@ All of it is vectorised numpy/OpenCV: no Python loop over pixels or beams.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -524,6 +524,22 @@ def multilook(intensity, ranges, params: ImageChainParams = ImageChainParams()) 
     return x, rr[:n].reshape(n // f, f).mean(axis=1)
 
 
+def for_bins(params: ImageChainParams, ranges: np.ndarray) -> ImageChainParams:
+    """``params`` for range bins of size ``dr`` (the median step) coarser than the 6 cm the
+    region sizes were set for: a blob must be deeper than ``max(blob_depth, 2.5 dr)`` (0.15 m
+    is 2.5 bins of 6 cm: at 10-cm bins a wall's echo of two bins was taken for a fish) and a
+    first region needs ``max(1, min(min_region_bins, round(0.1 m / dr)))`` bins (two 6-cm bins;
+    one 10-cm bin is a wall's whole echo). Finer bins keep the settings."""
+    if len(ranges) < 2:
+        return params
+    dr = float(np.median(np.diff(ranges)))
+    depth = 2.5 * dr if 2.5 * dr > params.blob_depth * (1 + 1e-9) else params.blob_depth  # not for round-off
+    region = max(1, min(params.min_region_bins, int(round(0.1 / dr))))
+    if depth == params.blob_depth and region == params.min_region_bins:
+        return params
+    return replace(params, blob_depth=depth, min_region_bins=region)
+
+
 def image_points(intensity, ranges, bearings, params: ImageChainParams = ImageChainParams()) -> ScanPoints:
     """Weighted first-return points of a polar sonar image (layout ``(bins, beams)``; module doc).
 
@@ -535,6 +551,7 @@ def image_points(intensity, ranges, bearings, params: ImageChainParams = ImageCh
     img, ranges, bearings = checked_image(intensity, ranges, bearings)
     if img.size == 0:
         return _empty()
+    params = for_bins(params, ranges)
     if params.detector == "thesis":
         return extract_points(img.T, bearings, ranges, params.thesis_threshold, params.min_range,
                               min_region_bins=params.min_region_bins, max_region=params.max_region)
