@@ -131,3 +131,30 @@ def test_a_command_is_a_joint_state_message():
     assert list(m.name) == ["pan"] and list(m.position) == [0.5] and list(m.velocity) == [0.3] and len(m.effort) == 0
     with pytest.raises(DataError):
         PtuCommand(0.0, "", 0.0, 0.1)
+
+
+def test_the_held_motion_turns_with_the_gyro_when_the_dvl_reports_no_rotation():
+    """A vehicle turning in place at 0.2 rad/s whose DVL publishes 0 as the twist's angular z (a
+    DVL measures translation): P1 holds the map's +x, so each keyframe's command is the heading
+    expected at the next frame, -0.2 (t + 1), which only the IMU's yaw rate gives."""
+    from linegraph.bags.messages import ImuSample
+
+    rate = 0.2
+    vehicle = VehicleConfig(topics=TopicsConfig(sonar="/sonar", velocity="/dvl", imu="/imu"),
+                            ptu=PanTiltConfig(topic="/ptu", policy="P1", resolution_deg=0.5, command_period=100.0))
+    slam = OnlineSlam(vehicle, "dr")
+    rng = np.random.default_rng(3)
+    commands = []
+    for k in range(0, 61):
+        t = round(k * 0.1, 9)
+        slam.add_sample("imu", ImuSample(t, None, None, rate, 1e-6))
+        if k and k % 10 == 0:
+            f = _scan((0.0, 0.0, rate * t), 0.0, rng)
+            slam.add_sample("sonar", SonarFrame(t, f.bearings, f.ranges, None, f.beam_spacing, 30.0))
+        slam.add_sample("velocity", BodyVelocity(t, np.zeros(3), np.diag([1e-4, 1e-4, 1e-6])))
+        cmd = slam.ptu_command()
+        if cmd is not None:
+            commands.append(cmd)
+    assert len(commands) >= 4
+    for c in commands:
+        assert c.pan == pytest.approx(-rate * (c.t + 1.0), abs=np.deg2rad(1.0)), (c.t, c.pan)

@@ -10,7 +10,9 @@ sees (the PTU's reached pan, the latest velocity, the sonar's first sample) into
   bearings.
 * **The motion** over the next interval is unknown online (no autopilot plan): the latest
   velocity sample held over the interval (:meth:`~linegraph.attention.director.Motion.held`),
-  with its covariance, else the navigation's default sigma.
+  with its covariance, else the navigation's default sigma. With a gyro the yaw rate held is
+  the IMU's latest, as the navigation integrates it: a DVL measures translation, and most
+  publish 0 (or nothing) as the twist's angular z, so a turn would be held as no turn.
 * **When**: after every keyframe, and at least every ``[ptu] command_period`` s of message time
   between them (P3 runs on its own clock; a sonar that gives no keyframe does not stall the
   head); the first command when the first sonar sample has been seen. A command is the
@@ -25,7 +27,7 @@ import numpy as np
 
 from linegraph.attention.director import AttentionDirector, Motion, PtuCommand, make_pointing_policy
 from linegraph.attention.ptu import PTUState
-from linegraph.bags.messages import BodyVelocity, PanSample, SonarFrame, SonarImage, SonarPing, SonarPoints
+from linegraph.bags.messages import BodyVelocity, ImuSample, PanSample, SonarFrame, SonarImage, SonarPing, SonarPoints
 from linegraph.vehicle import VehicleConfig
 
 
@@ -63,6 +65,7 @@ class OnlinePtu:
         self.reached = 0.0  # the newest pan the PTU reported
         self.target: Optional[float] = None  # the last pan commanded
         self.velocity: Optional[BodyVelocity] = None
+        self.gyro: Optional[ImuSample] = None  # the newest IMU sample with a yaw rate
         self.last_command_t = -np.inf
         self.pending: Optional[PtuCommand] = None
         self.commands = 0
@@ -73,6 +76,8 @@ class OnlinePtu:
             self.reached = float(sample.pan)
         elif role == "velocity" and isinstance(sample, BodyVelocity):
             self.velocity = sample
+        elif role == "imu" and isinstance(sample, ImuSample) and sample.yaw_rate is not None:
+            self.gyro = sample
         elif role == "sonar" and self.director is None:
             view = sonar_view(sample, self.vehicle.sonar.sector_deg)
             if view is not None and np.all(np.isfinite(view)) and view[0] > 0 and view[1] > 0:
@@ -87,10 +92,17 @@ class OnlinePtu:
         if self.velocity is None:
             return Motion.none()
         nav = self.vehicle.navigation
+        v = np.array(self.velocity.v, dtype=float)
         cov = self.velocity.cov
-        if cov is None:
-            cov = np.diag([nav.velocity_sigma ** 2, nav.velocity_sigma ** 2, nav.yaw_rate_sigma ** 2])
-        return Motion.held(self.velocity.v, cov, interval)
+        cov = (np.diag([nav.velocity_sigma ** 2, nav.velocity_sigma ** 2, nav.yaw_rate_sigma ** 2]) if cov is None
+               else np.array(cov, dtype=float))
+        if self.gyro is not None:
+            v[2] = float(self.gyro.yaw_rate)
+            var = self.gyro.yaw_rate_var
+            sigma = nav.yaw_rate_sigma if var is None else float(np.sqrt(var))
+            cov[2, :] = cov[:, 2] = 0.0  # the gyro's error is not the DVL's
+            cov[2, 2] = max(sigma, nav.yaw_rate_sigma_floor) ** 2  # as the navigation reports it
+        return Motion.held(v, cov, interval)
 
     def decide(self, backend, t: float, sampled: bool) -> Optional[PtuCommand]:
         """The command at ``t`` from ``backend``'s estimate (None before the sonar's view is known)."""
