@@ -13,7 +13,7 @@ scenario, the vehicle
   (``sensor_msgs/LaserScan`` in the *sonar's* frame, ray-cast at the pan reached: the fixed
   mounting is the vehicle config's ``[sonar]``, the pan the JointState's), and at each odometry
   period the DVL's body velocity (``geometry_msgs/TwistWithCovarianceStamped``, covariance
-  ``Q / n`` as the direct loop's control);
+  ``Q / n`` as the direct loop's control; angular z 0, as a real DVL's: the turn is the gyro's);
 * after every message takes :meth:`~linegraph.online.OnlineSlam.ptu_command` and commands its
   PTU (unless ``obey=False``: a PTU that does not move).
 
@@ -173,6 +173,7 @@ class MessageVehicle:
 
     def _dvl(self, t: float, v: np.ndarray) -> None:
         cov = self.asc.odometry.Q / self.per_odo
+        v = np.array([v[0], v[1], 0.0])  # a DVL measures translation: its twist's angular z is 0
         self.send(TOPICS["velocity"], messages(twists([t], v[None, :], cov))[0])
 
     def _joint(self, t: float) -> None:
