@@ -465,14 +465,17 @@ def test_keyframe_times_refusals(tmp_path):
 def test_latlon_to_local_against_known_degree_lengths():
     # Independent reference: the published series for the length of a degree on WGS84,
     # 111132.92 - 559.82 cos 2p + 1.175 cos 4p - 0.0023 cos 6p (latitude) and
-    # 111412.84 cos p - 93.5 cos 3p + 0.118 cos 5p (longitude), m per degree.
+    # 111412.84 cos p - 93.5 cos 3p + 0.118 cos 5p (longitude), m per degree. The plane is a
+    # transverse Mercator about the origin: its meridian is x = 0, and a parallel curves north
+    # of the origin's tangent by x^2 tan(p) / 2N (0.4 mm at 80 m east).
     for lat0 in (42.2, 45.0):
         p = math.radians(lat0)
         per_lat = 111132.92 - 559.82 * math.cos(2 * p) + 1.175 * math.cos(4 * p) - 0.0023 * math.cos(6 * p)
         per_lon = 111412.84 * math.cos(p) - 93.5 * math.cos(3 * p) + 0.118 * math.cos(5 * p)
         e, n = latlon_to_local(np.array([lat0, lat0 + 0.001, lat0]), np.array([7.0, 7.0, 7.001]))
-        assert n[1] * 1000 == pytest.approx(per_lat, abs=0.05) and e[1] == 0.0
-        assert e[2] * 1000 == pytest.approx(per_lon, abs=0.05) and n[2] == 0.0
+        assert n[1] * 1000 == pytest.approx(per_lat, abs=0.05) and e[1] == pytest.approx(0.0, abs=1e-9)
+        assert e[2] * 1000 == pytest.approx(per_lon, abs=0.05)
+        assert n[2] == pytest.approx(e[2] ** 2 * math.tan(p) / (2 * 6388838.3), rel=0.01)
     e, n = latlon_to_local(np.array([45.0, 45.001, 45.0]), np.array([7.0, 7.0, 7.001]))
     lat, lon = local_to_latlon(e, n, 45.0, 7.0)
     np.testing.assert_allclose(lat, [45.0, 45.001, 45.0], atol=1e-12)
