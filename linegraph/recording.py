@@ -15,7 +15,7 @@ from typing import Any, Callable, Optional, Sequence
 import numpy as np
 
 from linegraph.errors import DataError
-from linegraph.limits import MAX_DURATION, Range, check_fields, non_negative, positive
+from linegraph.limits import LIMITS, MAX_DURATION, Range, check_fields, non_negative, positive
 from linegraph.stream import Estimate, Event
 
 
@@ -89,7 +89,25 @@ class Recording:
     echoes: Optional[Callable[[Estimate], np.ndarray]] = None
     #: how positions are named in figures: ("x [m]", "y [m]") or ("east [m]", "north [m]")
     axis_labels: tuple[str, str] = ("x [m]", "y [m]")
+    #: (latitude, longitude) deg, WGS84, of the origin of the frame the run is scored in (the
+    #: truth's; W without truth), whose x is east and y north in the local plane of
+    #: :mod:`linegraph.datasets.geo`; None: no geodetic origin, so no GIS output
+    geodetic_origin: Optional[tuple[float, float]] = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.events, (list, tuple)):
             self.events = list(self.events)  # a generator would be empty for the baseline's second pass
+        if self.geodetic_origin is not None:
+            check_geodetic_origin(self.geodetic_origin)
+
+
+def check_geodetic_origin(origin) -> tuple[float, float]:
+    """``(lat, lon)`` deg as floats, each finite and in WGS84's range; else a one-line DataError."""
+    try:
+        lat, lon = (float(v) for v in origin)
+    except (TypeError, ValueError):
+        raise DataError(f"geodetic origin must be (latitude, longitude) deg, got {origin!r}") from None
+    for name, value, (lo, hi) in (("latitude", lat, LIMITS.latitude_deg), ("longitude", lon, LIMITS.longitude_deg)):
+        if not lo <= value <= hi:  # NaN fails too
+            raise DataError(f"geodetic origin {name} {value!r} deg outside [{lo:g}, {hi:g}] (WGS84)")
+    return lat, lon

@@ -307,6 +307,8 @@ class TruthSample:
     x: float
     y: float
     psi: Optional[float] = None
+    #: for a GNSS fix, the (lat, lon) deg that ``x`` / ``y`` are east / north of; None for a pose
+    origin: Optional[tuple[float, float]] = None
 
     def __post_init__(self) -> None:
         _finite("TruthSample", self.t, self.x, self.y, self.psi)
@@ -529,14 +531,14 @@ def fix_latlon(msg) -> Optional[tuple[float, float]]:
 def truth_from_fix(t: float, msg, origin: tuple[float, float]) -> Optional[TruthSample]:
     """A ``NavSatFix`` as east / north metres about ``origin`` (lat, lon deg); None for a no-fix message.
 
-    The local plane is :func:`linegraph.datasets.geo.latlon_to_local` (equirectangular on
-    WGS84); GNSS gives no heading, so ``psi`` is None.
+    The local plane is :func:`linegraph.datasets.geo.latlon_to_local` (transverse Mercator
+    about ``origin``, by PROJ); GNSS gives no heading, so ``psi`` is None.
     """
     fix = fix_latlon(msg)
     if fix is None:
         return None
     east, north = latlon_to_local(fix[0], fix[1], origin[0], origin[1])
-    return TruthSample(t, float(east), float(north), None)
+    return TruthSample(t, float(east), float(north), None, (float(origin[0]), float(origin[1])))
 
 
 #: how far two messages' bin ranges (m, relative) or bearings (rad) may differ and still be one geometry:

@@ -111,6 +111,12 @@ def dgps_truth(dgps) -> Truth:
                  heading_known=False, label="DGPS")
 
 
+def dgps_origin(dgps) -> tuple[float, float]:
+    """``(lat, lon)`` deg of the first valid DGPS fix: the origin of :func:`dgps_truth`'s east / north."""
+    ok = np.flatnonzero(valid_fixes(dgps.lat_deg, dgps.lon_deg, dgps.status))
+    return float(np.asarray(dgps.lat_deg)[ok[0]]), float(np.asarray(dgps.lon_deg)[ok[0]])
+
+
 def navigation_info(nav) -> dict[str, Any]:
     """The navigation calibration a run used (all found without DGPS), for its metrics."""
     return {"mti_offset_deg": float(np.rad2deg(nav.mti_offset)), "gyro_bias_rad_s": nav.gyro_bias,
@@ -131,4 +137,5 @@ def marina_recording(data, cfg: MarinaConfig = MarinaConfig(), stream: Optional[
 
     return Recording("marina", stream.events, (0.0, 0.0, stream.psi0), dgps_truth(data.dgps),
                      Evaluation(cfg.align_window, cfg.split_at), info=navigation_info(stream.nav), extra_metrics=map_metrics,
-                     echoes=lambda estimate: place_clouds(stream, estimate), axis_labels=("east [m]", "north [m]"))
+                     echoes=lambda estimate: place_clouds(stream, estimate), axis_labels=("east [m]", "north [m]"),
+                     geodetic_origin=dgps_origin(data.dgps))

@@ -13,7 +13,10 @@ Files (``out/``):
   give the same ``xy_error_*``), ``map.json`` (landmarks with extents and covariances in W, and
   their endpoints placed with the fit as ``endpoints_aligned``), ``config.json`` (the settings
   that reproduce the run: pass it back with ``--config``);
-* ``trajectory.png`` (trajectories over the map) and ``error.png`` (XY error over time).
+* ``trajectory.png`` (trajectories over the map) and ``error.png`` (XY error over time);
+* ``map.geojson`` and ``trajectory.geojson`` (WGS84, RFC 7946: :mod:`linegraph.pipeline.gis`)
+  when the recording has a geodetic origin (the marina's DGPS, a bag's ``NavSatFix``, or the
+  vehicle config's ``origin``); a run without one writes neither.
 
 The folder is written whole or not at all (:func:`linegraph.outdir.output_folder`): a rerun
 replaces every file, an interrupted run leaves the previous folder as it was, and a killed one
@@ -37,6 +40,7 @@ from linegraph.geometry import wrap_angle
 from linegraph.jsonio import dumps, write_json
 from linegraph.outdir import check_output_folder, output_folder
 from linegraph.pipeline.evaluate import Score
+from linegraph.pipeline.gis import MAP_GEOJSON, TRAJECTORY_GEOJSON, map_geojson, trajectory_geojson
 from linegraph.pipeline.loop import RunResult
 from linegraph.recording import Recording
 from linegraph.stream import Estimate
@@ -126,7 +130,7 @@ GROUND_TRUTH = "ground_truth.tum"
 
 #: every file a run folder may hold; a folder with anything else is never replaced
 RUN_FILES = frozenset({TRAJECTORY, TRAJECTORY_ALIGNED, GROUND_TRUTH, "metrics.json", "map.json", "config.json",
-                       "trajectory.png", "error.png"})
+                       "trajectory.png", "error.png", MAP_GEOJSON, TRAJECTORY_GEOJSON})
 
 
 def check_run_folder(out: str | Path) -> Path:
@@ -152,8 +156,22 @@ def _write_files(out: Path, o: RunOutputs, plot: bool) -> None:
     write_json(out / "metrics.json", metrics)
     atomic_write_text(out / "map.json", dumps(map_document(est, o.score), indent=1))
     write_json(out / "config.json", o.config)
+    if o.recording.geodetic_origin is not None:
+        write_geojson(out, o)
     if plot:
         write_figures(out, o)
+
+
+def write_geojson(out: Path, o: RunOutputs) -> None:
+    """``map.geojson`` and ``trajectory.geojson``: the map and the keyframes in the scored frame
+    (after the evaluation's fit), and the truth at the keyframes, in WGS84."""
+    est, sc, origin = o.result.estimate, o.score, o.recording.geodetic_origin
+    R, t = (np.eye(2), np.zeros(2)) if sc is None else (sc.R, sc.t)
+    poses = est.poses if sc is None else sc.aligned
+    truth = None if sc is None else (o.recording.truth.label, est.times[sc.scored], sc.truth_at)
+    atomic_write_text(out / MAP_GEOJSON, dumps(map_geojson(est, R, t, origin), indent=1))
+    atomic_write_text(out / TRAJECTORY_GEOJSON, dumps(trajectory_geojson(o.backend_name, est.times, poses,
+                                                                         origin, truth), indent=1))
 
 
 def evo_commands(o: RunOutputs) -> dict[str, str]:

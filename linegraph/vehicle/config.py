@@ -234,7 +234,9 @@ class VehicleConfig:
     #: "header" times messages by their header stamps (ROS's convention); "receive" by the
     #: bag's record times, for a driver that leaves its stamps unset
     stamp: str = "header"
-    #: NavSatFix truth: (lat, lon) deg of the local plane's origin; None: the first fix
+    #: [latitude, longitude] deg (WGS84): the origin of NavSatFix truth's local plane (None: its
+    #: first fix); without NavSatFix, the datum of the frame the run is scored in (W, the first
+    #: pose, x east / y north), so the run also writes map.geojson and trajectory.geojson
     origin: Optional[tuple[float, float]] = None
 
     def __post_init__(self) -> None:

@@ -123,7 +123,15 @@ def vehicle_recording(path: Path, cfg: VehicleConfig, ev: VehicleEvents, events:
         {"source": str(path), "storage": storage}
     info = {**where, "topics": topics, **frontend_info(ev), "streams": coverage.as_metrics(topics), **info}
     return Recording(path.stem or path.name, events, (0.0, 0.0, ev.initial_yaw), truth_from_samples(truth),
-                     Evaluation(cfg.align_window), info=info)
+                     Evaluation(cfg.align_window), info=info, geodetic_origin=geodetic_origin(cfg, truth))
+
+
+def geodetic_origin(cfg: VehicleConfig, truth: list[TruthSample]) -> Optional[tuple[float, float]]:
+    """Where the scored frame's (0, 0) is on the earth: the origin of ``NavSatFix`` truth (the
+    config's ``origin``, else its first fix); without one, the config's ``origin`` as a datum for
+    the frame the run is scored in (a pose truth's frame, or W: the first pose, x east / y north
+    by the compass's ENU yaw); None when neither is known."""
+    return next((s.origin for s in truth if s.origin is not None), cfg.origin)
 
 
 def read_bag_samples(path: Path, cfg: VehicleConfig):
