@@ -5,8 +5,9 @@ poses, log time s, in the estimate's frame W), ``trajectory_aligned.tum`` (the s
 y north m after the first-300-s rigid fit), ``ground_truth.tum`` (DGPS at the same times,
 position only: its quaternions are marked placeholders), ``metrics.json`` (with the DGPS-free
 map entropy and the evo commands that repeat its errors), ``map.json``,
-``config.json`` (pass it back with ``--config`` to repeat the run exactly), ``trajectory.png``
-and ``error.png``.
+``config.json`` (pass it back with ``--config`` to repeat the run exactly), ``trajectory.png``,
+``error.png``, and ``map.geojson`` / ``trajectory.geojson`` (WGS84 about the first DGPS fix:
+:mod:`linegraph.pipeline.gis`).
 """
 
 from __future__ import annotations
