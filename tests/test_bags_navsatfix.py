@@ -52,6 +52,7 @@ def test_no_fix_and_nan_messages_are_dropped_and_counted(tmp_path):
         truth = _read(_bag(tmp_path, lat, lon, status))
     assert [s.t for s in truth] == [101.0, 103.0, 105.0]
     assert truth[0].x == 0.0 and truth[0].y == 0.0  # the origin is the first real fix
+    assert all(s.origin == (lat[1], lon[1]) for s in truth)  # and every sample says so (for GIS output)
     msgs = [str(w.message) for w in caught if "NavSatFix" in str(w.message)]
     assert len(msgs) == 1 and "/gps/fix: 3 NavSatFix messages without a fix" in msgs[0]
 
