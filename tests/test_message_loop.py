@@ -3,11 +3,14 @@ speaks only ROS messages to OnlineSlam and obeys its PTU commands flies pier A l
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
 from linegraph.experiments.closed_loop import load_active, run_closed_loop
 from linegraph.experiments.message_loop import MessageVehicle, run_message_loop
+from linegraph.online.ptu import PtuNotFollowingWarning
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +59,17 @@ def test_a_ptu_that_ignores_its_commands_still_gives_a_run(pier_a):
     """Live-stream robustness: the head never moves (commands taken, not obeyed); the run goes
     on at pan 0 with commands still issued and a finite estimate at every keyframe."""
     v = MessageVehicle(pier_a, "isam2", seed=0, policy="IG", obey=False, steps=40)
-    r = v.run()
+    with pytest.warns(PtuNotFollowingWarning, match="does not follow its commands"):
+        r = v.run()
     assert len(r.times) == 40 and np.all(r.pans_reached == 0.0)
     assert len(v.commands) >= 39 and np.any(np.abs([c.pan for c in v.commands]) > 0.1)
     assert np.all(np.isfinite(r.est_poses))
+    assert v.slam.ptu.stats()["ptu_not_following"] >= 1
+
+
+def test_a_ptu_that_follows_is_not_flagged(pier_a):
+    v = MessageVehicle(pier_a, "isam2", seed=0, policy="IG", steps=40)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PtuNotFollowingWarning)
+        v.run()
+    assert v.slam.ptu.stats() == {"ptu_commands": v.slam.ptu.commands, "ptu_not_following": 0}

@@ -100,7 +100,7 @@ def write_online_run(cfg: RunConfig, slam: OnlineSlam, result: RunResult, source
     ``"ROS 1 live"``, and ``source`` labels the run instead of a bag path); ``metrics`` are added."""
     rec = vehicle_recording(source, cfg.vehicle, slam.source, slam.events, slam.truth, storage=storage, online=True)
     return complete_job(rec, cfg.backend_name, cfg.backend, result, out, to_dict(cfg), plot,
-                        {**slam.latency_stats(), **(metrics or {})})
+                        {**slam.latency_stats(), **(slam.ptu.stats() if slam.ptu is not None else {}), **(metrics or {})})
 
 
 def run_bag(cfg: RunConfig, bag, out: Optional[str | Path] = None, plot: bool = True, progress: bool = True,

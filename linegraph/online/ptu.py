@@ -21,6 +21,8 @@ sees (the PTU's reached pan, the latest velocity, the sonar's first sample) into
 
 from __future__ import annotations
 
+import warnings
+
 from typing import Optional
 
 import numpy as np
@@ -52,6 +54,19 @@ def sonar_view(sample, sector_deg: float) -> Optional[tuple[float, float]]:
     return None
 
 
+#: rad: a PTU whose pan stays this far from its target ... (above a joint encoder's noise and a
+#: PTU's step, below any sonar's field of view)
+FOLLOW_TOLERANCE = float(np.deg2rad(2.0))
+#: s: ... without moving for this long (or two command periods, if longer) does not follow its
+#: commands: a head at its rate has moved well past the tolerance in a fraction of it
+FOLLOW_SLACK = 2.0
+
+
+class PtuNotFollowingWarning(UserWarning):
+    """The PTU's reported pan stays away from the commanded one without moving (warned once;
+    each such stretch is counted in ``ptu_not_following``)."""
+
+
 class OnlinePtu:
     """Commands for the PTU of ``vehicle.ptu`` (module docstring); ``start``: the map pose the
     policy reads before the first keyframe."""
@@ -69,11 +84,15 @@ class OnlinePtu:
         self.last_command_t = -np.inf
         self.pending: Optional[PtuCommand] = None
         self.commands = 0
+        self.not_following = 0  # stretches where the PTU stayed away from its target, unmoving
+        self._still: Optional[tuple[float, float]] = None  # (since t, at pan) while away from the target
+        self._flagged = False
 
     def observe(self, role: str, sample) -> None:
         """Note what a sample says about the PTU, the motion or the sonar's view."""
         if role == "pan" and isinstance(sample, PanSample):
             self.reached = float(sample.pan)
+            self._check_following(float(sample.t), role)
         elif role == "velocity" and isinstance(sample, BodyVelocity):
             self.velocity = sample
         elif role == "imu" and isinstance(sample, ImuSample) and sample.yaw_rate is not None:
@@ -82,6 +101,29 @@ class OnlinePtu:
             view = sonar_view(sample, self.vehicle.sonar.sector_deg)
             if view is not None and np.all(np.isfinite(view)) and view[0] > 0 and view[1] > 0:
                 self.director = AttentionDirector(self._policy(*view), lookahead=True)
+
+    def _check_following(self, t: float, role: str) -> None:
+        """Count a stretch where the reported pan stays more than :data:`FOLLOW_TOLERANCE` from
+        the target without moving for :data:`FOLLOW_SLACK` s (or two command periods): a PTU
+        that is stuck, unpowered or ignoring its commands; warned once, naming the topic."""
+        if self.target is None or abs(self.reached - self.target) <= FOLLOW_TOLERANCE:
+            self._still, self._flagged = None, False
+            return
+        if self._still is None or abs(self.reached - self._still[1]) > FOLLOW_TOLERANCE:
+            self._still, self._flagged = (t, self.reached), False
+            return
+        if not self._flagged and t - self._still[0] >= max(FOLLOW_SLACK, 2.0 * self.cfg.command_period):
+            self._flagged = True
+            self.not_following += 1
+            if self.not_following == 1:
+                warnings.warn(f"topic {self.cfg.topic!r}: the PTU's pan stayed at {np.rad2deg(self.reached):.1f} deg for "
+                              f"{t - self._still[0]:.1f} s while commanded to {np.rad2deg(self.target):.1f} deg: it does not "
+                              "follow its commands (the sonar is mapped at the pan it reports; further stretches are "
+                              "counted in ptu_not_following)", PtuNotFollowingWarning, stacklevel=4)
+
+    def stats(self) -> dict[str, int]:
+        """``ptu_commands`` made and ``ptu_not_following`` stretches (for ``metrics.json``)."""
+        return {"ptu_commands": self.commands, "ptu_not_following": self.not_following}
 
     def _policy(self, fov: float, max_range: float):
         period = self.vehicle.sonar.keyframe_interval or self.cfg.command_period
