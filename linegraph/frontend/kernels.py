@@ -102,7 +102,7 @@ def moment_stats(M, g, theta):
     cxx, cxy, cyy = M[g, 3] / W - xb * xb, M[g, 4] / W - xb * yb, M[g, 5] / W - yb * yb
     disc = math.sqrt(max(0.25 * (cxx - cyy) ** 2 + cxy ** 2, 0.0))
     half_tr = 0.5 * (cxx + cyy)
-    n_eff = M[g, 0] ** 2 / max(M[g, 6], 1e-300)
+    n_eff = effective_count(M, g)
     sigma2 = max(half_tr - disc, 0.0) * n_eff / max(n_eff - 2.0, 1.0)
     return sigma2, n_eff, half_tr + disc, -xb * math.sin(theta) + yb * math.cos(theta)
 
