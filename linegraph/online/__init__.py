@@ -202,16 +202,15 @@ class OnlineSlam:
             self.ptu.decide(self.backend, event.t, sampled=True)  # after each keyframe
 
     def warm_up(self) -> None:
-        """Run the line extractors once on a made-up wall, before any message: their first call
-        loads numba's compiled kernels (about 0.6 s, with numba's and scipy's imports about
-        1-1.5 s), which would otherwise be the first keyframe's latency. A live node calls it
-        before it subscribes; ``linegraph run --online`` before it feeds the bag."""
+        """Run the vehicle's multibeam line extractor (``sonar.method``) once on a made-up wall,
+        before any message: its first call loads numba's compiled kernels (about 0.6 s, with
+        numba's and scipy's imports about 1-1.5 s), which would otherwise be the first keyframe's
+        latency. A live node calls it before it subscribes; ``linegraph run --online`` before it
+        feeds the bag."""
         from linegraph.frontend import extract_lines
 
         bearings = np.linspace(-1.0, 1.0, 256)
-        ranges = 10.0 / np.cos(bearings)
-        for method in ("split_merge", "incremental", "hough"):
-            extract_lines(bearings, ranges, method=method)
+        extract_lines(bearings, 10.0 / np.cos(bearings), method=self.vehicle.sonar.method)
 
     def ptu_command(self) -> Optional[PtuCommand]:
         """The newest PTU command not yet taken (``PtuCommand.to_joint_state()`` is the message
