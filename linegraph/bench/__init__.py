@@ -6,7 +6,12 @@ Every benchmark module has ``main(args)``; ``args`` has ``quick`` and ``seed`` (
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Optional
+
+from linegraph.outdir import atomic_write_text
 
 
 @dataclass(frozen=True)
@@ -17,3 +22,15 @@ class BenchConfig:
     quick: bool = False
     #: seed of the benchmark's random problems (the same seed, the same problems)
     seed: int = 0
+
+
+def write_figures(out: Optional[str | Path], name: str, figures: Any, indent: int = 1, announce: bool = True) -> None:
+    """``figures`` as ``OUT/bench_NAME.json`` (written atomically, the folder made); nothing
+    when ``out`` is not given. ``announce`` prints the path written."""
+    if not out:
+        return
+    path = Path(out) / f"bench_{name}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(figures, indent=indent))
+    if announce:
+        print(f"wrote {path}")

@@ -14,12 +14,11 @@ a small fraction of a SLAM step. Target: under 2 ms at 0.1 m.
 
 from __future__ import annotations
 
-import json
 import time
-from pathlib import Path
 
 import numpy as np
-from linegraph.outdir import atomic_write_text
+
+from linegraph.bench import write_figures
 
 THESIS_MS = {1.0: 2.0, 0.1: 6.6}
 THESIS_EKF_STEP_MS = 2.5  # the thesis's EKF predict + update, for reference
@@ -118,9 +117,5 @@ def format_table(res: dict) -> str:
 def main(args) -> int:
     res = run_attention_benchmark(quick=bool(args.quick), seed=int(args.seed))
     print(format_table(res))
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / "bench_attention.json", json.dumps(res, indent=2))
-        print(f"wrote {out / 'bench_attention.json'}")
+    write_figures(args.out, "attention", res, indent=2)
     return 0

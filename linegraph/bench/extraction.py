@@ -31,12 +31,11 @@ the same loop the OpenCV baselines on 2 cm Cartesian images of the same scan:
 
 from __future__ import annotations
 
-import json
 import time
-from pathlib import Path
 
 import numpy as np
 
+from linegraph.bench import write_figures
 from linegraph.bench.arenas import ARENAS, load_arena
 from linegraph.bench.matching import FOUND_GATE, Tally, match
 from linegraph.frontend import extract_lines
@@ -44,7 +43,6 @@ from linegraph.frontend.image import CATEGORIES, extract_points
 from linegraph.frontend.sensors import MB2250
 from linegraph.frontend.simulate import ImageNoise, simulate_image, visible_lines
 from linegraph.geometry import Segment
-from linegraph.outdir import atomic_write_text
 
 METHODS = ("hough", "incremental", "split_merge")
 LABELS = {"hough": "Hough", "incremental": "Incremental", "split_merge": "Split & merge"}
@@ -245,9 +243,5 @@ def main(args) -> int:
     print(f"\nkinds of scans (linegraph.bench.scan_kinds), {n} frames each; 'auto': thresholds measured on "
           "each frame (frame_thresholds)")
     print(format_kinds(res["kinds"]))
-    out = getattr(args, "out", None)
-    if out:
-        Path(out).mkdir(parents=True, exist_ok=True)
-        atomic_write_text(Path(out) / "bench_extraction.json", json.dumps(res, indent=1))
-        print(f"wrote {Path(out) / 'bench_extraction.json'}")
+    write_figures(getattr(args, "out", None), "extraction", res)
     return 0

@@ -30,16 +30,14 @@ checked equal (births excluded) so both did the same update.
 
 from __future__ import annotations
 
-import json
 import time
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from linegraph.bench import write_figures
 from linegraph.geometry import wrap_angle
 from linegraph.line_model import residual
-from linegraph.outdir import atomic_write_text
 
 
 def _median_time(fn: Callable[[], object], repeats: int, setup: Callable[[], object] | None = None) -> float:
@@ -290,8 +288,5 @@ def main(args) -> int:
         bench_slam((8, 50), repeats=3, seed=seed)
     phd = bench_phd(((10, 4),) if quick else ((20, 5), (50, 10), (100, 20)), repeats=3 if quick else 10, seed=seed)
     print(format_tables(slam, phd))
-    out = getattr(args, "out", None)
-    if out:
-        Path(out).mkdir(parents=True, exist_ok=True)
-        atomic_write_text(Path(out) / "bench_filters.json", json.dumps({"slam": slam, "phd": phd}, indent=2))
+    write_figures(getattr(args, "out", None), "filters", {"slam": slam, "phd": phd}, indent=2, announce=False)
     return 0

@@ -11,15 +11,13 @@ The ratio column is what to read: absolute times move with the machine.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
+from linegraph.bench import write_figures
 from linegraph.bench._keyframes import timed_events
-from linegraph.outdir import atomic_write_text
 
 
 def _lm_time(graph, values) -> tuple[float, float]:
@@ -91,7 +89,5 @@ def main(args) -> int:
     rows = run_graph_benchmark(checkpoints, window=50 if args.quick else 100, seed=args.seed)
     print("iSAM2 per-keyframe update vs a Levenberg-Marquardt re-solve of the same graph (same run)")
     print(format_table(rows))
-    if args.out:
-        Path(args.out).mkdir(parents=True, exist_ok=True)
-        atomic_write_text(Path(args.out) / "bench_graph.json", json.dumps(rows, indent=2))
+    write_figures(args.out, "graph", rows, indent=2, announce=False)
     return 0

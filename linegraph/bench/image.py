@@ -27,13 +27,12 @@ settings), the others get no minimum range (the ringing mask finds the near fiel
 
 from __future__ import annotations
 
-import json
 import os
 import time
-from pathlib import Path
 
 import numpy as np
 
+from linegraph.bench import write_figures
 from linegraph.bench.arenas import ARENAS, load_arena
 from linegraph.bench.extraction import THRESHOLD, Tally, match
 from linegraph.frontend import extract_lines
@@ -42,7 +41,6 @@ from linegraph.frontend.sensors import MB2250
 from linegraph.frontend.simulate import visible_lines
 from linegraph.frontend.simulate_artefacts import SCALES, sonar_frame, to_scale
 from linegraph.frontend.sonar_image import DETECTORS, ImageChainParams, image_points
-from linegraph.outdir import atomic_write_text
 
 BEAMS = (128, 256, 512, 1024)
 TOLERANCE_BINS = 2      # a wall point is detected within this many range bins of the hit
@@ -228,9 +226,5 @@ def main(args) -> int:
     else:
         res = run_image(quick=bool(getattr(args, "quick", False)), seed=seed)
         print(format_image(res))
-    out = getattr(args, "out", None)
-    if out:
-        Path(out).mkdir(parents=True, exist_ok=True)
-        atomic_write_text(Path(out) / "bench_image.json", json.dumps(res, indent=1))
-        print(f"wrote {Path(out) / 'bench_image.json'}")
+    write_figures(getattr(args, "out", None), "image", res)
     return 0

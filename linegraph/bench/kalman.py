@@ -30,16 +30,14 @@ The forms:
 
 from __future__ import annotations
 
-import json
 import time
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from linegraph.bench import write_figures
 from linegraph.backends._filter_common import ROUND_OFF, floor_eigenvalues, kalman_update, symmetrise
 from linegraph.errors import DataError
-from linegraph.outdir import atomic_write_text
 
 COLS = np.array([0, 1, 2, 5, 6])
 
@@ -168,10 +166,7 @@ def main(args) -> int:
     for r in rows:
         cost = " ".join(f"{r[f'ms_N{N}']:>7.3f}ms {r[f'ms_N{N}'] / base[f'ms_N{N}']:>6.1f}x" for N in sizes)
         print(f"{r['form']:>14} | {r['raised']:>6} {r['below_round_off']:>6} {r['worst_relative_lambda_min']:>9.2g} | {cost}")
-    out = getattr(args, "out", None)
-    if out:
-        Path(out).mkdir(parents=True, exist_ok=True)
-        atomic_write_text(Path(out) / "bench_kalman.json", json.dumps(rows, indent=2))
+    write_figures(getattr(args, "out", None), "kalman", rows, indent=2, announce=False)
     return 0
 
 

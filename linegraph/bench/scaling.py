@@ -26,15 +26,13 @@ as a baseline for what part of iSAM2's growth is GTSAM's own.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
+from linegraph.bench import write_figures
 from linegraph.bench._keyframes import timed_events
-from linegraph.outdir import atomic_write_text
 
 #: full-size checkpoints (keyframes) and the survey variants of the benchmark
 CHECKPOINTS = (500, 1000, 2000, 3000, 4000, 5000)
@@ -215,7 +213,5 @@ def main(args) -> int:
         print(format_table(rows))
         print(flatness(rows, *((checkpoints[1], checkpoints[-1]) if args.quick else (1000, 4000))))
         print()
-    if args.out:
-        Path(args.out).mkdir(parents=True, exist_ok=True)
-        atomic_write_text(Path(args.out) / "bench_scaling.json", json.dumps(results, indent=2))
+    write_figures(args.out, "scaling", results, indent=2, announce=False)
     return 0

@@ -13,12 +13,11 @@ constant. The Hough scale ``s`` and the constant are tuned once on separate cali
 
 from __future__ import annotations
 
-import json
 import time
-from pathlib import Path
 
 import numpy as np
 
+from linegraph.bench import write_figures
 from linegraph.bench.arenas import ARENAS, load_arena
 from linegraph.bench.extraction import THRESHOLD
 from linegraph.frontend import extract_lines
@@ -27,7 +26,6 @@ from linegraph.frontend.simulate import line_space_image, simulate_image, visibl
 from linegraph.frontend.uncertainty import (H_EXTRACTION, bhattacharyya_distance, frobenius_distance,
                                             hough_covariance)
 from linegraph.geometry import line_distance
-from linegraph.outdir import atomic_write_text
 
 
 def line_space_supports(img: np.ndarray) -> dict[str, np.ndarray]:
@@ -144,9 +142,5 @@ def main(args) -> int:
     """``linegraph bench uncertainty [--quick] [--seed N] [--out DIR]``."""
     res = run_uncertainty(quick=bool(getattr(args, "quick", False)), seed=int(getattr(args, "seed", 0) or 0))
     print(format_uncertainty(res))
-    out = getattr(args, "out", None)
-    if out:
-        Path(out).mkdir(parents=True, exist_ok=True)
-        atomic_write_text(Path(out) / "bench_uncertainty.json", json.dumps(res, indent=1))
-        print(f"wrote {Path(out) / 'bench_uncertainty.json'}")
+    write_figures(getattr(args, "out", None), "uncertainty", res)
     return 0
