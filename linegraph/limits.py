@@ -92,6 +92,11 @@ MAX_CARTESIAN_PIXELS = 2 * 10 ** 7
 #: k-th beam (k = ceil(n / this)) in linear time before it is used, never left to hang the run
 MAX_SCAN_BEAMS = 4096
 
+#: poses of one planned path (nav_msgs/Path) the PTU's lookahead reads: an hour at 10 Hz. Only
+#: the next sonar interval of it is used, so a longer one is a planner's whole mission, refused
+#: rather than copied on every message
+MAX_PLAN_POSES = 36000
+
 #: s by which two topics' header clocks may disagree, each measured against the bag's record
 #: time of its first message. Driver latency and a sonar's buffered frames stay well under a
 #: few seconds; beyond this a sensor runs on another clock (an unsynchronised computer, a time

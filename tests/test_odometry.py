@@ -130,3 +130,20 @@ def test_scaled_odometry_factor_zero_at_truth_and_jacobians():
         num[:, 3 + i] = (err(a2, b2.retract(d), s2) - err(a2, b2.retract(-d), s2)) / (2 * eps)
     num[:, 6] = (err(a2, b2, s2 + eps) - err(a2, b2, s2 - eps)) / (2 * eps)
     assert np.allclose(A, W @ num, atol=1e-6) or np.allclose(A, -W @ num, atol=1e-6)
+
+
+@pytest.mark.parametrize("u", [(0.5, -0.1, 0.0), (0.5, 0.2, 1e-8), (-0.3, 0.1, 0.4), (0.0, 0.0, -2.5), (1.2, 0.0, 3.0)])
+def test_body_velocity_inverts_the_arc(u):
+    from linegraph.factors import body_velocity
+
+    delta, _ = body_increment(u, 0.7)
+    assert body_velocity(delta, 0.7) == pytest.approx(np.asarray(u), abs=1e-12)
+
+
+def test_body_velocity_refuses_what_no_single_arc_flies():
+    from linegraph.factors import body_velocity
+
+    with pytest.raises(DataError, match="T must be > 0"):
+        body_velocity((1.0, 0.0, 0.0), 0.0)
+    with pytest.raises(DataError, match="2 pi"):
+        body_velocity((1.0, 0.0, 7.0), 1.0)

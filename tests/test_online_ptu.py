@@ -158,3 +158,51 @@ def test_the_held_motion_turns_with_the_gyro_when_the_dvl_reports_no_rotation():
     assert len(commands) >= 4
     for c in commands:
         assert c.pan == pytest.approx(-rate * (c.t + 1.0), abs=np.deg2rad(1.0)), (c.t, c.pan)
+
+
+def _plan_message(t: float, rate: float, start_turn: float):
+    """A plan from ``t``: 3 s ahead at 0.5-s stamps, still until ``start_turn`` and then turning in
+    place at ``rate`` (a planner's own frame: only the relative motion counts)."""
+    from linegraph.bags.write import messages, paths
+
+    times = t + 0.5 * np.arange(7)
+    psi = rate * np.clip(times - start_turn, 0.0, None) + 1.0
+    return messages(paths([t], [(times, np.column_stack([np.full(7, 20.0), np.full(7, -5.0), psi]))]))[0]
+
+
+@pytest.mark.parametrize("with_plan", [True, False])
+def test_the_lookahead_follows_the_autopilot_plan(with_plan):
+    """A vehicle at rest whose autopilot is about to turn it in place at 0.3 rad/s from t = 3 s.
+    P1 holds the map's +x, so the command at each keyframe is minus the heading expected at the
+    next frame: along the plan the keyframe at 3 s commands -0.3 (the turn not begun yet),
+    while the held velocity (at rest) commands 0 there. Topics outside [topics]: the plan's."""
+    vehicle = VehicleConfig(topics=TOPICS, ptu=PanTiltConfig(topic="/ptu", policy="P1", command_period=100.0,
+                                                            plan_topic="/plan" if with_plan else ""))
+    slam = OnlineSlam(vehicle, "dr")
+    assert ("/plan" in slam.topics) == with_plan
+    rng, commands = np.random.default_rng(4), {}
+    for k in range(0, 41):
+        t = round(k * 0.1, 9)
+        if with_plan and k % 5 == 0:
+            slam.add_message("/plan", _plan_message(t, 0.3, 3.0))
+        if k and k % 10 == 0:
+            f = _scan((0.0, 0.0, 0.0), 0.0, rng)
+            slam.add_sample("sonar", SonarFrame(t, f.bearings, f.ranges, None, f.beam_spacing, 30.0))
+        slam.add_sample("velocity", BodyVelocity(t, np.zeros(3), np.diag([1e-4, 1e-4, 1e-6])))
+        cmd = slam.ptu_command()
+        if cmd is not None:
+            commands[round(cmd.t, 6)] = cmd.pan
+    # P1 points on its own 2-deg grid
+    assert commands[3.0] == pytest.approx(-0.3 if with_plan else 0.0, abs=np.deg2rad(1.0))
+    assert commands[2.0] == pytest.approx(0.0, abs=np.deg2rad(1.0))
+
+
+def test_a_plan_without_times_is_refused_naming_the_topic():
+    from linegraph.bags.write import messages, paths
+
+    slam = OnlineSlam(VehicleConfig(topics=TOPICS, ptu=PanTiltConfig(topic="/ptu", plan_topic="/plan")), "dr")
+    unstamped = messages(paths([1.0], [(np.zeros(3), np.zeros((3, 3)))]))[0]
+    with pytest.raises(DataError, match="'/plan'.*strictly increasing"):
+        slam.add_message("/plan", unstamped)
+    with pytest.raises(DataError, match="plan sample must be a PlanSample"):
+        slam.add_sample("plan", BodyVelocity(1.0, np.zeros(3), None))

@@ -140,6 +140,18 @@ def test_a_configured_ptu_gets_joint_state_commands_within_its_limits(short_bag,
     assert stamps == sorted(stamps) and not any(name == "ptu_command" for name, _ in _no_ptu_run(short_bag))
 
 
+def test_the_node_subscribes_to_the_autopilot_plan_and_feeds_it_to_the_lookahead():
+    from linegraph.bags.write import messages, paths
+
+    core = _core([], ptu={"topic": "/ptu/joint_states", "policy": "P1", "plan_topic": "/autopilot/plan"})
+    assert "/autopilot/plan" in core.topics and "/ptu/joint_states" in core.topics
+    assert "/autopilot/plan" not in _core([], ptu={"topic": "/ptu/joint_states"}).topics
+    plan = messages(paths([5.0], [(5.0 + np.arange(4.0), np.zeros((4, 3)))]), ros1=True)[0]
+    raw = (plan.__msgtype__, bytes(typestore(True).serialize_ros1(plan, plan.__msgtype__)))
+    core.step("/autopilot/plan", raw)
+    assert core.slam.ptu.plan is not None and core.slam.ptu.plan.times[0] == 5.0
+
+
 def _no_ptu_run(bag) -> list:
     out = []
     core = _core(out)

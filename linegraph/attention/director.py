@@ -12,8 +12,9 @@ cross terms) step through each control ``u_i`` of period ``dt``::
 
 Everything the decision needs comes in as plain values: the PTU's state reached, the motion
 (controls, ``dt``, ``Q``), the policy (which holds the sonar's FoV and range). The simulator
-passes its autopilot's planned set-points; a vehicle online knows no plan and passes its latest
-velocity estimate held over the interval (:meth:`Motion.held`).
+passes its autopilot's planned set-points; a vehicle online passes the controls of its
+autopilot's published plan (:meth:`Motion.along_plan`), or without one its latest velocity
+estimate held over the interval (:meth:`Motion.held`).
 
 :class:`PtuCommand` is what comes out: a target pan and rate for one joint, as a
 ``sensor_msgs/JointState``.
@@ -31,9 +32,12 @@ from linegraph.attention.policies import Forward, Policy, Sweep, make_policy
 from linegraph.attention.ptu import PTUState
 from linegraph.backends import Backend
 from linegraph.errors import ConfigError, DataError
-from linegraph.factors.odometry import motion_model
-from linegraph.geometry import wrap_angle
+from linegraph.factors.odometry import body_velocity, motion_model
+from linegraph.geometry import interpolate_continuous, inverse_transform_points, wrap_angle
 from linegraph.vehicle.config import PTU_POLICIES as POINTING_POLICIES  # the names a [ptu] section takes
+
+#: s: a plan stamped this little after the sonar time still covers it (stamps rounded to ns)
+_STAMP_SLACK = 1e-6
 
 
 @dataclass(frozen=True)
@@ -59,6 +63,34 @@ class Motion:
         control of noise ``cov`` (no plan is known; holding the error over the interval is the
         conservative choice for a DVL whose error is mostly a bias)."""
         return Motion(np.asarray(v, dtype=float).reshape(1, 3), float(interval), np.asarray(cov, dtype=float))
+
+    @staticmethod
+    def along_plan(times, poses, t: float, interval: float, cov) -> Optional["Motion"]:
+        """Online with an autopilot's plan: the controls that fly the planned poses ``poses``
+        (n, 3; any frame, only their relative motion is read) at ``times`` (n,, s, increasing)
+        from ``t`` over ``interval``, each of noise ``cov``; None when the plan does not cover
+        ``t`` (stale or not yet begun), so the caller holds its latest velocity instead.
+
+        The window ``[t, min(t + interval, times[-1])]`` is cut into ``N`` equal steps, ``N``
+        the number of plan samples it spans (at least 1); the poses at the step ends are the
+        plan's, interpolated (:func:`~linegraph.geometry.interpolate_continuous`, heading
+        unwrapped), and each step's control is the arc between them
+        (:func:`~linegraph.factors.odometry.body_velocity`). At the plan's own stamps this is
+        the plan's set-points exactly.
+        """
+        times, poses = np.asarray(times, dtype=float), np.asarray(poses, dtype=float)
+        end = min(float(t) + float(interval), float(times[-1]))
+        if not times[0] - _STAMP_SLACK <= t < end:
+            return None
+        spacing = float(np.min(np.diff(times)))
+        n = max(1, int(round((end - t) / spacing)))
+        ts = np.linspace(float(t), end, n + 1)
+        track = interpolate_continuous(ts, times, np.column_stack([poses[:, :2], np.unwrap(poses[:, 2])]))
+        dt = (end - float(t)) / n
+        steps = [inverse_transform_points(a, b[None, :2])[0] for a, b in zip(track[:-1], track[1:])]
+        controls = np.array([body_velocity((d[0], d[1], b[2] - a[2]), dt)
+                             for d, a, b in zip(steps, track[:-1], track[1:])])
+        return Motion(controls, dt, np.asarray(cov, dtype=float))
 
     def course_control(self) -> Optional[np.ndarray]:
         if self.heading is not None:

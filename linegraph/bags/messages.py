@@ -29,6 +29,8 @@ Roles and the message types each takes (:data:`ROLE_TYPES`):
 * ``ground_truth`` -- ``geometry_msgs/msg/PoseStamped``, the pose of ``nav_msgs/msg/Odometry``
   or ``sensor_msgs/msg/NavSatFix`` (east / north metres about the first fix, no heading) give
   a :class:`TruthSample`.
+* ``plan`` -- ``nav_msgs/msg/Path``, an autopilot's planned poses each stamped with the time it
+  plans to be there, gives a :class:`PlanSample` (read only by the PTU's lookahead).
 
 The converters read message attributes only (no rosbags import), so the same code serves the
 ROS 1 and ROS 2 type stores and a live ROS node's messages.
@@ -47,7 +49,7 @@ from linegraph.bags.images import (FRAMES, SonarImageGeometry, compressed_arrays
 from linegraph.datasets.geo import latlon_to_local
 from linegraph.errors import DataError
 from linegraph.geometry import wrap_angle
-from linegraph.limits import LIMITS, MAX_SCAN_BEAMS
+from linegraph.limits import LIMITS, MAX_PLAN_POSES, MAX_SCAN_BEAMS
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
@@ -58,6 +60,7 @@ IMU = "sensor_msgs/msg/Imu"
 JOINT_STATE = "sensor_msgs/msg/JointState"
 POSE = "geometry_msgs/msg/PoseStamped"
 NAV_SAT_FIX = "sensor_msgs/msg/NavSatFix"
+PATH = "nav_msgs/msg/Path"
 PROJECTED_SONAR_IMAGE = "marine_acoustic_msgs/msg/ProjectedSonarImage"
 #: the same message under the package's name before its 2.0 rename
 ACOUSTIC_SONAR_IMAGE = "acoustic_msgs/msg/ProjectedSonarImage"
@@ -73,6 +76,7 @@ ROLE_TYPES: dict[str, tuple[str, ...]] = {
     "imu": (IMU,),
     "pan": (JOINT_STATE,),
     "ground_truth": (POSE, ODOMETRY, NAV_SAT_FIX),
+    "plan": (PATH,),
 }
 
 #: symmetric to this fraction of the largest entry, and no eigenvalue below minus this
@@ -314,7 +318,27 @@ class TruthSample:
         _finite("TruthSample", self.t, self.x, self.y, self.psi)
 
 
-Sample = Union[SonarFrame, SonarPing, SonarImage, SonarPoints, BodyVelocity, ImuSample, PanSample, TruthSample]
+@dataclass(frozen=True)
+class PlanSample:
+    """An autopilot's planned path: ``poses`` (n, 3) ``(x, y, psi)`` (m, rad; its own frame, of
+    which only the relative motion is used) at ``times`` (n,, s, strictly increasing), n >= 2."""
+
+    t: float
+    times: np.ndarray
+    poses: np.ndarray
+
+    def __post_init__(self) -> None:
+        _finite("PlanSample", self.t, self.times, self.poses)
+        if np.shape(self.poses) != (len(self.times), 3) or len(self.times) < 2:
+            raise DataError(f"PlanSample: need n >= 2 times and (n, 3) poses, got {len(self.times)} and "
+                            f"{np.shape(self.poses)}")
+        if np.any(np.diff(self.times) <= 0):
+            raise DataError("Path: the poses' header stamps must be strictly increasing (each the time the "
+                            "vehicle plans to be there); a path without times gives no motion to look ahead with")
+
+
+Sample = Union[SonarFrame, SonarPing, SonarImage, SonarPoints, BodyVelocity, ImuSample, PanSample, TruthSample,
+               PlanSample]
 
 
 # --- converters: deserialized message -> sample ------------------------------------------
@@ -495,6 +519,24 @@ def pan_sample(t: float, msg, joint: Optional[str] = None) -> PanSample:
     return PanSample(t, float(pos[k]))
 
 
+def _stamp(header) -> float:
+    """A header's stamp, s (ROS 2 ``sec``/``nanosec`` or ROS 1 ``secs``/``nsecs``)."""
+    st = header.stamp
+    sec = getattr(st, "sec", None)
+    return int(st.secs) + int(st.nsecs) / 1e9 if sec is None else int(sec) + int(st.nanosec) / 1e9
+
+
+def plan_from_path(t: float, msg) -> PlanSample:
+    """A ``nav_msgs/Path``'s poses (position x, y and yaw) at their header stamps."""
+    n = len(msg.poses)
+    if n > MAX_PLAN_POSES:
+        raise DataError(f"Path of {n} poses: more than MAX_PLAN_POSES = {MAX_PLAN_POSES} (linegraph.limits)")
+    times = np.array([_stamp(p.header) for p in msg.poses], dtype=float)
+    poses = np.array([(p.pose.position.x, p.pose.position.y, yaw_from_quaternion(p.pose.orientation))
+                      for p in msg.poses], dtype=float).reshape(n, 3)
+    return PlanSample(t, times, poses)
+
+
 def truth_from_pose(t: float, msg, msgtype: str) -> TruthSample:
     """Position and yaw of a ``PoseStamped`` or of an ``Odometry``'s pose (in its header frame)."""
     if msgtype == POSE:
@@ -646,6 +688,8 @@ class Converter:
             return imu_sample(t, msg)
         if role == "pan":
             return pan_sample(t, msg, self.joint)
+        if role == "plan":
+            return plan_from_path(t, msg)
         if mt != NAV_SAT_FIX:
             return truth_from_pose(t, msg, mt)
         fix = fix_latlon(msg)

@@ -33,7 +33,8 @@ from linegraph.bags._rosbags import typestore, writer
 from linegraph.bags.errors import BagError
 from linegraph.bags.images import DTYPE_NAMES, IMAGE_ENCODINGS, SONAR_DTYPES
 from linegraph.bags.messages import (ACOUSTIC_SONAR_IMAGE, COMPRESSED_IMAGE, IMAGE, IMU, JOINT_STATE, LASER_SCAN,
-                                     NAV_SAT_FIX, ODOMETRY, POINT_CLOUD2, POSE, PROJECTED_SONAR_IMAGE, TWIST, TWIST_COV)
+                                     NAV_SAT_FIX, ODOMETRY, PATH, POINT_CLOUD2, POSE, PROJECTED_SONAR_IMAGE, TWIST,
+                                     TWIST_COV)
 
 #: ``fmt`` values of :func:`write_bag`.
 FORMATS = ("ros1", "sqlite3", "mcap")
@@ -301,6 +302,21 @@ def poses(t, x, y, psi, *, frame_id: str = "map") -> Topic:
     return Topic(POSE, t, tuple(dict(pose=row) for row in p), frame_id)
 
 
+def paths(t, plans: Sequence, *, frame_id: str = "odom") -> Topic:
+    """``nav_msgs/Path`` messages, one per ``t``: ``plans[i] = (times (m,), poses (m, 3))``, each
+    pose a ``PoseStamped`` at its planned time (x, y m; psi rad) in ``frame_id``."""
+    t = np.asarray(t, dtype=float)
+    if len(plans) != len(t):
+        raise BagError(f"paths: {len(plans)} plans for {len(t)} stamps")
+    recs = []
+    for times, poses in plans:
+        times, poses = np.asarray(times, dtype=float).ravel(), np.asarray(poses, dtype=float)
+        if poses.shape != (len(times), 3):
+            raise BagError(f"paths: a plan of {len(times)} times needs ({len(times)}, 3) poses, got {poses.shape}")
+        recs.append(dict(times=times, poses=poses, frame_id=frame_id))
+    return Topic(PATH, t, tuple(recs), frame_id)
+
+
 def nav_sat_fixes(t, lat, lon, *, alt=0.0, status=0, frame_id: str = "gps") -> Topic:
     """``NavSatFix`` (lat, lon deg; alt m; ``status`` -1 for no fix, 0 a fix), covariance unknown."""
     t = np.asarray(t, dtype=float)
@@ -396,6 +412,12 @@ def _build_pose(T, header, rec):
     return T[POSE](header=header, pose=_pose(T, rec["pose"]))
 
 
+def _build_path(T, header, rec):
+    stamped = [T[POSE](header=_header(T, float(ti), rec["frame_id"], 0), pose=_pose(T, p))
+               for ti, p in zip(rec["times"], rec["poses"])]
+    return T[PATH](header=header, poses=stamped)
+
+
 def _build_nav_sat_fix(T, header, rec):
     status = T["sensor_msgs/msg/NavSatStatus"](status=rec["status"], service=1)
     lat, lon, alt = rec["lla"]
@@ -426,7 +448,7 @@ def _build_compressed_image(T, header, rec):
 
 _BUILDERS = {LASER_SCAN: _build_laserscan, POINT_CLOUD2: _build_pointcloud2, TWIST: _build_twist,
              TWIST_COV: _build_twist_cov, ODOMETRY: _build_odometry, IMU: _build_imu,
-             JOINT_STATE: _build_joint_state, POSE: _build_pose, NAV_SAT_FIX: _build_nav_sat_fix,
+             JOINT_STATE: _build_joint_state, POSE: _build_pose, NAV_SAT_FIX: _build_nav_sat_fix, PATH: _build_path,
              PROJECTED_SONAR_IMAGE: _build_projected_sonar_image, ACOUSTIC_SONAR_IMAGE: _build_projected_sonar_image,
              IMAGE: _build_image, COMPRESSED_IMAGE: _build_compressed_image}
 

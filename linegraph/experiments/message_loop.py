@@ -13,7 +13,10 @@ scenario, the vehicle
   (``sensor_msgs/LaserScan`` in the *sonar's* frame, ray-cast at the pan reached: the fixed
   mounting is the vehicle config's ``[sonar]``, the pan the JointState's), and at each odometry
   period the DVL's body velocity (``geometry_msgs/TwistWithCovarianceStamped``, covariance
-  ``Q / n`` as the direct loop's control; angular z 0, as a real DVL's: the turn is the gyro's);
+  ``Q / n`` as the direct loop's control; angular z 0, as a real DVL's: the turn is the gyro's),
+  and at each step the autopilot's plan (``nav_msgs/Path`` on ``[ptu] plan_topic``: the poses its
+  noise-free set-points fly over the next two sonar periods, stamped with their times), which
+  the policy's lookahead follows as the direct loop follows the planned controls;
 * after every message takes :meth:`~linegraph.online.OnlineSlam.ptu_command` and commands its
   PTU (unless ``obey=False``: a PTU that does not move).
 
@@ -27,10 +30,10 @@ command is taken before the PTU moves on, as in the direct loop.
 
 **What differs from the direct loop, by construction.** The sonar is a ray-cast multibeam
 (``beams`` beams over the scenario's FoV, Gaussian range noise) whose lines the library's frontend
-extracts, where the direct loop's line sensor draws noisy lines; the policy's lookahead is the
-latest velocity held over the interval (the vehicle has no autopilot plan to share), not the
-planned controls; and the first command waits for the first frame (it gives the FoV), so the
-first frame looks at pan 0. The estimate is in the frame of the start pose (the online API starts
+extracts, where the direct loop's line sensor draws noisy lines; each lookahead control's noise
+is the DVL's reported covariance; and the first command waits for the first frame (it gives the
+FoV), so the first frame looks at pan 0. With ``plan=False`` the autopilot publishes no plan and
+the lookahead holds the latest velocity over the interval. The estimate is in the frame of the start pose (the online API starts
 at the origin) and is carried into the scenario's frame by the start pose.
 """
 
@@ -42,7 +45,7 @@ from typing import Optional
 import numpy as np
 
 from linegraph.attention.ptu import PanTiltUnit
-from linegraph.bags.write import imus, joint_states, laser_scans, messages, twists
+from linegraph.bags.write import imus, joint_states, laser_scans, messages, paths, twists
 from linegraph.backends import BackendConfig
 from linegraph.errors import ConfigError
 from linegraph.experiments.active_scenario import ActiveScenario, load_active, odometry_draws
@@ -57,7 +60,8 @@ from linegraph.vehicle import NavigationConfig, SonarConfig, TopicsConfig, Vehic
 from linegraph.vehicle.config import PTU_POLICIES, PanTiltConfig
 
 #: the vehicle's topics
-TOPICS = {"sonar": "/sonar/scan", "velocity": "/dvl/twist", "imu": "/imu/data", "ptu": "/ptu/joint_states"}
+TOPICS = {"sonar": "/sonar/scan", "velocity": "/dvl/twist", "imu": "/imu/data", "ptu": "/ptu/joint_states",
+          "plan": "/autopilot/plan"}
 #: the pan joint's name in the JointState messages and the commands
 JOINT = "pan"
 
@@ -78,9 +82,10 @@ class MultibeamConfig:
                               f"{self.range_noise}")
 
 
-def message_vehicle_config(asc: ActiveScenario, policy: Optional[str]) -> VehicleConfig:
+def message_vehicle_config(asc: ActiveScenario, policy: Optional[str], plan: bool = True) -> VehicleConfig:
     """The vehicle config of the simulated vehicle: its topics, the sonar's mounting, a keyframe
-    every sonar period, and a ``[ptu]`` with the scenario's PTU and ``policy`` (None: no PTU).
+    every sonar period, and a ``[ptu]`` with the scenario's PTU and ``policy`` (None: no PTU),
+    which looks ahead along the autopilot's plan (``plan``) or holds the latest velocity.
 
     The command period is two sonar periods: frames come every period, each a keyframe with its
     command, so the between-keyframe command (for a sonar that stops giving keyframes) does not
@@ -102,7 +107,8 @@ def message_vehicle_config(asc: ActiveScenario, policy: Optional[str]) -> Vehicl
     p = asc.ptu
     ptu = PanTiltConfig(topic=TOPICS["ptu"], joint=JOINT, pan_limits_deg=tuple(np.rad2deg(p.pan_limits)),
                         rate_deg=float(np.rad2deg(p.pan_rate)), resolution_deg=float(np.rad2deg(p.resolution)),
-                        command_period=2.0 * sc.sensor_period, policy=policy)
+                        command_period=2.0 * sc.sensor_period, policy=policy,
+                        plan_topic=TOPICS["plan"] if plan else "")
     return VehicleConfig(topics=topics, sonar=sonar, navigation=nav, ptu=ptu)
 
 
@@ -134,12 +140,13 @@ class MessageVehicle:
 
     ``policy``: the ``[ptu]`` policy (None: no PTU, the frames at pan 0 -- the DR configuration);
     ``obey``: the PTU follows the commands (False: it never moves, the commands are still
-    taken and recorded); ``steps``: fly only the first ``steps`` control steps.
+    taken and recorded); ``steps``: fly only the first ``steps`` control steps; ``plan``: the
+    autopilot publishes its plan (False: the policy holds the latest velocity instead).
     """
 
     def __init__(self, asc: ActiveScenario, backend: str = "isam2", seed: int = 0, policy: Optional[str] = "IG",
                  backend_config: Optional[BackendConfig] = None, multibeam: MultibeamConfig = MultibeamConfig(),
-                 obey: bool = True, steps: Optional[int] = None):
+                 obey: bool = True, steps: Optional[int] = None, plan: bool = True):
         sc = asc.base
         self.asc, self.seed, self.mb, self.obey = asc, int(seed), multibeam, obey
         self.U = true_controls(sc)[:steps]
@@ -150,7 +157,7 @@ class MessageVehicle:
         if self.per_scan % self.per_odo:
             raise ConfigError(f"odometry period {asc.odometry_period} s must divide the sonar period "
                               f"{sc.sensor_period} s")
-        self.vehicle = message_vehicle_config(asc, policy)
+        self.vehicle = message_vehicle_config(asc, policy, plan)
         self.slam = OnlineSlam(self.vehicle, backend, loop_backend_config(asc, backend_config))
         self.ptu = PanTiltUnit(asc.ptu, pan=0.0)
         self.start = np.asarray(sc.start, dtype=float)
@@ -176,6 +183,20 @@ class MessageVehicle:
         v = np.array([v[0], v[1], 0.0])  # a DVL measures translation: its twist's angular z is 0
         self.send(TOPICS["velocity"], messages(twists([t], v[None, :], cov))[0])
 
+    def _plan(self, t: float, k: int, pose: np.ndarray) -> None:
+        """The autopilot's plan from step ``k`` (at ``t``, the vehicle at ``pose``): the poses its
+        set-points fly over the next two sonar periods, each stamped with its time."""
+        if not self.vehicle.ptu.plan_topic:
+            return
+        ahead = self.U[k:k + 2 * self.per_scan]
+        if not len(ahead):
+            return
+        poses = [np.asarray(pose, dtype=float)]
+        for u in ahead:
+            poses.append(motion_model(poses[-1], u, self.dt)[0])
+        times = t + self.dt * np.arange(len(poses))
+        self.send(TOPICS["plan"], messages(paths([t], [(times, np.array(poses))]))[0])
+
     def _joint(self, t: float) -> None:
         if self.vehicle.ptu.present:
             self.send(TOPICS["ptu"], messages(joint_states([t], [self.ptu.pan], names=(JOINT,)))[0])
@@ -186,6 +207,7 @@ class MessageVehicle:
         pose, acc, j = self.start.copy(), np.zeros(3), 0
         self._gyro(0.0, [odo[0, 2]] if len(odo) else [0.0])
         self._joint(0.0)
+        self._plan(0.0, 0, pose)
         self._dvl(0.0, odo[0] if len(odo) else np.zeros(3))
         for k in range(1, len(self.U) + 1):
             t = round(k * self.dt, 9)
@@ -194,6 +216,7 @@ class MessageVehicle:
             acc += odo[k - 1]
             self._gyro(t, [odo[k - 1, 2]] + ([odo[k, 2]] if k < len(odo) else []))
             self._joint(t)
+            self._plan(t, k, pose)
             if k % self.per_scan == 0:
                 rng = np.random.default_rng([self.seed, 1, j])
                 self.send(TOPICS["sonar"], multibeam_frame(t, pose, self.ptu.pan, self.asc, self.mb, rng))

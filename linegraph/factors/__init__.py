@@ -8,9 +8,9 @@ The line observation model the line factor evaluates lives in :mod:`linegraph.li
 
 from linegraph.factors.gtsam_factors import (HeadingFactor, KeyframeLinesFactor, LineFactor, line_noise_model,
                                              odometry_factor)
-from linegraph.factors.odometry import OdometryPreintegrator, body_increment, motion_model
+from linegraph.factors.odometry import OdometryPreintegrator, body_increment, body_velocity, motion_model
 
 __all__ = [
     "HeadingFactor", "KeyframeLinesFactor", "LineFactor", "line_noise_model", "odometry_factor",
-    "OdometryPreintegrator", "body_increment", "motion_model",
+    "OdometryPreintegrator", "body_increment", "body_velocity", "motion_model",
 ]

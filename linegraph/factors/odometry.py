@@ -57,6 +57,25 @@ def body_increment(u: Sequence[float], T: float):
     return np.array([dx, dy, omega * T]), J_u
 
 
+def body_velocity(delta: Sequence[float], T: float) -> np.ndarray:
+    """The control ``u = (v_x, v_y, omega)`` held over ``T`` whose arc is ``delta = (dx, dy, dpsi)``
+    (in the frame of the start pose): the inverse of :func:`body_increment`::
+
+        omega = dpsi / T,   (v_x, v_y) = [[A, -B], [B, A]]^-1 (dx, dy)
+
+    The matrix has determinant ``A^2 + B^2 = 2 (1 - cos(omega T)) / omega^2 > 0`` for
+    ``|dpsi| < 2 pi``: a step of less than a full turn is one arc.
+    """
+    dx, dy, dpsi = (float(v) for v in delta)
+    T = float(T)
+    if not T > 0.0 or not abs(dpsi) < 2.0 * math.pi:
+        raise DataError(f"body_velocity: T must be > 0 s and |dpsi| < 2 pi, got T={T}, dpsi={dpsi}")
+    omega = dpsi / T
+    A, B, _, _ = _arc_coefficients(omega, T)
+    det = A * A + B * B
+    return np.array([(A * dx + B * dy) / det, (A * dy - B * dx) / det, omega])
+
+
 def motion_model(pose: Sequence[float], u: Sequence[float], T: float):
     """Exact arc motion ``f(pose, u)`` with Jacobians ``F_x`` (3x3) and ``F_u`` (3x3).
 

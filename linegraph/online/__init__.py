@@ -96,6 +96,8 @@ class OnlineSlam:
         self._topics: dict[str, list[str]] = {}
         for role, topic in vehicle.require_topics().items():
             self._topics.setdefault(topic, []).append(role)
+        if vehicle.ptu.plan_topic:
+            self._topics.setdefault(vehicle.ptu.plan_topic, []).append("plan")
         self._types: dict[str, str] = {}  # the first message type seen on each topic
         self._converters: dict[tuple[str, str], Converter] = {}
         self.source = VehicleEvents(vehicle, late="drop", bounded=not keep_history)
@@ -116,6 +118,11 @@ class OnlineSlam:
         self._t0 = time.perf_counter()
         #: the PTU's commands ([ptu] in the vehicle config; None: no PTU, no commands)
         self.ptu = OnlinePtu(vehicle) if vehicle.ptu.present else None
+
+    @property
+    def topics(self) -> list[str]:
+        """Every topic :meth:`add_message` takes (the config's roles, and ``[ptu] plan_topic``)."""
+        return sorted(self._topics)
 
     def _check_open(self) -> None:
         if self._finished:
@@ -177,6 +184,10 @@ class OnlineSlam:
                 check_sample(role, sample)
                 if self.keep_history:
                     self.truth.append(sample)
+            elif role == "plan":
+                check_sample(role, sample)
+                if self.ptu is not None:
+                    self.ptu.observe(role, sample)
             else:
                 if self.ptu is not None:
                     self.ptu.observe(role, sample)

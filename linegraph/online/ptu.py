@@ -8,11 +8,15 @@ sees (the PTU's reached pan, the latest velocity, the sonar's first sample) into
   may span a few degrees of a 90-deg head, or none) and ``range_max``, an image the span of its
   bearings; an MSIS ping gives ``[sonar] sector_deg``, a point cloud the span of its points'
   bearings.
-* **The motion** over the next interval is unknown online (no autopilot plan): the latest
-  velocity sample held over the interval (:meth:`~linegraph.attention.director.Motion.held`),
-  with its covariance, else the navigation's default sigma. With a gyro the yaw rate held is
-  the IMU's latest, as the navigation integrates it: a DVL measures translation, and most
-  publish 0 (or nothing) as the twist's angular z, so a turn would be held as no turn.
+* **The motion** over the next interval: with ``[ptu] plan_topic``, the controls that fly the
+  autopilot's latest plan from the keyframe's time over the interval
+  (:meth:`~linegraph.attention.director.Motion.along_plan`), as the simulated loop reads its
+  autopilot's set-points; without a plan, or when the latest one does not cover the time
+  (stale, or not yet begun), the latest velocity sample held over the interval
+  (:meth:`~linegraph.attention.director.Motion.held`). Either way each control's noise is the
+  velocity sample's covariance, else the navigation's default sigma. With a gyro the yaw rate
+  held is the IMU's latest, as the navigation integrates it: a DVL measures translation, and
+  most publish 0 (or nothing) as the twist's angular z, so a turn would be held as no turn.
 * **When**: after every keyframe, and at least every ``[ptu] command_period`` s of message time
   between them (P3 runs on its own clock; a sonar that gives no keyframe does not stall the
   head); the first command when the first sonar sample has been seen. A command is the
@@ -29,7 +33,8 @@ import numpy as np
 
 from linegraph.attention.director import AttentionDirector, Motion, PtuCommand, make_pointing_policy
 from linegraph.attention.ptu import PTUState
-from linegraph.bags.messages import BodyVelocity, ImuSample, PanSample, SonarFrame, SonarImage, SonarPing, SonarPoints
+from linegraph.bags.messages import (BodyVelocity, ImuSample, PanSample, PlanSample, SonarFrame, SonarImage, SonarPing,
+                                     SonarPoints)
 from linegraph.vehicle import VehicleConfig
 
 
@@ -81,6 +86,7 @@ class OnlinePtu:
         self.target: Optional[float] = None  # the last pan commanded
         self.velocity: Optional[BodyVelocity] = None
         self.gyro: Optional[ImuSample] = None  # the newest IMU sample with a yaw rate
+        self.plan: Optional[PlanSample] = None  # the autopilot's newest plan
         self.last_command_t = -np.inf
         self.pending: Optional[PtuCommand] = None
         self.commands = 0
@@ -97,6 +103,8 @@ class OnlinePtu:
             self.velocity = sample
         elif role == "imu" and isinstance(sample, ImuSample) and sample.yaw_rate is not None:
             self.gyro = sample
+        elif role == "plan" and isinstance(sample, PlanSample):
+            self.plan = sample
         elif role == "sonar" and self.director is None:
             view = sonar_view(sample, self.vehicle.sonar.sector_deg)
             if view is not None and np.all(np.isfinite(view)) and view[0] > 0 and view[1] > 0:
@@ -130,21 +138,33 @@ class OnlinePtu:
         return make_pointing_policy(self.cfg.policy, fov=fov, max_range=max_range, period=period,
                                     pan_rate=self.rate, resolution=float(np.deg2rad(self.cfg.resolution_deg)))
 
-    def _motion(self, interval: float) -> Motion:
-        if self.velocity is None:
+    def _motion(self, t: float, interval: float) -> Motion:
+        """The motion over ``interval`` from ``t`` (module docstring): along the plan, else held."""
+        if self.velocity is None and self.plan is None:
             return Motion.none()
+        v, cov = self._velocity()
+        if self.plan is not None:
+            planned = Motion.along_plan(self.plan.times, self.plan.poses, t, interval, cov)
+            if planned is not None:
+                return planned
+        return Motion.none() if v is None else Motion.held(v, cov, interval)
+
+    def _velocity(self) -> tuple[Optional[np.ndarray], np.ndarray]:
+        """The latest body velocity (the gyro's yaw rate where there is one; None before any
+        velocity sample) and its covariance, as the navigation reports them."""
         nav = self.vehicle.navigation
+        default = np.diag([nav.velocity_sigma ** 2, nav.velocity_sigma ** 2, nav.yaw_rate_sigma ** 2])
+        if self.velocity is None:
+            return None, default
         v = np.array(self.velocity.v, dtype=float)
-        cov = self.velocity.cov
-        cov = (np.diag([nav.velocity_sigma ** 2, nav.velocity_sigma ** 2, nav.yaw_rate_sigma ** 2]) if cov is None
-               else np.array(cov, dtype=float))
+        cov = default if self.velocity.cov is None else np.array(self.velocity.cov, dtype=float)
         if self.gyro is not None:
             v[2] = float(self.gyro.yaw_rate)
             var = self.gyro.yaw_rate_var
             sigma = nav.yaw_rate_sigma if var is None else float(np.sqrt(var))
             cov[2, :] = cov[:, 2] = 0.0  # the gyro's error is not the DVL's
             cov[2, 2] = max(sigma, nav.yaw_rate_sigma_floor) ** 2  # as the navigation reports it
-        return Motion.held(v, cov, interval)
+        return v, cov
 
     def decide(self, backend, t: float, sampled: bool) -> Optional[PtuCommand]:
         """The command at ``t`` from ``backend``'s estimate (None before the sonar's view is known)."""
@@ -152,7 +172,7 @@ class OnlinePtu:
             return None
         state = PTUState(self.reached, 0.0, self.reached if self.target is None else self.target, 0.0)
         interval = self.vehicle.sonar.keyframe_interval or self.cfg.command_period
-        pan = self.director.next_pan(backend, t, state, self._motion(interval), sampled)
+        pan = self.director.next_pan(backend, t, state, self._motion(t, interval), sampled)
         pan = float(np.clip(pan, *self.limits))
         self.target, self.last_command_t = pan, float(t)
         self.pending = PtuCommand(float(t), self.cfg.joint, pan, self.rate)

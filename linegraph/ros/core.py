@@ -74,9 +74,9 @@ class NodeCore:
         self.cfg = cfg
         self.store, self.decode, self.publish = store, decode, publish
         roles = cfg.vehicle.require_topics()
-        #: every topic the node subscribes to
-        self.topics = sorted(set(roles.values()))
         self.slam = OnlineSlam(cfg.vehicle, cfg.backend_name, cfg.backend, keep_history=True)
+        #: every topic the node subscribes to (the config's roles and the PTU's plan, if any)
+        self.topics = self.slam.topics
         self.intake = Intake({roles["sonar"]}, cfg.ros.sonar_queue)
         self.walls = WallMarkers(store)
         #: messages refused, by topic

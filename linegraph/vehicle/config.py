@@ -195,6 +195,10 @@ class PanTiltConfig:
     #: where to look (IG, A1, A2, P1, P2, P3, FWD): IG, the one at most the forward-looking
     #: head's error on piers A, B and D with one setting (docs/ATTENTION.md)
     policy: str = "IG"
+    #: the autopilot's planned path (nav_msgs/Path, each pose stamped with its planned time):
+    #: the policy then looks ahead along the plan to the next sonar time, which knows a turn or
+    #: a start before the velocity shows it; "": the latest velocity is held over the interval
+    plan_topic: str = ""
 
     def __post_init__(self) -> None:
         check_choice("ptu", "policy", self.policy, PTU_POLICIES)

@@ -29,8 +29,8 @@ import math
 import warnings
 from typing import Optional, Sequence
 
-from linegraph.bags.messages import (BodyVelocity, ImuSample, PanSample, Sample, SonarFrame, SonarImage, SonarPing,
-                                     SonarPoints, TruthSample)
+from linegraph.bags.messages import (BodyVelocity, ImuSample, PanSample, PlanSample, Sample, SonarFrame, SonarImage,
+                                     SonarPing, SonarPoints, TruthSample)
 from linegraph.errors import CoverageWarning, DataError
 from linegraph.limits import MAX_STREAM_LAG, MAX_WAITING_SAMPLES
 from linegraph.stream import Event, LineScan
@@ -42,10 +42,12 @@ from linegraph.vehicle.sonar import SonarFrontend
 #: processing order of samples with equal stamps
 _PRIORITY = {"imu": 0, "velocity": 1, "pan": 2, "sonar": 3}
 
-#: the sample types each role takes (ground truth never becomes an event, but is checked alike)
+#: the sample types each role takes (ground truth and an autopilot's plan never become events,
+#: but are checked alike)
 SAMPLE_TYPES: dict[str, tuple[type, ...]] = {
     "imu": (ImuSample,), "velocity": (BodyVelocity,), "pan": (PanSample,),
-    "sonar": (SonarFrame, SonarImage, SonarPing, SonarPoints), "ground_truth": (TruthSample,)}
+    "sonar": (SonarFrame, SonarImage, SonarPing, SonarPoints), "ground_truth": (TruthSample,),
+    "plan": (PlanSample,)}
 
 
 class LateSampleWarning(UserWarning):
