@@ -273,16 +273,15 @@ class Estimate:
     """What every backend exposes: the pose history at keyframes and the landmark map.
 
     ``times`` (K,), ``poses`` (K, 3) as ``(x, y, psi)`` in W; ``pose_cov`` the 3x3
-    covariance of the latest pose in ``(x, y, psi)`` world coordinates. ``joint_cov``, when
-    the backend keeps one (EKF, UKF): the ``(3 + 2N)``-square covariance of the latest pose and
-    ``landmarks`` in their order, ``(x, y, psi, rho_1, theta_1, ..., rho_N, theta_N)``.
+    covariance of the latest pose in ``(x, y, psi)`` world coordinates. (The joint covariance
+    of that pose and the landmarks comes from the backend:
+    :meth:`linegraph.backends.Backend.pose_landmark_covariance`.)
     """
 
     times: np.ndarray
     poses: np.ndarray
     pose_cov: np.ndarray
     landmarks: list[Landmark] = field(default_factory=list)
-    joint_cov: Optional[np.ndarray] = None
     odometry_scale: Optional[float] = None
 
     def __post_init__(self) -> None:
@@ -304,9 +303,6 @@ class Estimate:
         for i, lm in enumerate(self.landmarks):
             if not isinstance(lm, Landmark):
                 raise DataError(f"Estimate: landmarks[{i}] is a {type(lm).__name__}, not a Landmark")
-        if self.joint_cov is not None:
-            n = 3 + 2 * len(self.landmarks)
-            _variances("Estimate", "joint_cov", _array("Estimate", "joint_cov", self.joint_cov, (n, n)))
         if self.odometry_scale is not None:
             _scalar("Estimate", "odometry_scale", self.odometry_scale, 0.0, np.inf, "a positive factor")
 

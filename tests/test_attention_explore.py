@@ -166,8 +166,6 @@ def test_isam2_gives_the_joint_pose_landmark_covariance_in_world_coordinates():
     for i, lm in enumerate(est.landmarks[:3]):
         assert np.allclose(J[3 + 2 * i:5 + 2 * i, 3 + 2 * i:5 + 2 * i], lm.cov, rtol=1e-9, atol=1e-14)
     assert np.abs(J[:3, 3:]).max() > 1e-6  # the cross terms the marginal form leaves out
-    filt = _loop_backend(asc, "FWD", "ukf", None)
-    assert filt.pose_landmark_covariance([]) is None  # a filter gives Estimate.joint_cov instead
 
 
 def test_pier_c_ig_maps_the_pillars_on_the_way_out_and_beats_the_thesis():

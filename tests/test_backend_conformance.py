@@ -166,3 +166,109 @@ def test_without_lines_every_backend_is_dead_reckoning(name, compass):
     tol = DR_TOLERANCE[name]
     assert np.max(np.hypot(*(poses[compare, :2] - dr.poses[compare, :2]).T)) < tol
     assert np.max(np.abs(wrap_angle(poses[compare, 2] - dr.poses[compare, 2]))) < max(tol, 1e-6)
+
+
+@pytest.fixture(scope="module")
+def finished():
+    """Every backend at the end of the same problem: (backend, its final estimate)."""
+    sim = PROBLEMS[(True, 2)]
+    out = {}
+    for name in BACKEND_NAMES:
+        b = make_backend(name)
+        out[name] = (b, run(b, sim.events).estimate)
+    return out
+
+
+def _block(J, i):
+    return J[3 + 2 * i:5 + 2 * i, 3 + 2 * i:5 + 2 * i]
+
+
+@pytest.mark.parametrize("name", BACKEND_NAMES)
+def test_the_joint_covariance_is_the_estimates_in_world_coordinates(name, finished):
+    """(3 + 2N)-square, symmetric, positive semi-definite; its pose block is the estimate's
+    pose covariance and each landmark block that landmark's covariance in the estimate (the
+    filters' are slices of one matrix: equal to round-off; the graphs' one joint marginal
+    against separate marginals: within 1e-12 relative)."""
+    b, est = finished[name]
+    ids = [lm.id for lm in est.landmarks]
+    assert (len(ids) >= 3) == (name != "dr")
+    J = b.pose_landmark_covariance(ids)
+    assert J.shape == (3 + 2 * len(ids),) * 2
+    assert np.allclose(J, J.T, rtol=0.0, atol=1e-15) and np.linalg.eigvalsh(J).min() >= 0.0
+    assert np.allclose(J[:3, :3], est.pose_cov, rtol=1e-12, atol=0.0)
+    for i, lm in enumerate(est.landmarks):
+        assert np.allclose(_block(J, i), lm.cov, rtol=1e-12, atol=1e-18)
+    if ids:
+        assert np.abs(J[:3, 3:]).max() > 1e-6  # the pose-landmark terms the marginals leave out
+
+
+@pytest.mark.parametrize("name", LINE_BACKENDS)
+def test_the_joint_covariance_follows_the_order_of_the_ids(name, finished):
+    b, est = finished[name]
+    ids = [lm.id for lm in est.landmarks]
+    J = b.pose_landmark_covariance(ids)
+    order = np.random.default_rng(5).permutation(len(ids))
+    Jp = b.pose_landmark_covariance([ids[i] for i in order])
+    rows = np.concatenate([np.arange(3), (3 + 2 * order[:, None] + np.arange(2)).ravel()])
+    assert np.allclose(Jp, J[np.ix_(rows, rows)], rtol=1e-12, atol=1e-18)
+    sub = b.pose_landmark_covariance(ids[1:2])  # a subset is the same blocks
+    assert np.allclose(sub, J[np.ix_([0, 1, 2, 5, 6], [0, 1, 2, 5, 6])], rtol=1e-12, atol=1e-18)
+    assert np.allclose(b.pose_landmark_covariance([]), est.pose_cov, rtol=1e-12, atol=0.0)
+
+
+@pytest.mark.parametrize("name", BACKEND_NAMES)
+def test_an_unknown_landmark_id_is_refused_by_name(name, finished):
+    b, est = finished[name]
+    ids = [lm.id for lm in est.landmarks]
+    unknown = max(ids, default=-1) + 1
+    with pytest.raises(DataError, match=f"{name}: pose_landmark_covariance: no landmark {unknown} in the estimate"):
+        b.pose_landmark_covariance(ids[:1] + [unknown])
+    with pytest.raises(DataError, match="no landmark -1"):
+        b.pose_landmark_covariance([-1])
+    with pytest.raises(DataError, match="takes landmark ids"):
+        b.pose_landmark_covariance([1.5])
+    if ids:
+        with pytest.raises(DataError, match=f"landmark {ids[0]} given twice"):
+            b.pose_landmark_covariance([ids[0], ids[0]])
+
+
+#: stated agreement of batch's joint covariance with iSAM2's on the same problem: every entry
+#: within 0.05 of sqrt(C_ii C_jj) (correlations within 0.05) and every variance within 1 %.
+#: iSAM2 keeps the linearisation points its relinearisation threshold left; batch relinearises
+#: all at its optimum. (Measured on the four small problems: <= 0.024 and <= 0.16 %.)
+JOINT_TOLERANCE = (0.05, 0.01)
+
+
+@pytest.mark.parametrize("key", sorted(PROBLEMS))
+def test_batch_joint_covariance_agrees_with_isam2s(key):
+    joints = {}
+    for name in ("isam2", "batch"):
+        b = make_backend(name)
+        est = run(b, PROBLEMS[key].events).estimate
+        ids = [lm.id for lm in est.landmarks]
+        joints[name] = b.pose_landmark_covariance(ids)
+    Ji, Jb = joints["isam2"], joints["batch"]
+    scale = np.sqrt(np.outer(np.diag(Ji), np.diag(Ji)))
+    assert np.abs(Jb - Ji).max(initial=0.0) > 0.0  # two solvers, not one answer read twice
+    assert np.all(np.abs(Jb - Ji) <= JOINT_TOLERANCE[0] * scale)
+    assert np.all(np.abs(np.diag(Jb) / np.diag(Ji) - 1.0) <= JOINT_TOLERANCE[1])
+
+
+def test_batch_gives_the_joint_covariance_only_right_after_a_solve():
+    """Between solves batch's latest pose has only the odometry's predicted covariance: no
+    joint marginal (None); right after a solve, the joint marginal of that solve."""
+    sim = PROBLEMS[(False, 2)]
+    b = make_backend("batch", BackendConfig(graph=replace(BackendConfig().graph, batch_every=5)))
+    seen = {True: 0, False: 0}
+    for ev in sim.events:
+        feed(b, ev)
+        if isinstance(ev, LineScan):
+            est = b.estimate()
+            ids = [lm.id for lm in est.landmarks]
+            J = b.pose_landmark_covariance(ids)
+            solved = b.k % 5 == 0
+            seen[solved] += 1
+            assert (J is not None) == solved
+            if solved:
+                assert np.allclose(J[:3, :3], est.pose_cov, rtol=1e-12, atol=0.0)
+    assert seen[True] >= 3 and seen[False] >= 10

@@ -170,4 +170,3 @@ def test_a_diverged_estimate_is_refused_naming_its_keyframe():
     poses[2, 0] = 3e7  # kilometres are fine, 30 000 km is not a position in a local frame
     refused(lambda: Estimate(np.arange(4.0), poses, np.eye(3)), "keyframe 2")
     refused(lambda: Estimate(np.arange(3.0), np.zeros((4, 3)), np.eye(3)), "shape")
-    refused(lambda: Estimate(np.arange(1.0), np.zeros((1, 3)), np.eye(3), joint_cov=np.eye(4)), "joint_cov")

@@ -148,22 +148,17 @@ class AttentionDirector:
     @staticmethod
     def _joint_of(backend: Backend, est, P: np.ndarray, F_all: np.ndarray):
         """``joint_of(idx)``: the joint covariance of the predicted pose and the landmarks at
-        positions ``idx`` of ``est.landmarks`` -- from the filter's ``est.joint_cov``, else from
-        :meth:`Backend.pose_landmark_covariance` (``None`` if the backend has neither) -- with
-        the same prediction: the pose block is ``P``, the pose-landmark cross terms are carried
-        by the motion Jacobians, ``F_all C_pl``."""
+        positions ``idx`` of ``est.landmarks`` -- the backend's
+        :meth:`~linegraph.backends.Backend.pose_landmark_covariance` (``None`` when it has none
+        to give) -- with the same prediction: the pose block is ``P``, the pose-landmark cross
+        terms are carried by the motion Jacobians, ``F_all C_pl``."""
         if not len(est.poses):
             return None
 
         def joint_of(idx):
-            idx = np.asarray(idx, dtype=int)
-            if est.joint_cov is not None:
-                rows = np.concatenate([np.arange(3), (3 + 2 * idx[:, None] + np.arange(2)).ravel()])
-                joint = est.joint_cov[np.ix_(rows, rows)].copy()
-            else:
-                joint = backend.pose_landmark_covariance([est.landmarks[i].id for i in idx])
-                if joint is None:
-                    return None
+            joint = backend.pose_landmark_covariance([est.landmarks[i].id for i in np.asarray(idx, dtype=int)])
+            if joint is None:
+                return None
             joint[:3, :3] = P
             joint[:3, 3:] = F_all @ joint[:3, 3:]
             joint[3:, :3] = joint[:3, 3:].T

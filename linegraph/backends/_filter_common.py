@@ -27,8 +27,8 @@ import numpy as np
 
 from linegraph.backends.association import (associate, front_normal, mahalanobis, merge_extent,
                                             observation_endpoints_world, observation_face)
-from linegraph.backends.base import (STEP_ERRORS, Backend, PoseBelief, check_heading_growth, initial_covariance,
-                                     reported_as, step_error)
+from linegraph.backends.base import (STEP_ERRORS, Backend, PoseBelief, check_heading_growth, checked_landmark_ids,
+                                     initial_covariance, reported_as, step_error)
 from linegraph.backends.config import BackendConfig
 from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import wrap_angle
@@ -485,9 +485,18 @@ class LineFilterSlam(Backend):
         self._sync_landmarks()
         lms = [Landmark(lm.id, lm.line.copy(), self.landmark_cov(lm.id), lm.endpoints.copy(), lm.n_obs, self._fronts[lm.id])
                for lm in self.landmarks if lm.n_obs >= self.config.min_observations]
-        idx = np.concatenate([np.arange(3)] + [self.slots(lm.id) for lm in lms])
         return Estimate(np.asarray(self._times, dtype=float), stack_poses(self._poses),
-                        symmetrise(self.P[:3, :3]), lms, symmetrise(self.P[np.ix_(idx, idx)]))
+                        symmetrise(self.P[:3, :3]), lms)
+
+    def pose_landmark_covariance(self, landmark_ids) -> np.ndarray:
+        """The rows and columns of the filter state's covariance ``P`` for the pose and the
+        landmarks ``landmark_ids`` (the state is already in W), symmetrised like the estimate's
+        pose block."""
+        min_obs = self.config.min_observations
+        ids = checked_landmark_ids(self.name, landmark_ids,
+                                   lambda j: 0 <= j < len(self.landmarks) and self.landmarks[j].n_obs >= min_obs)
+        rows = np.concatenate([np.arange(3)] + [self.slots(j) for j in ids])
+        return symmetrise(self.P[np.ix_(rows, rows)])
 
     # -- what each filter provides ----------------------------------------------------------
     def _predict(self, control: Control) -> None:  # pragma: no cover - abstract

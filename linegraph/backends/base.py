@@ -7,7 +7,8 @@ A backend consumes the stream of :mod:`linegraph.stream` in time order:
 3. :meth:`Backend.update` for each sonar frame: a keyframe, with its lines (maybe none),
 
 and after any call exposes :meth:`Backend.pose_belief` (the latest keyframe pose and its
-covariance, cheap) and :meth:`Backend.estimate` (poses at every keyframe and the map).
+covariance, cheap) and :meth:`Backend.estimate` (poses at every keyframe and the map), and
+:meth:`Backend.pose_landmark_covariance` (the joint covariance of that pose and chosen landmarks).
 :meth:`Backend.finish` ends the run (batch solves there) and returns the final estimate.
 Callers that want to see inside a run register a :class:`BackendObserver`; nothing outside a
 backend touches its private state.
@@ -107,12 +108,40 @@ class Backend(ABC):
         """End of the stream; returns the final estimate."""
         return self.estimate()
 
+    @abstractmethod
     def pose_landmark_covariance(self, landmark_ids: Sequence[int]) -> Optional[np.ndarray]:
-        """The joint covariance of the latest pose and the landmarks ``landmark_ids`` (their
-        :attr:`~linegraph.stream.Landmark.id`, in that order), ``(3 + 2N)``-square in world
-        ``(x, y, psi, rho_1, theta_1, ...)``; ``None`` when the backend does not give it (a filter
-        gives its whole joint covariance in :attr:`Estimate.joint_cov` instead)."""
-        return None
+        """The joint covariance of the latest keyframe pose and the landmarks ``landmark_ids``, in W.
+
+        ``landmark_ids`` are :attr:`~linegraph.stream.Landmark.id` values of :meth:`estimate`'s
+        landmarks, each at most once, in any order. The result is ``(3 + 2N)``-square over
+        ``(x, y, psi, rho_1, theta_1, ..., rho_N, theta_N)``: the pose first, then each landmark's
+        line in the order given, all in world coordinates -- so its ``[:3, :3]`` block is
+        ``estimate().pose_cov`` and its ``[3+2i:5+2i, 3+2i:5+2i]`` block the ``cov`` of landmark
+        ``landmark_ids[i]`` there, and the off-diagonal blocks are the pose-landmark and
+        landmark-landmark correlations the marginals leave out. ``None`` when the backend has no
+        joint covariance to give at this point of the run (batch between its solves); an id the
+        estimate does not report is a :class:`DataError` naming it (:func:`checked_landmark_ids`).
+        Reading it changes nothing in the run."""
+
+
+def checked_landmark_ids(backend: str, landmark_ids: Sequence[int], known) -> list[int]:
+    """``landmark_ids`` as a list of ints, each one for which ``known(j)`` holds and none twice;
+    otherwise a :class:`DataError` naming ``backend`` and the id (the check of
+    :meth:`Backend.pose_landmark_covariance`)."""
+    ids: list[int] = []
+    seen: set[int] = set()
+    for j in landmark_ids:
+        if isinstance(j, (bool, np.bool_)) or not isinstance(j, (int, np.integer)):
+            raise DataError(f"{backend}: pose_landmark_covariance takes landmark ids (ints), got {j!r}")
+        j = int(j)
+        if not known(j):
+            raise DataError(f"{backend}: pose_landmark_covariance: no landmark {j} in the estimate "
+                            "(give the ids of estimate().landmarks)")
+        if j in seen:
+            raise DataError(f"{backend}: pose_landmark_covariance: landmark {j} given twice")
+        seen.add(j)
+        ids.append(j)
+    return ids
 
 
 def initial_covariance(config: BackendConfig) -> np.ndarray:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from linegraph.backends.base import STEP_ERRORS, Backend, PoseBelief, initial_covariance, step_error
+from linegraph.backends.base import (STEP_ERRORS, Backend, PoseBelief, checked_landmark_ids, initial_covariance,
+                                     step_error)
 from linegraph.backends.config import BackendConfig
 from linegraph.factors.odometry import motion_model
 from linegraph.geometry import wrap_angle
@@ -63,3 +64,9 @@ class DeadReckoning(Backend):
 
     def estimate(self) -> Estimate:
         return Estimate(np.asarray(self._times), stack_poses(self._poses), self.P.copy(), [])
+
+    def pose_landmark_covariance(self, landmark_ids) -> np.ndarray:
+        """Dead reckoning maps nothing: for no ids, the 3x3 pose covariance (the estimate's);
+        any id is unknown (a :class:`DataError`)."""
+        checked_landmark_ids(self.name, landmark_ids, lambda j: False)
+        return self.P.copy()

@@ -30,8 +30,8 @@ import numpy as np
 import linegraph.backends.merging as merging
 from linegraph.backends.association import (associate, front_normal, merge_extent, observation_endpoints_world,
                                             observation_face)
-from linegraph.backends.base import (Backend, PoseBelief, check_heading_growth, initial_covariance, reported_as,
-                                     step_error)
+from linegraph.backends.base import (Backend, PoseBelief, check_heading_growth, checked_landmark_ids,
+                                     initial_covariance, reported_as, step_error)
 from linegraph.backends.config import BackendConfig, GraphConfig
 from linegraph.factors.gtsam_factors import (
     HeadingFactor, KeyframeLinesFactor, LineEqualityFactor, LineFactor, ScaledOdometryFactor, line_noise_model,
@@ -368,6 +368,25 @@ class _FactorGraphBackend(Backend):
         J[2, 3] = from_anchor(self._anchors[b], vb)[1][0]
         return J @ C @ J.T
 
+    def _checked_ids(self, landmark_ids) -> list[int]:
+        """``landmark_ids`` checked against the landmarks the estimate reports (not merged away,
+        observed often enough)."""
+        min_obs = self.config.min_observations
+        return checked_landmark_ids(self.name, landmark_ids,
+                                    lambda j: 0 <= j < len(self.landmarks) and j not in self._retired
+                                    and self.landmarks[j].n_obs >= min_obs)
+
+    def _pose_landmark_to_world(self, C: np.ndarray, ids: list[int], value_of) -> np.ndarray:
+        """A joint marginal ``C`` of ``X(k)`` and ``L(j)`` for ``j`` in ``ids`` moved to W:
+        ``A C A^T`` with ``A = blockdiag(R(psi), 1, J_1, J_2, ...)`` -- the pose from ``Pose2``
+        local coordinates, each anchored line (value ``value_of(j)``) by its
+        :func:`from_anchor` Jacobian ``J_j``."""
+        A = np.eye(len(C))
+        A[:2, :2] = rot2(float(self._last_pose[2]))
+        for i, j in enumerate(ids):
+            A[3 + 2 * i, 4 + 2 * i] = from_anchor(self._anchors[j], value_of(j))[1][0]
+        return A @ C @ A.T
+
     @contextmanager
     def _step(self, where: str):
         """One solver step with every failure as a one-line :class:`DataError` naming ``where``:
@@ -553,15 +572,10 @@ class ISAM2Backend(_FactorGraphBackend):
 
     def pose_landmark_covariance(self, landmark_ids) -> np.ndarray:
         """iSAM2's joint marginal of ``X(k)`` and ``L(j)`` for ``j`` in ``landmark_ids``, moved to
-        W: ``A C A^T`` with ``A = blockdiag(R(psi), 1, J_1, J_2, ...)`` -- the pose from ``Pose2``
-        local coordinates, each anchored line by its :func:`from_anchor` Jacobian ``J_j``."""
-        ids = [int(j) for j in landmark_ids]
+        W (:meth:`_pose_landmark_to_world`)."""
+        ids = self._checked_ids(landmark_ids)
         C = self.isam.jointMarginalCovariance([X(self.k)] + [L(j) for j in ids]).fullMatrix()
-        A = np.eye(len(C))
-        A[:2, :2] = rot2(float(self._last_pose[2]))
-        for i, j in enumerate(ids):
-            A[3 + 2 * i, 4 + 2 * i] = from_anchor(self._anchors[j], self.isam.calculateEstimateVector(L(j)))[1][0]
-        return A @ C @ A.T
+        return self._pose_landmark_to_world(C, ids, lambda j: self.isam.calculateEstimateVector(L(j)))
 
     def estimate(self) -> Estimate:
         with self._step("the estimate"):
@@ -645,6 +659,19 @@ class BatchBackend(_FactorGraphBackend):
         except (RuntimeError, IndexError):
             return np.full((4, 4), np.inf)  # created after the last solve: no merge yet
         return self._joint_to_world(a, b, self.values.atVector(L(a)), self.values.atVector(L(b)), C)
+
+    def pose_landmark_covariance(self, landmark_ids) -> Optional[np.ndarray]:
+        """The joint marginal of ``X(k)`` and ``L(j)`` for ``j`` in ``landmark_ids`` from the
+        ``gtsam.Marginals`` of the last solve, moved to W (:meth:`_pose_landmark_to_world`) --
+        right after a solve (every ``batch_every`` keyframes, and :meth:`finish`) only. Between
+        solves ``None``: the latest pose joined the graph after the last solve, so its covariance
+        is the odometry's prediction (the estimate's), which has no joint with the landmarks."""
+        ids = self._checked_ids(landmark_ids)
+        if not self._joint_ready():
+            return None
+        gtsam = _gtsam()
+        C = self._marginals.jointMarginalCovariance(gtsam.KeyVector([X(self.k)] + [L(j) for j in ids])).fullMatrix()
+        return self._pose_landmark_to_world(C, ids, lambda j: self.values.atVector(L(j)))
 
     def _landmark_cov(self, lm: Landmark) -> np.ndarray:
         if self._marginals is not None:
