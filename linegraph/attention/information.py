@@ -19,8 +19,9 @@ with ``P`` the backend's pose marginal (predicted to the next sonar time).
 
 **Joint form.** In SLAM the landmarks are correlated with the pose (and with each other): a
 wall mapped from the present, drifted pose says little about where the vehicle is. When the
-backend gives the joint covariance ``Sigma`` of ``(pose, m_1..m_N)`` (EKF, UKF: the filter
-state's; iSAM2: its joint marginal, ``Backend.pose_landmark_covariance``), the gain is the
+backend gives the joint covariance ``Sigma`` of ``(pose, m_1..m_N)``
+(``Backend.pose_landmark_covariance``; EKF, UKF: the filter state's; iSAM2: its joint marginal;
+batch: its last solve's, at the keyframes it solves), the gain is the
 exact linear-Gaussian update of the pose block for the stacked observation of the visible
 landmarks, ``A_n = [H_n, 0.., L_n, ..0]`` (rows of the visible ``n`` only)::
 
