@@ -271,4 +271,19 @@ def test_batch_gives_the_joint_covariance_only_right_after_a_solve():
             assert (J is not None) == solved
             if solved:
                 assert np.allclose(J[:3, :3], est.pose_cov, rtol=1e-12, atol=0.0)
+                for i, lm in enumerate(est.landmarks):  # mid-run too, the estimate's are the marginals
+                    assert np.allclose(_block(J, i), lm.cov, rtol=1e-12, atol=1e-18)
     assert seen[True] >= 3 and seen[False] >= 10
+
+
+def test_batch_mid_run_landmark_covariances_are_no_placeholder():
+    """Between solves each landmark's covariance is its marginal at the last solve, or the
+    documented stand-in for one made since: never the identity a new landmark starts with."""
+    b = make_backend("batch", BackendConfig(graph=replace(BackendConfig().graph, batch_every=5)))
+    covs = []
+    for ev in PROBLEMS[(False, 2)].events:
+        feed(b, ev)
+        if isinstance(ev, LineScan):
+            covs += [lm.cov for lm in b.estimate().landmarks]
+    assert covs and not any(np.allclose(c, np.eye(2)) for c in covs)
+    assert max(float(c[0, 0]) for c in covs) <= 0.5 ** 2 + 1e-12

@@ -683,7 +683,12 @@ class BatchBackend(_FactorGraphBackend):
         return np.diag([0.5 ** 2, np.deg2rad(10) ** 2])
 
     def estimate(self) -> Estimate:
-        return self._estimate_from(self.values, self._last_cov)
+        """The last solve's values, each landmark's covariance its marginal there (the stand-in
+        of :meth:`_landmark_cov` for one made since), as iSAM2's estimate gives them."""
+        est = self._estimate_from(self.values, self._last_cov)
+        for lm in est.landmarks:
+            lm.cov = self._landmark_cov(lm)
+        return est
 
     def finish(self) -> Estimate:
         self._absorb()
@@ -693,8 +698,4 @@ class BatchBackend(_FactorGraphBackend):
             self._last_pose = np.array([p.x(), p.y(), p.theta()])
             self._last_cov = self._marginals.marginalCovariance(X(self.k))
             self._check_estimate()
-        est = self.estimate()
-        for lm in est.landmarks:
-            key = L(lm.id)
-            lm.cov = self._world_cov(lm.id, self.values.atVector(key), self._marginals.marginalCovariance(key))
-        return est
+        return self.estimate()
