@@ -53,18 +53,19 @@ class AssociationConfig:
     #: a landmark is one face of a solid wall, seen only from its front (the side of the line
     #: the vehicle was on when it was first seen): an observer behind it sees another face
     #: (a pillar's opposite side, a pontoon's other edge), so that landmark is not a candidate.
-    #: On: pier C's wrong associations fall from 52 (FWD) / 70 (IG) a run to 0.2 / 0, and the
-    #: marina's iSAM2 error and map entropy improve (docs/ATTENTION.md, docs/MARINA.md)
+    #: On: an unmapped far face no longer passes the gate of its mapped near face (which moved
+    #: the pose by a pillar's width), and the marina's iSAM2 error and map entropy improve
+    #: (docs/ATTENTION.md, docs/MARINA.md)
     sided: bool = True
     #: metres an observer may stand behind a face's line and still count as in front: the
     #: pose and line uncertainty at a wall seen edge-on (the test is on the estimated pose)
     sided_margin: float = 0.5
     #: (deg, m) or None: an unmatched line that lies on a mapped face (same facing, within this
     #: angle, and within this distance of the face's line over their common part) is dropped
-    #: instead of starting a landmark beside it. Off: on the marina [15, 5] brings the
-    #: near-duplicate pairs from 17 / 45 to 3 / 12 but the map gets less sharp (9.5641 -> 9.5721)
-    #: and the error across the channel grows: the short pieces it drops were holding the
-    #: shape of the channel's map (docs/MARINA.md, "Where the duplicates come from")
+    #: instead of starting a landmark beside it. Off: on the marina it removes most
+    #: near-duplicate pairs, but the map gets less sharp and the error across the channel
+    #: grows: the short pieces it drops were holding the shape of the channel's map
+    #: (docs/MARINA.md, "Where the duplicates come from")
     absorb: Optional[tuple[float, float]] = None
 
     def __post_init__(self) -> None:
@@ -100,10 +101,9 @@ class GraphConfig:
     #: offset rho; relinearize_threshold holds the angles and the odometry scale. Both lengths
     #: enter the factors linearly but for a rotation's lever arm, so being off the
     #: linearisation point by dt changes a Jacobian only by dt times a rotation step: second
-    #: order. At 0.05 the trajectory's slow shift as the map firms up (5-30 cm) made 250-600
-    #: variables relinearise at once every 10th keyframe of the harbour bag (150 ms steps);
-    #: 0.5 brings its p95 step from 92 to 8 ms at the same errors (0.0726 / 0.151 m -> 0.0719 /
-    #: 0.152 m; 1.0 and no relinearisation of lengths at all gave 0.0730 / 0.150)
+    #: order. At 0.05 the trajectory's slow shift as the map firms up made hundreds of
+    #: variables relinearise at once on the harbour bag, in long steps; 0.5 keeps the steps
+    #: short at the same errors (docs/RESULTS.md, "Measurements behind defaults")
     relinearize_threshold_length: float = 0.5
     #: keyframes between two batch re-solves, so association sees a fresh estimate
     batch_every: int = 20
@@ -157,9 +157,9 @@ class FilterConfig:
     #: a line or compass innovation with a larger NIS nu^T S^-1 nu stops the run (DataError):
     #: 1e4 is a 100-sigma innovation (chi2 tail ~e^-5000), which neither an outlier that passed
     #: the association gate nor round-off explains -- the covariances no longer describe the
-    #: errors (over-confident R or Q). Valid runs stay below 15 (marina, loop, filter-slam; the
-    #: pier experiment, whose passive EKF diverges, reaches 551); R x 1e-4 reaches 2e4 (and,
-    #: ungated, ends worse than dead reckoning). inf disables the check
+    #: errors (over-confident R or Q). Valid runs stay far below it, even the pier experiment's
+    #: diverging passive EKF, while an over-confident R reaches it (docs/METHOD.md §3).
+    #: inf disables the check
     max_nis: float = 1e4
 
     def __post_init__(self) -> None:

@@ -99,8 +99,7 @@ class PierConfig:
     #: filter (the passive EKF diverges on the pier, docs/ATTENTION.md); ekf on request
     backends: tuple[str, ...] = ("ukf", "isam2")
     #: the attentive configuration of the thesis-style table (A1, A2 or IG): IG, the one that
-    #: is at most FWD's error on pier A, B and D with one setting (docs/ATTENTION.md; the
-    #: thesis's A2 is 2.2 times FWD on pier C, IG 1.3 times)
+    #: is at most FWD's error on the piers with one setting (docs/ATTENTION.md)
     attentive: str = "IG"
     #: attentive configurations of the paired table against the passive one (same draws)
     compare: tuple[str, ...] = ("A1", "A2", "IG")

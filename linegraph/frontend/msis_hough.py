@@ -63,14 +63,14 @@ class MsisHoughParams:
     #: neighbouring echo cells are correlated, so ``N`` points carry less than ``N``
     #: independent residuals; the floors dominate anyway
     cov_inflation: float = 10.0
-    #: scan-to-scan NIS (``python -m linegraph.studies.marina_consistency``): mean 1.92 inside the 99 %
-    #: gate, chi2(2) truncated there has 1.90 (docs/MARINA.md item 4)
+    #: floors that make the scan-to-scan NIS (``python -m linegraph.studies.marina_consistency``)
+    #: inside the 99 % gate match chi2(2) truncated there (docs/MARINA.md item 4)
     sigma_rho_min: float = 0.40
     sigma_theta_min_deg: float = 1.8
     #: distinct pings a kept segment needs (counted when the caller gives each echo's ping,
     #: else distinct bearings); 0: any. One ping's echo of a wall is a radial streak metres
     #: long, which the Hough can take for a wall where few pings reach it. On the marina 4
-    #: halves the landmarks at equal iSAM2 map entropy, but the filters' maps get less sharp
+    #: removes such pieces at equal iSAM2 map entropy, but the filters' maps get less sharp
     #: (docs/MARINA.md, "Where the duplicates come from"), so 0
     min_pings: int = 0
 

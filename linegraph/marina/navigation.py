@@ -57,8 +57,8 @@ class NavConfig:
     #: compass noise, rad
     sigma_heading: float = float(np.deg2rad(2.0))
     #: emit one Heading per this many MTi samples, or 0: one Heading at every keyframe (scan)
-    #: time only -- the default, since the compass error is correlated over seconds
-    #: (autocorrelation 0.94 at 1 s, 0.25 at 13.8 s after the calibration), so 1-Hz samples
+    #: time only -- the default, since the compass error is correlated over seconds, even after
+    #: the calibration (docs/MARINA.md item 6), so 1-Hz samples
     #: fused as independent would overweight it
     heading_every: int = 0
     #: +1/-1, sign of DVL Y in the vehicle's y (left)

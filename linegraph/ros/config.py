@@ -17,8 +17,8 @@ class RosSettings:
     #: the outputs' namespace: pose, path, walls and diagnostics are published under it
     namespace: str = "/linegraph"
     #: sonar messages that may wait for the SLAM before the oldest is dropped: 50 is 5 s of a
-    #: 10-Hz multibeam, seven times the longest iSAM2 stall measured online (0.7 s, the
-    #: 15-minute harbour bag), so only a node that falls behind for good drops frames
+    #: 10-Hz multibeam, several times the longest iSAM2 stall measured online (the harbour bag,
+    #: docs/RESULTS.md), so only a node that falls behind for good drops frames
     sonar_queue: int = 50
     #: s of message time between refreshes of path, walls and diagnostics: each is the whole
     #: estimate, whose cost grows with the keyframes; one a second is what rviz shows anyway
