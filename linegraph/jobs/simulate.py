@@ -23,7 +23,7 @@ SENSORS = ("lines", "multibeam")
 
 @dataclass(frozen=True)
 class SimulateConfig:
-    """What ``linegraph simulate`` runs. Defaults reproduce the README's simulated run."""
+    """What ``linegraph simulate`` runs. Defaults reproduce the simulated run of docs/RESULTS.md."""
 
     #: scenario name (``linegraph scenarios`` lists them) or a JSON path
     scenario: str = "loop"
