@@ -46,7 +46,7 @@ MAX_RANGE = 1e3
 #: floor of a measurement's standard deviation: of a line's rho (m) and theta (rad), of a
 #: heading (rad). Five orders below the finest resolution of any modelled sensor (1 cm range
 #: bins, 0.18-deg beams, a 0.5-deg compass), so no real measurement is refused, while an
-#: over-confident covariance (issue 12: line covariances x 1e-12 drove the EKF kilometres
+#: over-confident covariance (line covariances x 1e-12 drove the EKF kilometres
 #: away) is. The factor graphs' ill-conditioned test problems sit at this floor
 SIGMA_MIN = 1e-7
 

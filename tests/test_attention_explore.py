@@ -1,4 +1,4 @@
-"""The attentive policies on new ground (issue 14: pier C) and the association audit."""
+"""The attentive policies on new ground (pier C) and the association audit."""
 
 import numpy as np
 import pytest
@@ -75,7 +75,7 @@ def test_association_audit_counts_right_collinear_and_wrong():
     assert audit.events == [(3, 2, 0)]
 
 
-# -- the information-driven policy on new ground (issue 14: the default attentive policy) ------
+# -- the information-driven policy on new ground (the default attentive policy) ------------------
 
 def _landmark(i, p0, p1, var=1e-6):
     from linegraph.geometry import Segment

@@ -59,7 +59,7 @@ def test_graph_beats_dead_reckoning_and_maps_walls():
 
 
 def test_loop_isam2_rmse_third_of_dead_reckoning(tmp_path):
-    """Issue 2's must-show: over seeds 1-5 with 10% velocity noise, from the TUM files."""
+    """The loop arena's must-show: over seeds 1-5 with 10% velocity noise, from the TUM files."""
     rmse = {"isam2": [], "dr": []}
     for seed in range(1, 6):
         for backend in ("isam2", "dr"):

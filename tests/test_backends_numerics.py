@@ -1,6 +1,6 @@
 """Numerical safety of the estimators (docs/METHOD.md §3, "Numerical safety").
 
-Every class of failure the hardening issue lists, reproduced on a simulated stream and held
+Every class of numerical failure, reproduced on a simulated stream and held
 here: over-confident line covariances (R x 1e-12), a huge time gap, NaN / inf reaching the
 estimate, absurd covariances, a covariance that loses positive definiteness. Each must end in
 a one-line :class:`DataError` naming the backend and the keyframe -- or, where the input is

@@ -1,4 +1,4 @@
-"""The line extractors on hostile input (issue 12): bounded allocation whatever the data,
+"""The line extractors on hostile input: bounded allocation whatever the data,
 degenerate input gives [] (never a dereferenced None), bad input and parameters a one-line
 error naming them, and -- property-based -- random bearings / ranges / intensities with NaN,
 inf, negative, huge and degenerate values give either a clean error or finite lines with

@@ -1,4 +1,4 @@
-"""The line model and the GTSAM factors as a boundary (issue 12): finite inputs give finite
+"""The line model and the GTSAM factors as a boundary: finite inputs give finite
 results of the documented shapes, non-finite or absurd ones a one-line DataError naming the
 input -- never NaN, never an infinite factor error that LM or iSAM2 would accept -- and GTSAM
 passes the callbacks' DataError out unchanged."""

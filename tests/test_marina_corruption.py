@@ -5,7 +5,7 @@ bundled logs and of real fields of the scan bundle give either a clean one-line
 :class:`~linegraph.errors.LinegraphError` or a result that keeps every stated limit -- and,
 where the corruption is benign (line endings, blank lines, comments, spacing, reordered or
 repeated rows of a sorted log, an extra bundle field), exactly the uncorrupted result. Then a
-regression test for each class of failure issue 12 lists for data entry, and the CLI on a
+regression test for each class of data-entry failure, and the CLI on a
 corrupted copy of the bundle (exit 2, one line on stderr, no traceback).
 """
 
@@ -328,7 +328,7 @@ def test_navigation_refuses_or_stays_finite_on_any_corrupt_sample(part, value, d
     assert np.isfinite(nav.psi).all() and np.isfinite(nav.v).all() and np.isfinite(track).all()
 
 
-# ------------------------------------------------------------------ regressions, one per class of issue 12
+# ------------------------------------------------------------------ regressions, one per class of failure
 
 
 def _row_file(tmp_path, sensor: str, row: int, column: int, token: str, **more: str) -> Path:

@@ -1,4 +1,4 @@
-"""Run folders that evo reads correctly (issue 11): the estimate in its own frame and in the
+"""Run folders that evo reads correctly: the estimate in its own frame and in the
 truth's, truth at the same stamps, headers that say frame, time and the evo command, no
 unmarked unmeasured orientation, and files that give back metrics.json's errors.
 

@@ -1,4 +1,4 @@
-"""The event and estimate constructors (linegraph.stream) as a boundary (issue 12): valid
+"""The event and estimate constructors (linegraph.stream) as a boundary: valid
 values construct unchanged, non-finite / mis-shaped / absurd ones raise a one-line DataError
 naming the field -- property-based over random arrays, plus one regression per failure class."""
 
@@ -122,7 +122,7 @@ def test_property_estimate(k, field, bad):
         assert f"keyframe {(k % poses.size) // 3}" in msg
 
 
-# ---- regressions, one per class of failure in issue 12 --------------------------------------
+# ---- regressions, one per class of failure at this boundary ------------------------------
 
 def test_absurd_values_that_parse_are_refused_not_accepted():
     # a huge DVL value (it reached the odometry and overflowed it), an absurd yaw rate, a
@@ -135,7 +135,7 @@ def test_absurd_values_that_parse_are_refused_not_accepted():
 
 
 def test_over_confident_line_covariances_are_refused():
-    # issue 12: line covariances x 1e-12 made the EKF end kilometres away; the marina's floors
+    # line covariances x 1e-12 made the EKF end kilometres away; the marina's floors
     # (0.4 m, 1.8 deg) scaled so are refused where they enter
     R = np.diag([0.4 ** 2, np.deg2rad(1.8) ** 2])
     LineObservation(np.array([5.0, 0.1]), R, SEG)

@@ -46,7 +46,7 @@ The PTU is rate limited, so a pan ``n_c`` sonar intervals away is discounted::
 one reachable now, but a much better one still wins. ``pan_prev`` is the *reached* pan and the
 difference is mechanical (no wrap), as for IoLR.
 
-**Unseen space** (``explore``, default on; issue 14, docs/ATTENTION.md). The gain, like the
+**Unseen space** (``explore``, default on; docs/ATTENTION.md, "Attention that never hurts"). The gain, like the
 salience, knows only mapped walls; on a first pass it looks at what was just mapped (pier C:
 the quay behind) and never at the unmapped side, which is what the vehicle needs on its way
 back. So the utility adds the value of looking where no frame has looked yet::

@@ -16,8 +16,8 @@ over the ``N_L`` local segments::
     IoLR       S_IoLR = exp(-(pan_g - pan_prev)^2 / (2 (pi/2)^2))   (mechanical difference, no wrap)
 
 Overlap: the kernel alone would give ``exp(-2) = 0.135`` to a segment with no overlap at
-all (``d_o = 0``), contradicting "a segment outside the FoV scores nothing" (issue 6, which
-wins over the thesis); we keep its kernel wherever the FoV and the segment overlap and
+all (``d_o = 0``), contradicting "a segment outside the FoV scores nothing" (a requirement of
+this package, which wins over the thesis); we keep its kernel wherever the FoV and the segment overlap and
 gate it to 0 where they do not.
 
 Distance: the ray from the vehicle along ``b_g`` meets segment ``i`` exactly when ``b_g``

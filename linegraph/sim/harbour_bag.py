@@ -53,7 +53,7 @@ TOPICS = {"sonar": "/sonar/scan", "velocity": "/dvl/twist", "imu": "/imu/data", 
 
 @dataclass(frozen=True)
 class HarbourBagConfig:
-    """The simulated survey and its sensors (module docstring); defaults: the issue's harbour."""
+    """The simulated survey and its sensors (module docstring); defaults: the harbour of docs/OWN_DATA.md §6."""
 
     scenario: str = "harbour"
     laps: int = 1
