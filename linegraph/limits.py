@@ -14,7 +14,7 @@ from dataclasses import dataclass, fields
 
 from linegraph.errors import ConfigError
 
-#: |t| (s). Times are seconds: from 0 in a simulation, Unix or day time in a log (the marina
+#: ``|t|`` (s). Times are seconds: from 0 in a simulation, Unix or day time in a log (the marina
 #: log: 1.09e9). 1e10 s is 317 years: beyond it a value is a timestamp in ms / us / ns, or garbage
 MAX_ABS_TIME = 1e10
 
@@ -22,24 +22,24 @@ MAX_ABS_TIME = 1e10
 #: dead-reckoning sample (the marina DVL: 0.2 s at most)
 MAX_CONTROL_DT = 3600.0
 
-#: |v_x|, |v_y| (m/s). 20 m/s (39 kn) is beyond any AUV, ROV or survey boat, and a DVL loses
+#: ``|v_x|``, ``|v_y|`` (m/s). 20 m/s (39 kn) is beyond any AUV, ROV or survey boat, and a DVL loses
 #: bottom lock far below it (the marina: 1.5 m/s)
 MAX_SPEED = 20.0
 
-#: |omega| (rad/s). Two turns a second is beyond any vehicle's yaw rate and inside a MEMS
+#: ``|omega|`` (rad/s). Two turns a second is beyond any vehicle's yaw rate and inside a MEMS
 #: gyro's measuring range (the marina: 0.18 rad/s)
 MAX_YAW_RATE = 4.0 * math.pi
 
-#: |x|, |y| of a pose and |rho| of a map line (m), and |e_rho| of a line residual. A local map
+#: ``|x|``, ``|y|`` of a pose and ``|rho|`` of a map line (m), and ``|e_rho|`` of a line residual. A local map
 #: frame in metres: 1e7 m is the size of the Earth. Bounded inputs also keep every whitened
 #: squared error finite (1e7 m over the sigma floor below squares to 1e28, far from overflow)
 MAX_COORDINATE = 1e7
 
-#: |angle| (rad) of a heading, a pose angle or a line angle. Unwrapped angles are fine; beyond
+#: ``|angle|`` (rad) of a heading, a pose angle or a line angle. Unwrapped angles are fine; beyond
 #: 1e4 rad (1600 turns) the value is in a wrong unit or garbage (float spacing is still 2e-12 rad)
 MAX_ANGLE = 1e4
 
-#: |rho| (m) of a measured line in the vehicle frame: ten times the longest range of the modelled
+#: ``|rho|`` (m) of a measured line in the vehicle frame: ten times the longest range of the modelled
 #: sonars (P900 900 kHz, 100 m; the marina's Miniking: 50 m)
 MAX_RANGE = 1e3
 
@@ -179,11 +179,11 @@ STALLED_SECTORS = 3
 # the limits above they are loose: they refuse a wrong unit, a typo and garbage, never a
 # setting of a real vehicle.
 
-#: |x|, |y| of a sensor's mounting in the vehicle frame (m): the largest survey ship is about
+#: ``|x|``, ``|y|`` of a sensor's mounting in the vehicle frame (m): the largest survey ship is about
 #: 100 m long, so a lever arm beyond it is a wrong unit (mm) or a typo
 MAX_MOUNT_OFFSET = 100.0
 
-#: |angle| (deg) of a mounting yaw or a head's zero: one turn either way (a value beyond it
+#: ``|angle|`` (deg) of a mounting yaw or a head's zero: one turn either way (a value beyond it
 #: is in a wrong unit, e.g. rad x 1000, or garbage)
 MAX_MOUNT_ANGLE_DEG = 360.0
 

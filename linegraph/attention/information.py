@@ -247,7 +247,7 @@ class InformationPolicy(Policy):
 
     def utilities(self, pose, pose_cov, lines, covs, endpoints, prev_pan: float,
                   joint_of: Optional[Callable[[np.ndarray], Optional[np.ndarray]]] = None) -> np.ndarray:
-        """``(C,)`` discounted gains over :attr:`pans` (see the module docstring). ``joint_of(idx)``:
+        """``(C,)`` discounted gains over ``self.pans`` (see the module docstring). ``joint_of(idx)``:
         the joint covariance of the pose and the landmarks ``idx`` (positions in ``lines``, in
         order), or ``None``; with it the joint form, over the landmarks within range only (the
         others are seen at no pan, so they change nothing)."""

@@ -242,7 +242,7 @@ def ut_moments(Y0: np.ndarray, Yplus: np.ndarray, Yminus: np.ndarray, angles: Se
 
     ``Y0`` (d,) is the image of the centre point; ``Yplus``/``Yminus`` (r, d) the images of
     the ``r`` pairs ``x +/- sqrt(c) L_k`` that do not map onto ``Y0`` (the others contribute
-    ``Y0`` and are folded in exactly through the weights, see :class:`UKFSlam`). Dimensions in
+    ``Y0`` and are folded in exactly through the weights, see :class:`~linegraph.backends.ukf.UKFSlam`). Dimensions in
     ``angles`` are angles: every difference is wrapped and their mean is the *circular* mean
     ``atan2(sum W sin d, sum W cos d)`` of the wrapped deviations ``d`` from ``Y0`` (rotation
     invariance of the circular mean lets us centre on ``Y0``, which keeps the sums free of

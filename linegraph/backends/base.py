@@ -109,7 +109,7 @@ class Backend(ABC):
 
     def pose_landmark_covariance(self, landmark_ids: Sequence[int]) -> Optional[np.ndarray]:
         """The joint covariance of the latest pose and the landmarks ``landmark_ids`` (their
-        :attr:`~linegraph.stream.Landmark.id`, in that order), ``(3 + 2N)``-square in world
+        ``id`` in :class:`~linegraph.stream.Landmark`, in that order), ``(3 + 2N)``-square in world
         ``(x, y, psi, rho_1, theta_1, ...)``; ``None`` when the backend does not give it (a filter
         gives its whole joint covariance in :attr:`Estimate.joint_cov` instead)."""
         return None

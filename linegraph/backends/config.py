@@ -43,9 +43,9 @@ class AssociationConfig:
     #: metres along the line between a landmark's extent and an observed one that still count
     #: as the same wall; a larger gap means two collinear walls
     max_gap: float = 1.0
-    #: cheap pre-gate before any covariance is looked up: |drho| in m
+    #: cheap pre-gate before any covariance is looked up: ``|drho|`` in m
     coarse_rho: float = 3.0
-    #: cheap pre-gate: |dtheta| in rad (30 deg)
+    #: cheap pre-gate: ``|dtheta|`` in rad (30 deg)
     coarse_theta: float = float(np.deg2rad(30.0))
     #: "nn": each line to its nearest individually compatible landmark; "jcbb": the keyframe's
     #: lines jointly (joint-compatibility branch and bound, linegraph.backends.association.jcbb)

@@ -19,7 +19,7 @@ class DeadReckoning(Backend):
 
     Dead reckoning integrates whatever the odometry says (a long gap included: its output is
     the reference the others are measured against); it only refuses a control whose
-    integration overflows, with a one-line :class:`DataError` naming it.
+    integration overflows, with a one-line :class:`~linegraph.errors.DataError` naming it.
     """
 
     name = "dr"

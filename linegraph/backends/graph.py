@@ -11,7 +11,7 @@ One keyframe per sonar frame. At each keyframe:
    robust kernel's loss, which only per-line factors give);
    a line that matched nothing starts a landmark initialised with ``g(z)``;
 4. solve: iSAM2 updates once; batch re-solves the whole graph every ``batch_every``
-   keyframes (so association sees a fresh estimate) and once more at :meth:`finish`.
+   keyframes (so association sees a fresh estimate) and once more at :meth:`~linegraph.backends.base.Backend.finish`.
 
 Keys: pose ``k`` is ``X(k)``, landmark ``j`` is ``L(j)``. A landmark's value is its line
 relative to an anchor, the position of the pose that started it

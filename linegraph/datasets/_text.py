@@ -42,7 +42,7 @@ class MarinaFormatError(DataError):
 
 
 class MarinaFileMissing(MarinaFormatError, FileNotFoundError):
-    """A file or folder of the dataset is not there: a :class:`DataError` like every bad input,
+    """A file or folder of the dataset is not there: a :class:`~linegraph.errors.DataError` like every bad input,
     and a :class:`FileNotFoundError` for callers that test for that."""
 
 

@@ -22,7 +22,7 @@ status is 0 is never used, so its value does not matter).
 
 Row order: the loaders take ``on_disorder`` (see :func:`linegraph.datasets._text.order_rows`):
 ``"sort"`` (default for these logs) sorts by time and drops duplicate times with a
-:class:`MarinaFormatWarning`; ``"raise"`` refuses with :class:`MarinaFormatError` at the
+:class:`~linegraph.datasets.MarinaFormatWarning`; ``"raise"`` refuses with :class:`MarinaFormatError` at the
 offending line; ``"keep"`` keeps file order. The shipped logs are strictly increasing.
 """
 

@@ -17,8 +17,8 @@ Modules (imported lazily; nothing heavy happens when this package is imported):
 * :mod:`.simulate_artefacts` -- speckle, falling gain, seabed, ringing, fish, side lobes and
   intensity scales on top of :mod:`.simulate`'s images
 * :mod:`.split_merge`, :mod:`.incremental`, :mod:`.hough` -- the three multibeam extractors
-* :mod:`.msis_hough` -- Hough on the points of a 360-deg MSIS turn (:class:`MsisHoughParams`)
-* :mod:`.fitting` -- :class:`ExtractedLine`, weighted TLS, merge, covariance
+* :mod:`.msis_hough` -- Hough on the points of a 360-deg MSIS turn (:class:`~.msis_hough.MsisHoughParams`)
+* :mod:`.fitting` -- :class:`~.fitting.ExtractedLine`, weighted TLS, merge, covariance
 * :mod:`.uncertainty` -- constant and Hough-accumulator covariance, ``d_F`` / ``d_B``
 
 Benchmarks, their arenas and the frontend figure live above this layer

@@ -10,7 +10,7 @@ first, :func:`kernels.beam_atoms`):
 3. iterative end-point fit: split a run at its point farthest from the chord while that
    distance exceeds ``split_threshold``; runs with < ``min_points`` beams are dropped;
 4. assign every beam to its nearest candidate segment;
-5-8. weighted TLS, extents, collinear merge (:func:`kernels.finish_lines`), covariance
+5. to 8. weighted TLS, extents, collinear merge (:func:`kernels.finish_lines`), covariance
    (:func:`fitting.emit_lines`).
 """
 
