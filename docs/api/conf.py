@@ -6,6 +6,7 @@ cross-reference to a linegraph object must resolve; references to other librarie
 cannot (the build has no network for intersphinx) and are the only ones ignored.
 """
 
+import dataclasses
 import importlib
 import os
 import sys
@@ -40,7 +41,10 @@ nitpick_ignore_regex = [
     # the layers above the library (commands, experiments, benchmarks, studies, the simulator,
     # the mappers and the marina job) are not part of this reference; docstrings still name them
     (r"py:.*", r"linegraph\.(cli|commandline|jobs|experiments|bench|studies|sim|mapping|marina|data)(\..+)?"),
+    # private helpers (a leading underscore) are named in docstrings but have no page
+    (r"py:.*", r"(.+\.)?_[A-Za-z][^.]*(\..+)?"),
 ]
+nitpick_ignore = [("py:mod", "tomllib")]
 
 
 # napoleon reads a one-line attribute docstring ``X: Y`` as "of type X", but the ``#:`` comments
@@ -54,6 +58,19 @@ def _google_sections(app, what, name, obj, options, lines):
     if what in ("attribute", "data", "property"):
         return
     lines[:] = GoogleDocstring(lines, NAPOLEON, app, what, name, obj, options).lines()
+
+
+def _factory_defaults(app, what, name, obj, options, signature, return_annotation):
+    """A dataclass's signature with ``TopicsConfig()`` where inspect writes ``<factory>``: the
+    Python domain parses a signature as Python, and ``<factory>`` is not."""
+    if signature is None or "<factory>" not in signature or not dataclasses.is_dataclass(obj):
+        return None
+    for field in dataclasses.fields(obj):
+        if field.default_factory is not dataclasses.MISSING and field.init:
+            made = getattr(field.default_factory, "__name__", "")
+            shown = f"{made}()" if made.isidentifier() else "..."
+            signature = signature.replace("= <factory>", f"= {shown}", 1)
+    return signature, return_annotation
 
 
 def _real_name(dotted: str):
@@ -104,4 +121,5 @@ def _follow_reexport(app, env, node, contnode):
 
 def setup(app):
     app.connect("autodoc-process-docstring", _google_sections)
+    app.connect("autodoc-process-signature", _factory_defaults)
     app.connect("missing-reference", _follow_reexport)
