@@ -32,6 +32,8 @@ html_static_path = []
 # module that imports them does so inside a function, and the docs never need them
 autodoc_mock_imports = ["rospy", "roslib", "rosgraph"]
 autodoc_member_order = "bysource"
+# defaults as the source writes them (``VehicleConfig()``), not as the repr of a whole config
+autodoc_preserve_defaults = True
 autodoc_default_options = {"show-inheritance": True}
 
 nitpicky = True
