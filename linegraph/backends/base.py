@@ -112,7 +112,7 @@ class Backend(ABC):
     def pose_landmark_covariance(self, landmark_ids: Sequence[int]) -> Optional[np.ndarray]:
         """The joint covariance of the latest keyframe pose and the landmarks ``landmark_ids``, in W.
 
-        ``landmark_ids`` are :attr:`~linegraph.stream.Landmark.id` values of :meth:`estimate`'s
+        ``landmark_ids`` are the ``id`` s (:class:`~linegraph.stream.Landmark`) of :meth:`estimate`'s
         landmarks, each at most once, in any order. The result is ``(3 + 2N)``-square over
         ``(x, y, psi, rho_1, theta_1, ..., rho_N, theta_N)``: the pose first, then each landmark's
         line in the order given, all in world coordinates -- so its ``[:3, :3]`` block is

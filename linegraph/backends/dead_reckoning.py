@@ -67,6 +67,6 @@ class DeadReckoning(Backend):
 
     def pose_landmark_covariance(self, landmark_ids) -> np.ndarray:
         """Dead reckoning maps nothing: for no ids, the 3x3 pose covariance (the estimate's);
-        any id is unknown (a :class:`DataError`)."""
+        any id is unknown (a :class:`~linegraph.errors.DataError`)."""
         checked_landmark_ids(self.name, landmark_ids, lambda j: False)
         return self.P.copy()
