@@ -7,8 +7,8 @@ import pytest
 
 from linegraph.cli import main as cli_main
 from linegraph.errors import ConfigError
-from linegraph.experiments.phd_vs_kf import (evaluate_map, excursion_poses, load_experiment, occlusion_detection,
-                                             run_experiment, run_phd_vs_kf, simulate_frames, wall_groups)
+from linegraph.experiments.phd_vs_kf import (evaluate_map, excursion_poses, load_experiment, run_experiment,
+                                             run_phd_vs_kf, simulate_frames, wall_groups)
 
 
 def test_arena_has_five_walls_and_the_arc_on_its_circle():
@@ -51,17 +51,6 @@ def test_evaluate_map_truth_to_map_with_cutoff():
     assert e["rmse"] == pytest.approx(np.sqrt((0.1 ** 2 + 1.0) / 2))
     assert e["found"] == 1 and e["spurious"] == 1 and e["mapped"] == 2
     assert evaluate_map(np.zeros((0, 2)), truth, groups, seen)["found"] == 0
-
-
-def test_occlusion_detection_uses_the_map_as_occluders():
-    fov = np.deg2rad(90)
-    ahead = np.array([[5.0, 0.0]])                 # x = 5, in front of the sensor
-    assert occlusion_detection((0, 0, 0), ahead, np.zeros((0, 2)), 0.99, 10, fov, 0.5)[0] == 0.99
-    # a wall at x = 3 in front hides it; the line itself is not its own occluder
-    assert occlusion_detection((0, 0, 0), ahead, np.array([[3.0, 0.0], [5.0, 0.0]]), 0.99, 10, fov, 0.5)[0] == 0.0
-    # behind the sensor or out of range: not in view
-    assert occlusion_detection((0, 0, np.pi), ahead, np.zeros((0, 2)), 0.99, 10, fov, 0.5)[0] == 0.0
-    assert occlusion_detection((0, 0, 0), np.array([[12.0, 0.0]]), np.zeros((0, 2)), 0.99, 10, fov, 0.5)[0] == 0.0
 
 
 def test_low_noise_kf_beats_gm_phd_on_accuracy():

@@ -144,3 +144,50 @@ def test_phd_maps_a_five_wall_room_on_known_poses(noise, clutter):
     assert found >= 4
     assert len(mapper.lines()) <= 7
     assert len(mapper.mixture) <= 100
+
+
+def test_predict_fov_survival_keeps_the_weight_out_of_view():
+    cfg = PHDConfig(survival="fov")
+    g = predict(gm([1.0, 0.5], [[1, 0], [2, 0]]), cfg, np.array([0.99, 0.0]))
+    assert np.allclose(g.weights, [0.97, 0.5])
+    with pytest.raises(ConfigError, match="p_D"):
+        predict(gm([1.0], [[1, 0]]), cfg)
+
+
+@pytest.mark.parametrize("field,value", [("detection", "sonar"), ("survival", "nowhere"), ("min_visible_length", -1.0)])
+def test_phd_config_refuses_unknown_models(field, value):
+    with pytest.raises(ConfigError, match=field):
+        PHDConfig(**{field: value})
+
+
+def _two_walls_ahead(cfg):
+    """A mapper holding walls x = 3 and x = 5, both extracted, the sensor at the origin facing +x."""
+    mapper = GMPHDMapper(cfg)
+    mapper.mixture = gm([1.0, 1.0], [[3.0, 0.0], [5.0, 0.0]])
+    mapper.step((0.0, 0.0, 0.0), [])
+    return mapper.mixture.weights[np.argsort(mapper.mixture.means[:, 0])]
+
+
+def test_mapper_detection_and_survival_models():
+    # footprint: both lines cross the sector, neither is seen, both lose (1 - p_D) and p_S
+    assert np.allclose(_two_walls_ahead(PHDConfig()), [0.97 * 0.01, 0.97 * 0.01])
+    # occlusion: x = 5 is hidden behind x = 3, so it is not expected and keeps p_S of its weight
+    assert np.allclose(_two_walls_ahead(PHDConfig(detection="occlusion")), [0.97 * 0.01, 0.97])
+    # and with p_S only in view it keeps all of it
+    assert np.allclose(_two_walls_ahead(PHDConfig(detection="occlusion", survival="fov")), [0.97 * 0.01, 1.0])
+
+
+def test_mapper_fov_survival_leaves_a_line_behind_unchanged():
+    for survival, kept in (("everywhere", 0.97 ** 3), ("fov", 1.0)):
+        mapper = GMPHDMapper(PHDConfig(survival=survival))
+        mapper.mixture = gm([1.0], [[5.0, np.pi]])             # x = -5, behind the sensor
+        for _ in range(3):
+            mapper.step((0.0, 0.0, 0.0), [])
+        assert mapper.mixture.weights[0] == pytest.approx(kept)
+
+
+def test_detection_fn_replaces_the_configured_model():
+    mapper = GMPHDMapper(PHDConfig(detection="occlusion"), detection_fn=lambda pose, means: np.zeros(len(means)))
+    mapper.mixture = gm([1.0], [[3.0, 0.0]])
+    mapper.step((0.0, 0.0, 0.0), [])
+    assert mapper.mixture.weights[0] == pytest.approx(0.97)

@@ -25,16 +25,16 @@ Its ``experiment`` block fixes the run:
   in view when its *infinite* line crosses the sensor's sector -- in this arena the
   extension of a wall (above all of a 1.3 m arc chord) crosses the sector far more often
   than the wall itself, so walls die and are reborn. ``"occlusion"`` (default here,
-  :func:`occlusion_detection`) uses the PHD's own extracted map as occluders: a point of
+  :func:`linegraph.mapping.occlusion.occlusion_detection`) uses the PHD's own extracted map as occluders: a point of
   line ``j`` counts as visible when the ray from the sensor to it crosses no other
   extracted line; ``p_D = p_detection`` when at least ``min_length`` of line ``j`` is
   visible inside the sector. In a convex room the extracted lines bound every wall to
   its true extent, so this is the footprint of the *estimated* map (no ground truth).
 * **The PHD's survival** (``survival``). ``p_S = 0.97`` a frame applied to every component
-  (``"everywhere"``, :class:`~linegraph.mapping.phd.GMPHDMapper` as it is) forgets a wall
+  (``"everywhere"``, the mapper's default) forgets a wall
   out of view for 23 frames (``0.97^23 < 0.5``): with a 90 deg sensor on random headings most
   walls are behind the vehicle most of the time. ``"fov"`` (default here,
-  :class:`FootprintSurvivalPHD`) applies ``p_S`` only to the components the sensor could
+  :class:`~linegraph.mapping.phd.PHDConfig` ``survival``) applies ``p_S`` only to the components the sensor could
   see (``p_D > 0``) and leaves the rest of the intensity unchanged, as RFS-SLAM does for
   features outside the field of view (Mullane, Vo, Adams & Vo 2011): a static wall does not
   vanish while nobody looks.
@@ -60,7 +60,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Optional, Sequence
 
 import numpy as np
 
@@ -68,8 +68,11 @@ from linegraph.errors import ConfigError
 from linegraph.geometry import Segment, line_distance, wrap_angle
 from linegraph.sim.world import LineMap, load_map
 from linegraph.stream import LineObservation
-from linegraph.jsonio import dumps
-from linegraph.outdir import atomic_write_text, check_output_folder
+from linegraph.jsonio import write_json
+from linegraph.outdir import check_output_folder
+
+if TYPE_CHECKING:
+    from linegraph.mapping.phd import PHDConfig
 
 ARENA = "phd-five-walls"
 PD_MODELS = ("occlusion", "footprint")
@@ -258,109 +261,16 @@ def simulate_frames(cfg: ExperimentConfig, m: LineMap) -> Frames:
     return Frames(poses, observations, sources)
 
 
-# -- the PHD's detection model ----------------------------------------------------------------
+# -- the PHD mapper ---------------------------------------------------------------------------
 
-def occlusion_detection(pose: Sequence[float], means: np.ndarray, occluders: np.ndarray, p_detection: float,
-                        max_range: float, fov: float, min_length: float, samples: int = 41,
-                        same_line: float = 0.3) -> np.ndarray:
-    """``p_D`` (J,) of lines ``means`` (W) seen from ``pose`` with ``occluders`` (I, 2) lines in W.
+def phd_config(cfg: ExperimentConfig) -> "PHDConfig":
+    """The GM-PHD parameters of the experiment (module docstring, "Mappers"): the clutter
+    rate of the noise level (at least 0.1), the sensor's range and field of view, and
+    ``cfg.pd_model`` / ``cfg.survival`` as the mapper's ``detection`` / ``survival``."""
+    from linegraph.mapping.phd import PHDConfig
 
-    Points ``p_k`` are sampled on each line's chord inside the range disc (spacing
-    ``delta``). ``p_k`` is visible when it lies within half the field of view and no
-    occluder ``i`` separates it from the sensor ``c``:
-    ``sign(n_i . c - rho_i) == sign(n_i . p_k - rho_i)``. An occluder within ``d_h <
-    same_line`` (10 deg = 1 m) of the line is the line itself and is skipped.
-    ``p_D = p_detection`` when ``delta * #visible >= min_length``, else 0.
-    """
-    means = np.atleast_2d(np.asarray(means, dtype=float)).reshape(-1, 2)
-    J = len(means)
-    if J == 0:
-        return np.zeros(0)
-    x, y, psi = (float(v) for v in pose)
-    c = np.array([x, y])
-    n = np.stack([np.cos(means[:, 1]), np.sin(means[:, 1])], axis=1)
-    t = np.stack([-n[:, 1], n[:, 0]], axis=1)
-    rho_c = means[:, 0] - n @ c                                   # distance of the sensor to each line
-    half = np.sqrt(np.maximum(max_range ** 2 - rho_c ** 2, 0.0))
-    u = np.linspace(-1.0, 1.0, samples)
-    along = u[None, :] * half[:, None]                            # J x K
-    pts = (c + rho_c[:, None] * n)[:, None, :] + along[..., None] * t[:, None, :]   # J x K x 2
-    rel = pts - c
-    bearing = wrap_angle(np.arctan2(rel[..., 1], rel[..., 0]) - psi)
-    vis = np.abs(bearing) <= 0.5 * fov
-    occluders = np.asarray(occluders, dtype=float).reshape(-1, 2)
-    if len(occluders):
-        no = np.stack([np.cos(occluders[:, 1]), np.sin(occluders[:, 1])], axis=1)
-        side_c = no @ c - occluders[:, 0]                          # I
-        side_p = np.einsum("jkd,id->jki", pts, no) - occluders[:, 0]
-        cut = np.sign(side_p) != np.sign(side_c)[None, None, :]   # J x K x I
-        same = line_distance(np.repeat(means, len(occluders), axis=0), np.tile(occluders, (J, 1)),
-                             h=H_MAPPING).reshape(J, len(occluders)) < same_line
-        cut &= ~same[:, None, :]
-        vis &= ~cut.any(axis=2)
-    delta = 2.0 * half / (samples - 1)
-    seen = (np.abs(rho_c) < max_range) & (vis.sum(axis=1) * delta >= min_length)
-    return np.where(seen, p_detection, 0.0)
-
-
-def _make_phd_class():
-    from linegraph.mapping.phd import GMPHDMapper, GaussianMixture, cap, detection_probability, merge, prune, update
-
-    class FootprintSurvivalPHD(GMPHDMapper):
-        """:class:`~linegraph.mapping.phd.GMPHDMapper` whose prediction applies ``p_S`` only
-        inside the sensor's footprint (module docstring)::
-
-            w_j <- p_S w_j  if p_D(m_j) > 0,   else w_j;   P_j <- P_j + Q
-
-        The rest of the step (update, births, prune, merge, cap) is the parent's functions
-        in the parent's order; the static-map prediction leaves means unchanged, so ``p_D`` is
-        evaluated once, on the prior means.
-        """
-
-        def step(self, pose, observations, pan: float = 0.0) -> None:
-            from linegraph.errors import DataError
-            from linegraph.mapping._lines import observation_to_world
-
-            pose = np.asarray(pose, dtype=float)
-            if pose.shape != (3,) or not np.all(np.isfinite(pose)):
-                raise DataError(f"pose must be a finite (x, y, psi), got {pose!r}")
-            cfg = self.config
-            gm = self.mixture
-            p_d = np.asarray(self.detection_fn(pose, gm.means) if self.detection_fn is not None
-                             else detection_probability(gm.means, pose, cfg, pan), dtype=float)
-            Q = np.diag(np.square(np.asarray(cfg.process_sigma, dtype=float)))
-            gm = GaussianMixture(np.where(p_d > 0, cfg.p_survival, 1.0) * gm.weights, gm.means.copy(), gm.covs + Q)
-            if observations:
-                zr = [observation_to_world(pose, o) for o in observations]
-                z_w, R_w = np.array([a for a, _ in zr]), np.array([b for _, b in zr])
-            else:
-                z_w, R_w = np.zeros((0, 2)), np.zeros((0, 2, 2))
-            post, births = update(gm, z_w, R_w, p_d, cfg)
-            gm = GaussianMixture.concat([post, births])
-            gm = merge(prune(gm, cfg.prune_threshold), cfg.merge_threshold)
-            self.mixture = cap(gm, cfg.max_components)
-            self.steps += 1
-
-    return FootprintSurvivalPHD
-
-
-def make_phd_mapper(cfg: ExperimentConfig, phd_cfg):
-    """The GM-PHD mapper of the experiment: ``cfg.survival`` and ``cfg.pd_model`` chosen."""
-    from linegraph.mapping.phd import GMPHDMapper
-
-    cls = _make_phd_class() if cfg.survival == "fov" else GMPHDMapper
-    if cfg.pd_model == "footprint":
-        return cls(phd_cfg)
-    holder: dict = {}
-
-    def detection_fn(pose, means):
-        # the occluders: the map extracted after the previous frame
-        return occlusion_detection(pose, means, holder["phd"].lines(), phd_cfg.p_detection, cfg.max_range,
-                                   cfg.fov, cfg.min_length)
-
-    phd = cls(phd_cfg, detection_fn=detection_fn)
-    holder["phd"] = phd
-    return phd
+    return PHDConfig(clutter_rate=max(cfg.level.clutter_rate, 0.1), rho_max=cfg.max_range, max_range=cfg.max_range,
+                     fov=cfg.fov, detection=cfg.pd_model, min_visible_length=cfg.min_length, survival=cfg.survival)
 
 
 # -- evaluation -------------------------------------------------------------------------------
@@ -398,18 +308,16 @@ class ExperimentResult:
 def run_phd_vs_kf(cfg: ExperimentConfig, m: LineMap, progress: bool = False) -> ExperimentResult:
     """Both mappers over the same frames; metrics after every frame (module docstring)."""
     from linegraph.mapping.kf import KFMapper, KFMapperConfig
-    from linegraph.mapping.phd import PHDConfig
+    from linegraph.mapping.phd import GMPHDMapper
 
     frames = simulate_frames(cfg, m)
-    lv = cfg.level
     truth = np.array([[s.rho, s.theta] for s in m.as_segments()])
     groups = wall_groups(m)
     seg_wall = np.empty(len(truth), dtype=int)
     for w, g in enumerate(groups):
         seg_wall[g] = w
     kf = KFMapper(KFMapperConfig())
-    phd_cfg = PHDConfig(clutter_rate=max(lv.clutter_rate, 0.1), rho_max=cfg.max_range, max_range=cfg.max_range, fov=cfg.fov)
-    phd = make_phd_mapper(cfg, phd_cfg)
+    phd = GMPHDMapper(phd_config(cfg))
     seen = np.zeros(len(truth), dtype=bool)
     series: dict[str, list] = {k: [] for k in ("kf_landmark_rmse", "phd_landmark_rmse", "kf_landmarks_found",
                                                 "phd_landmarks_found", "kf_spurious", "phd_spurious", "kf_mapped",
@@ -441,10 +349,21 @@ def run_phd_vs_kf(cfg: ExperimentConfig, m: LineMap, progress: bool = False) -> 
         series["visible_walls"].append(sorted({int(seg_wall[i]) for i in ids}))
         series["clutter_lines"].append(len(src) - len(ids))
     n = len(frames.poses)
-    metrics: dict[str, Any] = {
+    metrics = summary_metrics(cfg, m, series, phd.config, {"kf": 1e3 * t_kf / n, "phd": 1e3 * t_phd / n})
+    metrics["kf_lines_final"] = kf.lines().tolist()
+    metrics["phd_lines_final"] = phd.lines().tolist()
+    return ExperimentResult(metrics, frames, series)
+
+
+def summary_metrics(cfg: ExperimentConfig, m: LineMap, series: dict[str, list], phd_cfg: "PHDConfig",
+                    ms_per_frame: dict[str, float]) -> dict[str, Any]:
+    """The run's settings and each series' final value (``metrics.json`` without the lines)."""
+    lv = cfg.level
+    return {
         "experiment": "phd-vs-kf", "arena": m.name, "noise": cfg.noise, "seed": cfg.seed,
         "sigma_rho_m": lv.sigma_rho, "sigma_theta_deg": float(np.rad2deg(lv.sigma_theta)),
-        "clutter_rate": lv.clutter_rate, "frames": n, "walls": len(groups), "true_lines": len(truth),
+        "clutter_rate": lv.clutter_rate, "frames": len(series["kf_landmark_rmse"]), "walls": len(wall_groups(m)),
+        "true_lines": len(m.segments),
         "d_h_deg_per_m": 10.0, "found_gate": cfg.found_gate, "cutoff": cfg.cutoff, "phd_pd_model": cfg.pd_model,
         "phd_survival": cfg.survival,
         "kf_landmark_rmse_final": series["kf_landmark_rmse"][-1],
@@ -454,16 +373,13 @@ def run_phd_vs_kf(cfg: ExperimentConfig, m: LineMap, progress: bool = False) -> 
         "kf_spurious_final": series["kf_spurious"][-1], "phd_spurious_final": series["phd_spurious"][-1],
         "kf_mapped_final": series["kf_mapped"][-1], "phd_mapped_final": series["phd_mapped"][-1],
         "phd_expected_count_final": series["phd_expected_count"][-1],
-        "kf_ms_per_frame": 1e3 * t_kf / n, "phd_ms_per_frame": 1e3 * t_phd / n,
+        "kf_ms_per_frame": ms_per_frame["kf"], "phd_ms_per_frame": ms_per_frame["phd"],
         "phd_config": {"p_survival": phd_cfg.p_survival, "p_detection": phd_cfg.p_detection,
                        "clutter_rate": phd_cfg.clutter_rate, "rho_max": phd_cfg.rho_max,
                        "birth_weight": phd_cfg.birth_weight, "merge_threshold": phd_cfg.merge_threshold,
                        "prune_threshold": phd_cfg.prune_threshold, "max_components": phd_cfg.max_components,
                        "extract_threshold": phd_cfg.extract_threshold},
     }
-    metrics["kf_lines_final"] = kf.lines().tolist()
-    metrics["phd_lines_final"] = phd.lines().tolist()
-    return ExperimentResult(metrics, frames, series)
 
 
 # -- plots ------------------------------------------------------------------------------------
@@ -562,7 +478,7 @@ def run_experiment(noise: str = "low", seed: int = 1, out: Optional[str | Path] 
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / "metrics.json", dumps({**res.metrics, "series": res.series}, indent=1))
+        write_json(out / "metrics.json", {**res.metrics, "series": res.series}, indent=1)
         if plot:
             names = [w["name"] for w in m.extra["walls"]]
             plot_landmark_error(out / "landmark_error.png", res)

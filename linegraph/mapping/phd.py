@@ -4,7 +4,8 @@ The map is the PHD (intensity) ``v(m) = sum_j w_j N(m; m_j, P_j)`` over lines
 ``m = (rho, theta)`` in W; ``sum_j w_j`` is the expected number of lines. One frame at a
 known pose, observations ``z_i`` moved to W (``z_W = g(z)``, ``R_W = G_z R G_z^T``):
 
-1. :func:`predict` (static map)::  ``w <- p_S w``, ``P <- P + Q``.
+1. :func:`predict` (static map)::  ``w <- p_S w``, ``P <- P + Q``; with ``survival = "fov"``
+   only the components in view (``p_D > 0``) lose weight, ``w <- w`` elsewhere.
 2. :func:`update`::
 
        missed:    w (1 - p_D(m_j)),  m_j, P_j
@@ -17,7 +18,9 @@ known pose, observations ``z_i`` moved to W (``z_W = g(z)``, ``R_W = G_z R G_z^T
    intensity ``lambda_c / (rho_max 2 pi)`` over ``[0, rho_max] x (-pi, pi]``.
    ``p_D(m)`` is ``p_detection`` when the (infinite) line crosses the sensor's field of
    view (:func:`detection_probability`) and 0 otherwise -- else every line out of view
-   would be killed by the missed-detection term.
+   would be killed by the missed-detection term; with ``detection = "occlusion"`` only
+   when enough of it is visible past the other mapped lines
+   (:func:`linegraph.mapping.occlusion.occlusion_detection`).
 3. **Measurement-driven birth**: each measurement spawns a component at ``(z_W, R_W)``
    with weight ``birth_weight * kappa / (kappa + sum_l p_D w_l q_il)`` -- the share of
    the measurement the existing map does not explain (an adaptive birth: a measurement of
@@ -41,8 +44,13 @@ from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import wrap_angle
 from linegraph.line_model import to_vehicle
 from linegraph.mapping._lines import canonicalise, flip_cov, inv2, line_difference, observation_to_world
+from linegraph.mapping.occlusion import occlusion_detection
 from linegraph.stream import LineObservation
 
+#: PHDConfig.detection: the p_D models
+DETECTION_MODELS = ("footprint", "occlusion")
+#: PHDConfig.survival: where p_S applies
+SURVIVAL_MODELS = ("everywhere", "fov")
 
 @dataclass(frozen=True)
 class PHDConfig:
@@ -64,8 +72,25 @@ class PHDConfig:
     #: the sensor's footprint, for p_D
     max_range: float = 10.0
     fov: float = np.deg2rad(90.0)
+    #: p_D model: "footprint" (the infinite line crosses the sensor's sector) or "occlusion" (the
+    #: mapper's own extracted lines occlude, :mod:`linegraph.mapping.occlusion`): an infinite line
+    #: crosses the sector far more often than its wall does, and a line predicted in view but
+    #: not seen loses (1 - p_D) of its weight at once
+    detection: str = "footprint"
+    #: with detection "occlusion", the visible length in the sector (m) below which p_D is 0
+    min_visible_length: float = 0.5
+    #: where p_S applies: "everywhere" (Vo & Ma) or "fov", only to components with p_D > 0, so a
+    #: static line out of view keeps its weight (as RFS-SLAM treats features outside the field
+    #: of view, Mullane et al. 2011): a 90 deg sensor leaves most walls unseen most of the time
+    survival: str = "everywhere"
 
     def __post_init__(self) -> None:
+        if self.detection not in DETECTION_MODELS:
+            raise ConfigError(f"detection must be one of {DETECTION_MODELS}, not {self.detection!r}")
+        if self.survival not in SURVIVAL_MODELS:
+            raise ConfigError(f"survival must be one of {SURVIVAL_MODELS}, not {self.survival!r}")
+        if not self.min_visible_length >= 0:
+            raise ConfigError(f"min_visible_length must be >= 0, got {self.min_visible_length}")
         for name in ("p_survival", "p_detection"):
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
@@ -130,10 +155,22 @@ class MappedLine:
 
 # -- the steps --------------------------------------------------------------------------------
 
-def predict(gm: GaussianMixture, cfg: PHDConfig) -> GaussianMixture:
-    """Static map: ``w <- p_S w``, ``P <- P + diag(process_sigma^2)``."""
+def predict(gm: GaussianMixture, cfg: PHDConfig, p_d: Optional[np.ndarray] = None) -> GaussianMixture:
+    """Static map: ``w <- p_S w``, ``P <- P + Q`` with ``Q = diag(process_sigma^2)``.
+
+    With ``cfg.survival == "fov"`` ``p_S`` applies only inside the sensor's footprint, given
+    by ``p_d`` (J,) the detection probability of each component::
+
+        w_j <- p_S w_j  if p_D(m_j) > 0,   else w_j
+    """
     Q = np.diag(np.square(np.asarray(cfg.process_sigma, dtype=float)))
-    return GaussianMixture(cfg.p_survival * gm.weights, gm.means.copy(), gm.covs + Q)
+    if cfg.survival == "fov":
+        if p_d is None:
+            raise ConfigError("predict: survival 'fov' needs the components' p_D")
+        weights = np.where(p_d > 0, cfg.p_survival, 1.0) * gm.weights
+    else:
+        weights = cfg.p_survival * gm.weights
+    return GaussianMixture(weights, gm.means.copy(), gm.covs + Q)
 
 
 def detection_probability(means: np.ndarray, pose: Sequence[float], cfg: PHDConfig, pan: float = 0.0,
@@ -283,7 +320,8 @@ def extract(gm: GaussianMixture, threshold: float = 0.5) -> list[MappedLine]:
 class GMPHDMapper:
     """GM-PHD mapping on known poses: :meth:`step` per sonar frame, :meth:`map` to read it.
 
-    ``detection_fn(pose, means) -> p_D`` may replace the default field-of-view model.
+    ``config.detection`` chooses the ``p_D`` model and ``config.survival`` where ``p_S``
+    applies; ``detection_fn(pose, means) -> p_D`` may replace the configured ``p_D`` model.
     """
 
     def __init__(self, config: PHDConfig = PHDConfig(),
@@ -294,26 +332,44 @@ class GMPHDMapper:
         self.steps = 0
 
     def step(self, pose: Sequence[float], observations: Sequence[LineObservation], pan: float = 0.0) -> None:
-        """One frame at the known ``pose`` (W) with its vehicle-frame ``observations``."""
+        """One frame at the known ``pose`` (W) with its vehicle-frame ``observations``.
+
+        ``p_D`` is evaluated once, on the prior means: the static-map prediction leaves the
+        means unchanged, and ``p_S`` may depend on ``p_D`` (``survival = "fov"``).
+        """
         pose = np.asarray(pose, dtype=float)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             raise DataError(f"pose must be a finite (x, y, psi), got {pose!r}")
         cfg = self.config
-        gm = predict(self.mixture, cfg)
+        p_d = self.detection(pose, self.mixture.means, pan)
+        gm = predict(self.mixture, cfg, p_d)
         if observations:
             zr = [observation_to_world(pose, o) for o in observations]
             z_w = np.array([a for a, _ in zr])
             R_w = np.array([b for _, b in zr])
         else:
             z_w, R_w = np.zeros((0, 2)), np.zeros((0, 2, 2))
-        p_d = (self.detection_fn(pose, gm.means) if self.detection_fn is not None
-               else detection_probability(gm.means, pose, cfg, pan))
-        post, births = update(gm, z_w, R_w, np.asarray(p_d, dtype=float), cfg)
+        post, births = update(gm, z_w, R_w, p_d, cfg)
         gm = GaussianMixture.concat([post, births])
         gm = prune(gm, cfg.prune_threshold)
         gm = merge(gm, cfg.merge_threshold)
         self.mixture = cap(gm, cfg.max_components)
         self.steps += 1
+
+    def detection(self, pose: np.ndarray, means: np.ndarray, pan: float = 0.0) -> np.ndarray:
+        """``p_D`` (J,) of lines ``means`` in W from ``pose``: ``detection_fn`` when given, else
+        ``config.detection`` -- the sensor's sector (:func:`detection_probability`) or the
+        sector occluded by the map extracted so far (:func:`~linegraph.mapping.occlusion.occlusion_detection`)."""
+        cfg = self.config
+        if self.detection_fn is not None:
+            p_d = self.detection_fn(pose, means)
+        elif cfg.detection == "occlusion":
+            sensor = (pose[0], pose[1], pose[2] + pan)
+            p_d = occlusion_detection(sensor, means, self.lines(), cfg.p_detection, cfg.max_range, cfg.fov,
+                                      cfg.min_visible_length)
+        else:
+            p_d = detection_probability(means, pose, cfg, pan)
+        return np.asarray(p_d, dtype=float)
 
     def map(self) -> list[MappedLine]:
         return extract(self.mixture, self.config.extract_threshold)
