@@ -207,11 +207,59 @@ def inverse_transform_points(pose: Sequence[float], points) -> np.ndarray:
     return (p - np.asarray(pose[:2], dtype=float)) @ rot2(pose[2])
 
 
-def interpolate_continuous(t_query, times: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """Poses ``(n, 3)`` at ``t_query``, every column linear in time between ``times`` (held
-    beyond the ends). ``poses[:, 2]`` must be continuous (``np.unwrap`` it first), so a turn
-    between two samples goes the short way round; the result's heading is continuous too."""
-    return np.column_stack([np.interp(t_query, times, poses[:, i]) for i in range(3)])
+#: :func:`interpolate_poses` ``ends``: hold the end poses beyond the reference, or refuse a query outside it
+INTERPOLATION_ENDS = ("hold", "raise")
+#: :func:`interpolate_poses` ``angle``: through (cos, sin), or linear in an already continuous heading
+INTERPOLATION_ANGLES = ("circular", "linear")
+#: :func:`interpolate_poses` with ``ends="raise"``: slack (s) for a query at an end, so rounding does not refuse it
+END_SLACK_S = 1e-9
+
+
+def interpolate_poses(t_query, times, poses, *, ends: str, angle: str) -> np.ndarray:
+    """Poses ``(n, 3)`` at ``t_query``, linear in time between the reference ``poses`` (N, 3) at ``times`` (N,).
+
+    Between samples ``k`` and ``k + 1``, with ``a = (t - t_k) / (t_{k+1} - t_k)``::
+
+        x = (1 - a) x_k + a x_{k+1}                     (y likewise)
+        "circular": psi = atan2((1 - a) sin psi_k + a sin psi_{k+1},
+                                (1 - a) cos psi_k + a cos psi_{k+1})
+        "linear":   psi = (1 - a) psi_k + a psi_{k+1}
+
+    ``angle="circular"`` turns the short way round across +-pi (along the chord between the
+    two unit vectors, so not at an exactly constant rate) and returns ``psi`` in ``(-pi, pi]``; ``angle="linear"`` needs a continuous heading (``np.unwrap`` it first) and
+    returns one, so a heading that has turned several times keeps its turns.
+    ``ends="hold"`` gives a query before ``t_0`` (after ``t_{N-1}``) the first (last) pose;
+    ``ends="raise"`` refuses a query more than :data:`END_SLACK_S` outside ``[t_0, t_{N-1}]``:
+    an extrapolated truth is no truth.
+
+    Raises:
+        DataError: no reference poses, ``poses`` not (N, 3), ``times`` not strictly increasing
+            (interpolation between them would be silent garbage), a query outside the
+            reference with ``ends="raise"``, or an unknown rule.
+    """
+    if ends not in INTERPOLATION_ENDS or angle not in INTERPOLATION_ANGLES:
+        raise DataError(f"interpolate_poses: ends must be one of {INTERPOLATION_ENDS} and angle one of "
+                        f"{INTERPOLATION_ANGLES}, got ends={ends!r}, angle={angle!r}")
+    times = np.asarray(times, dtype=float)
+    poses = np.asarray(poses, dtype=float)
+    if times.ndim != 1 or times.size == 0 or poses.shape != (times.size, 3):
+        raise DataError(f"interpolate_poses: need N >= 1 reference times (N,) and poses (N, 3), got times "
+                        f"{times.shape} and poses {poses.shape}")
+    step = np.diff(times)
+    if not np.all(step > 0):
+        i = int(np.argmin(step > 0))
+        raise DataError(f"interpolate_poses: reference times must be strictly increasing (sample {i + 1} at "
+                        f"{times[i + 1]} s follows {times[i]} s)")
+    tq = np.asarray(t_query, dtype=float)
+    if ends == "raise" and tq.size and (tq.min() < times[0] - END_SLACK_S or tq.max() > times[-1] + END_SLACK_S):
+        raise DataError(f"query times [{tq.min()}, {tq.max()}] outside reference [{times[0]}, {times[-1]}]")
+    x = np.interp(tq, times, poses[:, 0])
+    y = np.interp(tq, times, poses[:, 1])
+    if angle == "linear":
+        return np.column_stack([x, y, np.interp(tq, times, poses[:, 2])])
+    c = np.interp(tq, times, np.cos(poses[:, 2]))
+    s = np.interp(tq, times, np.sin(poses[:, 2]))
+    return np.column_stack([x, y, np.arctan2(s, c)])
 
 
 def compensate(q: np.ndarray, poses_p: np.ndarray, pose_ref: np.ndarray) -> np.ndarray:

@@ -2,9 +2,10 @@ import numpy as np
 import pytest
 
 from linegraph.geometry import (
-    GeometryError, Line, Segment, between, canonical_line, compose, inverse, line_distance,
+    GeometryError, Line, Segment, between, canonical_line, compose, interpolate_poses, inverse, line_distance,
     segment_overlap, union_intervals, wrap_angle,
 )
+from linegraph.errors import DataError
 
 
 @pytest.fixture
@@ -93,3 +94,80 @@ def test_union_and_overlap():
     c = Segment.from_endpoints([5, 1], [6, 1])
     assert segment_overlap(a, b) == pytest.approx(1.0)
     assert segment_overlap(a, c) == 0.0
+
+
+# -- interpolate_poses: the end rule and the angle rule -----------------------------------------
+
+T3 = np.array([0.0, 1.0, 3.0])
+P3 = np.array([[0.0, 0.0, 0.1], [2.0, -1.0, 0.5], [4.0, 3.0, -0.5]])
+
+
+@pytest.mark.parametrize("angle", ["circular", "linear"])
+def test_interpolate_poses_hold_gives_the_end_poses_beyond_the_ends(angle):
+    out = interpolate_poses([-5.0, 0.5, 2.0, 7.0], T3, P3, ends="hold", angle=angle)
+    assert np.allclose(out[0], P3[0]) and np.allclose(out[3], P3[2])
+    assert np.allclose(out[1, :2], [1.0, -0.5]) and np.allclose(out[2, :2], [3.0, 1.0])
+    assert interpolate_poses(0.5, T3, P3, ends="hold", angle=angle).shape == (1, 3)
+
+
+def test_interpolate_poses_raise_refuses_queries_outside_the_reference():
+    with pytest.raises(DataError, match="outside reference"):
+        interpolate_poses([0.5, 3.1], T3, P3, ends="raise", angle="circular")
+    with pytest.raises(DataError, match="outside reference"):
+        interpolate_poses([-0.1], T3, P3, ends="raise", angle="circular")
+    # at the ends (to rounding) and with no query at all it answers
+    out = interpolate_poses([-1e-12, 3.0 + 1e-12], T3, P3, ends="raise", angle="circular")
+    assert np.allclose(out, P3[[0, 2]])
+    assert interpolate_poses([], T3, P3, ends="raise", angle="circular").shape == (0, 3)
+
+
+def test_interpolate_poses_circular_turns_the_short_way_across_pi():
+    t, p = np.array([0.0, 1.0]), np.array([[0.0, 0.0, np.pi - 0.1], [0.0, 0.0, -np.pi + 0.1]])
+    psi = interpolate_poses([0.25, 0.5, 0.75], t, p, ends="hold", angle="circular")[:, 2]
+    # along the chord between the unit vectors: the midpoint exactly, the others near the constant rate
+    assert psi[1] == pytest.approx(np.pi)
+    assert np.allclose(wrap_angle(psi - np.array([np.pi - 0.05, np.pi, -np.pi + 0.05])), 0.0, atol=2e-4)
+    assert np.all((psi > -np.pi) & (psi <= np.pi)) and np.all(np.abs(psi) > np.pi - 0.1)
+    # linear interpolates the numbers as given: the long way unless the heading is unwrapped
+    assert interpolate_poses([0.5], t, p, ends="hold", angle="linear")[0, 2] == pytest.approx(0.0)
+    unwrapped = p.copy()
+    unwrapped[:, 2] = np.unwrap(p[:, 2])
+    assert interpolate_poses([0.5], t, unwrapped, ends="hold", angle="linear")[0, 2] == pytest.approx(np.pi)
+
+
+def test_interpolate_poses_linear_keeps_whole_turns():
+    t, p = np.array([0.0, 1.0]), np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 4 * np.pi]])
+    assert interpolate_poses([0.5], t, p, ends="hold", angle="linear")[0, 2] == pytest.approx(2 * np.pi)
+    assert interpolate_poses([0.5], t, p, ends="hold", angle="circular")[0, 2] == pytest.approx(0.0)
+
+
+@pytest.mark.parametrize("ends", ["hold", "raise"])
+@pytest.mark.parametrize("times", [[0.0, 2.0, 1.0], [0.0, 1.0, 1.0], [0.0, np.nan, 2.0]])
+def test_interpolate_poses_refuses_times_not_strictly_increasing(ends, times):
+    with pytest.raises(DataError, match="strictly increasing"):
+        interpolate_poses([0.5], np.array(times), P3, ends=ends, angle="circular")
+
+
+def test_interpolate_poses_refuses_bad_shapes_and_rules():
+    with pytest.raises(DataError, match="poses"):
+        interpolate_poses([0.5], T3, P3[:2], ends="hold", angle="circular")
+    with pytest.raises(DataError, match="poses"):
+        interpolate_poses([0.5], [], np.zeros((0, 3)), ends="hold", angle="circular")
+    with pytest.raises(DataError, match="ends"):
+        interpolate_poses([0.5], T3, P3, ends="extrapolate", angle="circular")
+    with pytest.raises(DataError, match="angle"):
+        interpolate_poses([0.5], T3, P3, ends="hold", angle="slerp")
+
+
+def test_interpolate_poses_is_bitwise_np_interp_per_rule(rng):
+    """The callers' results stay the same bits: x, y and the linear heading are np.interp of
+    the columns, the circular one atan2 of np.interp of sin and cos."""
+    t = np.cumsum(rng.uniform(0.01, 1.0, 200))
+    p = np.column_stack([rng.normal(0, 50, 200), rng.normal(0, 50, 200), rng.uniform(-np.pi, np.pi, 200)])
+    tq = rng.uniform(t[0], t[-1], 500)
+    circ = interpolate_poses(tq, t, p, ends="raise", angle="circular")
+    lin = interpolate_poses(tq, t, p, ends="hold", angle="linear")
+    for i in range(2):
+        assert np.array_equal(circ[:, i], np.interp(tq, t, p[:, i])) and np.array_equal(lin[:, i], circ[:, i])
+    assert np.array_equal(lin[:, 2], np.interp(tq, t, p[:, 2]))
+    assert np.array_equal(circ[:, 2], np.arctan2(np.interp(tq, t, np.sin(p[:, 2])), np.interp(tq, t, np.cos(p[:, 2]))))

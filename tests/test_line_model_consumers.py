@@ -21,12 +21,11 @@ from linegraph.backends.ekf import EKFSlam
 from linegraph.backends.ukf import UKFSlam
 from linegraph.errors import ConfigError, DataError
 from linegraph.factors import LineFactor, line_noise_model
-from linegraph.geometry import Segment, between, wrap_angle
+from linegraph.geometry import Segment, between, interpolate_poses, wrap_angle
 from linegraph.line_model import (configuration, cuts_origin_vehicle, expected, linearise, linearise_rows, predict,
                                   residual, to_vehicle, to_world)
 from linegraph.mapping._lines import ORIGIN, line_difference, observation_to_world
 from linegraph.mapping.kf import kf_line_update
-from linegraph.marina.navigation import interpolate_track
 from linegraph.marina.scans import confirm_lines
 from linegraph.robust import ROBUST_K, robust_weight
 from linegraph.stream import Landmark, LineObservation, LineScan
@@ -399,7 +398,7 @@ def test_marina_confirm_lines_gates_on_the_model_residual():
         a = LineScan(0.0, tuple(LineObservation(q, R, Segment(q[0], q[1], 400.0, 0.0)) for q in za))
         b = LineScan(1.0, tuple(LineObservation(q, R, Segment(q[0], q[1], 400.0, 0.0)) for q in zb))
         kept = confirm_lines([a, b], track_t, track, gate)[1].lines
-        rel = between(*interpolate_track(track_t, track_t, track))
+        rel = between(*interpolate_poses(track_t, track_t, track, ends="hold", angle="circular"))
         ref = []
         for lb in b.lines:
             for la in a.lines:

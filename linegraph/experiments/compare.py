@@ -31,7 +31,8 @@ from linegraph.errors import ConfigError
 from linegraph.experiments._parallel import run_tasks
 from linegraph.jobs.simulate import simulate_stream
 from linegraph.pipeline import run
-from linegraph.pipeline.evaluate import interpolate_poses, xy_errors
+from linegraph.geometry import interpolate_poses
+from linegraph.pipeline.evaluate import xy_errors
 from linegraph.sim.scenario import load_scenario
 from linegraph.outdir import atomic_write_text, check_output_folder
 
@@ -121,9 +122,9 @@ def run_backend_on(sim, spec: str, seed: int, backend_config: Optional[BackendCo
     result = run(make_backend(name, cfg, tuple(sim.scenario.start)), sim.events)
     est = result.estimate
     err = xy_errors(est.times, est.poses, sim.gt_times, sim.gt_poses)
-    gt = interpolate_poses(est.times, sim.gt_times, sim.gt_poses)
+    gt = interpolate_poses(est.times, sim.gt_times, sim.gt_poses, ends="raise", angle="circular")
     on_t = np.asarray(result.online_times)
-    on_gt = interpolate_poses(on_t, sim.gt_times, sim.gt_poses)
+    on_gt = interpolate_poses(on_t, sim.gt_times, sim.gt_poses, ends="raise", angle="circular")
     return BackendRun(spec, seed, np.asarray(est.times), np.asarray(est.poses), gt, np.asarray(err), on_t,
                       np.asarray(result.online_poses), on_gt, result.online_covs, est.landmark_segments(),
                       result.runtime_s)

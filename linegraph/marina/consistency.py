@@ -110,15 +110,15 @@ def scan_to_scan_nis(stream, gate: float = 9.21, max_gap: float = 3.0) -> np.nda
     The smallest NIS per ``z_b`` is kept if below ``gate`` (chi2(2) 99 %: 9.21). For consistent
     covariances these follow chi2(2) truncated at the gate: mean 1.90, median 1.37.
     """
-    from linegraph.geometry import between, interval_gap, project_interval, transform_points, wrap_angle
+    from linegraph.geometry import (between, interpolate_poses, interval_gap, project_interval, transform_points,
+                                    wrap_angle)
     from linegraph.line_model import to_vehicle
-    from linegraph.marina.navigation import interpolate_track
     from linegraph.stream import LineScan
 
     scans = [e for e in stream.events if isinstance(e, LineScan)]
     if len(scans) < 2:
         raise DataError("scan-to-scan NIS needs at least two line sets")
-    poses = interpolate_track(np.array([s.t for s in scans]), stream.track_t, stream.track)
+    poses = interpolate_poses(np.array([s.t for s in scans]), stream.track_t, stream.track, ends="hold", angle="circular")
     out = []
     for (sa, pa), (sb, pb) in zip(zip(scans, poses), zip(scans[1:], poses[1:])):
         T = between(pa, pb)

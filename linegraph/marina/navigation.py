@@ -391,12 +391,3 @@ def dead_reckon(nav: NavSeries, x0: tuple[float, float] = (0.0, 0.0), heading: s
         raise DataError(f"dead_reckon: the track is not finite from sample {i} ({float(nav.t[i]):.3f} s): "
                         "velocities, heading or times out of range")
     return poses
-
-
-def interpolate_track(t_query: np.ndarray, t: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """Poses at ``t_query`` (linear in x, y; circular in psi); clamps outside ``t``."""
-    tq = np.asarray(t_query, float)
-    x = np.interp(tq, t, poses[:, 0])
-    y = np.interp(tq, t, poses[:, 1])
-    psi = np.arctan2(np.interp(tq, t, np.sin(poses[:, 2])), np.interp(tq, t, np.cos(poses[:, 2])))
-    return np.column_stack([x, y, psi])

@@ -28,7 +28,7 @@ import numpy as np
 
 from linegraph.frontend import extract_lines
 from linegraph.frontend.msis_hough import MsisHoughParams
-from linegraph.geometry import compensate
+from linegraph.geometry import compensate, interpolate_poses
 from linegraph.limits import MAX_MOUNT_ANGLE_DEG, Range, check_choice, check_fields, non_negative, symmetric
 from linegraph.stream import LineObservation, LineScan
 
@@ -84,8 +84,6 @@ def scan_events(scans, point_t: np.ndarray, track_t: np.ndarray, track: np.ndarr
     ``point_t`` (P,) ping time of every point; ``track`` dead-reckoned poses at ``track_t``.
     Returns the events and the compensated points per scan (for plots, keyed by scan index).
     """
-    from linegraph.marina.navigation import interpolate_track
-
     events, clouds = [], {}
     idx = range(len(scans)) if scan_indices is None else scan_indices
     theta, rng = scans.theta, scans.range
@@ -105,8 +103,8 @@ def scan_events(scans, point_t: np.ndarray, track_t: np.ndarray, track: np.ndarr
                 continue
             t_ref = float(tp.max())
             q = head_to_vehicle(theta[sl][sel], rng[sl][sel], cfg)
-            poses = interpolate_track(tp, track_t, track)
-            ref = interpolate_track(np.array([t_ref]), track_t, track)[0]
+            poses = interpolate_poses(tp, track_t, track, ends="hold", angle="circular")
+            ref = interpolate_poses(np.array([t_ref]), track_t, track, ends="hold", angle="circular")[0]
             qc = compensate(q, poses, ref)
             clouds[(i, k) if cfg.sectors_per_turn > 1 else i] = qc
             events.append(LineScan(t_ref, scan_lines(qc, cfg.lines, j[sel])))
@@ -124,12 +122,11 @@ def confirm_lines(events: list, track_t: np.ndarray, track: np.ndarray, gate: fl
     """
     from linegraph.geometry import between, interval_gap, project_interval, transform_points
     from linegraph.line_model import linearise
-    from linegraph.marina.navigation import interpolate_track
 
     if gate <= 0 or len(events) < 2:
         return events
     out = [events[0]]
-    poses = interpolate_track(np.array([e.t for e in events]), track_t, track)
+    poses = interpolate_poses(np.array([e.t for e in events]), track_t, track, ends="hold", angle="circular")
     for n in range(1, len(events)):
         a, b = events[n - 1], events[n]
         rel = between(poses[n - 1], poses[n])

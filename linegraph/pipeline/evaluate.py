@@ -5,7 +5,8 @@ sample, after its last, or inside a gap of it longer than
 :class:`~linegraph.recording.Evaluation` ``max_truth_gap`` are left out (a truth source
 often comes up last and stops first), and how much was scored is reported beside the errors
 (``*_coverage``, the fraction of estimates; ``*_scored_span_s``). Truth is interpolated at each
-scored estimate's time (linear in ``x, y``, circular in ``psi``; never extrapolated). With
+scored estimate's time (linear in ``x, y``, circular in ``psi``; never extrapolated:
+:func:`linegraph.geometry.interpolate_poses` with ``ends="raise", angle="circular"``). With
 ``align_window = W`` the rotation ``R`` and translation ``t`` minimising
 ``sum |R p_i + t - g_i|^2`` over the scored estimates with ``t_i - t_0 <= W`` (Kabsch, 2D) are
 applied to the whole trajectory, so drift after the window shows in full; with ``None`` the
@@ -25,31 +26,13 @@ from typing import Optional
 import numpy as np
 
 from linegraph.errors import DataError
-from linegraph.geometry import wrap_angle
+from linegraph.geometry import interpolate_poses, wrap_angle
 from linegraph.recording import Evaluation, Truth
-
-
-def interpolate_poses(t_query: np.ndarray, times: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """Linear interpolation of ``(x, y)`` and circular interpolation of ``psi`` at ``t_query``.
-
-    Query times outside ``[times[0], times[-1]]`` raise: extrapolated truth is no truth.
-    """
-    times = np.asarray(times, float)
-    if np.any(np.diff(times) <= 0):
-        raise DataError("interpolate_poses: reference times must be strictly increasing")
-    tq = np.asarray(t_query, float)
-    if tq.size and (tq.min() < times[0] - 1e-9 or tq.max() > times[-1] + 1e-9):
-        raise DataError(f"query times [{tq.min()}, {tq.max()}] outside reference [{times[0]}, {times[-1]}]")
-    x = np.interp(tq, times, poses[:, 0])
-    y = np.interp(tq, times, poses[:, 1])
-    c = np.interp(tq, times, np.cos(poses[:, 2]))
-    s = np.interp(tq, times, np.sin(poses[:, 2]))
-    return np.column_stack([x, y, np.arctan2(s, c)])
 
 
 def xy_errors(est_times, est_poses, gt_times, gt_poses) -> np.ndarray:
     """Euclidean XY error of each estimate against ground truth interpolated at its time."""
-    gt = interpolate_poses(est_times, gt_times, gt_poses)
+    gt = interpolate_poses(est_times, gt_times, gt_poses, ends="raise", angle="circular")
     return np.hypot(est_poses[:, 0] - gt[:, 0], est_poses[:, 1] - gt[:, 1])
 
 
@@ -111,7 +94,8 @@ def align_first_window(times: np.ndarray, poses: np.ndarray, gt_t: np.ndarray, g
                        window: float = 300.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rigid fit of ``poses`` onto truth over ``t - times[0] <= window``; returns
     ``(aligned poses, R, t)``. Estimates outside the truth's time span are refused."""
-    _, R, t = fit_first_window(times, poses, interpolate_poses(times, gt_t, gt), window)
+    truth_at = interpolate_poses(times, gt_t, gt, ends="raise", angle="circular")
+    _, R, t = fit_first_window(times, poses, truth_at, window)
     return apply_rigid_2d(R, t, poses), R, t
 
 
@@ -179,7 +163,7 @@ def score(times: np.ndarray, poses: np.ndarray, truth: Truth, evaluation: Evalua
         raise DataError(f"the truth ({truth.label}, {truth.times[0]:.3f}-{truth.times[-1]:.3f} s) covers "
                         f"{int(scored.sum())} of the {len(times)} estimates, too few to score")
     ts, ps = times[scored], poses[scored]
-    g = interpolate_poses(ts, truth.times, truth.poses)
+    g = interpolate_poses(ts, truth.times, truth.poses, ends="raise", angle="circular")
     window = None
     R, t = np.eye(2), np.zeros(2)
     if evaluation.align_window is not None:

@@ -37,7 +37,7 @@ from linegraph.bags.write import (Topic, imus, laser_scans, poses, projected_son
 from linegraph.errors import ConfigError
 from linegraph.factors.odometry import motion_model
 from linegraph.frontend.simulate import cast_rays
-from linegraph.geometry import compose, interpolate_continuous, wrap_angle
+from linegraph.geometry import compose, interpolate_poses, wrap_angle
 from linegraph.sim.scenario import load_scenario, true_controls
 from linegraph.sim.sonar_images import FlsImageConfig, MsisImageConfig, fls_geometry, iter_fls_images, msis_beams
 
@@ -164,7 +164,7 @@ class _Track:
         self.duration = float(self.t[-1])
 
     def pose(self, t: np.ndarray) -> np.ndarray:
-        return interpolate_continuous(t, self.t, self.P)
+        return interpolate_poses(t, self.t, self.P, ends="hold", angle="linear")
 
     def control(self, t: np.ndarray) -> np.ndarray:
         k = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.U) - 1)

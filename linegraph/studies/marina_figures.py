@@ -19,7 +19,8 @@ import numpy as np
 
 from linegraph.datasets import load_bundled, point_times
 from linegraph.marina.calibration import mounting_sweep
-from linegraph.marina.navigation import NavConfig, dead_reckon, interpolate_track, navigation_series
+from linegraph.geometry import interpolate_poses
+from linegraph.marina.navigation import NavConfig, dead_reckon, navigation_series
 from linegraph.pipeline import read_tum
 from linegraph.pipeline.outputs import GROUND_TRUTH, TRAJECTORY_ALIGNED
 from linegraph.plotting import pyplot
@@ -31,7 +32,7 @@ def mounting_entropy(data, nav_cfg=None, max_range: float = 50.0):
     track = dead_reckon(nav)  # calibrated compass: the whole map needs absolute heading
     tp = point_times(data.scans, data.pings)
     ok = (tp >= nav.t[0]) & (tp <= nav.t[-1]) & (data.scans.range <= max_range)
-    poses = interpolate_track(tp[ok], nav.t, track)
+    poses = interpolate_poses(tp[ok], nav.t, track, ends="hold", angle="circular")
     a, r = data.scans.theta[ok], data.scans.range[ok]
     sub = slice(None, None, 4)  # the coarse sweep only needs the shape of the curve
     coarse = mounting_sweep(poses[sub], a[sub], r[sub], np.deg2rad(np.arange(0.0, 360.0, 2.0)), cell=0.5)

@@ -37,7 +37,7 @@ import numpy as np
 from linegraph.bags.messages import BodyVelocity, ImuSample
 from linegraph.errors import DataError
 from linegraph.factors.odometry import motion_model
-from linegraph.geometry import interpolate_continuous, wrap_angle
+from linegraph.geometry import interpolate_poses, wrap_angle
 from linegraph.stream import Control, Heading
 from linegraph.vehicle.config import NavigationConfig
 
@@ -174,4 +174,4 @@ class Navigator:
             return np.zeros((len(t), 3))
         P = np.array(self._track)
         P[:, 2] = np.unwrap(P[:, 2])
-        return interpolate_continuous(t, np.asarray(self._track_t), P)
+        return interpolate_poses(t, np.asarray(self._track_t), P, ends="hold", angle="linear")
