@@ -196,7 +196,7 @@ def test_confirmation_keeps_one_off_lines_out_of_the_graph():
     for k in range(2, 9):  # the clutter's tentative landmark expires unseen
         b.predict(Control(float(k), 1.0, np.array([0.0, 0.0, 0.0]), Q))
         b.update(LineScan(float(k), ()))
-    assert b._tentative == []
+    assert b.map.tentative == []
     assert np.allclose(b.finish().landmarks[0].line, [5.0, 0.0], atol=1e-6)
 
 

@@ -21,15 +21,8 @@ import linegraph.backends.ekf as ekf_module
 import linegraph.backends.graph as graph_module
 import linegraph.backends.ukf as ukf_module
 from linegraph.backends import BackendConfig, FilterConfig, make_backend
-from linegraph.backends._filter_common import (
-    EIG_FLOOR,
-    ROUND_OFF,
-    checked_state,
-    floor_eigenvalues,
-    kalman_update,
-    ut_moments,
-    ut_weights,
-)
+from linegraph.backends.kalman import EIG_FLOOR, ROUND_OFF, checked_state, floor_eigenvalues, kalman_update
+from linegraph.backends.unscented import ut_moments, ut_weights
 from linegraph.backends.base import HEADING_SD_MAX
 from linegraph.errors import ConfigError, DataError
 from linegraph.factors.gtsam_factors import KeyframeLinesFactor, LineFactor

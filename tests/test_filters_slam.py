@@ -7,11 +7,12 @@ import pytest
 
 from linegraph.backends import make_backend
 from linegraph.backends import BackendConfig, FilterConfig
-from linegraph.backends._filter_common import kalman_update, motion_batch, ut_moments, ut_weights
 from linegraph.backends.ekf import EKFSlam
+from linegraph.backends.kalman import kalman_update
 from linegraph.backends.ukf import UKFSlam, leading_sqrt_columns
+from linegraph.backends.unscented import ut_moments, ut_weights
 from linegraph.errors import ConfigError
-from linegraph.factors.odometry import motion_model
+from linegraph.factors.odometry import motion_batch, motion_model
 from linegraph.geometry import Segment, wrap_angle
 from linegraph.line_model import configuration, residual
 from linegraph.pipeline import run
@@ -333,9 +334,8 @@ def test_step_time_at_200_landmarks(cls, rng):
     n = 200
     f.x = np.r_[0.0, 0.0, 0.0, np.c_[rng.uniform(1, 30, n), rng.uniform(-np.pi, np.pi, n)].ravel()]
     f.P = _random_slam_cov(rng, n, 0.3)
-    from linegraph.stream import Landmark
-
-    f.landmarks = [Landmark(i, f.x[3 + 2 * i:5 + 2 * i].copy(), f.landmark_cov(i), np.zeros((2, 2))) for i in range(n)]
+    for i in range(n):
+        f.map.add(f.x[:3], f.x[3 + 2 * i:5 + 2 * i].copy(), f.landmark_cov(i), np.zeros((2, 2)))
     R = np.diag([0.05, 0.02]) ** 2
     times = []
     for k in range(5):

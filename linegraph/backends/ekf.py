@@ -14,7 +14,7 @@ State ``[x, y, psi, rho_0, theta_0, ...]`` in W, ``P_0`` from ``config.initial_s
       nu = -e,  S = H P H^T + R,  K = P H^T S^-1,  x += K nu,  P Joseph form
 
   refused (a ``DataError``) when ``S`` is not positive definite or ``nu^T S^-1 nu`` exceeds
-  ``filter.max_nis`` (:class:`~linegraph.backends._filter_common.LineFilterSlam`).
+  ``filter.max_nis`` (:class:`~linegraph.backends.filter_slam.LineFilterSlam`).
 
   ``observation_model="single"`` uses the naive never-flipped model instead (its
   innovation is wrong by ``pi`` in configurations 2-4: kept to show the divergence).
@@ -27,7 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from linegraph.backends._filter_common import LineFilterSlam, check_innovation, kalman_update, symmetrise
+from linegraph.backends.filter_slam import LineFilterSlam
+from linegraph.backends.kalman import check_innovation, kalman_update, symmetrise
 from linegraph.factors.odometry import motion_model
 from linegraph.line_model import linearise, to_world
 from linegraph.stream import Control, LineObservation

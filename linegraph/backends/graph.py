@@ -22,17 +22,16 @@ makes a near-singular system); everything outside the graph sees W lines and cov
 from __future__ import annotations
 
 from contextlib import contextmanager
-from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
 
 import linegraph.backends.merging as merging
-from linegraph.backends.association import (associate, front_normal, merge_extent, observation_endpoints_world,
-                                            observation_face)
+from linegraph.backends.association import associate, observation_endpoints_world
 from linegraph.backends.base import (Backend, PoseBelief, check_heading_growth, checked_landmark_ids,
                                      initial_covariance, reported_as, step_error)
 from linegraph.backends.config import BackendConfig, GraphConfig
+from linegraph.backends.landmarks import LandmarkMap, reported_landmark
 from linegraph.factors.gtsam_factors import (
     HeadingFactor, KeyframeLinesFactor, LineEqualityFactor, LineFactor, ScaledOdometryFactor, line_noise_model,
     odometry_factor,
@@ -94,16 +93,6 @@ def local_to_world_cov(psi: float, C: np.ndarray) -> np.ndarray:
     return A @ C @ A.T
 
 
-@dataclass
-class _Tentative:
-    """A line seen too few times to be a landmark yet: its first estimate and the
-    observations (keyframe index, observation) waiting to become factors."""
-
-    landmark: Landmark
-    pending: list
-    last_k: int
-
-
 class _FactorGraphBackend(Backend):
     """What iSAM2 and batch share: the graph construction and association."""
 
@@ -117,12 +106,10 @@ class _FactorGraphBackend(Backend):
         self.pre = OdometryPreintegrator()
         self.k = 0
         self.times: list[Optional[float]] = [None]
-        self.landmarks: list[Landmark] = []
-        self._retired: set[int] = set()  # landmarks merged into another (linegraph.backends.merging)
+        self.map = LandmarkMap()  # every landmark's line, extent, front, anchor and count
         self._touched: list[int] = []  # landmarks observed since the last merge pass
         self.merges: list[tuple[int, int, float]] = []  # (kept, retired, D^2) of every merge
         self._pending_heading: Optional[tuple[Heading, float, float]] = None
-        self._tentative: list[_Tentative] = []
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
         x0 = gtsam.Pose2(*self.initial_pose)
@@ -131,12 +118,7 @@ class _FactorGraphBackend(Backend):
         self._last_pose = self.initial_pose.copy()
         self._last_cov = initial_covariance(config)
         self.n_line_factors = 0
-        self.n_absorbed = 0  # unmatched lines dropped on a mapped face (association.absorb)
         self._lines_to_add: list[tuple[int, int, object]] = []
-        self._line_buffer = np.zeros((64, 2))  # every landmark's line, rows 0..M-1 (association's pre-gates)
-        self._extent_buffer = np.zeros((64, 2, 2))  # and its endpoints
-        self._front_buffer = np.zeros(64)  # and the W angle of its front normal (association.sided)
-        self._anchors: list[tuple[float, float]] = []  # landmark j's value is its line relative to _anchors[j]
         self.scale = 1.0
         if config.graph.odometry_scale_sigma is not None:
             self._new_values.insert(S(), np.array([1.0]))
@@ -146,6 +128,16 @@ class _FactorGraphBackend(Backend):
     @classmethod
     def load_solver(cls) -> None:
         _gtsam()
+
+    @property
+    def landmarks(self) -> list[Landmark]:
+        """Every landmark started, retired ones included (ids are indices)."""
+        return self.map.landmarks
+
+    @property
+    def n_absorbed(self) -> int:
+        """Unmatched lines dropped on a mapped face (``association.absorb``)."""
+        return self.map.n_absorbed
 
     # -- stream ---------------------------------------------------------------------------
     def predict(self, control: Control) -> None:
@@ -185,9 +177,7 @@ class _FactorGraphBackend(Backend):
         if heading is not None:
             self._new_factors.add(HeadingFactor(X(self.k), *heading))
             self._pending_heading = None
-        if self._tentative:
-            life = self.graph_config.tentative_lifetime
-            self._tentative = [t for t in self._tentative if self.k - t.last_k <= life]
+        self.map.expire_tentative(self.k, self.graph_config.tentative_lifetime)
         with self._step(f"keyframe {self.k} (t={scan.t:g})"):
             self._add_lines(scan, pose, cov)  # reads marginals, so it can meet the singularity too
             self._flush_lines()
@@ -222,21 +212,15 @@ class _FactorGraphBackend(Backend):
         cov = Ad @ prev_cov @ Ad.T + self.pre.local_covariance()
         return compose(prev, d), cov
 
-    def _active_landmarks(self) -> list[Landmark]:
-        """The landmarks association and the map see: all but the retired (merged) ones."""
-        if not self._retired:
-            return self.landmarks
-        return [lm for lm in self.landmarks if lm.id not in self._retired]
-
     def _add_lines(self, scan: LineScan, pose: np.ndarray, pose_cov: np.ndarray) -> None:
+        """Associate the keyframe's lines (on the predicted ``pose``) and turn them into
+        factors; each matched line grows its landmark's extent, placed with ``pose``, at once,
+        so an absorb test later in the same keyframe sees it (while no landmark is retired:
+        :meth:`~linegraph.backends.landmarks.LandmarkMap.arrays_of` hands out views then)."""
         if not scan.lines:
             return
-        active = self._active_landmarks()
-        m = len(self.landmarks)
-        lines, extents, fronts = self._lines(), self._extent_buffer[:m], self._front_buffer[:m]
-        if active is not self.landmarks:
-            ids = [lm.id for lm in active]
-            lines, extents, fronts = lines[ids], extents[ids], fronts[ids]
+        active = self.map.active()
+        lines, extents, fronts = self.map.arrays_of(active)
         matches = associate(pose, pose_cov, active, scan.lines, self.config.association,
                             landmark_cov=self._landmark_cov, lines=lines, extents=extents, fronts=fronts,
                             landmark_line=lambda i: self._landmark_line(active[i].id))
@@ -244,26 +228,20 @@ class _FactorGraphBackend(Backend):
         absorb = self.config.association.absorb
         for obs, i in zip(scan.lines, matches):
             if i is None:
-                if absorb is None or not self._on_mapped_face(pose, obs, extents, fronts, absorb):
+                if absorb is None or not self.map.absorbed(pose, obs, absorb, extents, fronts):
                     unmatched.append(obs)
                 continue
             j = active[i].id
-            lm = self.landmarks[j]
-            self._set_extent(j, merge_extent(lm, observation_endpoints_world(pose, obs)))
-            lm.n_obs += 1
+            self.map.observe(j, observation_endpoints_world(pose, obs))
             self._add_line_factor(self.k, j, obs, new=False)
         if self.graph_config.confirm_observations <= 1:
             for obs in unmatched:
                 self._start_landmark(pose, [(self.k, obs)], observation_endpoints_world(pose, obs))
         else:
-            self._handle_tentative(pose, pose_cov, unmatched)
-
-    def _on_mapped_face(self, pose, obs, extents, fronts, absorb) -> bool:
-        """Whether ``obs`` lies on a mapped face (``association.absorb``); such a line is dropped, counted in ``n_absorbed``."""
-        if observation_face(pose, obs, extents, fronts, absorb) is None:
-            return False
-        self.n_absorbed += 1
-        return True
+            # delayed initialisation: unmatched lines gather in tentative landmarks
+            self.map.gather_tentative(self.k, pose, pose_cov, local_to_world_cov(pose[2], pose_cov), unmatched,
+                                      self.config.association, self.graph_config.confirm_observations,
+                                      lambda pending, ends, line: self._start_landmark(pose, pending, ends, line=line))
 
     def _add_line_factor(self, k: int, j: int, obs, new: bool) -> None:
         self._lines_to_add.append((k, j, obs))
@@ -277,7 +255,7 @@ class _FactorGraphBackend(Backend):
         if not self.group_lines:
             for k, j, obs in lines:
                 self._new_factors.add(LineFactor(X(k), L(j), obs.z, line_noise_model(obs.R, self.config.robust),
-                                                 anchor=self._anchors[j]))
+                                                 anchor=self.map.anchor(j)))
             return
         by_keyframe: dict[int, list] = {}
         for k, j, obs in lines:
@@ -285,50 +263,16 @@ class _FactorGraphBackend(Backend):
         for k, group in by_keyframe.items():
             self._new_factors.add(KeyframeLinesFactor(X(k), [L(j) for j, _ in group], [obs.z for _, obs in group],
                                                       [obs.R for _, obs in group], self.config.robust,
-                                                      anchors=[self._anchors[j] for j, _ in group]))
+                                                      anchors=[self.map.anchor(j) for j, _ in group]))
 
     def _start_landmark(self, pose, observations, endpoints, line=None) -> None:
         """A confirmed landmark: value ``g(z)`` of its first observation, and its factors."""
         if line is None:
             line, _, _ = to_world(pose, observations[0][1].z)
-        j = len(self.landmarks)
-        self.landmarks.append(Landmark(j, np.asarray(line, float), np.eye(2), endpoints, len(observations)))
-        if j == len(self._line_buffer):
-            self._line_buffer = np.concatenate([self._line_buffer, np.zeros_like(self._line_buffer)])
-            self._extent_buffer = np.concatenate([self._extent_buffer, np.zeros_like(self._extent_buffer)])
-            self._front_buffer = np.concatenate([self._front_buffer, np.zeros_like(self._front_buffer)])
-        self._line_buffer[j] = line
-        self._extent_buffer[j] = endpoints
-        self._front_buffer[j] = front_normal(pose, line)
-        self._anchors.append((float(pose[0]), float(pose[1])))
-        self._new_values.insert(L(j), to_anchor(self._anchors[j], line))
+        j = self.map.add(pose, line, np.eye(2), endpoints, n_obs=len(observations))
+        self._new_values.insert(L(j), to_anchor(self.map.anchor(j), line))
         for i, (k, obs) in enumerate(observations):
             self._add_line_factor(k, j, obs, new=i == 0)
-
-    def _handle_tentative(self, pose, pose_cov, observations) -> None:
-        """Delayed initialisation: unmatched lines gather in tentative landmarks (gated on
-        ``G_x P G_x^T + G_z R G_z^T`` of their first sighting) until confirmed or expired."""
-        if not observations:
-            return
-        cands = [t.landmark for t in self._tentative]
-        matches = associate(pose, pose_cov, cands, observations, self.config.association)
-        promoted = set()
-        for obs, ti in zip(observations, matches):
-            world_pts = observation_endpoints_world(pose, obs)
-            if ti is None or ti in promoted:
-                line, G_x, G_z = to_world(pose, obs.z)
-                P = local_to_world_cov(pose[2], pose_cov)
-                cov = G_x @ P @ G_x.T + G_z @ obs.R @ G_z.T
-                self._tentative.append(_Tentative(Landmark(-1, line, cov, world_pts), [(self.k, obs)], self.k))
-                continue
-            t = self._tentative[ti]
-            t.pending.append((self.k, obs))
-            t.last_k = self.k
-            t.landmark.endpoints = merge_extent(t.landmark, world_pts)
-            if len(t.pending) >= self.graph_config.confirm_observations:
-                self._start_landmark(pose, t.pending, t.landmark.endpoints, line=t.landmark.line)
-                promoted.add(ti)
-        self._tentative = [t for i, t in enumerate(self._tentative) if i not in promoted]
 
     def _merge_landmarks(self) -> None:
         """Merge the landmarks observed since the last pass with the ones they duplicate
@@ -338,18 +282,15 @@ class _FactorGraphBackend(Backend):
         if thr == -np.inf or not self._touched or not self._joint_ready():
             return
         a = self.config.association
-        active = [j not in self._retired for j in range(len(self.landmarks))]
+        active = [j not in self.map.retired for j in range(len(self.landmarks))]
         touched, self._touched = sorted(set(self._touched)), []
         pairs = merging.merge_candidates(touched, self.landmarks, active, a.coarse_rho, a.coarse_theta, a.max_gap)
         wall = np.diag(np.square(self.graph_config.merge_wall_sigma))
         for keep, retire, flip, d2, joint in merging.select_merges(pairs, self.landmarks, self._joint_cov, thr, wall):
-            kept, gone = self.landmarks[keep], self.landmarks[retire]
             sigma = merging.equality_sigma(joint, self.graph_config.merge_wall_sigma)
             self._new_factors.add(LineEqualityFactor(L(keep), L(retire), flip, sigma,
-                                                     anchors=(self._anchors[keep], self._anchors[retire])))
-            self._set_extent(keep, merge_extent(kept, gone.endpoints))
-            kept.n_obs += gone.n_obs
-            self._retired.add(retire)
+                                                     anchors=(self.map.anchor(keep), self.map.anchor(retire))))
+            self.map.retire(keep, retire)
             self.merges.append((keep, retire, d2))
             self._notify_merge(keep, retire)
 
@@ -364,8 +305,8 @@ class _FactorGraphBackend(Backend):
     def _joint_to_world(self, a: int, b: int, va, vb, C: np.ndarray) -> np.ndarray:
         """``J C J^T``: a joint marginal of two anchored values moved to W (:func:`from_anchor`)."""
         J = np.eye(4)
-        J[0, 1] = from_anchor(self._anchors[a], va)[1][0]
-        J[2, 3] = from_anchor(self._anchors[b], vb)[1][0]
+        J[0, 1] = from_anchor(self.map.anchor(a), va)[1][0]
+        J[2, 3] = from_anchor(self.map.anchor(b), vb)[1][0]
         return J @ C @ J.T
 
     def _checked_ids(self, landmark_ids) -> list[int]:
@@ -373,7 +314,7 @@ class _FactorGraphBackend(Backend):
         observed often enough)."""
         min_obs = self.config.min_observations
         return checked_landmark_ids(self.name, landmark_ids,
-                                    lambda j: 0 <= j < len(self.landmarks) and j not in self._retired
+                                    lambda j: 0 <= j < len(self.landmarks) and j not in self.map.retired
                                     and self.landmarks[j].n_obs >= min_obs)
 
     def _pose_landmark_to_world(self, C: np.ndarray, ids: list[int], value_of) -> np.ndarray:
@@ -384,7 +325,7 @@ class _FactorGraphBackend(Backend):
         A = np.eye(len(C))
         A[:2, :2] = rot2(float(self._last_pose[2]))
         for i, j in enumerate(ids):
-            A[3 + 2 * i, 4 + 2 * i] = from_anchor(self._anchors[j], value_of(j))[1][0]
+            A[3 + 2 * i, 4 + 2 * i] = from_anchor(self.map.anchor(j), value_of(j))[1][0]
         return A @ C @ A.T
 
     @contextmanager
@@ -435,24 +376,12 @@ class _FactorGraphBackend(Backend):
             bad = f"the covariance of pose x{self.k}"
         elif not np.isfinite(self.scale):
             bad = "the odometry scale"
-        elif not np.all(np.isfinite(self._lines())):
+        elif not np.all(np.isfinite(self.map.lines)):
             # one vectorised test (a per-landmark loop costs 0.4 ms a step at 200 landmarks)
             bad = next(f"landmark l{lm.id}" for lm in self.landmarks if not np.all(np.isfinite(lm.line)))
         if bad is not None:
             raise DataError(f"the estimate became non-finite ({bad}): a factor with an infinite or NaN error "
                             "reached the graph; look for absurd line values or covariances in the input")
-
-    def _lines(self) -> np.ndarray:
-        """The landmarks' lines as one (M, 2) array (a view: rows follow :meth:`_set_line`)."""
-        return self._line_buffer[:len(self.landmarks)]
-
-    def _set_line(self, j: int, line) -> None:
-        self.landmarks[j].line = line
-        self._line_buffer[j] = line
-
-    def _set_extent(self, j: int, endpoints: np.ndarray) -> None:
-        self.landmarks[j].endpoints = endpoints
-        self._extent_buffer[j] = endpoints
 
     def _landmark_line(self, j: int) -> np.ndarray:
         """Landmark ``j``'s line as the solver has it now (association's candidates)."""
@@ -460,11 +389,11 @@ class _FactorGraphBackend(Backend):
 
     def _world_line(self, j: int, value) -> np.ndarray:
         """Landmark ``j``'s W line from its value in the graph (relative to its anchor)."""
-        return np.array(from_anchor(self._anchors[j], value)[0])
+        return np.array(from_anchor(self.map.anchor(j), value)[0])
 
     def _world_cov(self, j: int, value, cov: np.ndarray) -> np.ndarray:
         """Landmark ``j``'s W covariance from its value's marginal in the graph."""
-        return anchored_covariance(self._anchors[j], value, cov)
+        return anchored_covariance(self.map.anchor(j), value, cov)
 
     # -- what each solver provides ---------------------------------------------------------
     def _current_pose_and_cov(self) -> tuple[np.ndarray, np.ndarray]:
@@ -483,11 +412,10 @@ class _FactorGraphBackend(Backend):
     def _estimate_from(self, values, pose_cov_local: np.ndarray) -> Estimate:
         poses = np.array([[p.x(), p.y(), p.theta()] for p in (values.atPose2(X(k)) for k in range(self.k + 1))])
         lms = []
-        for lm in self._active_landmarks():
+        for lm in self.map.active():
             if lm.n_obs < self.config.min_observations:
                 continue
-            line = self._world_line(lm.id, values.atVector(L(lm.id)))
-            lms.append(Landmark(lm.id, line, lm.cov, lm.endpoints, lm.n_obs, float(self._front_buffer[lm.id])))
+            lms.append(reported_landmark(self.map, lm, self._world_line(lm.id, values.atVector(L(lm.id))), lm.cov))
         times = np.array([t if t is not None else 0.0 for t in self.times], dtype=float)
         scale = None if self.graph_config.odometry_scale_sigma is None else float(self.scale)
         return Estimate(times, poses, local_to_world_cov(poses[-1, 2], pose_cov_local), lms, odometry_scale=scale)
@@ -536,7 +464,7 @@ class ISAM2Backend(_FactorGraphBackend):
         for key in result.getMarkedKeys():
             if key >> 56 == _LANDMARK_CHR:
                 j = key - _LANDMARK_0
-                self._set_line(j, self._world_line(j, self.isam.calculateEstimateVector(L(j))))
+                self.map.set_line(j, self._world_line(j, self.isam.calculateEstimateVector(L(j))))
 
     def _current_pose_and_cov(self):
         return self._last_pose.copy(), self._last_cov.copy()
@@ -552,7 +480,7 @@ class ISAM2Backend(_FactorGraphBackend):
             values.insert(X(self.k - 1), gtsam.Pose2(*self._last_pose))
         for lm in self.landmarks:
             if not values.exists(L(lm.id)):
-                values.insert(L(lm.id), to_anchor(self._anchors[lm.id], lm.line))
+                values.insert(L(lm.id), to_anchor(self.map.anchor(lm.id), lm.line))
         return factors, values
 
     def _landmark_cov(self, lm: Landmark) -> np.ndarray:
@@ -561,7 +489,7 @@ class ISAM2Backend(_FactorGraphBackend):
 
     def _landmark_line(self, j: int) -> np.ndarray:
         line = self._world_line(j, self.isam.calculateEstimateVector(L(j)))
-        self._set_line(j, line)
+        self.map.set_line(j, line)
         return line
 
     def _joint_cov(self, a: int, b: int) -> np.ndarray:
@@ -621,7 +549,7 @@ class BatchBackend(_FactorGraphBackend):
                             "in the input")
         self._marginals = gtsam.Marginals(self.graph, self.values)
         for lm in self.landmarks:
-            self._set_line(lm.id, self._world_line(lm.id, self.values.atVector(L(lm.id))))
+            self.map.set_line(lm.id, self._world_line(lm.id, self.values.atVector(L(lm.id))))
         if self.graph_config.odometry_scale_sigma is not None:
             self.scale = float(self.values.atVector(S())[0])
         self._since_solve = 0

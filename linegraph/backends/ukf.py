@@ -2,7 +2,7 @@
 
 Scaled unscented transform with ``2N+1`` sigma points, ``lambda = alpha^2 (N + kappa) - N``,
 ``beta = 2``, ``kappa = 0``, ``W0m = lambda/(N + lambda)``, ``W0c = W0m + 1 - alpha^2 + beta``,
-``Wi = 1/(2(N + lambda))`` (:func:`~linegraph.backends._filter_common.ut_weights`).
+``Wi = 1/(2(N + lambda))`` (:func:`~linegraph.backends.unscented.ut_weights`).
 
 * **Predict** on the state augmented with the control: ``[x; u]`` with covariance
   ``diag(P, Q)`` (``N = dim x + 3``), each sigma point through the exact arc model.
@@ -33,7 +33,7 @@ angles and unwrapped differences -- which break at +/-pi; not copied.)
 dimensions the function reads (pose and ``u``; pose and one landmark; pose and ``z``)
 ordered first: its other ``N - r`` columns are zero in those rows, so their ``2(N - r)``
 sigma points map exactly onto the centre's image and contribute only through the weights
-(:func:`~linegraph.backends._filter_common.ut_moments`). The first ``r`` columns are
+(:func:`~linegraph.backends.unscented.ut_moments`). The first ``r`` columns are
 ``P[:, r] L_rr^-T`` with ``L_rr = chol(P_rr)``: an update then costs ``O(N r)`` for the sigma
 points plus the ``O(N^2)`` covariance downdate -- the full ``2N+1``-point transform, exactly,
 without its ``O(N^3)``. The cross-covariance with the rest of the state is
@@ -45,17 +45,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from linegraph.backends._filter_common import (LineFilterSlam, check_innovation, floor_eigenvalues, motion_batch,
-                                               symmetrise, ut_moments, ut_weights)
 from linegraph.backends.config import BackendConfig
+from linegraph.backends.filter_slam import LineFilterSlam
+from linegraph.backends.kalman import check_innovation, floor_eigenvalues, symmetrise
+from linegraph.backends.unscented import ut_moments, ut_weights
 from linegraph.errors import DataError
+from linegraph.factors.odometry import motion_batch
 from linegraph.line_model import residual, to_world
 from linegraph.stream import Control, LineObservation
 
 
 def _chol(A: np.ndarray, what: str) -> np.ndarray:
     """Cholesky factor, repairing a matrix that round-off pushed off positive definiteness
-    (:func:`~linegraph.backends._filter_common.floor_eigenvalues`; a real loss of positive
+    (:func:`~linegraph.backends.kalman.floor_eigenvalues`; a real loss of positive
     definiteness of ``what`` is a :class:`DataError`)."""
     A = symmetrise(A)
     try:

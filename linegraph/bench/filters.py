@@ -9,7 +9,7 @@ landmarks (four-configuration residual, wrapped angles). Ours: :class:`~linegrap
 and :class:`~linegraph.backends.ukf.UKFSlam` (``predict`` and one ``_update_line`` per line:
 association and augmentation are left out of every column alike). The baseline:
 filterpy's ``UnscentedKalmanFilter`` on the same model -- same state and size, the same
-vectorised motion and measurement functions (:mod:`linegraph.backends._filter_common`), the
+vectorised motion and measurement functions (:func:`linegraph.factors.odometry.motion_batch`), the
 same sigma-point spread (Merwe points, ``alpha^2 = 3/N``, ``beta = 2``, ``kappa = 0``, as our
 default), circular means and wrapped residuals for every angle (without them it would not be
 the same filter). Two differences, both in filterpy's favour or neutral: filterpy adds the
@@ -99,8 +99,7 @@ def _our_step_fn(kind: str, prob: dict):
 def _filterpy_step_fn(prob: dict):
     from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-    from linegraph.backends._filter_common import motion_batch
-    from linegraph.factors.odometry import motion_model
+    from linegraph.factors.odometry import motion_batch, motion_model
 
     x0, P0, zs = prob["x"], prob["P"], prob["zs"]
     N, m = len(x0), len(zs)

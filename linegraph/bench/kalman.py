@@ -24,7 +24,7 @@ The forms:
 * ``cholesky-guard``: ``expanded``, then a Cholesky factorisation of ``P'`` (a certificate of
   ``lambda_min >= -O(N eps) lambda_max``) and the eigenvalue floor only if it fails, ``O(N^3 / 3)``;
 * ``inflated`` (the library's :func:`kalman_update`): ``expanded`` with the bound on its own
-  round-off (:func:`~linegraph.backends._filter_common.round_off_bound`) added to the
+  round-off (:func:`~linegraph.backends.kalman.round_off_bound`) added to the
   diagonal, ``O(N^2 m)``.
 """
 
@@ -36,7 +36,7 @@ from typing import Callable
 import numpy as np
 
 from linegraph.bench import write_figures
-from linegraph.backends._filter_common import ROUND_OFF, floor_eigenvalues, kalman_update, symmetrise
+from linegraph.backends.kalman import ROUND_OFF, floor_eigenvalues, kalman_update, symmetrise
 from linegraph.errors import DataError
 
 COLS = np.array([0, 1, 2, 5, 6])

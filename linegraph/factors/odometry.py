@@ -95,6 +95,32 @@ def motion_model(pose: Sequence[float], u: Sequence[float], T: float):
     return new, F_x, F_u
 
 
+def motion_batch(poses: np.ndarray, u: np.ndarray, T: float) -> np.ndarray:
+    """:func:`motion_model`'s pose for ``k`` poses ``(k, 3)`` and controls ``(k, 3)`` at once
+    (psi wrapped; no Jacobians): the UKF's sigma points.
+
+    ``dx_body = v_x A - v_y B``, ``dy_body = v_x B + v_y A`` with ``A = sin(wT)/w``,
+    ``B = (1 - cos wT)/w`` (Taylor series below ``|wT| < 1e-6``), rotated by ``psi`` -- the
+    arc of :func:`body_increment`, elementwise.
+    """
+    poses = np.atleast_2d(poses)
+    u = np.broadcast_to(np.atleast_2d(u), poses.shape)
+    vx, vy, w = u[:, 0], u[:, 1], u[:, 2]
+    a = w * T
+    small = np.abs(a) < _SMALL
+    w_safe = np.where(small, 1.0, w)
+    A = np.where(small, T * (1.0 - a * a / 6.0), np.sin(a) / w_safe)
+    B = np.where(small, T * (a / 2.0 - a ** 3 / 24.0), (1.0 - np.cos(a)) / w_safe)
+    dx = vx * A - vy * B
+    dy = vx * B + vy * A
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    out = np.empty_like(poses, dtype=float)
+    out[:, 0] = poses[:, 0] + c * dx - s * dy
+    out[:, 1] = poses[:, 1] + s * dx + c * dy
+    out[:, 2] = wrap_angle(poses[:, 2] + a)
+    return out
+
+
 def _checked_sample(u, T, Q):
     """``(u, T, Q)`` as float arrays, refused (one line, naming the argument) unless ``u`` is 3
     velocities within :data:`~linegraph.limits.MAX_SPEED` / ``MAX_YAW_RATE``, ``T`` in
