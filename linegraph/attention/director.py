@@ -33,7 +33,7 @@ from linegraph.attention.ptu import PTUState
 from linegraph.backends import Backend
 from linegraph.errors import ConfigError, DataError
 from linegraph.factors.odometry import body_velocity, motion_model
-from linegraph.geometry import interpolate_continuous, inverse_transform_points, wrap_angle
+from linegraph.geometry import interpolate_poses, inverse_transform_points, wrap_angle
 from linegraph.vehicle.config import PTU_POLICIES as POINTING_POLICIES  # the names a [ptu] section takes
 
 #: s: a plan stamped this little after the sonar time still covers it (stamps rounded to ns)
@@ -73,8 +73,8 @@ class Motion:
 
         The window ``[t, min(t + interval, times[-1])]`` is cut into ``N`` equal steps, ``N``
         the number of plan samples it spans (at least 1); the poses at the step ends are the
-        plan's, interpolated (:func:`~linegraph.geometry.interpolate_continuous`, heading
-        unwrapped), and each step's control is the arc between them
+        plan's, interpolated (:func:`~linegraph.geometry.interpolate_poses`, heading
+        unwrapped, linear), and each step's control is the arc between them
         (:func:`~linegraph.factors.odometry.body_velocity`). At the plan's own stamps this is
         the plan's set-points exactly.
         """
@@ -85,7 +85,8 @@ class Motion:
         spacing = float(np.min(np.diff(times)))
         n = max(1, int(round((end - t) / spacing)))
         ts = np.linspace(float(t), end, n + 1)
-        track = interpolate_continuous(ts, times, np.column_stack([poses[:, :2], np.unwrap(poses[:, 2])]))
+        track = interpolate_poses(ts, times, np.column_stack([poses[:, :2], np.unwrap(poses[:, 2])]),
+                                  ends="hold", angle="linear")
         dt = (end - float(t)) / n
         steps = [inverse_transform_points(a, b[None, :2])[0] for a, b in zip(track[:-1], track[1:])]
         controls = np.array([body_velocity((d[0], d[1], b[2] - a[2]), dt)
