@@ -20,11 +20,13 @@ Value rules, the same for JSON, TOML and ``--set``:
   floats never ints (``2.0`` is not an int).
 * Floats are written with ``repr``, so they read back bit-identical: ``-0.0`` keeps its sign,
   ``1e-300`` and subnormals (``5e-324``) are exact. Infinities are ``inf``/``-inf`` in TOML
-  and ``Infinity``/``-Infinity`` in JSON (Python's json extension), NaN ``nan``/``NaN``
-  (a config holding NaN reads back as NaN, though NaN is not ``==`` itself).
+  and the texts ``"inf"``/``"-inf"`` in JSON (strict JSON has none; a float field reads
+  :data:`NONFINITE_TEXT`, and Python's ``Infinity`` too), NaN ``nan`` / ``"nan"`` (a config
+  holding NaN reads back as NaN, though NaN is not ``==`` itself).
 * Tuples are written as lists; ``tuple[float, float]`` needs exactly two values,
   ``tuple[int, ...]`` any number. Untyped containers (bare ``tuple``, ``dict``) keep what was
-  read, so in TOML a None inside them reads back as the string "none".
+  read, so in TOML a None inside them reads back as the string "none", and in JSON an
+  infinity or NaN inside them as its text.
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ from typing import Any, Literal, NamedTuple, Union
 import numpy as np
 
 from linegraph.errors import ConfigError
+from linegraph.jsonio import dumps
 from linegraph.limits import FieldRangeError
 
 try:
@@ -58,6 +61,8 @@ except ImportError:  # Python 3.10: JSON config files only
 
 #: how None is written in TOML (which has no null) and read for an Optional field
 NONE_TEXT = "none"
+#: the texts a float field also takes: strict JSON (what config.json is) has no infinity or NaN
+NONFINITE_TEXT = ("inf", "+inf", "-inf", "infinity", "+infinity", "-infinity", "nan")
 _MISSING = dataclasses.MISSING
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 _TOML_AT = re.compile(r"^(.*?)\s*\(at line (\d+), column (\d+)\)$")
@@ -235,8 +240,9 @@ def _toml_key(key: str) -> str:
 
 
 def dump_json(cfg) -> str:
-    """``cfg`` as JSON: field order, indent 2; floats by ``repr`` (json's own), so exact."""
-    return json.dumps(to_dict(cfg), indent=2) + "\n"
+    """``cfg`` as strict JSON: field order, indent 2; floats by ``repr`` (json's own), so exact;
+    an infinity or NaN as the text ``"inf"`` / ``"-inf"`` / ``"nan"``, which a float field reads."""
+    return dumps(to_dict(cfg), indent=2, nonfinite="text") + "\n"
 
 
 def dump_toml(cfg) -> str:
@@ -441,6 +447,8 @@ def _coerce_scalar(tp, value, ctx: _Ctx, path: tuple):
             return float(value)
         except OverflowError:  # an int beyond the float range
             pass
+    if tp is float and isinstance(value, str) and value.lower() in NONFINITE_TEXT:
+        return float(value)  # strict JSON has no infinity: config.json writes it as text
     if tp is str and isinstance(value, str):
         return str(value)
     if not isinstance(tp, type):

@@ -63,14 +63,16 @@ def test_bad_arguments_exit_nonzero_without_traceback(args, tmp_path):
     assert "error" in r.stderr.lower()
 
 
-def test_config_file_and_set_reproduce_a_run_exactly(tmp_path):
+@pytest.mark.parametrize("gap, written", [("2.5", 2.5), ("inf", "inf")])
+def test_config_file_and_set_reproduce_a_run_exactly(tmp_path, gap, written):
     """A run's config.json passed back with --config repeats it byte for byte; --set changes one
-    value and config.json records it."""
+    value and config.json records it. An infinite setting (max_gap = inf: any gap) is strict
+    JSON's text "inf" there, and reads back as the infinity."""
     a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
     common = ["--quiet", "--no-plot"]
-    assert main(["simulate", "--seed", "2", "--set", "backend.association.max_gap=2.5", "--out", str(a)] + common) == 0
+    assert main(["simulate", "--seed", "2", "--set", f"backend.association.max_gap={gap}", "--out", str(a)] + common) == 0
     saved = json.loads((a / "config.json").read_text())
-    assert saved["seed"] == 2 and saved["backend"]["association"]["max_gap"] == 2.5
+    assert saved["seed"] == 2 and saved["backend"]["association"]["max_gap"] == written
     assert main(["simulate", "--config", str(a / "config.json"), "--out", str(b)] + common) == 0
     assert (a / "trajectory.tum").read_bytes() == (b / "trajectory.tum").read_bytes()
     assert json.loads((b / "config.json").read_text()) == saved

@@ -193,16 +193,27 @@ leaves = st.builds(Leaf, x=floats, n=ints64, flag=st.booleans(), name=texts)
 mids = st.builds(Mid, leaf=leaves, pair=st.tuples(floats, floats), ints=st.lists(ints64, max_size=4).map(tuple),
                  maybe=st.none() | floats, maybe_s=st.none() | texts.filter(lambda s: s.lower() != "none"),
                  mode=st.sampled_from(["fast", "exact"]))
-plain = st.recursive(st.booleans() | ints64 | st.floats(allow_nan=False) | texts,
-                     lambda inner: st.lists(inner, max_size=3) | st.dictionaries(texts, inner, max_size=3),
-                     max_leaves=8)
-roots = st.builds(Root, mid=mids, opt_leaf=st.none() | leaves, table=st.dictionaries(texts, plain, max_size=3),
-                  lags=st.lists(floats, max_size=4).map(tuple), scale=floats, commented=ints64, helped=floats)
+
+def _plain(numbers):
+    return st.recursive(st.booleans() | ints64 | numbers | texts,
+                        lambda inner: st.lists(inner, max_size=3) | st.dictionaries(texts, inner, max_size=3),
+                        max_leaves=8)
+
+
+def _roots(plain):
+    return st.builds(Root, mid=mids, opt_leaf=st.none() | leaves, table=st.dictionaries(texts, plain, max_size=3),
+                     lags=st.lists(floats, max_size=4).map(tuple), scale=floats, commented=ints64, helped=floats)
+
+
+roots = _roots(_plain(st.floats(allow_nan=False)))
+#: for JSON: an untyped container keeps what it reads, so an infinity in one (strict JSON's
+#: text "inf") reads back as that text; typed float fields (every real config's) read the number
+json_roots = _roots(_plain(st.floats(allow_nan=False, allow_infinity=False)))
 SETTINGS = settings(max_examples=100, deadline=None)
 
 
 @SETTINGS
-@given(roots)
+@given(json_roots)
 def test_json_round_trip_is_exact(cfg):
     _assert_same(from_dict(Root, json.loads(dump_json(cfg))), cfg)
 
@@ -257,7 +268,14 @@ def test_floats_are_exact():
             back = from_dict(Leaf, read(text)).x
             assert back == x and math.copysign(1, back) == math.copysign(1, x), (x, text)
     assert math.isnan(from_dict(Leaf, tomllib.loads(dump_toml(Leaf(x=np.nan)))).x)
-    assert "NaN" in dump_json(Leaf(x=np.nan)) and "Infinity" in dump_json(Leaf(x=np.inf))
+    assert math.isnan(from_dict(Leaf, json.loads(dump_json(Leaf(x=np.nan)))).x)
+    # strict JSON: the texts, never Python's NaN / Infinity; those still read (an older config.json)
+    assert '"nan"' in dump_json(Leaf(x=np.nan)) and '"-inf"' in dump_json(Leaf(x=-np.inf))
+    assert from_dict(Leaf, json.loads('{"x": Infinity}')).x == np.inf
+    for text in ("inf", "-Infinity", "+inf", "NaN"):
+        assert not math.isfinite(from_dict(Leaf, {"x": text}).x)
+    with pytest.raises(ConfigError):
+        from_dict(Leaf, {"x": "infinite"})
 
 
 def test_to_dict_gives_plain_python_values():

@@ -12,7 +12,7 @@ PACKAGE = Path(linegraph.__file__).parent
 #: top-level modules and packages of linegraph, lowest first; a module may import its own
 #: entry and the ones before it. The frontend, for one, knows nothing of simulation,
 #: estimation or applications.
-LAYERS = ("<root>", "errors", "limits", "outdir", "geometry", "config", "commandline", "jsonio", "data", "plotting",
+LAYERS = ("<root>", "errors", "limits", "outdir", "jsonio", "geometry", "config", "commandline", "data", "plotting",
           "line_model", "robust", "stream", "recording", "factors", "frontend", "datasets", "bags", "vehicle", "sim", "backends",
           "mapping", "attention", "marina", "pipeline", "online", "jobs", "ros", "experiments", "bench", "studies", "cli")
 

@@ -155,7 +155,7 @@ def _write_files(out: Path, o: RunOutputs, plot: bool) -> None:
         metrics = {**metrics, "evaluation": evaluation_block(o)}
     write_json(out / "metrics.json", metrics)
     atomic_write_text(out / "map.json", dumps(map_document(est, o.score), indent=1))
-    write_json(out / "config.json", o.config)
+    write_json(out / "config.json", o.config, nonfinite="text")  # read back by --config: inf stays inf
     if o.recording.geodetic_origin is not None:
         write_geojson(out, o)
     if plot:
