@@ -122,8 +122,10 @@ def marina_main(argv: Sequence[str]) -> int:
     cfg = command_config(MarinaJobConfig, args)
     m = run_marina(cfg, out=args.out, plot=not args.no_plot, progress=not args.quiet).metrics
     keys = ["xy_error_mean", "xy_error_std", "xy_error_max", "xy_error_rmse", "dr_xy_error_mean",
-            "ratio_to_dr_mean", "runtime_s", "realtime_factor", "keyframes", "landmarks", "map_entropy"]
-    print(" ".join(f"{k}={m[k]:.3g}" for k in keys if k in m))
+            "ratio_to_dr_mean", "xy_error_window_fit_mean", "xy_error_window_fit_max", "runtime_s",
+            "realtime_factor", "keyframes", "landmarks", "map_entropy"]
+    fit = f"fit={m['fit'].replace(' ', '_')} " if "fit" in m else ""
+    print(fit + " ".join(f"{k}={m[k]:.3g}" for k in keys if k in m))
     print(f"results written to {args.out}")
     return 0
 

@@ -47,10 +47,16 @@ class Evaluation:
     only estimates inside the truth's span, and not inside a gap of it, are scored;
     with ``split_at`` the errors of the estimates before ``split_at`` s after the first one
     and from then on are reported apart as well (the marina's first half, which a parameter
-    choice may look at, and its second half, which none did)."""
+    choice may look at, and its second half, which none did). With ``whole_fit`` the fit of
+    record is over the whole scored trajectory, and the ``align_window`` fit is the drift view
+    beside it (:mod:`linegraph.pipeline.evaluate`)."""
 
     align_window: Optional[float] = None
     split_at: Optional[float] = None
+    #: the figure of record after a rigid fit over the whole scored trajectory, what
+    #: ``evo_ape --align`` computes (the marina); False: after the ``align_window`` fit (bags)
+    #: or none (a simulation shares the truth's frame)
+    whole_fit: bool = False
     #: an estimate between two truth samples further apart than this is not scored: the truth
     #: would be interpolated across a dropout (a GNSS fix lost under a pier), s
     max_truth_gap: float = 10.0

@@ -17,8 +17,9 @@ class MarinaConfig:
 
     nav: NavConfig = field(default_factory=NavConfig)
     scan: ScanConfig = field(default_factory=ScanConfig)
-    #: seconds at the start of the estimate used for the rigid fit onto DGPS (the error after
-    #: it is not hidden by any fit)
+    #: seconds at the start of the estimate of the drift view's rigid fit onto DGPS
+    #: (``xy_error_window_fit_*``: the error after it is not hidden by any fit); the figure of
+    #: record is after a fit over the whole log, as evo_ape --align makes it
     align_window: float = 300.0
     #: the errors from this many seconds after the first keyframe on are reported apart: the
     #: second half of the log, which no DGPS-looking choice may use (docs/MARINA.md, protocol)

@@ -3,8 +3,9 @@
 Stream: Control (10 Hz, MTi clock) + one calibrated compass Heading at every keyframe time
 from :mod:`~linegraph.marina.navigation`, one LineScan per 360-deg turn (its last ping) from
 :mod:`~linegraph.marina.scans`, starting at the first usable scan's first ping. Truth: DGPS in
-local east/north metres (position only: no heading), scored after a rigid fit over the first
-``align_window`` s of the estimate. The run's metrics carry the navigation calibration, the
+local east/north metres (position only: no heading), scored after a rigid fit over the whole
+trajectory (what ``evo_ape --align`` computes), with the fit over the first ``align_window`` s
+beside it as the drift view (``xy_error_window_fit_*``). The run's metrics carry the navigation calibration, the
 DGPS-free map entropy of the estimate
 (:func:`linegraph.marina.consistency.trajectory_map_entropy`, nats; 0.5-m and 0.25-m cells)
 and the map's quality (:func:`linegraph.mapping.quality.map_quality`: landmarks, near-duplicate
@@ -135,7 +136,9 @@ def marina_recording(data, cfg: MarinaConfig = MarinaConfig(), stream: Optional[
                 "map_entropy_025m": trajectory_map_entropy(stream, estimate, cell=0.25),
                 **map_quality(estimate.landmark_segments(), place_clouds(stream, estimate), estimate.landmark_fronts())}
 
+    # the figure of record is evo's: a fit over the whole log (docs/MARINA.md, "Results")
+    evaluation = Evaluation(cfg.align_window, cfg.split_at, whole_fit=True)
     return Recording("marina", stream.events, (0.0, 0.0, stream.psi0), dgps_truth(data.dgps),
-                     Evaluation(cfg.align_window, cfg.split_at), info=navigation_info(stream.nav), extra_metrics=map_metrics,
+                     evaluation, info=navigation_info(stream.nav), extra_metrics=map_metrics,
                      echoes=lambda estimate: place_clouds(stream, estimate), axis_labels=("east [m]", "north [m]"),
                      geodetic_origin=dgps_origin(data.dgps))

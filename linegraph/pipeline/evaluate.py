@@ -13,9 +13,12 @@ applied to the whole trajectory, so drift after the window shows in full; with `
 estimate and the truth share their frame (the simulator's) and no fit hides anything.
 Statistics (mean, STD, max, RMSE, final) are over the scored estimates, and with ``split_at``
 also over those before ``split_at`` s (``*_first_half``) and from it on (``*_second_half``).
-With a window, the same statistics after a fit over the whole scored trajectory are reported
-beside them (``*_full_fit``, what ``evo_ape --align`` computes): the shape of the trajectory
-without the rotation that a short first window's fit carries to the far end.
+With ``whole_fit`` the fit of record is over the whole scored trajectory instead (what
+``evo_ape --align`` computes), and the first-window fit, when there is a window, is reported
+beside it as the drift view (``*_window_fit_*``, with its halves); with a window and no
+``whole_fit`` the whole-trajectory fit is reported beside the window's (``*_full_fit_*``). So a
+key without ``window_fit`` / ``full_fit`` in its name is always of the fit of record
+(:attr:`Score.fit`), and each of those two names always means the same fit.
 """
 
 from __future__ import annotations
@@ -129,7 +132,9 @@ class Score:
     """A trajectory scored against its truth over the part the truth covers: all poses in the
     truth's frame (``aligned``), which of them are ``scored``, and for those the truth at the
     same times (``truth_at``), the XY error of each, its statistics, the fit ``R, t`` and how
-    many (first) scored estimates the fit used (0: no fit)."""
+    many (first) scored estimates the fit used (0: no fit; all of them for a whole fit).
+    ``fit`` names the fit of record (:data:`FIT_NONE`, :data:`FIT_WINDOW`, :data:`FIT_WHOLE`);
+    ``n_window`` is how many estimates the first-window fit beside it (the drift view) used."""
 
     aligned: np.ndarray
     truth_at: np.ndarray
@@ -139,6 +144,22 @@ class Score:
     t: np.ndarray
     n_fit: int
     scored: np.ndarray
+    fit: str = "none"
+    n_window: int = 0
+
+
+#: the fits of record a :class:`Score` can have
+FIT_NONE, FIT_WINDOW, FIT_WHOLE = "none", "window", "whole"
+
+
+def fit_entries(sc: Score, evaluation: Evaluation) -> dict[str, object]:
+    """metrics.json's names of the fit of record: ``fit`` ("whole trajectory", "first W s",
+    "none") and ``fit_window_s`` (W for a first-window fit, else None)."""
+    if sc.fit == FIT_WHOLE:
+        return {"fit": "whole trajectory", "fit_window_s": None}
+    if sc.fit == FIT_WINDOW:
+        return {"fit": f"first {evaluation.align_window:g} s", "fit_window_s": evaluation.align_window}
+    return {"fit": "none", "fit_window_s": None}
 
 
 def coverage_stats(times: np.ndarray, scored: np.ndarray, prefix: str) -> dict[str, float]:
@@ -165,28 +186,45 @@ def score(times: np.ndarray, poses: np.ndarray, truth: Truth, evaluation: Evalua
     ts, ps = times[scored], poses[scored]
     g = interpolate_poses(ts, truth.times, truth.poses, ends="raise", angle="circular")
     window = None
-    R, t = np.eye(2), np.zeros(2)
     if evaluation.align_window is not None:
-        window, R, t = fit_first_window(ts, ps, g, evaluation.align_window)
-    aligned = apply_rigid_2d(R, t, poses) if window is not None else poses
+        window, R_w, t_w = fit_first_window(ts, ps, g, evaluation.align_window)
+    if evaluation.whole_fit:
+        fit, mask = FIT_WHOLE, np.ones(len(ts), dtype=bool)
+        R, t = align_rigid_2d(ps, g)
+    elif window is not None:
+        fit, mask, R, t = FIT_WINDOW, window, R_w, t_w
+    else:
+        fit, mask, R, t = FIT_NONE, None, np.eye(2), np.zeros(2)
+    aligned = poses if mask is None else apply_rigid_2d(R, t, poses)
     err = np.hypot(aligned[scored, 0] - g[:, 0], aligned[scored, 1] - g[:, 1])
     stats = {**error_stats(err, prefix), **coverage_stats(times, scored, prefix)}
-    if window is not None:
-        stats.update(_full_fit_stats(aligned[scored], ps, g, window, prefix))
+    if mask is not None:
+        stats[f"{prefix}_align_rotation_sd_deg"] = fit_rotation_sd_deg(aligned[scored], g, mask)
+    if fit == FIT_WINDOW:
+        stats.update(_beside_stats(ps, g, np.ones(len(ts), dtype=bool), None, f"{prefix}_full_fit"))
+    elif fit == FIT_WHOLE and window is not None:
+        stats.update(_beside_stats(ps, g, window, ts, f"{prefix}_window_fit", evaluation.split_at))
     if evaluation.split_at is not None:
         stats.update(_split_stats(ts, err, evaluation.split_at, prefix))
-    return Score(aligned, g, err, stats, R, t, 0 if window is None else int(window.sum()), scored)
+    n_fit = 0 if mask is None else int(mask.sum())
+    n_window = int(window.sum()) if fit == FIT_WHOLE and window is not None else 0
+    return Score(aligned, g, err, stats, R, t, n_fit, scored, fit, n_window)
 
 
-def _full_fit_stats(aligned: np.ndarray, poses: np.ndarray, g: np.ndarray, window: np.ndarray,
-                    prefix: str) -> dict[str, float]:
-    """How well the window's fit pins the rotation, and the errors after a fit over the whole
-    scored trajectory, as ``evo_ape --align`` makes it: the trajectory's shape without the
-    heading error the first window's fit carries to the far end."""
-    stats = {f"{prefix}_align_rotation_sd_deg": fit_rotation_sd_deg(aligned, g, window)}
-    R_all, t_all = align_rigid_2d(poses, g)
-    whole = apply_rigid_2d(R_all, t_all, poses)
-    stats.update(error_stats(np.hypot(whole[:, 0] - g[:, 0], whole[:, 1] - g[:, 1]), f"{prefix}_full_fit"))
+def _beside_stats(poses: np.ndarray, g: np.ndarray, mask: np.ndarray, times: Optional[np.ndarray], prefix: str,
+                  split_at: Optional[float] = None) -> dict[str, float]:
+    """The statistics after the other fit, the one beside the fit of record: the rigid fit of
+    the scored ``poses`` onto ``g`` over ``mask`` (the whole trajectory, as ``evo_ape --align``
+    makes it: its shape without the heading error a short first window's fit carries to the
+    far end; or the first window: the drift view, and with ``split_at`` its halves, the first
+    of which no later truth has touched), with its rotation and how well its residuals pin it."""
+    R, t = align_rigid_2d(poses, g, mask)
+    fitted = apply_rigid_2d(R, t, poses)
+    err = np.hypot(fitted[:, 0] - g[:, 0], fitted[:, 1] - g[:, 1])
+    stats = {**error_stats(err, prefix), f"{prefix}_rotation_deg": float(np.degrees(np.arctan2(R[1, 0], R[0, 0]))),
+             f"{prefix}_rotation_sd_deg": fit_rotation_sd_deg(fitted, g, mask)}
+    if split_at is not None and times is not None:
+        stats.update(_split_stats(times, err, split_at, prefix))
     return stats
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from linegraph.backends import BackendConfig, BackendObserver, make_backend
 from linegraph.config import to_dict
 from linegraph.errors import CoverageWarning, DataError, one_line
-from linegraph.pipeline.evaluate import Score, coverage_stats, score, truth_covers
+from linegraph.pipeline.evaluate import Score, coverage_stats, fit_entries, score, truth_covers
 from linegraph.pipeline.loop import RunResult, run
 from linegraph.pipeline.outputs import RunOutputs, check_run_folder, write_outputs
 from linegraph.recording import Evaluation, Recording, Truth
@@ -98,6 +98,7 @@ def _score_against_truth(job: JobResult, recording: Recording, backend_name: str
     if job.score is None:
         return
     _warn_partial_coverage(job.score, truth, ev, recording.name)
+    job.metrics.update(fit_entries(job.score, ev))  # which fit every unsuffixed xy_error_* is after
     job.metrics.update(job.score.stats)
     job.metrics["align_window_s"] = ev.align_window
     job.metrics["align_rotation_deg"] = float(np.rad2deg(np.arctan2(job.score.R[1, 0], job.score.R[0, 0])))

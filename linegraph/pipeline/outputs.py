@@ -5,12 +5,14 @@ Files (``out/``):
 * ``trajectory.tum`` -- the estimate at every keyframe as the backend produced it, in its own
   frame (the map frame W, or the simulator's frame when the run is scored without a fit);
 * ``trajectory_aligned.tum`` -- the same keyframes in the truth's frame after the evaluation's
-  rigid fit (the marina: east/north m, fit over the first 300 s), when there is truth;
+  fit of record (the marina: east/north m, fit over the whole trajectory as ``evo_ape --align``
+  makes it; a bag: over the first 60 s), when there is truth;
 * ``ground_truth.tum`` -- the truth interpolated at the same time stamps (when there is truth);
   a position-only truth (the marina DGPS) is marked :data:`ORIENTATION_NOT_MEASURED` and its
   quaternions are placeholders;
 * ``metrics.json`` (with an ``evaluation`` block: truth, fit, pairs and the evo commands that
-  give the same ``xy_error_*``), ``map.json`` (landmarks with extents and covariances in W, and
+  give the same ``xy_error_*``, and for the marina the one that gives the drift view's
+  ``xy_error_window_fit_*``), ``map.json`` (landmarks with extents and covariances in W, and
   their endpoints placed with the fit as ``endpoints_aligned``), ``config.json`` (the settings
   that reproduce the run: pass it back with ``--config``);
 * ``trajectory.png`` (trajectories over the map) and ``error.png`` (XY error over time);
@@ -39,7 +41,7 @@ from linegraph.errors import DataError
 from linegraph.geometry import wrap_angle
 from linegraph.jsonio import dumps, write_json
 from linegraph.outdir import check_output_folder, output_folder
-from linegraph.pipeline.evaluate import Score
+from linegraph.pipeline.evaluate import FIT_WHOLE, FIT_WINDOW, Score
 from linegraph.pipeline.gis import MAP_GEOJSON, TRAJECTORY_GEOJSON, map_geojson, trajectory_geojson
 from linegraph.pipeline.loop import RunResult
 from linegraph.recording import Recording
@@ -180,14 +182,34 @@ def evo_commands(o: RunOutputs) -> dict[str, str]:
 
     The files share their time stamps, so evo's nearest-time association (``t_max_diff``
     0.01 s) pairs each keyframe with its own truth; z = 0, so evo's translation error is the
-    XY error. With a fit, ``--align --n_to_align K`` (Umeyama, no scale, over the first K
-    poses) is our rigid fit over the first ``align_window`` s, which holds those K keyframes.
+    XY error. A whole-trajectory fit is ``--align`` (Umeyama, no scale, over every pose); a
+    first-window fit is ``--align --n_to_align K`` (over the first K poses), our rigid fit over
+    the first ``align_window`` s, which holds those K keyframes.
     """
     ape = f"evo_ape tum {GROUND_TRUTH} {{}} --pose_relation trans_part"
     plain = ape.format(TRAJECTORY)
-    if o.score.n_fit:
+    if o.score.fit == FIT_WHOLE:
+        plain += " --align"
+    elif o.score.fit == FIT_WINDOW:
         plain += f" --align --n_to_align {o.score.n_fit}"
     return {TRAJECTORY: plain, TRAJECTORY_ALIGNED: ape.format(TRAJECTORY_ALIGNED)}
+
+
+def evo_window_command(o: RunOutputs) -> Optional[str]:
+    """The ``evo_ape`` command whose statistics are the drift view's ``xy_error_window_fit_*``
+    (a fit over the first ``align_window`` s beside a whole-trajectory fit of record), or None."""
+    if not o.score.n_window:
+        return None
+    return (f"evo_ape tum {GROUND_TRUTH} {TRAJECTORY} --pose_relation trans_part "
+            f"--align --n_to_align {o.score.n_window}")
+
+
+def _fit_phrase(o: RunOutputs) -> str:
+    """The fit of record in words, for headers and metrics.json."""
+    sc, ev = o.score, o.recording.evaluation
+    if sc.fit == FIT_WHOLE:
+        return f"over the whole trajectory ({sc.n_fit} keyframes, as evo_ape --align)"
+    return f"over the first {ev.align_window:g} s ({sc.n_fit} keyframes)"
 
 
 def _frames(o: RunOutputs) -> tuple[str, str]:
@@ -205,16 +227,17 @@ def trajectory_comments(o: RunOutputs, aligned: bool) -> list[str]:
     own, truth_frame = _frames(o)
     lines = [f"linegraph {o.backend_name} on {o.recording.name}: the estimate at every keyframe"]
     if aligned:
-        ev = o.recording.evaluation
         fit = (f"no fit (the rows of {TRAJECTORY})" if not o.score.n_fit else
-               f"after the rigid 2D fit onto {GROUND_TRUTH} over the first {ev.align_window:g} s "
-               f"({o.score.n_fit} keyframes; rotation {_rotation_deg(o.score):.6f} deg)")
+               f"after the rigid 2D fit onto {GROUND_TRUTH} {_fit_phrase(o)}; "
+               f"rotation {_rotation_deg(o.score):.6f} deg")
         lines.append(f"frame: {truth_frame}, {fit}")
     else:
         lines.append(f"frame: {own}, as the backend estimated it")
     lines.append("t: message time [s]; x, y [m]; z = 0; rotation about z by the estimated heading")
     if o.score is not None:
         lines.append(f"metrics.json xy_error_*: {evo_commands(o)[TRAJECTORY_ALIGNED if aligned else TRAJECTORY]}")
+        if not aligned and evo_window_command(o):
+            lines.append(f"metrics.json xy_error_window_fit_*: {evo_window_command(o)}")
     return lines
 
 
@@ -232,9 +255,10 @@ def evaluation_block(o: RunOutputs) -> dict[str, Any]:
     truth, window, sc = o.recording.truth, o.recording.evaluation.align_window, o.score
     alignment = ("none: the estimate and the truth share a frame" if not sc.n_fit else
                  f"rigid 2D fit (rotation and translation, no scale; least squares) of the estimate onto the "
-                 f"truth over the estimate's first {window:g} s ({sc.n_fit} keyframes), applied to every keyframe")
-    return {"truth": truth.label, "truth_heading_measured": bool(truth.heading_known),
-            "alignment": alignment, "align_window_s": window, "align_pairs": sc.n_fit,
+                 f"truth {_fit_phrase(o)}, applied to every keyframe")
+    block = {"truth": truth.label, "truth_heading_measured": bool(truth.heading_known),
+             "fit": {FIT_WHOLE: "whole trajectory", FIT_WINDOW: "first window"}.get(sc.fit, "none"),
+             "alignment": alignment, "align_window_s": window, "align_pairs": sc.n_fit,
             "pairs": len(sc.errors), "coverage": float(sc.scored.mean()),
             "unscored": "keyframes outside the truth's span or inside a gap of it longer than "
                         f"{o.recording.evaluation.max_truth_gap:g} s; {GROUND_TRUTH} has no row for them",
@@ -244,6 +268,11 @@ def evaluation_block(o: RunOutputs) -> dict[str, Any]:
             "evo_ape": evo_commands(o),
             "evo_stats": "evo's rmse, mean, std, max = xy_error_rmse, _mean, _std, _max",
             "not_in_files": "online_xy_error_* (online poses) and dr_xy_error_* (dead-reckoning baseline)"}
+    if sc.n_window:
+        block["drift_view"] = (f"xy_error_window_fit_*: the same keyframes after a rigid fit over the first "
+                               f"{window:g} s only ({sc.n_window} keyframes), so drift after it shows in full")
+        block["evo_ape_window_fit"] = evo_window_command(o)
+    return block
 
 
 def _rotation_deg(sc: Score) -> float:
@@ -269,5 +298,7 @@ def write_figures(out: Path, o: RunOutputs) -> None:
     errors = {name: (est.times[o.score.scored], o.score.errors)}
     if o.baseline_score is not None:
         errors["dr"] = (o.baseline.estimate.times[o.baseline_score.scored], o.baseline_score.errors)
-    error_figure(out / "error.png", errors, float(est.times[0]), rec.evaluation.align_window,
+    # the shaded window is the fit of record's; a whole-trajectory fit has none
+    window = rec.evaluation.align_window if o.score.fit == FIT_WINDOW else None
+    error_figure(out / "error.png", errors, float(est.times[0]), window,
                  f"{rec.name}: XY error against {truth.label}")
