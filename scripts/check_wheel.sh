@@ -12,8 +12,9 @@ start=$SECONDS
 tmp="$(mktemp -d "${TMPDIR:-/tmp}/linegraph-wheel.XXXXXX")"
 trap 'rm -rf "$tmp"' EXIT
 
-# The checked run: xy_error_mean of `linegraph marina --backend isam2` (docs/MARINA.md).
-EXPECT_XY=1.88
+# The checked run: xy_error_mean of `linegraph marina --backend isam2` (docs/MARINA.md), the
+# figure of record after a rigid fit over the whole log (metrics.json "fit": "whole trajectory").
+EXPECT_XY=1.48
 TOL_XY=0.03
 
 fail() {  # fail LOG MESSAGE: show the end of LOG (if any), then the one verdict line
@@ -87,8 +88,9 @@ out="$tmp/marina"
 for f in trajectory.tum trajectory_aligned.tum ground_truth.tum metrics.json; do
     [ -s "$out/$f" ] || fail "$tmp/run.log" "linegraph marina wrote no $f"
 done
-xy="$("$vpy" -c 'import json, sys; print(json.load(open(sys.argv[1]))["xy_error_mean"])' "$out/metrics.json")" \
-    || fail "" "no xy_error_mean in metrics.json"
+xy="$("$vpy" -c 'import json, sys; m = json.load(open(sys.argv[1])); assert m["fit"] == "whole trajectory", m["fit"]
+print(m["xy_error_mean"])' "$out/metrics.json")" \
+    || fail "" "no xy_error_mean after the whole-trajectory fit in metrics.json"
 "$vpy" -c 'import sys; x, e, t = map(float, sys.argv[1:]); sys.exit(abs(x - e) > t)' "$xy" "$EXPECT_XY" "$TOL_XY" \
     || fail "" "xy_error_mean $xy m is not within $TOL_XY m of $EXPECT_XY m"
 size="$(du -k "$wheel" | cut -f1)"

@@ -444,6 +444,29 @@ def test_score_full_fit_removes_the_rotation_a_short_window_leaves():
     assert "xy_error_full_fit_mean" not in score(t, est, Truth(t, truth), Evaluation()).stats
 
 
+def test_score_whole_fit_is_the_record_and_the_window_fit_the_drift_view():
+    from linegraph.pipeline.evaluate import FIT_WHOLE, score
+    from linegraph.recording import Evaluation, Truth
+
+    t = np.arange(50.0)
+    truth = np.column_stack([t, np.zeros(50), np.zeros(50)])  # 1 m/s along x
+    a = np.deg2rad(2.0)
+    est = truth.copy()
+    est[:, 0], est[:, 1] = np.cos(a) * t, np.sin(a) * t      # the same path, turned 2 deg
+    est[:3, 1] += [-0.1, 0.0, 0.1]                             # noise that turns the short window
+    sc = score(t, est, Truth(t, truth), Evaluation(align_window=2.0, split_at=25.0, whole_fit=True))
+    assert sc.fit == FIT_WHOLE and sc.n_fit == 50 and sc.n_window == 3
+    assert sc.stats["xy_error_max"] < 0.15                     # the record: a fit over everything finds the turn
+    assert sc.stats["xy_error_window_fit_max"] > 1.0           # the drift view: the window's fit misses it
+    assert sc.stats["xy_error_window_fit_second_half_max"] > 1.0
+    assert np.degrees(np.arctan2(sc.R[1, 0], sc.R[0, 0])) == pytest.approx(-2.0, abs=0.1)
+    assert not any("full_fit" in k for k in sc.stats)          # full_fit only ever beside a window fit
+    # the record equals the window-free whole fit: the window changes only what is beside it
+    alone = score(t, est, Truth(t, truth), Evaluation(whole_fit=True)).stats
+    assert alone["xy_error_mean"] == sc.stats["xy_error_mean"]
+    assert not any("window_fit" in k for k in alone)
+
+
 def test_fit_rotation_sd_is_residual_over_spread():
     from linegraph.pipeline.evaluate import fit_rotation_sd_deg
 

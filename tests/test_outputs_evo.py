@@ -36,12 +36,12 @@ def stats(err):
     return {"mean": err.mean(), "std": err.std(), "max": err.max(), "rmse": np.sqrt(np.mean(err ** 2))}
 
 
-def assert_reproduces(metrics, est, ref):
-    """evo's trans_part APE over time-matched rows (z = 0) against metrics.json's xy_error_*."""
+def assert_reproduces(metrics, est, ref, prefix="xy_error"):
+    """evo's trans_part APE over time-matched rows (z = 0) against metrics.json's ``prefix_*``."""
     assert np.array_equal(est[:, 0], ref[:, 0])  # the same stamps: evo pairs row i with row i
     err = np.linalg.norm(est[:, 1:4] - ref[:, 1:4], axis=1)
     for k, v in stats(err).items():
-        assert v == pytest.approx(metrics[f"xy_error_{k}"], abs=1e-6), k
+        assert v == pytest.approx(metrics[f"{prefix}_{k}"], abs=1e-6), k
 
 
 def fit_first(est, ref, n):
@@ -104,21 +104,56 @@ def test_marina_folder_reproduces_metrics_from_either_trajectory(marina_folder):
     assert {k: v for k, v in m.items() if k != "evaluation"} == job_metrics
     files = check_headers(out, m)
     ev = m["evaluation"]
-    assert ev["truth"] == "DGPS" and ev["align_window_s"] == 300.0
-    n = ev["align_pairs"]
-    assert 2 <= n < m["keyframes"]  # the fit uses only the first 300 s, so drift after it shows
+    assert ev["truth"] == "DGPS" and ev["align_window_s"] == 300.0 and ev["fit"] == "whole trajectory"
+    assert ev["align_pairs"] == ev["pairs"] == m["keyframes"]  # the fit of record uses every keyframe
     (_, est), (_, aligned), (_, gt) = files["trajectory.tum"], files["trajectory_aligned.tum"], files["ground_truth.tum"]
     assert_reproduces(m, aligned, gt)
     # the unaligned estimate is in W, not the DGPS frame: it gives metrics.json's errors only
-    # after evo's fit over the first n poses
+    # after evo's fit over every pose
     raw = stats(np.linalg.norm(est[:, 1:4] - gt[:, 1:4], axis=1))
     assert abs(raw["mean"] - m["xy_error_mean"]) > 0.1
-    cmd = evo_command(parse_tum(out / "trajectory.tum")[0])
-    assert re.fullmatch(r"evo_ape tum ground_truth.tum trajectory.tum --pose_relation trans_part "
-                        r"--align --n_to_align (\d+)", cmd).group(1) == str(n)
-    assert_reproduces(m, fit_first(est, gt, n), gt)
+    comments = parse_tum(out / "trajectory.tum")[0]
+    assert evo_command(comments) == ("evo_ape tum ground_truth.tum trajectory.tum --pose_relation trans_part "
+                                     "--align")
+    assert_reproduces(m, fit_first(est, gt, len(est)), gt)
+    # the drift view: evo's fit over the first n poses, the keyframes of the first 300 s
+    (window,) = [c for c in comments if c.startswith("# metrics.json xy_error_window_fit_*: ")]
+    assert window.split(": ", 1)[1] == ev["evo_ape_window_fit"]
+    n = int(re.fullmatch(r"evo_ape tum ground_truth.tum trajectory.tum --pose_relation trans_part "
+                         r"--align --n_to_align (\d+)", ev["evo_ape_window_fit"]).group(1))
+    assert 2 <= n < m["keyframes"]  # the window's fit uses only the first 300 s, so drift after it shows
+    assert_reproduces(m, fit_first(est, gt, n), gt, prefix="xy_error_window_fit")
     t0 = est[0, 0]
     assert est[n - 1, 0] - t0 <= 300.0 < est[n, 0] - t0
+
+
+def kabsch_2d(src, dst):
+    """The least-squares rotation and translation (no scale) of src (N, 2) onto dst (N, 2),
+    written afresh from the cross-covariance's SVD (Umeyama 1991 without scale)."""
+    ms, md = src.mean(0), dst.mean(0)
+    U, _, Vt = np.linalg.svd((dst - md).T @ (src - ms))
+    R = U @ np.diag([1.0, np.linalg.det(U @ Vt)]) @ Vt
+    return R, md - R @ ms
+
+
+def test_marina_metrics_name_the_whole_fit_and_match_an_independent_one(marina_folder):
+    out, _ = marina_folder
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["fit"] == "whole trajectory" and m["fit_window_s"] is None and m["align_window_s"] == 300.0
+    assert not any("full_fit" in k for k in m)  # the whole fit is the record, not a figure beside it
+    _, est = parse_tum(out / "trajectory.tum")
+    _, gt = parse_tum(out / "ground_truth.tum")
+    pairs = np.isin(est[:, 0], gt[:, 0])
+    p, g = est[pairs, 1:3], gt[:, 1:3]
+    assert np.array_equal(est[pairs, 0], gt[:, 0]) and len(g) == m["xy_error_scored"]
+    R, t = kabsch_2d(p, g)
+    err = np.linalg.norm(p @ R.T + t - g, axis=1)
+    for k, v in stats(err).items():
+        assert abs(v - m[f"xy_error_{k}"]) < 1e-9, k
+    assert abs(err[-1] - m["xy_error_final"]) < 1e-9
+    assert np.degrees(np.arctan2(R[1, 0], R[0, 0])) == pytest.approx(m["align_rotation_deg"], abs=1e-6)
+    # the drift view beside it is a different fit, and says so
+    assert abs(m["xy_error_window_fit_mean"] - m["xy_error_mean"]) > 1e-3
 
 
 def test_marina_truth_writes_no_unmarked_orientation(marina_folder):

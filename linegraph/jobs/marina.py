@@ -2,7 +2,9 @@
 
 Outputs as every run folder (:mod:`linegraph.pipeline.outputs`): ``trajectory.tum`` (keyframe
 poses, log time s, in the estimate's frame W), ``trajectory_aligned.tum`` (the same, x east /
-y north m after the first-300-s rigid fit), ``ground_truth.tum`` (DGPS at the same times,
+y north m after the rigid fit over the whole trajectory, the figure of record's, as
+``evo_ape --align`` makes it; the first-300-s fit is the drift view in metrics.json's
+``xy_error_window_fit_*``), ``ground_truth.tum`` (DGPS at the same times,
 position only: its quaternions are marked placeholders), ``metrics.json`` (with the DGPS-free
 map entropy and the evo commands that repeat its errors), ``map.json``,
 ``config.json`` (pass it back with ``--config`` to repeat the run exactly), ``trajectory.png``,

@@ -150,10 +150,16 @@ def run_candidate(data, base: MarinaJobConfig, min_length: float, sigma: Optiona
         # keyframe-to-keyframe path length: a trajectory shrunk to sharpen the map would show here
         "path_length_m": float(np.hypot(*np.diff(np.asarray(est.poses)[:, :2], axis=0).T).sum()),
         "wall_s": time.perf_counter() - t0,
-        "dgps": {"xy_error_mean": m["xy_error_mean"], "xy_error_max": m["xy_error_max"],
-                 "dr_xy_error_mean": m["dr_xy_error_mean"],
+        # the figure of record (a fit over the whole log, m["fit"]) and the 300-s fit's drift view
+        "dgps": {"fit": m["fit"], "xy_error_mean": m["xy_error_mean"], "xy_error_max": m["xy_error_max"],
+                 "window_fit_mean": m["xy_error_window_fit_mean"], "dr_xy_error_mean": m["dr_xy_error_mean"],
                  "ratio_to_dr_mean": m["xy_error_mean"] / m["dr_xy_error_mean"]},
     }
+
+
+def _maybe(x) -> str:
+    """A table cell: two decimals, or '-' for a figure a row does not have."""
+    return "-" if x is None else f"{x:.2f}"
 
 
 def select(rows: list[dict]) -> dict:
@@ -204,8 +210,8 @@ def _rank(values) -> np.ndarray:
 def _table(rows: list[dict], chosen: str) -> str:
     head = ("| candidate | min_length [m] | scale sigma | H 0.5 m [nats] | H 0.25 m [nats] | landmarks (created) "
             "| line factors | NIS median / mean / >9.21 | scale | path [m] | check: H phase-mean / 1st half / 2nd half "
-            "| DGPS mean [m] | DGPS max [m] | mean / DR |")
-    lines = [head, "|" + "---|" * 14]
+            "| DGPS mean [m] | DGPS max [m] | mean / DR | DGPS mean, 300-s fit [m] |")
+    lines = [head, "|" + "---|" * 15]
     for r in sorted(rows, key=lambda r: r["map_entropy"]):
         d = r["dgps"]
         mark = " **selected**" if r["name"] == chosen else ""
@@ -219,7 +225,8 @@ def _table(rows: list[dict], chosen: str) -> str:
                      f"{r['nis_median']:.2f} / {r['nis_mean']:.2f} / {100 * r['nis_beyond_99']:.1f} % | {sc} | "
                      f"{r['path_length_m']:.1f} | "
                      f"{chk} | "
-                     f"{d['xy_error_mean']:.2f} | {d['xy_error_max']:.2f} | {d['ratio_to_dr_mean']:.3f} |")
+                     f"{d['xy_error_mean']:.2f} | {d['xy_error_max']:.2f} | {d['ratio_to_dr_mean']:.3f} | "
+                     f"{_maybe(d.get('window_fit_mean'))} |")
     return "\n".join(lines)
 
 
@@ -298,7 +305,9 @@ def selection_markdown(report: dict, out) -> str:
     tol = 3 * noise["0.5"]["spread"]
     md = [f"# Marina model selection by map entropy (`python -m linegraph.studies.marina_select --out {out}`)", "",
           f"Defaults at the time of the run: min_length {L0:g} m, odometry_scale_sigma {s0}. "
-          "Selected = minimum map entropy on 0.5-m cells (chosen before the DGPS columns are read).", "",
+          "Selected = minimum map entropy on 0.5-m cells (chosen before the DGPS columns are read). "
+          "DGPS mean / max / ratio: after a rigid fit over the whole log (evo_ape --align); the last "
+          "column after a fit over the first 300 s only (the drift view).", "",
           _table(report["candidates"], chosen["name"]), "",
           f"Selected: **min_length {chosen['min_length']:g} m, odometry_scale_sigma "
           f"{chosen['odometry_scale_sigma']}**.",
