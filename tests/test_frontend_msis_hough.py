@@ -147,3 +147,47 @@ def test_ping_labels_are_checked():
         extract_lines(*_polar(q), method="split_merge", pings=pings)
     with pytest.raises(ConfigError):
         MsisHoughParams(min_pings=-1)
+
+
+def test_a_streak_spans_no_bearing_and_a_wall_does():
+    # the streak's 90 echoes were measured at one head angle; the wall's over 70 deg of them
+    q, pings = _pinged_wall_and_streak(np.random.default_rng(3))
+    kw = dict(method="msis_hough", xy=q, min_points=40, min_votes=40, min_length=6.0)
+    measured = np.arctan2(q[:, 1], q[:, 0])
+    walls = extract_lines(*_polar(q), ping_bearings=measured, min_bearing_span_deg=3.0, **kw)
+    assert len(walls) == 1 and walls[0].rho == pytest.approx(20.25, abs=0.3) and abs(walls[0].theta) < 0.02
+    # without ping_bearings the points' own bearings are used: the same here (no compensation)
+    assert len(extract_lines(*_polar(q), min_bearing_span_deg=3.0, **kw)) == 1
+    # a compensated streak no longer points at the origin: its points' bearings spread over
+    # several degrees, but the bearing it was measured at is still one
+    shifted = q.copy()
+    streak = pings == 999
+    # 3 m across its beam (a vehicle's travel over part of a turn): 4 deg of bearing from V
+    shifted[streak] += 3.0 * np.array([-np.sin(np.deg2rad(130.0)), np.cos(np.deg2rad(130.0))])
+    kw["xy"] = shifted
+    by_points = extract_lines(*_polar(shifted), min_bearing_span_deg=3.0, **kw)
+    by_ping = extract_lines(*_polar(shifted), ping_bearings=measured, min_bearing_span_deg=3.0, **kw)
+    assert len(by_points) == 2 and len(by_ping) == 1
+
+
+def test_bearing_span_is_the_smallest_arc():
+    from linegraph.frontend.msis_hough import bearing_span
+
+    assert bearing_span(np.array([0.3])) == 0.0
+    assert bearing_span(np.deg2rad([179.0, -179.0, 180.0])) == pytest.approx(np.deg2rad(2.0))
+    assert bearing_span(np.deg2rad([0.0, 90.0, 10.0])) == pytest.approx(np.deg2rad(90.0))
+
+
+def test_ping_bearings_are_checked():
+    q, _ = _pinged_wall_and_streak(np.random.default_rng(3))
+    b = np.arctan2(q[:, 1], q[:, 0])
+    with pytest.raises(DataError, match="one bearing per point"):
+        extract_lines(*_polar(q), method="msis_hough", xy=q, ping_bearings=b[:-1])
+    bad = b.copy()
+    bad[0] = np.nan
+    with pytest.raises(DataError, match="finite"):
+        extract_lines(*_polar(q), method="msis_hough", xy=q, ping_bearings=bad)
+    with pytest.raises(ConfigError, match="msis_hough"):
+        extract_lines(*_polar(q), method="split_merge", ping_bearings=b)
+    with pytest.raises(ConfigError):
+        MsisHoughParams(min_bearing_span_deg=-1.0)

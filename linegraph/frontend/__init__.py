@@ -156,7 +156,19 @@ def _ping_labels(pings, ranges, max_range: float) -> np.ndarray:
     return p[r <= max_range].astype(np.int64)
 
 
-def _run(method: str, bearings, ranges, intensities, xy, params: dict, pings=None):
+def _ping_bearings(ping_bearings, ranges, max_range: float) -> np.ndarray:
+    """``ping_bearings`` as a flat float array of the points kept within ``max_range``,
+    checked: one finite bearing (rad) per point."""
+    r = _flat("ranges", ranges)
+    b = _flat("ping_bearings", ping_bearings)
+    if b.shape != r.shape:
+        raise DataError(f"extract_lines: ping_bearings must have one bearing per point ({b.size} vs {r.size})")
+    if not np.all(np.isfinite(b)):
+        raise DataError("extract_lines: ping_bearings must be finite (the bearing each echo was measured at, rad)")
+    return b[r <= max_range].astype(float)
+
+
+def _run(method: str, bearings, ranges, intensities, xy, params: dict, pings=None, ping_bearings=None):
     """Build the method's parameters, check the input against them, build the points and
     call the method."""
     from linegraph.frontend.fitting import LineParams, make_points
@@ -171,16 +183,18 @@ def _run(method: str, bearings, ranges, intensities, xy, params: dict, pings=Non
         b, r, w, xy = _validate(bearings, ranges, None, xy, cfg.max_range, "drop")
         if len(r) < 2:
             return []
-        labels = None
-        if pings is not None:
-            labels = _ping_labels(pings, ranges, cfg.max_range)
+        labels = None if pings is None else _ping_labels(pings, ranges, cfg.max_range)
+        measured = None if ping_bearings is None else _ping_bearings(ping_bearings, ranges, cfg.max_range)
+        if labels is not None or measured is not None:
             # sorted here as make_points would sort, so the labels stay with their points
             order = np.argsort(b, kind="stable")
-            b, r, labels = b[order], r[order], labels[order]
+            b, r = b[order], r[order]
+            labels = None if labels is None else labels[order]
+            measured = None if measured is None else measured[order]
             xy = None if xy is None else xy[order]
-        return msis_hough(make_points(b, r, None, xy), cfg, labels)
-    if pings is not None:
-        raise ConfigError(f"extract_lines: pings are for method='msis_hough', not {method!r}")
+        return msis_hough(make_points(b, r, None, xy), cfg, labels, measured)
+    if pings is not None or ping_bearings is not None:
+        raise ConfigError(f"extract_lines: pings and ping_bearings are for method='msis_hough', not {method!r}")
     line_params = LineParams(**{k: params.pop(k) for k in list(params) if k in _SHARED})
     b, r, w, xy = _validate(bearings, ranges, intensities, xy, line_params.max_range, "refuse")
     if len(r) < 2:
@@ -195,7 +209,7 @@ def _run(method: str, bearings, ranges, intensities, xy, params: dict, pings=Non
 
 
 def extract_lines(bearings, ranges, intensities=None, method: str = "split_merge", *, xy=None, pings=None,
-                  **params) -> list["ExtractedLine"]:
+                  ping_bearings=None, **params) -> list["ExtractedLine"]:
     """Line segments from sonar returns given as flat polar arrays (head frame).
 
     ``bearings`` (rad, CCW from the boresight) and ``ranges`` (m) have one entry per point,
@@ -220,7 +234,9 @@ def extract_lines(bearings, ranges, intensities=None, method: str = "split_merge
     (its own ``min_points``, ``min_length``, ``max_gap``, covariance floors...; defaults of the
     marina log's 50-m Miniking), no intensities; ``pings`` (optional, ``(N,)`` integer labels)
     says which ping each echo came from, so that a line's ``n_beams`` counts pings and
-    ``min_pings`` can require several (motion-compensated echoes no longer share a bearing).
+    ``min_pings`` can require several (motion-compensated echoes no longer share a bearing);
+    ``ping_bearings`` (optional, ``(N,)`` rad) the bearing each echo was measured at, for
+    ``min_bearing_span_deg`` (a streak's echoes share one; without it the points' bearings).
 
     ``max_range`` bounds the data: the multibeam methods refuse returns beyond
     ``LineParams.max_range`` (100 m by default; pass the sensor's), ``"msis_hough"`` leaves out
@@ -240,7 +256,7 @@ def extract_lines(bearings, ranges, intensities=None, method: str = "split_merge
     if method not in METHODS:
         raise ConfigError(f"extract_lines: unknown method {method!r}; use one of {METHODS}")
     try:
-        return _run(method, bearings, ranges, intensities, xy, dict(params), pings)
+        return _run(method, bearings, ranges, intensities, xy, dict(params), pings, ping_bearings)
     except TypeError as exc:  # an unknown keyword: say which method rejected it
         if "unexpected keyword" in str(exc):
             raise ConfigError(f"{method}: {exc}") from None

@@ -73,6 +73,13 @@ class MsisHoughParams:
     #: removes such pieces at equal iSAM2 map entropy, but the filters' maps get less sharp
     #: (docs/MARINA.md, "Where the duplicates come from"), so 0
     min_pings: int = 0
+    #: degrees of bearing a kept segment's echoes must span, measured at their pings (the
+    #: caller's ``ping_bearings``, else the points' own bearings); 0: any. A streak is one
+    #: ping's echo along its beam, so its echoes share one bearing, while a wall's lie on a
+    #: line across bearings; the test generalises ``min_pings`` by geometry (pings far apart
+    #: count by the angle between them). Sensor-specific, so 0 here: the marina sets it in
+    #: multiples of its 3-deg horizontal beam (linegraph.marina.scans.ScanConfig)
+    min_bearing_span_deg: float = 0.0
 
     def __post_init__(self) -> None:
         metres = positive(MAX_RANGE, "m", "within the sonar's range: linegraph.limits.MAX_RANGE")
@@ -87,6 +94,7 @@ class MsisHoughParams:
             "cov_inflation": positive(1e6, "", "a factor on the fit's covariance"),
             "sigma_rho_min": non_negative(MAX_RANGE, "m", "a floor within the sonar's range"),
             "sigma_theta_min_deg": non_negative(180.0, "deg", "beyond half a turn an angle says nothing"),
+            "min_bearing_span_deg": Range(0.0, 360.0, "deg", "a span of bearings within one turn", hi_open=True),
         })
         cells = len(_thetas(self)) * _n_rho(self)
         if cells > MAX_ACCUMULATOR_CELLS:
@@ -144,6 +152,16 @@ def floored_tls_covariance(p: np.ndarray, rho: float, theta: float, c: np.ndarra
     return np.array([[vperp + ct * ct * vth, ct * vth], [ct * vth, vth]])
 
 
+def bearing_span(bearings: np.ndarray) -> float:
+    """The smallest arc (rad) that holds every bearing: ``2 pi - max gap`` between consecutive
+    bearings taken on the circle (0 for one bearing, so a wrap at +-pi costs nothing)."""
+    a = np.sort(np.mod(np.asarray(bearings, dtype=float), 2 * np.pi))
+    if a.size < 2:
+        return 0.0
+    gaps = np.diff(np.append(a, a[0] + 2 * np.pi))
+    return float(2 * np.pi - gaps.max())
+
+
 def _votes(pts: np.ndarray, params: MsisHoughParams):
     """``(flat, acc, thetas, n_rho)``: each point's cell index per theta (rows are points) and
     the vote count of every cell ``theta_index * n_rho + rho_index``."""
@@ -176,17 +194,22 @@ def _segment_line(p: np.ndarray, beams: np.ndarray, params: MsisHoughParams) -> 
 
 
 def msis_hough(points: Points, params: MsisHoughParams = MsisHoughParams(),
-               pings: np.ndarray | None = None) -> list[ExtractedLine]:
+               pings: np.ndarray | None = None, ping_bearings: np.ndarray | None = None) -> list[ExtractedLine]:
     """Wall lines of one MSIS turn (module docstring), in the order found (strongest first).
 
     ``points``: built and validated by ``extract_lines``; unweighted (every echo counts the
     same). Points beyond ``max_range`` are dropped first. ``pings`` (P,): each point's ping
     label, in ``points``' order; a segment's ``n_beams`` then counts its pings, and one of
-    fewer than ``min_pings`` is not kept.
+    fewer than ``min_pings`` is not kept. ``ping_bearings`` (P,, rad): the bearing each echo
+    was measured at (its ping's head angle), in ``points``' order; without it the points' own
+    bearings. A segment whose echoes span less than ``min_bearing_span_deg`` of it
+    (:func:`bearing_span`) is a streak and is not kept.
     """
     keep = points.range <= params.max_range
     pts = np.column_stack([points.x, points.y])[keep]
     beam = (points.beam if pings is None else np.asarray(pings))[keep]
+    measured = (points.bearing if ping_bearings is None else np.asarray(ping_bearings, dtype=float))[keep]
+    min_span = float(np.deg2rad(params.min_bearing_span_deg))
     if len(pts) < params.min_points:
         return []
     flat, acc, thetas, n_rho = _votes(pts, params)
@@ -222,6 +245,6 @@ def msis_hough(points: Points, params: MsisHoughParams = MsisHoughParams(),
             if len(run) < params.min_points or s[run[-1]] - s[run[0]] < max(params.min_length, 1e-6):
                 continue
             line = _segment_line(pts[run], beam[run], params)
-            if line.n_beams >= params.min_pings:
+            if line.n_beams >= params.min_pings and (min_span == 0 or bearing_span(measured[run]) >= min_span):
                 out.append(line)
     return out

@@ -67,13 +67,15 @@ def head_to_vehicle(head_angle: np.ndarray, r: np.ndarray, cfg: ScanConfig) -> n
 
 
 def scan_lines(points: np.ndarray, params: MsisHoughParams = MsisHoughParams(),
-               pings: np.ndarray | None = None) -> tuple[LineObservation, ...]:
+               pings: np.ndarray | None = None, ping_bearings: np.ndarray | None = None) -> tuple[LineObservation, ...]:
     """Wall lines of one compensated scan ``points`` (P, 2) in V, as observations for a
     :class:`LineScan` (the frontend's ``msis_hough``; module docstring). ``pings`` (P,): the
-    ping number of each point (for ``params.min_pings``)."""
+    ping number of each point (for ``params.min_pings``); ``ping_bearings`` (P,): the V
+    bearing each echo was measured at, before compensation (for ``params.min_bearing_span_deg``)."""
     bearings = np.arctan2(points[:, 1], points[:, 0])
     ranges = np.hypot(points[:, 0], points[:, 1])
-    lines = extract_lines(bearings, ranges, method="msis_hough", xy=points, pings=pings, **asdict(params))
+    lines = extract_lines(bearings, ranges, method="msis_hough", xy=points, pings=pings,
+                          ping_bearings=ping_bearings, **asdict(params))
     return tuple(LineObservation.from_segment(ln.segment, ln.cov) for ln in lines)
 
 
@@ -107,7 +109,8 @@ def scan_events(scans, point_t: np.ndarray, track_t: np.ndarray, track: np.ndarr
             ref = interpolate_poses(np.array([t_ref]), track_t, track, ends="hold", angle="circular")[0]
             qc = compensate(q, poses, ref)
             clouds[(i, k) if cfg.sectors_per_turn > 1 else i] = qc
-            events.append(LineScan(t_ref, scan_lines(qc, cfg.lines, j[sel])))
+            measured = cfg.sense * theta[sl][sel] + np.deg2rad(cfg.zero_deg)
+            events.append(LineScan(t_ref, scan_lines(qc, cfg.lines, j[sel], measured)))
     events = confirm_lines(events, track_t, track, cfg.confirm_gate)
     return events, clouds
 
