@@ -37,10 +37,11 @@ def test_mapped_face_finds_the_face_a_line_lies_on():
     assert mapped_face(tilted, FRONT, np.zeros((0, 2, 2)), np.zeros(0), (10.0, 3.0)) is None
 
 
-def _run(walls, absorb, backend):
+def _run(walls, absorb, backend, absorb_as="drop"):
     """30 s of :func:`tests.test_merging.drive_past` with a gate so tight (alpha = 1e-4) that
     almost every sighting fails it."""
-    return drive_past(walls, BackendConfig(association=AssociationConfig(alpha=1e-4, absorb=absorb)), backend, 30)
+    config = BackendConfig(association=AssociationConfig(alpha=1e-4, absorb=absorb, absorb_as=absorb_as))
+    return drive_past(walls, config, backend, 30)
 
 
 @pytest.mark.parametrize("backend", ["isam2", "ekf"])
@@ -57,8 +58,29 @@ def test_absorb_keeps_one_landmark_per_face_and_the_wall_behind(backend):
     assert len(est.landmarks) <= 4 and be.n_absorbed > 20
 
 
+@pytest.mark.parametrize("backend", ["isam2", "ekf"])
+def test_an_absorbed_line_becomes_an_observation_of_its_face(backend):
+    walls = [[[-5.0, 4.0], [12.0, 4.0]], [[8.0, 10.0], [30.0, 10.0]]]
+    dropped_be, dropped = _run(walls, (10.0, 3.0), backend)
+    be, est = _run(walls, (10.0, 3.0), backend, absorb_as="observation")
+    ys = np.array([lm.line[0] * np.sin(lm.line[1]) for lm in est.landmarks])
+    # still one or two landmarks per face, and as many lines found on a face as when dropped
+    assert 1 <= np.sum(np.abs(ys - 4) < 0.5) <= 2 and 1 <= np.sum(np.abs(ys - 10) < 0.5) <= 2
+    assert len(est.landmarks) <= 4 and be.n_absorbed > 20
+    # every absorbed line is counted on its face: the map holds the observations dropping lost
+    n_obs = lambda e: sum(lm.n_obs for lm in e.landmarks)  # noqa: E731
+    assert n_obs(est) >= n_obs(dropped) + be.n_absorbed - 2
+    if backend == "isam2":  # and each one is a line factor: every line of the run is in the graph
+        assert be.n_line_factors == dropped_be.n_line_factors + dropped_be.n_absorbed
+    # the face keeps within its wall: the extra observations do not pull it off
+    for lm in est.landmarks:
+        y = lm.line[0] * np.sin(lm.line[1])
+        assert min(abs(y - 4), abs(y - 10)) < 0.1
+
+
 def test_absorb_is_validated():
     for bad in [(0.0, 3.0), (10.0, 0.0), (90.0, 3.0), (10.0, np.inf), (10.0,)]:
         with pytest.raises(ConfigError):
             AssociationConfig(absorb=bad)
-
+    with pytest.raises(ConfigError, match="absorb_as"):
+        AssociationConfig(absorb_as="keep")

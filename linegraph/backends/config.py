@@ -26,6 +26,7 @@ PROBABILITY = Range(0.0, 1.0, "", "a probability", lo_open=True, hi_open=True)
 ROBUST_KERNELS = ("huber", "cauchy")
 OBSERVATION_MODELS = ("full", "single")
 ASSOCIATION_METHODS = ("nn", "jcbb")
+ABSORB_USES = ("drop", "observation")
 
 
 def chi2_2_quantile(alpha: float) -> float:
@@ -67,9 +68,15 @@ class AssociationConfig:
     #: grows: the short pieces it drops were holding the shape of the channel's map
     #: (docs/MARINA.md, "Where the duplicates come from")
     absorb: Optional[tuple[float, float]] = None
+    #: what becomes of a line ``absorb`` finds on a mapped face: "drop" (it is discarded) or
+    #: "observation" (it is one more observation of that face, a line factor or a filter
+    #: update on that landmark, and grows its extent). A short piece on a mapped face is
+    #: evidence for the face, not nothing; "drop" keeps the earlier behaviour reproducible
+    absorb_as: str = "drop"
 
     def __post_init__(self) -> None:
         check_choice("association", "method", self.method, ASSOCIATION_METHODS)
+        check_choice("association", "absorb_as", self.absorb_as, ABSORB_USES)
         if self.absorb is not None and len(self.absorb) != 2:
             raise ConfigError(f"association.absorb must be None or [angle deg, distance m], got {list(self.absorb)}")
         check_fields(self, "association", {

@@ -46,7 +46,8 @@ class LineFilterSlam(Backend):
        model, for which the unscented transform is exact too);
     3. :meth:`update` (keyframe) -- associate every line (NN + individual compatibility,
        :func:`~linegraph.backends.association.associate`, gated on the filter's marginals in
-       world pose coordinates); drop the unmatched lines on a mapped face
+       world pose coordinates); drop the unmatched lines on a mapped face, or with
+       ``absorb_as = "observation"`` use each as an observation of that face
        (``association.absorb``, tested on the pose and the extents before the updates);
        update with each associated line in turn (subclass); grow the extents of the matched
        landmarks with the observed extents placed with the updated pose; add the unmatched
@@ -94,7 +95,8 @@ class LineFilterSlam(Backend):
 
     @property
     def n_absorbed(self) -> int:
-        """Unmatched lines dropped on a mapped face (``association.absorb``)."""
+        """Unmatched lines found on a mapped face (``association.absorb``; dropped or observations
+        of that face, ``absorb_as``)."""
         return self.map.n_absorbed
 
     @property
@@ -193,7 +195,9 @@ class LineFilterSlam(Backend):
         new = [obs for obs, j in zip(scan.lines, matches) if j is None]
         absorb = self.config.association.absorb
         if absorb is not None and new and self.landmarks:
-            new = self.map.off_mapped_faces(pose, new, absorb)
+            new, on_faces = self.map.split_on_faces(pose, new, absorb)
+            if self.config.association.absorb_as == "observation":
+                matched += on_faces  # one more observation of the face each lies on
         for obs, j in matched:
             if self.config.robust is not None:
                 obs = self._robust_observation(obs, j)

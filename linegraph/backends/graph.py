@@ -136,7 +136,8 @@ class _FactorGraphBackend(Backend):
 
     @property
     def n_absorbed(self) -> int:
-        """Unmatched lines dropped on a mapped face (``association.absorb``)."""
+        """Unmatched lines found on a mapped face (``association.absorb``; dropped or observations
+        of that face, ``absorb_as``)."""
         return self.map.n_absorbed
 
     # -- stream ---------------------------------------------------------------------------
@@ -225,11 +226,15 @@ class _FactorGraphBackend(Backend):
                             landmark_cov=self._landmark_cov, lines=lines, extents=extents, fronts=fronts,
                             landmark_line=lambda i: self._landmark_line(active[i].id))
         unmatched = []
-        absorb = self.config.association.absorb
+        absorb, keep_absorbed = self.config.association.absorb, self.config.association.absorb_as == "observation"
         for obs, i in zip(scan.lines, matches):
+            if i is None and absorb is not None:
+                # a line on a mapped face: dropped, or one more observation of that face
+                i = self.map.absorbing_face(pose, obs, absorb, extents, fronts)
+                if i is not None and not keep_absorbed:
+                    continue
             if i is None:
-                if absorb is None or not self.map.absorbed(pose, obs, absorb, extents, fronts):
-                    unmatched.append(obs)
+                unmatched.append(obs)
                 continue
             j = active[i].id
             self.map.observe(j, observation_endpoints_world(pose, obs))

@@ -11,8 +11,9 @@ The bookkeeping around them is written once too:
 
 * a matched observation grows its landmark's extent (the union with the observed segment
   placed in W, :func:`~linegraph.backends.association.merge_extent`) and its count;
-* an unmatched short piece on a mapped face is absorbed (dropped and counted,
-  ``association.absorb``, :func:`~linegraph.backends.association.observation_face`);
+* an unmatched short piece on a mapped face is absorbed (counted, and dropped or made an
+  observation of that face, ``association.absorb`` / ``absorb_as``,
+  :func:`~linegraph.backends.association.observation_face`);
 * delayed initialisation (``graph.confirm_observations``): unmatched lines gather in
   tentative landmarks until confirmed or expired (:meth:`LandmarkMap.gather_tentative`);
 * a merge (:mod:`linegraph.backends.merging`) retires a landmark into another.
@@ -60,7 +61,7 @@ class LandmarkMap:
         self._anchors: list[tuple[float, float]] = []
         self.retired: set[int] = set()  # landmarks merged into another (linegraph.backends.merging)
         self.tentative: list[Tentative] = []
-        self.n_absorbed = 0  # unmatched lines dropped on a mapped face (association.absorb)
+        self.n_absorbed = 0  # unmatched lines found on a mapped face (association.absorb)
 
     def __len__(self) -> int:
         return len(self.landmarks)
@@ -150,20 +151,38 @@ class LandmarkMap:
             lines, extents, fronts = lines[ids], extents[ids], fronts[ids]
         return lines, extents, fronts
 
+    def absorbing_face(self, pose, obs: LineObservation, absorb: tuple[float, float], extents: np.ndarray,
+                       fronts: np.ndarray) -> Optional[int]:
+        """The row of ``extents``/``fronts`` whose face ``obs`` (unmatched) lies on
+        (``association.absorb``), or None; a line found on a face is counted in :attr:`n_absorbed`."""
+        face = observation_face(pose, obs, extents, fronts, absorb)
+        if face is not None:
+            self.n_absorbed += 1
+        return face
+
     def absorbed(self, pose, obs: LineObservation, absorb: tuple[float, float], extents: np.ndarray,
                  fronts: np.ndarray) -> bool:
-        """Whether ``obs`` (unmatched) lies on one of the faces ``extents``/``fronts``
-        (``association.absorb``); such a line is dropped and counted in :attr:`n_absorbed`."""
-        if observation_face(pose, obs, extents, fronts, absorb) is None:
-            return False
-        self.n_absorbed += 1
-        return True
+        """Whether ``obs`` (unmatched) lies on one of the faces (:meth:`absorbing_face`)."""
+        return self.absorbing_face(pose, obs, absorb, extents, fronts) is not None
 
     def off_mapped_faces(self, pose, observations: Sequence[LineObservation],
                          absorb: tuple[float, float]) -> list[LineObservation]:
         """The observations that lie on no mapped face as the map stands now (:meth:`absorbed`)."""
+        return self.split_on_faces(pose, observations, absorb)[0]
+
+    def split_on_faces(self, pose, observations: Sequence[LineObservation], absorb: tuple[float, float]
+                       ) -> tuple[list[LineObservation], list[tuple[LineObservation, int]]]:
+        """``(off, on)``: the observations on no mapped face as the map stands now, and the
+        others with the landmark whose face each lies on (:meth:`absorbing_face`)."""
         extents, fronts = self.extents, self.fronts
-        return [obs for obs in observations if not self.absorbed(pose, obs, absorb, extents, fronts)]
+        off, on = [], []
+        for obs in observations:
+            face = self.absorbing_face(pose, obs, absorb, extents, fronts)
+            if face is None:
+                off.append(obs)
+            else:
+                on.append((obs, face))
+        return off, on
 
     # -- delayed initialisation -----------------------------------------------------------------
     def expire_tentative(self, k: int, lifetime: int) -> None:
