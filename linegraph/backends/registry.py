@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Optional, Sequence
 
 from linegraph.backends.base import Backend
 from linegraph.backends.config import BackendConfig
@@ -15,6 +15,10 @@ from linegraph.errors import ConfigError
 BACKENDS: dict[str, type[Backend]] = {"dr": DeadReckoning, "isam2": ISAM2Backend, "batch": BatchBackend,
                                       "ekf": EKFSlam, "ukf": UKFSlam}
 BACKEND_NAMES: Sequence[str] = tuple(BACKENDS)
+#: the family of each line-landmark backend, as BackendConfig's sections name them (dead
+#: reckoning uses no lines, so it has none)
+BACKEND_FAMILIES: dict[str, Optional[str]] = {"dr": None, "isam2": "graph", "batch": "graph",
+                                              "ekf": "filter", "ukf": "filter"}
 
 
 def backend_class(name: str) -> type[Backend]:

@@ -23,7 +23,8 @@ import numpy as np
 from linegraph.backends import BACKEND_NAMES, BackendConfig, BackendObserver
 from linegraph.config import to_dict
 from linegraph.errors import ConfigError
-from linegraph.marina.config import MarinaConfig, marina_backend_config
+from linegraph.backends.registry import BACKEND_FAMILIES
+from linegraph.marina.config import MarinaConfig, WallFamilies, marina_backend_config, with_walls
 from linegraph.marina.source import build_stream, load_data, marina_recording
 from linegraph.pipeline import JobResult, run_job
 from linegraph.pipeline.outputs import check_run_folder
@@ -39,10 +40,17 @@ class MarinaJobConfig:
     data: Optional[str] = None
     marina: MarinaConfig = field(default_factory=MarinaConfig)
     backend: BackendConfig = field(default_factory=marina_backend_config)
+    #: one landmark per wall, per backend family (the streak test, absorbed lines)
+    walls: WallFamilies = field(default_factory=WallFamilies)
 
     def __post_init__(self) -> None:
         if self.backend_name not in BACKEND_NAMES:
             raise ConfigError(f"unknown backend {self.backend_name!r}; choose from {', '.join(BACKEND_NAMES)}")
+
+    def resolved(self) -> tuple[MarinaConfig, BackendConfig]:
+        """The log's and the backend's settings as ``backend_name`` runs them: ``walls`` of
+        its family written into the extractor and association (:func:`with_walls`)."""
+        return with_walls(self.marina, self.backend, self.walls.of(BACKEND_FAMILIES[self.backend_name]))
 
 
 def run_marina(cfg: MarinaJobConfig = MarinaJobConfig(), data=None, out: Optional[str | Path] = None,
@@ -54,7 +62,8 @@ def run_marina(cfg: MarinaJobConfig = MarinaJobConfig(), data=None, out: Optiona
     """
     if out is not None:
         check_run_folder(out)  # before the log is read, not after it
-    data = load_data(cfg.data, cfg.marina.verify_checksums) if data is None else data
-    stream = build_stream(data, cfg.marina, scan_indices, t_end)
-    rec = marina_recording(data, cfg.marina, stream)
-    return run_job(rec, cfg.backend_name, cfg.backend, out, to_dict(cfg), plot, progress, observers)
+    marina, backend = cfg.resolved()
+    data = load_data(cfg.data, marina.verify_checksums) if data is None else data
+    stream = build_stream(data, marina, scan_indices, t_end)
+    rec = marina_recording(data, marina, stream)
+    return run_job(rec, cfg.backend_name, backend, out, to_dict(cfg), plot, progress, observers)

@@ -3,10 +3,13 @@ backend settings the marina uses (reasons for every value: docs/MARINA.md)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Optional
 
+from linegraph.errors import ConfigError
 from linegraph.limits import MAX_DURATION, check_fields, non_negative, positive
 from linegraph.backends.config import AssociationConfig, BackendConfig, GraphConfig
+from linegraph.frontend.msis_hough import MsisHoughParams
 from linegraph.marina.navigation import NavConfig
 from linegraph.marina.scans import ScanConfig
 
@@ -63,3 +66,67 @@ def marina_backend_config() -> BackendConfig:
                           relinearize_skip=1,
                           confirm_observations=1, odometry_scale_sigma=None, merge_alpha=0.999),
     )
+
+
+@dataclass(frozen=True)
+class WallSettings:
+    """How the marina keeps one landmark per wall, for one backend family: the frontend's
+    streak test and what association does with a line on a mapped face. Defaults: neither
+    (docs/MARINA.md, "One landmark per wall")."""
+
+    #: the frontend's streak test (``MsisHoughParams.min_bearing_span_deg``); 0: off
+    min_bearing_span_deg: float = 0.0
+    #: distinct pings a line needs (``MsisHoughParams.min_pings``, the streak test by count); 0: any
+    min_pings: int = 0
+    #: ``AssociationConfig.absorb`` (deg, m) or None
+    absorb: Optional[tuple[float, float]] = None
+    #: ``AssociationConfig.absorb_as``: "drop" or "observation"
+    absorb_as: str = "drop"
+
+    def __post_init__(self) -> None:
+        # the fields' own checks, where they live
+        MsisHoughParams(min_bearing_span_deg=self.min_bearing_span_deg, min_pings=self.min_pings)
+        AssociationConfig(absorb=self.absorb, absorb_as=self.absorb_as)
+
+
+def _graph_walls() -> WallSettings:
+    # chosen per family by the DGPS-free rule of docs/MARINA.md, "One landmark per wall"
+    return WallSettings(min_bearing_span_deg=6.0, absorb=(10.0, 3.0), absorb_as="observation")
+
+
+@dataclass(frozen=True)
+class WallFamilies:
+    """:class:`WallSettings` per backend family (``BACKEND_FAMILIES``): the factor graphs'
+    (isam2, batch) and the filters' (ekf, ukf). Each family has its own because the DGPS-free
+    rule judges each on its own maps (docs/MARINA.md, "One landmark per wall")."""
+
+    #: isam2, batch: the streak test and absorbed lines as observations of their face
+    graph: WallSettings = field(default_factory=_graph_walls)
+    #: ekf, ukf: neither, since their maps got less sharp with them
+    filter: WallSettings = field(default_factory=WallSettings)
+
+    def of(self, family: Optional[str]) -> WallSettings:
+        """The settings of ``family`` ("graph", "filter"; None, dead reckoning: neither)."""
+        return WallSettings() if family is None else getattr(self, family)
+
+
+def with_walls(marina: MarinaConfig, backend: BackendConfig, walls: WallSettings) -> tuple[MarinaConfig, BackendConfig]:
+    """``marina`` and ``backend`` with ``walls`` written into the extractor and association.
+
+    Those four fields are set for the marina only through :class:`WallFamilies`; a value
+    set on them directly would be overwritten, so it is refused (a :class:`ConfigError`
+    naming the key to use instead)."""
+    base_lines, base_assoc = MsisHoughParams(), AssociationConfig()
+    lines, assoc = marina.scan.lines, backend.association
+    for key, got, default, family_key in (
+            ("marina.scan.lines.min_bearing_span_deg", lines.min_bearing_span_deg, base_lines.min_bearing_span_deg,
+             "min_bearing_span_deg"),
+            ("marina.scan.lines.min_pings", lines.min_pings, base_lines.min_pings, "min_pings"),
+            ("backend.association.absorb", assoc.absorb, base_assoc.absorb, "absorb"),
+            ("backend.association.absorb_as", assoc.absorb_as, base_assoc.absorb_as, "absorb_as")):
+        if got != default:
+            raise ConfigError(f"{key} is set per backend family on the marina: use walls.graph.{family_key} "
+                              f"(isam2, batch) or walls.filter.{family_key} (ekf, ukf) instead")
+    lines = replace(lines, min_bearing_span_deg=walls.min_bearing_span_deg, min_pings=walls.min_pings)
+    assoc = replace(assoc, absorb=walls.absorb, absorb_as=walls.absorb_as)
+    return (replace(marina, scan=replace(marina.scan, lines=lines)), replace(backend, association=assoc))

@@ -1,7 +1,10 @@
 """Where the marina map's near-duplicate landmarks come from (docs/MARINA.md, "Where the
-duplicates come from"): ``python -m linegraph.studies.marina_duplicates [--set KEY=VALUE]``.
+duplicates come from"): ``python -m linegraph.studies.marina_duplicates [--old-map] [--set KEY=VALUE]``.
 
-Runs the marina job (iSAM2 unless ``--set backend_name=...``), records which landmark every
+Runs the marina job (iSAM2 unless ``--set backend_name=...``; ``--old-map``: without the
+streak test and absorbed lines, the map of many near-duplicates this study was written on;
+``--set walls.graph.min_bearing_span_deg=0 --set marina.scan.lines.min_pings=4 --set
+'walls.graph.absorb=[10,3]' --set walls.graph.absorb_as=drop`` the earlier two options), records which landmark every
 line observation went to (a :class:`~linegraph.backends.BackendObserver`, merges followed),
 and prints, for each overlapping same-face near-duplicate pair of the final map (10 deg /
 3 m, :mod:`linegraph.mapping.quality`), with ``big`` the landmark of more observations:
@@ -23,6 +26,7 @@ job's fit) along and across that direction (the channel's, east/north metres), p
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Optional, Sequence
 
 import numpy as np
@@ -34,6 +38,7 @@ from linegraph.geometry import transform_points
 from linegraph.jobs.marina import MarinaJobConfig, run_marina
 from linegraph.line_model import to_world
 from linegraph.mapping.quality import same_face_index_pairs
+from linegraph.marina.config import WallFamilies, WallSettings
 from linegraph.marina.consistency import keyframe_cloud_pairs
 from linegraph.marina.source import build_stream, load_data
 from linegraph.plotting import pyplot
@@ -161,8 +166,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                    help="also print the DGPS error along and across this direction, per half")
     p.add_argument("--figure", default=None, metavar="PNG",
                    help="draw the four most rotated pairs (pair_figure)")
+    p.add_argument("--old-map", action="store_true",
+                   help="run without one landmark per wall (no streak test, no absorb, every family), as the "
+                        "map was before; other options with --set walls.graph.KEY=VALUE")
     args = p.parse_args(argv)
     cfg = command_config(MarinaJobConfig, args)
+    if args.old_map:
+        cfg = replace(cfg, walls=WallFamilies(graph=WallSettings(), filter=WallSettings()))
     log = ObservationLog()
     res = run_marina(cfg, plot=False, progress=False, observers=[log])
     rows, pair_ids = pair_rows(log, res.run.estimate)
@@ -176,7 +186,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print("\n".join(channel_rows(res.score, res.run.estimate.times, args.channel,
                                       cfg.marina.split_at)))
     if args.figure:
-        stream = build_stream(load_data(cfg.data, cfg.marina.verify_checksums), cfg.marina)
+        marina = cfg.resolved()[0]
+        stream = build_stream(load_data(cfg.data, marina.verify_checksums), marina)
         pair_figure(args.figure, log, res.run.estimate, stream, [(b, s) for b, s, _ in sorted(pair_ids, key=lambda p: -abs(p[2]))[:4]])
         print(f"wrote {args.figure}")
     return 0

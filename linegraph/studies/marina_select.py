@@ -277,7 +277,7 @@ def selection_report(cfg: SelectConfig, data, rows: list[dict], estimates: dict)
     chosen = select(rows)
     # checks (not used by the selection); the clouds do not depend on min_length or the scale
     # prior (compensation uses dead reckoning), so one stream serves every candidate
-    stream = build_stream(data, base.marina)
+    stream = build_stream(data, replace(base, backend_name="isam2").resolved()[0])
     for r in rows:
         r["checks"] = secondary_scores(stream, estimates[r["name"]])
     # only now look at the chosen candidate's DGPS figures
