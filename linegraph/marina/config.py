@@ -91,7 +91,7 @@ class WallSettings:
 
 def _graph_walls() -> WallSettings:
     # chosen per family by the DGPS-free rule of docs/MARINA.md, "One landmark per wall"
-    return WallSettings(min_bearing_span_deg=6.0, absorb=(10.0, 3.0), absorb_as="observation")
+    return WallSettings(min_bearing_span_deg=3.0, absorb=(15.0, 5.0), absorb_as="observation")
 
 
 @dataclass(frozen=True)
@@ -100,9 +100,10 @@ class WallFamilies:
     (isam2, batch) and the filters' (ekf, ukf). Each family has its own because the DGPS-free
     rule judges each on its own maps (docs/MARINA.md, "One landmark per wall")."""
 
-    #: isam2, batch: the streak test and absorbed lines as observations of their face
+    #: isam2, batch: a line whose echoes span under one 3-deg beam width is a streak, and a
+    #: line within 15 deg / 5 m of a mapped face is one more observation of it
     graph: WallSettings = field(default_factory=_graph_walls)
-    #: ekf, ukf: neither, since their maps got less sharp with them
+    #: ekf, ukf: neither, since every variant tried made their maps less sharp
     filter: WallSettings = field(default_factory=WallSettings)
 
     def of(self, family: Optional[str]) -> WallSettings:
