@@ -63,10 +63,9 @@ class AssociationConfig:
     sided_margin: float = 0.5
     #: (deg, m) or None: an unmatched line that lies on a mapped face (same facing, within this
     #: angle, and within this distance of the face's line over their common part) is dropped
-    #: instead of starting a landmark beside it. Off: on the marina it removes most
-    #: near-duplicate pairs, but the map gets less sharp and the error across the channel
-    #: grows: the short pieces it drops were holding the shape of the channel's map
-    #: (docs/MARINA.md, "Where the duplicates come from")
+    #: instead of starting a landmark beside it (``absorb_as``). Off by default: how far off a
+    #: face a piece may lie depends on the sensor's line errors; the marina sets it per backend
+    #: family (linegraph.marina.config.WallFamilies; docs/MARINA.md, "One landmark per wall")
     absorb: Optional[tuple[float, float]] = None
     #: what becomes of a line ``absorb`` finds on a mapped face: "drop" (it is discarded) or
     #: "observation" (it is one more observation of that face, a line factor or a filter

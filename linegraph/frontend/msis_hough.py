@@ -69,9 +69,8 @@ class MsisHoughParams:
     sigma_theta_min_deg: float = 1.8
     #: distinct pings a kept segment needs (counted when the caller gives each echo's ping,
     #: else distinct bearings); 0: any. One ping's echo of a wall is a radial streak metres
-    #: long, which the Hough can take for a wall where few pings reach it. On the marina 4
-    #: removes such pieces at equal iSAM2 map entropy, but the filters' maps get less sharp
-    #: (docs/MARINA.md, "Where the duplicates come from"), so 0
+    #: long, which the Hough can take for a wall where few pings reach it. Sensor-specific, so
+    #: 0 here; the marina sets its streak test per backend family (MarinaJobConfig.walls)
     min_pings: int = 0
     #: degrees of bearing a kept segment's echoes must span, measured at their pings (the
     #: caller's ``ping_bearings``, else the points' own bearings); 0: any. A streak is one

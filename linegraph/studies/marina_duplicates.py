@@ -3,7 +3,7 @@ duplicates come from"): ``python -m linegraph.studies.marina_duplicates [--old-m
 
 Runs the marina job (iSAM2 unless ``--set backend_name=...``; ``--old-map``: without the
 streak test and absorbed lines, the map of many near-duplicates this study was written on;
-``--set walls.graph.min_bearing_span_deg=0 --set marina.scan.lines.min_pings=4 --set
+``--set walls.graph.min_bearing_span_deg=0 --set walls.graph.min_pings=4 --set
 'walls.graph.absorb=[10,3]' --set walls.graph.absorb_as=drop`` the earlier two options), records which landmark every
 line observation went to (a :class:`~linegraph.backends.BackendObserver`, merges followed),
 and prints, for each overlapping same-face near-duplicate pair of the final map (10 deg /
