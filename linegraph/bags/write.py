@@ -404,8 +404,14 @@ def _build_imu(T, header, rec):
 
 
 def _build_joint_state(T, header, rec):
-    return T[JOINT_STATE](header=header, name=rec["names"], position=np.asarray(rec["position"], float),
-                          velocity=np.zeros(0), effort=np.zeros(0))
+    return _joint_state(T, header, rec["names"], rec["position"])
+
+
+def _joint_state(T, header, names, position, velocity=(), effort=()):
+    return T[JOINT_STATE](header=header, name=[str(n) for n in names],
+                          position=np.asarray(position, dtype=float).ravel(),
+                          velocity=np.asarray(velocity, dtype=float).ravel(),
+                          effort=np.asarray(effort, dtype=float).ravel())
 
 
 def _build_pose(T, header, rec):
@@ -477,10 +483,7 @@ def joint_state_message(t: float, names: Sequence[str], position, velocity=(), e
     stamped ``t``: what a live node publishes (a PTU command), built as :func:`write_bag` builds
     its messages."""
     T = typestore(ros1).types
-    return T[JOINT_STATE](header=_header(T, float(t), frame_id, 0), name=[str(n) for n in names],
-                          position=np.asarray(position, dtype=float).ravel(),
-                          velocity=np.asarray(velocity, dtype=float).ravel(),
-                          effort=np.asarray(effort, dtype=float).ravel())
+    return _joint_state(T, _header(T, float(t), frame_id, 0), names, position, velocity, effort)
 
 
 def messages(topic: Topic, *, ros1: bool = False) -> list:
