@@ -3,7 +3,10 @@
 import argparse
 import json
 
-from linegraph.bench import kalman
+import numpy as np
+import pytest
+
+from linegraph.bench import kalman, write_figures
 
 
 def test_bench_kalman_quick_run_writes_its_table(tmp_path, capsys):
@@ -13,3 +16,13 @@ def test_bench_kalman_quick_run_writes_its_table(tmp_path, capsys):
     assert rows["inflated"]["raised"] == 0 and rows["inflated"]["below_round_off"] == 0
     assert rows["expanded"]["raised"] + rows["expanded"]["below_round_off"] > 0   # the case is a hard one
     assert "inflated" in capsys.readouterr().out
+
+
+def test_benchmark_figures_are_strict_json_when_a_figure_is_not_finite(tmp_path):
+    """A benchmark that could not measure a figure (NaN) still writes JSON every reader takes:
+    the figure as null, the others as they are."""
+    write_figures(tmp_path, "x", {"speedup": float("nan"), "ms": np.float64(1.5), "runs": [np.inf, 2]},
+                  announce=False)
+    text = (tmp_path / "bench_x.json").read_text()
+    assert json.loads(text, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}")) == \
+        {"speedup": None, "ms": 1.5, "runs": [None, 2]}

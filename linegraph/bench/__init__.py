@@ -6,12 +6,11 @@ Every benchmark module has ``main(args)``; ``args`` has ``quick`` and ``seed`` (
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
 
-from linegraph.outdir import atomic_write_text
+from linegraph.jsonio import write_json
 
 
 @dataclass(frozen=True)
@@ -31,6 +30,6 @@ def write_figures(out: Optional[str | Path], name: str, figures: Any, indent: in
         return
     path = Path(out) / f"bench_{name}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, json.dumps(figures, indent=indent))
+    write_json(path, figures, indent=indent)
     if announce:
         print(f"wrote {path}")

@@ -34,7 +34,8 @@ from linegraph.pipeline import run
 from linegraph.geometry import interpolate_poses
 from linegraph.pipeline.evaluate import xy_errors
 from linegraph.sim.scenario import load_scenario
-from linegraph.outdir import atomic_write_text, check_output_folder
+from linegraph.jsonio import write_json
+from linegraph.outdir import check_output_folder
 
 
 @dataclass
@@ -300,7 +301,6 @@ def plot_sigma_bounds(table: ComparisonTable, seed: int, backends: Optional[Sequ
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """``linegraph experiment compare``: every backend on the same simulated streams."""
-    import json
     from pathlib import Path
 
     from linegraph.commandline import add_flag, comma_list, command_config, command_parser, int_ranges, write_config
@@ -322,7 +322,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(format_table(table))
     if args.out:
         write_config(cfg, args.out)
-        atomic_write_text(Path(args.out) / "table.json", json.dumps({"summary": table.summary, "rows": table.rows}, indent=1))
+        write_json(Path(args.out) / "table.json", {"summary": table.summary, "rows": table.rows}, indent=1)
     return 0
 
 

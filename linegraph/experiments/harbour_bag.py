@@ -25,6 +25,7 @@ from typing import Sequence
 from linegraph.bags import FORMATS
 from linegraph.commandline import add_flag, command_config, command_parser, comma_list, write_config
 from linegraph.errors import ConfigError
+from linegraph.jsonio import dumps
 from linegraph.outdir import atomic_write_text, check_output_folder
 from linegraph.sim.harbour_bag import SONARS as SIM_SONARS
 from linegraph.sim.harbour_bag import HarbourBagConfig, minimal_config_toml, write_harbour_bag
@@ -124,6 +125,6 @@ def main(argv: Sequence[str]) -> int:
     check_output_folder(out)
     results = run_experiment(cfg, out)
     write_config(cfg, out)
-    atomic_write_text(out / "results.json", json.dumps(results, indent=2) + "\n")
+    atomic_write_text(out / "results.json", dumps(results, indent=2) + "\n")
     print(format_table(results))
     return 0

@@ -32,7 +32,6 @@ a plain flag.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +44,7 @@ from linegraph.errors import ConfigError
 from linegraph.experiments._parallel import run_tasks
 from linegraph.experiments.closed_loop import ALL_CONFIGS, aggregate, loop_task
 from linegraph.experiments.message_loop import message_task
+from linegraph.jsonio import write_json
 from linegraph.outdir import atomic_write_text, check_output_folder
 
 #: The thesis's Fort William pier table (docs/METHOD.md §6): sensor -> backend -> (mean, std, max).
@@ -403,7 +403,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         plot_flow(cfg.scenario, a.flow)
         print(f"wrote {a.flow}")
     if res:
-        atomic_write_text(a.out / "results.json", json.dumps(res, indent=1))
+        write_json(a.out / "results.json", res, indent=1)
         print(f"wrote {a.out / 'results.json'}")
     return 0
 

@@ -22,7 +22,6 @@ through the frontend), see :func:`~linegraph.experiments.closed_loop.sonar_sampl
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +33,7 @@ from linegraph.backends import BACKEND_NAMES
 from linegraph.errors import ConfigError
 from linegraph.experiments._parallel import run_tasks
 from linegraph.experiments.closed_loop import ALL_CONFIGS, aggregate, load_active, loop_task
+from linegraph.jsonio import write_json
 from linegraph.outdir import atomic_write_text, check_output_folder
 
 TYPES = ("I", "II", "III")
@@ -191,7 +191,7 @@ def paired_lines(results: dict) -> list[str]:
 
 def write_results(results: dict, out: Path, table: str) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "results.json", json.dumps(results, indent=1))
+    write_json(out / "results.json", results, indent=1)
     atomic_write_text(out / "table.md", table)
 
 
