@@ -154,12 +154,12 @@ class DataLimits:
     #: other; 2 s is two DGPS periods
     coverage_slack: float = 2.0
     #: deg, range of a compass heading or a course over ground (clockwise from north)
-    compass_deg: tuple = (0.0, 360.0)
+    compass_deg: tuple[float, float] = (0.0, 360.0)
     #: deg, range of a logged attitude angle (roll, pitch, MTi yaw)
-    attitude_deg: tuple = (-180.0, 180.0)
+    attitude_deg: tuple[float, float] = (-180.0, 180.0)
     #: deg, WGS84 latitude and longitude ranges
-    latitude_deg: tuple = (-90.0, 90.0)
-    longitude_deg: tuple = (-180.0, 180.0)
+    latitude_deg: tuple[float, float] = (-90.0, 90.0)
+    longitude_deg: tuple[float, float] = (-180.0, 180.0)
 
 
 #: The limits every loader and the marina navigation check against.

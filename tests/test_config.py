@@ -200,15 +200,19 @@ def _plain(numbers):
                         max_leaves=8)
 
 
-def _roots(plain):
-    return st.builds(Root, mid=mids, opt_leaf=st.none() | leaves, table=st.dictionaries(texts, plain, max_size=3),
-                     lags=st.lists(floats, max_size=4).map(tuple), scale=floats, commented=ints64, helped=floats)
+def _roots(table_numbers, lag_numbers):
+    """Roots whose untyped containers (``table``, the bare tuple ``lags``) hold these numbers."""
+    return st.builds(Root, mid=mids, opt_leaf=st.none() | leaves,
+                     table=st.dictionaries(texts, _plain(table_numbers), max_size=3),
+                     lags=st.lists(lag_numbers, max_size=4).map(tuple), scale=floats, commented=ints64,
+                     helped=floats)
 
 
-roots = _roots(_plain(st.floats(allow_nan=False)))
+roots = _roots(st.floats(allow_nan=False), floats)
 #: for JSON: an untyped container keeps what it reads, so an infinity in one (strict JSON's
 #: text "inf") reads back as that text; typed float fields (every real config's) read the number
-json_roots = _roots(_plain(st.floats(allow_nan=False, allow_infinity=False)))
+finite = st.floats(allow_nan=False, allow_infinity=False)
+json_roots = _roots(finite, finite)
 SETTINGS = settings(max_examples=100, deadline=None)
 
 

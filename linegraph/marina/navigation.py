@@ -73,7 +73,7 @@ class NavConfig:
     #: compass calibration against the gyro (:func:`compass_calibration`): harmonics of the
     #: deviation curve (0 = none), candidate lags (s), knot spacing of the gyro drift (s)
     deviation_harmonics: int = 1
-    compass_lags: tuple = tuple(np.round(np.arange(0.0, 2.01, 0.1), 2))
+    compass_lags: tuple[float, ...] = tuple(np.round(np.arange(0.0, 2.01, 0.1), 2))
     drift_knot: float = 300.0
     #: apply the calibration to the compass heading (False: raw compass, for comparison)
     calibrate_compass: bool = True
