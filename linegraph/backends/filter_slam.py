@@ -90,6 +90,7 @@ class LineFilterSlam(Backend):
     # -- layout ---------------------------------------------------------------------------
     @property
     def landmarks(self) -> list[Landmark]:
+        """Every landmark in the state, landmark ``i`` in slots :meth:`slots` ``(i)`` (ids are indices)."""
         return self.map.landmarks
 
     @property
@@ -99,13 +100,16 @@ class LineFilterSlam(Backend):
 
     @property
     def n_landmarks(self) -> int:
+        """Landmarks in the state, ``n = (dim x - 3) / 2``."""
         return (len(self.x) - 3) // 2
 
     @staticmethod
     def slots(i: int) -> np.ndarray:
+        """The state indices ``[3 + 2i, 4 + 2i]`` of landmark ``i``'s ``(rho, theta)``."""
         return np.array([3 + 2 * i, 4 + 2 * i])
 
     def landmark_cov(self, i: int) -> np.ndarray:
+        """Landmark ``i``'s marginal, the 2x2 block of ``P`` at :meth:`slots` ``(i)`` (a copy)."""
         s = 3 + 2 * i
         return self.P[s:s + 2, s:s + 2].copy()
 
@@ -184,6 +188,8 @@ class LineFilterSlam(Backend):
         self._heading_growth = 0.0
 
     def _use_lines(self, scan: LineScan) -> None:
+        """Step 3 of the class docstring on ``scan``'s lines: associate, absorb, update, grow
+        the extents, augment."""
         self._sync_landmarks()
         pose = self.x[:3].copy()
         matches = associate(pose, self.P[:3, :3], self.landmarks, scan.lines, self.config.association,
@@ -230,6 +236,8 @@ class LineFilterSlam(Backend):
         return self.estimate()
 
     def estimate(self) -> Estimate:
+        """The poses at every keyframe, the pose block of ``P`` and the landmarks observed at
+        least ``min_observations`` times with their marginals."""
         self._sync_landmarks()
         lms = [reported_landmark(self.map, lm, lm.line.copy(), self.landmark_cov(lm.id), lm.endpoints.copy())
                for lm in self.landmarks if lm.n_obs >= self.config.min_observations]

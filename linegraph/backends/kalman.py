@@ -21,6 +21,7 @@ EIG_FLOOR = 1e-12
 
 
 def symmetrise(P: np.ndarray) -> np.ndarray:
+    """``(P + P^T) / 2``: the symmetric part, which round-off in a product moves ``P`` off."""
     return 0.5 * (P + P.T)
 
 
@@ -41,6 +42,7 @@ def floor_eigenvalues(P: np.ndarray, what: str = "the covariance") -> np.ndarray
 
 
 def _is_pd(A: np.ndarray) -> bool:
+    """Whether ``A = L L^T`` has a Cholesky factor (``A`` positive definite in floats)."""
     try:
         np.linalg.cholesky(A)
         return True
@@ -139,6 +141,7 @@ def round_off_bound(P: np.ndarray, U: np.ndarray, Kt: np.ndarray, KS: np.ndarray
 
 
 def _frobenius(A: np.ndarray) -> float:
+    """``||A||_F = sqrt(sum_ij A_ij^2)``."""
     return math.sqrt(float(np.vdot(A, A)))            # np.linalg.norm's checks cost more at N = 9
 
 

@@ -85,6 +85,7 @@ class LandmarkMap:
         return self._fronts[:len(self.landmarks)]
 
     def front(self, j: int) -> float:
+        """The W angle of landmark ``j``'s front normal (:func:`~linegraph.backends.association.front_normal`)."""
         return float(self._fronts[j])
 
     def anchor(self, j: int) -> tuple[float, float]:
@@ -107,6 +108,7 @@ class LandmarkMap:
         return j
 
     def set_line(self, j: int, line) -> None:
+        """Landmark ``j``'s W line ``(rho, theta)`` as the solver has it now (object and row alike)."""
         self.landmarks[j].line = line
         self._lines[j] = line
 
@@ -117,6 +119,7 @@ class LandmarkMap:
         self._lines[:len(self.landmarks)] = lines
 
     def set_extent(self, j: int, endpoints: np.ndarray) -> None:
+        """Landmark ``j``'s endpoints (2x2, W) in the object and in its row of :attr:`extents`."""
         self.landmarks[j].endpoints = endpoints
         self._extents[j] = endpoints
 

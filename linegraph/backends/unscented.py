@@ -11,6 +11,7 @@ import numpy as np
 from linegraph.errors import ConfigError
 from linegraph.geometry import wrap_angle
 
+
 def ut_weights(n: int, alpha: Optional[float], beta: float = 2.0, kappa: float = 0.0):
     """Scaled unscented transform weights for an ``n``-dimensional (augmented) state.
 
