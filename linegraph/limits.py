@@ -119,7 +119,7 @@ MAX_WAITING_SAMPLES = 20_000
 @dataclass(frozen=True)
 class DataLimits:
     """What a vehicle's logs may hold: the plausibility limits the loaders of
-    :mod:`linegraph.datasets` and the marina navigation check, stricter than the boundary limits
+    :mod:`linegraph.sources.datasets` and the marina navigation check, stricter than the boundary limits
     above (a log is a real survey vehicle's, not any input). ``NaN`` and the loggers' 32767 flag
     mean "no value" and are never outside a limit; ``+-inf`` is outside every one. Each is far from
     what the real log holds (its largest value is quoted beside it) and from what a corrupt token
@@ -150,7 +150,7 @@ class DataLimits:
     #: corrupt time or rows of another run, and would be integrated over as one step
     max_gap: float = 60.0
     #: s, how much later a navigation log may start, or earlier end, than the span the scans
-    #: need (:mod:`linegraph.marina.coverage`): the shipped logs start within 0.9 s of each
+    #: need (:mod:`linegraph.sources.marina.coverage`): the shipped logs start within 0.9 s of each
     #: other; 2 s is two DGPS periods
     coverage_slack: float = 2.0
     #: deg, range of a compass heading or a course over ground (clockwise from north)

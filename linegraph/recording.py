@@ -1,10 +1,10 @@
 """What every event source hands the pipeline: the events, where the vehicle started, and
 (when known) the truth to evaluate against.
 
-A simulation (:func:`linegraph.sim.scenario.simulation_recording`), the marina log
-(:func:`linegraph.marina.source.marina_recording`) and a ROS bag all produce a
-:class:`Recording`; one loop (:func:`linegraph.pipeline.run`) and one job
-(:func:`linegraph.pipeline.run_job`) serve them all.
+A simulation (:func:`linegraph.sources.sim.scenario.simulation_recording`), the marina log
+(:func:`linegraph.sources.marina.source.marina_recording`) and a ROS bag all produce a
+:class:`Recording`; one loop (:func:`linegraph.apps.pipeline.run`) and one job
+(:func:`linegraph.apps.pipeline.run_job`) serve them all.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ class Evaluation:
     and from then on are reported apart as well (the marina's first half, which a parameter
     choice may look at, and its second half, which none did). With ``whole_fit`` the fit of
     record is over the whole scored trajectory, and the ``align_window`` fit is the drift view
-    beside it (:mod:`linegraph.pipeline.evaluate`)."""
+    beside it (:mod:`linegraph.evaluation.evaluate`)."""
 
     align_window: Optional[float] = None
     split_at: Optional[float] = None
@@ -97,7 +97,7 @@ class Recording:
     axis_labels: tuple[str, str] = ("x [m]", "y [m]")
     #: (latitude, longitude) deg, WGS84, of the origin of the frame the run is scored in (the
     #: truth's; W without truth), whose x is east and y north in the local plane of
-    #: :mod:`linegraph.datasets.geo`; None: no geodetic origin, so no GIS output
+    #: :mod:`linegraph.sources.datasets.geo`; None: no geodetic origin, so no GIS output
     geodetic_origin: Optional[tuple[float, float]] = None
 
     def __post_init__(self) -> None:

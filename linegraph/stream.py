@@ -275,7 +275,7 @@ class Estimate:
     ``times`` (K,), ``poses`` (K, 3) as ``(x, y, psi)`` in W; ``pose_cov`` the 3x3
     covariance of the latest pose in ``(x, y, psi)`` world coordinates. (The joint covariance
     of that pose and the landmarks comes from the backend:
-    :meth:`linegraph.backends.Backend.pose_landmark_covariance`.)
+    :meth:`linegraph.estimation.backends.Backend.pose_landmark_covariance`.)
     """
 
     times: np.ndarray

@@ -53,12 +53,12 @@ wheels=("$tmp"/dist/linegraph-*.whl)
 [ "${#wheels[@]}" = 1 ] && [ -f "${wheels[0]}" ] || fail "$tmp/build.log" "expected one linegraph wheel in $tmp/dist"
 wheel="${wheels[0]}"
 
-# 2. The wheel holds every file under linegraph/data, and nothing else there.
-"$vpy" - "$wheel" "$tmp/src/linegraph/data" <<'EOF' >"$tmp/contents.log" 2>&1 || fail "$tmp/contents.log" "wheel contents"
+# 2. The wheel holds every file under linegraph/sources/data, and nothing else there.
+"$vpy" - "$wheel" "$tmp/src/linegraph/sources/data" <<'EOF' >"$tmp/contents.log" 2>&1 || fail "$tmp/contents.log" "wheel contents"
 import pathlib, sys, zipfile
 wheel, src = sys.argv[1], pathlib.Path(sys.argv[2])
-want = {"linegraph/data/" + p.relative_to(src).as_posix() for p in src.rglob("*") if p.is_file()}
-have = {n for n in zipfile.ZipFile(wheel).namelist() if n.startswith("linegraph/data/")}
+want = {"linegraph/sources/data/" + p.relative_to(src).as_posix() for p in src.rglob("*") if p.is_file()}
+have = {n for n in zipfile.ZipFile(wheel).namelist() if n.startswith("linegraph/sources/data/")}
 for name in sorted(want - have):
     print("missing from the wheel:", name)
 for name in sorted(have - want):
@@ -71,11 +71,11 @@ EOF
 
 # 4. From /, the installed package alone: its own data, the console script, the marina job.
 cd / || fail "" "cannot cd /"
-"$vpy" - "$tmp/venv" "$tmp/src/linegraph/data/scenarios" <<'EOF' >"$tmp/where.log" 2>&1 || fail "$tmp/where.log" "installed package"
+"$vpy" - "$tmp/venv" "$tmp/src/linegraph/sources/data/scenarios" <<'EOF' >"$tmp/where.log" 2>&1 || fail "$tmp/where.log" "installed package"
 import pathlib, sys
 import linegraph
-from linegraph.datasets import default_bundle_dir
-from linegraph.sim.world import available_maps
+from linegraph.sources.datasets import default_bundle_dir
+from linegraph.sources.sim.world import available_maps
 venv, scen = pathlib.Path(sys.argv[1]).resolve(), pathlib.Path(sys.argv[2])
 pkg = pathlib.Path(linegraph.__file__).resolve().parent
 assert venv in pkg.parents, f"linegraph imported from {pkg}, not from the fresh venv"

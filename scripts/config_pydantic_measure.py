@@ -199,9 +199,9 @@ def _err(fn, *a, **k):
 
 
 def main() -> None:
-    from linegraph.experiments.phd_vs_kf import PhdVsKfConfig
-    from linegraph.jobs.marina import MarinaJobConfig
-    from linegraph.vehicle.config import VehicleConfig
+    from linegraph.apps.experiments.phd_vs_kf import PhdVsKfConfig
+    from linegraph.apps.jobs.marina import MarinaJobConfig
+    from linegraph.sources.vehicle.config import VehicleConfig
 
     print(f"pydantic {pydantic.VERSION}, tomli-w {getattr(tomli_w, '__version__', 'not installed')}")
     print(f"glue lines (non-blank, docstrings included): {_count_glue()}")
@@ -268,7 +268,7 @@ def _hashable(cfg) -> bool:
 
 
 def _parity_details() -> None:
-    from linegraph.jobs.marina import MarinaJobConfig
+    from linegraph.apps.jobs.marina import MarinaJobConfig
     m = model_of(MarinaJobConfig)
     dc = MarinaJobConfig
     print("\n== errors, config.py vs pydantic glue (MarinaJobConfig)")
@@ -332,7 +332,7 @@ def _construction() -> None:
     """Code that builds or copies configs directly (89 dataclasses.replace calls in linegraph/ and tests/)."""
     import numpy as np
 
-    from linegraph.backends import AssociationConfig, GraphConfig
+    from linegraph.estimation.backends import AssociationConfig, GraphConfig
     A, G = model_of(AssociationConfig), model_of(GraphConfig)
     print("\n== direct construction and copies")
     copied = A().model_copy(update={"alpha": 2.0})
@@ -349,7 +349,7 @@ def _construction() -> None:
 
 
 def model_dc():
-    from linegraph.jobs.marina import MarinaJobConfig
+    from linegraph.apps.jobs.marina import MarinaJobConfig
     return MarinaJobConfig()
 
 
@@ -372,7 +372,7 @@ def _docstrings() -> None:
 
 def _real_run(path: str) -> None:
     """(d): a real run's config.json, rebuilt by the model from the same settings, and read back."""
-    from linegraph.jobs.marina import MarinaJobConfig
+    from linegraph.apps.jobs.marina import MarinaJobConfig
     m = model_of(MarinaJobConfig)
     text = Path(path).read_text()
     same_settings = from_dict(m, {"backend_name": "isam2"}, where="--backend")

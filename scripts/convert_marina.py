@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
-"""Build the compact marina bundle ``linegraph/data/st_pere_pescador/`` from the original files.
+"""Build the compact marina bundle ``linegraph/sources/data/st_pere_pescador/`` from the original files.
 
-    python scripts/convert_marina.py [--src ../shared/datasets] [--out linegraph/data/st_pere_pescador]
+    python scripts/convert_marina.py [--src ../shared/datasets] [--out linegraph/sources/data/st_pere_pescador]
 
-The default ``--out`` is the package's own folder (:func:`linegraph.data.marina_dir`), which
+The default ``--out`` is the package's own folder (:func:`linegraph.sources.data.marina_dir`), which
 ``datasets/st_pere_pescador`` links to, so the wheel ships what this writes.
 
 ``--src`` is the original distribution, outside the repository (default ``../shared/datasets``
@@ -15,13 +15,13 @@ What it writes (the output is byte-for-byte deterministic):
 * ``_040825_1735_<SENSOR>.log.gz`` -- each navigation log unchanged, gzip level 9 with no
   name or time stamp in the gzip header;
 * ``keyframe_scans.npz`` -- the scans as beam/bin grid indices (see
-  :mod:`linegraph.datasets.marina_bundle`); refused if any point is off the
+  :mod:`linegraph.sources.datasets.marina_bundle`); refused if any point is off the
   200-beam x 0.1 m grid or does not read back exactly;
 * ``SOURCE_st_pere_pescador.txt``, ``SOURCE_keyframe_pcd.txt`` -- the provenance files, verbatim;
 * ``SHA256SUMS`` -- checksums of the files above (``sha256sum -c`` format);
 * ``ORIGINAL_SHA256SUMS`` -- checksums of the original input files, so the bundle can be
   checked against the originals without having them: decompressing a log, or formatting a
-  scan with :func:`linegraph.datasets.format_pcd`, must give a file with the listed hash.
+  scan with :func:`linegraph.sources.datasets.format_pcd`, must give a file with the listed hash.
 
 The hand-written ``README.md`` of the folder is left alone.
 """
@@ -40,11 +40,11 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
 
-from linegraph.data import marina_dir  # noqa: E402
-from linegraph.datasets import (find_log, format_keyframe_times, format_pcd, load_dgps, load_dvl,  # noqa: E402
+from linegraph.sources.data import marina_dir  # noqa: E402
+from linegraph.sources.datasets import (find_log, format_keyframe_times, format_pcd, load_dgps, load_dvl,  # noqa: E402
                                 load_keyframe_scans, load_mti, load_pid, load_ping_times, load_setup,
                                 read_scan_bundle, write_scan_bundle)
-from linegraph.datasets.marina_bundle import NAV_SENSORS, SCANS_FILE  # noqa: E402
+from linegraph.sources.datasets.marina_bundle import NAV_SENSORS, SCANS_FILE  # noqa: E402
 
 LOADERS = {"DGPS": load_dgps, "DVL": load_dvl, "MTi": load_mti, "PID": load_pid,
            "SETUP": load_setup, "IS_timestamps": load_ping_times}

@@ -1,6 +1,6 @@
 """Image-sonar survey bags that another author's generator might write, through ``linegraph run``.
 
-Each case is the simulated harbour survey (:mod:`linegraph.sim.harbour_bag`) with one thing
+Each case is the simulated harbour survey (:mod:`linegraph.sources.sim.harbour_bag`) with one thing
 changed that another generator plausibly does differently -- the image's dtype and scale, the
 bins, a published range_min, range_max, beams, field of view, frame rate, the MSIS head's step
 and ping rate, a sector sweep, speckle, the noise floor and gain, more or fewer artefacts, a
@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linegraph.sim.harbour_bag import HarbourBagConfig, minimal_config_toml, write_harbour_bag
+from linegraph.sources.sim.harbour_bag import HarbourBagConfig, minimal_config_toml, write_harbour_bag
 
 LIMITS = {"fls_image": 0.4, "msis_image": 0.5}
 FORMATS = {"fls_image": "mcap", "msis_image": "ros1"}
@@ -102,7 +102,7 @@ def run_case(name: str, sonar: str, changes: dict, out: Path) -> dict:
     toml.write_text(minimal_config_toml(cfg.mount))
     fmt = FORMATS[sonar]
     bag = write_harbour_bag(case / ("survey.bag" if fmt == "ros1" else "survey"), fmt, cfg)
-    cmd = [sys.executable, "-m", "linegraph.cli", "run", "--bag", str(bag), "--config", str(toml),
+    cmd = [sys.executable, "-m", "linegraph.apps.cli", "run", "--bag", str(bag), "--config", str(toml),
            "--backend", "isam2", "--out", str(case / "run"), "--quiet", "--no-plot"]
     t = time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, text=True)

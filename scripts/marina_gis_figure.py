@@ -23,7 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from linegraph.datasets import load_bundled, valid_fixes  # noqa: E402
+from linegraph.sources.datasets import load_bundled, valid_fixes  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -1,7 +1,7 @@
 """Memory of OnlineSlam over a long simulated survey, with and without keep_history.
 
 Writes a harbour bag of ``--laps`` laps (about 7.4 minutes each; MSIS or multibeam), feeds its
-samples through :class:`linegraph.online.OnlineSlam` as ``linegraph run --online`` does, and
+samples through :class:`linegraph.apps.online.OnlineSlam` as ``linegraph run --online`` does, and
 after every simulated minute records the Python heap (tracemalloc: Python objects and numpy
 arrays, not GTSAM's C++ graph) and the process RSS (everything, the graph included). Prints the
 growth per minute after ``--warmup`` minutes (a least-squares slope), and the heap growth over
@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from linegraph.config import from_dict
-from linegraph.jobs.run import RunConfig
-from linegraph.online import OnlineSlam
-from linegraph.sim.harbour_bag import TOPICS, HarbourBagConfig, write_harbour_bag
-from linegraph.vehicle.source import read_bag_samples
+from linegraph.apps.jobs.run import RunConfig
+from linegraph.apps.online import OnlineSlam
+from linegraph.sources.sim.harbour_bag import TOPICS, HarbourBagConfig, write_harbour_bag
+from linegraph.sources.vehicle.source import read_bag_samples
 
 
 def _rss_mb() -> float:

@@ -1,4 +1,4 @@
-"""Render times of the simulated sonar images (linegraph.sim.sonar_images) along the harbour
+"""Render times of the simulated sonar images (linegraph.sources.sim.sonar_images) along the harbour
 survey: one FLS frame (256 beams x 1000 bins), a 10-minute FLS survey at 5 Hz (3000 frames,
 one at a time through ``iter_fls_images``) and a 10-minute MSIS survey at 20 Hz (12000 pings);
 then how often a beam that meets a wall has its brightest bin (past the ringing) within 2 bins
@@ -18,9 +18,9 @@ import numpy as np
 
 from linegraph.frontend.simulate import cast_rays
 from linegraph.geometry import compose
-from linegraph.sim.harbour_bag import HarbourBagConfig, _Track
-from linegraph.sim.scenario import load_scenario
-from linegraph.sim.sonar_images import (FlsImageConfig, MsisImageConfig, fls_frame, fls_geometry, iter_fls_images,
+from linegraph.sources.sim.harbour_bag import HarbourBagConfig, _Track
+from linegraph.sources.sim.scenario import load_scenario
+from linegraph.sources.sim.sonar_images import (FlsImageConfig, MsisImageConfig, fls_frame, fls_geometry, iter_fls_images,
                                         msis_beams)
 
 

@@ -5,8 +5,8 @@ collinear wall past a gap still start landmarks of their own."""
 import numpy as np
 import pytest
 
-from linegraph.backends import AssociationConfig, BackendConfig
-from linegraph.backends.association import front_normal, mapped_face
+from linegraph.estimation.backends import AssociationConfig, BackendConfig
+from linegraph.estimation.backends.association import front_normal, mapped_face
 from linegraph.errors import ConfigError
 from linegraph.geometry import common_part_offsets
 from tests.test_merging import drive_past

@@ -10,7 +10,7 @@ from linegraph.errors import ConfigError
 
 def tiny_tank(tmp_path):
     """The tank type I scenario cut to the hold and the first diagonal (fast)."""
-    from linegraph.data import scenario_dir
+    from linegraph.sources.data import scenario_dir
 
     d = json.loads((scenario_dir() / "tank_I.json").read_text())
     d["trajectory"]["legs"] = d["trajectory"]["legs"][:3]
@@ -20,7 +20,7 @@ def tiny_tank(tmp_path):
 
 
 def test_tank_main_writes_results_keyed_by_config(tmp_path, monkeypatch, capsys):
-    from linegraph.experiments import tank
+    from linegraph.apps.experiments import tank
 
     scen = tiny_tank(tmp_path)
     orig = tank.run_grid
@@ -44,8 +44,8 @@ def test_tank_main_writes_results_keyed_by_config(tmp_path, monkeypatch, capsys)
 
 
 def test_same_seed_same_table(tmp_path):
-    from linegraph.experiments.closed_loop import aggregate
-    from linegraph.experiments.tank import run_grid
+    from linegraph.apps.experiments.closed_loop import aggregate
+    from linegraph.apps.experiments.tank import run_grid
 
     scen = tiny_tank(tmp_path)
     a = run_grid(scen, ("P3", "A2"), "ekf", [0, 1])
@@ -56,8 +56,8 @@ def test_same_seed_same_table(tmp_path):
 def test_joblib_and_dask_give_identical_results(tmp_path, capsys):
     distributed = pytest.importorskip("distributed")
     pytest.importorskip("joblib")
-    from linegraph.experiments._parallel import run_tasks
-    from linegraph.experiments.tank import run_grid
+    from linegraph.apps.experiments._parallel import run_tasks
+    from linegraph.apps.experiments.tank import run_grid
 
     scen = tiny_tank(tmp_path)
     configs, seeds = ("DR", "P1", "A2"), [0, 1]
@@ -75,7 +75,7 @@ def test_joblib_and_dask_give_identical_results(tmp_path, capsys):
 
 
 def test_parallel_errors():
-    from linegraph.experiments._parallel import run_tasks
+    from linegraph.apps.experiments._parallel import run_tasks
 
     with pytest.raises(ConfigError):
         run_tasks(abs, [(1,)], jobs=0)
@@ -83,7 +83,7 @@ def test_parallel_errors():
 
 
 def test_simplex_and_flow_field(tmp_path):
-    from linegraph.experiments.pier import flow_field, plot_flow, simplex
+    from linegraph.apps.experiments.pier import flow_field, plot_flow, simplex
 
     s = simplex(0.1)
     assert len(s) == 66 and all(abs(sum(a) - 1) < 1e-9 for a in s)
@@ -98,9 +98,9 @@ def test_simplex_and_flow_field(tmp_path):
 
 
 def test_pier_table_small(tmp_path):
-    from linegraph.experiments.pier import format_pier_table, run_pier
+    from linegraph.apps.experiments.pier import format_pier_table, run_pier
 
-    from linegraph.experiments.pier import PierConfig
+    from linegraph.apps.experiments.pier import PierConfig
 
     res = run_pier(PierConfig(tiny_tank(tmp_path), runs=1, backends=("ekf",)))
     assert set(res["passive"]) == {"DR", "ekf"} and set(res["attentive"]) == {"DR", "ekf"}
@@ -112,7 +112,7 @@ def test_pier_table_small(tmp_path):
 
 
 def test_aggregate_statistics_by_hand():
-    from linegraph.experiments.closed_loop import aggregate
+    from linegraph.apps.experiments.closed_loop import aggregate
 
     runs = [{"mean": 1.5, "max": 2.0, "frames_with_lines": 1.0, "sightings": [2, 0], "errors": list(np.linspace(1, 2, 20))},
             {"mean": 0.5, "max": 1.0, "frames_with_lines": 0.5, "sightings": [0, 2], "errors": [0.5] * 20}]
@@ -127,7 +127,7 @@ def test_aggregate_statistics_by_hand():
 
 
 def test_paired_comparison_by_hand():
-    from linegraph.experiments.tank import format_table, paired_comparison
+    from linegraph.apps.experiments.tank import format_table, paired_comparison
 
     res = {"P1": {"mean": 0.30, "std": 0, "max": 1, "frames_with_lines": 1, "run_means": [0.3, 0.3, 0.3, 0.3]},
            "P3": {"mean": 0.20, "std": 0, "max": 1, "frames_with_lines": 1, "run_means": [0.1, 0.2, 0.3, 0.2]},

@@ -1,4 +1,4 @@
-"""Closed loop (linegraph.experiments.closed_loop): reproducibility, the PTU-reached pan is what
+"""Closed loop (linegraph.apps.experiments.closed_loop): reproducibility, the PTU-reached pan is what
 the sonar samples, same noise for every configuration, and attention paying off on a corner."""
 
 import json
@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from linegraph.experiments.active_scenario import OdometryNoise, load_active, odometry_draws
-from linegraph.experiments.closed_loop import run_closed_loop
-from linegraph.sim.waypoints import legs_from_waypoints
+from linegraph.apps.experiments.active_scenario import OdometryNoise, load_active, odometry_draws
+from linegraph.apps.experiments.closed_loop import run_closed_loop
+from linegraph.sources.sim.waypoints import legs_from_waypoints
 from linegraph.errors import ConfigError
 from linegraph.geometry import wrap_angle
 
@@ -63,7 +63,7 @@ def test_same_seed_same_run_and_draws_do_not_depend_on_policy(tmp_path):
 
 
 def test_sensor_samples_the_pan_the_ptu_reached(tmp_path, monkeypatch):
-    import linegraph.experiments.active_world as world
+    import linegraph.apps.experiments.active_world as world
 
     seen = []
     orig = world.observe_lines
@@ -118,7 +118,7 @@ def test_odometry_noise_q():
 def test_multibeam_sonar_in_the_loop(tmp_path, monkeypatch):
     """``sonar: multibeam``: every frame is a simulated MB2250 image at the reached pan, turned
     into lines by the frontend; the lines come from the walls in view and correct the drift."""
-    import linegraph.experiments.active_world as fs
+    import linegraph.apps.experiments.active_world as fs
 
     d = json.loads(corner_scenario(tmp_path).read_text())
     d["active"]["sonar"] = "multibeam"
@@ -126,7 +126,7 @@ def test_multibeam_sonar_in_the_loop(tmp_path, monkeypatch):
     p.write_text(json.dumps(d))
     asc = load_active(p)
     assert asc.sonar == "multibeam"
-    from linegraph.experiments.active_world import multibeam_model
+    from linegraph.apps.experiments.active_world import multibeam_model
 
     m = multibeam_model(asc)
     assert m.fov_h_deg == pytest.approx(77.0) and m.max_range == 4.0
@@ -167,7 +167,7 @@ def test_wall_of_a_line_behind_a_360_degree_head():
     when that extent straddles the head's +-pi bearing (a line straight behind)."""
     from types import SimpleNamespace
 
-    from linegraph.experiments.active_world import _wall_of
+    from linegraph.apps.experiments.active_world import _wall_of
     from linegraph.geometry import Segment
     from linegraph.stream import LineObservation
 

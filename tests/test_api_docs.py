@@ -54,7 +54,7 @@ def test_every_documented_module_and_object_imports():
 def test_every_public_module_of_a_documented_package_is_on_a_page():
     modules = documented()["module"]
     packages = {m for m in modules if (PACKAGE.parent.joinpath(*m.split(".")) / "__init__.py").is_file()}
-    assert {"linegraph.backends", "linegraph.pipeline", "linegraph.ros", "linegraph.bags"} <= packages
+    assert {"linegraph.estimation.backends", "linegraph.apps.pipeline", "linegraph.apps.ros", "linegraph.sources.bags"} <= packages
     missing = sorted(m for p in packages for m in public_modules(p) - modules)
     assert not missing, f"public modules on no page of docs/api: {missing}"
 

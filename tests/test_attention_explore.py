@@ -5,8 +5,8 @@ import pytest
 
 from linegraph.attention import make_policy
 from linegraph.errors import ConfigError
-from linegraph.experiments.association_audit import AssociationAudit, collinear_pairs
-from linegraph.experiments.closed_loop import load_active, run_closed_loop
+from linegraph.apps.experiments.association_audit import AssociationAudit, collinear_pairs
+from linegraph.apps.experiments.closed_loop import load_active, run_closed_loop
 
 D = np.deg2rad
 # pier C in small: a quay along y = 0 mapped behind the vehicle, which runs +X at y = 3
@@ -149,10 +149,10 @@ def test_isam2_gives_the_joint_pose_landmark_covariance_in_world_coordinates():
     asc = load_active("attention_A")
     from linegraph.attention.policies import Forward
     from linegraph.attention.ptu import PanTiltUnit
-    from linegraph.experiments.active_world import ActiveWorld
-    from linegraph.experiments.attention_hook import AttentionHook
-    from linegraph.experiments.closed_loop import _loop_backend
-    from linegraph.pipeline import run
+    from linegraph.apps.experiments.active_world import ActiveWorld
+    from linegraph.apps.experiments.attention_hook import AttentionHook
+    from linegraph.apps.experiments.closed_loop import _loop_backend
+    from linegraph.apps.pipeline import run
 
     be = _loop_backend(asc, "FWD", "isam2", None)
     world = ActiveWorld(asc, 0, PanTiltUnit(asc.ptu, pan=0.0), sensing=True)

@@ -101,7 +101,7 @@ def test_make_policy_rejects_unknown_names():
 
 
 def test_bench_main_quick(tmp_path, monkeypatch):
-    from linegraph.bench import attention as bench
+    from linegraph.apps.bench import attention as bench
 
     # keep the test fast: few repetitions, a short SLAM stream
     real_time_salience, real_time_slam = bench.time_salience, bench.time_slam_step

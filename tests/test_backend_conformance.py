@@ -12,12 +12,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from linegraph.backends import BACKEND_NAMES, Backend, BackendConfig, BackendObserver, FilterConfig, make_backend
+from linegraph.estimation.backends import BACKEND_NAMES, Backend, BackendConfig, BackendObserver, FilterConfig, make_backend
 from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import wrap_angle
-from linegraph.pipeline import feed, run
-from linegraph.sim.scenario import scenario_from_map, simulate
-from linegraph.sim.world import map_from_dict
+from linegraph.apps.pipeline import feed, run
+from linegraph.sources.sim.scenario import scenario_from_map, simulate
+from linegraph.sources.sim.world import map_from_dict
 from linegraph.stream import Control, LineScan
 
 LINE_BACKENDS = ("isam2", "batch", "ekf", "ukf")

@@ -13,11 +13,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from linegraph.backends import make_backend
-from linegraph.online import vehicle_backend_config
-from linegraph.pipeline import run
-from linegraph.sim.scenario import scenario_from_map, simulate
-from linegraph.sim.world import map_from_dict
+from linegraph.estimation.backends import make_backend
+from linegraph.apps.online import vehicle_backend_config
+from linegraph.apps.pipeline import run
+from linegraph.sources.sim.scenario import scenario_from_map, simulate
+from linegraph.sources.sim.world import map_from_dict
 
 #: the most variables one update may relinearise on the loops below (measured: 7; 76 with
 #: lengths at the angles' 0.05)

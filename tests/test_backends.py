@@ -5,15 +5,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from linegraph.backends import make_backend
-from linegraph.backends.association import AssociationConfig, associate
-from linegraph.backends import BackendConfig, GraphConfig
+from linegraph.estimation.backends import make_backend
+from linegraph.estimation.backends.association import AssociationConfig, associate
+from linegraph.estimation.backends import BackendConfig, GraphConfig
 from linegraph.errors import ConfigError, DataError
-from linegraph.pipeline import read_tum
+from linegraph.apps.pipeline import read_tum
 from linegraph.geometry import Segment
-from linegraph.jobs.simulate import SimulateConfig, run_simulation
-from linegraph.pipeline import run
-from linegraph.sim.scenario import load_scenario, simulate
+from linegraph.apps.jobs.simulate import SimulateConfig, run_simulation
+from linegraph.apps.pipeline import run
+from linegraph.sources.sim.scenario import load_scenario, simulate
 from linegraph.stream import Control, Landmark, LineObservation, LineScan
 
 
@@ -120,7 +120,7 @@ def test_sided_association_keeps_a_pillars_far_face_apart():
     the north, with a drifted pose, the unmapped north face passes the gate of the south face's
     landmark. Unsided association takes it for that landmark; sided, the vehicle stands behind
     the south face, so the line starts a landmark of its own."""
-    from linegraph.backends.association import behind_faces, front_normal
+    from linegraph.estimation.backends.association import behind_faces, front_normal
 
     R = np.diag([0.05 ** 2, np.deg2rad(2) ** 2])
     south = np.array([0.0, np.pi / 2])                     # the line y = 0, mapped from y = -5

@@ -17,20 +17,20 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import linegraph.backends.ekf as ekf_module
-import linegraph.backends.graph as graph_module
-import linegraph.backends.ukf as ukf_module
-from linegraph.backends import BackendConfig, FilterConfig, make_backend
-from linegraph.backends.kalman import EIG_FLOOR, ROUND_OFF, checked_state, floor_eigenvalues, kalman_update
-from linegraph.backends.unscented import ut_moments, ut_weights
-from linegraph.backends.base import HEADING_SD_MAX
+import linegraph.estimation.backends.ekf as ekf_module
+import linegraph.estimation.backends.graph as graph_module
+import linegraph.estimation.backends.ukf as ukf_module
+from linegraph.estimation.backends import BackendConfig, FilterConfig, make_backend
+from linegraph.estimation.backends.kalman import EIG_FLOOR, ROUND_OFF, checked_state, floor_eigenvalues, kalman_update
+from linegraph.estimation.backends.unscented import ut_moments, ut_weights
+from linegraph.estimation.backends.base import HEADING_SD_MAX
 from linegraph.errors import ConfigError, DataError
 from linegraph.factors.gtsam_factors import KeyframeLinesFactor, LineFactor
 from linegraph.geometry import Segment, wrap_angle
 from linegraph.line_model import expected
-from linegraph.pipeline import feed, run
-from linegraph.pipeline.evaluate import xy_errors
-from linegraph.sim.scenario import load_scenario, simulate
+from linegraph.apps.pipeline import feed, run
+from linegraph.evaluation.evaluate import xy_errors
+from linegraph.sources.sim.scenario import load_scenario, simulate
 from linegraph.stream import Control, Heading, LineObservation, LineScan
 
 FILTERS = ("ekf", "ukf")
@@ -407,7 +407,7 @@ def test_a_non_finite_state_never_passes_the_keyframe_check(seed, n_landmarks, w
 
 
 def test_score_splits_into_first_and_second_half():
-    from linegraph.pipeline.evaluate import score
+    from linegraph.evaluation.evaluate import score
     from linegraph.recording import Evaluation, Truth
 
     t = np.arange(10.0)
@@ -422,7 +422,7 @@ def test_score_splits_into_first_and_second_half():
 
 
 def test_score_full_fit_removes_the_rotation_a_short_window_leaves():
-    from linegraph.pipeline.evaluate import score
+    from linegraph.evaluation.evaluate import score
     from linegraph.recording import Evaluation, Truth
 
     t = np.arange(50.0)
@@ -438,7 +438,7 @@ def test_score_full_fit_removes_the_rotation_a_short_window_leaves():
 
 
 def test_score_whole_fit_is_the_record_and_the_window_fit_the_drift_view():
-    from linegraph.pipeline.evaluate import FIT_WHOLE, score
+    from linegraph.evaluation.evaluate import FIT_WHOLE, score
     from linegraph.recording import Evaluation, Truth
 
     t = np.arange(50.0)
@@ -461,7 +461,7 @@ def test_score_whole_fit_is_the_record_and_the_window_fit_the_drift_view():
 
 
 def test_fit_rotation_sd_is_residual_over_spread():
-    from linegraph.pipeline.evaluate import fit_rotation_sd_deg
+    from linegraph.evaluation.evaluate import fit_rotation_sd_deg
 
     g = np.array([[-10.0, 0.0], [10.0, 0.0], [0.0, -10.0], [0.0, 10.0]])
     e = np.array([[0.5, 0.5], [-0.5, -0.5], [0.5, -0.5], [-0.5, 0.5]])  # 0.5 m per axis

@@ -1,4 +1,4 @@
-"""ROS bags in (linegraph.bags): every message type written to ROS 1, ROS 2 sqlite3 and ROS 2
+"""ROS bags in (linegraph.sources.bags): every message type written to ROS 1, ROS 2 sqlite3 and ROS 2
 MCAP bags reads back as the arrays it was written from; what a bag holds is summarised; and
 every kind of bad bag is a one-line BagError that names the bag and what is wrong."""
 
@@ -11,13 +11,13 @@ from types import SimpleNamespace as NS
 import numpy as np
 import pytest
 
-from linegraph.bags import (FORMATS, BagError, BodyVelocity, ImuSample, SonarFrame, SonarPing, bag_info, imus,
+from linegraph.sources.bags import (FORMATS, BagError, BodyVelocity, ImuSample, SonarFrame, SonarPing, bag_info, imus,
                             joint_states, laser_scans, nav_sat_fixes, odometry, point_clouds, poses, read_samples,
                             read_topic, sonar_pings, twists, write_bag)
-from linegraph.bags.messages import (Converter, imu_sample, points_from_pointcloud2, sonar_from_laserscan,
+from linegraph.sources.bags.messages import (Converter, imu_sample, points_from_pointcloud2, sonar_from_laserscan,
                                      velocity_from_twist, yaw_from_quaternion)
-from linegraph.bags.write import split_stamp
-from linegraph.datasets.geo import latlon_to_local
+from linegraph.sources.bags.write import split_stamp
+from linegraph.sources.datasets.geo import latlon_to_local
 from linegraph.errors import DataError
 
 F32 = 2.0 ** -23  # relative precision of a float32 field
@@ -431,13 +431,13 @@ def test_write_bag_refuses_bad_targets(tmp_path, bags):
 
 
 def test_importing_the_package_does_not_import_rosbags():
-    code = "import sys, linegraph.bags; print(any(m.startswith('rosbags') for m in sys.modules))"
+    code = "import sys, linegraph.sources.bags; print(any(m.startswith('rosbags') for m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
 
 
 def test_bag_info_command(bags, tmp_path, capsys):
-    from linegraph.cli import main
+    from linegraph.apps.cli import main
 
     assert main(["bag-info", str(bags["mcap"])]) == 0
     out = capsys.readouterr().out

@@ -7,12 +7,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from linegraph.bags import BagError, bag_info, read_messages, read_samples
-from linegraph.bags._rosbags import typestore
-from linegraph.bags.images import DTYPE_NAMES, SonarImageGeometry
-from linegraph.bags.messages import (COMPRESSED_IMAGE, IMAGE, PROJECTED_SONAR_IMAGE, Converter, SonarImage,
+from linegraph.sources.bags import BagError, bag_info, read_messages, read_samples
+from linegraph.sources.bags._rosbags import typestore
+from linegraph.sources.bags.images import DTYPE_NAMES, SonarImageGeometry
+from linegraph.sources.bags.messages import (COMPRESSED_IMAGE, IMAGE, PROJECTED_SONAR_IMAGE, Converter, SonarImage,
                                      SonarImageConverter, SonarPing)
-from linegraph.bags.write import projected_sonar_images, sonar_image_msgs, twists, write_bag
+from linegraph.sources.bags.write import projected_sonar_images, sonar_image_msgs, twists, write_bag
 from linegraph.errors import ConfigError, DataError
 
 BINS, BEAMS = 12, 6
@@ -205,7 +205,7 @@ def test_geometry_config_is_checked(kw, words):
 
 
 def test_bag_info_and_dry_run_describe_an_image_topic(tmp_path, capsys):
-    from linegraph.cli import main
+    from linegraph.apps.cli import main
 
     t = np.arange(5) * 0.1 + 1.0
     images = [np.zeros((BINS, BEAMS))] * 5
@@ -228,7 +228,7 @@ def test_bag_info_and_dry_run_describe_an_image_topic(tmp_path, capsys):
 
 
 def test_a_bad_message_in_a_run_is_one_line_exit_2(tmp_path, capsys):
-    from linegraph.cli import main
+    from linegraph.apps.cli import main
 
     t = np.arange(6) * 0.5 + 1.0
     pings = projected_sonar_images(t, [np.ones((BINS, 1))] * 6, RANGES, [[0.1 * k] for k in range(6)])

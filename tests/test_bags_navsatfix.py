@@ -10,7 +10,7 @@ import warnings
 import numpy as np
 import pytest
 
-from linegraph.bags import BagError, nav_sat_fixes, read_samples, write_bag
+from linegraph.sources.bags import BagError, nav_sat_fixes, read_samples, write_bag
 
 N = 6
 

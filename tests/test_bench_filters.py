@@ -2,7 +2,7 @@
 
 import json
 
-from linegraph.cli import main as cli_main
+from linegraph.apps.cli import main as cli_main
 
 
 def test_bench_filters_quick(tmp_path, capsys):

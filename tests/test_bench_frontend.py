@@ -6,8 +6,8 @@ from argparse import Namespace
 import numpy as np
 import pytest
 
-from linegraph.bench import extraction, uncertainty
-from linegraph.bench.arenas import ARENAS, load_arena, make_arena
+from linegraph.apps.bench import extraction, uncertainty
+from linegraph.apps.bench.arenas import ARENAS, load_arena, make_arena
 
 
 def test_extraction_match_counts_found_lines():
@@ -60,7 +60,7 @@ def test_extraction_benchmark_quick(tmp_path, capsys):
 
 
 def test_raster_points_one_pixel_per_point():
-    from linegraph.bench.extraction import raster_points
+    from linegraph.apps.bench.extraction import raster_points
 
     b = np.array([0.0, 0.0, np.pi / 2, 0.1])
     r = np.array([0.05, 0.055, 0.03, 50.0])          # the first two share a pixel, the last is off the grid
@@ -79,7 +79,7 @@ def test_uncertainty_benchmark_quick(tmp_path, capsys):
 
 
 def test_frontend_figure(tmp_path):
-    from linegraph.studies.frontend_figure import render_frontend_figure
+    from linegraph.apps.studies.frontend_figure import render_frontend_figure
 
     path = render_frontend_figure(tmp_path / "f.png", seed=1)
     assert path.exists() and path.stat().st_size > 20_000

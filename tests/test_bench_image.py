@@ -2,8 +2,8 @@
 
 import json
 
-from linegraph.bench import image
-from linegraph.cli import main
+from linegraph.apps.bench import image
+from linegraph.apps.cli import main
 
 
 def test_speed_only_times_every_chain_beside_opencv(tmp_path, capsys, monkeypatch):

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from linegraph.bench import kalman, write_figures
+from linegraph.apps.bench import kalman, write_figures
 
 
 def test_bench_kalman_quick_run_writes_its_table(tmp_path, capsys):

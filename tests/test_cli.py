@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from linegraph import __version__
-from linegraph.cli import main
+from linegraph.apps.cli import main
 
 
 def test_help_and_version(capsys):
@@ -43,7 +43,7 @@ def test_same_seed_same_result(tmp_path):
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "linegraph.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "linegraph.apps.cli", *args], capture_output=True, text=True)
 
 
 @pytest.mark.parametrize("args", [
@@ -92,7 +92,7 @@ def test_toml_config_file(tmp_path):
 
 def test_marina_config_json_reads_back_to_the_same_config(tmp_path):
     from linegraph.config import from_dict
-    from linegraph.jobs.marina import MarinaJobConfig, run_marina
+    from linegraph.apps.jobs.marina import MarinaJobConfig, run_marina
 
     cfg = from_dict(MarinaJobConfig, {"marina": {"scan": {"lines": {"consume": 3.5}}}, "backend": {"robust": "huber"}})
     run_marina(cfg, out=tmp_path, plot=False, progress=False, scan_indices=range(12, 20))
@@ -133,7 +133,7 @@ def test_errors_are_one_line_without_numpy_reprs():
 
 
 def test_a_bug_is_one_line_with_exit_1_unless_debugging(monkeypatch, capsys):
-    import linegraph.cli as cli
+    import linegraph.apps.cli as cli
 
     def broken(argv):
         raise ZeroDivisionError("division by zero")
@@ -149,7 +149,7 @@ def test_a_bug_is_one_line_with_exit_1_unless_debugging(monkeypatch, capsys):
 
 def _built(argv):
     """The config ``linegraph ARGV`` builds, without running the job."""
-    from linegraph.commandline import ConfigBuilt, stop_after_config
+    from linegraph.apps.commandline import ConfigBuilt, stop_after_config
 
     with stop_after_config(), pytest.raises(ConfigBuilt) as built:
         main(argv)
@@ -158,7 +158,7 @@ def _built(argv):
 
 def _short_filter_slam(folder):
     """The filter-slam arena with its first two legs flown once (10 s, 10 keyframes): a quick run."""
-    from linegraph.data import scenario_dir
+    from linegraph.sources.data import scenario_dir
 
     data = json.loads((scenario_dir() / "filter_slam.json").read_text())
     data["trajectory"].update(legs=data["trajectory"]["legs"][:2], repeat=1)

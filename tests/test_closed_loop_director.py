@@ -10,9 +10,9 @@ import pytest
 from linegraph.attention.director import AttentionDirector, Motion, make_pointing_policy
 from linegraph.attention.policies import Forward
 from linegraph.attention.ptu import PTUState
-from linegraph.backends import make_backend
+from linegraph.estimation.backends import make_backend
 from linegraph.errors import ConfigError, DataError
-from linegraph.experiments.closed_loop import load_active, run_closed_loop
+from linegraph.apps.experiments.closed_loop import load_active, run_closed_loop
 
 #: (configuration, mean XY error m, sum of the pans commanded rad) of pier A, EKF, draw 3
 BEFORE = [("IG", 1.022857201181044, -72.8849495632832), ("A2", 0.8542625417740297, -180.25760514597434),

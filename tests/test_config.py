@@ -21,7 +21,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import linegraph
-from linegraph.backends import BackendConfig, GraphConfig
+from linegraph.estimation.backends import BackendConfig, GraphConfig
 from linegraph.config import (
     add_config_arguments, apply_overrides, describe, dump_json, dump_toml, format_defaults,
     format_value, from_dict, load_config_file, merge, parse_set, resolve, to_dict,
@@ -133,7 +133,7 @@ def _repo_configs() -> list[type]:
     """Every frozen dataclass of linegraph whose fields all have defaults: the config classes."""
     found = {}
     for info in pkgutil.walk_packages(linegraph.__path__, "linegraph."):
-        if info.name.endswith("__main__") or info.name == "linegraph.cli":
+        if info.name.endswith("__main__") or info.name == "linegraph.apps.cli":
             continue
         module = importlib.import_module(info.name)
         for obj in vars(module).values():
@@ -158,7 +158,7 @@ def test_every_repo_config_round_trips_its_defaults():
 
 
 def test_repo_configs_keep_their_nested_defaults_and_reasons():
-    from linegraph.jobs.marina import MarinaJobConfig
+    from linegraph.apps.jobs.marina import MarinaJobConfig
 
     rows = {key: (kind, default, reason) for key, kind, default, reason in describe(MarinaJobConfig)}
     # the marina's association is AssociationConfig(alpha=0.99, max_gap=3.0), not the class default 1.0

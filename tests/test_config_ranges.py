@@ -11,10 +11,10 @@ import pytest
 
 from linegraph.config import apply_overrides, describe, from_dict, parse_set
 from linegraph.errors import ConfigError
-from linegraph.jobs.marina import MarinaJobConfig
-from linegraph.jobs.run import RunConfig
+from linegraph.apps.jobs.marina import MarinaJobConfig
+from linegraph.apps.jobs.run import RunConfig
 from linegraph.recording import Evaluation
-from linegraph.vehicle import VehicleConfig
+from linegraph.sources.vehicle import VehicleConfig
 
 ROOTS = (RunConfig, MarinaJobConfig)
 #: the float fields where an infinity means "off" (the field comments say so)
@@ -142,7 +142,7 @@ def test_set_items_are_checked_the_same_way():
 
 
 def test_direct_construction_names_the_section():
-    from linegraph.vehicle.config import SonarConfig
+    from linegraph.sources.vehicle.config import SonarConfig
     with pytest.raises(ConfigError, match=r"^sonar\.yaw_deg = 1e\+308 is outside \[-360, 360\] deg \(one turn"):
         SonarConfig(yaw_deg=1e308)
     with pytest.raises(ConfigError, match=r"^origin\[0\] = 100\.0 is outside \[-90, 90\] deg \(WGS84 latitude\)$"):
@@ -190,7 +190,7 @@ def test_a_stated_mounting_zeros_included_passes_and_programmatic_defaults_stay(
 
 
 def test_linegraph_run_without_a_sonar_section_is_one_line_exit_2(tmp_path, capsys):
-    from linegraph.cli import main
+    from linegraph.apps.cli import main
 
     toml = tmp_path / "vehicle.toml"
     toml.write_text('[topics]\nsonar = "/sonar/scan"\nvelocity = "/dvl/twist"\n')

@@ -9,15 +9,15 @@ import warnings
 import numpy as np
 import pytest
 
-from linegraph.bags.messages import sonar_from_laserscan
-from linegraph.bags.write import _scan_record
+from linegraph.sources.bags.messages import sonar_from_laserscan
+from linegraph.sources.bags.write import _scan_record
 from linegraph.errors import CoverageWarning, DataError
 from linegraph.jsonio import dumps
-from linegraph.pipeline import run_job
-from linegraph.pipeline.evaluate import score, truth_covers
+from linegraph.apps.pipeline import run_job
+from linegraph.evaluation.evaluate import score, truth_covers
 from linegraph.recording import Evaluation, Truth
-from linegraph.sim.harbour_bag import HarbourBagConfig, write_harbour_bag
-from linegraph.sim.scenario import load_scenario, simulate
+from linegraph.sources.sim.harbour_bag import HarbourBagConfig, write_harbour_bag
+from linegraph.sources.sim.scenario import load_scenario, simulate
 from tests.test_run_bag import _run, vehicle_toml  # noqa: F401 (vehicle_toml: a fixture)
 
 WALLS = 15
@@ -135,7 +135,7 @@ def test_keyframes_never_take_a_pose_after_the_dvl_ends(vehicle_toml, tmp_path):
 def test_a_sonar_with_no_usable_return_warns(vehicle_toml, tmp_path):
     cfg = HarbourBagConfig(seed=9, range_max=0.3, laps=1)  # every wall beyond the sonar's range
     bag = write_harbour_bag(tmp_path / "survey.bag", "ros1", cfg)
-    from linegraph.vehicle.source import NoLinesWarning
+    from linegraph.sources.vehicle.source import NoLinesWarning
 
     with pytest.warns(NoLinesWarning, match="none of the .* sonar keyframes gave a line"):
         _run(bag, vehicle_toml, tmp_path / "out")
@@ -178,10 +178,10 @@ def test_a_huge_scan_is_thinned_to_the_beam_limit():
 # -- a refused sample loses nothing else ---------------------------------------------------
 
 def test_a_refused_velocity_sample_leaves_the_clock_for_its_corrected_copy():
-    from linegraph.bags.messages import BodyVelocity, ImuSample
+    from linegraph.sources.bags.messages import BodyVelocity, ImuSample
     from linegraph.stream import Control
-    from linegraph.vehicle import VehicleConfig, VehicleEvents
-    from linegraph.vehicle.config import TopicsConfig
+    from linegraph.sources.vehicle import VehicleConfig, VehicleEvents
+    from linegraph.sources.vehicle.config import TopicsConfig
 
     ev = VehicleEvents(VehicleConfig(topics=TopicsConfig(sonar="/s", velocity="/v", imu="/i")), roles=("velocity", "imu"))
     made = []
@@ -200,9 +200,9 @@ def test_a_refused_velocity_sample_leaves_the_clock_for_its_corrected_copy():
 def test_a_sensor_on_another_clock_is_refused_naming_its_topic(tmp_path):
     from dataclasses import replace
 
-    from linegraph.bags import read_messages, twists, write_bag
-    from linegraph.bags.errors import BagError
-    from linegraph.bags.write import imus
+    from linegraph.sources.bags import read_messages, twists, write_bag
+    from linegraph.sources.bags.errors import BagError
+    from linegraph.sources.bags.write import imus
 
     t = 1_700_000_000.0 + np.arange(0.0, 5.0, 0.2)
     vel = twists(t, np.tile([0.5, 0.0, 0.0], (len(t), 1)))
@@ -215,7 +215,7 @@ def test_a_sensor_on_another_clock_is_refused_naming_its_topic(tmp_path):
 
 
 def test_stream_coverage_names_late_early_and_silent_streams():
-    from linegraph.vehicle.coverage import StreamCoverage
+    from linegraph.sources.vehicle.coverage import StreamCoverage
 
     cov = StreamCoverage()
     for t in np.arange(0.0, 100.0, 0.1):
@@ -233,11 +233,11 @@ def test_stream_coverage_names_late_early_and_silent_streams():
 
 
 def test_a_silent_waited_for_topic_keeps_the_buffer_bounded_with_one_warning():
-    from linegraph.bags.messages import BodyVelocity
+    from linegraph.sources.bags.messages import BodyVelocity
     from linegraph.limits import MAX_STREAM_LAG, MAX_WAITING_SAMPLES
     from linegraph.stream import Control
-    from linegraph.vehicle import VehicleConfig, VehicleEvents
-    from linegraph.vehicle.config import TopicsConfig
+    from linegraph.sources.vehicle import VehicleConfig, VehicleEvents
+    from linegraph.sources.vehicle.config import TopicsConfig
 
     ev = VehicleEvents(VehicleConfig(topics=TopicsConfig(sonar="/s", velocity="/v")), roles=("velocity", "sonar"))
     made, waiting = [], []

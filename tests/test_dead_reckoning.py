@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from linegraph.backends import make_backend
+from linegraph.estimation.backends import make_backend
 from linegraph.stream import Control, Heading, LineScan
 
 

@@ -10,7 +10,7 @@ files of the test) and then:
   abbreviation), as its ``--help`` lists it;
 * the command line is built in full with the real parser and config (subcommand, choices,
   ``--config``, ``--set`` keys and values, the config's own checks) but not run
-  (:func:`linegraph.commandline.stop_after_config`), and a scenario it names must exist;
+  (:func:`linegraph.apps.commandline.stop_after_config`), and a scenario it names must exist;
 * the quick ones run for real: ``--help``, ``scenarios``, ``bag-info`` and ``run --dry-run``
   on a simulated bag, ``simulate`` of a named scenario on a 10-s arena.
 
@@ -32,9 +32,9 @@ from pathlib import Path
 
 import pytest
 
-from linegraph.backends import BACKEND_NAMES
-from linegraph.cli import COMMANDS, main as cli_main
-from linegraph.commandline import ConfigBuilt, stop_after_config
+from linegraph.estimation.backends import BACKEND_NAMES
+from linegraph.apps.cli import COMMANDS, main as cli_main
+from linegraph.apps.commandline import ConfigBuilt, stop_after_config
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC_FILES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -203,7 +203,7 @@ def build(tokens: list[str]):
     if isinstance(result, ConfigBuilt):
         cfg = result.config
         if isinstance(getattr(cfg, "scenario", None), str):
-            from linegraph.sim.world import load_map
+            from linegraph.sources.sim.world import load_map
 
             load_map(cfg.scenario)  # a name that no scenario has fails here
         return cfg
@@ -243,9 +243,9 @@ def files(tmp_path_factory):
     """The files the placeholders stand for: a small simulated bag and its vehicle config, a
     10-s scenario, a marina config.json, fresh output folders."""
     from linegraph.config import dump_json
-    from linegraph.data import marina_dir, scenario_dir
-    from linegraph.jobs.marina import MarinaJobConfig
-    from linegraph.sim.harbour_bag import HarbourBagConfig, minimal_config_toml, write_harbour_bag
+    from linegraph.sources.data import marina_dir, scenario_dir
+    from linegraph.apps.jobs.marina import MarinaJobConfig
+    from linegraph.sources.sim.harbour_bag import HarbourBagConfig, minimal_config_toml, write_harbour_bag
 
     root = tmp_path_factory.mktemp("docs")
     bag = write_harbour_bag(root / "survey.bag", "ros1", HarbourBagConfig(sonar="msis", seed=1))

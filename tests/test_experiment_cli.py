@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from linegraph.cli import main
+from linegraph.apps.cli import main
 
 #: fields that are wall times, not results
 WALL = {"wall_time_s", "runtime_s", "kf_ms_per_frame", "phd_ms_per_frame", "wall_s"}
@@ -82,8 +82,8 @@ def test_compare_config_repeats_the_table_on_two_workers(tmp_path):
 
 def test_compare_max_gap_changes_the_filter_result():
     """The config's backend section reaches the backends (so --set backend.* is not ignored)."""
-    from linegraph.backends import AssociationConfig, BackendConfig
-    from linegraph.experiments.compare import compare_backends
+    from linegraph.estimation.backends import AssociationConfig, BackendConfig
+    from linegraph.apps.experiments.compare import compare_backends
 
     base = compare_backends("filter-slam", ["ekf"], [1], keep_runs=False)
     tight = compare_backends("filter-slam", ["ekf"], [1], keep_runs=False,
@@ -133,9 +133,9 @@ def test_select_takes_a_marina_config_and_repeats_itself(tmp_path, monkeypatch):
     """--config of a marina run's config.json is the base of every candidate; the study's own
     config.json repeats the selection. (The log is cut to a few scans to keep this short.)"""
     from linegraph.config import dump_json, from_dict
-    from linegraph.jobs.marina import MarinaJobConfig, run_marina
-    from linegraph.marina.source import build_stream
-    from linegraph.studies import marina_select
+    from linegraph.apps.jobs.marina import MarinaJobConfig, run_marina
+    from linegraph.sources.marina.source import build_stream
+    from linegraph.apps.studies import marina_select
 
     scans = range(12, 20)
     monkeypatch.setattr(marina_select, "run_marina", functools.partial(run_marina, scan_indices=scans))
@@ -159,7 +159,7 @@ def test_select_takes_a_marina_config_and_repeats_itself(tmp_path, monkeypatch):
 
 
 def test_run_tasks_progress_goes_to_stderr_in_task_order(capsys):
-    from linegraph.experiments._parallel import run_tasks
+    from linegraph.apps.experiments._parallel import run_tasks
 
     tasks = [(-3,), (2,), (-1,), (-7,)]
     assert run_tasks(abs, tasks, jobs=1, progress=True, desc="serial tasks") == [3, 2, 1, 7]

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from linegraph.errors import ConfigError
-from linegraph.experiments.compare import compare_backends, format_table, parse_backend, sigma_bounds
+from linegraph.apps.experiments.compare import compare_backends, format_table, parse_backend, sigma_bounds
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +50,7 @@ def test_single_model_and_bad_names():
 def test_compare_cli(tmp_path, capsys):
     import json
 
-    from linegraph.cli import main
+    from linegraph.apps.cli import main
 
     assert main(["experiment", "compare", "--scenario", "loop", "--backends", "dr,isam2", "--seeds", "1",
                  "--out", str(tmp_path), "--quiet"]) == 0

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from linegraph.cli import main as cli_main
+from linegraph.apps.cli import main as cli_main
 from linegraph.errors import ConfigError
-from linegraph.experiments.phd_vs_kf import (evaluate_map, excursion_poses, load_experiment, run_experiment,
+from linegraph.apps.experiments.phd_vs_kf import (evaluate_map, excursion_poses, load_experiment, run_experiment,
                                              run_phd_vs_kf, simulate_frames, wall_groups)
 
 

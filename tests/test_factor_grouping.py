@@ -5,11 +5,11 @@ import gtsam
 import numpy as np
 import pytest
 
-from linegraph.backends.association import extent_gap, extent_gaps
+from linegraph.estimation.backends.association import extent_gap, extent_gaps
 from linegraph.errors import DataError
 from linegraph.factors.gtsam_factors import KeyframeLinesFactor, LineFactor, _anchored_linearise, line_noise_model
 from linegraph.line_model import anchored_covariance, from_anchor, to_anchor
-from linegraph.sim.line_sensor import LineSensorConfig, _visible_parts_of, visible_parts
+from linegraph.sources.sim.line_sensor import LineSensorConfig, _visible_parts_of, visible_parts
 from linegraph.stream import Landmark
 
 ZS = [np.array([3.0, -0.05]), np.array([1.5, 1.6]), np.array([6.0, 1.8]), np.array([3.2, -0.1])]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from linegraph.backends import BackendConfig, make_backend
+from linegraph.estimation.backends import BackendConfig, make_backend
 from linegraph.errors import ConfigError
 from linegraph.geometry import Segment
 from linegraph.robust import robust_weight

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from linegraph.backends import BackendConfig, FilterConfig, make_backend
+from linegraph.estimation.backends import BackendConfig, FilterConfig, make_backend
 from linegraph.line_model import configuration
-from linegraph.pipeline import run
-from linegraph.pipeline.evaluate import xy_errors
-from linegraph.sim.scenario import load_scenario, simulate
+from linegraph.apps.pipeline import run
+from linegraph.evaluation.evaluate import xy_errors
+from linegraph.sources.sim.scenario import load_scenario, simulate
 from linegraph.stream import LineScan
 
 

@@ -5,22 +5,22 @@ import time
 import numpy as np
 import pytest
 
-from linegraph.backends import make_backend
-from linegraph.backends import BackendConfig, FilterConfig
-from linegraph.backends.ekf import EKFSlam
-from linegraph.backends.kalman import kalman_update
-from linegraph.backends.ukf import UKFSlam, leading_sqrt_columns
-from linegraph.backends.unscented import ut_moments, ut_weights
+from linegraph.estimation.backends import make_backend
+from linegraph.estimation.backends import BackendConfig, FilterConfig
+from linegraph.estimation.backends.ekf import EKFSlam
+from linegraph.estimation.backends.kalman import kalman_update
+from linegraph.estimation.backends.ukf import UKFSlam, leading_sqrt_columns
+from linegraph.estimation.backends.unscented import ut_moments, ut_weights
 from linegraph.errors import ConfigError
 from linegraph.factors.odometry import motion_batch, motion_model
 from linegraph.geometry import Segment, wrap_angle
 from linegraph.line_model import configuration, residual
-from linegraph.pipeline import run
-from linegraph.pipeline.evaluate import xy_errors
+from linegraph.apps.pipeline import run
+from linegraph.evaluation.evaluate import xy_errors
 
 SINGLE = BackendConfig(filter=FilterConfig(observation_model="single"))
-from linegraph.sim.scenario import Leg, Scenario, simulate
-from linegraph.sim.world import LineMap
+from linegraph.sources.sim.scenario import Leg, Scenario, simulate
+from linegraph.sources.sim.world import LineMap
 from linegraph.stream import Control, Heading, LineObservation, LineScan
 
 

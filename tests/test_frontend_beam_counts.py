@@ -4,7 +4,7 @@ floor of found walls on every kind of scan of the widened extraction bench."""
 import numpy as np
 import pytest
 
-from linegraph.bench import scan_kinds
+from linegraph.apps.bench import scan_kinds
 from linegraph.frontend import MULTIBEAM_METHODS, extract_lines
 from linegraph.frontend.scan import frame_thresholds
 from linegraph.frontend.simulate import cast_rays

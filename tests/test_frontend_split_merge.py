@@ -151,7 +151,7 @@ def test_group_fits_groups_in_any_label_order_like_sorted_labels():
 
 
 def test_extract_lines_imports_numba_only_when_it_extracts():
-    code = ("import sys, numpy as np, linegraph, linegraph.cli, linegraph.frontend as f; a = 'numba' in sys.modules; "
+    code = ("import sys, numpy as np, linegraph, linegraph.apps.cli, linegraph.frontend as f; a = 'numba' in sys.modules; "
             "f.extract_lines(np.linspace(-0.5, 0.5, 20), np.full(20, 3.0)); print(a, 'numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "True"]

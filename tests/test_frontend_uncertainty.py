@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from linegraph.bench.uncertainty import line_space_supports
+from linegraph.apps.bench.uncertainty import line_space_supports
 from linegraph.frontend.sensors import MB2250
 from linegraph.frontend.simulate import line_space_image
 from linegraph.frontend.uncertainty import (H_EXTRACTION, bhattacharyya_distance, constant_covariance,

@@ -1,7 +1,7 @@
 """GIS output: map.geojson and trajectory.geojson, read back with readers of their own.
 
 The files are read with ``json`` and a transverse Mercator built here from PROJ's own
-definition (not :mod:`linegraph.datasets.geo`), and with ``shapely`` as a second, independent
+definition (not :mod:`linegraph.sources.datasets.geo`), and with ``shapely`` as a second, independent
 reader (the ``geojson`` package would do, but it rounds positions to 6 decimals, 5 cm); the
 walls must come back onto the local map within a centimetre.
 """
@@ -14,9 +14,9 @@ import pytest
 from pyproj import Transformer
 
 from linegraph.errors import DataError
-from linegraph.jobs.simulate import SimulateConfig, simulate_stream
-from linegraph.sim.scenario import load_scenario
-from linegraph.pipeline import run_job
+from linegraph.apps.jobs.simulate import SimulateConfig, simulate_stream
+from linegraph.sources.sim.scenario import load_scenario
+from linegraph.apps.pipeline import run_job
 from linegraph.recording import Recording
 
 shapely_geometry = pytest.importorskip("shapely.geometry")
@@ -51,8 +51,8 @@ def check_closed_schema(doc, properties):
 
 @pytest.fixture(scope="module")
 def marina_folder(tmp_path_factory):
-    from linegraph.datasets import load_bundled, valid_fixes
-    from linegraph.jobs.marina import run_marina
+    from linegraph.sources.datasets import load_bundled, valid_fixes
+    from linegraph.apps.jobs.marina import run_marina
 
     data = load_bundled()
     out = tmp_path_factory.mktemp("marina_gis")
@@ -148,9 +148,9 @@ def test_a_bad_geodetic_origin_is_refused_in_one_line(origin, cause):
 
 
 def test_the_vehicle_origin_is_the_fixes_origin_else_the_configured_datum():
-    from linegraph.bags.messages import TruthSample
-    from linegraph.vehicle.config import VehicleConfig
-    from linegraph.vehicle.source import geodetic_origin
+    from linegraph.sources.bags.messages import TruthSample
+    from linegraph.sources.vehicle.config import VehicleConfig
+    from linegraph.sources.vehicle.source import geodetic_origin
 
     fix = [TruthSample(1.0, 0.0, 0.0, None, (42.1, 3.1))]
     pose = [TruthSample(1.0, 0.0, 0.0, 0.0)]

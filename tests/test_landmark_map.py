@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from linegraph.backends import BackendConfig, make_backend
-from linegraph.backends.config import AssociationConfig
-from linegraph.backends.landmarks import INITIAL_CAPACITY, LandmarkMap
+from linegraph.estimation.backends import BackendConfig, make_backend
+from linegraph.estimation.backends.config import AssociationConfig
+from linegraph.estimation.backends.landmarks import INITIAL_CAPACITY, LandmarkMap
 from linegraph.geometry import Segment
 from linegraph.line_model import to_world
 from linegraph.stream import LineObservation

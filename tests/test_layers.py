@@ -9,12 +9,29 @@ import linegraph
 
 PACKAGE = Path(linegraph.__file__).parent
 
-#: top-level modules and packages of linegraph, lowest first; a module may import its own
-#: entry and the ones before it. The frontend, for one, knows nothing of simulation,
-#: estimation or applications.
-LAYERS = ("<root>", "errors", "limits", "outdir", "jsonio", "geometry", "config", "commandline", "data", "plotting",
-          "line_model", "robust", "stream", "recording", "factors", "frontend", "datasets", "bags", "vehicle", "sim", "backends",
-          "mapping", "attention", "marina", "pipeline", "online", "jobs", "ros", "experiments", "bench", "studies", "cli")
+#: the folders that carry the data flow, in import order: sources run the frontend and the
+#: marina source carries its backend preset, so they sit above frontend and estimation.
+GROUPS = ("factors", "frontend", "estimation", "sources", "evaluation", "attention", "apps")
+
+#: linegraph's layers, lowest first: its own root modules, then each folder of GROUPS; a folder
+#: that holds several packages or modules lists them ("group.member") in their own order after
+#: the folder's __init__. A module may import its own entry and the ones before it: the frontend,
+#: for one, knows nothing of sources, estimation or applications.
+LAYERS = ("<root>", "errors", "limits", "outdir", "jsonio", "geometry", "config", "plotting", "line_model",
+          "robust", "stream", "recording",
+          "factors",
+          "frontend",
+          "estimation", "estimation.backends", "estimation.mapping", "estimation.loop",
+          "sources", "sources.data", "sources.datasets", "sources.bags", "sources.vehicle", "sources.sim",
+          "sources.marina",
+          "evaluation", "evaluation.evaluate", "evaluation.gis", "evaluation.outputs",
+          "attention",
+          "apps", "apps.commandline", "apps.pipeline", "apps.online", "apps.jobs", "apps.ros", "apps.experiments",
+          "apps.bench", "apps.studies", "apps.cli",
+          "__main__")
+
+#: the folders whose members each have an entry of their own in LAYERS
+SPLIT = {k.split(".")[0] for k in LAYERS if "." in k}
 
 
 def module_name(path: Path) -> str:
@@ -53,20 +70,46 @@ def import_graph() -> dict[str, set[str]]:
     return graph
 
 
+def layer_key(module: str) -> str:
+    """The LAYERS entry of ``module``: its member of a SPLIT folder, else its top-level name."""
+    parts = module.split(".")[1:]
+    if not parts:
+        return "<root>"
+    if parts[0] in SPLIT and len(parts) > 1:
+        return ".".join(parts[:2])
+    return parts[0]
+
+
 def layer(module: str) -> int:
-    parts = module.split(".")
-    return LAYERS.index(parts[1] if len(parts) > 1 else "<root>")
+    return LAYERS.index(layer_key(module))
 
 
 def test_imported_modules_sees_imports_inside_functions(tmp_path):
     f = tmp_path / "m.py"
-    f.write_text("def g():\n    from linegraph.sim.world import load_map\n    from ..bench import x\n")
-    assert {"linegraph.sim.world", "linegraph.bench.x"} <= imported_modules(f, "linegraph.frontend")
+    f.write_text("def g():\n    from linegraph.sources.sim.world import load_map\n    from ..apps.bench import x\n")
+    assert {"linegraph.sources.sim.world", "linegraph.apps.bench.x"} <= imported_modules(f, "linegraph.frontend")
+
+
+def test_layer_knows_groups_and_their_members():
+    assert layer_key("linegraph.estimation.backends.graph") == "estimation.backends"
+    assert layer_key("linegraph.frontend.scan") == "frontend"
+    assert layer("linegraph.sources") < layer("linegraph.sources.bags.reader") < layer("linegraph.sources.sim.world")
+    assert layer("linegraph.frontend.scan") < layer("linegraph.estimation") < layer("linegraph.sources.marina.source")
+
+
+def test_groups_are_contiguous_in_flow_order():
+    tops = [k.split(".")[0] for k in LAYERS]
+    groups = [t for i, t in enumerate(tops) if t in GROUPS and (i == 0 or tops[i - 1] != t)]
+    assert groups == list(GROUPS), groups
+    for g in SPLIT:  # the folder's __init__ first, then its members
+        assert tops.index(g) == LAYERS.index(g), g
+    for g in GROUPS:
+        assert (PACKAGE / g / "__init__.py").is_file(), g
 
 
 def test_every_module_is_in_a_layer():
-    tops = {m.split(".")[1] for m in map(module_name, PACKAGE.rglob("*.py")) if "." in m}
-    assert tops <= set(LAYERS), tops - set(LAYERS)
+    keys = {layer_key(m) for m in map(module_name, PACKAGE.rglob("*.py"))}
+    assert keys <= set(LAYERS), keys - set(LAYERS)
 
 
 def test_no_module_imports_a_higher_layer():

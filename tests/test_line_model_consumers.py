@@ -12,21 +12,21 @@ import gtsam
 import numpy as np
 import pytest
 
-import linegraph.backends.ekf as ekf_module
-import linegraph.backends.ukf as ukf_module
+import linegraph.estimation.backends.ekf as ekf_module
+import linegraph.estimation.backends.ukf as ukf_module
 from linegraph.attention.information import joint_posterior, landmark_information
-from linegraph.backends import BackendConfig, FilterConfig
-from linegraph.backends.association import AssociationConfig, associate, mahalanobis
-from linegraph.backends.ekf import EKFSlam
-from linegraph.backends.ukf import UKFSlam
+from linegraph.estimation.backends import BackendConfig, FilterConfig
+from linegraph.estimation.backends.association import AssociationConfig, associate, mahalanobis
+from linegraph.estimation.backends.ekf import EKFSlam
+from linegraph.estimation.backends.ukf import UKFSlam
 from linegraph.errors import ConfigError, DataError
 from linegraph.factors import LineFactor, line_noise_model
 from linegraph.geometry import Segment, between, interpolate_poses, wrap_angle
 from linegraph.line_model import (configuration, cuts_origin_vehicle, expected, linearise, linearise_rows, predict,
                                   residual, to_vehicle, to_world)
-from linegraph.mapping._lines import ORIGIN, line_difference, observation_to_world
-from linegraph.mapping.kf import kf_line_update
-from linegraph.marina.scans import confirm_lines
+from linegraph.estimation.mapping._lines import ORIGIN, line_difference, observation_to_world
+from linegraph.estimation.mapping.kf import kf_line_update
+from linegraph.sources.marina.scans import confirm_lines
 from linegraph.robust import ROBUST_K, robust_weight
 from linegraph.stream import Landmark, LineObservation, LineScan
 

@@ -9,10 +9,10 @@ well conditioned there as at the origin (docs/METHOD.md §3)."""
 import numpy as np
 import pytest
 
-from linegraph.backends import BackendConfig, make_backend
-from linegraph.pipeline.loop import run
-from linegraph.sim.scenario import simulate
-from linegraph.sim.survey import SurveyConfig, survey_scenario
+from linegraph.estimation.backends import BackendConfig, make_backend
+from linegraph.estimation.loop import run
+from linegraph.sources.sim.scenario import simulate
+from linegraph.sources.sim.survey import SurveyConfig, survey_scenario
 
 
 @pytest.mark.parametrize("name", ["isam2", "batch"])

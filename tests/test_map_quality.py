@@ -1,9 +1,9 @@
-"""Map quality without ground truth (linegraph.mapping.quality): near-duplicate pairs, their
+"""Map quality without ground truth (linegraph.estimation.mapping.quality): near-duplicate pairs, their
 split by facing, echo support; and a landmark's front in map.json."""
 
 import numpy as np
 
-from linegraph.mapping.quality import duplicate_pairs, duplicate_pairs_same_face, echo_support, map_quality
+from linegraph.estimation.mapping.quality import duplicate_pairs, duplicate_pairs_same_face, echo_support, map_quality
 from linegraph.stream import Estimate, Landmark
 
 WALL = np.array([[0.0, 0.0], [20.0, 0.0]])

@@ -6,7 +6,7 @@ import pytest
 from linegraph.errors import DataError
 from linegraph.geometry import Segment, line_distance
 from linegraph.line_model import to_vehicle
-from linegraph.mapping.kf import KFMapper, kf_line_update
+from linegraph.estimation.mapping.kf import KFMapper, kf_line_update
 from linegraph.stream import LineObservation
 
 

@@ -1,8 +1,8 @@
-"""Detection probability with the mapped lines as occluders (linegraph.mapping.occlusion)."""
+"""Detection probability with the mapped lines as occluders (linegraph.estimation.mapping.occlusion)."""
 
 import numpy as np
 
-from linegraph.mapping.occlusion import occlusion_detection
+from linegraph.estimation.mapping.occlusion import occlusion_detection
 
 FOV = np.deg2rad(90)
 NONE = np.zeros((0, 2))

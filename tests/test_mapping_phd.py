@@ -5,9 +5,9 @@ import pytest
 
 from linegraph.errors import ConfigError, DataError
 from linegraph.geometry import Segment, line_distance, wrap_angle
-from linegraph.mapping.phd import (GaussianMixture, GMPHDMapper, PHDConfig, cap, detection_probability, extract, merge,
+from linegraph.estimation.mapping.phd import (GaussianMixture, GMPHDMapper, PHDConfig, cap, detection_probability, extract, merge,
                                    predict, prune, update)
-from linegraph.sim.line_sensor import LineSensorConfig, observe_lines
+from linegraph.sources.sim.line_sensor import LineSensorConfig, observe_lines
 
 C = np.diag([0.01, 1e-3])
 

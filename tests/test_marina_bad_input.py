@@ -5,9 +5,9 @@ import shutil
 
 import pytest
 
-from linegraph.cli import main
+from linegraph.apps.cli import main
 from linegraph.errors import DataError
-from linegraph.marina.navigation import NavConfig, navigation_series
+from linegraph.sources.marina.navigation import NavConfig, navigation_series
 from tests.test_marina_pipeline import _tiny_logs
 
 
@@ -24,7 +24,7 @@ def test_navigation_refuses_a_truncated_dvl():
 
 
 def test_cli_refuses_a_truncated_bundle(tmp_path, capsys):
-    from linegraph.datasets import default_bundle_dir
+    from linegraph.sources.datasets import default_bundle_dir
 
     src = default_bundle_dir()
     bad = tmp_path / "bundle"
@@ -47,8 +47,8 @@ def test_original_distribution_gives_the_same_run_as_the_bundle():
     is at ../shared/datasets beside the repository (not part of it), else it is skipped."""
     from pathlib import Path
 
-    from linegraph.jobs.marina import MarinaJobConfig, run_marina
-    from linegraph.marina.source import load_data
+    from linegraph.apps.jobs.marina import MarinaJobConfig, run_marina
+    from linegraph.sources.marina.source import load_data
 
     originals = Path(__file__).resolve().parents[2] / "shared" / "datasets"
     if not (originals / "st_pere_pescador").is_dir():

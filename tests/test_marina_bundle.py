@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from linegraph.datasets import (DgpsLog, MarinaChecksumError, MarinaChecksumWarning, verify_bundle, DvlLog, KeyframeScans, MtiLog, PingTimes, default_bundle_dir, find_log,
+from linegraph.sources.datasets import (DgpsLog, MarinaChecksumError, MarinaChecksumWarning, verify_bundle, DvlLog, KeyframeScans, MtiLog, PingTimes, default_bundle_dir, find_log,
                                 format_keyframe_times, format_pcd, load_bundled, load_dgps, load_dvl,
                                 load_keyframe_scans, load_mti,
                                 load_original, load_pcd, point_ping_rows, point_times, read_scan_bundle,
                                 scan_ping_rows, scan_ping_span)
-from linegraph.datasets.marina_bundle import SCANS_FILE
+from linegraph.sources.datasets.marina_bundle import SCANS_FILE
 from linegraph.errors import DataError
 
 BUNDLE = default_bundle_dir()
@@ -262,7 +262,7 @@ def test_the_override_loads_an_edited_copy_with_one_warning(tmp_path):
 def test_the_marina_config_carries_the_override(tmp_path):
     """marina.verify_checksums reaches the loader, so a run's config.json replays it."""
     from linegraph.config import from_dict
-    from linegraph.jobs.marina import MarinaJobConfig, run_marina
+    from linegraph.apps.jobs.marina import MarinaJobConfig, run_marina
 
     bad = _bundle_copy(tmp_path)
     _edit_dvl_value(bad)

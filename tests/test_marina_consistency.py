@@ -1,4 +1,4 @@
-"""Map-entropy consistency of a trajectory (linegraph.marina.consistency), on synthetic scans."""
+"""Map-entropy consistency of a trajectory (linegraph.sources.marina.consistency), on synthetic scans."""
 
 from types import SimpleNamespace
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from linegraph.errors import ConfigError, DataError
-from linegraph.marina.consistency import place_clouds, trajectory_map_entropy
+from linegraph.sources.marina.consistency import place_clouds, trajectory_map_entropy
 
 
 def _world_walls(rng):
@@ -94,8 +94,8 @@ def test_marina_metrics_carry_the_map_entropy_and_the_scale(tmp_path):
     import json
     from dataclasses import replace
 
-    from linegraph.backends import GraphConfig
-    from linegraph.jobs.marina import MarinaJobConfig, run_marina
+    from linegraph.estimation.backends import GraphConfig
+    from linegraph.apps.jobs.marina import MarinaJobConfig, run_marina
 
     base = MarinaJobConfig()
     cfg = replace(base, backend=replace(base.backend, graph=GraphConfig(odometry_scale_sigma=0.02)))
@@ -114,7 +114,7 @@ def test_thick_echo_band_gives_one_line_not_a_twin():
     removes the band around it (``consume``); with only the fitting band removed, the rest of
     the echo comes back as a parallel twin behind it."""
     from linegraph.frontend.msis_hough import MsisHoughParams
-    from linegraph.marina.scans import scan_lines
+    from linegraph.sources.marina.scans import scan_lines
 
     rng = np.random.default_rng(0)
     along = rng.uniform(-15.0, 15.0, 6000)
@@ -125,7 +125,7 @@ def test_thick_echo_band_gives_one_line_not_a_twin():
     assert len(twins) >= 2 and all(abs(np.cos(ln.z[1])) > 0.99 for ln in twins)
     assert len(one) == 1 and abs(one[0].z[1]) < np.deg2rad(2.0) and 10.0 < one[0].z[0] < 11.0
     # the twin count reads the same from a stream of line sets
-    from linegraph.marina.consistency import echo_twins
+    from linegraph.sources.marina.consistency import echo_twins
     from linegraph.stream import LineScan
 
     share, drho = echo_twins(SimpleNamespace(events=[LineScan(1.0, tuple(twins)), LineScan(2.0, tuple(one))]))
@@ -139,7 +139,7 @@ def test_scan_to_scan_nis_follows_chi2_for_consistent_covariances():
     stated covariance give a NIS distributed as chi2(2) truncated at the gate (mean 1.90)."""
     from linegraph.geometry import Segment
     from linegraph.line_model import to_vehicle
-    from linegraph.marina.consistency import scan_to_scan_nis
+    from linegraph.sources.marina.consistency import scan_to_scan_nis
     from linegraph.stream import LineObservation, LineScan
 
     rng = np.random.default_rng(3)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from linegraph.datasets import format_pcd, load_bundled, load_original
+from linegraph.sources.datasets import format_pcd, load_bundled, load_original
 from test_marina_loaders import (DGPS_HEADER_DIST, DGPS_ROWS, DVL_HEADER_DIST, DVL_ROWS, MTI_HEADER, MTI_VALUES,
                                  PID_HEADER, _grid_points, write)
 

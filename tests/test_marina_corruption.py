@@ -28,17 +28,17 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from linegraph.cli import main
-from linegraph.datasets import (LIMITS, KeyframeScans, KeyframeTimes, MarinaChecksumWarning, MarinaFormatWarning,
+from linegraph.apps.cli import main
+from linegraph.sources.datasets import (LIMITS, KeyframeScans, KeyframeTimes, MarinaChecksumWarning, MarinaFormatWarning,
                                 default_bundle_dir,
                                 format_keyframe_times, format_pcd, load_bundled, load_dgps, load_dvl,
                                 load_keyframe_scans, load_mti, load_original, load_pcd, load_pid, load_ping_times,
                                 load_raw_sonar, load_setup, point_times, read_scan_bundle, write_scan_bundle)
 from linegraph.errors import DataError, LinegraphError
-from linegraph.marina.config import MarinaConfig
-from linegraph.marina.coverage import clip_log
-from linegraph.marina.navigation import NavConfig, dead_reckon, navigation_series
-from linegraph.marina.source import build_stream, dgps_truth
+from linegraph.sources.marina.config import MarinaConfig
+from linegraph.sources.marina.coverage import clip_log
+from linegraph.sources.marina.navigation import NavConfig, dead_reckon, navigation_series
+from linegraph.sources.marina.source import build_stream, dgps_truth
 from linegraph.stream import LineScan
 from tests.test_marina_loaders import _raw_is_log
 from tests.test_marina_pipeline import _tiny_logs
@@ -608,7 +608,7 @@ def test_logs_covering_the_requested_scans_pass(data):
 
 
 def test_a_ping_table_too_short_for_the_scans_names_its_file(data):
-    from linegraph.datasets import PingTimes
+    from linegraph.sources.datasets import PingTimes
 
     pings = PingTimes(data.pings.time[:20000], data.pings.sensor_time_ms[:20000], data.pings.source)
     with pytest.raises(DataError, match=r"_IS_timestamps\.log\.gz: scan 100 on needs ping rows up to 46146 but "
@@ -650,7 +650,7 @@ def _replace_field(lines, row, column, token):
 
 def _cli(args) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    return subprocess.run([sys.executable, "-m", "linegraph.cli", *args], capture_output=True, text=True, env=env,
+    return subprocess.run([sys.executable, "-m", "linegraph.apps.cli", *args], capture_output=True, text=True, env=env,
                           cwd=REPO, timeout=120)
 
 

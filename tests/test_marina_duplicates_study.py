@@ -1,4 +1,4 @@
-"""The duplicate study's helpers (linegraph.studies.marina_duplicates)."""
+"""The duplicate study's helpers (linegraph.apps.studies.marina_duplicates)."""
 
 import numpy as np
 import pytest
@@ -7,7 +7,7 @@ import pytest
 def test_duplicate_study_helpers():
     from linegraph.stream import LineObservation
     from linegraph.geometry import Segment
-    from linegraph.studies.marina_duplicates import ObservationLog, angle_to
+    from linegraph.apps.studies.marina_duplicates import ObservationLog, angle_to
 
     obs = LineObservation.from_segment(Segment.from_endpoints([-1.0, 4.0], [1.0, 4.2]), np.diag([0.01, 1e-4]))
     # the line y = 4 in either form: the observation is 5.7 deg off it, from a pose at the origin

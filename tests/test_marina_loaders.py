@@ -13,12 +13,12 @@ import warnings
 import numpy as np
 import pytest
 
-from linegraph.datasets import (MarinaFormatError, MarinaFormatWarning, cloud_to_grid, format_pcd,
+from linegraph.sources.datasets import (MarinaFormatError, MarinaFormatWarning, cloud_to_grid, format_pcd,
                                 load_dgps, load_dvl, load_keyframe_scans, load_keyframe_times, load_mti,
                                 load_pcd, load_pid, load_ping_times, load_raw_sonar, load_setup,
                                 latlon_to_local, local_to_latlon, nmea_to_degrees, rotation_sense,
                                 scan_first_pings, scan_ping_rows)
-from linegraph.datasets.marina_nav import read_header
+from linegraph.sources.datasets.marina_nav import read_header
 
 
 def write(path, lines, *, eol="\n", final_eol=True, encoding="latin-1"):
@@ -360,7 +360,7 @@ def test_raw_sonar_log_edge_cases(tmp_path):
 
 def test_raw_sonar_log_in_chunks(tmp_path, monkeypatch):
     # The chunked reader must stitch chunks without losing or repeating rows.
-    import linegraph.datasets._text as text
+    import linegraph.sources.datasets._text as text
     monkeypatch.setattr(text, "_CHUNK_ROWS", 7)
     path, _, bins, _ = _raw_is_log(tmp_path, n_rows=50, first_zero=10)
     raw = load_raw_sonar(path)

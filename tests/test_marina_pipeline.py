@@ -5,11 +5,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from linegraph.pipeline.evaluate import align_first_window
-from linegraph.marina.navigation import NavConfig, dead_reckon, navigation_events, navigation_series
+from linegraph.evaluation.evaluate import align_first_window
+from linegraph.sources.marina.navigation import NavConfig, dead_reckon, navigation_events, navigation_series
 from linegraph.frontend.msis_hough import MsisHoughParams
 from linegraph.geometry import compensate
-from linegraph.marina.scans import ScanConfig, head_to_vehicle, scan_lines
+from linegraph.sources.marina.scans import ScanConfig, head_to_vehicle, scan_lines
 from linegraph.stream import Control, Heading
 
 
@@ -85,7 +85,7 @@ def test_alignment_uses_the_first_300_s_only():
 
 
 def test_smoke_run_on_a_slice_of_the_bundled_data(tmp_path):
-    from linegraph.jobs.marina import run_marina
+    from linegraph.apps.jobs.marina import run_marina
 
     m = run_marina(out=tmp_path, plot=False, progress=False, scan_indices=range(12, 40)).metrics
     for f in ("trajectory.tum", "trajectory_aligned.tum", "ground_truth.tum", "metrics.json", "map.json"):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from linegraph.geometry import wrap_angle
-from linegraph.marina.navigation import (NavConfig, apply_compass_calibration, compass_calibration, dead_reckon,
+from linegraph.sources.marina.navigation import (NavConfig, apply_compass_calibration, compass_calibration, dead_reckon,
                                          gyro_heading, navigation_events)
 from linegraph.stream import Control, Heading
 
@@ -69,10 +69,10 @@ def test_scan_reference_times_are_the_last_ping_and_sectors_split_the_turn():
     # earlier, SOURCE.txt); half turns split the 200 pings at ping 100
     from dataclasses import replace
 
-    from linegraph.datasets import load_bundled, point_times, scan_ping_span
-    from linegraph.marina.navigation import navigation_series
+    from linegraph.sources.datasets import load_bundled, point_times, scan_ping_span
+    from linegraph.sources.marina.navigation import navigation_series
     from linegraph.frontend.msis_hough import MsisHoughParams
-    from linegraph.marina.scans import ScanConfig, scan_events
+    from linegraph.sources.marina.scans import ScanConfig, scan_events
 
     data = load_bundled()
     nav = navigation_series(data.dvl, data.mti, NavConfig())
@@ -97,7 +97,7 @@ def test_scan_reference_times_are_the_last_ping_and_sectors_split_the_turn():
 
 def test_confirm_lines_keeps_walls_seen_in_the_previous_set():
     from linegraph.geometry import Segment
-    from linegraph.marina.scans import confirm_lines
+    from linegraph.sources.marina.scans import confirm_lines
     from linegraph.stream import LineObservation, LineScan
 
     R = np.diag([0.45 ** 2, np.deg2rad(2.0) ** 2])

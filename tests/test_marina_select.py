@@ -1,12 +1,12 @@
-"""Model selection by map entropy (linegraph.studies.marina_select): the choice never reads DGPS."""
+"""Model selection by map entropy (linegraph.apps.studies.marina_select): the choice never reads DGPS."""
 
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from linegraph.jobs.marina import MarinaJobConfig
-from linegraph.studies.marina_select import LineFactorRecorder, _table, candidate_config, select
+from linegraph.apps.jobs.marina import MarinaJobConfig
+from linegraph.apps.studies.marina_select import LineFactorRecorder, _table, candidate_config, select
 
 
 def _row(name, h, mean):

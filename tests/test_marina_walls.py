@@ -8,8 +8,8 @@ import pytest
 
 from linegraph.config import from_dict, merge, to_dict
 from linegraph.errors import ConfigError
-from linegraph.jobs.marina import MarinaJobConfig
-from linegraph.marina.config import WallFamilies, WallSettings
+from linegraph.apps.jobs.marina import MarinaJobConfig
+from linegraph.sources.marina.config import WallFamilies, WallSettings
 
 
 @pytest.mark.parametrize("name", ["isam2", "batch", "ekf", "ukf", "dr"])

@@ -1,4 +1,4 @@
-"""Landmark merging (linegraph.backends.merging) and joint-compatibility association (JCBB) on
+"""Landmark merging (linegraph.estimation.backends.merging) and joint-compatibility association (JCBB) on
 constructed cases. Merging: a wall that an over-tight
 association gate splits into many landmarks becomes one; two parallel walls 2 m apart stay two;
 collinear walls with a gap beyond the gap rule stay two; and the test statistic itself."""
@@ -6,10 +6,10 @@ collinear walls with a gap beyond the gap rule stay two; and the test statistic 
 import numpy as np
 import pytest
 
-from linegraph.backends import AssociationConfig, BackendConfig, GraphConfig, make_backend
-from linegraph.backends.merging import (EQUALITY_SHARE, branch_difference, equality_sigma, merge_candidates,
+from linegraph.estimation.backends import AssociationConfig, BackendConfig, GraphConfig, make_backend
+from linegraph.estimation.backends.merging import (EQUALITY_SHARE, branch_difference, equality_sigma, merge_candidates,
                                         merge_statistic)
-from linegraph.sim.line_sensor import LineSensorConfig, observe_lines
+from linegraph.sources.sim.line_sensor import LineSensorConfig, observe_lines
 from linegraph.stream import Control, Landmark, LineScan
 
 
@@ -98,7 +98,7 @@ def test_the_equality_is_tight_against_the_evidence_and_never_singular():
 
 # -- joint compatibility (association.method = "jcbb") ----------------------------------------
 
-from linegraph.backends.association import associate, chi2_even_quantile, jcbb  # noqa: E402
+from linegraph.estimation.backends.association import associate, chi2_even_quantile, jcbb  # noqa: E402
 from linegraph.geometry import Segment  # noqa: E402
 from linegraph.stream import LineObservation  # noqa: E402
 
@@ -151,7 +151,7 @@ def test_strict_merging_runs_the_whole_marina_log():
     sigmas (equality_sigma) the whole log runs, and merges are made."""
     from dataclasses import replace
 
-    from linegraph.jobs.marina import MarinaJobConfig, run_marina
+    from linegraph.apps.jobs.marina import MarinaJobConfig, run_marina
 
     cfg = MarinaJobConfig()
     cfg = replace(cfg, backend=replace(cfg.backend, graph=replace(cfg.backend.graph, merge_alpha=0.999)))

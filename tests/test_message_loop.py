@@ -1,4 +1,4 @@
-"""The closed loop through messages (linegraph.experiments.message_loop): a simulated vehicle that
+"""The closed loop through messages (linegraph.apps.experiments.message_loop): a simulated vehicle that
 speaks only ROS messages to OnlineSlam and obeys its PTU commands flies pier A like the direct loop."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ import warnings
 import numpy as np
 import pytest
 
-from linegraph.experiments.closed_loop import load_active, run_closed_loop
-from linegraph.experiments.message_loop import MessageVehicle, run_message_loop
-from linegraph.online.ptu import PtuNotFollowingWarning
+from linegraph.apps.experiments.closed_loop import load_active, run_closed_loop
+from linegraph.apps.experiments.message_loop import MessageVehicle, run_message_loop
+from linegraph.apps.online.ptu import PtuNotFollowingWarning
 
 
 @pytest.fixture(scope="module")

@@ -4,12 +4,12 @@ from dataclasses import replace
 
 import numpy as np
 
-from linegraph.backends import make_backend
+from linegraph.estimation.backends import make_backend
 from linegraph.line_model import residual
 from linegraph.geometry import Segment
-from linegraph.pipeline import run
-from linegraph.sim.multibeam import simulate_multibeam
-from linegraph.sim.scenario import load_scenario
+from linegraph.apps.pipeline import run
+from linegraph.sources.sim.multibeam import simulate_multibeam
+from linegraph.sources.sim.scenario import load_scenario
 from linegraph.stream import LineScan
 
 

@@ -5,7 +5,7 @@ from pathlib import Path
 import nbformat
 from nbclient import NotebookClient
 
-from linegraph.datasets import load_bundled
+from linegraph.sources.datasets import load_bundled
 
 NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "marina.ipynb"
 

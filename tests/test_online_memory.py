@@ -8,13 +8,13 @@ import warnings
 import numpy as np
 import pytest
 
-from linegraph.bags.messages import BodyVelocity, SonarPing, TruthSample
-from linegraph.online import OnlineSlam
-from linegraph.online.latency import LatencyHistogram, LatencyRecord
-from linegraph.sim.harbour_bag import HarbourBagConfig, write_harbour_bag
-from linegraph.vehicle import SonarConfig, TopicsConfig, VehicleConfig, VehicleEvents
-from linegraph.vehicle.source import frontend_info, read_bag_samples
-from linegraph.vehicle.sonar import SonarFrontend, StalledHeadWarning
+from linegraph.sources.bags.messages import BodyVelocity, SonarPing, TruthSample
+from linegraph.apps.online import OnlineSlam
+from linegraph.apps.online.latency import LatencyHistogram, LatencyRecord
+from linegraph.sources.sim.harbour_bag import HarbourBagConfig, write_harbour_bag
+from linegraph.sources.vehicle import SonarConfig, TopicsConfig, VehicleConfig, VehicleEvents
+from linegraph.sources.vehicle.source import frontend_info, read_bag_samples
+from linegraph.sources.vehicle.sonar import SonarFrontend, StalledHeadWarning
 from tests.test_online_threads import _assert_same, _slam, run_config  # noqa: F401 (fixture)
 from tests.test_run_bag import vehicle_toml  # noqa: F401 (fixture)
 
@@ -44,7 +44,7 @@ def test_pings_of_a_stalled_head_are_capped_with_one_warning_and_a_count():
 
 
 def test_a_head_that_never_turns_is_capped_at_the_limit(monkeypatch):
-    monkeypatch.setattr("linegraph.vehicle.sonar.MAX_SECTOR_PINGS", 300)
+    monkeypatch.setattr("linegraph.sources.vehicle.sonar.MAX_SECTOR_PINGS", 300)
     front = SonarFrontend(SonarConfig(), lambda t: np.zeros((len(t), 3)))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -55,7 +55,7 @@ def test_a_head_that_never_turns_is_capped_at_the_limit(monkeypatch):
 
 
 def test_the_dropped_pings_are_in_the_frontend_info(monkeypatch):
-    monkeypatch.setattr("linegraph.vehicle.sonar.MAX_SECTOR_PINGS", 300)
+    monkeypatch.setattr("linegraph.sources.vehicle.sonar.MAX_SECTOR_PINGS", 300)
     cfg = VehicleConfig(topics=TopicsConfig(sonar="/msis", velocity="/v"))
     ev = VehicleEvents(cfg)
     with pytest.warns(StalledHeadWarning, match="sonar topic '/msis'"):
@@ -129,8 +129,8 @@ def test_warm_up_loads_the_extractors_before_the_first_keyframe():
     import subprocess
     import sys
 
-    code = ("from linegraph.frontend import kernels; from linegraph.online import OnlineSlam; "
-            "from linegraph.vehicle import TopicsConfig, VehicleConfig; "
+    code = ("from linegraph.frontend import kernels; from linegraph.apps.online import OnlineSlam; "
+            "from linegraph.sources.vehicle import TopicsConfig, VehicleConfig; "
             "s = OnlineSlam(VehicleConfig(topics=TopicsConfig(sonar='/s', velocity='/v'))); "
             "n0 = len(kernels.split_merge.signatures); s.warm_up(); "
             "print(n0, len(kernels.split_merge.signatures))")

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from linegraph.attention.director import PtuCommand
-from linegraph.bags.messages import BodyVelocity, SonarFrame
-from linegraph.bags.write import joint_state_message
+from linegraph.sources.bags.messages import BodyVelocity, SonarFrame
+from linegraph.sources.bags.write import joint_state_message
 from linegraph.errors import DataError
 from linegraph.geometry import compose
-from linegraph.online import OnlineSlam, message_time
-from linegraph.vehicle import TopicsConfig, VehicleConfig
-from linegraph.vehicle.config import PanTiltConfig
+from linegraph.apps.online import OnlineSlam, message_time
+from linegraph.sources.vehicle import TopicsConfig, VehicleConfig
+from linegraph.sources.vehicle.config import PanTiltConfig
 
 TOPICS = TopicsConfig(sonar="/sonar", velocity="/dvl")
 #: a corridor: walls at y = +-6 m and an end wall at x = 40 m
@@ -137,7 +137,7 @@ def test_the_held_motion_turns_with_the_gyro_when_the_dvl_reports_no_rotation():
     """A vehicle turning in place at 0.2 rad/s whose DVL publishes 0 as the twist's angular z (a
     DVL measures translation): P1 holds the map's +x, so each keyframe's command is the heading
     expected at the next frame, -0.2 (t + 1), which only the IMU's yaw rate gives."""
-    from linegraph.bags.messages import ImuSample
+    from linegraph.sources.bags.messages import ImuSample
 
     rate = 0.2
     vehicle = VehicleConfig(topics=TopicsConfig(sonar="/sonar", velocity="/dvl", imu="/imu"),
@@ -163,7 +163,7 @@ def test_the_held_motion_turns_with_the_gyro_when_the_dvl_reports_no_rotation():
 def _plan_message(t: float, rate: float, start_turn: float):
     """A plan from ``t``: 3 s ahead at 0.5-s stamps, still until ``start_turn`` and then turning in
     place at ``rate`` (a planner's own frame: only the relative motion counts)."""
-    from linegraph.bags.write import messages, paths
+    from linegraph.sources.bags.write import messages, paths
 
     times = t + 0.5 * np.arange(7)
     psi = rate * np.clip(times - start_turn, 0.0, None) + 1.0
@@ -198,7 +198,7 @@ def test_the_lookahead_follows_the_autopilot_plan(with_plan):
 
 
 def test_a_plan_without_times_is_refused_naming_the_topic():
-    from linegraph.bags.write import messages, paths
+    from linegraph.sources.bags.write import messages, paths
 
     slam = OnlineSlam(VehicleConfig(topics=TOPICS, ptu=PanTiltConfig(topic="/ptu", plan_topic="/plan")), "dr")
     unstamped = messages(paths([1.0], [(np.zeros(3), np.zeros((3, 3)))]))[0]

@@ -12,16 +12,16 @@ import warnings
 import numpy as np
 import pytest
 
-from linegraph.bags import read_messages
-from linegraph.bags.messages import BodyVelocity, ImuSample, PanSample, SonarFrame
+from linegraph.sources.bags import read_messages
+from linegraph.sources.bags.messages import BodyVelocity, ImuSample, PanSample, SonarFrame
 from linegraph.config import from_dict, load_config_file
 from linegraph.errors import DataError
-from linegraph.jobs.run import RunConfig
-from linegraph.online import OnlineSlam
-from linegraph.sim.harbour_bag import TOPICS
+from linegraph.apps.jobs.run import RunConfig
+from linegraph.apps.online import OnlineSlam
+from linegraph.sources.sim.harbour_bag import TOPICS
 from linegraph.stream import Control
-from linegraph.vehicle import TopicsConfig, VehicleConfig
-from linegraph.vehicle.events import LateSampleWarning
+from linegraph.sources.vehicle import TopicsConfig, VehicleConfig
+from linegraph.sources.vehicle.events import LateSampleWarning
 from tests.test_run_bag import multibeam_bag, vehicle_toml  # noqa: F401 (fixtures)
 
 #: s of the harbour survey fed: about 100 keyframes and five landmarks, two seconds at 50x

@@ -5,8 +5,8 @@ import os
 
 import pytest
 
-import linegraph.pipeline.outputs as outputs
-from linegraph.cli import main
+import linegraph.evaluation.outputs as outputs
+from linegraph.apps.cli import main
 from linegraph.errors import ConfigError
 from linegraph.outdir import atomic_write_text, check_output_folder, output_folder
 
@@ -53,14 +53,14 @@ def test_a_folder_with_foreign_files_is_refused_before_the_run(tmp_path, capsys)
 
 
 def test_an_unwritable_out_fails_before_any_work(tmp_path, monkeypatch):
-    import linegraph.pipeline.job as job
+    import linegraph.apps.pipeline.job as job
 
     def no_backend(*a, **k):
         raise AssertionError("the run started")
 
     monkeypatch.setattr(job, "make_backend", no_backend)
     with pytest.raises(ConfigError, match="not-writable"):
-        from linegraph.jobs.simulate import SimulateConfig, run_simulation
+        from linegraph.apps.jobs.simulate import SimulateConfig, run_simulation
 
         run_simulation(SimulateConfig(), out="/proc/not-writable/x")
     if os.geteuid() != 0:  # root writes anywhere; the mode check means something only for users
@@ -95,7 +95,7 @@ import textwrap
 from pathlib import Path
 
 import linegraph.outdir as outdir
-from linegraph.sim.harbour_bag import minimal_config_toml
+from linegraph.sources.sim.harbour_bag import minimal_config_toml
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -112,18 +112,18 @@ def _forbid(monkeypatch, target: str, attr: str) -> None:
 
 #: every command that takes --out, and the first heavy step each does
 COMMANDS = [
-    (SIM, "linegraph.jobs.simulate", "simulate_stream"),
-    (["simulate", "--sensor", "multibeam", "--quiet"], "linegraph.jobs.simulate", "simulate_stream"),
-    (["marina", "--backend", "dr", "--quiet"], "linegraph.jobs.marina", "load_data"),
-    (["run", "--bag", "any.bag", "--config", "VEHICLE"], "linegraph.jobs.run", "bag_recording"),
-    (["run", "--bag", "any.bag", "--config", "VEHICLE", "--online"], "linegraph.jobs.run", "_online"),
-    (["bench", "graph", "--quick"], "linegraph.commandline", "write_config"),
-    (["experiment", "tank", "--quiet"], "linegraph.experiments.tank", "run_tank"),
-    (["experiment", "compare", "--quiet"], "linegraph.experiments.compare", "compare_backends"),
-    (["experiment", "pier", "--quiet"], "linegraph.commandline", "write_config"),
-    (["experiment", "phd-vs-kf", "--quiet"], "linegraph.experiments.phd_vs_kf", "run_experiment"),
-    (["experiment", "select", "--quiet"], "linegraph.studies.marina_select", "load_data"),
-    (["experiment", "harbour-bag"], "linegraph.experiments.harbour_bag", "run_experiment"),
+    (SIM, "linegraph.apps.jobs.simulate", "simulate_stream"),
+    (["simulate", "--sensor", "multibeam", "--quiet"], "linegraph.apps.jobs.simulate", "simulate_stream"),
+    (["marina", "--backend", "dr", "--quiet"], "linegraph.apps.jobs.marina", "load_data"),
+    (["run", "--bag", "any.bag", "--config", "VEHICLE"], "linegraph.apps.jobs.run", "bag_recording"),
+    (["run", "--bag", "any.bag", "--config", "VEHICLE", "--online"], "linegraph.apps.jobs.run", "_online"),
+    (["bench", "graph", "--quick"], "linegraph.apps.commandline", "write_config"),
+    (["experiment", "tank", "--quiet"], "linegraph.apps.experiments.tank", "run_tank"),
+    (["experiment", "compare", "--quiet"], "linegraph.apps.experiments.compare", "compare_backends"),
+    (["experiment", "pier", "--quiet"], "linegraph.apps.commandline", "write_config"),
+    (["experiment", "phd-vs-kf", "--quiet"], "linegraph.apps.experiments.phd_vs_kf", "run_experiment"),
+    (["experiment", "select", "--quiet"], "linegraph.apps.studies.marina_select", "load_data"),
+    (["experiment", "harbour-bag"], "linegraph.apps.experiments.harbour_bag", "run_experiment"),
 ]
 
 
@@ -141,8 +141,8 @@ def test_an_out_below_a_file_is_refused_before_any_work(tmp_path, monkeypatch, c
 
 @pytest.mark.parametrize("bad", ["/proc/self/out", "/sys/kernel/out", "/proc"])
 def test_a_kernel_filesystem_is_refused(bad, monkeypatch):
-    _forbid(monkeypatch, "linegraph.jobs.simulate", "simulate_stream")
-    from linegraph.jobs.simulate import SimulateConfig, run_simulation
+    _forbid(monkeypatch, "linegraph.apps.jobs.simulate", "simulate_stream")
+    from linegraph.apps.jobs.simulate import SimulateConfig, run_simulation
 
     with pytest.raises(ConfigError, match=f"--out {bad}: is under /(proc|sys), a kernel filesystem"):
         run_simulation(SimulateConfig(), out=bad)

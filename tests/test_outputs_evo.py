@@ -12,8 +12,8 @@ import re
 import numpy as np
 import pytest
 
-from linegraph.cli import main
-from linegraph.pipeline.outputs import ORIENTATION_NOT_MEASURED, read_tum, write_tum
+from linegraph.apps.cli import main
+from linegraph.evaluation.outputs import ORIENTATION_NOT_MEASURED, read_tum, write_tum
 
 COLUMNS = "# t x y z qx qy qz qw"
 
@@ -91,7 +91,7 @@ def test_simulation_folder_without_fit_reproduces_metrics(tmp_path):
 
 @pytest.fixture(scope="module")
 def marina_folder(tmp_path_factory):
-    from linegraph.jobs.marina import run_marina
+    from linegraph.apps.jobs.marina import run_marina
 
     out = tmp_path_factory.mktemp("marina")
     metrics = run_marina(out=out, plot=False, progress=False, scan_indices=range(12, 40)).metrics

@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 
 import linegraph
-from linegraph.data import marina_dir, scenario_dir
-from linegraph.datasets import default_bundle_dir, load_bundled
-from linegraph.datasets.marina_bundle import DATA_ENV, SCANS_FILE
-from linegraph.sim.world import available_maps, load_map
+from linegraph.sources.data import marina_dir, scenario_dir
+from linegraph.sources.datasets import default_bundle_dir, load_bundled
+from linegraph.sources.datasets.marina_bundle import DATA_ENV, SCANS_FILE
+from linegraph.sources.sim.world import available_maps, load_map
 
 PACKAGE = Path(linegraph.__file__).resolve().parent
 CHECKOUT = PACKAGE.parent
@@ -38,7 +38,7 @@ def test_data_folders_are_inside_the_package():
 
 def test_every_data_file_is_declared_for_the_wheel():
     globs = package_data_globs()
-    files = [p for p in (PACKAGE / "data").rglob("*")
+    files = [p for p in (PACKAGE / "sources" / "data").rglob("*")
              if p.is_file() and p.suffix != ".py" and "__pycache__" not in p.parts]
     assert len(files) >= 13 + 12  # 13 scenarios, the 12 files of the marina bundle
     for f in files:

@@ -13,18 +13,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from linegraph.backends.base import PoseBelief
-from linegraph.bags._rosbags import typestore
-from linegraph.cli import main
+from linegraph.estimation.backends.base import PoseBelief
+from linegraph.sources.bags._rosbags import typestore
+from linegraph.apps.cli import main
 from linegraph.config import from_dict
 from linegraph.errors import ConfigError
-from linegraph.jobs.run import RunConfig, run_bag
-from linegraph.ros import rospy_node
-from linegraph.ros.config import RosConfig
-from linegraph.ros.core import NodeCore, RejectedMessageWarning, SilentTopicWarning
-from linegraph.ros.intake import Intake, SonarDropWarning
-from linegraph.ros.messages import WallMarkers, make, pose_message
-from linegraph.sim.harbour_bag import TOPICS, HarbourBagConfig, minimal_config_toml, write_harbour_bag
+from linegraph.apps.jobs.run import RunConfig, run_bag
+from linegraph.apps.ros import rospy_node
+from linegraph.apps.ros.config import RosConfig
+from linegraph.apps.ros.core import NodeCore, RejectedMessageWarning, SilentTopicWarning
+from linegraph.apps.ros.intake import Intake, SonarDropWarning
+from linegraph.apps.ros.messages import WallMarkers, make, pose_message
+from linegraph.sources.sim.harbour_bag import TOPICS, HarbourBagConfig, minimal_config_toml, write_harbour_bag
 from linegraph.stream import Estimate, Landmark
 
 SECONDS = 30.0  # of the harbour survey: 150 sonar frames, about ten keyframes
@@ -141,7 +141,7 @@ def test_a_configured_ptu_gets_joint_state_commands_within_its_limits(short_bag,
 
 
 def test_the_node_subscribes_to_the_autopilot_plan_and_feeds_it_to_the_lookahead():
-    from linegraph.bags.write import messages, paths
+    from linegraph.sources.bags.write import messages, paths
 
     core = _core([], ptu={"topic": "/ptu/joint_states", "policy": "P1", "plan_topic": "/autopilot/plan"})
     assert "/autopilot/plan" in core.topics and "/ptu/joint_states" in core.topics
@@ -222,7 +222,7 @@ def test_without_rospy_one_line_says_what_to_install(tmp_path, monkeypatch, caps
 
 
 def test_rospy_is_imported_only_by_the_ros_command():
-    code = ("import sys, linegraph.cli, linegraph.ros.core, linegraph.ros.rospy_node, linegraph.jobs.run\n"
+    code = ("import sys, linegraph.apps.cli, linegraph.apps.ros.core, linegraph.apps.ros.rospy_node, linegraph.apps.jobs.run\n"
             "assert 'rospy' not in sys.modules and '/usr/lib/python3/dist-packages' not in sys.path")
     env = {"PYTHONPATH": str(Path(__file__).resolve().parents[1]), "PATH": "/usr/bin:/bin"}
     assert subprocess.run([sys.executable, "-c", code], env=env, check=False).returncode == 0

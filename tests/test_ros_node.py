@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from linegraph.bags import bag_info
+from linegraph.sources.bags import bag_info
 from linegraph.config import from_dict
-from linegraph.jobs.run import RunConfig, run_bag
-from linegraph.sim.harbour_bag import TOPICS, HarbourBagConfig, minimal_config_toml, write_harbour_bag
+from linegraph.apps.jobs.run import RunConfig, run_bag
+from linegraph.sources.sim.harbour_bag import TOPICS, HarbourBagConfig, minimal_config_toml, write_harbour_bag
 
 DEBIAN_PYTHON = "/usr/bin/python3"
 REPO = Path(__file__).resolve().parents[1]
@@ -129,7 +129,7 @@ def test_node_on_roscore_matches_run_online(roscore, tmp_path):
     out, heard = tmp_path / "node", tmp_path / "heard.json"
     node_env = {**roscore, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
     # a huge sonar bound: this test checks the message path, not the drop rule (test_ros_core)
-    node = subprocess.Popen([sys.executable, "-m", "linegraph.cli", "ros", "--config", str(toml), "--out", str(out),
+    node = subprocess.Popen([sys.executable, "-m", "linegraph.apps.cli", "ros", "--config", str(toml), "--out", str(out),
                              "--no-plot", "--set", "ros.sonar_queue=1000000"], env=node_env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     listener = subprocess.Popen([DEBIAN_PYTHON, "-c", LISTENER, str(heard), *TOPICS.values()],

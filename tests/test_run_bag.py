@@ -10,13 +10,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from linegraph.bags import laser_scans, poses, read_messages, twists, write_bag
-from linegraph.bags.write import imus
-from linegraph.cli import main
+from linegraph.sources.bags import laser_scans, poses, read_messages, twists, write_bag
+from linegraph.sources.bags.write import imus
+from linegraph.apps.cli import main
 from linegraph.config import from_dict, load_config_file
-from linegraph.jobs.run import RunConfig, run_bag
-from linegraph.online import OnlineSlam
-from linegraph.sim.harbour_bag import TOPICS, HarbourBagConfig, minimal_config_toml, write_harbour_bag
+from linegraph.apps.jobs.run import RunConfig, run_bag
+from linegraph.apps.online import OnlineSlam
+from linegraph.sources.sim.harbour_bag import TOPICS, HarbourBagConfig, minimal_config_toml, write_harbour_bag
 
 WALLS = 15  # the harbour scenario's
 

@@ -7,7 +7,7 @@ about one landmark per wall, the whole survey estimated."""
 
 import pytest
 
-from linegraph.sim.harbour_bag import HarbourBagConfig, write_harbour_bag
+from linegraph.sources.sim.harbour_bag import HarbourBagConfig, write_harbour_bag
 from tests.test_run_bag import _run, vehicle_toml  # noqa: F401 (vehicle_toml: a fixture)
 
 WALLS = 15  # the harbour scenario's

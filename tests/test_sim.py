@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from linegraph.line_model import residual
-from linegraph.sim.line_sensor import LineSensorConfig, observe_lines, visible_parts
-from linegraph.sim.scenario import load_scenario, simulate
-from linegraph.sim.world import LineMap, MapFormatError, available_maps, load_map, map_from_dict
+from linegraph.sources.sim.line_sensor import LineSensorConfig, observe_lines, visible_parts
+from linegraph.sources.sim.scenario import load_scenario, simulate
+from linegraph.sources.sim.world import LineMap, MapFormatError, available_maps, load_map, map_from_dict
 
 
 def test_fov_range_and_occlusion():
@@ -88,6 +88,6 @@ def test_map_format_errors(tmp_path):
     m = load_map(good)
     assert isinstance(m, LineMap) and len(m) == 1
     with pytest.raises(Exception, match="trajectory"):
-        from linegraph.sim.scenario import scenario_from_map
+        from linegraph.sources.sim.scenario import scenario_from_map
 
         scenario_from_map(m)

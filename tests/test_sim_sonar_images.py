@@ -8,9 +8,9 @@ import pytest
 
 from linegraph.errors import ConfigError, DataError
 from linegraph.frontend.simulate import NO_NOISE, cast_rays
-from linegraph.sim.sonar_images import (FlsImageConfig, ImageArtefacts, MsisImageConfig, fls_frame, fls_geometry,
+from linegraph.sources.sim.sonar_images import (FlsImageConfig, ImageArtefacts, MsisImageConfig, fls_frame, fls_geometry,
                                         fls_images, iter_fls_images, msis_beams, seabed_profile)
-from linegraph.sim.sonar_images import _decaying_max
+from linegraph.sources.sim.sonar_images import _decaying_max
 
 #: a quay wall 10 m ahead across the fan and a pier along the port side
 WALLS = np.array([[[10.0, -20.0], [10.0, 20.0]], [[-5.0, 8.0], [30.0, 8.0]]])

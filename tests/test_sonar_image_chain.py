@@ -5,7 +5,7 @@ intensity scales, and on bad input."""
 import numpy as np
 import pytest
 
-from linegraph.bench.arenas import load_arena
+from linegraph.apps.bench.arenas import load_arena
 from linegraph.errors import ConfigError, DataError
 from linegraph.frontend.simulate_artefacts import Artefacts, sonar_frame, to_scale
 from linegraph.frontend.sonar_image import (ImageChainParams, ca_cfar, ca_cfar_alpha, image_points, image_stats,
@@ -267,7 +267,7 @@ def test_multilook_averages_fine_bins_in_power_and_leaves_coarse_ones():
 def test_a_finely_binned_frame_keeps_its_peaks_on_the_walls_after_multilook():
     from linegraph.frontend.simulate import cast_rays
     from linegraph.frontend.sonar_image import multilook
-    from linegraph.sim.sonar_images import FlsImageConfig, fls_frame, fls_geometry
+    from linegraph.sources.sim.sonar_images import FlsImageConfig, fls_frame, fls_geometry
 
     walls = np.array([[[8.0, -12.0], [8.0, 12.0]], [[2.0, 6.0], [14.0, 6.0]]])
     cfg = FlsImageConfig(beams=256, fov_deg=130.0, bins=1500, range_max=30.0)

@@ -1,10 +1,10 @@
-"""Long surveys (linegraph.sim.survey) and ``linegraph bench scaling``."""
+"""Long surveys (linegraph.sources.sim.survey) and ``linegraph bench scaling``."""
 
 import pytest
 
-from linegraph.bench.scaling import flatness, format_table, run_scaling
-from linegraph.cli import main as cli_main
-from linegraph.sim.survey import SurveyConfig, survey_map
+from linegraph.apps.bench.scaling import flatness, format_table, run_scaling
+from linegraph.apps.cli import main as cli_main
+from linegraph.sources.sim.survey import SurveyConfig, survey_map
 
 
 def test_survey_world_has_four_walls_a_finger_and_a_corridor_eight():

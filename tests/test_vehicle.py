@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from linegraph.bags.messages import BodyVelocity, ImuSample, PanSample, SonarFrame, SonarPing, SonarPoints
+from linegraph.sources.bags.messages import BodyVelocity, ImuSample, PanSample, SonarFrame, SonarPing, SonarPoints
 from linegraph.errors import DataError
 from linegraph.frontend.scan import frame_thresholds, frame_to_scan
 from linegraph.geometry import wrap_angle
 from linegraph.stream import Control, Heading, LineScan
-from linegraph.vehicle import NavigationConfig, SonarConfig, VehicleConfig, VehicleEvents
-from linegraph.vehicle.navigation import Navigator
-from linegraph.vehicle.sonar import SonarFrontend
+from linegraph.sources.vehicle import NavigationConfig, SonarConfig, VehicleConfig, VehicleEvents
+from linegraph.sources.vehicle.navigation import Navigator
+from linegraph.sources.vehicle.sonar import SonarFrontend
 
 
 def _wall_frame(distance=20.0, sigma=0.05, beams=256, fov=np.deg2rad(130), seed=0):

@@ -4,10 +4,10 @@ a dB image, and a bright return inside the minimum range before the wall."""
 import numpy as np
 import pytest
 
-from linegraph.bags.messages import SonarPing
+from linegraph.sources.bags.messages import SonarPing
 from linegraph.frontend.msis_hough import MsisHoughParams
-from linegraph.vehicle import SonarConfig
-from linegraph.vehicle.sonar import SonarFrontend, ping_support
+from linegraph.sources.vehicle import SonarConfig
+from linegraph.sources.vehicle.sonar import SonarFrontend, ping_support
 
 STEP = np.deg2rad(1.8)
 BINS = np.arange(1, 301) * 0.1  # 0.1 .. 30 m
@@ -82,7 +82,7 @@ def _dark_sector(seed):
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_pings_into_open_water_of_a_dark_8_bit_image_give_no_returns(seed, monkeypatch):
-    import linegraph.vehicle.sonar as sonar
+    import linegraph.sources.vehicle.sonar as sonar
 
     seen = []
     real = sonar.point_lines

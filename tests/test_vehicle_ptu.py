@@ -10,9 +10,9 @@ import pytest
 from linegraph.attention.director import POINTING_POLICIES
 from linegraph.config import describe, from_dict
 from linegraph.errors import ConfigError
-from linegraph.jobs.run import RunConfig
-from linegraph.vehicle import VehicleConfig
-from linegraph.vehicle.config import PanTiltConfig
+from linegraph.apps.jobs.run import RunConfig
+from linegraph.sources.vehicle import VehicleConfig
+from linegraph.sources.vehicle.config import PanTiltConfig
 
 TOPICS = {"sonar": "/sonar", "velocity": "/dvl"}
 

@@ -42,7 +42,8 @@ nitpick_ignore_regex = [
     (r"py:.*", r"(?!linegraph\.).+\..+"),
     # the layers above the library (commands, experiments, benchmarks, studies, the simulator,
     # the mappers and the marina job) are not part of this reference; docstrings still name them
-    (r"py:.*", r"linegraph\.(cli|commandline|jobs|experiments|bench|studies|sim|mapping|marina|data)(\..+)?"),
+    (r"py:.*", r"linegraph\.(apps\.(cli|commandline|jobs|experiments|bench|studies)"
+                r"|sources\.(sim|marina|data)|estimation\.mapping)(\..+)?"),
     # private helpers (a leading underscore) are named in docstrings but have no page
     (r"py:.*", r"(.+\.)?_[A-Za-z][^.]*(\..+)?"),
 ]
@@ -77,8 +78,8 @@ def _factory_defaults(app, what, name, obj, options, signature, return_annotatio
 
 def _real_name(dotted: str):
     """``module.qualname`` where the object named ``dotted`` is defined, or None: a package's
-    docstring names what it re-exports (``linegraph.pipeline.run``), the pages document it
-    where it lives (``linegraph.pipeline.loop.run``)."""
+    docstring names what it re-exports (``linegraph.apps.pipeline.run``), the pages document it
+    where it lives (``linegraph.estimation.loop.run``)."""
     parts = dotted.split(".")
     for cut in range(len(parts) - 1, 0, -1):
         try:

@@ -1,6 +1,6 @@
 """Where the sonar looks next, from a backend's estimate: the one decision path of the simulated
-closed loop (:mod:`linegraph.experiments.closed_loop`) and of the online API
-(:meth:`linegraph.online.OnlineSlam.ptu_command`).
+closed loop (:mod:`linegraph.apps.experiments.closed_loop`) and of the online API
+(:meth:`linegraph.apps.online.OnlineSlam.ptu_command`).
 
 :class:`AttentionDirector` asks a :class:`~linegraph.attention.policies.Policy` for the next pan
 after a keyframe. The sonar samples at the *next* sonar time, not now, so the estimate is first
@@ -30,11 +30,11 @@ import numpy as np
 from linegraph.attention.information import InformationPolicy
 from linegraph.attention.policies import Forward, Policy, Sweep, make_policy
 from linegraph.attention.ptu import PTUState
-from linegraph.backends import Backend
+from linegraph.estimation.backends import Backend
 from linegraph.errors import ConfigError, DataError
 from linegraph.factors.odometry import body_velocity, motion_model
 from linegraph.geometry import interpolate_poses, inverse_transform_points, wrap_angle
-from linegraph.vehicle.config import PTU_POLICIES as POINTING_POLICIES  # the names a [ptu] section takes
+from linegraph.sources.vehicle.config import PTU_POLICIES as POINTING_POLICIES  # the names a [ptu] section takes
 
 #: s: a plan stamped this little after the sonar time still covers it (stamps rounded to ns)
 _STAMP_SLACK = 1e-6
@@ -182,7 +182,7 @@ class AttentionDirector:
     def _joint_of(backend: Backend, est, P: np.ndarray, F_all: np.ndarray):
         """``joint_of(idx)``: the joint covariance of the predicted pose and the landmarks at
         positions ``idx`` of ``est.landmarks`` -- the backend's
-        :meth:`~linegraph.backends.Backend.pose_landmark_covariance` (``None`` when it has none
+        :meth:`~linegraph.estimation.backends.Backend.pose_landmark_covariance` (``None`` when it has none
         to give) -- with the same prediction: the pose block is ``P``, the pose-landmark cross
         terms are carried by the motion Jacobians, ``F_all C_pl``."""
         if not len(est.poses):
@@ -220,6 +220,6 @@ class PtuCommand:
         """The command as a rosbags ``sensor_msgs/msg/JointState`` (ROS 2 types, or ROS 1's):
         ``header.stamp = t``, ``name = [joint]``, ``position = [pan]``, ``velocity = [rate]``,
         ``effort = []``."""
-        from linegraph.bags.write import joint_state_message
+        from linegraph.sources.bags.write import joint_state_message
 
         return joint_state_message(self.t, [self.joint], [self.pan], [self.rate], ros1=ros1)

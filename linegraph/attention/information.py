@@ -85,7 +85,7 @@ from linegraph.line_model import to_vehicle
 #: Name of the policy in experiment tables.
 INFO_NAME = "IG"
 #: Gate of the ambiguity test: the backends' association gate ``chi2_2(0.99) = -2 ln(0.01)``
-#: (:class:`linegraph.backends.AssociationConfig` with its default ``alpha``), so that a wall
+#: (:class:`linegraph.estimation.backends.AssociationConfig` with its default ``alpha``), so that a wall
 #: counts as ambiguous exactly when the association could pick its neighbour instead.
 ALIAS_GATE = float(-2.0 * np.log(0.01))
 

@@ -22,7 +22,7 @@ Modules (imported lazily; nothing heavy happens when this package is imported):
 * :mod:`.uncertainty` -- constant and Hough-accumulator covariance, ``d_F`` / ``d_B``
 
 Benchmarks, their arenas and the frontend figure live above this layer
-(:mod:`linegraph.bench`, :mod:`linegraph.studies`); nothing here imports them.
+(:mod:`linegraph.apps.bench`, :mod:`linegraph.apps.studies`); nothing here imports them.
 """
 
 from __future__ import annotations

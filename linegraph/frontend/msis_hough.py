@@ -56,14 +56,14 @@ class MsisHoughParams:
     max_gap: float = 3.0
     #: points (not beams) a kept segment needs, like ``min_votes``
     min_points: int = 40
-    #: chosen by map entropy (``python -m linegraph.studies.marina_select``; docs/MARINA.md)
+    #: chosen by map entropy (``python -m linegraph.apps.studies.marina_select``; docs/MARINA.md)
     min_length: float = 6.0
     #: the marina shows a handful of walls per turn
     max_lines: int = 8
     #: neighbouring echo cells are correlated, so ``N`` points carry less than ``N``
     #: independent residuals; the floors dominate anyway
     cov_inflation: float = 10.0
-    #: floors that make the scan-to-scan NIS (``python -m linegraph.studies.marina_consistency``)
+    #: floors that make the scan-to-scan NIS (``python -m linegraph.apps.studies.marina_consistency``)
     #: inside the 99 % gate match chi2(2) truncated there (docs/MARINA.md item 4)
     sigma_rho_min: float = 0.40
     sigma_theta_min_deg: float = 1.8
@@ -77,7 +77,7 @@ class MsisHoughParams:
     #: ping's echo along its beam, so its echoes share one bearing, while a wall's lie on a
     #: line across bearings; the test generalises ``min_pings`` by geometry (pings far apart
     #: count by the angle between them). Sensor-specific, so 0 here: the marina sets it in
-    #: multiples of its 3-deg horizontal beam (linegraph.marina.scans.ScanConfig)
+    #: multiples of its 3-deg horizontal beam (linegraph.sources.marina.scans.ScanConfig)
     min_bearing_span_deg: float = 0.0
 
     def __post_init__(self) -> None:

@@ -1,9 +1,0 @@
-"""Experiments of the thesis, reproduced (docs/METHOD.md §6), and backend comparisons.
-
-* :mod:`linegraph.experiments.phd_vs_kf` -- GM-PHD vs KF line mapping on known poses in the
-  five-wall arena (``linegraph experiment phd-vs-kf``);
-* :mod:`linegraph.experiments.compare` -- run several backends over several seeds on one
-  scenario and tabulate the XY error (used by ``notebooks/compare_backends.ipynb``).
-
-Import the modules directly; nothing is done at import.
-"""
