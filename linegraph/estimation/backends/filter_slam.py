@@ -53,7 +53,7 @@ class LineFilterSlam(Backend):
        landmarks with the observed extents placed with the updated pose; add the unmatched
        lines as new landmarks at once (subclass; no delayed initialisation); record the pose.
 
-    Every step is checked, so a filter stops with a one-line :class:`DataError` naming the
+    Every step is checked, so a filter stops with a one-line :class:`~linegraph.errors.DataError` naming the
     backend, the keyframe (index and time) and the likely cause instead of drifting quietly
     (docs/METHOD.md §3, "Numerical safety"):
 

@@ -157,7 +157,7 @@ class LandmarkMap:
     def absorbing_face(self, pose, obs: LineObservation, absorb: tuple[float, float], extents: np.ndarray,
                        fronts: np.ndarray) -> Optional[int]:
         """The row of ``extents``/``fronts`` whose face ``obs`` (unmatched) lies on
-        (``association.absorb``), or None; a line found on a face is counted in :attr:`n_absorbed`."""
+        (``association.absorb``), or None; a line found on a face is counted in ``n_absorbed``."""
         face = observation_face(pose, obs, extents, fronts, absorb)
         if face is not None:
             self.n_absorbed += 1
