@@ -163,14 +163,9 @@ class LandmarkMap:
             self.n_absorbed += 1
         return face
 
-    def absorbed(self, pose, obs: LineObservation, absorb: tuple[float, float], extents: np.ndarray,
-                 fronts: np.ndarray) -> bool:
-        """Whether ``obs`` (unmatched) lies on one of the faces (:meth:`absorbing_face`)."""
-        return self.absorbing_face(pose, obs, absorb, extents, fronts) is not None
-
     def off_mapped_faces(self, pose, observations: Sequence[LineObservation],
                          absorb: tuple[float, float]) -> list[LineObservation]:
-        """The observations that lie on no mapped face as the map stands now (:meth:`absorbed`)."""
+        """The observations that lie on no mapped face as the map stands now (:meth:`split_on_faces`)."""
         return self.split_on_faces(pose, observations, absorb)[0]
 
     def split_on_faces(self, pose, observations: Sequence[LineObservation], absorb: tuple[float, float]
