@@ -7,6 +7,7 @@ import pytest
 
 from linegraph.estimation.backends import AssociationConfig, BackendConfig
 from linegraph.estimation.backends.association import front_normal, mapped_face
+from linegraph.estimation.backends.base import BackendObserver
 from linegraph.errors import ConfigError
 from linegraph.geometry import common_part_offsets
 from tests.test_merging import drive_past
@@ -37,11 +38,24 @@ def test_mapped_face_finds_the_face_a_line_lies_on():
     assert mapped_face(tilted, FRONT, np.zeros((0, 2, 2)), np.zeros(0), (10.0, 3.0)) is None
 
 
-def _run(walls, absorb, backend, absorb_as="drop"):
+def _run(walls, absorb, backend, absorb_as="drop", observers=()):
     """30 s of :func:`tests.test_merging.drive_past` with a gate so tight (alpha = 1e-4) that
     almost every sighting fails it."""
     config = BackendConfig(association=AssociationConfig(alpha=1e-4, absorb=absorb, absorb_as=absorb_as))
-    return drive_past(walls, config, backend, 30)
+    return drive_past(walls, config, backend, 30, observers=observers)
+
+
+class Recorder(BackendObserver):
+    """The calls a run makes: ``("line", k, id, obs)`` and ``("absorb", k, id, obs, use)``."""
+
+    def __init__(self):
+        self.calls = []
+
+    def on_line(self, k, landmark_id, observation, new):
+        self.calls.append(("line", k, landmark_id, observation))
+
+    def on_absorb(self, k, landmark_id, observation, use):
+        self.calls.append(("absorb", k, landmark_id, observation, use))
 
 
 @pytest.mark.parametrize("backend", ["isam2", "ekf"])
@@ -73,6 +87,39 @@ def test_an_absorbed_line_becomes_an_observation_of_its_face(backend):
     if backend == "isam2":  # and each one is a line factor: every line of the run is in the graph
         assert be.n_line_factors == dropped_be.n_line_factors + dropped_be.n_absorbed
     # the face keeps within its wall: the extra observations do not pull it off
+    for lm in est.landmarks:
+        y = lm.line[0] * np.sin(lm.line[1])
+        assert min(abs(y - 4), abs(y - 10)) < 0.1
+
+
+@pytest.mark.parametrize("backend", ["isam2", "ekf"])
+@pytest.mark.parametrize("use", ["drop", "observation", "extent"])
+def test_the_observer_hears_every_absorbed_line_and_its_use(backend, use):
+    walls = [[[-5.0, 4.0], [12.0, 4.0]], [[8.0, 10.0], [30.0, 10.0]]]
+    rec = Recorder()
+    be, _ = _run(walls, (10.0, 3.0), backend, absorb_as=use, observers=[rec])
+    absorbed = [c for c in rec.calls if c[0] == "absorb"]
+    assert len(absorbed) == be.n_absorbed > 20 and {c[4] for c in absorbed} == {use}
+    # an observation is heard as a line of the same face; the other uses constrain nothing
+    made_lines = {(c[1], c[2], id(c[3])) for c in rec.calls if c[0] == "line"}
+    heard = [(c[1], c[2], id(c[3])) in made_lines for c in absorbed]
+    assert all(heard) if use == "observation" else not any(heard)
+
+
+@pytest.mark.parametrize("backend", ["isam2", "ekf"])
+def test_an_absorbed_line_grows_its_face_and_constrains_nothing(backend):
+    walls = [[[-5.0, 4.0], [12.0, 4.0]], [[8.0, 10.0], [30.0, 10.0]]]
+    dropped_be, dropped = _run(walls, (10.0, 3.0), backend)
+    be, est = _run(walls, (10.0, 3.0), backend, absorb_as="extent")
+    assert be.n_absorbed > 20 and len(est.landmarks) <= 4
+    # the same constraints as dropping, so the same counts...
+    assert sorted(lm.n_obs for lm in est.landmarks) == sorted(lm.n_obs for lm in dropped.landmarks)
+    if backend == "isam2":
+        assert be.n_line_factors == dropped_be.n_line_factors
+    # ...but the faces reach as far as the pieces found on them (the far wall, seen mostly in
+    # pieces that fail the tight gate, is 1.1 m long when they are dropped, 13.4 m here)
+    length = lambda e: sum(lm.segment().length for lm in e.landmarks)  # noqa: E731
+    assert length(est) > length(dropped) + 5.0
     for lm in est.landmarks:
         y = lm.line[0] * np.sin(lm.line[1])
         assert min(abs(y - 4), abs(y - 10)) < 0.1

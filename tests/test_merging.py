@@ -21,11 +21,14 @@ def _run(walls, merge_alpha, backend="isam2", steps=40, seed=0):
     return drive_past(walls, cfg, backend, steps, seed)
 
 
-def drive_past(walls, config: BackendConfig, backend: str = "isam2", steps: int = 40, seed: int = 0):
+def drive_past(walls, config: BackendConfig, backend: str = "isam2", steps: int = 40, seed: int = 0,
+               observers=()):
     """A vehicle driving along x at 0.5 m/s past ``walls``, one frame a second, estimated by
-    ``backend`` with ``config``: ``(backend, its estimate)``."""
+    ``backend`` with ``config`` and watched by ``observers``: ``(backend, its estimate)``."""
     rng = np.random.default_rng(seed)
     be = make_backend(backend, config, (0.0, 0.0, 0.0))
+    for observer in observers:
+        be.add_observer(observer)
     sensor = LineSensorConfig(max_range=15.0, fov=np.deg2rad(170), sigma_rho=0.02, sigma_theta=np.deg2rad(0.5))
     Q = np.diag([0.01 ** 2, 0.01 ** 2, 0.002 ** 2])
     for k in range(1, steps + 1):

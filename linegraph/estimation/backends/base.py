@@ -44,7 +44,10 @@ class BackendObserver:
     ``on_line(k, landmark_id, observation, new)`` is called whenever an observation made at
     keyframe ``k`` starts constraining landmark ``landmark_id`` (``new``: it created it);
     ``on_merge(kept, retired)`` when landmark ``retired`` is merged into ``kept``
-    (:mod:`linegraph.estimation.backends.merging`): the estimate then reports ``kept`` only.
+    (:mod:`linegraph.estimation.backends.merging`): the estimate then reports ``kept`` only;
+    ``on_absorb(k, landmark_id, observation, use)`` when an unmatched observation of keyframe
+    ``k`` is found on the mapped face of ``landmark_id`` (``association.absorb``) and is put to
+    ``use`` (``association.absorb_as``: "drop", "observation" -- ``on_line`` follows -- or "extent").
     """
 
     def on_line(self, k: int, landmark_id: int, observation: LineObservation, new: bool) -> None:
@@ -52,6 +55,9 @@ class BackendObserver:
 
     def on_merge(self, kept: int, retired: int) -> None:
         """Two landmarks became one."""
+
+    def on_absorb(self, k: int, landmark_id: int, observation: LineObservation, use: str) -> None:
+        """An unmatched observation was found on a mapped face."""
 
 
 class Backend(ABC):
@@ -84,6 +90,10 @@ class Backend(ABC):
     def _notify_merge(self, kept: int, retired: int) -> None:
         for obs in self._observers:
             obs.on_merge(kept, retired)
+
+    def _notify_absorb(self, k: int, landmark_id: int, observation: LineObservation, use: str) -> None:
+        for obs in self._observers:
+            obs.on_absorb(k, landmark_id, observation, use)
 
     @abstractmethod
     def predict(self, control: Control) -> None:

@@ -26,7 +26,7 @@ PROBABILITY = Range(0.0, 1.0, "", "a probability", lo_open=True, hi_open=True)
 ROBUST_KERNELS = ("huber", "cauchy")
 OBSERVATION_MODELS = ("full", "single")
 ASSOCIATION_METHODS = ("nn", "jcbb")
-ABSORB_USES = ("drop", "observation")
+ABSORB_USES = ("drop", "observation", "extent")
 
 
 def chi2_2_quantile(alpha: float) -> float:
@@ -67,10 +67,12 @@ class AssociationConfig:
     #: face a piece may lie depends on the sensor's line errors; the marina sets it per backend
     #: family (linegraph.sources.marina.config.WallFamilies; docs/MARINA.md, "One landmark per wall")
     absorb: Optional[tuple[float, float]] = None
-    #: what becomes of a line ``absorb`` finds on a mapped face: "drop" (it is discarded) or
+    #: what becomes of a line ``absorb`` finds on a mapped face: "drop" (it is discarded),
     #: "observation" (it is one more observation of that face, a line factor or a filter
-    #: update on that landmark, and grows its extent). A short piece on a mapped face is
-    #: evidence for the face, not nothing; "drop" keeps the earlier behaviour reproducible
+    #: update on that landmark, and grows its extent) or "extent" (it grows the face's extent
+    #: and is no measurement). Such a line has failed association's gate against that face, so
+    #: as a measurement it is an outlier of its own noise (on the marina three quarters are
+    #: beyond chi2_2(0.99), docs/MARINA.md); where it lies is still evidence of how far the face reaches
     absorb_as: str = "drop"
 
     def __post_init__(self) -> None:

@@ -47,8 +47,9 @@ class LineFilterSlam(Backend):
     3. :meth:`update` (keyframe) -- associate every line (NN + individual compatibility,
        :func:`~linegraph.estimation.backends.association.associate`, gated on the filter's marginals in
        world pose coordinates); drop the unmatched lines on a mapped face, or with
-       ``absorb_as = "observation"`` use each as an observation of that face
-       (``association.absorb``, tested on the pose and the extents before the updates);
+       ``absorb_as = "observation"`` use each as an observation of that face, or with
+       ``"extent"`` grow that face's extent only (``association.absorb``, tested on the pose
+       and the extents before the updates);
        update with each associated line in turn (subclass); grow the extents of the matched
        landmarks with the observed extents placed with the updated pose; add the unmatched
        lines as new landmarks at once (subclass; no delayed initialisation); record the pose.
@@ -199,11 +200,9 @@ class LineFilterSlam(Backend):
                             lines=self.map.lines, extents=self.map.extents, fronts=self.map.fronts)
         matched = [(obs, j) for obs, j in zip(scan.lines, matches) if j is not None]
         new = [obs for obs, j in zip(scan.lines, matches) if j is None]
-        absorb = self.config.association.absorb
-        if absorb is not None and new and self.landmarks:
-            new, on_faces = self.map.split_on_faces(pose, new, absorb)
-            if self.config.association.absorb_as == "observation":
-                matched += on_faces  # one more observation of the face each lies on
+        new, on_faces = self._absorbed(pose, new)
+        if self.config.association.absorb_as == "observation":
+            matched += on_faces  # one more observation of the face each lies on
         for obs, j in matched:
             if self.config.robust is not None:
                 obs = self._robust_observation(obs, j)
@@ -214,6 +213,9 @@ class LineFilterSlam(Backend):
         pose = self.x[:3]
         for obs, j in matched:
             self.map.observe(j, observation_endpoints_world(pose, obs))
+        if self.config.association.absorb_as == "extent":
+            for obs, j in on_faces:
+                self.map.extend(j, observation_endpoints_world(pose, obs))
         for obs in new:
             j = self.n_landmarks
             self._augment(obs)
@@ -221,6 +223,17 @@ class LineFilterSlam(Backend):
             self.map.add(self.x[:3], self.x[3 + 2 * j:5 + 2 * j].copy(), self.landmark_cov(j),
                          observation_endpoints_world(self.x[:3], obs))
             self._notify_line(len(self._times), j, obs, True)
+
+    def _absorbed(self, pose, unmatched: list) -> tuple[list, list]:
+        """``(new, on_faces)``: the unmatched lines on no mapped face, and the others with the
+        landmark whose face each lies on (``association.absorb``; none when it is off)."""
+        absorb = self.config.association.absorb
+        if absorb is None or not unmatched or not self.landmarks:
+            return unmatched, []
+        new, on_faces = self.map.split_on_faces(pose, unmatched, absorb)
+        for obs, j in on_faces:
+            self._notify_absorb(len(self._times), j, obs, self.config.association.absorb_as)
+        return new, on_faces
 
     def _after(self) -> str:
         """Where the stream stands, for an error message: the latest keyframe."""

@@ -226,12 +226,11 @@ class _FactorGraphBackend(Backend):
                             landmark_cov=self._landmark_cov, lines=lines, extents=extents, fronts=fronts,
                             landmark_line=lambda i: self._landmark_line(active[i].id))
         unmatched = []
-        absorb, keep_absorbed = self.config.association.absorb, self.config.association.absorb_as == "observation"
+        absorb, use = self.config.association.absorb, self.config.association.absorb_as
         for obs, i in zip(scan.lines, matches):
             if i is None and absorb is not None:
-                # a line on a mapped face: dropped, or one more observation of that face
                 i = self.map.absorbing_face(pose, obs, absorb, extents, fronts)
-                if i is not None and not keep_absorbed:
+                if i is not None and not self._use_absorbed(obs, active[i].id, pose, use):
                     continue
             if i is None:
                 unmatched.append(obs)
@@ -247,6 +246,14 @@ class _FactorGraphBackend(Backend):
             self.map.gather_tentative(self.k, pose, pose_cov, local_to_world_cov(pose[2], pose_cov), unmatched,
                                       self.config.association, self.graph_config.confirm_observations,
                                       lambda pending, ends, line: self._start_landmark(pose, pending, ends, line=line))
+
+    def _use_absorbed(self, obs, j: int, pose, use: str) -> bool:
+        """Put a line found on landmark ``j``'s face to ``use`` (``association.absorb_as``);
+        True when it is to become an observation of that face."""
+        self._notify_absorb(self.k, j, obs, use)
+        if use == "extent":
+            self.map.extend(j, observation_endpoints_world(pose, obs))
+        return use == "observation"
 
     def _add_line_factor(self, k: int, j: int, obs, new: bool) -> None:
         self._lines_to_add.append((k, j, obs))

@@ -11,8 +11,8 @@ The bookkeeping around them is written once too:
 
 * a matched observation grows its landmark's extent (the union with the observed segment
   placed in W, :func:`~linegraph.estimation.backends.association.merge_extent`) and its count;
-* an unmatched short piece on a mapped face is absorbed (counted, and dropped or made an
-  observation of that face, ``association.absorb`` / ``absorb_as``,
+* an unmatched short piece on a mapped face is absorbed (counted, and dropped, made an
+  observation of that face, or only grown into its extent, ``association.absorb`` / ``absorb_as``,
   :func:`~linegraph.estimation.backends.association.observation_face`);
 * delayed initialisation (``graph.confirm_observations``): unmatched lines gather in
   tentative landmarks until confirmed or expired (:meth:`LandmarkMap.gather_tentative`);
@@ -124,12 +124,15 @@ class LandmarkMap:
         self.landmarks[j].endpoints = endpoints
         self._extents[j] = endpoints
 
+    def extend(self, j: int, world_endpoints: np.ndarray) -> None:
+        """Landmark ``j``'s extent becomes the union with ``world_endpoints`` (projected on its
+        line as it stands now)."""
+        self.set_extent(j, merge_extent(self.landmarks[j], world_endpoints))
+
     def observe(self, j: int, world_endpoints: np.ndarray) -> None:
-        """A matched observation: landmark ``j``'s extent becomes the union with
-        ``world_endpoints`` (projected on its line as it stands now), its count grows by one."""
-        lm = self.landmarks[j]
-        self.set_extent(j, merge_extent(lm, world_endpoints))
-        lm.n_obs += 1
+        """A matched observation: landmark ``j``'s extent grows (:meth:`extend`), and its count by one."""
+        self.extend(j, world_endpoints)
+        self.landmarks[j].n_obs += 1
 
     def retire(self, keep: int, retire: int) -> None:
         """Landmark ``retire`` merged into ``keep``: the union of the extents, the sum of the counts."""
