@@ -27,10 +27,10 @@ def test_each_backend_runs_its_familys_wall_settings(name):
 
 
 def test_the_families_are_set_on_the_command_line_and_kept_in_config_json():
-    cfg = merge(MarinaJobConfig(), {"walls": {"graph": {"absorb": [15, 5], "absorb_as": "drop"},
+    cfg = merge(MarinaJobConfig(), {"walls": {"graph": {"absorb": [10, 3], "absorb_as": "extent"},
                                               "filter": {"min_bearing_span_deg": 3.0}}})
     g = cfg.walls.graph
-    assert g == WallSettings(g.min_bearing_span_deg, g.min_pings, (15.0, 5.0), "drop")
+    assert g == WallSettings(g.min_bearing_span_deg, g.min_pings, (10.0, 3.0), "extent")
     assert replace(cfg, backend_name="ekf").resolved()[0].scan.lines.min_bearing_span_deg == 3.0
     assert from_dict(MarinaJobConfig, to_dict(cfg)) == cfg
 

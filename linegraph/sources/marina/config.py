@@ -80,7 +80,7 @@ class WallSettings:
     min_pings: int = 0
     #: ``AssociationConfig.absorb`` (deg, m) or None
     absorb: Optional[tuple[float, float]] = None
-    #: ``AssociationConfig.absorb_as``: "drop" or "observation"
+    #: ``AssociationConfig.absorb_as``: "drop", "observation" or "extent"
     absorb_as: str = "drop"
 
     def __post_init__(self) -> None:
@@ -91,7 +91,7 @@ class WallSettings:
 
 def _graph_walls() -> WallSettings:
     # chosen per family by the DGPS-free rule of docs/MARINA.md, "One landmark per wall"
-    return WallSettings(min_bearing_span_deg=3.0, absorb=(15.0, 5.0), absorb_as="observation")
+    return WallSettings(min_bearing_span_deg=3.0, absorb=(15.0, 5.0), absorb_as="drop")
 
 
 @dataclass(frozen=True)
@@ -100,8 +100,9 @@ class WallFamilies:
     (isam2, batch) and the filters' (ekf, ukf). Each family has its own because the DGPS-free
     rule judges each on its own maps (docs/MARINA.md, "One landmark per wall")."""
 
-    #: isam2, batch: a line whose echoes span under one 3-deg beam width is a streak, and a
-    #: line within 15 deg / 5 m of a mapped face is one more observation of it
+    #: isam2, batch: a line whose echoes span under one 3-deg beam width is a streak, and an
+    #: unmatched line within 15 deg / 5 m of a mapped face is dropped (made an observation of
+    #: that face it is an outlier of its own noise: round 3 of the rule)
     graph: WallSettings = field(default_factory=_graph_walls)
     #: ekf, ukf: neither, since every variant tried made their maps less sharp
     filter: WallSettings = field(default_factory=WallSettings)
