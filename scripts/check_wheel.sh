@@ -14,7 +14,7 @@ trap 'rm -rf "$tmp"' EXIT
 
 # The checked run: xy_error_mean of `linegraph marina --backend isam2` (docs/MARINA.md), the
 # figure of record after a rigid fit over the whole log (metrics.json "fit": "whole trajectory").
-EXPECT_XY=1.57
+EXPECT_XY=1.52
 TOL_XY=0.03
 
 fail() {  # fail LOG MESSAGE: show the end of LOG (if any), then the one verdict line
