@@ -97,8 +97,8 @@ class LineFilterSlam(Backend):
 
     @property
     def n_absorbed(self) -> int:
-        """Unmatched lines found on a mapped face (``association.absorb``; dropped or observations
-        of that face, ``absorb_as``)."""
+        """Unmatched lines found on a mapped face (``association.absorb``; dropped, observations
+        of that face, or grown into its extent, ``absorb_as``)."""
         return self.map.n_absorbed
 
     @property

@@ -136,8 +136,8 @@ class _FactorGraphBackend(Backend):
 
     @property
     def n_absorbed(self) -> int:
-        """Unmatched lines found on a mapped face (``association.absorb``; dropped or observations
-        of that face, ``absorb_as``)."""
+        """Unmatched lines found on a mapped face (``association.absorb``; dropped, observations
+        of that face, or grown into its extent, ``absorb_as``)."""
         return self.map.n_absorbed
 
     # -- stream ---------------------------------------------------------------------------
