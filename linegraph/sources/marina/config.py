@@ -101,8 +101,8 @@ class WallFamilies:
     rule judges each on its own maps (docs/MARINA.md, "One landmark per wall")."""
 
     #: isam2, batch: a line whose echoes span under one 3-deg beam width is a streak, and an
-    #: unmatched line within 15 deg / 5 m of a mapped face is dropped (made an observation of
-    #: that face it is an outlier of its own noise: round 3 of the rule)
+    #: unmatched line within 15 deg / 5 m of a mapped face is dropped (as an observation of
+    #: that face it would be an outlier of its own noise: the rule's consistency item)
     graph: WallSettings = field(default_factory=_graph_walls)
     #: ekf, ukf: neither, since every variant tried made their maps less sharp
     filter: WallSettings = field(default_factory=WallSettings)
